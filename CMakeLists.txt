@@ -1,0 +1,127 @@
+cmake_minimum_required(VERSION 3.16)
+project(adaptive_mvs VERSION 0.1.0 LANGUAGES CXX)
+
+# BUILD_ROS=OFF builds the ROS-free core, the amvs tools and their tests without catkin or any
+# ROS package: that is the build for GPU machines (point Torch_DIR at a CUDA LibTorch).
+option(BUILD_ROS "Build the ROS adapter (needs catkin and the ROS packages of package.xml)" ON)
+option(AMVS_BUILD_TESTS "Build the gtest suites" ON)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+endif()
+
+# catkin's Python helpers need a Python with catkin_pkg; Debian's is /usr/bin/python3.
+if(BUILD_ROS AND NOT DEFINED PYTHON_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(PYTHON_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "Python for catkin")
+endif()
+
+find_package(Torch REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(CLI11 REQUIRED)
+find_package(Threads REQUIRED)
+
+if(BUILD_ROS)
+  set(AMVS_ROS_DEPS roscpp std_msgs sensor_msgs geometry_msgs cv_bridge image_transport tf2_ros)
+  find_package(catkin REQUIRED COMPONENTS ${AMVS_ROS_DEPS} message_generation)
+  add_message_files(FILES AdaptationStatus.msg)
+  generate_messages(DEPENDENCIES std_msgs)
+  catkin_package(
+    INCLUDE_DIRS include
+    LIBRARIES adaptive_mvs_core adaptive_mvs_ros
+    CATKIN_DEPENDS ${AMVS_ROS_DEPS} message_runtime)
+  set(AMVS_BIN_DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+  set(AMVS_LIB_DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
+  set(AMVS_INCLUDE_DESTINATION ${CATKIN_GLOBAL_INCLUDE_DESTINATION})
+  set(AMVS_SHARE_DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+else()
+  include(GNUInstallDirs)
+  set(AMVS_BIN_DESTINATION ${CMAKE_INSTALL_BINDIR})
+  set(AMVS_LIB_DESTINATION ${CMAKE_INSTALL_LIBDIR})
+  set(AMVS_INCLUDE_DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  set(AMVS_SHARE_DESTINATION ${CMAKE_INSTALL_DATADIR}/adaptive_mvs)
+endif()
+
+# ---------------------------------------------------------------------------------------------
+# The ROS-free core: every module under src/ except src/ros (the adapter) and src/tools.
+file(GLOB_RECURSE AMVS_CORE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
+list(FILTER AMVS_CORE_SOURCES EXCLUDE REGEX "/src/(ros|tools)/")
+# Development aid for parallel work on one tree: leave out files matching this regex.
+set(AMVS_SOURCE_EXCLUDE "" CACHE STRING "Regex of source and test files to leave out of the build")
+if(AMVS_SOURCE_EXCLUDE)
+  list(FILTER AMVS_CORE_SOURCES EXCLUDE REGEX "${AMVS_SOURCE_EXCLUDE}")
+endif()
+add_library(adaptive_mvs_core ${AMVS_CORE_SOURCES})
+target_include_directories(adaptive_mvs_core PUBLIC
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
+target_link_libraries(adaptive_mvs_core PUBLIC ${TORCH_LIBRARIES} ${OpenCV_LIBS} Eigen3::Eigen
+  Threads::Threads)
+target_compile_options(adaptive_mvs_core PRIVATE -Wall -Wextra)
+target_compile_definitions(adaptive_mvs_core PUBLIC AMVS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# ---------------------------------------------------------------------------------------------
+# The command-line tools: one program, `amvs`, with subcommands. The rosbag subcommands live
+# under src/ros/tools and are compiled in only with BUILD_ROS.
+file(GLOB AMVS_TOOL_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/tools/*.cpp)
+if(AMVS_SOURCE_EXCLUDE)
+  list(FILTER AMVS_TOOL_SOURCES EXCLUDE REGEX "${AMVS_SOURCE_EXCLUDE}")
+endif()
+add_executable(amvs ${AMVS_TOOL_SOURCES})
+target_link_libraries(amvs PRIVATE adaptive_mvs_core CLI11::CLI11)
+target_compile_options(amvs PRIVATE -Wall -Wextra)
+
+# ---------------------------------------------------------------------------------------------
+if(BUILD_ROS)
+  file(GLOB AMVS_ROS_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/ros/*.cpp)
+  add_library(adaptive_mvs_ros ${AMVS_ROS_SOURCES})
+  target_include_directories(adaptive_mvs_ros PUBLIC ${catkin_INCLUDE_DIRS})
+  target_link_libraries(adaptive_mvs_ros PUBLIC adaptive_mvs_core ${catkin_LIBRARIES})
+  add_dependencies(adaptive_mvs_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPORTED_TARGETS})
+  target_compile_options(adaptive_mvs_ros PRIVATE -Wall -Wextra)
+  set(AMVS_ROS_TARGETS adaptive_mvs_ros)
+endif()
+
+# ---------------------------------------------------------------------------------------------
+install(TARGETS adaptive_mvs_core amvs ${AMVS_ROS_TARGETS}
+  ARCHIVE DESTINATION ${AMVS_LIB_DESTINATION}
+  LIBRARY DESTINATION ${AMVS_LIB_DESTINATION}
+  RUNTIME DESTINATION ${AMVS_BIN_DESTINATION})
+install(DIRECTORY include/adaptive_mvs DESTINATION ${AMVS_INCLUDE_DESTINATION})
+install(DIRECTORY launch config models DESTINATION ${AMVS_SHARE_DESTINATION} OPTIONAL)
+
+# ---------------------------------------------------------------------------------------------
+# Tests: one gtest executable per test/<module>/<name>_test.cpp, registered with ctest.
+if(AMVS_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  file(GLOB_RECURSE AMVS_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/*_test.cpp)
+  if(NOT BUILD_ROS)
+    list(FILTER AMVS_TEST_SOURCES EXCLUDE REGEX "/test/ros/")
+  endif()
+  if(AMVS_SOURCE_EXCLUDE)
+    list(FILTER AMVS_TEST_SOURCES EXCLUDE REGEX "${AMVS_SOURCE_EXCLUDE}")
+  endif()
+  foreach(test_source ${AMVS_TEST_SOURCES})
+    get_filename_component(test_name ${test_source} NAME_WE)
+    add_executable(${test_name} ${test_source})
+    target_include_directories(${test_name} PRIVATE ${PROJECT_SOURCE_DIR}/test)
+    if(test_source MATCHES "/test/ros/")
+      target_link_libraries(${test_name} PRIVATE adaptive_mvs_ros GTest::gtest GTest::gtest_main)
+    else()
+      target_link_libraries(${test_name} PRIVATE adaptive_mvs_core GTest::gtest GTest::gtest_main)
+    endif()
+    add_test(NAME ${test_name} COMMAND ${test_name} WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+    set_tests_properties(${test_name} PROPERTIES
+      ENVIRONMENT "AMVS_SHARED_DATA=${PROJECT_SOURCE_DIR}/../shared/data;AMVS_BINARY=$<TARGET_FILE:amvs>")
+  endforeach()
+  # The core must not include ROS headers (DESIGN.md section 2).
+  add_test(NAME core_is_ros_free
+    COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_core_ros_free.sh ${PROJECT_SOURCE_DIR})
+endif()

@@ -1,0 +1,32 @@
+<?xml version="1.0"?>
+<package format="3">
+  <name>adaptive_mvs</name>
+  <version>0.1.0</version>
+  <description>
+    Dense 3D mapping from a single moving camera with a learned multi-view-stereo network
+    (MVSNet plus a learned confidence mask) that keeps adapting itself online by
+    self-supervision. Publishes depth, confidence and fused PointCloud2 maps.
+  </description>
+  <maintainer email="maintainers@adaptive-mvs.org">adaptive_mvs maintainers</maintainer>
+  <license>BSD-3-Clause</license>
+
+  <buildtool_depend>catkin</buildtool_depend>
+  <buildtool_depend>cmake</buildtool_depend>
+  <build_depend>message_generation</build_depend>
+  <build_export_depend>message_runtime</build_export_depend>
+  <exec_depend>message_runtime</exec_depend>
+
+  <depend>roscpp</depend>
+  <depend>std_msgs</depend>
+  <depend>sensor_msgs</depend>
+  <depend>geometry_msgs</depend>
+  <depend>cv_bridge</depend>
+  <depend>image_transport</depend>
+  <depend>tf2_ros</depend>
+  <depend>eigen</depend>
+  <depend>libopencv-dev</depend>
+  <depend>libtorch-dev</depend>
+  <depend>libcli11-dev</depend>
+  <test_depend>gtest</test_depend>
+  <test_depend>rostest</test_depend>
+</package>

@@ -1,0 +1,158 @@
+#include "adaptive_mvs/data/mvsnet_io.h"
+
+#include <cmath>
+#include <fstream>
+#include <iomanip>
+#include <sstream>
+
+#include "adaptive_mvs/common/atomic_file.h"
+#include "adaptive_mvs/common/error.h"
+
+namespace adaptive_mvs {
+namespace {
+
+std::vector<std::string> ReadTokens(const std::string& path, const std::string& what) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path, "cannot open " + what + " (missing or unreadable)");
+  std::vector<std::string> tokens;
+  std::string t;
+  while (in >> t) tokens.push_back(t);
+  return tokens;
+}
+
+double ParseNumber(const std::string& path, const std::string& token, const std::string& what) {
+  try {
+    size_t pos;
+    const double v = std::stod(token, &pos);
+    if (pos != token.size() || !std::isfinite(v)) throw std::invalid_argument(token);
+    return v;
+  } catch (const std::exception&) {
+    throw InputError(path, "expected a number for " + what + ", found '" + token + "'");
+  }
+}
+
+}  // namespace
+
+MvsnetCam ReadMvsnetCam(const std::string& path) {
+  const auto tokens = ReadTokens(path, "camera file");
+  if (tokens.empty()) throw InputError(path, "camera file is empty");
+  if (tokens[0] != "extrinsic") {
+    throw InputError(path, "camera file must start with the keyword 'extrinsic', found '" +
+                               tokens[0] + "'");
+  }
+  if (tokens.size() < 18 || tokens[17] != "intrinsic") {
+    throw InputError(path, "expected 16 extrinsic numbers followed by the keyword 'intrinsic'" +
+                               std::string(tokens.size() < 18 ? " (file is truncated)" : ""));
+  }
+  const size_t numbers = tokens.size() - 2;
+  if (numbers < 27) {
+    throw InputError(path, "truncated camera file: " + std::to_string(numbers) +
+                               " numbers, expected 16 extrinsic + 9 intrinsic + DEPTH_MIN "
+                               "DEPTH_INTERVAL [DEPTH_NUM [DEPTH_MAX]]");
+  }
+  if (numbers > 29) {
+    throw InputError(path, "camera file has " + std::to_string(numbers) +
+                               " numbers; expected 27 to 29 (29 to 31 tokens with keywords)");
+  }
+  MvsnetCam cam;
+  for (int i = 0; i < 16; ++i) {
+    cam.T_cam_world(i / 4, i % 4) = ParseNumber(path, tokens[1 + i], "the extrinsic matrix");
+  }
+  for (int i = 0; i < 9; ++i) {
+    cam.K(i / 3, i % 3) = ParseNumber(path, tokens[18 + i], "the intrinsic matrix");
+  }
+  cam.depth_min = ParseNumber(path, tokens[27], "DEPTH_MIN");
+  cam.depth_interval = ParseNumber(path, tokens[28], "DEPTH_INTERVAL");
+  if (numbers >= 28) {
+    const double n = ParseNumber(path, tokens[29], "DEPTH_NUM");
+    if (n < 0 || n != std::floor(n)) throw InputError(path, "DEPTH_NUM must be a whole number");
+    cam.depth_num = static_cast<int>(n);
+  }
+  if (numbers >= 29) cam.depth_max = ParseNumber(path, tokens[30], "DEPTH_MAX");
+  return cam;
+}
+
+void WriteMvsnetCam(const std::string& path, const MvsnetCam& cam) {
+  WriteFileAtomically(
+      path,
+      [&](std::ostream& out) {
+        out << std::setprecision(10);
+        out << "extrinsic\n";
+        for (int r = 0; r < 4; ++r) {
+          for (int c = 0; c < 4; ++c) out << cam.T_cam_world(r, c) << (c < 3 ? " " : "\n");
+        }
+        out << "\nintrinsic\n";
+        for (int r = 0; r < 3; ++r) {
+          for (int c = 0; c < 3; ++c) out << cam.K(r, c) << (c < 2 ? " " : "\n");
+        }
+        out << "\n" << cam.depth_min << " " << cam.depth_interval;
+        if (cam.depth_num > 0) {
+          out << " " << cam.depth_num;
+          if (cam.depth_max > 0) out << " " << cam.depth_max;
+        }
+        out << "\n";
+      },
+      false);
+}
+
+std::vector<PairEntry> ReadPairFile(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path, "cannot open pair file (missing or unreadable)");
+  std::vector<std::string> lines;
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.find_first_not_of(" \t\r") != std::string::npos) lines.push_back(line);
+  }
+  if (lines.empty()) throw InputError(path, "pair file is empty");
+  const double count_d = ParseNumber(path, lines[0].substr(0, lines[0].find_last_not_of(" \t\r") + 1),
+                                     "the number of views on line 1");
+  if (count_d < 0 || count_d != std::floor(count_d)) {
+    throw InputError(path, "line 1: the number of views must be a whole number");
+  }
+  const size_t count = static_cast<size_t>(count_d);
+  if (lines.size() < 1 + 2 * count) {
+    throw InputError(path, "truncated pair file: it announces " + std::to_string(count) +
+                               " views but has entries for only " +
+                               std::to_string((lines.size() - 1) / 2));
+  }
+  std::vector<PairEntry> pairs(count);
+  for (size_t i = 0; i < count; ++i) {
+    const std::string where = "line " + std::to_string(2 + 2 * i);
+    std::istringstream ref_line(lines[1 + 2 * i]);
+    std::string tok;
+    ref_line >> tok;
+    pairs[i].ref = static_cast<int>(ParseNumber(path, tok, "the view id on " + where));
+    std::istringstream src_line(lines[2 + 2 * i]);
+    std::vector<std::string> toks;
+    while (src_line >> tok) toks.push_back(tok);
+    const std::string where2 = "line " + std::to_string(3 + 2 * i);
+    if (toks.empty()) throw InputError(path, where2 + ": missing the neighbour list");
+    const double n = ParseNumber(path, toks[0], "the neighbour count on " + where2);
+    if (n < 0 || n != std::floor(n) || toks.size() != 1 + 2 * static_cast<size_t>(n)) {
+      throw InputError(path, where2 + ": neighbour count " + toks[0] + " does not match the " +
+                                 std::to_string((toks.size() - 1) / 2) + " (id, score) pairs");
+    }
+    for (size_t k = 0; k < static_cast<size_t>(n); ++k) {
+      const int id = static_cast<int>(ParseNumber(path, toks[1 + 2 * k], "a view id on " + where2));
+      const double score = ParseNumber(path, toks[2 + 2 * k], "a score on " + where2);
+      pairs[i].sources.emplace_back(id, score);
+    }
+  }
+  return pairs;
+}
+
+void WritePairFile(const std::string& path, const std::vector<PairEntry>& pairs) {
+  WriteFileAtomically(
+      path,
+      [&](std::ostream& out) {
+        out << pairs.size() << "\n";
+        for (const auto& p : pairs) {
+          out << p.ref << "\n" << p.sources.size();
+          for (const auto& [id, score] : p.sources) out << " " << id << " " << score;
+          out << "\n";
+        }
+      },
+      false);
+}
+
+}  // namespace adaptive_mvs
