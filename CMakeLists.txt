@@ -18,8 +18,15 @@ if(CCACHE_PROGRAM AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
 endif()
 
 # catkin's Python helpers need a Python with catkin_pkg; Debian's is /usr/bin/python3.
-if(BUILD_ROS AND NOT DEFINED PYTHON_EXECUTABLE AND EXISTS /usr/bin/python3)
-  set(PYTHON_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "Python for catkin")
+# Some ROS packages' CMake files (pluginlib via ament) look for Python3::Interpreter instead:
+# point both at the same interpreter so that a Python earlier on PATH is not picked up.
+if(BUILD_ROS)
+  if(NOT DEFINED PYTHON_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(PYTHON_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "Python for catkin")
+  endif()
+  if(DEFINED PYTHON_EXECUTABLE AND NOT DEFINED Python3_EXECUTABLE)
+    set(Python3_EXECUTABLE ${PYTHON_EXECUTABLE} CACHE FILEPATH "Python for ament helpers")
+  endif()
 endif()
 
 find_package(Torch REQUIRED)

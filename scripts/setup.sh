@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# Installs everything adaptive_mvs needs from Debian 12's own archive (non-interactive,
+# idempotent). Run as root or as a user with sudo. Nothing is downloaded from anywhere else.
+set -euo pipefail
+
+packages=(
+  # toolchain
+  build-essential cmake ccache git pkg-config
+  # core: LibTorch (CPU build), OpenCV, Eigen, CLI11, YAML, JSON, PCL
+  libtorch-dev python3-torch libopencv-dev libeigen3-dev libcli11-dev libyaml-cpp-dev
+  nlohmann-json3-dev libpcl-dev
+  # ROS 1 (Debian's packaging) for the node and the catkin build
+  catkin python3-catkin-pkg ros-core-dev ros-message-generation libroscpp-dev
+  libsensor-msgs-dev libstd-msgs-dev libgeometry-msgs-dev libcv-bridge-dev
+  libimage-transport-dev libtf2-ros-dev libpcl-conversions-dev librosbag-dev python3-rosbag
+  python3-rostest librostest-dev
+  # tests and tools
+  libgtest-dev libbenchmark-dev python3-matplotlib python3-numpy
+)
+
+if [ "$(id -u)" -eq 0 ]; then
+  as_root=()
+elif command -v sudo >/dev/null 2>&1; then
+  as_root=(sudo)
+else
+  echo "setup.sh: needs root to install packages; run it as root or install sudo" >&2
+  exit 1
+fi
+
+missing=()
+for p in "${packages[@]}"; do
+  status=$(dpkg-query -W -f='${db:Status-Status}' "$p" 2>/dev/null || true)
+  [ "$status" = "installed" ] || missing+=("$p")
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "setup.sh: all ${#packages[@]} packages already installed"
+  exit 0
+fi
+
+echo "setup.sh: installing ${#missing[@]} packages: ${missing[*]}"
+export DEBIAN_FRONTEND=noninteractive
+"${as_root[@]}" env DEBIAN_FRONTEND=noninteractive apt-get update -q
+"${as_root[@]}" env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+  -o Dpkg::Options::=--force-confdef -o Dpkg::Options::=--force-confold "${missing[@]}"
+echo "setup.sh: done"

@@ -1,0 +1,194 @@
+#include "adaptive_mvs/ros/conversions.h"
+
+#include <sensor_msgs/image_encodings.h>
+
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <opencv2/imgproc.hpp>
+
+#include "adaptive_mvs/common/error.h"
+
+namespace adaptive_mvs_ros {
+namespace enc = sensor_msgs::image_encodings;
+using adaptive_mvs::InputError;
+using adaptive_mvs::PinholeCamera;
+
+namespace {
+
+// Wraps the message bytes without copying after checking that they are consistent.
+cv::Mat WrapImage(const sensor_msgs::Image& msg, int cv_type, const std::string& what) {
+  const size_t elem = CV_ELEM_SIZE(cv_type);
+  if (msg.width == 0 || msg.height == 0) throw InputError(what, "image has zero size");
+  if (msg.step < msg.width * elem || msg.data.size() < static_cast<size_t>(msg.step) * msg.height) {
+    throw InputError(what, "image data does not match its size: " + std::to_string(msg.width) +
+                               "x" + std::to_string(msg.height) + " " + msg.encoding +
+                               " with step " + std::to_string(msg.step) + " needs " +
+                               std::to_string(static_cast<size_t>(msg.step) * msg.height) +
+                               " bytes, message has " + std::to_string(msg.data.size()));
+  }
+  const bool host_big_endian = [] {
+    const uint16_t one = 1;
+    uint8_t first;
+    std::memcpy(&first, &one, 1);
+    return first == 0;
+  }();
+  if (elem / CV_MAT_CN(cv_type) > 1 && static_cast<bool>(msg.is_bigendian) != host_big_endian) {
+    throw InputError(what, "image byte order differs from this machine's; republish it in "
+                           "native byte order");
+  }
+  return cv::Mat(static_cast<int>(msg.height), static_cast<int>(msg.width), cv_type,
+                 const_cast<uint8_t*>(msg.data.data()), msg.step);
+}
+
+}  // namespace
+
+bool IsSupportedEncoding(const std::string& e) {
+  return e == enc::RGB8 || e == enc::BGR8 || e == enc::RGBA8 || e == enc::BGRA8 ||
+         e == enc::MONO8;
+}
+
+cv::Mat ImageToRgbFloat(const sensor_msgs::Image& msg) {
+  const std::string what = "image (frame '" + msg.header.frame_id + "')";
+  if (!IsSupportedEncoding(msg.encoding)) {
+    throw InputError(what, "unsupported encoding '" + msg.encoding +
+                               "'; publish rgb8, bgr8, rgba8, bgra8 or mono8 (image_proc "
+                               "debayers raw images)");
+  }
+  cv::Mat rgb8;
+  if (msg.encoding == enc::RGB8) {
+    rgb8 = WrapImage(msg, CV_8UC3, what);
+  } else if (msg.encoding == enc::BGR8) {
+    cv::cvtColor(WrapImage(msg, CV_8UC3, what), rgb8, cv::COLOR_BGR2RGB);
+  } else if (msg.encoding == enc::RGBA8) {
+    cv::cvtColor(WrapImage(msg, CV_8UC4, what), rgb8, cv::COLOR_RGBA2RGB);
+  } else if (msg.encoding == enc::BGRA8) {
+    cv::cvtColor(WrapImage(msg, CV_8UC4, what), rgb8, cv::COLOR_BGRA2RGB);
+  } else {
+    cv::cvtColor(WrapImage(msg, CV_8UC1, what), rgb8, cv::COLOR_GRAY2RGB);
+  }
+  cv::Mat out;
+  rgb8.convertTo(out, CV_32FC3, 1.0 / 255.0);  // always copies out of the message buffer
+  return out;
+}
+
+PinholeCamera CameraInfoToPinhole(const sensor_msgs::CameraInfo& info, int image_width,
+                                  int image_height) {
+  const std::string what = "camera_info (frame '" + info.header.frame_id + "')";
+  if (info.K[0] <= 0 || info.K[4] <= 0) {
+    throw InputError(what, "K is empty or has non-positive focal lengths (is the camera "
+                           "calibrated?)");
+  }
+  for (double d : info.D) {
+    if (std::abs(d) > 1e-9) {
+      throw InputError(what, "non-zero distortion coefficients: feed rectified images "
+                             "(image_proc's image_rect_color) with their camera_info");
+    }
+  }
+  Eigen::Matrix3d K;
+  K << info.K[0], info.K[1], info.K[2], info.K[3], info.K[4], info.K[5], info.K[6], info.K[7],
+      info.K[8];
+  const int w = static_cast<int>(info.width), h = static_cast<int>(info.height);
+  if (w <= 0 || h <= 0) throw InputError(what, "width or height is zero");
+  PinholeCamera camera = PinholeCamera::FromK(K, w, h, what);
+  if (w == image_width && h == image_height) return camera;
+  const double aspect_info = static_cast<double>(w) / h;
+  const double aspect_image = static_cast<double>(image_width) / image_height;
+  if (std::abs(aspect_info - aspect_image) > 0.01 * aspect_image) {
+    throw InputError(what, "is for a " + std::to_string(w) + "x" + std::to_string(h) +
+                               " image but the image is " + std::to_string(image_width) + "x" +
+                               std::to_string(image_height) +
+                               " with another aspect ratio; publish a matching camera_info");
+  }
+  return camera.Resized(image_width, image_height);
+}
+
+sensor_msgs::CameraInfo PinholeToCameraInfo(const PinholeCamera& camera,
+                                            const std_msgs::Header& header) {
+  sensor_msgs::CameraInfo info;
+  info.header = header;
+  info.width = camera.width();
+  info.height = camera.height();
+  info.distortion_model = "plumb_bob";
+  info.D.assign(5, 0.0);
+  info.K = {camera.fx(), 0, camera.cx(), 0, camera.fy(), camera.cy(), 0, 0, 1};
+  info.R = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+  info.P = {camera.fx(), 0, camera.cx(), 0, 0, camera.fy(), camera.cy(), 0, 0, 0, 1, 0};
+  return info;
+}
+
+Eigen::Isometry3d TransformToIsometry(const geometry_msgs::Transform& t) {
+  Eigen::Quaterniond q(t.rotation.w, t.rotation.x, t.rotation.y, t.rotation.z);
+  if (!(q.norm() > 1e-6) || !std::isfinite(q.norm())) {
+    throw InputError("transform", "rotation quaternion has zero or non-finite norm");
+  }
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = q.normalized().toRotationMatrix();
+  T.translation() = Eigen::Vector3d(t.translation.x, t.translation.y, t.translation.z);
+  if (!T.translation().allFinite()) throw InputError("transform", "translation is not finite");
+  return T;
+}
+
+Eigen::Isometry3d PoseToIsometry(const geometry_msgs::Pose& p) {
+  geometry_msgs::Transform t;
+  t.translation.x = p.position.x;
+  t.translation.y = p.position.y;
+  t.translation.z = p.position.z;
+  t.rotation = p.orientation;
+  return TransformToIsometry(t);
+}
+
+geometry_msgs::Transform IsometryToTransform(const Eigen::Isometry3d& T) {
+  geometry_msgs::Transform t;
+  const Eigen::Quaterniond q(T.linear());
+  t.rotation.w = q.w();
+  t.rotation.x = q.x();
+  t.rotation.y = q.y();
+  t.rotation.z = q.z();
+  t.translation.x = T.translation().x();
+  t.translation.y = T.translation().y();
+  t.translation.z = T.translation().z();
+  return t;
+}
+
+sensor_msgs::Image DepthToImageMsg(const cv::Mat& depth, const std_msgs::Header& header) {
+  if (depth.type() != CV_32FC1) throw InputError("depth", "expected a CV_32FC1 depth map");
+  sensor_msgs::Image msg;
+  msg.header = header;
+  msg.width = depth.cols;
+  msg.height = depth.rows;
+  msg.encoding = enc::TYPE_32FC1;
+  msg.is_bigendian = false;
+  msg.step = depth.cols * sizeof(float);
+  msg.data.resize(static_cast<size_t>(msg.step) * depth.rows);
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (int r = 0; r < depth.rows; ++r) {
+    const float* in = depth.ptr<float>(r);
+    float* out = reinterpret_cast<float*>(msg.data.data() + static_cast<size_t>(r) * msg.step);
+    for (int c = 0; c < depth.cols; ++c) out[c] = (std::isfinite(in[c]) && in[c] > 0) ? in[c] : nan;
+  }
+  return msg;
+}
+
+cv::Mat ImageMsgToDepth(const sensor_msgs::Image& msg) {
+  const std::string what = "depth image (frame '" + msg.header.frame_id + "')";
+  cv::Mat depth(static_cast<int>(msg.height), static_cast<int>(msg.width), CV_32FC1);
+  if (msg.encoding == enc::TYPE_32FC1) {
+    const cv::Mat in = WrapImage(msg, CV_32FC1, what);
+    for (int r = 0; r < depth.rows; ++r) {
+      for (int c = 0; c < depth.cols; ++c) {
+        const float d = in.at<float>(r, c);
+        depth.at<float>(r, c) = (std::isfinite(d) && d > 0) ? d : 0.f;
+      }
+    }
+  } else if (msg.encoding == enc::TYPE_16UC1 || msg.encoding == enc::MONO16) {
+    const cv::Mat in = WrapImage(msg, CV_16UC1, what);
+    in.convertTo(depth, CV_32FC1, 1e-3);
+  } else {
+    throw InputError(what, "unsupported depth encoding '" + msg.encoding +
+                               "'; expected 32FC1 (metres) or 16UC1 (millimetres)");
+  }
+  return depth;
+}
+
+}  // namespace adaptive_mvs_ros
