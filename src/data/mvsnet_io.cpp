@@ -37,8 +37,8 @@ MvsnetCam ReadMvsnetCam(const std::string& path) {
   const auto tokens = ReadTokens(path, "camera file");
   if (tokens.empty()) throw InputError(path, "camera file is empty");
   if (tokens[0] != "extrinsic") {
-    throw InputError(path, "camera file must start with the keyword 'extrinsic', found '" +
-                               tokens[0] + "'");
+    throw InputError(
+        path, "camera file must start with the keyword 'extrinsic', found '" + tokens[0] + "'");
   }
   if (tokens.size() < 18 || tokens[17] != "intrinsic") {
     throw InputError(path, "expected 16 extrinsic numbers followed by the keyword 'intrinsic'" +
@@ -98,18 +98,33 @@ void WriteMvsnetCam(const std::string& path, const MvsnetCam& cam) {
 std::vector<PairEntry> ReadPairFile(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw InputError(path, "cannot open pair file (missing or unreadable)");
-  std::vector<std::string> lines;
+  std::vector<std::pair<int, std::string>> lines;  // (line number in the file, text)
   std::string line;
-  while (std::getline(in, line)) {
-    if (line.find_first_not_of(" \t\r") != std::string::npos) lines.push_back(line);
+  for (int number = 1; std::getline(in, line); ++number) {
+    if (line.find_first_not_of(" \t\r") != std::string::npos) lines.emplace_back(number, line);
   }
   if (lines.empty()) throw InputError(path, "pair file is empty");
-  const double count_d = ParseNumber(path, lines[0].substr(0, lines[0].find_last_not_of(" \t\r") + 1),
-                                     "the number of views on line 1");
-  if (count_d < 0 || count_d != std::floor(count_d)) {
-    throw InputError(path, "line 1: the number of views must be a whole number");
+  auto tokens_of = [](const std::string& text) {
+    std::istringstream s(text);
+    std::vector<std::string> toks;
+    std::string tok;
+    while (s >> tok) toks.push_back(tok);
+    return toks;
+  };
+  auto whole_number = [&](const std::string& tok, const std::string& what) {
+    const double v = ParseNumber(path, tok, what);
+    if (v < 0 || v != std::floor(v) || v > 1e9) {
+      throw InputError(path, what + " must be a non-negative whole number, found '" + tok + "'");
+    }
+    return static_cast<int>(v);
+  };
+  const std::string first_where = "line " + std::to_string(lines[0].first);
+  const auto first = tokens_of(lines[0].second);
+  if (first.size() != 1) {
+    throw InputError(path, first_where + ": expected the number of views alone, found " +
+                               std::to_string(first.size()) + " values");
   }
-  const size_t count = static_cast<size_t>(count_d);
+  const size_t count = whole_number(first[0], "the number of views on " + first_where);
   if (lines.size() < 1 + 2 * count) {
     throw InputError(path, "truncated pair file: it announces " + std::to_string(count) +
                                " views but has entries for only " +
@@ -117,23 +132,26 @@ std::vector<PairEntry> ReadPairFile(const std::string& path) {
   }
   std::vector<PairEntry> pairs(count);
   for (size_t i = 0; i < count; ++i) {
-    const std::string where = "line " + std::to_string(2 + 2 * i);
-    std::istringstream ref_line(lines[1 + 2 * i]);
-    std::string tok;
-    ref_line >> tok;
-    pairs[i].ref = static_cast<int>(ParseNumber(path, tok, "the view id on " + where));
-    std::istringstream src_line(lines[2 + 2 * i]);
-    std::vector<std::string> toks;
-    while (src_line >> tok) toks.push_back(tok);
-    const std::string where2 = "line " + std::to_string(3 + 2 * i);
-    if (toks.empty()) throw InputError(path, where2 + ": missing the neighbour list");
-    const double n = ParseNumber(path, toks[0], "the neighbour count on " + where2);
-    if (n < 0 || n != std::floor(n) || toks.size() != 1 + 2 * static_cast<size_t>(n)) {
-      throw InputError(path, where2 + ": neighbour count " + toks[0] + " does not match the " +
-                                 std::to_string((toks.size() - 1) / 2) + " (id, score) pairs");
+    const auto& [ref_number, ref_text] = lines[1 + 2 * i];
+    const std::string where = "line " + std::to_string(ref_number);
+    const auto ref_toks = tokens_of(ref_text);
+    if (ref_toks.size() != 1) {
+      throw InputError(path, where + ": expected one reference view id, found " +
+                                 std::to_string(ref_toks.size()) +
+                                 " values (entries are a view id line, then its neighbour line)");
     }
-    for (size_t k = 0; k < static_cast<size_t>(n); ++k) {
-      const int id = static_cast<int>(ParseNumber(path, toks[1 + 2 * k], "a view id on " + where2));
+    pairs[i].ref = whole_number(ref_toks[0], "the view id on " + where);
+    const auto& [src_number, src_text] = lines[2 + 2 * i];
+    const std::string where2 = "line " + std::to_string(src_number);
+    const auto toks = tokens_of(src_text);
+    const int n = whole_number(toks[0], "the neighbour count on " + where2);
+    if (toks.size() != 1 + 2 * static_cast<size_t>(n)) {
+      throw InputError(path, where2 + ": neighbour count " + toks[0] + " does not match the " +
+                                 std::to_string(toks.size() - 1) + " values after it (expected " +
+                                 std::to_string(2 * n) + ": id score pairs)");
+    }
+    for (int k = 0; k < n; ++k) {
+      const int id = whole_number(toks[1 + 2 * k], "a view id on " + where2);
       const double score = ParseNumber(path, toks[2 + 2 * k], "a score on " + where2);
       pairs[i].sources.emplace_back(id, score);
     }

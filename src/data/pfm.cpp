@@ -1,9 +1,12 @@
 #include "adaptive_mvs/data/pfm.h"
 
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <fstream>
 #include <sstream>
+#include <utility>
+#include <vector>
 
 #include "adaptive_mvs/common/atomic_file.h"
 #include "adaptive_mvs/common/error.h"
@@ -51,6 +54,10 @@ cv::Mat ReadPfm(const std::string& path) {
   long width = 0, height = 0;
   double scale = 0;
   std::string w = Token(in), h = Token(in), s = Token(in);
+  if (s.empty()) {
+    throw InputError(path, "truncated PFM header: expected '<width> <height>' and a scale after '" +
+                               magic + "'");
+  }
   try {
     size_t pos;
     width = std::stol(w, &pos);
@@ -68,6 +75,18 @@ cv::Mat ReadPfm(const std::string& path) {
   }
   if (scale == 0 || !std::isfinite(scale)) throw InputError(path, "PFM scale must be non-zero");
   in.get();  // the single whitespace byte that ends the header
+  // Compare with the file size before allocating: a corrupt header must not ask for gigabytes.
+  const std::streampos data_start = in.tellg();
+  in.seekg(0, std::ios::end);
+  const std::streamoff available = in.tellg() - data_start;
+  in.seekg(data_start);
+  const std::streamoff needed = static_cast<std::streamoff>(width) * height * channels * 4;
+  if (available < needed) {
+    std::ostringstream msg;
+    msg << "truncated PFM data: a " << width << "x" << height << "x" << channels
+        << " float image needs " << needed << " bytes after the header, the file has " << available;
+    throw InputError(path, msg.str());
+  }
   cv::Mat image(static_cast<int>(height), static_cast<int>(width), CV_32FC(channels));
   const size_t row_floats = static_cast<size_t>(width) * channels;
   const bool file_little = scale < 0;
@@ -86,7 +105,8 @@ cv::Mat ReadPfm(const std::string& path) {
 }
 
 void WritePfm(const std::string& path, const cv::Mat& image, bool little_endian) {
-  if (image.empty() || image.depth() != CV_32F || (image.channels() != 1 && image.channels() != 3)) {
+  if (image.empty() || image.depth() != CV_32F ||
+      (image.channels() != 1 && image.channels() != 3)) {
     throw InputError(path, "PFM can only hold CV_32FC1 or CV_32FC3 images");
   }
   WriteFileAtomically(path, [&](std::ostream& out) {

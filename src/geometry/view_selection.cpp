@@ -57,6 +57,7 @@ double PoseScore(const PinholeCamera& cam_ref, const Eigen::Isometry3d& T_world_
       T_world_ref * cam_ref.Backproject(cam_ref.cx(), cam_ref.cy(), scene_depth);
   const double theta =
       RayAngleDeg(center_point, T_world_ref.translation(), T_world_src.translation());
+  if (theta < config.min_triangulation_angle_deg) return 0.0;
   const double view_term = std::cos(view_deg / config.max_viewing_angle_deg * M_PI / 2);
   return overlap * AnglePrior(theta, config) * std::max(0.0, view_term);
 }

@@ -17,6 +17,8 @@ struct ViewSelectionConfig {
   double sigma2_deg = 10.0;
   // Pose-based score: views whose optical axes differ by more than this get score 0.
   double max_viewing_angle_deg = 70.0;
+  // Views that triangulate the scene depth under this angle get score 0 (same centre).
+  double min_triangulation_angle_deg = 0.5;
   // Grid of reference pixels (n x n) back-projected at the scene depth to measure overlap.
   int overlap_grid = 12;
 };

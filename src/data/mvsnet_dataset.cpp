@@ -1,0 +1,386 @@
+#include "adaptive_mvs/data/mvsnet_dataset.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <sstream>
+
+#include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/data/pfm.h"
+#include "adaptive_mvs/geometry/pose.h"
+
+namespace adaptive_mvs {
+namespace fs = std::filesystem;
+namespace {
+
+std::string Format(const char* fmt, int value) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), fmt, value);
+  return buf;
+}
+
+bool IsDir(const fs::path& p) {
+  std::error_code ec;
+  return fs::is_directory(p, ec);
+}
+
+// Cheap check that an image can possibly be read: BlendedMVS ships some 0-byte images.
+std::string ImageProblem(const std::string& path) {
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) return "image " + path + " is missing";
+  if (fs::file_size(path, ec) == 0) return "image " + path + " is empty (0 bytes)";
+  return "";
+}
+
+std::vector<fs::path> SortedSubDirs(const fs::path& dir) {
+  std::vector<fs::path> dirs;
+  std::error_code ec;
+  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+    if (IsDir(it->path())) dirs.push_back(it->path());
+  }
+  std::sort(dirs.begin(), dirs.end());
+  return dirs;
+}
+
+const char* LayoutName(MvsnetLayout layout) {
+  switch (layout) {
+    case MvsnetLayout::kDtuTrain:
+      return "dtu-train";
+    case MvsnetLayout::kDtuTest:
+      return "dtu-test";
+    case MvsnetLayout::kBlendedMvs:
+      return "blendedmvs";
+  }
+  return "?";
+}
+
+}  // namespace
+
+bool MvsnetDataset::IsDtuTestScene(const std::string& dir) {
+  const fs::path d(dir);
+  std::error_code ec;
+  return IsDir(d / "cams") && IsDir(d / "images") && fs::is_regular_file(d / "pair.txt", ec);
+}
+
+bool MvsnetDataset::IsBlendedMvsScene(const std::string& dir) {
+  const fs::path d(dir);
+  std::error_code ec;
+  return IsDir(d / "blended_images") && fs::is_regular_file(d / "cams" / "pair.txt", ec);
+}
+
+std::string MvsnetDataset::format() const { return LayoutName(layout_); }
+
+std::string MvsnetDataset::CamPath(const Scene& scene, int view) const {
+  const std::string file = Format("%08d_cam.txt", view);
+  if (layout_ == MvsnetLayout::kDtuTrain) {
+    return (fs::path(root_) / "Cameras" / "train" / file).string();
+  }
+  return (fs::path(scene.dir) / "cams" / file).string();
+}
+
+std::string MvsnetDataset::PairPath(const Scene& scene) const {
+  switch (layout_) {
+    case MvsnetLayout::kDtuTrain:
+      return (fs::path(root_) / "Cameras" / "pair.txt").string();
+    case MvsnetLayout::kDtuTest:
+      return (fs::path(scene.dir) / "pair.txt").string();
+    case MvsnetLayout::kBlendedMvs:
+      return (fs::path(scene.dir) / "cams" / "pair.txt").string();
+  }
+  return "";
+}
+
+std::string MvsnetDataset::ImagePath(const Scene& scene, int view, int light) const {
+  const fs::path dir(scene.dir);
+  switch (layout_) {
+    case MvsnetLayout::kDtuTrain:
+      return (dir / (Format("rect_%03d_", view + 1) + std::to_string(light) + "_r5000.png"))
+          .string();
+    case MvsnetLayout::kDtuTest: {
+      const fs::path jpg = dir / "images" / Format("%08d.jpg", view);
+      std::error_code ec;
+      if (fs::exists(jpg, ec)) return jpg.string();
+      const fs::path png = dir / "images" / Format("%08d.png", view);
+      return fs::exists(png, ec) ? png.string() : jpg.string();
+    }
+    case MvsnetLayout::kBlendedMvs:
+      return (dir / "blended_images" / Format("%08d.jpg", view)).string();
+  }
+  return "";
+}
+
+std::string MvsnetDataset::DepthPath(const Scene& scene, int view) const {
+  switch (layout_) {
+    case MvsnetLayout::kDtuTrain:
+      return (fs::path(root_) / "Depths" / fs::path(scene.dir).filename() /
+              Format("depth_map_%04d.pfm", view))
+          .string();
+    case MvsnetLayout::kDtuTest:
+      return (fs::path(scene.dir) / "depths" / Format("%08d.pfm", view)).string();
+    case MvsnetLayout::kBlendedMvs:
+      return (fs::path(scene.dir) / "rendered_depth_maps" / Format("%08d.pfm", view)).string();
+  }
+  return "";
+}
+
+MvsnetDataset::MvsnetDataset(MvsnetLayout layout, const std::string& root,
+                             const DatasetConfig& config)
+    : layout_(layout), root_(root), config_(config) {
+  config_.Validate();
+  const fs::path r(root);
+  if (!IsDir(r)) throw InputError(root, "dataset folder does not exist");
+  std::vector<Scene> found;
+  if (layout == MvsnetLayout::kDtuTrain) {
+    if (!IsDir(r / "Cameras" / "train") || !IsDir(r / "Rectified")) {
+      throw InputError(root,
+                       "not the MVSNet DTU training layout: expected Cameras/train/, "
+                       "Cameras/pair.txt and Rectified/scan*_train/ (point at the folder "
+                       "holding Cameras/ and Rectified/)");
+    }
+    for (const auto& d : SortedSubDirs(r / "Rectified")) {
+      const std::string dir_name = d.filename().string();
+      const std::string suffix = "_train";
+      if (dir_name.rfind("scan", 0) != 0) continue;
+      std::string name = dir_name;
+      if (name.size() > suffix.size() && name.substr(name.size() - suffix.size()) == suffix) {
+        name = name.substr(0, name.size() - suffix.size());
+      }
+      if (!SceneSelected(config_, name) && !SceneSelected(config_, dir_name)) continue;
+      found.push_back({name, d.string(), {}, {}});
+    }
+    // Scans sort as scan1, scan10, scan100 by name; by number is what users expect.
+    std::stable_sort(found.begin(), found.end(), [](const Scene& a, const Scene& b) {
+      auto num = [](const std::string& n) { return std::atoi(n.c_str() + 4); };
+      return num(a.name) < num(b.name);
+    });
+  } else {
+    auto is_scene = layout == MvsnetLayout::kDtuTest ? &MvsnetDataset::IsDtuTestScene
+                                                     : &MvsnetDataset::IsBlendedMvsScene;
+    if (is_scene(r.string())) {
+      fs::path normal = fs::absolute(r).lexically_normal();
+      if (normal.filename().empty()) normal = normal.parent_path();  // "scan1/" -> "scan1"
+      const std::string name = normal.filename().string();
+      found.push_back({name, r.string(), {}, {}});
+    } else {
+      for (const auto& d : SortedSubDirs(r)) {
+        if (!is_scene(d.string())) continue;
+        const std::string name = d.filename().string();
+        if (SceneSelected(config_, name)) found.push_back({name, d.string(), {}, {}});
+      }
+    }
+    if (found.empty() && config_.scenes.empty()) {
+      throw InputError(root, layout == MvsnetLayout::kDtuTest
+                                 ? "no MVSNet-format scene found: a scene folder holds cams/, "
+                                   "images/ and pair.txt (point at it or at the folder above)"
+                                 : "no BlendedMVS scene found: a PID folder holds "
+                                   "blended_images/, cams/ and cams/pair.txt (point at it or at "
+                                   "the folder above)");
+    }
+  }
+  if (found.empty()) {
+    throw InputError(root, "none of the requested scenes exists (scene filter matched nothing)");
+  }
+  for (auto& s : found) IndexScene(std::move(s));
+  if (samples_.empty()) {
+    std::string why = skipped().empty() ? "" : " First problem: " + skipped().front();
+    throw InputError(root,
+                     "no usable sample (" + std::to_string(skipped().size()) + " skipped)." + why);
+  }
+}
+
+void MvsnetDataset::IndexScene(Scene scene) {
+  const std::string pair_path = PairPath(scene);
+  std::vector<PairEntry> pairs;
+  try {
+    pairs = ReadPairFile(pair_path);
+  } catch (const InputError& e) {
+    Skip(scene.name + ": whole scene skipped: " + e.what());
+    return;
+  }
+  // Each view's cam file is read once; a bad one only disables the samples that need it.
+  std::map<int, int> cam_of_view;
+  std::map<int, std::string> cam_error;
+  auto cam_index = [&](int view) -> int {
+    if (auto it = cam_of_view.find(view); it != cam_of_view.end()) return it->second;
+    if (cam_error.count(view)) return -1;
+    const std::string path = CamPath(scene, view);
+    try {
+      MvsnetCam cam = ReadMvsnetCam(path);
+      PoseFromMatrix(cam.T_cam_world, path);  // validates the extrinsic
+      scene.view_ids.push_back(view);
+      scene.cams.push_back(cam);
+      return cam_of_view[view] = static_cast<int>(scene.cams.size()) - 1;
+    } catch (const InputError& e) {
+      cam_error[view] = e.what();
+      return -1;
+    }
+  };
+  const std::vector<int> lights =
+      layout_ == MvsnetLayout::kDtuTrain ? config_.mvsnet.lights : std::vector<int>{-1};
+  const int scene_index = static_cast<int>(scenes_.size());
+  const size_t samples_before = samples_.size();
+  for (const PairEntry& entry : pairs) {
+    for (int light : lights) {
+      std::string label = scene.name + "/ref " + std::to_string(entry.ref);
+      if (light >= 0) label += " light " + std::to_string(light);
+      const int ref_cam = cam_index(entry.ref);
+      if (ref_cam < 0) {
+        Skip(label + ": " + cam_error[entry.ref]);
+        continue;
+      }
+      const MvsnetCam& rc = scene.cams[ref_cam];
+      if (!config_.has_depth_range() && (!(rc.depth_min > 0) || !(rc.depth_interval > 0))) {
+        std::ostringstream s;
+        s << label << ": DEPTH_MIN " << rc.depth_min << " / DEPTH_INTERVAL " << rc.depth_interval
+          << " in " << CamPath(scene, entry.ref) << " (both must be positive)";
+        Skip(s.str());
+        continue;
+      }
+      if (const std::string p = ImageProblem(ImagePath(scene, entry.ref, light)); !p.empty()) {
+        Skip(label + ": reference " + p);
+        continue;
+      }
+      Sample sample;
+      sample.scene = scene_index;
+      sample.light = light;
+      sample.views.push_back(entry.ref);
+      sample.cam_index.push_back(ref_cam);
+      std::string last_problem;
+      for (const auto& [src, score] : entry.sources) {
+        if (static_cast<int>(sample.views.size()) > config_.num_sources) break;
+        if (src == entry.ref) continue;
+        const int c = cam_index(src);
+        if (c < 0) {
+          last_problem = cam_error[src];
+          continue;
+        }
+        if (const std::string p = ImageProblem(ImagePath(scene, src, light)); !p.empty()) {
+          last_problem = p;
+          continue;
+        }
+        sample.views.push_back(src);
+        sample.cam_index.push_back(c);
+      }
+      const int usable = static_cast<int>(sample.views.size()) - 1;
+      if (usable < config_.num_sources) {
+        std::ostringstream s;
+        s << label << ": only " << usable << " usable source view(s) of " << entry.sources.size()
+          << " in " << pair_path << ", need " << config_.num_sources;
+        if (!last_problem.empty()) s << " (" << last_problem << ")";
+        Skip(s.str());
+        continue;
+      }
+      samples_.push_back(std::move(sample));
+    }
+  }
+  if (samples_.size() == samples_before) {
+    // Keep the scene only if it contributes samples, so scenes() lists usable ones.
+    return;
+  }
+  scenes_.push_back(std::move(scene));
+}
+
+std::string MvsnetDataset::SampleName(size_t i) const {
+  CheckIndex(i);
+  const Sample& s = samples_[i];
+  std::string name = scenes_[s.scene].name + "/ref " + std::to_string(s.views[0]);
+  if (s.light >= 0) name += " light " + std::to_string(s.light);
+  return name;
+}
+
+std::vector<std::string> MvsnetDataset::scenes() const {
+  std::vector<std::string> names;
+  for (const auto& s : scenes_) names.push_back(s.name);
+  return names;
+}
+
+MultiViewSample MvsnetDataset::Load(size_t i) const {
+  CheckIndex(i);
+  const Sample& s = samples_[i];
+  const Scene& scene = scenes_[s.scene];
+  MultiViewSample out;
+  out.scene = scene.name;
+  out.name = SampleName(i);
+  for (size_t v = 0; v < s.views.size(); ++v) {
+    const MvsnetCam& cam = scene.cams[s.cam_index[v]];
+    const std::string cam_path = CamPath(scene, s.views[v]);
+    ViewData view;
+    view.id = s.views[v];
+    view.image_path = ImagePath(scene, s.views[v], s.light);
+    view.image = ReadRgbImage(view.image_path);
+    Eigen::Matrix3d K = cam.K;
+    if (layout_ == MvsnetLayout::kDtuTrain) K.topRows<2>() *= config_.mvsnet.dtu_train_k_scale;
+    view.camera = PinholeCamera::FromK(K, view.image.cols, view.image.rows, cam_path);
+    if (view.camera.cx() < 0 || view.camera.cx() > view.image.cols || view.camera.cy() < 0 ||
+        view.camera.cy() > view.image.rows) {
+      throw InputError(cam_path, "principal point (" + std::to_string(view.camera.cx()) + ", " +
+                                     std::to_string(view.camera.cy()) + ") lies outside the " +
+                                     std::to_string(view.image.cols) + "x" +
+                                     std::to_string(view.image.rows) + " image " + view.image_path +
+                                     " (K at another resolution?)");
+    }
+    view.T_world_cam = PoseFromMatrix(cam.T_cam_world, cam_path).inverse();
+    out.views.push_back(std::move(view));
+  }
+  const MvsnetCam& ref = scene.cams[s.cam_index[0]];
+  if (config_.has_depth_range()) {
+    out.depth_hypotheses = ConfiguredDepthHypotheses(config_, config_.depth_min, config_.depth_max);
+  } else {
+    const int d = config_.num_depths > 0 ? config_.num_depths
+                  : ref.depth_num > 0    ? ref.depth_num
+                                         : DatasetConfig::kDefaultNumDepths;
+    try {
+      out.depth_hypotheses =
+          MvsnetDepthHypotheses(ref.depth_min, ref.depth_interval * config_.interval_scale, d);
+    } catch (const InputError& e) {
+      throw InputError(CamPath(scene, s.views[0]), e.what());
+    }
+  }
+  out.depth_min = out.depth_hypotheses.front();
+  out.depth_max = out.depth_hypotheses.back();
+  if (config_.load_depth_gt) {
+    const std::string depth_path = DepthPath(scene, s.views[0]);
+    std::error_code ec;
+    if (fs::is_regular_file(depth_path, ec)) {
+      cv::Mat depth = ReadPfm(depth_path);
+      if (depth.channels() != 1) {
+        throw InputError(depth_path, "GT depth must be a 1-channel PFM (Pf), found 3 channels");
+      }
+      const cv::Mat& img = out.views[0].image;
+      const bool same_aspect =
+          std::abs(static_cast<double>(depth.cols) * img.rows -
+                   static_cast<double>(depth.rows) * img.cols) < 0.02 * img.cols * img.rows;
+      if (!same_aspect) {
+        throw InputError(depth_path, "GT depth is " + std::to_string(depth.cols) + "x" +
+                                         std::to_string(depth.rows) + " but the image is " +
+                                         std::to_string(img.cols) + "x" + std::to_string(img.rows) +
+                                         " (aspect ratios differ)");
+      }
+      out.mask_gt = MakeDepthMask(depth);
+      out.depth_gt = depth;
+    }
+  }
+  return out;
+}
+
+std::string MvsnetDataset::Describe() const {
+  std::ostringstream s;
+  s << format() << " dataset at " << root_ << ": " << scenes_.size() << " scene(s), "
+    << samples_.size() << " sample(s) with " << config_.num_sources << " source view(s)";
+  if (config_.has_depth_range()) {
+    s << ", depth range " << config_.depth_min << ".." << config_.depth_max << " ("
+      << ToString(config_.depth_sampling) << ")";
+  } else {
+    s << ", hypotheses DEPTH_MIN + i * DEPTH_INTERVAL * " << config_.interval_scale;
+  }
+  if (layout_ == MvsnetLayout::kDtuTrain) {
+    s << ", lights";
+    for (int l : config_.mvsnet.lights) s << " " << l;
+    s << ", K scaled x" << config_.mvsnet.dtu_train_k_scale << " to image resolution";
+  }
+  if (!skipped().empty()) s << "; " << skipped().size() << " skipped";
+  return s.str();
+}
+
+}  // namespace adaptive_mvs
