@@ -71,6 +71,13 @@ target_include_directories(adaptive_mvs_core PUBLIC
 target_link_libraries(adaptive_mvs_core PUBLIC ${TORCH_LIBRARIES} ${OpenCV_LIBS} Eigen3::Eigen
   Threads::Threads)
 target_compile_options(adaptive_mvs_core PRIVATE -Wall -Wextra)
+# LibTorch's headers dominate compile time on small machines: precompile the ones the model,
+# loss and learning code share.
+option(AMVS_PRECOMPILED_HEADERS "Precompile the LibTorch headers of the core" ON)
+if(AMVS_PRECOMPILED_HEADERS)
+  target_precompile_headers(adaptive_mvs_core PRIVATE <ATen/ATen.h> <torch/nn/module.h>
+    <torch/nn/modules/conv.h> <torch/nn/modules/batchnorm.h>)
+endif()
 target_compile_definitions(adaptive_mvs_core PUBLIC AMVS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # ---------------------------------------------------------------------------------------------

@@ -1,0 +1,49 @@
+// Checkpoints: one file holds every parameter and BatchNorm buffer of an AdaptiveMvsNet plus
+// what is needed to rebuild it (MvsNetConfig, format version). Saving is atomic.
+#pragma once
+
+#include <map>
+#include <string>
+#include <vector>
+
+#include "adaptive_mvs/model/mvs_net.h"
+
+namespace adaptive_mvs {
+
+constexpr int64_t kCheckpointFormatVersion = 1;
+
+struct CheckpointInfo {
+  int64_t format_version = kCheckpointFormatVersion;
+  MvsNetConfig config;
+  std::string description;  // free text: how the weights were made (shown by tools)
+  int64_t step = 0;         // training step they come from
+};
+
+// Writes model weights and info atomically (temporary file, then rename).
+void SaveCheckpoint(const std::string& path, AdaptiveMvsNetImpl& model,
+                    const CheckpointInfo& info);
+
+// Reads only the info (cheap: no model is built).
+CheckpointInfo ReadCheckpointInfo(const std::string& path);
+
+// Builds the model a checkpoint describes and loads its weights, on `device`.
+AdaptiveMvsNet LoadCheckpoint(const std::string& path, const torch::Device& device,
+                              CheckpointInfo* info = nullptr);
+
+// Copies named tensors into the model. Every model tensor must be present with its shape,
+// except those whose name starts with one of `optional_prefixes` (they keep their values);
+// names not in the model must be listed in `ignored_prefixes`. Otherwise InputError naming
+// `source` and every missing, unexpected and mis-shaped tensor.
+void LoadNamedTensors(const std::map<std::string, torch::Tensor>& tensors,
+                      AdaptiveMvsNetImpl& model, const std::string& source,
+                      const std::vector<std::string>& optional_prefixes = {},
+                      const std::vector<std::string>& ignored_prefixes = {});
+
+// All parameters and buffers by their dotted names.
+std::map<std::string, torch::Tensor> NamedTensors(AdaptiveMvsNetImpl& model);
+
+// Reads a state dict saved from Python with torch.save (zip format) as {name: tensor},
+// stripping a "module." prefix (DataParallel). Throws InputError naming the file.
+std::map<std::string, torch::Tensor> ReadPythonStateDict(const std::string& path);
+
+}  // namespace adaptive_mvs

@@ -1,0 +1,95 @@
+// MVSNet without its refinement branch (DESIGN.md section 1), and AdaptiveMvsNet = MVSNet plus
+// the confidence-mask network used by the self-supervised loss.
+//
+// Parameter names mirror the MVSNet reference implementation's state dict ("feature.conv0.conv.
+// weight", "cost_regularization.conv7.0.weight", ...) so that its weights load name by name; the
+// confidence net lives under "confidence.".
+#pragma once
+
+#include <vector>
+
+#include "adaptive_mvs/geometry/depth_hypotheses.h"
+#include "adaptive_mvs/model/confidence_net.h"
+#include "adaptive_mvs/model/cost_reg_net.h"
+#include "adaptive_mvs/model/feature_net.h"
+
+namespace adaptive_mvs {
+
+// What a checkpoint records so that the model can be rebuilt and used as it was trained.
+struct MvsNetConfig {
+  int num_depths = 192;  // D: a multiple of 8
+  DepthSampling depth_sampling = DepthSampling::kUniformDepth;
+  double depth_min = 0.3;  // default range when the data gives none (metres)
+  double depth_max = 20.0;
+  int input_width = 640;  // the size the weights were trained at: multiples of 32
+  int input_height = 512;
+  int confidence_hidden_channels = 16;
+};
+
+struct MvsInput {
+  torch::Tensor images;        // [B,V,3,H,W] in [0,1]; view 0 is the reference, V >= 2
+  torch::Tensor intrinsics;    // [B,V,3,3] at image resolution H x W
+  torch::Tensor T_world_cam;   // [B,V,4,4]
+  torch::Tensor depth_values;  // [B,D] increasing
+};
+
+// One source view inverse-warped into the reference at depth resolution (H/4 x W/4).
+struct ViewSynthesis {
+  torch::Tensor warped;  // [B,3,h,w]
+  torch::Tensor c_proj;  // [B,1,h,w] in-image mask
+  torch::Tensor c_tau;   // [B,1,h,w] learned confidence mask (undefined without the net)
+};
+
+struct MvsOutput {
+  torch::Tensor depth;                   // [B,h,w], h = H/4, w = W/4
+  torch::Tensor photometric_confidence;  // [B,h,w] in [0,1]: probability mass of 4 bins
+  torch::Tensor prob_volume;             // [B,D,h,w] when requested
+  torch::Tensor reference_small;         // [B,3,h,w] when views are synthesised
+  std::vector<ViewSynthesis> views;      // one per source when views are synthesised
+};
+
+struct ForwardOptions {
+  bool return_prob_volume = false;
+  bool synthesize_views = false;  // warp the sources with the predicted depth (for L_self)
+};
+
+// Images pooled to the depth-map grid: a 5x5 box centred on every 4th pixel, which is where
+// the stride-4 feature net puts its outputs (intrinsics: PinholeCamera::ScaledForStride(4)).
+torch::Tensor DownsampleToDepthGrid(const torch::Tensor& images);  // [N,C,H,W] -> [N,C,H/4,W/4]
+
+// Inverse-warps every source of `input` into the reference with `depth` [B,h,w] on the depth
+// grid; sets *reference_small to the pooled reference image [B,3,h,w]. c_tau stays undefined.
+std::vector<ViewSynthesis> SynthesizeViews(const MvsInput& input, const torch::Tensor& depth,
+                                           torch::Tensor* reference_small);
+
+class MvsNetImpl : public torch::nn::Module {
+ public:
+  explicit MvsNetImpl(const MvsNetConfig& config = {});
+  // Plane-sweep cost volume over the sources, accumulated one source at a time (never all N
+  // warped volumes at once), regularised, soft-argmin depth and photometric confidence.
+  MvsOutput forward(const MvsInput& input, const ForwardOptions& options = {});
+  const MvsNetConfig& config() const { return config_; }
+
+  FeatureNet feature{nullptr};
+  CostRegNet cost_regularization{nullptr};
+
+ protected:
+  MvsNetConfig config_;
+};
+TORCH_MODULE(MvsNet);
+
+class AdaptiveMvsNetImpl : public MvsNetImpl {
+ public:
+  explicit AdaptiveMvsNetImpl(const MvsNetConfig& config = {});
+  // As MvsNet; with synthesize_views, each view also gets its C_tau mask.
+  MvsOutput forward(const MvsInput& input, const ForwardOptions& options = {});
+
+  ConfidenceNet confidence{nullptr};
+};
+TORCH_MODULE(AdaptiveMvsNet);
+
+// Checks an input against the network's constraints and says what to change. Throws
+// c10::Error (TORCH_CHECK) with the message.
+void CheckMvsInput(const MvsInput& input);
+
+}  // namespace adaptive_mvs

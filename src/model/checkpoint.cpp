@@ -1,0 +1,232 @@
+#include "adaptive_mvs/model/checkpoint.h"
+
+#include <torch/serialize.h>
+#include <torch/serialize/input-archive.h>
+#include <torch/serialize/output-archive.h>
+
+#include <fstream>
+#include <iterator>
+#include <set>
+#include <sstream>
+
+#include "adaptive_mvs/common/atomic_file.h"
+#include "adaptive_mvs/common/error.h"
+
+namespace adaptive_mvs {
+namespace {
+
+// Archive keys cannot hold dots (they name nested archives), so names are stored with "__".
+constexpr const char* kTensorPrefix = "t__";
+constexpr const char* kMetaPrefix = "meta_";
+
+std::string ToKey(const std::string& name) {
+  std::string key = kTensorPrefix;
+  for (char c : name) {
+    if (c == '.') {
+      key += "__";
+    } else {
+      key += c;
+    }
+  }
+  return key;
+}
+
+std::string FromKey(const std::string& key) {
+  std::string name;
+  for (size_t i = std::string(kTensorPrefix).size(); i < key.size(); ++i) {
+    if (key[i] == '_' && i + 1 < key.size() && key[i + 1] == '_') {
+      name += '.';
+      ++i;
+    } else {
+      name += key[i];
+    }
+  }
+  return name;
+}
+
+bool StartsWithAny(const std::string& s, const std::vector<std::string>& prefixes) {
+  for (const auto& p : prefixes) {
+    if (s.rfind(p, 0) == 0) return true;
+  }
+  return false;
+}
+
+void OpenArchive(const std::string& path, torch::serialize::InputArchive& archive) {
+  std::ifstream probe(path, std::ios::binary);
+  if (!probe) throw InputError(path, "cannot open checkpoint (missing or unreadable)");
+  try {
+    archive.load_from(path);
+  } catch (const c10::Error& e) {
+    throw InputError(path, "not a readable adaptive_mvs checkpoint (corrupt, truncated or of "
+                           "another format; convert MVSNet_pytorch .ckpt files with "
+                           "scripts/import_mvsnet_pytorch.py)");
+  }
+}
+
+int64_t ReadInt(torch::serialize::InputArchive& a, const std::string& key,
+                const std::string& path) {
+  c10::IValue v;
+  if (!a.try_read(std::string(kMetaPrefix) + key, v) || !v.isInt()) {
+    throw InputError(path, "checkpoint lacks its '" + key + "' entry: not written by adaptive_mvs");
+  }
+  return v.toInt();
+}
+
+double ReadDouble(torch::serialize::InputArchive& a, const std::string& key,
+                  const std::string& path) {
+  c10::IValue v;
+  if (!a.try_read(std::string(kMetaPrefix) + key, v) || !v.isDouble()) {
+    throw InputError(path, "checkpoint lacks its '" + key + "' entry: not written by adaptive_mvs");
+  }
+  return v.toDouble();
+}
+
+CheckpointInfo ReadInfo(torch::serialize::InputArchive& a, const std::string& path) {
+  CheckpointInfo info;
+  info.format_version = ReadInt(a, "format_version", path);
+  if (info.format_version > kCheckpointFormatVersion) {
+    throw InputError(path, "checkpoint format " + std::to_string(info.format_version) +
+                               " is newer than this build understands (" +
+                               std::to_string(kCheckpointFormatVersion) + "); update adaptive_mvs");
+  }
+  info.config.num_depths = static_cast<int>(ReadInt(a, "num_depths", path));
+  info.config.depth_sampling = static_cast<DepthSampling>(ReadInt(a, "depth_sampling", path));
+  info.config.depth_min = ReadDouble(a, "depth_min", path);
+  info.config.depth_max = ReadDouble(a, "depth_max", path);
+  info.config.input_width = static_cast<int>(ReadInt(a, "input_width", path));
+  info.config.input_height = static_cast<int>(ReadInt(a, "input_height", path));
+  info.config.confidence_hidden_channels =
+      static_cast<int>(ReadInt(a, "confidence_hidden_channels", path));
+  info.step = ReadInt(a, "step", path);
+  c10::IValue d;
+  if (a.try_read(std::string(kMetaPrefix) + "description", d) && d.isString()) {
+    info.description = d.toStringRef();
+  }
+  return info;
+}
+
+}  // namespace
+
+std::map<std::string, torch::Tensor> NamedTensors(AdaptiveMvsNetImpl& model) {
+  std::map<std::string, torch::Tensor> named;
+  for (const auto& p : model.named_parameters(true)) named[p.key()] = p.value();
+  for (const auto& b : model.named_buffers(true)) named[b.key()] = b.value();
+  return named;
+}
+
+void SaveCheckpoint(const std::string& path, AdaptiveMvsNetImpl& model,
+                    const CheckpointInfo& info) {
+  torch::serialize::OutputArchive archive;
+  auto meta = [&](const std::string& key, const c10::IValue& v) {
+    archive.write(std::string(kMetaPrefix) + key, v);
+  };
+  meta("format_version", kCheckpointFormatVersion);
+  meta("num_depths", static_cast<int64_t>(info.config.num_depths));
+  meta("depth_sampling", static_cast<int64_t>(info.config.depth_sampling));
+  meta("depth_min", info.config.depth_min);
+  meta("depth_max", info.config.depth_max);
+  meta("input_width", static_cast<int64_t>(info.config.input_width));
+  meta("input_height", static_cast<int64_t>(info.config.input_height));
+  meta("confidence_hidden_channels", static_cast<int64_t>(info.config.confidence_hidden_channels));
+  meta("step", info.step);
+  meta("description", info.description);
+  for (const auto& [name, tensor] : NamedTensors(model)) {
+    archive.write(ToKey(name), tensor.detach().to(torch::kCPU).contiguous(), /*is_buffer=*/true);
+  }
+  WriteWithTemporaryPath(path, [&](const std::string& tmp) {
+    archive.save_to(tmp);
+    return true;
+  });
+}
+
+CheckpointInfo ReadCheckpointInfo(const std::string& path) {
+  torch::serialize::InputArchive archive;
+  OpenArchive(path, archive);
+  return ReadInfo(archive, path);
+}
+
+void LoadNamedTensors(const std::map<std::string, torch::Tensor>& tensors,
+                      AdaptiveMvsNetImpl& model, const std::string& source,
+                      const std::vector<std::string>& optional_prefixes,
+                      const std::vector<std::string>& ignored_prefixes) {
+  const auto target = NamedTensors(model);
+  std::vector<std::string> missing, unexpected, misshaped;
+  for (const auto& [name, t] : target) {
+    auto it = tensors.find(name);
+    if (it == tensors.end()) {
+      if (!StartsWithAny(name, optional_prefixes)) missing.push_back(name);
+    } else if (it->second.sizes() != t.sizes()) {
+      std::ostringstream s;
+      s << name << " (file " << it->second.sizes() << ", model " << t.sizes() << ")";
+      misshaped.push_back(s.str());
+    }
+  }
+  for (const auto& [name, t] : tensors) {
+    if (!target.count(name) && !StartsWithAny(name, ignored_prefixes)) unexpected.push_back(name);
+  }
+  if (!missing.empty() || !unexpected.empty() || !misshaped.empty()) {
+    std::ostringstream s;
+    s << "weights do not match the network architecture:";
+    auto list = [&](const char* what, const std::vector<std::string>& names) {
+      if (names.empty()) return;
+      s << "\n  " << what << " (" << names.size() << "):";
+      for (const auto& n : names) s << " " << n;
+    };
+    list("missing", missing);
+    list("unexpected", unexpected);
+    list("mis-shaped", misshaped);
+    throw InputError(source, s.str());
+  }
+  torch::NoGradGuard no_grad;
+  for (const auto& [name, t] : target) {
+    auto it = tensors.find(name);
+    if (it == tensors.end()) continue;
+    t.copy_(it->second.to(t.device(), t.scalar_type()));
+  }
+}
+
+AdaptiveMvsNet LoadCheckpoint(const std::string& path, const torch::Device& device,
+                              CheckpointInfo* info_out) {
+  torch::serialize::InputArchive archive;
+  OpenArchive(path, archive);
+  const CheckpointInfo info = ReadInfo(archive, path);
+  AdaptiveMvsNet model(info.config);
+  std::map<std::string, torch::Tensor> tensors;
+  for (const std::string& key : archive.keys()) {
+    if (key.rfind(kTensorPrefix, 0) != 0) continue;
+    torch::Tensor t;
+    archive.read(key, t, /*is_buffer=*/true);
+    tensors[FromKey(key)] = t;
+  }
+  LoadNamedTensors(tensors, *model, path);
+  model->to(device);
+  if (info_out) *info_out = info;
+  return model;
+}
+
+std::map<std::string, torch::Tensor> ReadPythonStateDict(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path, "cannot open state dict (missing or unreadable)");
+  const std::vector<char> bytes((std::istreambuf_iterator<char>(in)),
+                                std::istreambuf_iterator<char>());
+  c10::IValue value;
+  try {
+    value = torch::pickle_load(bytes);
+  } catch (const c10::Error& e) {
+    throw InputError(path, "not a state dict saved by torch.save in zip format (old-format "
+                           "files: run scripts/import_mvsnet_pytorch.py, which converts them)");
+  }
+  if (!value.isGenericDict()) throw InputError(path, "file does not hold a dict of tensors");
+  std::map<std::string, torch::Tensor> tensors;
+  for (const auto& entry : value.toGenericDict()) {
+    if (!entry.key().isString() || !entry.value().isTensor()) {
+      throw InputError(path, "state dict entries must map names to tensors");
+    }
+    std::string name = entry.key().toStringRef();
+    if (name.rfind("module.", 0) == 0) name = name.substr(7);
+    tensors[name] = entry.value().toTensor();
+  }
+  return tensors;
+}
+
+}  // namespace adaptive_mvs

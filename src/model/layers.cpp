@@ -1,0 +1,33 @@
+#include "adaptive_mvs/model/layers.h"
+
+#include <torch/nn/functional/activation.h>
+
+namespace adaptive_mvs {
+
+ConvBnRelu2dImpl::ConvBnRelu2dImpl(int64_t in, int64_t out, int64_t kernel, int64_t stride,
+                                   int64_t padding) {
+  conv = register_module(
+      "conv", torch::nn::Conv2d(
+                  torch::nn::Conv2dOptions(in, out, kernel).stride(stride).padding(padding).bias(
+                      false)));
+  bn = register_module("bn", torch::nn::BatchNorm2d(out));
+}
+
+torch::Tensor ConvBnRelu2dImpl::forward(const torch::Tensor& x) {
+  return bn->forward(conv->forward(x)).relu_();
+}
+
+ConvBnRelu3dImpl::ConvBnRelu3dImpl(int64_t in, int64_t out, int64_t kernel, int64_t stride,
+                                   int64_t padding) {
+  conv = register_module(
+      "conv", torch::nn::Conv3d(
+                  torch::nn::Conv3dOptions(in, out, kernel).stride(stride).padding(padding).bias(
+                      false)));
+  bn = register_module("bn", torch::nn::BatchNorm3d(out));
+}
+
+torch::Tensor ConvBnRelu3dImpl::forward(const torch::Tensor& x) {
+  return bn->forward(conv->forward(x)).relu_();
+}
+
+}  // namespace adaptive_mvs

@@ -1,0 +1,145 @@
+#include "adaptive_mvs/model/mvs_net.h"
+
+#include <ATen/ATen.h>
+#include <c10/core/GradMode.h>
+
+#include "adaptive_mvs/geometry/warping.h"
+
+namespace adaptive_mvs {
+namespace {
+
+using GradMode = c10::GradMode;
+
+// K at the stride-4 feature grid: feature j sits on input pixel 4j.
+torch::Tensor ScaleIntrinsics(const torch::Tensor& K, double factor) {
+  torch::Tensor Ks = K.clone();
+  Ks.narrow(-2, 0, 2).mul_(factor);
+  return Ks;
+}
+
+}  // namespace
+
+void CheckMvsInput(const MvsInput& in) {
+  TORCH_CHECK(in.images.defined() && in.images.dim() == 5 && in.images.size(2) == 3,
+              "images must be [B,V,3,H,W]");
+  const int64_t B = in.images.size(0), V = in.images.size(1);
+  const int64_t H = in.images.size(3), W = in.images.size(4);
+  TORCH_CHECK(V >= 2, "need a reference and at least one source view, got V=", V);
+  TORCH_CHECK(H % 32 == 0 && W % 32 == 0, "image size ", W, "x", H,
+              " is not a multiple of 32: resize or crop the sample (FitSampleForNetwork) first");
+  TORCH_CHECK(in.intrinsics.defined() && in.intrinsics.sizes() == at::IntArrayRef({B, V, 3, 3}),
+              "intrinsics must be [B,V,3,3] = [", B, ",", V, ",3,3]");
+  TORCH_CHECK(in.T_world_cam.defined() && in.T_world_cam.sizes() == at::IntArrayRef({B, V, 4, 4}),
+              "T_world_cam must be [B,V,4,4] = [", B, ",", V, ",4,4]");
+  TORCH_CHECK(in.depth_values.defined() && in.depth_values.dim() == 2 &&
+                  in.depth_values.size(0) == B,
+              "depth_values must be [B,D]");
+  TORCH_CHECK(in.depth_values.size(1) % 8 == 0 && in.depth_values.size(1) >= 8,
+              "the number of depth hypotheses D=", in.depth_values.size(1),
+              " must be a positive multiple of 8 (the 3D U-Net halves D three times)");
+}
+
+torch::Tensor DownsampleToDepthGrid(const torch::Tensor& images) {
+  // [N,C,H,W] -> [N,C,H/4,W/4]
+  return at::avg_pool2d(images, {5, 5}, {4, 4}, {2, 2}, /*ceil_mode=*/false,
+                        /*count_include_pad=*/false);
+}
+
+MvsNetImpl::MvsNetImpl(const MvsNetConfig& config) : config_(config) {
+  feature = register_module("feature", FeatureNet());
+  cost_regularization = register_module("cost_regularization", CostRegNet());
+}
+
+MvsOutput MvsNetImpl::forward(const MvsInput& in, const ForwardOptions& options) {
+  CheckMvsInput(in);
+  const int64_t V = in.images.size(1);
+  const int64_t h = in.images.size(3) / FeatureNetImpl::kStride;
+  const int64_t w = in.images.size(4) / FeatureNetImpl::kStride;
+  const torch::Tensor K_small = ScaleIntrinsics(in.intrinsics, 1.0 / FeatureNetImpl::kStride);
+
+  const torch::Tensor ref_feature = feature->forward(in.images.select(1, 0));  // [B,32,h,w]
+  const torch::Tensor ref_volume = ref_feature.unsqueeze(2);                     // [B,32,1,h,w]
+  torch::Tensor volume_sum, volume_sq_sum;  // [B,32,D,h,w]
+  for (int64_t v = 1; v < V; ++v) {
+    const torch::Tensor src_feature = feature->forward(in.images.select(1, v));
+    const torch::Tensor T_src_ref =
+        at::matmul(at::inverse(in.T_world_cam.select(1, v)), in.T_world_cam.select(1, 0));
+    torch::Tensor warped = PlaneSweepWarp(src_feature, K_small.select(1, 0), K_small.select(1, v),
+                                          T_src_ref, in.depth_values, h, w);
+    if (!volume_sum.defined()) {
+      volume_sum = warped + ref_volume;
+      volume_sq_sum = warped.pow(2) + ref_volume.pow(2);
+    } else if (GradMode::is_enabled()) {
+      volume_sum = volume_sum + warped;
+      volume_sq_sum = volume_sq_sum + warped.pow(2);
+    } else {
+      volume_sum.add_(warped);
+      volume_sq_sum.addcmul_(warped, warped);
+    }
+  }
+  const double inv_views = 1.0 / static_cast<double>(V);
+  // Variance over views: E[x^2] - E[x]^2.
+  torch::Tensor variance;
+  if (GradMode::is_enabled()) {
+    variance = volume_sq_sum * inv_views - (volume_sum * inv_views).pow(2);
+  } else {
+    volume_sum.mul_(inv_views);
+    variance = volume_sq_sum.mul_(inv_views).sub_(volume_sum.mul_(volume_sum));
+    volume_sum = torch::Tensor();
+  }
+  const torch::Tensor cost = cost_regularization->forward(variance).squeeze(1);  // [B,D,h,w]
+  const torch::Tensor prob = at::softmax(cost, 1);                                // [B,D,h,w]
+  const int64_t D = prob.size(1);
+
+  MvsOutput out;
+  const torch::Tensor depth_values = in.depth_values.view({-1, D, 1, 1});
+  out.depth = (prob * depth_values).sum(1);  // [B,h,w] soft argmin
+  {
+    at::NoGradGuard no_grad;
+    // Probability of the 4 bins idx-1 .. idx+2 around the expected bin index.
+    const torch::Tensor padded = at::constant_pad_nd(prob.unsqueeze(1), {0, 0, 0, 0, 1, 2});
+    const torch::Tensor sum4 =
+        (at::avg_pool3d(padded, {4, 1, 1}, {1, 1, 1}) * 4.0).squeeze(1);  // [B,D,h,w]
+    const torch::Tensor bins = at::arange(D, prob.options()).view({1, D, 1, 1});
+    const torch::Tensor index =
+        (prob * bins).sum(1, true).to(at::kLong).clamp(0, D - 1);  // [B,1,h,w]
+    out.photometric_confidence = sum4.gather(1, index).squeeze(1).clamp(0.0, 1.0);
+  }
+  if (options.return_prob_volume) out.prob_volume = prob;
+  if (options.synthesize_views) out.views = SynthesizeViews(in, out.depth, &out.reference_small);
+  return out;
+}
+
+std::vector<ViewSynthesis> SynthesizeViews(const MvsInput& in, const torch::Tensor& depth,
+                                           torch::Tensor* reference_small) {
+  const int64_t V = in.images.size(1);
+  const torch::Tensor K_small = ScaleIntrinsics(in.intrinsics, 1.0 / FeatureNetImpl::kStride);
+  *reference_small = DownsampleToDepthGrid(in.images.select(1, 0));
+  std::vector<ViewSynthesis> views;
+  for (int64_t v = 1; v < V; ++v) {
+    const torch::Tensor T_src_ref =
+        at::matmul(at::inverse(in.T_world_cam.select(1, v)), in.T_world_cam.select(1, 0));
+    const InverseWarpResult r =
+        InverseWarp(DownsampleToDepthGrid(in.images.select(1, v)), depth.unsqueeze(1),
+                    K_small.select(1, 0), K_small.select(1, v), T_src_ref);
+    views.push_back({r.warped, r.in_image, torch::Tensor()});
+  }
+  return views;
+}
+
+AdaptiveMvsNetImpl::AdaptiveMvsNetImpl(const MvsNetConfig& config) : MvsNetImpl(config) {
+  confidence = register_module("confidence", ConfidenceNet(config.confidence_hidden_channels));
+}
+
+MvsOutput AdaptiveMvsNetImpl::forward(const MvsInput& in, const ForwardOptions& options) {
+  MvsOutput out = MvsNetImpl::forward(in, options);
+  for (ViewSynthesis& view : out.views) {
+    // The mask sees the error but does not pass gradient back into the depth through it:
+    // depth should improve by lowering the error, not by moving the mask.
+    const torch::Tensor error = (out.reference_small - view.warped).abs().detach();
+    view.c_tau = confidence->forward(error, view.c_proj);
+  }
+  return out;
+}
+
+}  // namespace adaptive_mvs

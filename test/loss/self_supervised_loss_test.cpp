@@ -1,0 +1,120 @@
+#include "adaptive_mvs/loss/self_supervised_loss.h"
+
+#include <ATen/ATen.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+
+#include "adaptive_mvs/geometry/warping.h"
+#include "adaptive_mvs/loss/image_losses.h"
+#include "adaptive_mvs/loss/ssim.h"
+#include "adaptive_mvs/model/mvs_net.h"
+
+namespace adaptive_mvs {
+namespace {
+
+constexpr int kW = 128, kH = 96;
+constexpr double kPlaneDepth = 2.0;
+
+double Texture(double x, double y, int c) {
+  return 0.5 + 0.25 * std::sin(3.0 * x + c) * std::cos(2.5 * y) + 0.1 * std::sin(7.0 * (x - y));
+}
+
+// Views of a textured fronto-parallel plane at kPlaneDepth in the reference camera.
+MvsInput PlaneScene(int num_views) {
+  const PinholeCamera cam(100, 100, (kW - 1) / 2.0, (kH - 1) / 2.0, kW, kH);
+  std::vector<at::Tensor> images, Ks, Ts;
+  for (int v = 0; v < num_views; ++v) {
+    Eigen::Isometry3d T_world_cam = Eigen::Isometry3d::Identity();
+    T_world_cam.translation() = Eigen::Vector3d(0.15 * v, -0.05 * v, 0.02 * v);
+    at::Tensor img = at::zeros({3, kH, kW}, at::kFloat);
+    auto a = img.accessor<float, 3>();
+    for (int y = 0; y < kH; ++y) {
+      for (int x = 0; x < kW; ++x) {
+        const Eigen::Vector3d d = cam.Backproject(x, y, 1.0);
+        const Eigen::Vector3d o = T_world_cam.translation();
+        const Eigen::Vector3d p = o + (kPlaneDepth - o.z()) / d.z() * d;
+        for (int c = 0; c < 3; ++c) a[c][y][x] = static_cast<float>(Texture(p.x(), p.y(), c));
+      }
+    }
+    images.push_back(img);
+    Ks.push_back(IntrinsicsTensor(cam, at::kFloat).squeeze(0));
+    Ts.push_back(PoseTensor(T_world_cam, at::kFloat).squeeze(0));
+  }
+  MvsInput in;
+  in.images = at::stack(images).unsqueeze(0);
+  in.intrinsics = at::stack(Ks).unsqueeze(0);
+  in.T_world_cam = at::stack(Ts).unsqueeze(0);
+  in.depth_values = at::linspace(1.0, 4.0, 32).unsqueeze(0);
+  return in;
+}
+
+LossTerms LossAtDepth(const MvsInput& in, double depth) {
+  MvsOutput out;
+  out.depth = at::full({1, kH / 4, kW / 4}, depth);
+  out.views = SynthesizeViews(in, out.depth, &out.reference_small);
+  return SelfSupervisedLoss(out);
+}
+
+TEST(SelfSupervisedLossTest, NearZeroAtTrueDepthHigherElsewhere) {
+  const MvsInput in = PlaneScene(3);
+  const LossTerms truth = LossAtDepth(in, kPlaneDepth);
+  const LossTerms near = LossAtDepth(in, kPlaneDepth * 0.9);
+  const LossTerms far = LossAtDepth(in, kPlaneDepth * 1.5);
+  std::printf("L_self at true depth: %s\n", truth.ToString().c_str());
+  std::printf("L_self at 0.9x depth: %s\n", near.ToString().c_str());
+  std::printf("L_self at 1.5x depth: %s\n", far.ToString().c_str());
+  EXPECT_LT(truth.total.item<double>(), 0.05);
+  EXPECT_GT(near.total.item<double>(), 4 * truth.total.item<double>());
+  EXPECT_GT(far.total.item<double>(), 4 * truth.total.item<double>());
+  EXPECT_GT(truth.valid_fraction, 0.5);
+  EXPECT_EQ(truth.smoothness, 0.0);  // constant depth
+}
+
+TEST(SelfSupervisedLossTest, NonFiniteInputsAreCaught) {
+  const MvsInput in = PlaneScene(2);
+  MvsOutput out;
+  out.depth = at::full({1, kH / 4, kW / 4}, kPlaneDepth);
+  out.depth[0][3][4] = std::nanf("");
+  out.views = SynthesizeViews(in, out.depth, &out.reference_small);
+  try {
+    SelfSupervisedLoss(out);
+    FAIL() << "NaN depth accepted";
+  } catch (const NonFiniteLossError& e) {
+    EXPECT_NE(std::string(e.what()).find("predicted depth"), std::string::npos);
+  }
+}
+
+TEST(ImageLossesTest, SsimOfIdenticalImagesIsOne) {
+  const at::Tensor x = at::rand({2, 3, 16, 20});
+  EXPECT_TRUE(at::allclose(Ssim(x, x), at::ones_like(x), 1e-5, 1e-5));
+  EXPECT_LT(Ssim(x, at::rand({2, 3, 16, 20})).mean().item<double>(), 0.5);
+}
+
+TEST(ImageLossesTest, MaskedLossesNormaliseByValidPixels) {
+  const at::Tensor a = at::zeros({1, 3, 4, 4});
+  const at::Tensor b = at::ones({1, 3, 4, 4});
+  at::Tensor valid = at::zeros({1, 1, 4, 4});
+  valid.narrow(3, 0, 2).fill_(1);
+  EXPECT_NEAR(MaskedPhotometricL1(a, b, valid, valid).item<double>(), 1.0, 1e-6);
+  EXPECT_NEAR(MaskedPhotometricL1(a, b, valid * 0.5, valid).item<double>(), 0.5, 1e-6);
+  EXPECT_EQ(MaskedPhotometricL1(a, b, valid * 0, valid * 0).item<double>(), 0.0);
+  const at::Tensor d = at::full({1, 4, 4}, 2.0), gt = at::full({1, 4, 4}, 2.5);
+  EXPECT_NEAR(SupervisedL1(d, gt, at::ones({1, 4, 4})).item<double>(), 0.5, 1e-6);
+}
+
+TEST(ImageLossesTest, SmoothnessIsEdgeAwareAndScaleFree) {
+  const at::Tensor ramp = at::linspace(1.0, 2.0, 16).view({1, 1, 1, 16}).expand({1, 1, 8, 16});
+  const at::Tensor flat_image = at::full({1, 3, 8, 16}, 0.5);
+  const at::Tensor edge_image = (at::arange(16).view({1, 1, 1, 16}) % 2).to(at::kFloat)
+                                    .expand({1, 3, 8, 16});
+  const double flat = EdgeAwareSmoothness(ramp, flat_image).item<double>();
+  const double edges = EdgeAwareSmoothness(ramp, edge_image).item<double>();
+  EXPECT_GT(flat, 0.0);
+  EXPECT_LT(edges, flat);  // depth steps across image edges cost less
+  EXPECT_NEAR(EdgeAwareSmoothness(ramp * 1000.0, flat_image).item<double>(), flat, 1e-6);
+}
+
+}  // namespace
+}  // namespace adaptive_mvs

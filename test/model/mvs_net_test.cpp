@@ -1,0 +1,146 @@
+#include "adaptive_mvs/model/mvs_net.h"
+
+#include <ATen/ATen.h>
+#include <gtest/gtest.h>
+#include <torch/nn/module.h>
+
+#include "adaptive_mvs/geometry/pose.h"
+#include "adaptive_mvs/geometry/warping.h"
+#include "adaptive_mvs/loss/self_supervised_loss.h"
+#include "adaptive_mvs/model/checkpoint.h"
+
+namespace adaptive_mvs {
+namespace {
+
+// A random but geometrically valid input: the reference at the origin, sources shifted
+// sideways, all looking down +z, depths 1..3 m.
+MvsInput RandomInput(int64_t B, int64_t num_views, int64_t H, int64_t W, int64_t D) {
+  const PinholeCamera cam(0.8 * W, 0.8 * W, (W - 1) / 2.0, (H - 1) / 2.0, W, H);
+  std::vector<at::Tensor> Ks, Ts;
+  for (int64_t v = 0; v < num_views; ++v) {
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.translation() = Eigen::Vector3d(0.05 * v, 0.01 * v, 0);
+    Ks.push_back(IntrinsicsTensor(cam, at::kFloat).squeeze(0));
+    Ts.push_back(PoseTensor(T, at::kFloat).squeeze(0));
+  }
+  MvsInput in;
+  in.images = at::rand({B, num_views, 3, H, W});
+  in.intrinsics = at::stack(Ks).unsqueeze(0).repeat({B, 1, 1, 1});
+  in.T_world_cam = at::stack(Ts).unsqueeze(0).repeat({B, 1, 1, 1});
+  in.depth_values = at::linspace(1.0, 3.0, D).unsqueeze(0).repeat({B, 1});
+  return in;
+}
+
+TEST(MvsNetTest, OutputShapesForSeveralSizesAndViewCounts) {
+  at::manual_seed(0);
+  AdaptiveMvsNet net;
+  net->eval();
+  struct Case { int64_t B, V, H, W, D; };
+  for (const Case c : {Case{1, 2, 64, 64, 8}, Case{2, 3, 96, 128, 16}, Case{1, 5, 64, 96, 8}}) {
+    c10::InferenceMode guard;
+    ForwardOptions options;
+    options.return_prob_volume = true;
+    const MvsOutput out = net->forward(RandomInput(c.B, c.V, c.H, c.W, c.D), options);
+    const int64_t h = c.H / 4, w = c.W / 4;
+    EXPECT_EQ(out.depth.sizes(), (at::IntArrayRef{c.B, h, w}));
+    EXPECT_EQ(out.photometric_confidence.sizes(), (at::IntArrayRef{c.B, h, w}));
+    EXPECT_EQ(out.prob_volume.sizes(), (at::IntArrayRef{c.B, c.D, h, w}));
+    EXPECT_TRUE(at::allclose(out.prob_volume.sum(1), at::ones({c.B, h, w}), 1e-4, 1e-4));
+    EXPECT_GE(out.depth.min().item<float>(), 1.0f - 1e-4f);
+    EXPECT_LE(out.depth.max().item<float>(), 3.0f + 1e-4f);
+    EXPECT_GE(out.photometric_confidence.min().item<float>(), 0.0f);
+    EXPECT_LE(out.photometric_confidence.max().item<float>(), 1.0f);
+    EXPECT_TRUE(out.views.empty());
+  }
+}
+
+TEST(MvsNetTest, RejectsIncompatibleSizesWithAClearMessage) {
+  AdaptiveMvsNet net;
+  net->eval();
+  c10::InferenceMode guard;
+  try {
+    net->forward(RandomInput(1, 2, 64, 100, 8));
+    FAIL() << "width 100 accepted";
+  } catch (const c10::Error& e) {
+    EXPECT_NE(std::string(e.what()).find("multiple of 32"), std::string::npos) << e.what();
+  }
+  try {
+    net->forward(RandomInput(1, 2, 64, 64, 12));
+    FAIL() << "D = 12 accepted";
+  } catch (const c10::Error& e) {
+    EXPECT_NE(std::string(e.what()).find("multiple of 8"), std::string::npos) << e.what();
+  }
+  MvsInput one_view = RandomInput(1, 2, 64, 64, 8);
+  one_view.images = one_view.images.narrow(1, 0, 1);
+  EXPECT_THROW(net->forward(one_view), c10::Error);
+}
+
+TEST(MvsNetTest, LeanInferencePathMatchesAutogradPath) {
+  at::manual_seed(1);
+  AdaptiveMvsNet net;
+  net->eval();
+  const MvsInput in = RandomInput(1, 4, 64, 96, 16);
+  const MvsOutput with_grad = net->forward(in);
+  MvsOutput lean;
+  {
+    c10::InferenceMode guard;
+    lean = net->forward(in);
+  }
+  EXPECT_TRUE(at::allclose(with_grad.depth.detach(), lean.depth, 1e-5, 1e-5));
+  EXPECT_TRUE(at::allclose(with_grad.photometric_confidence, lean.photometric_confidence, 1e-5,
+                           1e-5));
+}
+
+TEST(MvsNetTest, ParameterNamesMirrorTheReferenceStateDict) {
+  AdaptiveMvsNet net;
+  const auto named = NamedTensors(*net);
+  for (const char* name :
+       {"feature.conv0.conv.weight", "feature.conv0.bn.running_mean", "feature.conv6.bn.weight",
+        "feature.feature.weight", "feature.feature.bias", "cost_regularization.conv0.conv.weight",
+        "cost_regularization.conv6.bn.num_batches_tracked", "cost_regularization.conv7.0.weight",
+        "cost_regularization.conv7.1.running_var", "cost_regularization.conv9.0.weight",
+        "cost_regularization.conv11.1.bias", "cost_regularization.prob.weight",
+        "cost_regularization.prob.bias", "confidence.conv0.conv.weight", "confidence.mask.bias"}) {
+    EXPECT_TRUE(named.count(name)) << name;
+  }
+  EXPECT_EQ(named.at("cost_regularization.conv7.0.weight").sizes(),
+            (at::IntArrayRef{64, 32, 3, 3, 3}));
+  EXPECT_EQ(named.at("feature.conv2.conv.weight").sizes(), (at::IntArrayRef{16, 8, 5, 5}));
+  int64_t mvsnet_params = 0;
+  for (const auto& p : net->named_parameters()) {
+    if (p.key().rfind("confidence.", 0) != 0) mvsnet_params += p.value().numel();
+  }
+  // FeatureNet + CostRegNet of MVSNet without refinement.
+  EXPECT_EQ(mvsnet_params, 338129);  // 40120 (FeatureNet) + 298009 (CostRegNet), by hand
+}
+
+TEST(MvsNetTest, SelfSupervisedGradientsReachEveryParameter) {
+  at::manual_seed(2);
+  AdaptiveMvsNet net;
+  net->train();
+  ForwardOptions options;
+  options.synthesize_views = true;
+  const MvsOutput out = net->forward(RandomInput(1, 3, 64, 64, 8), options);
+  ASSERT_EQ(out.views.size(), 2u);
+  for (const auto& v : out.views) {
+    EXPECT_EQ(v.warped.sizes(), (at::IntArrayRef{1, 3, 16, 16}));
+    EXPECT_EQ(v.c_proj.sizes(), (at::IntArrayRef{1, 1, 16, 16}));
+    ASSERT_TRUE(v.c_tau.defined());
+    EXPECT_GE(v.c_tau.min().item<float>(), 0.0f);
+    EXPECT_LE(v.c_tau.max().item<float>(), 1.0f);
+  }
+  const LossTerms loss = SelfSupervisedLoss(out);
+  loss.total.backward();
+  int without = 0;
+  for (const auto& p : net->named_parameters()) {
+    const bool ok = p.value().grad().defined() && p.value().grad().abs().sum().item<double>() > 0;
+    if (!ok) {
+      ++without;
+      ADD_FAILURE() << "no gradient reaches " << p.key();
+    }
+  }
+  EXPECT_EQ(without, 0);
+}
+
+}  // namespace
+}  // namespace adaptive_mvs
