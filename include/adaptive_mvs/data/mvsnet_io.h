@@ -20,8 +20,8 @@ struct MvsnetCam {
   Eigen::Matrix3d K = Eigen::Matrix3d::Identity();
   double depth_min = 0;
   double depth_interval = 0;
-  int depth_num = 0;       // 0 when the file does not give it
-  double depth_max = 0;    // 0 when the file does not give it
+  int depth_num = 0;     // 0 when the file does not give it
+  double depth_max = 0;  // 0 when the file does not give it
 };
 
 // Throws InputError naming the file and the problem (missing keyword, too few numbers, non-
