@@ -89,6 +89,9 @@ if(AMVS_SOURCE_EXCLUDE)
 endif()
 add_executable(amvs ${AMVS_TOOL_SOURCES})
 target_link_libraries(amvs PRIVATE adaptive_mvs_core CLI11::CLI11)
+if(AMVS_PRECOMPILED_HEADERS)
+  target_precompile_headers(amvs REUSE_FROM adaptive_mvs_core)
+endif()
 target_compile_options(amvs PRIVATE -Wall -Wextra)
 
 # ---------------------------------------------------------------------------------------------

@@ -1,0 +1,30 @@
+// Device, threads and memory figures shared by the tools that run the network.
+#pragma once
+
+#include <torch/types.h>
+
+#include <string>
+
+namespace CLI {
+class App;
+}
+
+namespace adaptive_mvs::tools {
+
+struct RuntimeOptions {
+  std::string device = "auto";  // auto | cpu | cuda | cuda:N
+  int threads = 0;              // intra-op threads; 0 = one per core
+};
+
+void AddRuntimeOptions(CLI::App* cmd, RuntimeOptions& options);
+
+// Applies the thread count (Debian's LibTorch starts with one) and resolves the device; throws
+// InputError for "cuda" on a build or machine without CUDA.
+torch::Device ApplyRuntimeOptions(const RuntimeOptions& options);
+
+// Peak resident memory of this process in MiB (VmHWM), and a reset of that peak where the
+// kernel allows it (so a later reading covers only what ran in between).
+double PeakRssMiB();
+void ResetPeakRss();
+
+}  // namespace adaptive_mvs::tools

@@ -1,0 +1,189 @@
+#include "adaptive_mvs/model/checkpoint.h"
+
+#include <ATen/ATen.h>
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+
+#include "adaptive_mvs/common/error.h"
+
+namespace adaptive_mvs {
+namespace {
+namespace fs = std::filesystem;
+
+class CheckpointTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("amvs_ckpt_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
+            "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string Path(const std::string& name) const { return (dir_ / name).string(); }
+  fs::path dir_;
+};
+
+TEST_F(CheckpointTest, RoundTripIsBitExactAndKeepsInfo) {
+  at::manual_seed(3);
+  MvsNetConfig config;
+  config.num_depths = 64;
+  config.depth_sampling = DepthSampling::kUniformInverseDepth;
+  config.input_width = 320;
+  config.input_height = 256;
+  AdaptiveMvsNet net(config);
+  {  // non-default BatchNorm statistics must survive too
+    at::NoGradGuard no_grad;
+    for (auto& b : net->named_buffers()) {
+      if (b.value().is_floating_point()) b.value().uniform_(0.5, 1.5);
+    }
+  }
+  CheckpointInfo info;
+  info.config = config;
+  info.description = "test weights";
+  info.step = 1234;
+  SaveCheckpoint(Path("w.pt"), *net, info);
+  CheckpointInfo read;
+  AdaptiveMvsNet loaded = LoadCheckpoint(Path("w.pt"), torch::kCPU, &read);
+  EXPECT_EQ(read.config.num_depths, 64);
+  EXPECT_EQ(read.config.depth_sampling, DepthSampling::kUniformInverseDepth);
+  EXPECT_EQ(read.config.input_width, 320);
+  EXPECT_EQ(read.step, 1234);
+  EXPECT_EQ(read.description, "test weights");
+  const auto a = NamedTensors(*net), b = NamedTensors(*loaded);
+  ASSERT_EQ(a.size(), b.size());
+  for (const auto& [name, t] : a) {
+    ASSERT_TRUE(b.count(name)) << name;
+    EXPECT_TRUE(at::equal(t, b.at(name))) << name;
+  }
+  // No temporary files are left behind.
+  int files = 0;
+  for (const auto& e : fs::directory_iterator(dir_)) files += e.is_regular_file();
+  EXPECT_EQ(files, 1);
+}
+
+TEST_F(CheckpointTest, MissingOrMisshapedTensorsAreNamed) {
+  AdaptiveMvsNet net;
+  auto tensors = NamedTensors(*net);
+  std::map<std::string, torch::Tensor> copy(tensors.begin(), tensors.end());
+  copy.erase("cost_regularization.conv7.0.weight");
+  copy["feature.conv1.conv.weight"] = at::zeros({8, 8, 5, 5});
+  copy["extra.weight"] = at::zeros({1});
+  try {
+    LoadNamedTensors(copy, *net, "weights.pt");
+    FAIL() << "mismatching tensors accepted";
+  } catch (const InputError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("weights.pt"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("missing (1): cost_regularization.conv7.0.weight"), std::string::npos)
+        << msg;
+    EXPECT_NE(msg.find("feature.conv1.conv.weight (file [8, 8, 5, 5], model [8, 8, 3, 3])"),
+              std::string::npos)
+        << msg;
+    EXPECT_NE(msg.find("unexpected (1): extra.weight"), std::string::npos) << msg;
+  }
+  // Optional prefixes may be absent; the others are loaded.
+  std::map<std::string, torch::Tensor> mvsnet_only;
+  for (const auto& [name, t] : tensors) {
+    if (name.rfind("confidence.", 0) != 0) mvsnet_only[name] = at::ones_like(t);
+  }
+  AdaptiveMvsNet other;
+  LoadNamedTensors(mvsnet_only, *other, "weights.pt", {"confidence."});
+  EXPECT_TRUE(at::equal(NamedTensors(*other).at("feature.conv0.conv.weight"),
+                        at::ones({8, 3, 3, 3})));
+}
+
+TEST_F(CheckpointTest, CorruptAndMissingFilesGiveClearErrors) {
+  try {
+    LoadCheckpoint(Path("none.pt"), torch::kCPU);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("none.pt"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("missing"), std::string::npos);
+  }
+  {
+    std::ofstream out(Path("garbage.pt"), std::ios::binary);
+    out << "this is not a checkpoint at all";
+  }
+  try {
+    LoadCheckpoint(Path("garbage.pt"), torch::kCPU);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("not a readable adaptive_mvs checkpoint"),
+              std::string::npos);
+  }
+  // A truncated checkpoint (an interrupted copy) is refused, not half-loaded.
+  AdaptiveMvsNet net;
+  SaveCheckpoint(Path("full.pt"), *net, {});
+  const auto size = fs::file_size(Path("full.pt"));
+  fs::copy_file(Path("full.pt"), Path("cut.pt"));
+  fs::resize_file(Path("cut.pt"), size / 2);
+  EXPECT_THROW(LoadCheckpoint(Path("cut.pt"), torch::kCPU), InputError);
+}
+
+// The MVSNet_pytorch import, end to end: Python writes an old-format .ckpt with "module."
+// names and a refinement branch, the script converts it through `amvs import-weights`.
+TEST_F(CheckpointTest, ImportsMvsnetPytorchCheckpoints) {
+  if (std::system("/usr/bin/python3 -c 'import torch' >/dev/null 2>&1") != 0) {
+    GTEST_SKIP() << "python3-torch is not installed: MVSNet_pytorch import not tested";
+  }
+  const char* amvs = std::getenv("AMVS_BINARY");
+  if (!amvs) GTEST_SKIP() << "AMVS_BINARY not set (run through ctest)";
+  AdaptiveMvsNet net;
+  std::ofstream spec(Path("names.txt"));
+  int index = 0;
+  for (const auto& [name, t] : NamedTensors(*net)) {
+    if (name.rfind("confidence.", 0) == 0) continue;
+    spec << name << " " << (t.is_floating_point() ? "f" : "i");
+    for (auto s : t.sizes()) spec << " " << s;
+    spec << "\n";
+    ++index;
+  }
+  spec.close();
+  const std::string make_ckpt = Path("make_ckpt.py");
+  std::ofstream py(make_ckpt);
+  py << "import sys, torch\n"
+        "sd = {}\n"
+        "for i, line in enumerate(open(sys.argv[1])):\n"
+        "    name, kind, *shape = line.split()\n"
+        "    shape = [int(s) for s in shape]\n"
+        "    t = torch.full(shape, i + 0.25) if kind == 'f' else torch.tensor(i)\n"
+        "    sd['module.' + name] = t\n"
+        "sd['module.refine_network.conv1.conv.weight'] = torch.zeros(32, 4, 3, 3)\n"
+        "torch.save({'epoch': 14, 'model': sd, 'optimizer': {'state': {}}}, sys.argv[2],\n"
+        "           _use_new_zipfile_serialization=False)\n";
+  py.close();
+  const std::string script = std::string(AMVS_SOURCE_DIR) + "/scripts/import_mvsnet_pytorch.py";
+  ASSERT_EQ(std::system(("/usr/bin/python3 " + make_ckpt + " " + Path("names.txt") + " " +
+                         Path("model_000014.ckpt"))
+                            .c_str()),
+            0);
+  const std::string cmd = "/usr/bin/python3 " + script + " " + Path("model_000014.ckpt") + " " +
+                          Path("imported.pt") + " --amvs " + amvs + " --num-depths 128";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  CheckpointInfo info;
+  AdaptiveMvsNet imported = LoadCheckpoint(Path("imported.pt"), torch::kCPU, &info);
+  EXPECT_EQ(info.config.num_depths, 128);
+  const auto named = NamedTensors(*imported);
+  std::ifstream names(Path("names.txt"));
+  std::string line;
+  int i = 0;
+  while (std::getline(names, line)) {
+    const std::string name = line.substr(0, line.find(' '));
+    const at::Tensor& t = named.at(name);
+    if (t.is_floating_point()) {
+      EXPECT_TRUE(at::equal(t, at::full_like(t, i + 0.25))) << name;
+    } else {
+      EXPECT_EQ(t.item<int64_t>(), i) << name;
+    }
+    ++i;
+  }
+  EXPECT_EQ(i, index);
+  // The confidence net keeps its initialisation (not all the same value).
+  EXPECT_GT(named.at("confidence.conv0.conv.weight").std().item<double>(), 0.0);
+}
+
+}  // namespace
+}  // namespace adaptive_mvs
