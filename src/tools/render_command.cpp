@@ -1,0 +1,232 @@
+// `amvs render`: writes synthetic multi-view datasets with exact ground-truth depth.
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <cstdio>
+#include <iomanip>
+#include <iostream>
+#include <memory>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/data/synthetic_domains.h"
+#include "adaptive_mvs/data/synthetic_export.h"
+#include "commands.h"
+
+namespace adaptive_mvs::tools {
+namespace {
+
+struct RenderArgs {
+  std::string domain = "object-turntable";
+  std::string out;
+  std::string format = "mvsnet";
+  int scenes = 1;
+  int views = 0;   // 0 = the format's default
+  int stride = 0;  // 0 = the format's default
+  int width = 640;
+  int height = 480;
+  uint64_t seed = 0;
+  int num_depths = 192;
+  double noise = -1;
+  int supersampling = 2;
+  int threads = 0;
+  bool list_domains = false;
+};
+
+constexpr int kDefaultViewsMvsnet = 49;
+constexpr int kDefaultViewsRgbd = 300;
+constexpr int kDefaultStrideMvsnet = 5;
+
+const char* kFooter = R"(What it writes (one folder per scene, named <domain>_<seed>, under --out):
+  --format mvsnet  (the DTU test-scan layout plus ground truth; the MVSNet / DTU readers load it)
+    <scene>/images/00000000.jpg ...     colour images, JPEG quality 95
+    <scene>/cams/00000000_cam.txt ...   'extrinsic' 4x4 world-to-camera, 'intrinsic' 3x3 K, then
+                                        DEPTH_MIN DEPTH_INTERVAL DEPTH_NUM DEPTH_MAX (metres; the
+                                        range covers that view's true depth with a 2 % margin)
+    <scene>/pair.txt                    10 neighbours per view, best first (pose-based score;
+                                        score 0 = padding when fewer views overlap)
+    <scene>/depths/00000000.pfm ...     ground-truth z-depth in metres, 0 = no surface (sky)
+  --format rgbd    (the 7-Scenes layout; the RGB-D sequence reader loads it)
+    <scene>/frame-000000.color.png      8-bit RGB (lossless PNG, not JPEG as in 7-Scenes)
+    <scene>/frame-000000.depth.png      16-bit depth in millimetres, 0 = invalid
+    <scene>/frame-000000.pose.txt       4x4 camera-to-world, row-major, metres
+    <scene>/camera-intrinsics.txt       3x3 K, valid for colour AND depth (same camera)
+Width and height that are multiples of 32 (e.g. the default 640x480, or 640x512 as in the
+paper) feed the network without cropping. Units are metres, world z is up, cameras are x right / y down / z forward. Existing files of
+the same name are replaced (each file is written atomically); other files are left alone.
+
+How to load it: `amvs info <scene folder>` prints what a reader finds there (views, cameras,
+depth range, neighbours); the same folder is what the training and evaluation tools take as
+an MVSNet scan or an RGB-D sequence.
+
+Examples:
+  amvs render --list-domains
+  amvs render --domain all --out data/synthetic --scenes 2          # 8 scans, 49 views each
+  amvs render --domain indoor-room --format rgbd --out data/rgbd --views 300
+  amvs render --domain low-light-noisy --out /tmp/noisy --noise 0 --width 320 --height 256
+Same --seed => identical files; a different seed gives a different scene layout and path.)";
+
+std::string DomainList() {
+  std::ostringstream s;
+  for (const auto& d : SyntheticDomains()) {
+    s << "  " << std::left << std::setw(18) << d.name << d.description << "\n";
+  }
+  return s.str();
+}
+
+std::string Fixed(double v, int digits) {
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(digits) << v;
+  return s.str();
+}
+
+void RunRender(const RenderArgs& a) {
+  if (a.list_domains) {
+    std::cout << "Synthetic domains (amvs render --domain NAME, or --domain all):\n"
+              << DomainList();
+    return;
+  }
+  if (a.out.empty()) {
+    throw InputError("--out",
+                     "no output directory given; add --out DIR (it is created if "
+                     "missing), see amvs render --help");
+  }
+  if (a.format != "mvsnet" && a.format != "rgbd") {
+    throw InputError("--format", "unknown format '" + a.format + "'; use mvsnet or rgbd");
+  }
+  std::vector<std::string> domains;
+  if (a.domain == "all") {
+    for (const auto& d : SyntheticDomains()) domains.push_back(d.name);
+  } else {
+    bool known = false;
+    for (const auto& d : SyntheticDomains()) known = known || d.name == a.domain;
+    if (!known) {
+      throw InputError("--domain", "unknown domain '" + a.domain + "'; choose 'all' or one of:\n" +
+                                       DomainList());
+    }
+    domains.push_back(a.domain);
+  }
+  if (a.scenes < 1 || a.scenes > 10000) {
+    throw InputError("--scenes", "must be between 1 and 10000, got " + std::to_string(a.scenes));
+  }
+  const bool mvsnet = a.format == "mvsnet";
+  const int views = a.views > 0 ? a.views : (mvsnet ? kDefaultViewsMvsnet : kDefaultViewsRgbd);
+  if (a.views < 0 || (mvsnet && views < 2)) {
+    throw InputError("--views", "must be at least " + std::string(mvsnet ? "2" : "1") +
+                                    " (multi-view stereo needs neighbours), got " +
+                                    std::to_string(a.views));
+  }
+  if (a.width < 16 || a.height < 16 || a.width > 8192 || a.height > 8192) {
+    throw InputError("--width/--height", "image size " + std::to_string(a.width) + "x" +
+                                             std::to_string(a.height) +
+                                             " is out of range; use 16..8192 pixels each");
+  }
+  if (a.num_depths < 2) {
+    throw InputError("--num-depths", "must be at least 2, got " + std::to_string(a.num_depths));
+  }
+  if (a.noise != -1 && !(a.noise >= 0 && a.noise <= 1)) {
+    throw InputError("--noise", "must be in [0, 1] (std of the noise on [0, 1] pixel values)");
+  }
+
+  const bool tty = ::isatty(STDERR_FILENO);
+  std::vector<SyntheticExportSummary> rows;
+  const auto start = std::chrono::steady_clock::now();
+  for (const std::string& domain : domains) {
+    for (int k = 0; k < a.scenes; ++k) {
+      SyntheticSequenceRequest request;
+      request.domain = domain;
+      request.seed = a.seed + static_cast<uint64_t>(k);
+      request.num_views = views;
+      request.width = a.width;
+      request.height = a.height;
+      request.frame_stride = a.stride > 0 ? a.stride : (mvsnet ? kDefaultStrideMvsnet : 1);
+      request.noise_sigma = a.noise;
+      request.supersampling = a.supersampling;
+      const SyntheticSequence sequence = BuildSyntheticSequence(request);
+
+      SyntheticExportOptions options;
+      options.num_depths = a.num_depths;
+      options.num_threads = a.threads;
+      options.progress = [&](int done, int total, double seconds) {
+        std::ostringstream line;
+        line << "[" << sequence.name << "] view " << done << "/" << total << " ("
+             << Fixed(seconds, 2) << " s)";
+        if (tty) {
+          std::cerr << "\r" << line.str() << "   " << (done == total ? "\n" : "") << std::flush;
+        } else {
+          std::cerr << line.str() << "\n";
+        }
+      };
+      rows.push_back(mvsnet ? ExportMvsnet(sequence, a.out, options)
+                            : ExportRgbd(sequence, a.out, options));
+    }
+  }
+  const double total =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+
+  std::cout << "Rendered " << rows.size() << " scene(s) in " << a.format << " format under "
+            << a.out << " in " << Fixed(total, 1) << " s:\n";
+  for (const SyntheticExportSummary& s : rows) {
+    std::string files;
+    for (const auto& [name, count] : s.file_counts) {
+      files += (files.empty() ? "" : ", ") + std::to_string(count) + " " + name;
+    }
+    std::cout << "  " << s.directory << "\n"
+              << "    " << s.num_views << " views, " << s.width << "x" << s.height << ", depth "
+              << Fixed(s.depth_min, 3) << " - " << Fixed(s.depth_max, 3) << " m, valid depth "
+              << Fixed(100 * s.valid_fraction, 1) << " %, " << files << ", " << Fixed(s.seconds, 1)
+              << " s\n";
+    if (s.depth_pixels_out_of_range > 0) {
+      std::cout << "    note: " << s.depth_pixels_out_of_range
+                << " depth pixels beyond 65.534 m were stored as 0 (invalid)\n";
+    }
+  }
+  std::cout << "Inspect a scene with: amvs info " << (rows.empty() ? a.out : rows.front().directory)
+            << "\n";
+}
+
+void AddRenderCommand(CLI::App& parent) {
+  auto args = std::make_shared<RenderArgs>();
+  CLI::App* cmd = parent.add_subcommand(
+      "render",
+      "Render synthetic multi-view datasets with exact ground-truth depth (MVSNet or RGB-D "
+      "layout), deterministic by seed");
+  cmd->footer(kFooter);
+  cmd->add_option("--domain", args->domain,
+                  "Scene family: object-turntable, indoor-room, outdoor-facades, "
+                  "low-light-noisy, or 'all' (see --list-domains)")
+      ->capture_default_str();
+  cmd->add_option("--out", args->out, "Output directory (required; created if missing)");
+  cmd->add_option("--format", args->format, "mvsnet (DTU test layout + depths/) or rgbd (7-Scenes)")
+      ->capture_default_str();
+  cmd->add_option("--scenes", args->scenes,
+                  "Scenes per domain, seeds seed .. seed+K-1, folders <domain>_<seed>")
+      ->capture_default_str();
+  cmd->add_option("--views", args->views, "Views per scene (default 49 for mvsnet, 300 for rgbd)");
+  cmd->add_option("--stride", args->stride,
+                  "Keep every k-th frame of the 30 Hz handheld / robot paths (default 5 for "
+                  "mvsnet: wider baselines; 1 for rgbd: a 30 Hz sequence). Orbits ignore it");
+  cmd->add_option("--width", args->width, "Image width in pixels")->capture_default_str();
+  cmd->add_option("--height", args->height, "Image height in pixels")->capture_default_str();
+  cmd->add_option("--seed", args->seed, "First seed")->capture_default_str();
+  cmd->add_option("--num-depths", args->num_depths, "DEPTH_NUM written to cam.txt (mvsnet)")
+      ->capture_default_str();
+  cmd->add_option("--noise", args->noise,
+                  "Override the domain's sensor noise: Gaussian std on [0, 1] pixel values "
+                  "(0 = noise-free)");
+  cmd->add_option("--supersampling", args->supersampling,
+                  "n x n colour samples per pixel against aliasing (1..8)")
+      ->capture_default_str();
+  cmd->add_option("--threads", args->threads, "Render threads (0 = all cores)")
+      ->capture_default_str();
+  cmd->add_flag("--list-domains", args->list_domains, "List the domains and exit");
+  cmd->callback([args]() { RunRender(*args); });
+}
+
+const CommandRegistration kRegistration(10, AddRenderCommand);
+
+}  // namespace
+}  // namespace adaptive_mvs::tools
