@@ -33,6 +33,7 @@ find_package(Torch REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
 find_package(Threads REQUIRED)
 
 if(BUILD_ROS)
@@ -88,9 +89,11 @@ if(AMVS_SOURCE_EXCLUDE)
   list(FILTER AMVS_TOOL_SOURCES EXCLUDE REGEX "${AMVS_SOURCE_EXCLUDE}")
 endif()
 add_executable(amvs ${AMVS_TOOL_SOURCES})
-target_link_libraries(amvs PRIVATE adaptive_mvs_core CLI11::CLI11)
+target_link_libraries(amvs PRIVATE adaptive_mvs_core CLI11::CLI11 nlohmann_json::nlohmann_json)
 if(AMVS_PRECOMPILED_HEADERS)
-  target_precompile_headers(amvs REUSE_FROM adaptive_mvs_core)
+  # Its own copy: the library is built -fPIC, executables -fPIE, and GCC refuses to mix them.
+  target_precompile_headers(amvs PRIVATE <ATen/ATen.h> <torch/nn/module.h>
+    <torch/nn/modules/conv.h> <torch/nn/modules/batchnorm.h>)
 endif()
 target_compile_options(amvs PRIVATE -Wall -Wextra)
 

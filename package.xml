@@ -27,6 +27,7 @@
   <depend>libopencv-dev</depend>
   <depend>libtorch-dev</depend>
   <depend>libcli11-dev</depend>
+  <depend>nlohmann-json3-dev</depend>
   <test_depend>gtest</test_depend>
   <test_depend>rostest</test_depend>
 </package>

@@ -91,7 +91,8 @@ void CreateDirectories(const std::string& path) {
   std::error_code ec;
   fs::create_directories(path, ec);
   if (ec || !fs::is_directory(path)) {
-    throw InputError(path, "cannot create directory: " + (ec ? ec.message() : "not a directory"));
+    throw InputError(path, "cannot create directory (" + (ec ? ec.message() : "a file is in the way") +
+                               "); choose a writable output folder");
   }
 }
 

@@ -40,23 +40,28 @@ double PoseScore(const PinholeCamera& cam_ref, const Eigen::Isometry3d& T_world_
   if (view_deg > config.max_viewing_angle_deg || !(scene_depth > 0)) return 0.0;
 
   const Eigen::Isometry3d T_src_ref = T_world_src.inverse() * T_world_ref;
+  const Eigen::Vector3d c_ref = T_world_ref.translation(), c_src = T_world_src.translation();
   const int n = std::max(2, config.overlap_grid);
   int inside = 0;
+  double theta_sum = 0;
   for (int iy = 0; iy < n; ++iy) {
     for (int ix = 0; ix < n; ++ix) {
       const double u = (ix + 0.5) / n * (cam_ref.width() - 1);
       const double v = (iy + 0.5) / n * (cam_ref.height() - 1);
-      const Eigen::Vector3d p_src = T_src_ref * cam_ref.Backproject(u, v, scene_depth);
+      const Eigen::Vector3d p_ref = cam_ref.Backproject(u, v, scene_depth);
+      const Eigen::Vector3d p_src = T_src_ref * p_ref;
       if (p_src.z() <= 1e-9) continue;
       const Eigen::Vector2d uv = cam_src.Project(p_src);
-      if (cam_src.Contains(uv.x(), uv.y())) ++inside;
+      if (!cam_src.Contains(uv.x(), uv.y())) continue;
+      ++inside;
+      // Averaged over the shared part of the view: for forward motion the angle at the image
+      // centre is zero whatever the baseline, while the periphery triangulates well.
+      theta_sum += RayAngleDeg(T_world_ref * p_ref, c_ref, c_src);
     }
   }
+  if (inside == 0) return 0.0;
   const double overlap = static_cast<double>(inside) / (n * n);
-  const Eigen::Vector3d center_point =
-      T_world_ref * cam_ref.Backproject(cam_ref.cx(), cam_ref.cy(), scene_depth);
-  const double theta =
-      RayAngleDeg(center_point, T_world_ref.translation(), T_world_src.translation());
+  const double theta = theta_sum / inside;
   if (theta < config.min_triangulation_angle_deg) return 0.0;
   const double view_term = std::cos(view_deg / config.max_viewing_angle_deg * M_PI / 2);
   return overlap * AnglePrior(theta, config) * std::max(0.0, view_term);

@@ -49,6 +49,21 @@ TEST(ViewSelectionTest, PoseScoreRanksBaselinesAndRejectsOppositeViews) {
   EXPECT_LT(PoseScore(kCam, ref, kCam, away, 2.0), 0.05);
 }
 
+TEST(ViewSelectionTest, ForwardMotionStillTriangulates) {
+  // A robot driving forward: the image centre does not triangulate, the periphery does.
+  const Eigen::Isometry3d ref = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d ahead = Eigen::Isometry3d::Identity();
+  ahead.translation() = Eigen::Vector3d(0, 0, 0.4);
+  Eigen::Isometry3d barely = Eigen::Isometry3d::Identity();
+  barely.translation() = Eigen::Vector3d(0, 0, 0.1);
+  EXPECT_GT(PoseScore(kCam, ref, kCam, ahead, 3.0), 0.01);
+  EXPECT_GT(PoseScore(kCam, ref, kCam, ahead, 3.0), 10 * PoseScore(kCam, ref, kCam, barely, 3.0));
+  // Pure rotation about the centre never triangulates.
+  Eigen::Isometry3d turned = Eigen::Isometry3d::Identity();
+  turned.linear() = Eigen::AngleAxisd(0.1, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  EXPECT_EQ(PoseScore(kCam, ref, kCam, turned, 3.0), 0.0);
+}
+
 TEST(ViewSelectionTest, SelectTopViewsSortsAndSkips) {
   const auto top = SelectTopViews({0.5, 0.0, 2.0, 1.0, 3.0}, 3, 4);
   ASSERT_EQ(top.size(), 3u);

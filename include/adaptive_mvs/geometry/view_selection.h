@@ -30,7 +30,7 @@ double TriangulationScore(const Eigen::Vector3d& center_ref, const Eigen::Vector
 
 // Pose-based score when there are no sparse points: the reference image is back-projected at
 // `scene_depth`; score = (fraction of those points inside the source image, in front of it)
-// x (triangulation-angle prior at the scene depth, as above, evaluated once)
+// x (triangulation-angle prior, as above, of the mean angle over the shared points)
 // x (cosine fall-off of the viewing angle, 0 beyond max_viewing_angle_deg).
 // In [0, 1]; 0 for identical poses.
 double PoseScore(const PinholeCamera& cam_ref, const Eigen::Isometry3d& T_world_ref,

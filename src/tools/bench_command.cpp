@@ -1,0 +1,198 @@
+// `amvs bench`: latency, throughput, peak memory and achieved GFLOP/s of the network, forward
+// only and forward + backward of L_self (one online adaptation step), for the sizes given.
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <regex>
+#include <torch/cuda.h>
+#include <torch/nn/module.h>
+
+#include "adaptive_mvs/common/atomic_file.h"
+#include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/geometry/pose.h"
+#include "adaptive_mvs/geometry/warping.h"
+#include "adaptive_mvs/loss/self_supervised_loss.h"
+#include "adaptive_mvs/model/checkpoint.h"
+#include "adaptive_mvs/model/flops.h"
+#include "commands.h"
+#include "runtime_options.h"
+
+namespace adaptive_mvs::tools {
+namespace {
+
+struct BenchConfig {
+  int64_t width, height, depths, sources;
+  std::string Name() const {
+    return std::to_string(width) + "x" + std::to_string(height) + "/D=" + std::to_string(depths) +
+           "/N=" + std::to_string(sources);
+  }
+};
+
+struct BenchOptions {
+  RuntimeOptions runtime;
+  std::vector<std::string> configs = {"160x128x48x2", "320x256x64x4", "640x512x256x4"};
+  std::string checkpoint;
+  int repeats = 5;
+  int warmup = 1;
+  bool backward = true;
+  std::string json;
+};
+
+BenchConfig ParseConfig(const std::string& s) {
+  static const std::regex re(R"((\d+)x(\d+)x(\d+)x(\d+))");
+  std::smatch m;
+  if (!std::regex_match(s, m, re)) {
+    throw InputError("--config", "'" + s + "' is not WIDTHxHEIGHTxDEPTHSxSOURCES (e.g. 320x256x64x4)");
+  }
+  BenchConfig c{std::stol(m[1]), std::stol(m[2]), std::stol(m[3]), std::stol(m[4])};
+  if (c.width % 32 || c.height % 32 || c.depths % 8 || c.depths == 0 || c.sources < 1) {
+    throw InputError("--config", "'" + s + "': width and height must be multiples of 32, D a "
+                                 "multiple of 8, and at least one source");
+  }
+  return c;
+}
+
+// A plausible input: sources translated sideways, random texture, depth 0.5..10 m.
+MvsInput MakeInput(const BenchConfig& c, const torch::Device& device) {
+  const PinholeCamera cam(0.8 * c.width, 0.8 * c.width, (c.width - 1) / 2.0,
+                          (c.height - 1) / 2.0, static_cast<int>(c.width),
+                          static_cast<int>(c.height));
+  std::vector<torch::Tensor> Ks, Ts;
+  for (int64_t v = 0; v <= c.sources; ++v) {
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.translation() = Eigen::Vector3d(0.1 * v, 0.02 * v, 0.0);
+    Ks.push_back(IntrinsicsTensor(cam, torch::kFloat).squeeze(0));
+    Ts.push_back(PoseTensor(T, torch::kFloat).squeeze(0));
+  }
+  MvsInput in;
+  in.images = torch::rand({1, c.sources + 1, 3, c.height, c.width}).to(device);
+  in.intrinsics = torch::stack(Ks).unsqueeze(0).to(device);
+  in.T_world_cam = torch::stack(Ts).unsqueeze(0).to(device);
+  in.depth_values = torch::linspace(0.5, 10.0, c.depths).unsqueeze(0).to(device);
+  return in;
+}
+
+void Synchronize(const torch::Device& device) {
+  if (device.is_cuda()) torch::cuda::synchronize();
+}
+
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : v[v.size() / 2];
+}
+
+template <typename F>
+std::vector<double> Time(int warmup, int repeats, const torch::Device& device, F&& f) {
+  for (int i = 0; i < warmup; ++i) f();
+  Synchronize(device);
+  std::vector<double> seconds;
+  for (int i = 0; i < repeats; ++i) {
+    const auto t0 = std::chrono::steady_clock::now();
+    f();
+    Synchronize(device);
+    seconds.push_back(
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
+  return seconds;
+}
+
+void Run(BenchOptions& o) {
+  if (o.repeats < 1 || o.warmup < 0) throw InputError("--repeats", "need >= 1 repeat, >= 0 warm-up");
+  std::vector<BenchConfig> configs;
+  for (const auto& s : o.configs) configs.push_back(ParseConfig(s));
+  const torch::Device device = ApplyRuntimeOptions(o.runtime);
+  AdaptiveMvsNet model = o.checkpoint.empty() ? AdaptiveMvsNet() : LoadCheckpoint(o.checkpoint, device);
+  model->to(device);
+  std::printf("amvs bench: device %s, %d thread(s), %d repeat(s) after %d warm-up, %s weights\n",
+              device.str().c_str(), at::get_num_threads(), o.repeats, o.warmup,
+              o.checkpoint.empty() ? "random" : o.checkpoint.c_str());
+  std::printf("%-22s %10s %9s %10s %9s %12s %10s %10s\n", "config", "fwd s", "views/s", "GFLOP",
+              "GFLOP/s", "fwd peak MiB", "adapt s", "adapt MiB");
+  nlohmann::json results = nlohmann::json::array();
+  for (const BenchConfig& c : configs) {
+    const MvsInput input = MakeInput(c, device);
+    const MvsNetFlops flops = CountMvsNetFlops(c.width, c.height, c.depths, c.sources);
+    model->eval();
+    ResetPeakRss();
+    const double rss_before = PeakRssMiB();
+    const auto fwd = Time(o.warmup, o.repeats, device, [&] {
+      c10::InferenceMode guard;
+      (void)model->forward(input);
+    });
+    const double fwd_peak = PeakRssMiB();
+    const double fwd_median = Median(fwd);
+    nlohmann::json r = {{"config", c.Name()},
+                        {"width", c.width},
+                        {"height", c.height},
+                        {"depths", c.depths},
+                        {"sources", c.sources},
+                        {"forward_seconds", fwd},
+                        {"forward_median_s", fwd_median},
+                        {"views_per_s", 1.0 / fwd_median},
+                        {"gflop", flops.total() / 1e9},
+                        {"gflop_feature", flops.feature / 1e9},
+                        {"gflop_cost_volume", flops.cost_volume / 1e9},
+                        {"gflop_regularization", flops.regularization / 1e9},
+                        {"gflops_per_s", flops.total() / 1e9 / fwd_median},
+                        {"forward_peak_rss_mib", fwd_peak},
+                        {"rss_before_mib", rss_before}};
+    double adapt_median = 0, adapt_peak = 0;
+    if (o.backward) {
+      model->train();
+      ResetPeakRss();
+      ForwardOptions options;
+      options.synthesize_views = true;
+      const auto adapt = Time(o.warmup, o.repeats, device, [&] {
+        model->zero_grad();
+        const MvsOutput out = model->forward(input, options);
+        SelfSupervisedLoss(out).total.backward();
+      });
+      adapt_median = Median(adapt);
+      adapt_peak = PeakRssMiB();
+      r["adapt_step_seconds"] = adapt;
+      r["adapt_step_median_s"] = adapt_median;
+      r["adapt_peak_rss_mib"] = adapt_peak;
+    }
+    std::printf("%-22s %10.3f %9.2f %10.1f %9.1f %12.0f %10s %10s\n", c.Name().c_str(), fwd_median,
+                1.0 / fwd_median, flops.total() / 1e9, flops.total() / 1e9 / fwd_median, fwd_peak,
+                o.backward ? std::to_string(adapt_median).substr(0, 6).c_str() : "-",
+                o.backward ? std::to_string(static_cast<int>(adapt_peak)).c_str() : "-");
+    std::fflush(stdout);
+    results.push_back(r);
+  }
+  std::printf("peak MiB: resident set of the whole process (CPU); GFLOP counts the forward pass\n");
+  if (!o.json.empty()) {
+    nlohmann::json doc = {{"device", device.str()},
+                          {"threads", at::get_num_threads()},
+                          {"repeats", o.repeats},
+                          {"warmup", o.warmup},
+                          {"results", results}};
+    WriteFileAtomically(o.json, [&](std::ostream& out) { out << doc.dump(2) << "\n"; }, false);
+    std::printf("wrote %s\n", o.json.c_str());
+  }
+}
+
+void AddBenchCommand(CLI::App& parent) {
+  auto opts = std::make_shared<BenchOptions>();
+  CLI::App* cmd = parent.add_subcommand(
+      "bench", "Measure network latency, memory and GFLOP/s (forward and adaptation step)");
+  cmd->footer("Configurations are WIDTHxHEIGHTxDEPTHSxSOURCES; the defaults are 160x128x48x2, "
+              "320x256x64x4 and the paper's 640x512x256x4. Timings are medians of --repeats "
+              "runs after --warmup runs.");
+  AddRuntimeOptions(cmd, opts->runtime);
+  cmd->add_option("--config", opts->configs, "Sizes to measure")->capture_default_str();
+  cmd->add_option("-c,--checkpoint", opts->checkpoint, "Weights (default: random)");
+  cmd->add_option("--repeats", opts->repeats, "Timed runs per measurement")->capture_default_str();
+  cmd->add_option("--warmup", opts->warmup, "Untimed runs first")->capture_default_str();
+  cmd->add_flag("!--no-backward", opts->backward, "Skip the forward+backward (adaptation) timing");
+  cmd->add_option("--json", opts->json, "Also write the figures to this JSON file");
+  cmd->callback([opts]() { Run(*opts); });
+}
+
+const CommandRegistration kRegistration(70, AddBenchCommand);
+
+}  // namespace
+}  // namespace adaptive_mvs::tools
