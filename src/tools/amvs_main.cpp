@@ -32,8 +32,8 @@ std::vector<CommandAdder> RegisteredCommands() {
 
 int main(int argc, char** argv) {
   CLI::App app{
-      "adaptive_mvs command-line tools: synthetic data, dataset inspection, training, "
-      "adaptation, fusion and evaluation of the self-adapting multi-view-stereo network."};
+      "adaptive_mvs command-line tools for the self-adapting multi-view-stereo network. "
+      "Run `amvs <subcommand> --help` for what each one reads and writes."};
   app.require_subcommand(1);
   app.set_version_flag("--version", "adaptive_mvs 0.1.0");
   for (const auto& add : adaptive_mvs::tools::RegisteredCommands()) add(app);
