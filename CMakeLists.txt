@@ -96,16 +96,32 @@ if(AMVS_PRECOMPILED_HEADERS)
     <torch/nn/modules/conv.h> <torch/nn/modules/batchnorm.h>)
 endif()
 target_compile_options(amvs PRIVATE -Wall -Wextra)
+if(BUILD_ROS)
+  # catkin puts executables under devel/lib/adaptive_mvs/; keep <build>/amvs working as well.
+  add_custom_command(TARGET amvs POST_BUILD COMMAND ${CMAKE_COMMAND} -E create_symlink
+    $<TARGET_FILE:amvs> ${CMAKE_BINARY_DIR}/amvs)
+endif()
 
 # ---------------------------------------------------------------------------------------------
 if(BUILD_ROS)
   file(GLOB AMVS_ROS_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/ros/*.cpp)
+  list(FILTER AMVS_ROS_SOURCES EXCLUDE REGEX "_node\\.cpp$")
   add_library(adaptive_mvs_ros ${AMVS_ROS_SOURCES})
   target_include_directories(adaptive_mvs_ros PUBLIC ${catkin_INCLUDE_DIRS})
   target_link_libraries(adaptive_mvs_ros PUBLIC adaptive_mvs_core ${catkin_LIBRARIES})
   add_dependencies(adaptive_mvs_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPORTED_TARGETS})
   target_compile_options(adaptive_mvs_ros PRIVATE -Wall -Wextra)
   set(AMVS_ROS_TARGETS adaptive_mvs_ros)
+  # ROS nodes: src/ros/<name>_node.cpp -> executable <name>.
+  file(GLOB AMVS_ROS_NODES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/ros/*_node.cpp)
+  foreach(node_source ${AMVS_ROS_NODES})
+    get_filename_component(node_name ${node_source} NAME_WE)
+    string(REGEX REPLACE "_node$" "" node_name ${node_name})
+    add_executable(${node_name} ${node_source})
+    target_link_libraries(${node_name} PRIVATE adaptive_mvs_ros)
+    target_compile_options(${node_name} PRIVATE -Wall -Wextra)
+    list(APPEND AMVS_ROS_TARGETS ${node_name})
+  endforeach()
 endif()
 
 # ---------------------------------------------------------------------------------------------

@@ -13,7 +13,7 @@ packages=(
   catkin python3-catkin-pkg ros-core-dev ros-message-generation libroscpp-dev
   libsensor-msgs-dev libstd-msgs-dev libgeometry-msgs-dev libcv-bridge-dev
   libimage-transport-dev libtf2-ros-dev libpcl-conversions-dev librosbag-dev python3-rosbag
-  python3-rostest librostest-dev
+  python3-rostest librostest-dev python3-rospy
   # tests and tools
   libgtest-dev libbenchmark-dev python3-matplotlib python3-numpy
 )

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Builds adaptive_mvs the three supported ways and runs every test:
 #   1. core only (BUILD_ROS=OFF: no ROS, no catkin), with its tests;
-#   2. inside a catkin workspace with catkin_make (the package symlinked into ws/src);
+#   2. inside a catkin workspace with catkin_make (the package symlinked into ws/src), and the
+#      node tests with rostest (a real master) against that workspace;
 #   3. standalone CMake with the ROS adapter (build/), with all tests -- the final report.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -13,7 +14,7 @@ echo "== 1/3 core-only build (BUILD_ROS=OFF) =="
 BUILD_ROS=OFF BUILD_DIR="$root/build-core" bash scripts/build.sh
 (cd build-core && ctest --output-on-failure -j"$jobs")
 
-echo "== 2/3 catkin workspace build (catkin_make) =="
+echo "== 2/3 catkin workspace build (catkin_make) and rostest =="
 ws="$root/ws"
 mkdir -p "$ws/src"
 ln -sfn "$root" "$ws/src/adaptive_mvs"
@@ -23,6 +24,20 @@ ln -sfn "$root" "$ws/src/adaptive_mvs"
 test -f "$ws/devel/include/adaptive_mvs/AdaptationStatus.h"
 test -f "$ws/devel/lib/libadaptive_mvs_ros.so"
 echo "catkin_make: package built, amvs runs, messages generated"
+rm -rf "$ws/test_data"
+"$ws/devel/lib/adaptive_mvs/amvs" render --domain indoor-room --format rgbd --views 12 \
+  --width 160 --height 128 --out "$ws/test_data" >"$ws/test_data.log" 2>&1 || {
+  cat "$ws/test_data.log"; exit 1; }
+(
+  set +u
+  # ROS's Python nodes (rostest's hztest) start with `env python3`: use Debian's, which has rospy.
+  export PATH="/usr/bin:$PATH"
+  # shellcheck disable=SC1091
+  source "$ws/devel/setup.bash"
+  for t in dataset_player.test; do
+    rostest adaptive_mvs "$t" dataset:="$ws/test_data/indoor-room_0"
+  done
+)
 
 echo "== 3/3 standalone build with ROS, all tests =="
 bash scripts/build.sh

@@ -72,6 +72,24 @@ cv::Mat ImageToRgbFloat(const sensor_msgs::Image& msg) {
   return out;
 }
 
+sensor_msgs::Image RgbFloatToImageMsg(const cv::Mat& rgb, const std_msgs::Header& header) {
+  if (rgb.type() != CV_32FC3) throw InputError("image", "expected a CV_32FC3 RGB image");
+  cv::Mat rgb8;
+  rgb.convertTo(rgb8, CV_8UC3, 255.0);
+  sensor_msgs::Image msg;
+  msg.header = header;
+  msg.width = rgb8.cols;
+  msg.height = rgb8.rows;
+  msg.encoding = enc::RGB8;
+  msg.is_bigendian = false;
+  msg.step = rgb8.cols * 3;
+  msg.data.resize(static_cast<size_t>(msg.step) * rgb8.rows);
+  for (int r = 0; r < rgb8.rows; ++r) {
+    std::memcpy(msg.data.data() + static_cast<size_t>(r) * msg.step, rgb8.ptr(r), msg.step);
+  }
+  return msg;
+}
+
 PinholeCamera CameraInfoToPinhole(const sensor_msgs::CameraInfo& info, int image_width,
                                   int image_height) {
   const std::string what = "camera_info (frame '" + info.header.frame_id + "')";

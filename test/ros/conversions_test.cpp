@@ -41,6 +41,17 @@ TEST(ConversionsTest, ColourEncodingsGiveRgbFloat) {
   EXPECT_NEAR(mono.at<cv::Vec3f>(0, 0)[2], 10 / 255.0, 1e-6);  // replicated
 }
 
+TEST(ConversionsTest, RgbFloatRoundTripsThroughRgb8) {
+  cv::Mat rgb(3, 5, CV_32FC3, cv::Scalar(0.2f, 0.4f, 0.6f));
+  std_msgs::Header header;
+  header.frame_id = "camera";
+  const sensor_msgs::Image msg = RgbFloatToImageMsg(rgb, header);
+  EXPECT_EQ(msg.encoding, "rgb8");
+  EXPECT_EQ(msg.data[2], 153);  // 0.6 * 255
+  const cv::Mat back = ImageToRgbFloat(msg);
+  EXPECT_NEAR(back.at<cv::Vec3f>(2, 4)[1], 0.4f, 1.0f / 255);
+}
+
 TEST(ConversionsTest, RefusesOtherEncodingsNamingThem) {
   try {
     ImageToRgbFloat(MakeImage("bayer_rggb8", 1));

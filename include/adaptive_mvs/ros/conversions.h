@@ -21,6 +21,8 @@ namespace adaptive_mvs_ros {
 // anything else, and for a message whose data size does not match its step and size.
 cv::Mat ImageToRgbFloat(const sensor_msgs::Image& msg);
 bool IsSupportedEncoding(const std::string& encoding);
+// CV_32FC3 RGB in [0, 1] -> rgb8 image message.
+sensor_msgs::Image RgbFloatToImageMsg(const cv::Mat& rgb, const std_msgs::Header& header);
 
 // Intrinsics from K of a CameraInfo, for an image of image_width x image_height. A camera_info
 // of another size with the same aspect ratio is rescaled; a different aspect ratio, an empty K

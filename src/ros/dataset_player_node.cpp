@@ -1,0 +1,116 @@
+// dataset_player: publishes the views of any dataset the core reads (RGB-D sequences such as
+// 7-Scenes, MVSNet scans, what `amvs render` writes) as a posed camera stream: image +
+// camera_info on ~image, ground-truth depth (REP 118) + camera_info on ~depth, and the camera
+// pose on tf (world_frame -> camera_frame) at the image stamp. It feeds the mapping node and
+// rosbag record without a camera.
+#include <image_transport/image_transport.h>
+#include <ros/ros.h>
+#include <tf2_ros/transform_broadcaster.h>
+
+#include <string>
+#include <vector>
+
+#include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/data/dataset.h"
+#include "adaptive_mvs/ros/conversions.h"
+
+namespace adaptive_mvs_ros {
+namespace {
+
+struct PlayerParams {
+  std::string dataset, format = "auto", world_frame = "world", camera_frame = "camera_optical";
+  double rate = 5.0;
+  bool loop = false, publish_depth = true;
+  int frame_stride = 1, max_frames = 0;
+  std::vector<double> color_intrinsics;
+};
+
+PlayerParams ReadParams(const ros::NodeHandle& pnh) {
+  PlayerParams p;
+  if (!pnh.getParam("dataset", p.dataset) || p.dataset.empty()) {
+    throw adaptive_mvs::InputError("~dataset", "parameter is required: the dataset folder to play");
+  }
+  pnh.param("format", p.format, p.format);
+  pnh.param("rate", p.rate, p.rate);
+  pnh.param("loop", p.loop, p.loop);
+  pnh.param("publish_depth", p.publish_depth, p.publish_depth);
+  pnh.param("world_frame", p.world_frame, p.world_frame);
+  pnh.param("camera_frame", p.camera_frame, p.camera_frame);
+  pnh.param("frame_stride", p.frame_stride, p.frame_stride);
+  pnh.param("max_frames", p.max_frames, p.max_frames);
+  pnh.param("color_intrinsics", p.color_intrinsics, p.color_intrinsics);
+  if (!(p.rate > 0)) throw adaptive_mvs::InputError("~rate", "must be > 0 (frames per second)");
+  if (p.frame_stride < 1) throw adaptive_mvs::InputError("~frame_stride", "must be >= 1");
+  if (p.max_frames < 0) throw adaptive_mvs::InputError("~max_frames", "must be >= 0 (0 = all)");
+  if (!p.color_intrinsics.empty() && p.color_intrinsics.size() != 4) {
+    throw adaptive_mvs::InputError("~color_intrinsics", "needs 4 values: fx fy cx cy");
+  }
+  if (p.world_frame.empty() || p.camera_frame.empty() || p.world_frame == p.camera_frame) {
+    throw adaptive_mvs::InputError("~world_frame/~camera_frame", "must be two different frames");
+  }
+  return p;
+}
+
+int Run() {
+  ros::NodeHandle nh, pnh("~");
+  const PlayerParams p = ReadParams(pnh);
+  adaptive_mvs::DatasetConfig config;
+  config.num_sources = 1;  // every view is played as a "reference"; its neighbour is unused
+  config.rgbd.frame_stride = p.frame_stride;
+  config.rgbd.reference_stride = 1;
+  if (p.color_intrinsics.size() == 4) {
+    config.rgbd.color_fx = p.color_intrinsics[0];
+    config.rgbd.color_fy = p.color_intrinsics[1];
+    config.rgbd.color_cx = p.color_intrinsics[2];
+    config.rgbd.color_cy = p.color_intrinsics[3];
+  }
+  const auto dataset = adaptive_mvs::OpenDataset(p.format, p.dataset, config);
+  const size_t count = p.max_frames > 0 ? std::min<size_t>(p.max_frames, dataset->size())
+                                        : dataset->size();
+  ROS_INFO_STREAM("dataset_player: " << dataset->Describe() << "; playing " << count
+                                     << " frame(s) at " << p.rate << " Hz");
+  image_transport::ImageTransport it(pnh);
+  image_transport::CameraPublisher image_pub = it.advertiseCamera("image", 2);
+  image_transport::CameraPublisher depth_pub = it.advertiseCamera("depth", 2);
+  tf2_ros::TransformBroadcaster tf;
+  ros::Rate rate(p.rate);
+  uint32_t seq = 0;
+  do {
+    for (size_t i = 0; i < count && ros::ok(); ++i) {
+      const adaptive_mvs::MultiViewSample sample = dataset->Load(i);
+      const adaptive_mvs::ViewData& view = sample.reference();
+      std_msgs::Header header;
+      header.stamp = ros::Time::now();
+      header.frame_id = p.camera_frame;
+      header.seq = seq++;
+      geometry_msgs::TransformStamped pose;
+      pose.header.stamp = header.stamp;
+      pose.header.frame_id = p.world_frame;
+      pose.child_frame_id = p.camera_frame;
+      pose.transform = IsometryToTransform(view.T_world_cam);
+      tf.sendTransform(pose);  // before the image, so a subscriber's lookup at its stamp succeeds
+      const sensor_msgs::CameraInfo info = PinholeToCameraInfo(view.camera, header);
+      image_pub.publish(RgbFloatToImageMsg(view.image, header), info);
+      if (p.publish_depth && sample.has_depth_gt() &&
+          sample.depth_gt.size() == view.image.size()) {
+        depth_pub.publish(DepthToImageMsg(sample.depth_gt, header), info);
+      }
+      ros::spinOnce();
+      rate.sleep();
+    }
+  } while (p.loop && ros::ok());
+  return 0;
+}
+
+}  // namespace
+}  // namespace adaptive_mvs_ros
+
+int main(int argc, char** argv) {
+  ros::init(argc, argv, "dataset_player");
+  try {
+    return adaptive_mvs_ros::Run();
+  } catch (const std::exception& e) {
+    ROS_FATAL_STREAM("dataset_player: " << e.what());
+    return 1;
+  }
+}
