@@ -67,7 +67,8 @@ at::Tensor PlaneSweepWarp(const at::Tensor& src_features, const at::Tensor& K_re
     TORCH_CHECK(depths.size(2) == H && depths.size(3) == W, "per-pixel depths must be [B,D,",
                 H, ",", W, "], got ", depths.sizes());
   }
-  const auto options = src_features.options();
+  // Geometry in the cameras' precision (fp32 even when the features are fp16).
+  const auto options = K_ref.options();
   // x_src ~ K_src (R K_ref^-1 p d + t) = d * (A p) + b with A = K_src R K_ref^-1, b = K_src t:
   // the rotated rays are computed once and only scaled per plane.
   const at::Tensor R = T_src_ref.slice(1, 0, 3).slice(2, 0, 3);
@@ -84,7 +85,8 @@ at::Tensor PlaneSweepWarp(const at::Tensor& src_features, const at::Tensor& K_re
   const at::Tensor p_src =
       (rays.unsqueeze(2) * depth_view + b.unsqueeze(3)).view({B, 3, D * H * W});  // [B,3,DHW]
   const auto grid_inside = ToSamplingGrid(p_src, Hs, Ws);
-  const at::Tensor grid = grid_inside.first.view({B, D * H, W, 2});
+  const at::Tensor grid =
+      grid_inside.first.view({B, D * H, W, 2}).to(src_features.scalar_type());
   // grid_sampler(input, grid, interpolation=bilinear(0), padding=zeros(0), align_corners)
   const at::Tensor warped = at::grid_sampler(src_features, grid, 0, 0, true);  // [B,C,DH,W]
   return warped.view({B, C, D, H, W});
@@ -101,15 +103,16 @@ InverseWarpResult InverseWarp(const at::Tensor& src_image, const at::Tensor& dep
   const int64_t Hs = src_image.size(2), Ws = src_image.size(3);
   const int64_t H = depth_ref.size(2), W = depth_ref.size(3);
   CheckCameras(K_ref, K_src, T_src_ref, B);
-  const auto options = depth_ref.options();
+  const auto options = K_ref.options();
   const at::Tensor R = T_src_ref.slice(1, 0, 3).slice(2, 0, 3);
   const at::Tensor t = T_src_ref.slice(1, 0, 3).slice(2, 3, 4);
   const at::Tensor A = at::matmul(at::matmul(K_src, R), at::inverse(K_ref));
   const at::Tensor b = at::matmul(K_src, t);
   const at::Tensor rays = at::matmul(A, PixelGrid(H, W, options).unsqueeze(0));  // [B,3,HW]
-  const at::Tensor p_src = rays * depth_ref.view({B, 1, H * W}) + b;            // [B,3,HW]
+  const at::Tensor p_src =
+      rays * depth_ref.view({B, 1, H * W}).to(options.dtype()) + b;  // [B,3,HW]
   const auto grid_inside = ToSamplingGrid(p_src, Hs, Ws);
-  const at::Tensor grid = grid_inside.first.view({B, H, W, 2});
+  const at::Tensor grid = grid_inside.first.view({B, H, W, 2}).to(src_image.scalar_type());
   InverseWarpResult result;
   result.warped = at::grid_sampler(src_image, grid, 0, 0, true);  // [B,C,H,W]
   result.in_image = grid_inside.second.view({B, 1, H, W}).to(depth_ref.scalar_type());

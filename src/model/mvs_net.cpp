@@ -52,6 +52,10 @@ MvsNetImpl::MvsNetImpl(const MvsNetConfig& config) : config_(config) {
 
 MvsOutput MvsNetImpl::forward(const MvsInput& in, const ForwardOptions& options) {
   CheckMvsInput(in);
+  TORCH_CHECK(in.images.scalar_type() == feature->feature->weight.scalar_type(),
+              "images are ", in.images.scalar_type(), " but the network weights are ",
+              feature->feature->weight.scalar_type(), ": convert both (half precision: "
+              "model->to(torch::kHalf) and images.to(torch::kHalf), on CUDA)");
   const int64_t V = in.images.size(1);
   const int64_t h = in.images.size(3) / FeatureNetImpl::kStride;
   const int64_t w = in.images.size(4) / FeatureNetImpl::kStride;

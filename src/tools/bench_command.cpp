@@ -106,14 +106,16 @@ void Run(BenchOptions& o) {
   const torch::Device device = ApplyRuntimeOptions(o.runtime);
   AdaptiveMvsNet model = o.checkpoint.empty() ? AdaptiveMvsNet() : LoadCheckpoint(o.checkpoint, device);
   model->to(device);
-  std::printf("amvs bench: device %s, %d thread(s), %d repeat(s) after %d warm-up, %s weights\n",
-              device.str().c_str(), at::get_num_threads(), o.repeats, o.warmup,
-              o.checkpoint.empty() ? "random" : o.checkpoint.c_str());
+  if (o.runtime.half) model->to(torch::kHalf);
+  std::printf("amvs bench: device %s%s, %d thread(s), %d repeat(s) after %d warm-up, %s weights\n",
+              device.str().c_str(), o.runtime.half ? " fp16" : " fp32", at::get_num_threads(),
+              o.repeats, o.warmup, o.checkpoint.empty() ? "random" : o.checkpoint.c_str());
   std::printf("%-22s %10s %9s %10s %9s %12s %10s %10s\n", "config", "fwd s", "views/s", "GFLOP",
               "GFLOP/s", "fwd peak MiB", "adapt s", "adapt MiB");
   nlohmann::json results = nlohmann::json::array();
   for (const BenchConfig& c : configs) {
-    const MvsInput input = MakeInput(c, device);
+    MvsInput input = MakeInput(c, device);
+    if (o.runtime.half) input.images = input.images.to(torch::kHalf);
     const MvsNetFlops flops = CountMvsNetFlops(c.width, c.height, c.depths, c.sources);
     model->eval();
     ResetPeakRss();

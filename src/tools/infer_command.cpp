@@ -56,6 +56,7 @@ void Run(InferOptions& o) {
   CheckpointInfo info;
   AdaptiveMvsNet model = LoadCheckpoint(o.checkpoint, device, &info);
   model->eval();
+  if (o.runtime.half) model->to(torch::kHalf);
   const auto dataset = OpenDatasetFromCli(o.dataset);
   const size_t count = o.limit > 0 ? std::min(o.limit, dataset->size()) : dataset->size();
   std::cerr << "infer: " << count << " reference view(s) of " << dataset->format() << " data, "
@@ -83,7 +84,8 @@ void Run(InferOptions& o) {
                             "images"}) {
       CreateDirectories((scene_dir / sub).string());
     }
-    const MvsInput input = SampleToInput(sample, o.dataset.config.num_sources, device);
+    MvsInput input = SampleToInput(sample, o.dataset.config.num_sources, device);
+    if (o.runtime.half) input.images = input.images.to(torch::kHalf);
     const auto t0 = std::chrono::steady_clock::now();
     MvsOutput out;
     {

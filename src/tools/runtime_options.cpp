@@ -15,6 +15,7 @@ void AddRuntimeOptions(CLI::App* cmd, RuntimeOptions& o) {
   cmd->add_option("--device", o.device, "auto | cpu | cuda | cuda:N")->capture_default_str();
   cmd->add_option("--threads", o.threads, "CPU threads for LibTorch (0: one per core)")
       ->capture_default_str();
+  cmd->add_flag("--half", o.half, "fp16 weights and images (CUDA only; geometry stays fp32)");
 }
 
 torch::Device ApplyRuntimeOptions(const RuntimeOptions& o) {
@@ -22,18 +23,22 @@ torch::Device ApplyRuntimeOptions(const RuntimeOptions& o) {
   const int threads =
       o.threads > 0 ? o.threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
   at::set_num_threads(threads);
-  if (o.device == "auto") {
-    return torch::cuda::is_available() ? torch::Device(torch::kCUDA) : torch::Device(torch::kCPU);
-  }
   torch::Device device(torch::kCPU);
-  try {
-    device = torch::Device(o.device);
-  } catch (const c10::Error&) {
-    throw InputError("--device", "unknown device '" + o.device + "' (use auto, cpu or cuda)");
+  if (o.device == "auto") {
+    if (torch::cuda::is_available()) device = torch::Device(torch::kCUDA);
+  } else {
+    try {
+      device = torch::Device(o.device);
+    } catch (const c10::Error&) {
+      throw InputError("--device", "unknown device '" + o.device + "' (use auto, cpu or cuda)");
+    }
   }
   if (device.is_cuda() && !torch::cuda::is_available()) {
     throw InputError("--device", "CUDA requested but this LibTorch build or machine has no CUDA "
                                  "device; use --device cpu or build against a CUDA LibTorch");
+  }
+  if (o.half && !device.is_cuda()) {
+    throw InputError("--half", "half precision runs on CUDA only; drop --half on the CPU");
   }
   return device;
 }

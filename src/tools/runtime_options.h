@@ -14,6 +14,7 @@ namespace adaptive_mvs::tools {
 struct RuntimeOptions {
   std::string device = "auto";  // auto | cpu | cuda | cuda:N
   int threads = 0;              // intra-op threads; 0 = one per core
+  bool half = false;            // fp16 weights and images (CUDA only)
 };
 
 void AddRuntimeOptions(CLI::App* cmd, RuntimeOptions& options);

@@ -91,6 +91,40 @@ TEST(MvsNetTest, LeanInferencePathMatchesAutogradPath) {
                            1e-5));
 }
 
+TEST(MvsNetTest, HalfPrecisionOnCudaMatchesFp32) {
+  if (!at::hasCUDA()) GTEST_SKIP() << "no CUDA device: the fp16 path runs on CUDA only";
+  at::manual_seed(4);
+  AdaptiveMvsNet net;
+  net->eval();
+  net->to(at::kCUDA);
+  MvsInput in = RandomInput(1, 3, 64, 96, 16);
+  in.images = in.images.cuda();
+  in.intrinsics = in.intrinsics.cuda();
+  in.T_world_cam = in.T_world_cam.cuda();
+  in.depth_values = in.depth_values.cuda();
+  c10::InferenceMode guard;
+  const at::Tensor fp32 = net->forward(in).depth;
+  net->to(at::kHalf);
+  in.images = in.images.to(at::kHalf);
+  const at::Tensor fp16 = net->forward(in).depth;
+  EXPECT_EQ(fp16.scalar_type(), at::kFloat);  // depth regression promotes to the depths' dtype
+  EXPECT_LT((fp16 - fp32).abs().max().item<double>(), 0.05 * 2.0);  // 5 % of the depth range
+}
+
+TEST(MvsNetTest, MismatchedPrecisionIsRefusedClearly) {
+  AdaptiveMvsNet net;
+  net->eval();
+  MvsInput in = RandomInput(1, 2, 64, 64, 8);
+  in.images = in.images.to(at::kDouble);
+  c10::InferenceMode guard;
+  try {
+    net->forward(in);
+    FAIL() << "double images accepted by float weights";
+  } catch (const c10::Error& e) {
+    EXPECT_NE(std::string(e.what()).find("network weights are"), std::string::npos) << e.what();
+  }
+}
+
 TEST(MvsNetTest, ParameterNamesMirrorTheReferenceStateDict) {
   AdaptiveMvsNet net;
   const auto named = NamedTensors(*net);

@@ -1,5 +1,6 @@
-// Differentiable warping between views (LibTorch). Tensors stay on the device of their inputs;
-// all inputs of one call must share device and floating dtype. Sampling follows
+// Differentiable warping between views (LibTorch). Tensors stay on the device of their inputs,
+// which must share one device. Geometry is computed in the cameras' dtype; features and images
+// may be of lower precision (fp16 on CUDA) and are sampled in their own dtype. Sampling follows
 // grid_sample with align_corners=true: pixel centre u maps to u / ((W - 1) / 2) - 1.
 #pragma once
 
