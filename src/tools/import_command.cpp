@@ -3,6 +3,7 @@
 // for the .ckpt files that project's train.py writes.
 #include <CLI/CLI.hpp>
 #include <iostream>
+#include <torch/utils.h>
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/model/checkpoint.h"
@@ -68,7 +69,37 @@ void AddImportCommand(CLI::App& parent) {
   cmd->callback([opts]() { Run(*opts); });
 }
 
+struct InitOptions {
+  std::string output;
+  MvsNetConfig config;
+  std::string depth_sampling = "depth";
+  uint64_t seed = 0;
+};
+
+void AddInitCommand(CLI::App& parent) {
+  auto opts = std::make_shared<InitOptions>();
+  CLI::App* cmd = parent.add_subcommand(
+      "init-weights", "Write a freshly initialised checkpoint (training from scratch, pipeline "
+                      "checks)");
+  cmd->add_option("output", opts->output, "Checkpoint to write")->required();
+  cmd->add_option("--num-depths", opts->config.num_depths, "D")->capture_default_str();
+  cmd->add_option("--depth-sampling", opts->depth_sampling, "depth | inverse_depth")
+      ->capture_default_str();
+  cmd->add_option("--seed", opts->seed, "Initialisation seed")->capture_default_str();
+  cmd->callback([opts]() {
+    opts->config.depth_sampling = ParseDepthSampling(opts->depth_sampling);
+    torch::manual_seed(opts->seed);
+    AdaptiveMvsNet model(opts->config);
+    CheckpointInfo info;
+    info.config = opts->config;
+    info.description = "random initialisation, seed " + std::to_string(opts->seed);
+    SaveCheckpoint(opts->output, *model, info);
+    std::cout << "wrote " << opts->output << " (" << info.description << ")\n";
+  });
+}
+
 const CommandRegistration kRegistration(80, AddImportCommand);
+const CommandRegistration kInitRegistration(81, AddInitCommand);
 
 }  // namespace
 }  // namespace adaptive_mvs::tools
