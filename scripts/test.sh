@@ -8,7 +8,10 @@ set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
 jobs=$(nproc)
+# ccache (when installed) serves recompiles of unchanged files, also through the precompiled
+# LibTorch headers.
 export CCACHE_BASEDIR="$root" CCACHE_NOHASHDIR=1
+export CCACHE_SLOPPINESS=pch_defines,time_macros,include_file_mtime,include_file_ctime
 
 echo "== 1/3 core-only build (BUILD_ROS=OFF) =="
 BUILD_ROS=OFF BUILD_DIR="$root/build-core" bash scripts/build.sh
