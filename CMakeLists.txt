@@ -79,7 +79,6 @@ if(AMVS_PRECOMPILED_HEADERS)
   target_precompile_headers(adaptive_mvs_core PRIVATE <ATen/ATen.h> <torch/nn/module.h>
     <torch/nn/modules/conv.h> <torch/nn/modules/batchnorm.h>)
 endif()
-target_compile_definitions(adaptive_mvs_core PUBLIC AMVS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # ---------------------------------------------------------------------------------------------
 # The command-line tools: one program, `amvs`, with subcommands. The rosbag subcommands live
@@ -148,6 +147,7 @@ if(AMVS_BUILD_TESTS)
     get_filename_component(test_name ${test_source} NAME_WE)
     add_executable(${test_name} ${test_source})
     target_include_directories(${test_name} PRIVATE ${PROJECT_SOURCE_DIR}/test)
+    target_compile_definitions(${test_name} PRIVATE AMVS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
     if(test_source MATCHES "/test/ros/")
       target_link_libraries(${test_name} PRIVATE adaptive_mvs_ros GTest::gtest GTest::gtest_main)
     else()

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Builds adaptive_mvs the three supported ways and runs every test:
 #   1. core only (BUILD_ROS=OFF: no ROS, no catkin), with its tests;
-#   2. inside a catkin workspace with catkin_make (the package symlinked into ws/src), and the
+#   2. inside a catkin workspace with catkin_make (the package symlinked into <ws>/src), and the
 #      node tests with rostest (a real master) against that workspace;
 #   3. standalone CMake with the ROS adapter (build/), with all tests -- the final report.
 set -euo pipefail
@@ -18,7 +18,14 @@ BUILD_ROS=OFF BUILD_DIR="$root/build-core" bash scripts/build.sh
 (cd build-core && ctest --output-on-failure -j"$jobs")
 
 echo "== 2/3 catkin workspace build (catkin_make) and rostest =="
-ws="$root/ws"
+# The workspace lives outside the repository: a symlink to the package inside its own tree
+# would make ROS's file lookups recurse. AMVS_CATKIN_WS keeps it somewhere for inspection.
+if [ -n "${AMVS_CATKIN_WS:-}" ]; then
+  ws=$AMVS_CATKIN_WS
+else
+  ws=$(mktemp -d /tmp/adaptive_mvs_ws.XXXXXX)
+  trap 'rm -rf "$ws"' EXIT
+fi
 mkdir -p "$ws/src"
 ln -sfn "$root" "$ws/src/adaptive_mvs"
 (cd "$ws" && catkin_make -DPYTHON_EXECUTABLE=/usr/bin/python3 -DAMVS_BUILD_TESTS=OFF \
@@ -37,8 +44,8 @@ rm -rf "$ws/test_data"
   export PATH="/usr/bin:$PATH"
   # shellcheck disable=SC1091
   source "$ws/devel/setup.bash"
-  for t in dataset_player.test; do
-    rostest adaptive_mvs "$t" dataset:="$ws/test_data/indoor-room_0"
+  for t in "$root"/test/ros/*.test; do
+    rostest "$t" dataset:="$ws/test_data/indoor-room_0"
   done
 )
 
