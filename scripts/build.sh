@@ -8,7 +8,8 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 build_dir=${BUILD_DIR:-$root/build}
 args=(-S "$root" -B "$build_dir" -DPYTHON_EXECUTABLE=/usr/bin/python3 -DBUILD_ROS="${BUILD_ROS:-ON}")
 [ -n "${Torch_DIR:-}" ] && args+=(-DTorch_DIR="$Torch_DIR")
-cmake "${args[@]}" ${CMAKE_ARGS:-} >"$build_dir.configure.log" 2>&1 || {
-  cat "$build_dir.configure.log"; exit 1; }
+mkdir -p "$build_dir"
+cmake "${args[@]}" ${CMAKE_ARGS:-} >"$build_dir/configure.log" 2>&1 || {
+  cat "$build_dir/configure.log"; exit 1; }
 cmake --build "$build_dir" -j"$(nproc)"
 echo "build.sh: built into $build_dir"
