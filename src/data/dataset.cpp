@@ -64,6 +64,17 @@ void MultiViewDataset::CheckIndex(size_t i) const {
   }
 }
 
+std::vector<std::string> SortedSubdirectories(const std::string& dir) {
+  std::vector<std::string> dirs;
+  std::error_code ec;
+  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+    std::error_code ec_dir;
+    if (fs::is_directory(it->path(), ec_dir)) dirs.push_back(it->path().string());
+  }
+  std::sort(dirs.begin(), dirs.end());
+  return dirs;
+}
+
 std::vector<std::string> DatasetFormats() {
   return {"dtu-train", "dtu-test", "blendedmvs", "rgbd", "middlebury", "colmap"};
 }
@@ -77,16 +88,6 @@ bool IsDir(const fs::path& p) {
 bool IsFile(const fs::path& p) {
   std::error_code ec;
   return fs::is_regular_file(p, ec);
-}
-
-std::vector<fs::path> SubDirs(const fs::path& dir) {
-  std::vector<fs::path> dirs;
-  std::error_code ec;
-  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
-    if (IsDir(it->path())) dirs.push_back(it->path());
-  }
-  std::sort(dirs.begin(), dirs.end());
-  return dirs;
 }
 
 bool HasFileMatching(const fs::path& dir, const std::string& suffix,
@@ -139,7 +140,7 @@ FormatDetection DetectDatasetFormat(const std::string& path) {
     return {"dtu-test", "cams/, images/ and pair.txt (one MVSNet-format scene)"};
   }
   int blended = 0, dtu = 0;
-  for (const auto& d : SubDirs(p)) {
+  for (const fs::path d : SortedSubdirectories(p.string())) {
     if (MvsnetDataset::IsBlendedMvsScene(d.string())) ++blended;
     if (MvsnetDataset::IsDtuTestScene(d.string())) ++dtu;
   }

@@ -33,16 +33,6 @@ std::string ImageProblem(const std::string& path) {
   return "";
 }
 
-std::vector<fs::path> SortedSubDirs(const fs::path& dir) {
-  std::vector<fs::path> dirs;
-  std::error_code ec;
-  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
-    if (IsDir(it->path())) dirs.push_back(it->path());
-  }
-  std::sort(dirs.begin(), dirs.end());
-  return dirs;
-}
-
 const char* LayoutName(MvsnetLayout layout) {
   switch (layout) {
     case MvsnetLayout::kDtuTrain:
@@ -138,7 +128,7 @@ MvsnetDataset::MvsnetDataset(MvsnetLayout layout, const std::string& root,
                        "Cameras/pair.txt and Rectified/scan*_train/ (point at the folder "
                        "holding Cameras/ and Rectified/)");
     }
-    for (const auto& d : SortedSubDirs(r / "Rectified")) {
+    for (const fs::path d : SortedSubdirectories((r / "Rectified").string())) {
       const std::string dir_name = d.filename().string();
       const std::string suffix = "_train";
       if (dir_name.rfind("scan", 0) != 0) continue;
@@ -163,7 +153,7 @@ MvsnetDataset::MvsnetDataset(MvsnetLayout layout, const std::string& root,
       const std::string name = normal.filename().string();
       found.push_back({name, r.string(), {}, {}});
     } else {
-      for (const auto& d : SortedSubDirs(r)) {
+      for (const fs::path d : SortedSubdirectories(r.string())) {
         if (!is_scene(d.string())) continue;
         const std::string name = d.filename().string();
         if (SceneSelected(config_, name)) found.push_back({name, d.string(), {}, {}});

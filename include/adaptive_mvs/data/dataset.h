@@ -143,6 +143,8 @@ std::unique_ptr<MultiViewDataset> OpenDataset(const std::string& format, const s
                                               const DatasetConfig& config = {});
 
 // Helpers shared by the readers.
+// The sub-folders of `dir`, sorted by name; empty when it cannot be listed.
+std::vector<std::string> SortedSubdirectories(const std::string& dir);
 // 8- or 16-bit colour or grey image -> CV_32FC3 RGB in [0, 1]. Throws InputError naming the file.
 cv::Mat ReadRgbImage(const std::string& path);
 // 255 where depth is finite and > 0; sets every other depth to 0 (the "invalid" value).
