@@ -35,6 +35,9 @@ find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(Threads REQUIRED)
+find_package(yaml-cpp REQUIRED)
+# Point clouds for fusion, the map and evaluation: only the parts that do not pull in VTK.
+find_package(PCL 1.10 REQUIRED COMPONENTS common kdtree search)
 
 if(BUILD_ROS)
   set(AMVS_ROS_DEPS roscpp std_msgs sensor_msgs geometry_msgs cv_bridge image_transport tf2_ros)
@@ -69,8 +72,10 @@ endif()
 add_library(adaptive_mvs_core ${AMVS_CORE_SOURCES})
 target_include_directories(adaptive_mvs_core PUBLIC
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
+target_include_directories(adaptive_mvs_core SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
+target_compile_definitions(adaptive_mvs_core PUBLIC ${PCL_DEFINITIONS})
 target_link_libraries(adaptive_mvs_core PUBLIC ${TORCH_LIBRARIES} ${OpenCV_LIBS} Eigen3::Eigen
-  Threads::Threads)
+  Threads::Threads ${PCL_LIBRARIES} yaml-cpp)
 target_compile_options(adaptive_mvs_core PRIVATE -Wall -Wextra)
 # LibTorch's headers dominate compile time on small machines: precompile the ones the model,
 # loss and learning code share.
