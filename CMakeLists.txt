@@ -75,7 +75,7 @@ target_include_directories(adaptive_mvs_core PUBLIC
 target_include_directories(adaptive_mvs_core SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
 target_compile_definitions(adaptive_mvs_core PUBLIC ${PCL_DEFINITIONS})
 target_link_libraries(adaptive_mvs_core PUBLIC ${TORCH_LIBRARIES} ${OpenCV_LIBS} Eigen3::Eigen
-  Threads::Threads ${PCL_LIBRARIES} yaml-cpp)
+  Threads::Threads ${PCL_LIBRARIES} yaml-cpp nlohmann_json::nlohmann_json)
 target_compile_options(adaptive_mvs_core PRIVATE -Wall -Wextra)
 # LibTorch's headers dominate compile time on small machines: precompile the ones the model,
 # loss and learning code share.

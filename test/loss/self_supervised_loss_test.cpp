@@ -86,6 +86,35 @@ TEST(SelfSupervisedLossTest, NonFiniteInputsAreCaught) {
   }
 }
 
+// The -log(C_tau) regulariser: a constant mask c on every view costs gamma_photo * c * e -
+// gamma_mask * log(c) for photometric error e, so lowering the mask pays only where e is large,
+// and the mask cannot collapse to 0.
+TEST(SelfSupervisedLossTest, MaskRegulariserKeepsMaskWhereConsistent) {
+  const MvsInput in = PlaneScene(3);
+  auto loss_with_mask = [&](double depth, double c) {
+    MvsOutput out;
+    out.depth = at::full({1, kH / 4, kW / 4}, depth);
+    out.views = SynthesizeViews(in, out.depth, &out.reference_small);
+    for (auto& v : out.views) v.c_tau = at::full_like(v.c_proj, c);
+    return SelfSupervisedLoss(out);
+  };
+  const double true_1 = loss_with_mask(kPlaneDepth, 1.0).total.item<double>();
+  const double true_half = loss_with_mask(kPlaneDepth, 0.5).total.item<double>();
+  EXPECT_LT(true_1, true_half);  // consistent pixels keep their mask at 1
+  const LossTerms tiny = loss_with_mask(kPlaneDepth, 1e-3);
+  EXPECT_GT(tiny.total.item<double>(), 1.0);  // collapsing the mask is expensive
+  EXPECT_NEAR(tiny.mean_confidence, 1e-3, 1e-6);
+  EXPECT_NEAR(tiny.mask, 0.5 * -std::log(1e-3), 1e-3);
+
+  SelfSupervisedLossConfig no_reg;
+  no_reg.gamma_mask = 0;
+  MvsOutput out;
+  out.depth = at::full({1, kH / 4, kW / 4}, kPlaneDepth * 1.5);
+  out.views = SynthesizeViews(in, out.depth, &out.reference_small);
+  for (auto& v : out.views) v.c_tau = at::full_like(v.c_proj, 1e-3);
+  EXPECT_LT(SelfSupervisedLoss(out, no_reg).photometric, 1e-2);  // what the regulariser prevents
+}
+
 TEST(ImageLossesTest, SsimOfIdenticalImagesIsOne) {
   const at::Tensor x = at::rand({2, 3, 16, 20});
   EXPECT_TRUE(at::allclose(Ssim(x, x), at::ones_like(x), 1e-5, 1e-5));

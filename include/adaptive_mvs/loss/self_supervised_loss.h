@@ -14,6 +14,11 @@ struct SelfSupervisedLossConfig {
   double gamma_photo = 5.0;
   double gamma_ssim = 1.0;
   double gamma_smooth = 0.01;
+  // Weight of mean(-log C_tau) over in-image pixels. Without it the photometric term alone is
+  // minimised by C_tau = 0 everywhere; with it a pixel's mask drops below 1 only where its
+  // photometric error exceeds gamma_mask / gamma_photo (0.1 by default), i.e. where the
+  // reference is not seen consistently (occlusion, specularity, moving objects).
+  double gamma_mask = 0.5;
   // Use C_tau (when the forward pass produced it) to weight the photometric term.
   bool use_confidence_mask = true;
 };
@@ -21,8 +26,9 @@ struct SelfSupervisedLossConfig {
 struct LossTerms {
   at::Tensor total;  // differentiable scalar
   // Components for logging (already weighted, summed over views).
-  double photometric = 0, ssim = 0, smoothness = 0;
+  double photometric = 0, ssim = 0, smoothness = 0, mask = 0;
   double valid_fraction = 0;  // mean C_proj over views
+  double mean_confidence = 0;  // mean C_tau over in-image pixels (1 when there is no mask)
   std::string ToString() const;
 };
 

@@ -1,0 +1,99 @@
+// Everything a training run needs to be reproduced: the mode, the optimisation, the losses, the
+// data preparation and the bookkeeping. Defaults are the paper's values (DESIGN.md section 1)
+// where it states one. One table of fields drives the YAML file, the command-line flags and the
+// config.yaml a run writes, so every value can be set in either place.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "adaptive_mvs/geometry/depth_hypotheses.h"
+
+namespace adaptive_mvs {
+
+enum class TrainMode { kSupervised, kSelfSupervised, kMeta, kFinetune };
+
+// "sup", "self", "meta", "finetune".
+std::string TrainModeName(TrainMode mode);
+// Throws InputError(source, ...) listing the valid names.
+TrainMode ParseTrainMode(const std::string& name, const std::string& source);
+
+struct TrainConfig {
+  TrainMode mode = TrainMode::kSupervised;
+  int64_t iterations = 1000;  // optimiser steps (meta: meta-iterations)
+  int batch_size = 1;         // samples stacked per forward pass (sup, self, finetune)
+  int accumulate = 1;         // forward passes whose gradients are summed per step
+  // Learning rate of the (outer) optimiser; <= 0 = the mode's default: sup/self 1e-3,
+  // meta beta = 1e-4, finetune 1e-7 (the paper's values for meta and fine-tuning).
+  double lr = 0;
+  std::string optimizer = "adam";  // adam | sgd (outer optimiser)
+  double weight_decay = 0;
+  std::string lr_schedule = "step";  // constant | step | cosine
+  double lr_decay = 0.9;             // step: multiply by this ...
+  int64_t lr_decay_every = 10000;    // ... every this many steps
+  double grad_clip = 1.0;            // max global gradient norm; <= 0 = no clipping
+
+  // Meta-learning (Algorithm 1): k inner SGD steps on L_self with rate alpha, one per example.
+  int meta_k = 3;
+  double meta_alpha = 1e-4;
+  // Every n-th reference of a scene is kept for the outer (validation) example of its tasks;
+  // the others feed the inner loop.
+  int meta_outer_every = 4;
+
+  // Fine-tuning.
+  bool freeze_confidence = false;  // keep tau fixed in sup/self/meta too (finetune always does)
+  bool freeze_bn = false;         // BatchNorm uses and keeps its running statistics
+
+  // Self-supervised loss.
+  bool use_confidence_mask = true;  // false: C_tau is neither used nor trained
+  double gamma_photo = 5.0;
+  double gamma_ssim = 1.0;
+  double gamma_smooth = 0.01;
+  double gamma_mask = 0.5;  // -log(C_tau) regulariser, keeps the mask from collapsing to 0
+
+  // Data preparation.
+  int num_sources = 2;   // N (paper: 2 for training)
+  int num_depths = 64;   // D
+  std::string depth_sampling = "inverse_depth";  // uniform_depth | inverse_depth
+  double depth_min = 0;  // both > 0: this range for every sample; else the data's own
+  double depth_max = 0;
+  int width = 320;  // every sample resized to this (multiples of 32); 0 = the data's size
+  int height = 256;
+  bool cache_samples = true;  // keep prepared tensors in memory (small datasets)
+
+  // Bookkeeping.
+  int64_t val_every = 200;  // steps between validations (0 = only at the start and the end)
+  int val_samples = 32;     // validation samples used (0 = all)
+  std::vector<double> abs_thresholds = {0.05, 0.1};  // "within X" metrics (data units)
+  int64_t checkpoint_every = 200;
+  int64_t log_every = 10;
+  uint64_t seed = 1;
+  int threads = 0;  // intra-op threads; 0 = hardware concurrency
+  std::string device = "cpu";
+
+  // Depth sampling as the enum; throws InputError for an unknown name.
+  DepthSampling depth_sampling_enum() const;
+  // The learning rate after applying the mode's default.
+  double effective_lr() const;
+  // Throws InputError naming the field and the valid range.
+  void Validate() const;
+};
+
+// One entry per TrainConfig field: its name (as in YAML and --name on the command line), a
+// help line, and accessors converting from / to text.
+struct TrainConfigField {
+  std::string name;
+  std::string help;
+  std::function<void(TrainConfig&, const std::string&)> set;  // throws InputError
+  std::function<std::string(const TrainConfig&)> get;
+};
+const std::vector<TrainConfigField>& TrainConfigFields();
+
+// Applies a YAML mapping (file) of field names to values on top of `config`. Unknown keys and
+// malformed values are InputErrors naming the file and the key.
+void LoadTrainConfigYaml(const std::string& path, TrainConfig* config);
+// The whole config as YAML text (what a run saves as config.yaml).
+std::string TrainConfigToYaml(const TrainConfig& config);
+
+}  // namespace adaptive_mvs

@@ -1,0 +1,70 @@
+// Samples of one or more datasets prepared for training: resized to the training size, turned
+// into network tensors with the ground truth on the depth grid, optionally cached, and grouped by
+// scene so that meta-learning can draw one task per scene.
+#pragma once
+
+#include <torch/types.h>
+
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "adaptive_mvs/data/dataset.h"
+#include "adaptive_mvs/model/mvs_net.h"
+
+namespace adaptive_mvs {
+
+struct TrainConfig;
+
+struct TrainingExample {
+  std::string name;        // "<dataset scene>/ref <id>"
+  MvsInput input;          // [1,V,...]
+  torch::Tensor depth_gt;  // [1,h,w] on the depth grid; undefined without ground truth
+  torch::Tensor mask_gt;   // [1,h,w] bool
+};
+
+// Examples stacked into one batch (equal sizes).
+TrainingExample StackExamples(const std::vector<TrainingExample>& examples);
+
+class TrainingData {
+ public:
+  // Opens every "FORMAT:PATH" or "PATH" (format detected) in `sources` with the data settings of
+  // `config`. Throws InputError when a dataset cannot be opened or none has samples.
+  TrainingData(const std::vector<std::string>& sources, const TrainConfig& config,
+               const torch::Device& device);
+
+  size_t size() const { return entries_.size(); }
+  // Scene keys ("<source index>:<scene>") with their sample indices, in a fixed order.
+  const std::vector<std::pair<std::string, std::vector<size_t>>>& scenes() const {
+    return scenes_;
+  }
+  const std::string& name(size_t i) const { return entries_.at(i).name; }
+  bool has_ground_truth(size_t i);
+  // Loads (or returns the cached) example i. Thread-safe.
+  TrainingExample Get(size_t i);
+  // One paragraph per dataset.
+  std::string Describe() const;
+
+ private:
+  struct Entry {
+    size_t dataset;
+    size_t index;
+    std::string name;
+  };
+  std::vector<std::unique_ptr<MultiViewDataset>> datasets_;
+  std::vector<Entry> entries_;
+  std::vector<std::pair<std::string, std::vector<size_t>>> scenes_;
+  int width_, height_, num_sources_, num_depths_;
+  DepthSampling sampling_;
+  bool cache_;
+  torch::Device device_;
+  std::mutex mutex_;
+  std::map<size_t, TrainingExample> cached_;
+};
+
+// The DatasetConfig a TrainConfig implies (sources, D, sampling, range).
+DatasetConfig DatasetConfigFor(const TrainConfig& config);
+
+}  // namespace adaptive_mvs

@@ -1,0 +1,88 @@
+#include "adaptive_mvs/learn/objectives.h"
+
+#include <ATen/ATen.h>
+
+#include <cmath>
+
+#include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/learn/train_config.h"
+#include "adaptive_mvs/loss/image_losses.h"
+
+namespace adaptive_mvs {
+
+SelfSupervisedLossConfig SelfLossConfigFor(const TrainConfig& config) {
+  SelfSupervisedLossConfig c;
+  c.gamma_photo = config.gamma_photo;
+  c.gamma_ssim = config.gamma_ssim;
+  c.gamma_smooth = config.gamma_smooth;
+  c.gamma_mask = config.use_confidence_mask ? config.gamma_mask : 0.0;
+  c.use_confidence_mask = config.use_confidence_mask;
+  return c;
+}
+
+torch::Tensor SupervisedObjective(AdaptiveMvsNetImpl& model, const TrainingExample& example,
+                                  MvsOutput* output) {
+  if (!example.depth_gt.defined()) {
+    throw InputError(example.name, "supervised training needs ground-truth depth, and this "
+                                   "sample has none (use mode self, or data with depth)");
+  }
+  MvsOutput out = model.forward(example.input);
+  const torch::Tensor loss = SupervisedL1(out.depth, example.depth_gt, example.mask_gt);
+  if (!torch::isfinite(loss).item<bool>()) {
+    throw NonFiniteLossError(example.name + ": supervised loss is NaN or Inf (check the depth "
+                                            "range and ground truth, or lower the rate)");
+  }
+  if (output) *output = std::move(out);
+  return loss;
+}
+
+LossTerms SelfSupervisedObjective(AdaptiveMvsNetImpl& model, const TrainingExample& example,
+                                  const SelfSupervisedLossConfig& config, MvsOutput* output) {
+  ForwardOptions options;
+  options.synthesize_views = true;
+  MvsOutput out = model.forward(example.input, options);
+  LossTerms terms;
+  try {
+    terms = SelfSupervisedLoss(out, config);
+  } catch (const NonFiniteLossError& e) {
+    throw NonFiniteLossError(example.name + ": " + e.what());
+  }
+  if (output) *output = std::move(out);
+  return terms;
+}
+
+DepthErrorAccumulator::DepthErrorAccumulator(std::vector<double> abs_thresholds)
+    : thresholds_(std::move(abs_thresholds)), sum_within_(thresholds_.size(), 0.0) {}
+
+void DepthErrorAccumulator::Add(const torch::Tensor& depth, const torch::Tensor& depth_gt,
+                                const torch::Tensor& mask) {
+  const torch::Tensor d = depth.detach().to(torch::kCPU, torch::kDouble);
+  const torch::Tensor g = depth_gt.detach().to(torch::kCPU, torch::kDouble);
+  torch::Tensor valid = mask.to(torch::kCPU).to(torch::kBool) & (g > 0) & torch::isfinite(g) &
+                        torch::isfinite(d);
+  const torch::Tensor dv = d.masked_select(valid), gv = g.masked_select(valid);
+  const int64_t n = dv.numel();
+  if (n == 0) return;
+  const torch::Tensor err = (dv - gv).abs();
+  count_ += n;
+  sum_abs_ += err.sum().item<double>();
+  sum_abs_rel_ += (err / gv).sum().item<double>();
+  sum_sq_ += (err * err).sum().item<double>();
+  const torch::Tensor ratio = torch::max(dv / gv, gv / dv.clamp_min(1e-12));
+  sum_delta_ += (ratio < 1.25).sum().item<double>();
+  for (size_t i = 0; i < thresholds_.size(); ++i) {
+    sum_within_[i] += (err < thresholds_[i]).sum().item<double>();
+  }
+}
+
+double DepthErrorAccumulator::abs_rel() const { return count_ ? sum_abs_rel_ / count_ : NAN; }
+double DepthErrorAccumulator::mae() const { return count_ ? sum_abs_ / count_ : NAN; }
+double DepthErrorAccumulator::rmse() const { return count_ ? std::sqrt(sum_sq_ / count_) : NAN; }
+double DepthErrorAccumulator::delta_125() const { return count_ ? sum_delta_ / count_ : NAN; }
+double DepthErrorAccumulator::within(size_t i) const {
+  return count_ ? sum_within_.at(i) / count_ : NAN;
+}
+
+bool IsConfidenceParameter(const std::string& name) { return name.rfind("confidence.", 0) == 0; }
+
+}  // namespace adaptive_mvs

@@ -1,0 +1,315 @@
+#include "adaptive_mvs/learn/train_config.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+#include <iomanip>
+#include <limits>
+#include <set>
+#include <sstream>
+
+#include "adaptive_mvs/common/error.h"
+
+namespace adaptive_mvs {
+namespace {
+
+std::string Trim(const std::string& s) {
+  const size_t a = s.find_first_not_of(" \t");
+  if (a == std::string::npos) return "";
+  const size_t b = s.find_last_not_of(" \t");
+  return s.substr(a, b - a + 1);
+}
+
+double ParseDouble(const std::string& text, const std::string& name) {
+  const std::string t = Trim(text);
+  size_t used = 0;
+  double v = 0;
+  try {
+    v = std::stod(t, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used == 0 || used != t.size() || !std::isfinite(v)) {
+    throw InputError(name, "expected a number, found '" + text + "'");
+  }
+  return v;
+}
+
+int64_t ParseInt(const std::string& text, const std::string& name) {
+  const double v = ParseDouble(text, name);
+  if (v != std::floor(v) || std::fabs(v) > 9e15) {
+    throw InputError(name, "expected a whole number, found '" + text + "'");
+  }
+  return static_cast<int64_t>(v);
+}
+
+bool ParseBool(const std::string& text, const std::string& name) {
+  const std::string t = Trim(text);
+  if (t == "true" || t == "1" || t == "yes" || t == "on") return true;
+  if (t == "false" || t == "0" || t == "no" || t == "off") return false;
+  throw InputError(name, "expected true or false, found '" + text + "'");
+}
+
+std::string FormatDouble(double v) {
+  std::ostringstream s;
+  s << std::setprecision(std::numeric_limits<double>::max_digits10) << v;
+  // Shortest text that reads back to the same value.
+  for (int p = 1; p <= std::numeric_limits<double>::max_digits10; ++p) {
+    std::ostringstream t;
+    t << std::setprecision(p) << v;
+    if (std::stod(t.str()) == v) return t.str();
+  }
+  return s.str();
+}
+
+std::vector<double> ParseDoubleList(const std::string& text, const std::string& name) {
+  std::string t = Trim(text);
+  if (!t.empty() && t.front() == '[' && t.back() == ']') t = t.substr(1, t.size() - 2);
+  std::vector<double> out;
+  std::stringstream s(t);
+  std::string token;
+  while (std::getline(s, token, ',')) {
+    if (Trim(token).empty()) continue;
+    out.push_back(ParseDouble(token, name));
+  }
+  return out;
+}
+
+template <typename T>
+TrainConfigField Field(const std::string& name, const std::string& help, T TrainConfig::*member) {
+  TrainConfigField f;
+  f.name = name;
+  f.help = help;
+  f.set = [member, name](TrainConfig& c, const std::string& v) {
+    if constexpr (std::is_same_v<T, bool>) {
+      c.*member = ParseBool(v, name);
+    } else if constexpr (std::is_same_v<T, double>) {
+      c.*member = ParseDouble(v, name);
+    } else if constexpr (std::is_same_v<T, std::string>) {
+      c.*member = Trim(v);
+    } else if constexpr (std::is_same_v<T, std::vector<double>>) {
+      c.*member = ParseDoubleList(v, name);
+    } else if constexpr (std::is_same_v<T, uint64_t>) {
+      const int64_t i = ParseInt(v, name);
+      if (i < 0) throw InputError(name, "must not be negative, got " + v);
+      c.*member = static_cast<uint64_t>(i);
+    } else {
+      const int64_t i = ParseInt(v, name);
+      if (i < std::numeric_limits<T>::min() || i > std::numeric_limits<T>::max()) {
+        throw InputError(name, "value " + v + " is out of range");
+      }
+      c.*member = static_cast<T>(i);
+    }
+  };
+  f.get = [member](const TrainConfig& c) -> std::string {
+    if constexpr (std::is_same_v<T, bool>) {
+      return c.*member ? "true" : "false";
+    } else if constexpr (std::is_same_v<T, double>) {
+      return FormatDouble(c.*member);
+    } else if constexpr (std::is_same_v<T, std::string>) {
+      return c.*member;
+    } else if constexpr (std::is_same_v<T, std::vector<double>>) {
+      std::string s = "[";
+      for (size_t i = 0; i < (c.*member).size(); ++i) {
+        s += (i ? ", " : "") + FormatDouble((c.*member)[i]);
+      }
+      return s + "]";
+    } else {
+      return std::to_string(c.*member);
+    }
+  };
+  return f;
+}
+
+void Require(bool ok, const std::string& name, const std::string& what) {
+  if (!ok) throw InputError(name, what);
+}
+
+}  // namespace
+
+std::string TrainModeName(TrainMode mode) {
+  switch (mode) {
+    case TrainMode::kSupervised: return "sup";
+    case TrainMode::kSelfSupervised: return "self";
+    case TrainMode::kMeta: return "meta";
+    case TrainMode::kFinetune: return "finetune";
+  }
+  return "?";
+}
+
+TrainMode ParseTrainMode(const std::string& name, const std::string& source) {
+  for (TrainMode m : {TrainMode::kSupervised, TrainMode::kSelfSupervised, TrainMode::kMeta,
+                      TrainMode::kFinetune}) {
+    if (TrainModeName(m) == Trim(name)) return m;
+  }
+  throw InputError(source, "unknown training mode '" + name +
+                               "'; use sup (supervised), self (self-supervised), meta "
+                               "(first-order MAML) or finetune (self-supervised, tau frozen)");
+}
+
+DepthSampling TrainConfig::depth_sampling_enum() const {
+  try {
+    return ParseDepthSampling(depth_sampling);
+  } catch (const std::exception&) {
+    throw InputError("depth_sampling", "unknown sampling '" + depth_sampling +
+                                           "'; use uniform_depth or inverse_depth");
+  }
+}
+
+double TrainConfig::effective_lr() const {
+  if (lr > 0) return lr;
+  switch (mode) {
+    case TrainMode::kMeta: return 1e-4;
+    case TrainMode::kFinetune: return 1e-7;
+    default: return 1e-3;
+  }
+}
+
+void TrainConfig::Validate() const {
+  Require(iterations >= 0, "iterations", "must be >= 0");
+  Require(batch_size >= 1 && batch_size <= 64, "batch_size", "must be 1..64");
+  Require(accumulate >= 1 && accumulate <= 1024, "accumulate", "must be 1..1024");
+  Require(optimizer == "adam" || optimizer == "sgd", "optimizer",
+          "unknown optimiser '" + optimizer + "'; use adam or sgd");
+  Require(lr_schedule == "constant" || lr_schedule == "step" || lr_schedule == "cosine",
+          "lr_schedule", "unknown schedule '" + lr_schedule + "'; use constant, step or cosine");
+  Require(lr_decay > 0 && lr_decay <= 1, "lr_decay", "must be in (0, 1]");
+  Require(lr_decay_every >= 1, "lr_decay_every", "must be >= 1");
+  Require(weight_decay >= 0, "weight_decay", "must be >= 0");
+  Require(meta_k >= 1 && meta_k <= 100, "meta_k", "must be 1..100 inner steps");
+  Require(meta_alpha >= 0, "meta_alpha", "must be >= 0");
+  Require(meta_outer_every >= 2, "meta_outer_every",
+          "must be >= 2 (every n-th reference is an outer example, the rest inner examples)");
+  Require(gamma_photo >= 0 && gamma_ssim >= 0 && gamma_smooth >= 0 && gamma_mask >= 0,
+          "gamma_*", "loss weights must be >= 0");
+  Require(num_sources >= 1 && num_sources <= 16, "num_sources", "must be 1..16");
+  Require(num_depths >= 8 && num_depths % 8 == 0, "num_depths",
+          "must be a multiple of 8 (the cost-regularisation U-Net halves D three times), "
+          "got " + std::to_string(num_depths));
+  depth_sampling_enum();
+  Require(depth_min >= 0 && depth_max >= 0, "depth_min/depth_max", "must be >= 0");
+  Require((depth_min == 0 && depth_max == 0) || (depth_min > 0 && depth_max > depth_min),
+          "depth_min/depth_max",
+          "give both with 0 < depth_min < depth_max, or neither (the data's own ranges)");
+  Require((width == 0) == (height == 0), "width/height", "give both or neither");
+  Require(width % 32 == 0 && height % 32 == 0 && width >= 0 && height >= 0, "width/height",
+          "must be multiples of 32 (the depth grid is 1/4 size and its sides must divide by 8), "
+          "got " + std::to_string(width) + "x" + std::to_string(height));
+  Require(val_every >= 0 && checkpoint_every >= 0 && log_every >= 1, "val_every/...",
+          "val_every and checkpoint_every must be >= 0, log_every >= 1");
+  Require(val_samples >= 0, "val_samples", "must be >= 0");
+  for (double t : abs_thresholds) Require(t > 0, "abs_thresholds", "thresholds must be > 0");
+  Require(threads >= 0 && threads <= 1024, "threads", "must be 0..1024");
+  Require(!device.empty(), "device", "must be cpu, cuda or cuda:N");
+}
+
+const std::vector<TrainConfigField>& TrainConfigFields() {
+  static const std::vector<TrainConfigField> fields = [] {
+    using C = TrainConfig;
+    std::vector<TrainConfigField> f;
+    TrainConfigField mode;
+    mode.name = "mode";
+    mode.help = "sup | self | meta | finetune";
+    mode.set = [](C& c, const std::string& v) { c.mode = ParseTrainMode(v, "mode"); };
+    mode.get = [](const C& c) { return TrainModeName(c.mode); };
+    f.push_back(mode);
+    f.push_back(Field("iterations", "optimiser steps (meta: meta-iterations)", &C::iterations));
+    f.push_back(Field("batch_size", "samples per forward pass", &C::batch_size));
+    f.push_back(Field("accumulate", "forward passes whose gradients are summed per step",
+                      &C::accumulate));
+    f.push_back(Field("lr", "(outer) learning rate; 0 = mode default (sup/self 1e-3, meta 1e-4, "
+                            "finetune 1e-7)", &C::lr));
+    f.push_back(Field("optimizer", "adam | sgd", &C::optimizer));
+    f.push_back(Field("weight_decay", "L2 weight decay", &C::weight_decay));
+    f.push_back(Field("lr_schedule", "constant | step | cosine", &C::lr_schedule));
+    f.push_back(Field("lr_decay", "step schedule: factor", &C::lr_decay));
+    f.push_back(Field("lr_decay_every", "step schedule: steps between decays", &C::lr_decay_every));
+    f.push_back(Field("grad_clip", "max gradient norm (<= 0: off)", &C::grad_clip));
+    f.push_back(Field("meta_k", "meta: inner SGD steps per task", &C::meta_k));
+    f.push_back(Field("meta_alpha", "meta: inner learning rate alpha", &C::meta_alpha));
+    f.push_back(Field("meta_outer_every", "meta: every n-th reference of a scene is an outer "
+                                          "(validation) example", &C::meta_outer_every));
+    f.push_back(Field("freeze_confidence", "keep tau (the confidence net) fixed (finetune: always)",
+                      &C::freeze_confidence));
+    f.push_back(Field("freeze_bn", "BatchNorm uses and keeps its running statistics",
+                      &C::freeze_bn));
+    f.push_back(Field("use_confidence_mask", "weight L_self by C_tau (false: no mask)",
+                      &C::use_confidence_mask));
+    f.push_back(Field("gamma_photo", "L_self: photometric L1 weight", &C::gamma_photo));
+    f.push_back(Field("gamma_ssim", "L_self: SSIM weight", &C::gamma_ssim));
+    f.push_back(Field("gamma_smooth", "L_self: smoothness weight", &C::gamma_smooth));
+    f.push_back(Field("gamma_mask", "L_self: -log(C_tau) regulariser weight", &C::gamma_mask));
+    f.push_back(Field("num_sources", "source views per sample (N)", &C::num_sources));
+    f.push_back(Field("num_depths", "depth hypotheses (D, multiple of 8)", &C::num_depths));
+    f.push_back(Field("depth_sampling", "uniform_depth | inverse_depth", &C::depth_sampling));
+    f.push_back(Field("depth_min", "fixed depth range start (0: the data's)", &C::depth_min));
+    f.push_back(Field("depth_max", "fixed depth range end (0: the data's)", &C::depth_max));
+    f.push_back(Field("width", "training image width (multiple of 32; 0: data's)", &C::width));
+    f.push_back(Field("height", "training image height (multiple of 32; 0: data's)", &C::height));
+    f.push_back(Field("cache_samples", "keep prepared samples in memory", &C::cache_samples));
+    f.push_back(Field("val_every", "steps between validations", &C::val_every));
+    f.push_back(Field("val_samples", "validation samples (0: all)", &C::val_samples));
+    f.push_back(Field("abs_thresholds", "'within X' depth thresholds, e.g. [0.05, 0.1]",
+                      &C::abs_thresholds));
+    f.push_back(Field("checkpoint_every", "steps between checkpoints", &C::checkpoint_every));
+    f.push_back(Field("log_every", "steps between log lines", &C::log_every));
+    f.push_back(Field("seed", "random seed (weights, sampling)", &C::seed));
+    f.push_back(Field("threads", "intra-op threads (0: one per core)", &C::threads));
+    f.push_back(Field("device", "cpu | cuda | cuda:N", &C::device));
+    return f;
+  }();
+  return fields;
+}
+
+void LoadTrainConfigYaml(const std::string& path, TrainConfig* config) {
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(path);
+  } catch (const YAML::BadFile&) {
+    throw InputError(path, "cannot open the training config (missing or unreadable)");
+  } catch (const YAML::Exception& e) {
+    throw InputError(path, std::string("malformed YAML: ") + e.what());
+  }
+  if (root.IsNull()) return;
+  if (!root.IsMap()) throw InputError(path, "expected a mapping of field: value");
+  const auto& fields = TrainConfigFields();
+  for (const auto& kv : root) {
+    const std::string key = kv.first.as<std::string>();
+    const TrainConfigField* field = nullptr;
+    for (const auto& f : fields) {
+      if (f.name == key) field = &f;
+    }
+    if (!field) {
+      std::string names;
+      for (const auto& f : fields) names += " " + f.name;
+      throw InputError(path, "unknown key '" + key + "'; valid keys:" + names);
+    }
+    std::string value;
+    if (kv.second.IsSequence()) {
+      value = "[";
+      for (size_t i = 0; i < kv.second.size(); ++i) {
+        value += (i ? "," : "") + kv.second[i].as<std::string>();
+      }
+      value += "]";
+    } else if (kv.second.IsScalar()) {
+      value = kv.second.as<std::string>();
+    } else {
+      throw InputError(path, "key '" + key + "' needs a value or a list");
+    }
+    try {
+      field->set(*config, value);
+    } catch (const InputError& e) {
+      throw InputError(path, e.what());
+    }
+  }
+}
+
+std::string TrainConfigToYaml(const TrainConfig& config) {
+  std::ostringstream s;
+  for (const auto& f : TrainConfigFields()) {
+    s << f.name << ": " << f.get(config) << "  # " << f.help << "\n";
+  }
+  return s.str();
+}
+
+}  // namespace adaptive_mvs

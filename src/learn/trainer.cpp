@@ -1,0 +1,571 @@
+#include "adaptive_mvs/learn/trainer.h"
+
+#include <ATen/ATen.h>
+#include <torch/autograd.h>
+#include <torch/nn/modules/batchnorm.h>
+#include <torch/nn/utils/clip_grad.h>
+#include <torch/optim/adam.h>
+#include <torch/optim/sgd.h>
+#include <torch/serialize/input-archive.h>
+#include <torch/serialize/output-archive.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "adaptive_mvs/common/atomic_file.h"
+#include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/loss/image_losses.h"
+
+namespace adaptive_mvs {
+namespace {
+namespace fs = std::filesystem;
+
+constexpr int kMaxConsecutiveSkips = 20;
+
+std::string ArchiveKey(const std::string& name) {
+  std::string key;
+  for (char c : name) key += (c == '.') ? std::string("__") : std::string(1, c);
+  return key;
+}
+
+std::string Duration(double seconds) {
+  if (!std::isfinite(seconds) || seconds < 0) return "?";
+  const int64_t s = static_cast<int64_t>(seconds + 0.5);
+  char buffer[32];
+  if (s >= 3600) {
+    std::snprintf(buffer, sizeof(buffer), "%lldh%02lldm", static_cast<long long>(s / 3600),
+                  static_cast<long long>(s / 60 % 60));
+  } else {
+    std::snprintf(buffer, sizeof(buffer), "%lldm%02llds", static_cast<long long>(s / 60),
+                  static_cast<long long>(s % 60));
+  }
+  return buffer;
+}
+
+std::string Num(double v) {
+  if (!std::isfinite(v)) return "";
+  std::ostringstream s;
+  s << std::setprecision(6) << v;
+  return s.str();
+}
+
+nlohmann::json ValidationJson(const ValidationResult& v) {
+  nlohmann::json j;
+  auto put = [&](const char* k, double x) { j[k] = std::isfinite(x) ? nlohmann::json(x) : nullptr; };
+  j["step"] = v.step;
+  j["samples"] = v.samples;
+  put("sup", v.sup);
+  put("self", v.self);
+  put("abs_rel", v.abs_rel);
+  put("mae", v.mae);
+  put("rmse", v.rmse);
+  put("delta_1.25", v.delta_125);
+  for (size_t i = 0; i < v.thresholds.size() && i < v.within.size(); ++i) {
+    put(("within_" + Num(v.thresholds[i])).c_str(), v.within[i]);
+  }
+  return j;
+}
+
+void CopyState(AdaptiveMvsNetImpl& from, AdaptiveMvsNetImpl& to, bool buffers_only) {
+  torch::NoGradGuard no_grad;
+  auto src = NamedTensors(from);
+  auto dst = NamedTensors(to);
+  if (!buffers_only) {
+    for (const auto& p : to.named_parameters(true)) p.value().copy_(src.at(p.key()));
+  }
+  for (const auto& b : to.named_buffers(true)) b.value().copy_(src.at(b.key()));
+}
+
+}  // namespace
+
+std::string FormatValidation(const ValidationResult& v) {
+  std::ostringstream s;
+  s << std::setprecision(4) << "AbsRel " << v.abs_rel << "  MAE " << v.mae << "  RMSE " << v.rmse
+    << "  d<1.25 " << 100 * v.delta_125 << "%";
+  for (size_t i = 0; i < v.thresholds.size() && i < v.within.size(); ++i) {
+    s << "  <" << v.thresholds[i] << " " << 100 * v.within[i] << "%";
+  }
+  s << "  L_sup " << v.sup << "  L_self " << v.self << "  (" << v.samples << " samples)";
+  return s.str();
+}
+
+Trainer::Trainer(const TrainConfig& config, AdaptiveMvsNet model, TrainingData* train,
+                 TrainingData* val, const std::string& out_dir, const std::string& description)
+    : config_(config),
+      model_(std::move(model)),
+      train_(train),
+      val_(val),
+      out_dir_(out_dir),
+      description_(description),
+      rng_(config.seed) {
+  config_.Validate();
+  if (!train_ || train_->size() == 0) throw InputError("training data", "no training samples");
+  const bool needs_gt = config_.mode == TrainMode::kSupervised || config_.mode == TrainMode::kMeta;
+  if (needs_gt && !train_->has_ground_truth(0)) {
+    throw InputError(train_->name(0), "mode " + TrainModeName(config_.mode) +
+                                          " needs ground-truth depth and this training sample "
+                                          "has none (use mode self or finetune)");
+  }
+  CreateDirectories(out_dir_);
+  WriteFileAtomically((fs::path(out_dir_) / "config.yaml").string(), [&](std::ostream& o) {
+    o << "# amvs train: effective configuration (load it with --config)\n"
+      << TrainConfigToYaml(config_);
+  }, false);
+
+  // tau takes part where L_self trains it: self and meta with the mask, never in finetune.
+  const bool train_tau = config_.use_confidence_mask && !config_.freeze_confidence &&
+                         (config_.mode == TrainMode::kSelfSupervised ||
+                          config_.mode == TrainMode::kMeta);
+  for (auto& p : model_->named_parameters(true)) {
+    const bool trained = train_tau || !IsConfidenceParameter(p.key());
+    p.value().set_requires_grad(trained);
+    if (trained) trained_params_.push_back(p.value());
+  }
+  const double lr = config_.effective_lr();
+  if (config_.optimizer == "adam") {
+    optimizer_ = std::make_unique<torch::optim::Adam>(
+        trained_params_, torch::optim::AdamOptions(lr).weight_decay(config_.weight_decay));
+  } else {
+    optimizer_ = std::make_unique<torch::optim::SGD>(
+        trained_params_,
+        torch::optim::SGDOptions(lr).momentum(0.9).weight_decay(config_.weight_decay));
+  }
+  if (config_.mode == TrainMode::kMeta) {
+    fast_ = AdaptiveMvsNet(model_->config());
+    fast_->to(model_->parameters().front().device());
+    for (auto& p : fast_->named_parameters(true)) {
+      p.value().set_requires_grad(train_tau || !IsConfidenceParameter(p.key()));
+    }
+    for (const auto& [scene, indices] : train_->scenes()) {
+      std::vector<size_t> inner, outer;
+      for (size_t j = 0; j < indices.size(); ++j) {
+        ((j % config_.meta_outer_every) == static_cast<size_t>(config_.meta_outer_every - 1)
+             ? outer
+             : inner)
+            .push_back(indices[j]);
+      }
+      if (!inner.empty() && !outer.empty()) tasks_.emplace_back(inner, outer);
+    }
+    if (tasks_.empty()) {
+      throw InputError("training data",
+                       "meta-learning needs scenes with at least " +
+                           std::to_string(config_.meta_outer_every) +
+                           " references (inner and outer examples); none has that many");
+    }
+  }
+}
+
+Trainer::~Trainer() = default;
+
+size_t Trainer::Uniform(size_t n) {
+  // Not std::uniform_int_distribution: its algorithm differs between standard libraries, and a
+  // run must draw the same samples wherever it is repeated or resumed.
+  return static_cast<size_t>(rng_() % static_cast<uint64_t>(n));
+}
+
+double Trainer::LearningRate(int64_t step) const {
+  const double lr = config_.effective_lr();
+  if (config_.lr_schedule == "step") {
+    return lr * std::pow(config_.lr_decay, static_cast<double>(step / config_.lr_decay_every));
+  }
+  if (config_.lr_schedule == "cosine" && config_.iterations > 0) {
+    const double t = std::min(1.0, static_cast<double>(step) / config_.iterations);
+    return lr * 0.5 * (1.0 + std::cos(M_PI * t));
+  }
+  return lr;
+}
+
+void Trainer::SetLearningRate(double lr) {
+  for (auto& group : optimizer_->param_groups()) group.options().set_lr(lr);
+}
+
+void Trainer::ApplyTrainMode(AdaptiveMvsNetImpl& model) const {
+  model.train(true);
+  if (!config_.freeze_bn) return;
+  for (const auto& m : model.modules(/*include_self=*/false)) {
+    if (m->as<torch::nn::BatchNorm2d>() || m->as<torch::nn::BatchNorm3d>()) m->eval();
+  }
+}
+
+StepStats Trainer::Step() {
+  const auto t0 = std::chrono::steady_clock::now();
+  StepStats s = config_.mode == TrainMode::kMeta ? MetaStep() : SupervisedOrSelfStep();
+  s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (s.skipped) {
+    if (++consecutive_skips_ >= kMaxConsecutiveSkips) {
+      throw NonFiniteLossError(
+          "training diverged: " + std::to_string(consecutive_skips_) +
+          " consecutive steps gave non-finite losses or gradients (last: " + s.message +
+          "). The last checkpoint in " + out_dir_ +
+          " is intact; resume from it with a lower lr (or stronger grad_clip)");
+    }
+  } else {
+    consecutive_skips_ = 0;
+  }
+  return s;
+}
+
+StepStats Trainer::SupervisedOrSelfStep() {
+  StepStats s;
+  const SelfSupervisedLossConfig loss_config = SelfLossConfigFor(config_);
+  ApplyTrainMode(*model_);
+  optimizer_->zero_grad();
+  double loss_sum = 0;
+  try {
+    for (int a = 0; a < config_.accumulate; ++a) {
+      std::vector<TrainingExample> batch;
+      for (int b = 0; b < config_.batch_size; ++b) batch.push_back(train_->Get(Uniform(train_->size())));
+      const TrainingExample ex = StackExamples(batch);
+      torch::Tensor loss;
+      if (config_.mode == TrainMode::kSupervised) {
+        loss = SupervisedObjective(*model_, ex);
+        s.sup = loss.item<double>();
+      } else {
+        s.self = SelfSupervisedObjective(*model_, ex, loss_config);
+        loss = s.self.total;
+      }
+      loss_sum += loss.item<double>();
+      (loss / static_cast<double>(config_.accumulate)).backward();
+    }
+  } catch (const NonFiniteLossError& e) {
+    optimizer_->zero_grad();
+    s.skipped = true;
+    s.message = e.what();
+    return s;
+  }
+  s.loss = loss_sum / config_.accumulate;
+  s.grad_norm = torch::nn::utils::clip_grad_norm_(
+      trained_params_, config_.grad_clip > 0 ? config_.grad_clip : INFINITY);
+  if (!std::isfinite(s.grad_norm)) {
+    optimizer_->zero_grad();
+    s.skipped = true;
+    s.message = "non-finite gradient norm";
+    return s;
+  }
+  s.lr = LearningRate(step_);
+  SetLearningRate(s.lr);
+  optimizer_->step();
+  ++step_;
+  return s;
+}
+
+StepStats Trainer::MetaStep() {
+  StepStats s;
+  const SelfSupervisedLossConfig loss_config = SelfLossConfigFor(config_);
+  const auto& [inner, outer] = tasks_[Uniform(tasks_.size())];
+  std::vector<size_t> inner_ids;
+  for (int i = 0; i < config_.meta_k; ++i) inner_ids.push_back(inner[Uniform(inner.size())]);
+  const size_t outer_id = outer[Uniform(outer.size())];
+
+  CopyState(*model_, *fast_, /*buffers_only=*/false);  // theta'_0 = theta
+  ApplyTrainMode(*fast_);
+  std::vector<torch::Tensor> fast_params, tau_params;
+  for (const auto& p : fast_->named_parameters(true)) {
+    if (!p.value().requires_grad()) continue;
+    fast_params.push_back(p.value());
+    if (IsConfidenceParameter(p.key())) tau_params.push_back(p.value());
+  }
+  try {
+    for (size_t id : inner_ids) {  // theta'_i = theta'_{i-1} - alpha grad L_self(theta'_{i-1})
+      fast_->zero_grad();
+      s.self = SelfSupervisedObjective(*fast_, train_->Get(id), loss_config);
+      s.self.total.backward();
+      if (config_.grad_clip > 0) torch::nn::utils::clip_grad_norm_(fast_params, config_.grad_clip);
+      torch::NoGradGuard no_grad;
+      for (auto& p : fast_params) {
+        if (p.grad().defined()) p.sub_(p.grad(), config_.meta_alpha);
+      }
+    }
+    fast_->zero_grad();
+    const TrainingExample ex = train_->Get(outer_id);
+    if (tau_params.empty()) {
+      const torch::Tensor sup = SupervisedObjective(*fast_, ex);
+      s.sup = sup.item<double>();
+      sup.backward();
+    } else {
+      MvsOutput out;
+      const LossTerms self = SelfSupervisedObjective(*fast_, ex, loss_config, &out);
+      const torch::Tensor sup = SupervisedL1(out.depth, ex.depth_gt, ex.mask_gt);
+      if (!torch::isfinite(sup).item<bool>()) throw NonFiniteLossError(ex.name + ": L_sup non-finite");
+      s.sup = sup.item<double>();
+      // Depth weights from L_sup (tau gets none from it), tau from L_self.
+      const auto tau_grads = torch::autograd::grad({self.total}, tau_params,
+                                                   /*grad_outputs=*/{}, /*retain_graph=*/true);
+      sup.backward();
+      for (size_t i = 0; i < tau_params.size(); ++i) {
+        tau_params[i].mutable_grad() = tau_grads[i].detach().clone();
+      }
+    }
+  } catch (const NonFiniteLossError& e) {
+    fast_->zero_grad();
+    s.skipped = true;
+    s.message = e.what();
+    return s;
+  }
+  s.loss = s.sup;
+  // The first-order meta-gradient, taken at theta'_k, applied to theta.
+  optimizer_->zero_grad();
+  {
+    std::map<std::string, torch::Tensor> fast_by_name;
+    for (const auto& p : fast_->named_parameters(true)) fast_by_name[p.key()] = p.value();
+    for (const auto& p : model_->named_parameters(true)) {
+      if (!p.value().requires_grad()) continue;
+      const torch::Tensor& g = fast_by_name.at(p.key()).grad();
+      if (g.defined()) p.value().mutable_grad() = g.detach().clone();
+    }
+  }
+  s.grad_norm = torch::nn::utils::clip_grad_norm_(
+      trained_params_, config_.grad_clip > 0 ? config_.grad_clip : INFINITY);
+  if (!std::isfinite(s.grad_norm)) {
+    optimizer_->zero_grad();
+    s.skipped = true;
+    s.message = "non-finite meta-gradient norm";
+    return s;
+  }
+  s.lr = LearningRate(step_);
+  SetLearningRate(s.lr);
+  optimizer_->step();
+  CopyState(*fast_, *model_, /*buffers_only=*/true);  // BN running statistics
+  ++step_;
+  return s;
+}
+
+ValidationResult Trainer::Validate() {
+  ValidationResult v;
+  v.step = step_;
+  v.thresholds = config_.abs_thresholds;
+  if (!val_ || val_->size() == 0) return v;
+  model_->eval();
+  const SelfSupervisedLossConfig loss_config = SelfLossConfigFor(config_);
+  DepthErrorAccumulator acc(config_.abs_thresholds);
+  const size_t n = val_->size();
+  const size_t count =
+      config_.val_samples > 0 ? std::min(n, static_cast<size_t>(config_.val_samples)) : n;
+  double sup = 0, self = 0;
+  int64_t sup_count = 0, self_count = 0;
+  for (size_t k = 0; k < count; ++k) {
+    const TrainingExample ex = val_->Get(k * n / count);
+    torch::NoGradGuard no_grad;
+    ForwardOptions options;
+    options.synthesize_views = true;
+    const MvsOutput out = model_->forward(ex.input, options);
+    try {
+      self += SelfSupervisedLoss(out, loss_config).total.item<double>();
+      ++self_count;
+    } catch (const NonFiniteLossError&) {
+    }
+    if (ex.depth_gt.defined()) {
+      acc.Add(out.depth, ex.depth_gt, ex.mask_gt);
+      const double l = SupervisedL1(out.depth, ex.depth_gt, ex.mask_gt).item<double>();
+      if (std::isfinite(l)) {
+        sup += l;
+        ++sup_count;
+      }
+    }
+  }
+  v.samples = static_cast<int64_t>(count);
+  v.sup = sup_count ? sup / sup_count : NAN;
+  v.self = self_count ? self / self_count : NAN;
+  v.abs_rel = acc.abs_rel();
+  v.mae = acc.mae();
+  v.rmse = acc.rmse();
+  v.delta_125 = acc.delta_125();
+  for (size_t i = 0; i < v.thresholds.size(); ++i) v.within.push_back(acc.within(i));
+  return v;
+}
+
+void Trainer::SaveModel(const std::string& path) {
+  CheckpointInfo info;
+  info.config = model_->config();
+  info.step = step_;
+  info.description = description_ + " | amvs train mode " + TrainModeName(config_.mode) +
+                     ", step " + std::to_string(step_);
+  SaveCheckpoint(path, *model_, info);
+}
+
+void Trainer::SaveState() {
+  torch::serialize::OutputArchive archive, weights, optimizer;
+  for (const auto& [name, t] : NamedTensors(*model_)) {
+    weights.write(ArchiveKey(name), t.detach().to(torch::kCPU).contiguous(), /*is_buffer=*/true);
+  }
+  optimizer_->save(optimizer);
+  archive.write("model", weights);
+  archive.write("optimizer", optimizer);
+  archive.write("step", c10::IValue(step_));
+  std::ostringstream rng;
+  rng << rng_;
+  archive.write("rng", c10::IValue(rng.str()));
+  archive.write("best_abs_rel", c10::IValue(best_abs_rel_));
+  archive.write("mode", c10::IValue(TrainModeName(config_.mode)));
+  WriteWithTemporaryPath((fs::path(out_dir_) / "train_state.pt").string(),
+                         [&](const std::string& tmp) {
+                           archive.save_to(tmp);
+                           return true;
+                         });
+  SaveModel((fs::path(out_dir_) / "model_last.pt").string());
+}
+
+void Trainer::Resume() {
+  const std::string path = (fs::path(out_dir_) / "train_state.pt").string();
+  if (!fs::exists(path)) {
+    throw InputError(path, "no training state to resume from (a run writes it at every "
+                           "checkpoint and on Ctrl-C); start without --resume");
+  }
+  torch::serialize::InputArchive archive, weights, optimizer;
+  try {
+    archive.load_from(path);
+    c10::IValue mode, step, rng, best;
+    if (!archive.try_read("mode", mode) || !archive.try_read("step", step) ||
+        !archive.try_read("rng", rng) || !archive.try_read("best_abs_rel", best)) {
+      throw InputError(path, "incomplete training state (not written by amvs train)");
+    }
+    if (mode.toStringRef() != TrainModeName(config_.mode)) {
+      throw InputError(path, "was written by a '" + mode.toStringRef() + "' run, this run is '" +
+                                 TrainModeName(config_.mode) + "'; use the same --mode");
+    }
+    archive.read("model", weights);
+    std::map<std::string, torch::Tensor> tensors;
+    for (const auto& [name, t] : NamedTensors(*model_)) {
+      torch::Tensor value;
+      weights.read(ArchiveKey(name), value, /*is_buffer=*/true);
+      tensors[name] = value;
+    }
+    LoadNamedTensors(tensors, *model_, path);
+    archive.read("optimizer", optimizer);
+    optimizer_->load(optimizer);
+    step_ = step.toInt();
+    std::istringstream r(rng.toStringRef());
+    r >> rng_;
+    best_abs_rel_ = best.toDouble();
+  } catch (const c10::Error& e) {
+    throw InputError(path, std::string("unreadable or mismatched training state (") +
+                               e.what_without_backtrace() + ")");
+  }
+}
+
+void Trainer::AppendTrainLog(const StepStats& s) const {
+  const std::string path = (fs::path(out_dir_) / "train.csv").string();
+  const bool fresh = !fs::exists(path);
+  std::ofstream f(path, std::ios::app);
+  if (fresh) {
+    f << "step,loss,sup,self,photo,ssim,smooth,mask,confidence,valid,grad_norm,lr,seconds,"
+         "skipped\n";
+  }
+  const bool has_self = s.self.total.defined();
+  f << step_ << "," << Num(s.loss) << "," << Num(s.sup) << ","
+    << (has_self ? Num(s.self.total.item<double>()) : "") << ","
+    << (has_self ? Num(s.self.photometric) : "") << "," << (has_self ? Num(s.self.ssim) : "")
+    << "," << (has_self ? Num(s.self.smoothness) : "") << ","
+    << (has_self ? Num(s.self.mask) : "") << "," << (has_self ? Num(s.self.mean_confidence) : "")
+    << "," << (has_self ? Num(s.self.valid_fraction) : "") << "," << Num(s.grad_norm) << ","
+    << Num(s.lr) << "," << Num(s.seconds) << "," << (s.skipped ? 1 : 0) << "\n";
+}
+
+void Trainer::AppendValLog(const ValidationResult& v) const {
+  const std::string path = (fs::path(out_dir_) / "val.csv").string();
+  const bool fresh = !fs::exists(path);
+  std::ofstream f(path, std::ios::app);
+  if (fresh) {
+    f << "step,samples,sup,self,abs_rel,mae,rmse,delta_1.25";
+    for (double t : v.thresholds) f << ",within_" << Num(t);
+    f << "\n";
+  }
+  f << v.step << "," << v.samples << "," << Num(v.sup) << "," << Num(v.self) << ","
+    << Num(v.abs_rel) << "," << Num(v.mae) << "," << Num(v.rmse) << "," << Num(v.delta_125);
+  for (double w : v.within) f << "," << Num(w);
+  f << "\n";
+}
+
+void Trainer::WriteSummary(const ValidationResult& first, const ValidationResult& last,
+                           double seconds) const {
+  nlohmann::json j;
+  j["mode"] = TrainModeName(config_.mode);
+  j["steps"] = step_;
+  j["iterations"] = config_.iterations;
+  j["seconds"] = seconds;
+  j["description"] = description_;
+  j["first_validation"] = ValidationJson(first);
+  j["last_validation"] = ValidationJson(last);
+  j["best_abs_rel"] = std::isfinite(best_abs_rel_) ? nlohmann::json(best_abs_rel_) : nullptr;
+  WriteFileAtomically((fs::path(out_dir_) / "summary.json").string(),
+                      [&](std::ostream& o) { o << j.dump(2) << "\n"; }, false);
+}
+
+ValidationResult Trainer::Run(const std::atomic<bool>* stop) {
+  const auto start = std::chrono::steady_clock::now();
+  const int64_t start_step = step_;
+  const std::string tag = "[" + TrainModeName(config_.mode) + "] ";
+  auto validate = [&]() {
+    const auto t0 = std::chrono::steady_clock::now();
+    ValidationResult v = Validate();
+    if (v.samples == 0) return v;
+    AppendValLog(v);
+    const bool best = std::isfinite(v.abs_rel) && v.abs_rel < best_abs_rel_;
+    if (best) {
+      best_abs_rel_ = v.abs_rel;
+      SaveModel((fs::path(out_dir_) / "model_best.pt").string());
+    }
+    std::cerr << tag << "validation at step " << step_ << ": " << FormatValidation(v)
+              << (best ? "  (best)" : "") << "  ["
+              << std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()
+              << " s]\n";
+    return v;
+  };
+  ValidationResult first = validate();
+  ValidationResult last = first;
+  double step_seconds = 0;
+  int64_t timed_steps = 0;
+  bool interrupted = false;
+  while (step_ < config_.iterations) {
+    if (stop && stop->load()) {
+      interrupted = true;
+      break;
+    }
+    const StepStats s = Step();
+    step_seconds += s.seconds;
+    ++timed_steps;
+    AppendTrainLog(s);
+    if (s.skipped) std::cerr << tag << "step skipped: " << s.message << "\n";
+    if (step_ % config_.log_every == 0 || step_ == config_.iterations) {
+      const double per_step = step_seconds / std::max<int64_t>(1, timed_steps);
+      std::ostringstream line;
+      line << std::setprecision(4) << tag << step_ << "/" << config_.iterations << " ("
+           << std::fixed << std::setprecision(1) << 100.0 * step_ / config_.iterations
+           << "%) " << std::defaultfloat << std::setprecision(4) << "loss " << s.loss;
+      if (std::isfinite(s.sup)) line << " sup " << s.sup;
+      if (s.self.total.defined()) {
+        line << " self " << s.self.total.item<double>() << " conf " << s.self.mean_confidence;
+      }
+      line << " |g| " << s.grad_norm << " lr " << s.lr << " | " << per_step << " s/step, ETA "
+           << Duration(per_step * (config_.iterations - step_));
+      std::cerr << line.str() << "\n";
+    }
+    if (config_.val_every > 0 && step_ % config_.val_every == 0 && step_ < config_.iterations) {
+      last = validate();
+    }
+    if (config_.checkpoint_every > 0 && step_ % config_.checkpoint_every == 0) SaveState();
+  }
+  if (!interrupted && (last.step != step_ || last.samples == 0)) last = validate();
+  SaveState();
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  WriteSummary(first, last, seconds);
+  if (interrupted) {
+    std::cerr << tag << "interrupted at step " << step_ << ": state saved to " << out_dir_
+              << "/train_state.pt (continue with --resume)\n";
+  } else {
+    std::cerr << tag << "done: " << (step_ - start_step) << " steps in " << Duration(seconds)
+              << "; weights in " << out_dir_ << "/model_last.pt" << (std::isfinite(best_abs_rel_) ? " (best: model_best.pt)" : "") << "\n";
+  }
+  return last;
+}
+
+}  // namespace adaptive_mvs

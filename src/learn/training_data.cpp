@@ -1,0 +1,132 @@
+#include "adaptive_mvs/learn/training_data.h"
+
+#include <ATen/ATen.h>
+
+#include <sstream>
+
+#include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/data/sample_transforms.h"
+#include "adaptive_mvs/learn/train_config.h"
+#include "adaptive_mvs/model/sample_tensors.h"
+
+namespace adaptive_mvs {
+
+DatasetConfig DatasetConfigFor(const TrainConfig& config) {
+  DatasetConfig d;
+  d.num_sources = config.num_sources;
+  // With the data's own ranges the readers keep their own D (MVSNet: DEPTH_MIN + i * INTERVAL
+  // for i < D would cut the range short for a smaller D); Get() resamples the full range.
+  d.num_depths = config.depth_min > 0 ? config.num_depths : 0;
+  d.depth_sampling = config.depth_sampling_enum();
+  d.depth_min = config.depth_min;
+  d.depth_max = config.depth_max;
+  return d;
+}
+
+TrainingExample StackExamples(const std::vector<TrainingExample>& examples) {
+  TORCH_CHECK(!examples.empty(), "StackExamples: no examples");
+  if (examples.size() == 1) return examples.front();
+  TrainingExample out;
+  std::vector<MvsInput> inputs;
+  std::vector<torch::Tensor> depths, masks;
+  bool gt = true;
+  for (const auto& e : examples) {
+    inputs.push_back(e.input);
+    gt = gt && e.depth_gt.defined();
+    if (gt) {
+      depths.push_back(e.depth_gt);
+      masks.push_back(e.mask_gt);
+    }
+    out.name += (out.name.empty() ? "" : " + ") + e.name;
+  }
+  out.input = StackInputs(inputs);
+  if (gt) {
+    out.depth_gt = torch::cat(depths, 0);
+    out.mask_gt = torch::cat(masks, 0);
+  }
+  return out;
+}
+
+TrainingData::TrainingData(const std::vector<std::string>& sources, const TrainConfig& config,
+                           const torch::Device& device)
+    : width_(config.width),
+      height_(config.height),
+      num_sources_(config.num_sources),
+      num_depths_(config.num_depths),
+      sampling_(config.depth_sampling_enum()),
+      cache_(config.cache_samples),
+      device_(device) {
+  if (sources.empty()) throw InputError("training data", "no dataset given");
+  const DatasetConfig dataset_config = DatasetConfigFor(config);
+  for (const std::string& source : sources) {
+    std::string format = "auto", path = source;
+    const size_t colon = source.find(':');
+    if (colon != std::string::npos && colon > 0 && source.find('/') > colon) {
+      format = source.substr(0, colon);
+      path = source.substr(colon + 1);
+    }
+    datasets_.push_back(OpenDataset(format, path, dataset_config));
+    const size_t d = datasets_.size() - 1;
+    std::map<std::string, std::vector<size_t>> by_scene;
+    std::vector<std::string> order;
+    for (size_t i = 0; i < datasets_[d]->size(); ++i) {
+      const std::string sample_name = datasets_[d]->SampleName(i);
+      const std::string scene = sample_name.substr(0, sample_name.find('/'));
+      const std::string key = std::to_string(d) + ":" + scene;
+      if (!by_scene.count(key)) order.push_back(key);
+      by_scene[key].push_back(entries_.size());
+      entries_.push_back({d, i, sample_name});
+    }
+    for (const auto& key : order) scenes_.push_back({key, by_scene[key]});
+  }
+}
+
+bool TrainingData::has_ground_truth(size_t i) { return Get(i).depth_gt.defined(); }
+
+TrainingExample TrainingData::Get(size_t i) {
+  if (i >= entries_.size()) throw std::out_of_range("TrainingData::Get: index out of range");
+  if (cache_) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto it = cached_.find(i);
+    if (it != cached_.end()) return it->second;
+  }
+  const Entry& e = entries_[i];
+  MultiViewSample sample = datasets_[e.dataset]->Load(e.index);
+  if (width_ > 0) {
+    sample = ResizeSample(sample, width_, height_);
+  } else {
+    sample = MakeNetworkCompatible(sample);
+  }
+  if (static_cast<int>(sample.depth_hypotheses.size()) != num_depths_) {
+    sample.depth_hypotheses =
+        SampleDepthHypotheses(sample.depth_min, sample.depth_max, num_depths_, sampling_);
+  }
+  TrainingExample ex;
+  ex.name = e.name;
+  ex.input = SampleToInput(sample, num_sources_, device_);
+  const int64_t h = ex.input.images.size(3) / 4, w = ex.input.images.size(4) / 4;
+  auto [depth, mask] = GroundTruthOnDepthGrid(sample, h, w, device_);
+  if (depth.defined()) {
+    ex.depth_gt = depth;
+    ex.mask_gt = mask > 0.5;
+  }
+  if (cache_) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    cached_.emplace(i, ex);
+  }
+  return ex;
+}
+
+std::string TrainingData::Describe() const {
+  std::ostringstream s;
+  for (size_t d = 0; d < datasets_.size(); ++d) {
+    s << "  [" << d << "] " << datasets_[d]->Describe() << "\n";
+    for (const auto& line : datasets_[d]->skipped()) s << "      skipped: " << line << "\n";
+  }
+  s << "  " << entries_.size() << " samples in " << scenes_.size() << " scenes, prepared at "
+    << (width_ > 0 ? std::to_string(width_) + "x" + std::to_string(height_)
+                   : std::string("the data's size (cropped to multiples of 32)"));
+  return s.str();
+}
+
+}  // namespace adaptive_mvs

@@ -1,0 +1,172 @@
+// `amvs train`: supervised, self-supervised, meta (first-order MAML) and fine-tuning runs.
+#include <CLI/CLI.hpp>
+#include <torch/utils.h>
+
+#include <atomic>
+#include <csignal>
+#include <cstdlib>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/learn/trainer.h"
+#include "adaptive_mvs/model/checkpoint.h"
+#include "commands.h"
+#include "runtime_options.h"
+
+namespace adaptive_mvs::tools {
+namespace {
+
+std::atomic<bool> g_stop{false};
+
+extern "C" void OnInterrupt(int) {
+  g_stop.store(true);
+  std::signal(SIGINT, SIG_DFL);  // a second Ctrl-C ends the program at once
+}
+
+struct TrainArgs {
+  std::vector<std::string> train, val;
+  std::string out, config_file, init, description;
+  bool resume = false;
+  bool print_config = false;
+  std::map<std::string, std::string> overrides;  // field name -> text from the command line
+};
+
+std::string FlagName(const std::string& field) {
+  std::string s = field;
+  for (char& c : s) c = (c == '_') ? '-' : c;
+  return "--" + s;
+}
+
+const char* kFooter = R"(Data: --train / --val take dataset folders, optionally prefixed with their format
+(dtu-train:/data/dtu, blendedmvs:/data/bmvs, rgbd:/data/7scenes/redkitchen, colmap:..., or a
+folder of rendered scans from `amvs render`); give --train several times to mix domains. In
+meta mode each scene is a task: every --meta-outer-every-th reference of a scene is the outer
+(L_sup) example, the others the inner (L_self) examples.
+
+Configuration: defaults (the paper's values where it gives one) < --config FILE.yaml < flags.
+`amvs train --print-config` prints every field; the run writes the effective config.yaml.
+
+Outputs in --out: config.yaml, train.csv (per step), val.csv (per validation), model_last.pt,
+model_best.pt (lowest validation AbsRel), train_state.pt (weights + optimiser + step + RNG, for
+--resume), summary.json. Ctrl-C writes train_state.pt and model_last.pt, then stops; a second
+Ctrl-C stops at once. Plot with: /usr/bin/python3 scripts/plot_training.py RUN_DIR
+
+Examples:
+  amvs render --domain all --scenes 4 --views 16 --width 320 --height 256 --out data/syn
+  amvs train --mode sup  --train data/syn/object-turntable --val data/syn/indoor-room --out runs/sup
+  amvs train --mode meta --train data/syn/object-turntable --train data/syn/indoor-room \
+             --iterations 2000 --out runs/meta
+  amvs train --mode finetune --init runs/meta/model_best.pt --train rgbd:/data/redkitchen \
+             --lr 1e-5 --iterations 200 --out runs/ft
+  amvs train --mode meta ... --out runs/meta --resume        (continue where it stopped))";
+
+void Run(TrainArgs& a) {
+  TrainConfig config;
+  if (!a.config_file.empty()) LoadTrainConfigYaml(a.config_file, &config);
+  for (const auto& field : TrainConfigFields()) {
+    auto it = a.overrides.find(field.name);
+    if (it == a.overrides.end()) continue;
+    try {
+      field.set(config, it->second);
+    } catch (const InputError& e) {
+      throw InputError(FlagName(field.name), e.what());
+    }
+  }
+  config.Validate();
+  if (a.print_config) {
+    std::cout << TrainConfigToYaml(config);
+    return;
+  }
+  if (a.train.empty()) throw InputError("--train", "no training data given (see --help)");
+  if (a.out.empty()) throw InputError("--out", "no output folder given (see --help)");
+  if (config.mode == TrainMode::kFinetune && a.init.empty() && !a.resume) {
+    throw InputError("--init", "fine-tuning starts from trained weights: give --init "
+                               "CHECKPOINT (e.g. models/adaptive_mvs_meta.pt)");
+  }
+  RuntimeOptions runtime;
+  runtime.device = config.device;
+  runtime.threads = config.threads;
+  const torch::Device device = ApplyRuntimeOptions(runtime);
+
+  MvsNetConfig net;
+  net.num_depths = config.num_depths;
+  net.depth_sampling = config.depth_sampling_enum();
+  if (config.depth_min > 0) {
+    net.depth_min = config.depth_min;
+    net.depth_max = config.depth_max;
+  }
+  net.input_width = config.width > 0 ? config.width : net.input_width;
+  net.input_height = config.height > 0 ? config.height : net.input_height;
+  torch::manual_seed(config.seed);
+  AdaptiveMvsNet model(net);
+  std::string description = a.description;
+  if (!a.init.empty()) {
+    CheckpointInfo info;
+    AdaptiveMvsNet start = LoadCheckpoint(a.init, torch::kCPU, &info);
+    LoadNamedTensors(NamedTensors(*start), *model, a.init);
+    if (description.empty()) description = "from " + a.init + " (" + info.description + ")";
+  }
+  model->to(device);
+
+  std::cerr << "train: mode " << TrainModeName(config.mode) << ", device " << device << ", "
+            << at::get_num_threads() << " thread(s), lr " << config.effective_lr() << "\n";
+  TrainingData train(a.train, config, device);
+  std::cerr << "training data:\n" << train.Describe() << "\n";
+  std::unique_ptr<TrainingData> val;
+  if (!a.val.empty()) {
+    val = std::make_unique<TrainingData>(a.val, config, device);
+    std::cerr << "validation data:\n" << val->Describe() << "\n";
+  }
+  Trainer trainer(config, model, &train, val.get(), a.out, description);
+  if (a.resume) {
+    trainer.Resume();
+    std::cerr << "resumed at step " << trainer.step() << "\n";
+  }
+  g_stop.store(false);
+  std::signal(SIGINT, OnInterrupt);
+  std::signal(SIGTERM, OnInterrupt);
+  const ValidationResult last = trainer.Run(&g_stop);
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+  std::cout << "amvs train summary\n"
+            << "  mode: " << TrainModeName(config.mode) << ", steps done: " << trainer.step()
+            << " of " << config.iterations << "\n";
+  if (last.samples > 0) std::cout << "  last validation: " << FormatValidation(last) << "\n";
+  std::cout << "  outputs: " << a.out << "/{model_last.pt, model_best.pt, train.csv, val.csv, "
+            << "summary.json}\n";
+  if (g_stop.load()) {
+    std::cout.flush();
+    std::exit(130);  // the shell's code for "stopped by Ctrl-C"; everything is saved
+  }
+}
+
+CommandRegistration registration(30, [](CLI::App& parent) {
+  auto args = std::make_shared<TrainArgs>();
+  CLI::App* cmd = parent.add_subcommand(
+      "train", "Train the network: supervised, self-supervised, meta-learning (FOMAML) or "
+               "fine-tuning");
+  cmd->footer(kFooter);
+  cmd->add_option("--train", args->train, "Training dataset folder(s), [FORMAT:]PATH");
+  cmd->add_option("--val", args->val, "Validation dataset folder(s) with ground truth");
+  cmd->add_option("-o,--out", args->out, "Run folder (created)");
+  cmd->add_option("-c,--config", args->config_file, "YAML file of config fields")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--init", args->init, "Start from these weights (finetune: required)");
+  cmd->add_option("--description", args->description, "Free text stored in the checkpoints");
+  cmd->add_flag("--resume", args->resume, "Continue the run in --out from its train_state.pt");
+  cmd->add_flag("--print-config", args->print_config, "Print the effective config and exit");
+  for (const auto& field : TrainConfigFields()) {
+    cmd->add_option_function<std::string>(
+        FlagName(field.name),
+        [args, name = field.name](const std::string& v) { args->overrides[name] = v; },
+        field.help);
+  }
+  cmd->callback([args] { Run(*args); });
+});
+
+}  // namespace
+}  // namespace adaptive_mvs::tools

@@ -1,0 +1,275 @@
+#include "adaptive_mvs/learn/trainer.h"
+
+#include <ATen/Parallel.h>
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/data/synthetic_export.h"
+#include "adaptive_mvs/learn/train_config.h"
+
+namespace adaptive_mvs {
+namespace {
+
+namespace fs = std::filesystem;
+
+// One small rendered scan with exact ground truth, shared by the tests of this file.
+class TrainerTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    at::set_num_threads(1);  // bit-exact comparisons need a fixed reduction order
+    root_ = new fs::path(fs::temp_directory_path() /
+                         ("amvs_trainer_test_" + std::to_string(::getpid())));
+    fs::remove_all(*root_);
+    SyntheticSequenceRequest r;
+    r.domain = "object-turntable";
+    r.seed = 3;
+    r.num_views = 8;
+    r.width = 96;
+    r.height = 64;
+    r.supersampling = 1;
+    SyntheticExportOptions options;
+    options.num_threads = 1;
+    scan_ = new std::string(ExportMvsnet(BuildSyntheticSequence(r), root_->string(), options)
+                                .directory);
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(*root_);
+    delete root_;
+    delete scan_;
+  }
+
+  static TrainConfig SmallConfig(TrainMode mode) {
+    TrainConfig c;
+    c.mode = mode;
+    c.width = 96;
+    c.height = 64;
+    c.num_depths = 16;
+    c.depth_sampling = "uniform_depth";
+    c.val_every = 0;
+    c.checkpoint_every = 0;
+    c.log_every = 1000;
+    c.val_samples = 4;
+    c.threads = 1;
+    return c;
+  }
+
+  std::string RunDir() const {
+    return (*root_ / ::testing::UnitTest::GetInstance()->current_test_info()->name()).string();
+  }
+
+  static AdaptiveMvsNet FreshModel(const TrainConfig& c, uint64_t seed = 5) {
+    torch::manual_seed(seed);
+    MvsNetConfig net;
+    net.num_depths = c.num_depths;
+    net.input_width = c.width;
+    net.input_height = c.height;
+    return AdaptiveMvsNet(net);
+  }
+
+  static std::map<std::string, torch::Tensor> Snapshot(AdaptiveMvsNetImpl& m) {
+    std::map<std::string, torch::Tensor> out;
+    for (const auto& p : m.named_parameters(true)) out[p.key()] = p.value().detach().clone();
+    return out;
+  }
+
+  static fs::path* root_;
+  static std::string* scan_;
+};
+fs::path* TrainerTest::root_ = nullptr;
+std::string* TrainerTest::scan_ = nullptr;
+
+TEST_F(TrainerTest, FewSupervisedStepsReduceDepthErrorMarkedly) {
+  TrainConfig c = SmallConfig(TrainMode::kSupervised);
+  c.iterations = 60;
+  c.lr = 2e-3;
+  TrainingData data({*scan_}, c, torch::kCPU);
+  Trainer trainer(c, FreshModel(c), &data, &data, RunDir(), "test");
+  const ValidationResult before = trainer.Validate();
+  const ValidationResult after = trainer.Run();
+  std::printf("supervised, 60 steps on one scan: AbsRel %.4f -> %.4f, MAE %.4f -> %.4f\n",
+              before.abs_rel, after.abs_rel, before.mae, after.mae);
+  EXPECT_LT(after.abs_rel, 0.6 * before.abs_rel);
+  EXPECT_LT(after.mae, 0.6 * before.mae);
+  for (const char* f : {"train.csv", "val.csv", "model_last.pt", "model_best.pt",
+                        "train_state.pt", "summary.json", "config.yaml"}) {
+    EXPECT_TRUE(fs::exists(fs::path(RunDir()) / f)) << f;
+  }
+}
+
+// theta is only changed by the outer optimiser: with a vanishing outer rate nothing moves, even
+// though the inner loop took k SGD steps with a large alpha on its copy.
+TEST_F(TrainerTest, InnerLoopNeverModifiesTheta) {
+  TrainConfig c = SmallConfig(TrainMode::kMeta);
+  c.meta_alpha = 1e-2;
+  c.meta_outer_every = 2;
+  c.optimizer = "sgd";
+  c.lr = 1e-30;  // the update is far below float resolution of every weight
+  c.grad_clip = 0;
+  TrainingData data({*scan_}, c, torch::kCPU);
+  Trainer trainer(c, FreshModel(c), &data, nullptr, RunDir(), "test");
+  const auto before = Snapshot(*trainer.model());
+  const StepStats s = trainer.Step();
+  ASSERT_FALSE(s.skipped) << s.message;
+  EXPECT_GT(s.grad_norm, 0.0);
+  for (const auto& [name, t] : Snapshot(*trainer.model())) {
+    // The outer step moves by 1e-30 * g; an inner step would move by about 1e-2 * g.
+    EXPECT_TRUE(torch::allclose(t, before.at(name), /*rtol=*/0, /*atol=*/1e-20))
+        << name << " changed by " << (t - before.at(name)).abs().max().item<double>();
+  }
+}
+
+// f(theta) = L_sup(theta'_k(theta)) on the outer example. One meta-iteration with plain SGD
+// (rate eta; the first SGD step with momentum moves by eta * g) must lower f by about the first-
+// order estimate eta * |g|^2, where g is the first-order meta-gradient it applied.
+TEST_F(TrainerTest, MetaIterationLowersAdaptedSupervisedLoss) {
+  TrainConfig c = SmallConfig(TrainMode::kMeta);
+  c.meta_k = 2;
+  c.meta_alpha = 1e-3;
+  c.optimizer = "sgd";
+  c.lr = 5e-5;
+  c.grad_clip = 0;
+  c.lr_schedule = "constant";
+  // Inner and outer examples alternate; the probes below share the seed, so their first step
+  // draws the same task as the first step here.
+  c.meta_outer_every = 2;
+  TrainingData data({*scan_}, c, torch::kCPU);
+  ASSERT_GE(data.size(), 2u);
+  Trainer trainer(c, FreshModel(c), &data, nullptr, RunDir(), "test");
+  const auto theta_0 = Snapshot(*trainer.model());
+  const StepStats first = trainer.Step();  // f(theta_0) and g
+  ASSERT_FALSE(first.skipped) << first.message;
+  const auto theta_1 = Snapshot(*trainer.model());
+  // Re-evaluate f at theta_1 on the same task: a trainer whose rate is ~0 reports f and leaves
+  // theta_1 as it is, and draws the same task (same seed).
+  TrainConfig probe_config = c;
+  probe_config.lr = 1e-30;
+  AdaptiveMvsNet probe_model = FreshModel(c);
+  {
+    torch::NoGradGuard no_grad;
+    for (auto& p : probe_model->named_parameters(true)) p.value().copy_(theta_1.at(p.key()));
+  }
+  Trainer probe(probe_config, probe_model, &data, nullptr, RunDir() + "_probe", "test");
+  const StepStats second = probe.Step();
+  // And f at theta_0 through the same probe path (guards against sampling differences).
+  AdaptiveMvsNet probe0_model = FreshModel(c);
+  Trainer probe0(probe_config, probe0_model, &data, nullptr, RunDir() + "_probe0", "test");
+  const StepStats zeroth = probe0.Step();
+  EXPECT_DOUBLE_EQ(zeroth.sup, first.sup);
+  const double decrease = zeroth.sup - second.sup;
+  // g restricted to the depth network: tau's part comes from L_self and reaches f only through
+  // the inner steps (second order), so it does not enter the first-order estimate.
+  double g2 = 0;
+  for (const auto& [name, t] : theta_1) {
+    if (IsConfidenceParameter(name)) continue;
+    g2 += ((theta_0.at(name) - t) / c.lr).pow(2).sum().item<double>();
+  }
+  const double predicted = c.lr * g2;
+  std::printf("meta-iteration: f %.6f -> %.6f, decrease %.3g, first-order estimate %.3g\n",
+              zeroth.sup, second.sup, decrease, predicted);
+  EXPECT_GT(decrease, 0.0);
+  EXPECT_GT(decrease, 0.3 * predicted);
+  EXPECT_LT(decrease, 3.0 * predicted);
+}
+
+TEST_F(TrainerTest, FinetuneKeepsTauFrozenAndMovesDepthWeights) {
+  TrainConfig c = SmallConfig(TrainMode::kFinetune);
+  c.iterations = 3;
+  c.lr = 1e-3;
+  TrainingData data({*scan_}, c, torch::kCPU);
+  Trainer trainer(c, FreshModel(c), &data, nullptr, RunDir(), "test");
+  const auto before = Snapshot(*trainer.model());
+  trainer.Run();
+  int moved = 0;
+  for (const auto& [name, t] : Snapshot(*trainer.model())) {
+    if (IsConfidenceParameter(name)) {
+      EXPECT_TRUE(torch::equal(t, before.at(name))) << name << " changed while frozen";
+    } else {
+      moved += !torch::equal(t, before.at(name));
+    }
+  }
+  EXPECT_GT(moved, 10);
+}
+
+TEST_F(TrainerTest, ResumeContinuesBitExact) {
+  TrainConfig c = SmallConfig(TrainMode::kSelfSupervised);
+  c.iterations = 4;
+  c.lr = 1e-3;
+  TrainingData data({*scan_}, c, torch::kCPU);
+  Trainer straight(c, FreshModel(c), &data, nullptr, RunDir() + "_straight", "test");
+  straight.Run();
+
+  TrainConfig half = c;
+  half.iterations = 2;
+  {
+    Trainer first(half, FreshModel(c), &data, nullptr, RunDir(), "test");
+    first.Run();
+  }
+  Trainer resumed(c, FreshModel(c, /*seed=*/99), &data, nullptr, RunDir(), "test");
+  resumed.Resume();
+  EXPECT_EQ(resumed.step(), 2);
+  resumed.Run();
+  const auto a = Snapshot(*straight.model()), b = Snapshot(*resumed.model());
+  for (const auto& [name, t] : a) EXPECT_TRUE(torch::equal(t, b.at(name))) << name;
+}
+
+TEST_F(TrainerTest, ResumeRefusesAnotherMode) {
+  TrainConfig c = SmallConfig(TrainMode::kSupervised);
+  c.iterations = 1;
+  TrainingData data({*scan_}, c, torch::kCPU);
+  {
+    Trainer t(c, FreshModel(c), &data, nullptr, RunDir(), "test");
+    t.Run();
+  }
+  TrainConfig other = c;
+  other.mode = TrainMode::kSelfSupervised;
+  Trainer t(other, FreshModel(c), &data, nullptr, RunDir(), "test");
+  try {
+    t.Resume();
+    FAIL() << "resumed a sup state in self mode";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("'sup' run"), std::string::npos) << e.what();
+  }
+}
+
+TEST(TrainConfigTest, YamlRoundTripAndErrors) {
+  TrainConfig c;
+  c.mode = TrainMode::kMeta;
+  c.meta_alpha = 3e-5;
+  c.abs_thresholds = {0.01, 0.2};
+  c.use_confidence_mask = false;
+  const fs::path dir = fs::temp_directory_path() / ("amvs_cfg_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const std::string path = (dir / "c.yaml").string();
+  std::ofstream(path) << TrainConfigToYaml(c);
+  TrainConfig back;
+  LoadTrainConfigYaml(path, &back);
+  EXPECT_EQ(TrainConfigToYaml(back), TrainConfigToYaml(c));
+
+  std::ofstream(path) << "mode: meta\nmeta_alfa: 0.1\n";
+  try {
+    LoadTrainConfigYaml(path, &back);
+    FAIL() << "unknown key accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("meta_alfa"), std::string::npos);
+  }
+  std::ofstream(path) << "lr: fast\n";
+  EXPECT_THROW(LoadTrainConfigYaml(path, &back), InputError);
+  std::ofstream(path) << "mode: [unclosed\n";
+  EXPECT_THROW(LoadTrainConfigYaml(path, &back), InputError);
+  TrainConfig bad;
+  bad.num_depths = 30;
+  EXPECT_THROW(bad.Validate(), InputError);
+  bad = TrainConfig();
+  bad.width = 100;
+  EXPECT_THROW(bad.Validate(), InputError);
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace adaptive_mvs
