@@ -2,18 +2,23 @@
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <iomanip>
 #include <iostream>
 #include <memory>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/data/synthetic_domains.h"
 #include "adaptive_mvs/data/synthetic_export.h"
+#include "adaptive_mvs/fusion/ply_io.h"
 #include "commands.h"
 
 namespace adaptive_mvs::tools {
@@ -34,6 +39,9 @@ struct RenderArgs {
   int supersampling = 2;
   int threads = 0;
   bool list_domains = false;
+  bool gt_points = false;
+  int gt_density = 1;
+  double gt_spacing = 0;
 };
 
 constexpr int kDefaultViewsMvsnet = 49;
@@ -49,6 +57,10 @@ const char* kFooter = R"(What it writes (one folder per scene, named <domain>_<s
     <scene>/pair.txt                    10 neighbours per view, best first (pose-based score;
                                         score 0 = padding when fewer views overlap)
     <scene>/depths/00000000.pfm ...     ground-truth z-depth in metres, 0 = no surface (sky)
+    <scene>/gt_points.ply               with --gt-points: the surface every view sees, sampled
+                                        by ray casting the analytic scene (--gt-density^2 rays
+                                        per pixel), thinned to --gt-spacing; the reference cloud
+                                        for `amvs evaluate --gt-cloud`
   --format rgbd    (the 7-Scenes layout; the RGB-D sequence reader loads it)
     <scene>/frame-000000.color.png      8-bit RGB (lossless PNG, not JPEG as in 7-Scenes)
     <scene>/frame-000000.depth.png      16-bit depth in millimetres, 0 = invalid
@@ -81,6 +93,66 @@ std::string Fixed(double v, int digits) {
   std::ostringstream s;
   s << std::fixed << std::setprecision(digits) << v;
   return s.str();
+}
+
+struct GtPointsSummary {
+  size_t points = 0;
+  size_t rays_hit = 0;
+  double spacing = 0;
+  std::string path;
+};
+
+// Ground-truth surface points of a rendered scan: every surface point a view sees, from the
+// analytic scene itself (not from the stored depth maps), so fused clouds can be scored
+// against it. Visible surfaces only, like DTU's structured-light ground truth.
+GtPointsSummary WriteGtPoints(const SyntheticSequence& sequence, const std::string& directory,
+                              const RenderArgs& a, double median_depth) {
+  const SceneRenderer renderer(sequence.scene);
+  const PinholeCamera& cam = sequence.camera;
+  const int n = a.gt_density;
+  std::vector<PointCloud> per_thread;
+  const int threads = std::max(1, a.threads > 0 ? a.threads
+                                                : static_cast<int>(std::thread::hardware_concurrency()));
+  per_thread.resize(threads);
+  auto work = [&](int t) {
+    PointCloud& out = per_thread[t];
+    for (size_t v = 0; v < sequence.T_world_cam.size(); ++v) {
+      const Eigen::Isometry3d& T = sequence.T_world_cam[v];
+      for (int row = t; row < cam.height() * n; row += threads) {
+        const double y = (row + 0.5) / n - 0.5;
+        for (int col = 0; col < cam.width() * n; ++col) {
+          const double x = (col + 0.5) / n - 0.5;
+          const Eigen::Vector3d dir = T.linear() * cam.Backproject(x, y, 1.0);
+          const auto hit = renderer.Intersect(T.translation(), dir);
+          if (!hit) continue;
+          out.points.push_back(hit->point.cast<float>());
+          const Eigen::Vector3f radiance = renderer.Shade(*hit, false);
+          Rgb8 c;
+          for (int k = 0; k < 3; ++k) {
+            const double e = std::pow(std::clamp(static_cast<double>(radiance[k]), 0.0, 1.0),
+                                      1.0 / 2.2);
+            c[k] = static_cast<uint8_t>(std::lround(255 * e));
+          }
+          out.colors.push_back(c);
+        }
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 0; t < threads; ++t) pool.emplace_back(work, t);
+  for (auto& th : pool) th.join();
+  PointCloud all;
+  for (const PointCloud& p : per_thread) all.Append(p);
+  GtPointsSummary s;
+  s.rays_hit = all.size();
+  // Default spacing: half a pixel's footprint at the median depth, so overlapping views merge
+  // while one view's sampling survives.
+  s.spacing = a.gt_spacing > 0 ? a.gt_spacing : 0.5 * median_depth / (cam.fx() * n);
+  const PointCloud thinned = SelectPoints(all, ThinToMinSpacing(all.points, s.spacing));
+  s.points = thinned.size();
+  s.path = (std::filesystem::path(directory) / "gt_points.ply").string();
+  WritePly(s.path, thinned);
+  return s;
 }
 
 void RunRender(const RenderArgs& a) {
@@ -127,12 +199,21 @@ void RunRender(const RenderArgs& a) {
   if (a.num_depths < 2) {
     throw InputError("--num-depths", "must be at least 2, got " + std::to_string(a.num_depths));
   }
+  if (a.gt_density < 1 || a.gt_density > 8) {
+    throw InputError("--gt-density", "must be 1..8 rays per pixel side, got " +
+                                         std::to_string(a.gt_density));
+  }
+  if (!(a.gt_spacing >= 0)) throw InputError("--gt-spacing", "must be >= 0 (0 = automatic)");
+  if (a.gt_points && a.format != "mvsnet") {
+    throw InputError("--gt-points", "only with --format mvsnet (the scan `amvs fuse` reads)");
+  }
   if (a.noise != -1 && !(a.noise >= 0 && a.noise <= 1)) {
     throw InputError("--noise", "must be in [0, 1] (std of the noise on [0, 1] pixel values)");
   }
 
   const bool tty = ::isatty(STDERR_FILENO);
   std::vector<SyntheticExportSummary> rows;
+  std::vector<GtPointsSummary> gt_rows;
   const auto start = std::chrono::steady_clock::now();
   for (const std::string& domain : domains) {
     for (int k = 0; k < a.scenes; ++k) {
@@ -162,6 +243,15 @@ void RunRender(const RenderArgs& a) {
       };
       rows.push_back(mvsnet ? ExportMvsnet(sequence, a.out, options)
                             : ExportRgbd(sequence, a.out, options));
+      if (a.gt_points) {
+        const auto t0 = std::chrono::steady_clock::now();
+        gt_rows.push_back(WriteGtPoints(sequence, rows.back().directory, a,
+                                        0.5 * (rows.back().depth_min + rows.back().depth_max)));
+        std::cerr << "[" << sequence.name << "] ground-truth points: " << gt_rows.back().points
+                  << " (" << Fixed(std::chrono::duration<double>(
+                                      std::chrono::steady_clock::now() - t0).count(), 1)
+                  << " s)\n";
+      }
     }
   }
   const double total =
@@ -179,6 +269,12 @@ void RunRender(const RenderArgs& a) {
               << Fixed(s.depth_min, 3) << " - " << Fixed(s.depth_max, 3) << " m, valid depth "
               << Fixed(100 * s.valid_fraction, 1) << " %, " << files << ", " << Fixed(s.seconds, 1)
               << " s\n";
+    for (const GtPointsSummary& g : gt_rows) {
+      if (g.path.rfind(s.directory, 0) != 0) continue;
+      std::cout << "    ground-truth surface points: " << g.points << " (of " << g.rays_hit
+                << " ray hits, thinned to " << Fixed(g.spacing, 5) << " m spacing) in "
+                << g.path << "\n";
+    }
     if (s.depth_pixels_out_of_range > 0) {
       std::cout << "    note: " << s.depth_pixels_out_of_range
                 << " depth pixels beyond 65.534 m were stored as 0 (invalid)\n";
@@ -221,6 +317,16 @@ void AddRenderCommand(CLI::App& parent) {
                   "n x n colour samples per pixel against aliasing (1..8)")
       ->capture_default_str();
   cmd->add_option("--threads", args->threads, "Render threads (0 = all cores)")
+      ->capture_default_str();
+  cmd->add_flag("--gt-points", args->gt_points,
+                "Also write <scene>/gt_points.ply, the visible surface sampled from the scene "
+                "(ground truth for amvs evaluate --gt-cloud; mvsnet format)");
+  cmd->add_option("--gt-density", args->gt_density,
+                  "Ground-truth rays per pixel side (n x n per pixel, 1..8)")
+      ->capture_default_str();
+  cmd->add_option("--gt-spacing", args->gt_spacing,
+                  "Minimum spacing of the ground-truth points in metres (0 = half a pixel's "
+                  "footprint at the median depth)")
       ->capture_default_str();
   cmd->add_flag("--list-domains", args->list_domains, "List the domains and exit");
   cmd->callback([args]() { RunRender(*args); });

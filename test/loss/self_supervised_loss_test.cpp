@@ -104,7 +104,7 @@ TEST(SelfSupervisedLossTest, MaskRegulariserKeepsMaskWhereConsistent) {
   const LossTerms tiny = loss_with_mask(kPlaneDepth, 1e-3);
   EXPECT_GT(tiny.total.item<double>(), 1.0);  // collapsing the mask is expensive
   EXPECT_NEAR(tiny.mean_confidence, 1e-3, 1e-6);
-  EXPECT_NEAR(tiny.mask, 0.5 * -std::log(1e-3), 1e-3);
+  EXPECT_NEAR(tiny.mask, 2 * 0.5 * -std::log(1e-3), 1e-3);  // summed over the 2 sources
 
   SelfSupervisedLossConfig no_reg;
   no_reg.gamma_mask = 0;
