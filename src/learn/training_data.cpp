@@ -23,6 +23,59 @@ DatasetConfig DatasetConfigFor(const TrainConfig& config) {
   return d;
 }
 
+std::string ApplySourceOptions(const std::string& path, const std::string& spec,
+                               DatasetConfig* config) {
+  const size_t comma = path.find(',');
+  if (comma == std::string::npos) return path;
+  std::stringstream options(path.substr(comma + 1));
+  std::string option;
+  while (std::getline(options, option, ',')) {
+    const size_t eq = option.find('=');
+    const std::string key = option.substr(0, eq);
+    const std::string value = eq == std::string::npos ? "" : option.substr(eq + 1);
+    auto number = [&](const std::string& text) { return ParseNumberToken(spec, text, key); };
+    if (eq == std::string::npos || value.empty()) {
+      throw InputError(spec, "option '" + option + "' needs a value (key=value)");
+    } else if (key == "first_frame") {
+      config->rgbd.first_frame = static_cast<int>(number(value));
+    } else if (key == "last_frame") {
+      config->rgbd.last_frame = static_cast<int>(number(value));
+    } else if (key == "frame_stride") {
+      config->rgbd.frame_stride = static_cast<int>(number(value));
+    } else if (key == "reference_stride") {
+      config->rgbd.reference_stride = static_cast<int>(number(value));
+    } else if (key == "min_frame_gap") {
+      config->rgbd.min_frame_gap = static_cast<int>(number(value));
+    } else if (key == "max_frame_gap") {
+      config->rgbd.max_frame_gap = static_cast<int>(number(value));
+    } else if (key == "color_intrinsics") {
+      std::stringstream parts(value);
+      std::string part;
+      std::vector<double> v;
+      while (std::getline(parts, part, '/')) v.push_back(number(part));
+      if (v.size() != 4) {
+        throw InputError(spec, "color_intrinsics needs fx/fy/cx/cy, e.g. 525/525/320/240");
+      }
+      config->rgbd.color_fx = v[0];
+      config->rgbd.color_fy = v[1];
+      config->rgbd.color_cx = v[2];
+      config->rgbd.color_cy = v[3];
+    } else if (key == "scenes") {
+      std::stringstream parts(value);
+      std::string part;
+      config->scenes.clear();
+      while (std::getline(parts, part, '/')) config->scenes.push_back(part);
+    } else {
+      throw InputError(spec, "unknown dataset option '" + key +
+                                 "'; known: first_frame, last_frame, frame_stride, "
+                                 "reference_stride, min_frame_gap, max_frame_gap, "
+                                 "color_intrinsics=fx/fy/cx/cy, scenes=a/b");
+    }
+  }
+  config->Validate();
+  return path.substr(0, comma);
+}
+
 TrainingExample StackExamples(const std::vector<TrainingExample>& examples) {
   TORCH_CHECK(!examples.empty(), "StackExamples: no examples");
   if (examples.size() == 1) return examples.front();
@@ -65,7 +118,9 @@ TrainingData::TrainingData(const std::vector<std::string>& sources, const TrainC
       format = source.substr(0, colon);
       path = source.substr(colon + 1);
     }
-    datasets_.push_back(OpenDataset(format, path, dataset_config));
+    DatasetConfig per_source = dataset_config;
+    path = ApplySourceOptions(path, source, &per_source);
+    datasets_.push_back(OpenDataset(format, path, per_source));
     const size_t d = datasets_.size() - 1;
     std::map<std::string, std::vector<size_t>> by_scene;
     std::vector<std::string> order;

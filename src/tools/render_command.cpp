@@ -111,8 +111,8 @@ GtPointsSummary WriteGtPoints(const SyntheticSequence& sequence, const std::stri
   const PinholeCamera& cam = sequence.camera;
   const int n = a.gt_density;
   std::vector<PointCloud> per_thread;
-  const int threads = std::max(1, a.threads > 0 ? a.threads
-                                                : static_cast<int>(std::thread::hardware_concurrency()));
+  const int threads = std::max(
+      1, a.threads > 0 ? a.threads : static_cast<int>(std::thread::hardware_concurrency()));
   per_thread.resize(threads);
   auto work = [&](int t) {
     PointCloud& out = per_thread[t];
@@ -129,8 +129,8 @@ GtPointsSummary WriteGtPoints(const SyntheticSequence& sequence, const std::stri
           const Eigen::Vector3f radiance = renderer.Shade(*hit, false);
           Rgb8 c;
           for (int k = 0; k < 3; ++k) {
-            const double e = std::pow(std::clamp(static_cast<double>(radiance[k]), 0.0, 1.0),
-                                      1.0 / 2.2);
+            const double e =
+                std::pow(std::clamp(static_cast<double>(radiance[k]), 0.0, 1.0), 1.0 / 2.2);
             c[k] = static_cast<uint8_t>(std::lround(255 * e));
           }
           out.colors.push_back(c);
@@ -200,8 +200,8 @@ void RunRender(const RenderArgs& a) {
     throw InputError("--num-depths", "must be at least 2, got " + std::to_string(a.num_depths));
   }
   if (a.gt_density < 1 || a.gt_density > 8) {
-    throw InputError("--gt-density", "must be 1..8 rays per pixel side, got " +
-                                         std::to_string(a.gt_density));
+    throw InputError("--gt-density",
+                     "must be 1..8 rays per pixel side, got " + std::to_string(a.gt_density));
   }
   if (!(a.gt_spacing >= 0)) throw InputError("--gt-spacing", "must be >= 0 (0 = automatic)");
   if (a.gt_points && a.format != "mvsnet") {
@@ -247,10 +247,11 @@ void RunRender(const RenderArgs& a) {
         const auto t0 = std::chrono::steady_clock::now();
         gt_rows.push_back(WriteGtPoints(sequence, rows.back().directory, a,
                                         0.5 * (rows.back().depth_min + rows.back().depth_max)));
-        std::cerr << "[" << sequence.name << "] ground-truth points: " << gt_rows.back().points
-                  << " (" << Fixed(std::chrono::duration<double>(
-                                      std::chrono::steady_clock::now() - t0).count(), 1)
-                  << " s)\n";
+        std::cerr
+            << "[" << sequence.name << "] ground-truth points: " << gt_rows.back().points << " ("
+            << Fixed(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
+                     1)
+            << " s)\n";
       }
     }
   }
@@ -272,8 +273,8 @@ void RunRender(const RenderArgs& a) {
     for (const GtPointsSummary& g : gt_rows) {
       if (g.path.rfind(s.directory, 0) != 0) continue;
       std::cout << "    ground-truth surface points: " << g.points << " (of " << g.rays_hit
-                << " ray hits, thinned to " << Fixed(g.spacing, 5) << " m spacing) in "
-                << g.path << "\n";
+                << " ray hits, thinned to " << Fixed(g.spacing, 5) << " m spacing) in " << g.path
+                << "\n";
     }
     if (s.depth_pixels_out_of_range > 0) {
       std::cout << "    note: " << s.depth_pixels_out_of_range

@@ -30,8 +30,8 @@ TrainingExample StackExamples(const std::vector<TrainingExample>& examples);
 
 class TrainingData {
  public:
-  // Opens every "FORMAT:PATH" or "PATH" (format detected) in `sources` with the data settings of
-  // `config`. Throws InputError when a dataset cannot be opened or none has samples.
+  // Opens every "FORMAT:PATH[,key=value...]" or "PATH" (format detected) in `sources` with the
+  // data settings of `config` (see ApplySourceOptions). Throws InputError when a dataset cannot be opened or none has samples.
   TrainingData(const std::vector<std::string>& sources, const TrainConfig& config,
                const torch::Device& device);
 
@@ -63,6 +63,12 @@ class TrainingData {
   std::mutex mutex_;
   std::map<size_t, TrainingExample> cached_;
 };
+
+// Reader options appended to a dataset path after commas, e.g.
+// "/data/redkitchen,first_frame=0,last_frame=599,color_intrinsics=525/525/320/240": applies them
+// to *config and returns the bare path. Throws InputError naming `spec` for an unknown key.
+std::string ApplySourceOptions(const std::string& path, const std::string& spec,
+                               DatasetConfig* config);
 
 // The DatasetConfig a TrainConfig implies (sources, D, sampling, range).
 DatasetConfig DatasetConfigFor(const TrainConfig& config);

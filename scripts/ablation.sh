@@ -1,0 +1,80 @@
+#!/usr/bin/env bash
+# The ablation of the paper's Table 2 on synthetic domains, end to end:
+#   sources  object-turntable, indoor-room, outdoor-facades  (pre-training / meta-training)
+#   target   low-light-noisy: 4 scans for self-supervised fine-tuning, 3 other scans with
+#            ground truth for evaluation (never seen in training)
+# Rows (same compute per row: PT_PASSES forward+backward passes of pre-training, a meta-iteration
+# counting as k+1 passes; then FT_STEPS fine-tuning steps):
+#   self_only    Self on the target only (PT_PASSES + FT_STEPS steps, from scratch)
+#   self_pt      Self PT on the sources + Self FT
+#   sup_pt       Sup PT + Self FT
+#   meta_nomask  Meta PT without confidence mask + Self FT
+#   meta         Meta PT + Self FT
+# Usage: scripts/ablation.sh [OUT_DIR] (default output/ablation); env: SEEDS ("1 2"),
+# PT_PASSES (400), FT_STEPS (60), WIDTH/HEIGHT (160x128), DEPTHS (16), THREADS (1), AMVS, DATA
+# (an existing render of the same commands, skips rendering).
+set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+out=${1:-$root/output/ablation}
+AMVS=${AMVS:-$root/build/amvs}
+SEEDS=${SEEDS:-"1 2"}
+PT_PASSES=${PT_PASSES:-400}
+FT_STEPS=${FT_STEPS:-60}
+WIDTH=${WIDTH:-160}
+HEIGHT=${HEIGHT:-128}
+DEPTHS=${DEPTHS:-16}
+THREADS=${THREADS:-1}
+K=3
+META_ITERS=$((PT_PASSES / (K + 1)))
+data=${DATA:-$out/data}
+mkdir -p "$out"
+
+if [ -z "${DATA:-}" ] && [ ! -f "$data/.complete" ]; then
+  echo "== rendering the domains into $data"
+  for d in object-turntable indoor-room outdoor-facades; do
+    "$AMVS" render --domain $d --scenes 6 --seed 0 --views 16 --width 320 --height 256 --out "$data/train/$d"
+    "$AMVS" render --domain $d --scenes 2 --seed 100 --views 16 --width 320 --height 256 --out "$data/val/$d"
+  done
+  "$AMVS" render --domain low-light-noisy --scenes 4 --seed 0 --views 16 --width 320 --height 256 --out "$data/target_ft"
+  "$AMVS" render --domain low-light-noisy --scenes 3 --seed 100 --views 16 --width 320 --height 256 --out "$data/target_eval"
+  touch "$data/.complete"
+fi
+
+common=(--width "$WIDTH" --height "$HEIGHT" --num-depths "$DEPTHS" --depth-sampling uniform_depth
+        --threads "$THREADS" --val-samples 48 --log-every 50 --checkpoint-every 0)
+sources=(--train "$data/train/object-turntable" --train "$data/train/indoor-room"
+         --train "$data/train/outdoor-facades")
+source_val=(--val "$data/val/object-turntable" --val "$data/val/indoor-room"
+            --val "$data/val/outdoor-facades")
+target=(--train "$data/target_ft" --val "$data/target_eval")
+
+run() {  # run NAME ARGS...: skipped when its summary exists (the script resumes where it stopped)
+  local name=$1; shift
+  if [ -f "$out/$name/summary.json" ]; then echo "== $name: done before"; return; fi
+  echo "== $name"
+  mkdir -p "$(dirname "$out/$name")"
+  local t0=$(date +%s)
+  "$AMVS" train "$@" --out "$out/$name" > "$out/$name.log" 2>&1 || { echo "$name failed, see $out/$name.log"; tail -5 "$out/$name.log"; exit 1; }
+  echo "   $(( $(date +%s) - t0 )) s, $(grep -m1 'last validation' "$out/$name.log" || true)"
+}
+
+for seed in $SEEDS; do
+  s="--seed $seed"
+  run "seed$seed/self_only" --mode self "${target[@]}" "${common[@]}" $s \
+      --iterations $((PT_PASSES + FT_STEPS)) --lr 1e-3 --val-every 0
+  run "seed$seed/self_pt" --mode self "${sources[@]}" "${source_val[@]}" "${common[@]}" $s \
+      --iterations "$PT_PASSES" --lr 1e-3 --val-every 0
+  run "seed$seed/sup_pt" --mode sup "${sources[@]}" "${source_val[@]}" "${common[@]}" $s \
+      --iterations "$PT_PASSES" --lr 1e-3 --val-every 0
+  run "seed$seed/meta_nomask_pt" --mode meta --use-confidence-mask false "${sources[@]}" \
+      "${source_val[@]}" "${common[@]}" $s --iterations "$META_ITERS" --lr 1e-3 --val-every 0
+  run "seed$seed/meta_pt" --mode meta "${sources[@]}" "${source_val[@]}" "${common[@]}" $s \
+      --iterations "$META_ITERS" --lr 1e-3 --val-every 0
+  for pt in self_pt sup_pt meta_nomask_pt meta_pt; do
+    mask=true; [ $pt = meta_nomask_pt ] && mask=false
+    run "seed$seed/${pt%_pt}_ft" --mode finetune --init "$out/seed$seed/$pt/model_last.pt" \
+        --use-confidence-mask $mask "${target[@]}" "${common[@]}" $s --iterations "$FT_STEPS" \
+        --lr 1e-4 --val-every 0
+  done
+done
+/usr/bin/python3 "$root/scripts/ablation_table.py" "$out" --seeds $SEEDS | tee "$out/table.md"
