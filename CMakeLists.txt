@@ -100,6 +100,9 @@ if(AMVS_PRECOMPILED_HEADERS)
     <torch/nn/modules/conv.h> <torch/nn/modules/batchnorm.h>)
 endif()
 target_compile_options(amvs PRIVATE -Wall -Wextra)
+# Where `amvs infer` (and the other tools) find the default weights when no checkpoint is given.
+target_compile_definitions(amvs PRIVATE
+  AMVS_MODEL_DIRS="${PROJECT_SOURCE_DIR}/models:${CMAKE_INSTALL_PREFIX}/${AMVS_SHARE_DESTINATION}/models")
 if(BUILD_ROS)
   # catkin puts executables under devel/lib/adaptive_mvs/; keep <build>/amvs working as well.
   add_custom_command(TARGET amvs POST_BUILD COMMAND ${CMAKE_COMMAND} -E create_symlink

@@ -11,15 +11,15 @@
 #   meta_nomask  Meta PT without confidence mask + Self FT
 #   meta         Meta PT + Self FT
 # Usage: scripts/ablation.sh [OUT_DIR] (default output/ablation); env: SEEDS ("1 2"),
-# PT_PASSES (400), FT_STEPS (60), WIDTH/HEIGHT (160x128), DEPTHS (16), THREADS (1), AMVS, DATA
+# PT_PASSES (240), FT_STEPS (40), WIDTH/HEIGHT (160x128), DEPTHS (16), THREADS (1), AMVS, DATA
 # (an existing render of the same commands, skips rendering).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 out=${1:-$root/output/ablation}
 AMVS=${AMVS:-$root/build/amvs}
 SEEDS=${SEEDS:-"1 2"}
-PT_PASSES=${PT_PASSES:-400}
-FT_STEPS=${FT_STEPS:-60}
+PT_PASSES=${PT_PASSES:-240}
+FT_STEPS=${FT_STEPS:-40}
 WIDTH=${WIDTH:-160}
 HEIGHT=${HEIGHT:-128}
 DEPTHS=${DEPTHS:-16}
@@ -41,7 +41,7 @@ if [ -z "${DATA:-}" ] && [ ! -f "$data/.complete" ]; then
 fi
 
 common=(--width "$WIDTH" --height "$HEIGHT" --num-depths "$DEPTHS" --depth-sampling uniform_depth
-        --threads "$THREADS" --val-samples 48 --log-every 50 --checkpoint-every 0)
+        --threads "$THREADS" --val-samples 24 --log-every 50 --checkpoint-every 0)
 sources=(--train "$data/train/object-turntable" --train "$data/train/indoor-room"
          --train "$data/train/outdoor-facades")
 source_val=(--val "$data/val/object-turntable" --val "$data/val/indoor-room"

@@ -54,6 +54,7 @@ void Run(InferOptions& o) {
   if (o.num_views >= 2) o.dataset.config.num_sources = o.num_views - 1;
   const torch::Device device = ApplyRuntimeOptions(o.runtime);
   CheckpointInfo info;
+  if (o.checkpoint.empty()) o.checkpoint = DefaultModelPath();
   AdaptiveMvsNet model = LoadCheckpoint(o.checkpoint, device, &info);
   model->eval();
   if (o.runtime.half) model->to(torch::kHalf);
@@ -156,8 +157,8 @@ void AddInferCommand(CLI::App& parent) {
               kDatasetFormatsHelp);
   AddDatasetOptions(cmd, opts->dataset);
   AddRuntimeOptions(cmd, opts->runtime);
-  cmd->add_option("-c,--checkpoint", opts->checkpoint, "Checkpoint (.pt) to run")
-      ->required()
+  cmd->add_option("-c,--checkpoint", opts->checkpoint,
+                  "Checkpoint (.pt) to run (default: models/adaptive_mvs_default.pt)")
       ->check(CLI::ExistingFile);
   cmd->add_option("-o,--out", opts->out, "Output folder")->required();
   cmd->add_option("--num-views", opts->num_views,

@@ -1,5 +1,9 @@
 #include "runtime_options.h"
 
+#include <cstdlib>
+#include <filesystem>
+#include <sstream>
+
 #include <ATen/Parallel.h>
 #include <CLI/CLI.hpp>
 #include <fstream>
@@ -41,6 +45,25 @@ torch::Device ApplyRuntimeOptions(const RuntimeOptions& o) {
     throw InputError("--half", "half precision runs on CUDA only; drop --half on the CPU");
   }
   return device;
+}
+
+std::string DefaultModelPath() {
+  if (const char* env = std::getenv("AMVS_MODEL"); env && *env) {
+    if (!std::filesystem::is_regular_file(env)) {
+      throw InputError("AMVS_MODEL", std::string("'") + env + "' is not a file");
+    }
+    return env;
+  }
+  std::string looked;
+  std::stringstream dirs(AMVS_MODEL_DIRS);
+  std::string dir;
+  while (std::getline(dirs, dir, ':')) {
+    const std::string path = dir + "/adaptive_mvs_default.pt";
+    if (std::filesystem::is_regular_file(path)) return path;
+    looked += "\n  " + path;
+  }
+  throw InputError("--checkpoint", "no checkpoint given and no default weights found; looked "
+                                   "at:" + looked + "\ngive --checkpoint FILE or set AMVS_MODEL");
 }
 
 double PeakRssMiB() {

@@ -26,6 +26,9 @@ torch::Device ApplyRuntimeOptions(const RuntimeOptions& options);
 // Peak resident memory of this process in MiB (VmHWM), and a reset of that peak where the
 // kernel allows it (so a later reading covers only what ran in between).
 double PeakRssMiB();
+// The default weights: $AMVS_MODEL if set, else models/adaptive_mvs_default.pt in the source
+// tree or the installed share folder. Throws InputError saying where it looked.
+std::string DefaultModelPath();
 void ResetPeakRss();
 
 }  // namespace adaptive_mvs::tools

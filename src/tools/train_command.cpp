@@ -144,7 +144,7 @@ void Run(TrainArgs& a) {
   }
 }
 
-CommandRegistration registration(30, [](CLI::App& parent) {
+CommandRegistration registration(40, [](CLI::App& parent) {
   auto args = std::make_shared<TrainArgs>();
   CLI::App* cmd = parent.add_subcommand(
       "train", "Train the network: supervised, self-supervised, meta-learning (FOMAML) or "
