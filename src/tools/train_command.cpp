@@ -163,7 +163,8 @@ CommandRegistration registration(40, [](CLI::App& parent) {
     cmd->add_option_function<std::string>(
         FlagName(field.name),
         [args, name = field.name](const std::string& v) { args->overrides[name] = v; },
-        field.help);
+        field.help)
+        ->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);  // the last one given wins
   }
   cmd->callback([args] { Run(*args); });
 });

@@ -1,0 +1,142 @@
+// `amvs train` run as a user runs it: outputs, Ctrl-C, --resume, and errors for bad input.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include "adaptive_mvs/data/synthetic_domains.h"
+#include "adaptive_mvs/data/synthetic_export.h"
+#include "adaptive_mvs/model/checkpoint.h"
+
+namespace adaptive_mvs {
+namespace {
+namespace fs = std::filesystem;
+
+class TrainCommandTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const char* amvs = std::getenv("AMVS_BINARY");
+    if (!amvs) GTEST_SKIP() << "AMVS_BINARY not set (run through ctest)";
+    amvs_ = amvs;
+    dir_ = fs::temp_directory_path() / ("amvs_train_cmd_" + std::to_string(::getpid()));
+    fs::create_directories(dir_);
+    SyntheticSequenceRequest request;
+    request.domain = "indoor-room";
+    request.num_views = 8;
+    request.width = 96;
+    request.height = 64;
+    request.supersampling = 1;
+    SyntheticExportOptions options;
+    options.num_threads = 1;
+    scan_ = ExportMvsnet(BuildSyntheticSequence(request), (dir_ / "data").string(), options)
+                .directory;
+  }
+  void TearDown() override {
+    if (!dir_.empty()) fs::remove_all(dir_);
+  }
+  std::string Args(const std::string& mode, int iterations, const std::string& out) const {
+    return "train --mode " + mode + " --train " + scan_ + " --val " + scan_ +
+           " --width 96 --height 64 --num-depths 16 --depth-sampling uniform_depth --threads 1 "
+           "--val-samples 2 --log-every 1 --checkpoint-every 1 --iterations " +
+           std::to_string(iterations) + " --out " + out;
+  }
+  int Run(const std::string& args) {
+    const std::string cmd = amvs_ + " " + args + " >" + (dir_ / "log.txt").string() + " 2>&1";
+    const int status = std::system(cmd.c_str());
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  }
+  std::string Log() const {
+    std::ifstream in(dir_ / "log.txt");
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  }
+  static int Lines(const fs::path& p) {
+    std::ifstream in(p);
+    int n = 0;
+    for (std::string line; std::getline(in, line);) ++n;
+    return n;
+  }
+  std::string amvs_, scan_;
+  fs::path dir_;
+};
+
+TEST_F(TrainCommandTest, MetaRunWritesLogsCheckpointsAndConfig) {
+  const fs::path out = dir_ / "meta";
+  ASSERT_EQ(Run(Args("meta", 2, out.string()) + " --meta-k 2"), 0) << Log();
+  EXPECT_NE(Log().find("[meta] 2/2"), std::string::npos) << Log();
+  EXPECT_NE(Log().find("ETA"), std::string::npos);
+  EXPECT_EQ(Lines(out / "train.csv"), 3);  // header + 2 steps
+  EXPECT_EQ(Lines(out / "val.csv"), 3);    // header + before + after
+  const CheckpointInfo info = ReadCheckpointInfo((out / "model_last.pt").string());
+  EXPECT_EQ(info.step, 2);
+  EXPECT_EQ(info.config.num_depths, 16);
+  std::ifstream config(out / "config.yaml");
+  const std::string text(std::istreambuf_iterator<char>(config), {});
+  EXPECT_NE(text.find("meta_k: 2"), std::string::npos) << text;
+  // The saved config reproduces the run's settings.
+  ASSERT_EQ(Run("train --config " + (out / "config.yaml").string() + " --print-config"), 0);
+  EXPECT_NE(Log().find("meta_k: 2"), std::string::npos);
+}
+
+TEST_F(TrainCommandTest, InterruptSavesStateAndResumeFinishes) {
+  const fs::path out = dir_ / "sup";
+  const std::string cmd = "exec " + amvs_ + " " + Args("sup", 400, out.string()) + " >" +
+                          (dir_ / "log.txt").string() + " 2>&1";
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  // Wait until a few steps are logged, then press Ctrl-C.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  while (Lines(out / "train.csv") < 4 && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  ASSERT_GE(Lines(out / "train.csv"), 4) << Log();
+  kill(pid, SIGINT);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status)) << Log();
+  EXPECT_EQ(WEXITSTATUS(status), 130) << Log();
+  EXPECT_NE(Log().find("continue with --resume"), std::string::npos) << Log();
+  const int64_t stopped_at = ReadCheckpointInfo((out / "model_last.pt").string()).step;
+  EXPECT_GE(stopped_at, 3);
+  EXPECT_LT(stopped_at, 400);
+
+  ASSERT_EQ(Run(Args("sup", static_cast<int>(stopped_at) + 2, out.string()) + " --resume"), 0)
+      << Log();
+  EXPECT_NE(Log().find("resumed at step " + std::to_string(stopped_at)), std::string::npos)
+      << Log();
+  EXPECT_EQ(ReadCheckpointInfo((out / "model_last.pt").string()).step, stopped_at + 2);
+}
+
+TEST_F(TrainCommandTest, BadInputGetsClearErrors) {
+  EXPECT_EQ(Run(Args("sup", 1, (dir_ / "a").string()) + " --num-depths 20"), 2);
+  EXPECT_NE(Log().find("multiple of 8"), std::string::npos) << Log();
+  EXPECT_EQ(Run(Args("finetune", 1, (dir_ / "b").string())), 2);
+  EXPECT_NE(Log().find("--init"), std::string::npos) << Log();
+  EXPECT_EQ(Run(Args("sup", 1, (dir_ / "c").string()) + " --resume"), 2);
+  EXPECT_NE(Log().find("no training state"), std::string::npos) << Log();
+  std::ofstream(dir_ / "bad.pt") << "not a checkpoint";
+  EXPECT_EQ(Run(Args("self", 1, (dir_ / "d").string()) + " --init " + (dir_ / "bad.pt").string()),
+            2);
+  EXPECT_NE(Log().find("bad.pt"), std::string::npos) << Log();
+  std::ofstream(dir_ / "c.yaml") << "learning_rate: 0.1\n";
+  EXPECT_EQ(Run(Args("sup", 1, (dir_ / "e").string()) + " --config " +
+                (dir_ / "c.yaml").string()),
+            2);
+  EXPECT_NE(Log().find("unknown key 'learning_rate'"), std::string::npos) << Log();
+  EXPECT_EQ(Run("train --mode sup --train " + (dir_ / "missing").string() + " --out " +
+                (dir_ / "f").string()),
+            2);
+  EXPECT_NE(Log().find("missing"), std::string::npos) << Log();
+}
+
+}  // namespace
+}  // namespace adaptive_mvs
