@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The main job on its built-in default: build, render synthetic multi-view data of every
 # domain (MVSNet layout) and one RGB-D sequence (7-Scenes layout), load both back with the
-# dataset readers, and print what was written.
+# dataset readers, predict depth and confidence for one scan with the default weights, score
+# them against the exact depth, fuse them into a point cloud, and print what was written.
 #   scripts/demo.sh [OUTPUT_DIR]      (default: output/demo)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -22,6 +23,19 @@ echo "== loading them back with the dataset readers =="
 "$amvs" info "$out/mvsnet/indoor-room_0" --num-sources 4
 echo
 "$amvs" info "$out/rgbd/indoor-room_0" --num-sources 2 --depth-sampling inverse_depth
+echo
+scan=indoor-room_0
+echo "== depth and confidence of $scan with the default weights (models/adaptive_mvs_default.pt) =="
+"$amvs" infer "$out/mvsnet/$scan" -o "$out/infer" --num-views 3 --max-width 256 --max-height 192 \
+  --num-depths 64 --depth-sampling inverse_depth --depth-min 0.3 --depth-max 20
+echo
+echo "== depth error of those maps against the renderer's exact depth =="
+"$amvs" evaluate --depth-dir "$out/infer/$scan/depth_est" --gt-depth-dir "$out/mvsnet/$scan/depths" \
+  --abs-thresholds 0.05 0.1 --json "$out/infer/$scan/depth_metrics.json"
+echo
+echo "== fusing them into a point cloud =="
+"$amvs" fuse "$out/infer/$scan" --pair "$out/mvsnet/$scan/pair.txt" --min-views 2 --conf 0.3 \
+  -o "$out/infer/$scan.ply"
 echo
 echo "demo: done. Datasets under $out:"
 for d in "$out"/mvsnet/* "$out"/rgbd/*; do

@@ -109,21 +109,22 @@ Trainer::Trainer(const TrainConfig& config, AdaptiveMvsNet model, TrainingData* 
   config_.Validate();
   if (!train_ || train_->size() == 0) throw InputError("training data", "no training samples");
   const bool needs_gt = config_.mode == TrainMode::kSupervised || config_.mode == TrainMode::kMeta;
-  if (needs_gt && !train_->has_ground_truth(0)) {
-    throw InputError(train_->name(0), "mode " + TrainModeName(config_.mode) +
-                                          " needs ground-truth depth and this training sample "
-                                          "has none (use mode self or finetune)");
+  if (needs_gt) {  // one sample per scene: a dataset without depth fails here, not mid-run
+    for (const auto& [scene, indices] : train_->scenes()) {
+      if (!train_->has_ground_truth(indices.front())) {
+        throw InputError(train_->name(indices.front()),
+                         "mode " + TrainModeName(config_.mode) +
+                             " needs ground-truth depth and this training sample has none "
+                             "(use mode self or finetune, or leave this dataset out)");
+      }
+    }
   }
   CreateDirectories(out_dir_);
-  WriteFileAtomically((fs::path(out_dir_) / "config.yaml").string(), [&](std::ostream& o) {
-    o << "# amvs train: effective configuration (load it with --config)\n"
-      << TrainConfigToYaml(config_);
-  }, false);
 
   // tau takes part where L_self trains it: self and meta with the mask, never in finetune.
-  const bool train_tau = config_.use_confidence_mask && !config_.freeze_confidence &&
-                         (config_.mode == TrainMode::kSelfSupervised ||
-                          config_.mode == TrainMode::kMeta);
+  train_tau_ = config_.use_confidence_mask && !config_.freeze_confidence &&
+               (config_.mode == TrainMode::kSelfSupervised || config_.mode == TrainMode::kMeta);
+  const bool train_tau = train_tau_;
   for (auto& p : model_->named_parameters(true)) {
     const bool trained = train_tau || !IsConfidenceParameter(p.key());
     p.value().set_requires_grad(trained);
@@ -145,12 +146,19 @@ Trainer::Trainer(const TrainConfig& config, AdaptiveMvsNet model, TrainingData* 
       p.value().set_requires_grad(train_tau || !IsConfidenceParameter(p.key()));
     }
     for (const auto& [scene, indices] : train_->scenes()) {
+      // Split by reference view, not by sample: DTU training data has one sample per light of
+      // the same reference, and those must all fall on the same side.
+      std::map<std::string, size_t> reference_number;
       std::vector<size_t> inner, outer;
-      for (size_t j = 0; j < indices.size(); ++j) {
-        ((j % config_.meta_outer_every) == static_cast<size_t>(config_.meta_outer_every - 1)
-             ? outer
-             : inner)
-            .push_back(indices[j]);
+      for (size_t index : indices) {
+        std::string reference = train_->name(index);
+        const size_t light = reference.find(" light ");
+        if (light != std::string::npos) reference.resize(light);
+        const size_t number =
+            reference_number.emplace(reference, reference_number.size()).first->second;
+        const bool is_outer = number % config_.meta_outer_every ==
+                              static_cast<size_t>(config_.meta_outer_every - 1);
+        (is_outer ? outer : inner).push_back(index);
       }
       if (!inner.empty() && !outer.empty()) tasks_.emplace_back(inner, outer);
     }
@@ -189,6 +197,8 @@ void Trainer::SetLearningRate(double lr) {
 
 void Trainer::ApplyTrainMode(AdaptiveMvsNetImpl& model) const {
   model.train(true);
+  // A frozen tau is frozen entirely: its BatchNorm statistics stay as they are too.
+  if (!train_tau_) model.confidence->eval();
   if (!config_.freeze_bn) return;
   for (const auto& m : model.modules(/*include_self=*/false)) {
     if (m->as<torch::nn::BatchNorm2d>() || m->as<torch::nn::BatchNorm3d>()) m->eval();
@@ -218,6 +228,15 @@ StepStats Trainer::SupervisedOrSelfStep() {
   const SelfSupervisedLossConfig loss_config = SelfLossConfigFor(config_);
   ApplyTrainMode(*model_);
   optimizer_->zero_grad();
+  // A non-finite forward pass in train mode writes NaN into the BatchNorm running statistics;
+  // a skipped step must leave them as they were.
+  std::vector<torch::Tensor> saved_buffers;
+  for (const auto& b : model_->buffers(true)) saved_buffers.push_back(b.detach().clone());
+  auto restore_buffers = [&] {
+    torch::NoGradGuard no_grad;
+    size_t i = 0;
+    for (auto& b : model_->buffers(true)) b.copy_(saved_buffers[i++]);
+  };
   double loss_sum = 0;
   try {
     for (int a = 0; a < config_.accumulate; ++a) {
@@ -237,6 +256,7 @@ StepStats Trainer::SupervisedOrSelfStep() {
     }
   } catch (const NonFiniteLossError& e) {
     optimizer_->zero_grad();
+    restore_buffers();
     s.skipped = true;
     s.message = e.what();
     return s;
@@ -246,6 +266,7 @@ StepStats Trainer::SupervisedOrSelfStep() {
       trained_params_, config_.grad_clip > 0 ? config_.grad_clip : INFINITY);
   if (!std::isfinite(s.grad_norm)) {
     optimizer_->zero_grad();
+    restore_buffers();
     s.skipped = true;
     s.message = "non-finite gradient norm";
     return s;
@@ -286,6 +307,9 @@ StepStats Trainer::MetaStep() {
     }
     fast_->zero_grad();
     const TrainingExample ex = train_->Get(outer_id);
+    if (!ex.depth_gt.defined()) {
+      throw InputError(ex.name, "meta-learning's outer example needs ground-truth depth");
+    }
     if (tau_params.empty()) {
       const torch::Tensor sup = SupervisedObjective(*fast_, ex);
       s.sup = sup.item<double>();
@@ -500,6 +524,10 @@ void Trainer::WriteSummary(const ValidationResult& first, const ValidationResult
 }
 
 ValidationResult Trainer::Run(const std::atomic<bool>* stop) {
+  WriteFileAtomically((fs::path(out_dir_) / "config.yaml").string(), [&](std::ostream& o) {
+    o << "# amvs train: effective configuration (load it with --config)\n"
+      << TrainConfigToYaml(config_);
+  }, false);
   const auto start = std::chrono::steady_clock::now();
   const int64_t start_step = step_;
   const std::string tag = "[" + TrainModeName(config_.mode) + "] ";
@@ -529,11 +557,28 @@ ValidationResult Trainer::Run(const std::atomic<bool>* stop) {
       interrupted = true;
       break;
     }
-    const StepStats s = Step();
+    StepStats s;
+    try {
+      s = Step();
+    } catch (...) {
+      // Whatever stopped the run (a corrupt sample found late, divergence, out of memory): keep
+      // the weights of the last completed step, then report.
+      std::cerr << tag << "stopped by an error at step " << step_ << "; saving the state of the "
+                << "last completed step to " << out_dir_ << "/train_state.pt\n";
+      try {
+        SaveState();
+      } catch (const std::exception& e) {
+        std::cerr << tag << "saving failed too: " << e.what() << "\n";
+      }
+      throw;
+    }
     step_seconds += s.seconds;
     ++timed_steps;
+    if (s.skipped) {
+      std::cerr << tag << "step " << step_ + 1 << " skipped: " << s.message << "\n";
+      continue;  // not logged as a step: the step number did not advance
+    }
     AppendTrainLog(s);
-    if (s.skipped) std::cerr << tag << "step skipped: " << s.message << "\n";
     if (step_ % config_.log_every == 0 || step_ == config_.iterations) {
       const double per_step = step_seconds / std::max<int64_t>(1, timed_steps);
       std::ostringstream line;

@@ -107,6 +107,7 @@ TrainingData::TrainingData(const std::vector<std::string>& sources, const TrainC
       num_sources_(config.num_sources),
       num_depths_(config.num_depths),
       sampling_(config.depth_sampling_enum()),
+      fixed_range_(config.depth_min > 0),
       cache_(config.cache_samples),
       device_(device) {
   if (sources.empty()) throw InputError("training data", "no dataset given");
@@ -152,7 +153,7 @@ TrainingExample TrainingData::Get(size_t i) {
   } else {
     sample = MakeNetworkCompatible(sample);
   }
-  if (static_cast<int>(sample.depth_hypotheses.size()) != num_depths_) {
+  if (!fixed_range_ || static_cast<int>(sample.depth_hypotheses.size()) != num_depths_) {
     sample.depth_hypotheses =
         SampleDepthHypotheses(sample.depth_min, sample.depth_max, num_depths_, sampling_);
   }
@@ -167,7 +168,11 @@ TrainingExample TrainingData::Get(size_t i) {
   }
   if (cache_) {
     std::lock_guard<std::mutex> lock(mutex_);
-    cached_.emplace(i, ex);
+    const size_t bytes = (ex.input.images.numel() + (ex.depth_gt.defined() ? 2 * ex.depth_gt.numel() : 0)) * sizeof(float);
+    if (cached_bytes_ + bytes <= kMaxCacheBytes) {
+      cached_.emplace(i, ex);
+      cached_bytes_ += bytes;
+    }
   }
   return ex;
 }

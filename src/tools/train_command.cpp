@@ -4,6 +4,7 @@
 
 #include <atomic>
 #include <csignal>
+#include <filesystem>
 #include <cstdlib>
 #include <iostream>
 #include <map>
@@ -66,6 +67,10 @@ Examples:
 
 void Run(TrainArgs& a) {
   TrainConfig config;
+  namespace fs = std::filesystem;
+  // A resumed run continues with the settings it was started with, unless overridden again.
+  const std::string run_config = (fs::path(a.out) / "config.yaml").string();
+  if (a.resume && !a.out.empty() && fs::exists(run_config)) LoadTrainConfigYaml(run_config, &config);
   if (!a.config_file.empty()) LoadTrainConfigYaml(a.config_file, &config);
   for (const auto& field : TrainConfigFields()) {
     auto it = a.overrides.find(field.name);
@@ -83,6 +88,10 @@ void Run(TrainArgs& a) {
   }
   if (a.train.empty()) throw InputError("--train", "no training data given (see --help)");
   if (a.out.empty()) throw InputError("--out", "no output folder given (see --help)");
+  if (!a.resume && fs::exists(fs::path(a.out) / "train_state.pt")) {
+    throw InputError(a.out, "holds a training run already (train_state.pt); continue it with "
+                            "--resume, or choose another --out (its logs would be mixed)");
+  }
   if (config.mode == TrainMode::kFinetune && a.init.empty() && !a.resume) {
     throw InputError("--init", "fine-tuning starts from trained weights: give --init "
                                "CHECKPOINT (e.g. models/adaptive_mvs_meta.pt)");
@@ -92,13 +101,37 @@ void Run(TrainArgs& a) {
   runtime.threads = config.threads;
   const torch::Device device = ApplyRuntimeOptions(runtime);
 
+  // Fine-tuning or continuing from weights keeps their depth hypotheses and input size unless
+  // these are set (in --config or as flags): the network was trained with them.
+  CheckpointInfo init_info;
+  if (!a.init.empty()) {
+    init_info = ReadCheckpointInfo(a.init);
+    const TrainConfig defaults;
+    const MvsNetConfig& c = init_info.config;
+    auto untouched = [&](const std::string& name) {
+      for (const auto& f : TrainConfigFields()) {
+        if (f.name == name) return f.get(config) == f.get(defaults);
+      }
+      return false;
+    };
+    if (untouched("num_depths")) config.num_depths = c.num_depths;
+    if (untouched("depth_sampling")) config.depth_sampling = ToString(c.depth_sampling);
+    if (untouched("depth_min") && untouched("depth_max")) {
+      config.depth_min = c.depth_min;
+      config.depth_max = c.depth_max;
+    }
+    if (untouched("width") && untouched("height")) {
+      config.width = c.input_width;
+      config.height = c.input_height;
+    }
+    config.Validate();
+  }
   MvsNetConfig net;
   net.num_depths = config.num_depths;
   net.depth_sampling = config.depth_sampling_enum();
-  if (config.depth_min > 0) {
-    net.depth_min = config.depth_min;
-    net.depth_max = config.depth_max;
-  }
+  // 0..0 records "the range of each sample", so that fine-tuning from these weights keeps it.
+  net.depth_min = config.depth_min;
+  net.depth_max = config.depth_max;
   net.input_width = config.width > 0 ? config.width : net.input_width;
   net.input_height = config.height > 0 ? config.height : net.input_height;
   torch::manual_seed(config.seed);

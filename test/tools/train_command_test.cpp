@@ -116,6 +116,31 @@ TEST_F(TrainCommandTest, InterruptSavesStateAndResumeFinishes) {
   EXPECT_EQ(ReadCheckpointInfo((out / "model_last.pt").string()).step, stopped_at + 2);
 }
 
+TEST_F(TrainCommandTest, ResumeKeepsTheRunsSettingsAndFreshRunsDoNotMix) {
+  const fs::path out = dir_ / "self";
+  ASSERT_EQ(Run(Args("self", 1, out.string()) + " --lr 5e-4 --gamma-mask 0.25"), 0) << Log();
+  // Without --resume the folder is refused: its logs would be mixed with another run's.
+  EXPECT_EQ(Run(Args("self", 2, out.string())), 2);
+  EXPECT_NE(Log().find("--resume"), std::string::npos) << Log();
+  ASSERT_EQ(Run(Args("self", 2, out.string()) + " --resume"), 0) << Log();
+  std::ifstream config(out / "config.yaml");
+  const std::string text(std::istreambuf_iterator<char>(config), {});
+  EXPECT_NE(text.find("lr: 0.0005"), std::string::npos) << text;
+  EXPECT_NE(text.find("gamma_mask: 0.25"), std::string::npos) << text;
+  EXPECT_NE(text.find("iterations: 2"), std::string::npos) << text;
+  // Fine-tuning from these weights keeps their D and depth sampling.
+  const fs::path ft = dir_ / "ft";
+  ASSERT_EQ(Run("train --mode finetune --train " + scan_ + " --init " +
+                (out / "model_last.pt").string() + " --iterations 1 --threads 1 --out " +
+                ft.string()),
+            0)
+      << Log();
+  const CheckpointInfo info = ReadCheckpointInfo((ft / "model_last.pt").string());
+  EXPECT_EQ(info.config.num_depths, 16);
+  EXPECT_EQ(info.config.depth_sampling, DepthSampling::kUniformDepth);
+  EXPECT_EQ(info.config.input_width, 96);
+}
+
 TEST_F(TrainCommandTest, BadInputGetsClearErrors) {
   EXPECT_EQ(Run(Args("sup", 1, (dir_ / "a").string()) + " --num-depths 20"), 2);
   EXPECT_NE(Log().find("multiple of 8"), std::string::npos) << Log();

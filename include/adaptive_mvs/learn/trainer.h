@@ -109,6 +109,7 @@ class Trainer {
   int64_t step_ = 0;
   double best_abs_rel_ = INFINITY;
   int consecutive_skips_ = 0;
+  bool train_tau_ = false;  // whether tau (the confidence net) is trained in this mode
   // Meta: per scene, the inner and outer example indices (scenes lacking either are left out).
   std::vector<std::pair<std::vector<size_t>, std::vector<size_t>>> tasks_;
 };

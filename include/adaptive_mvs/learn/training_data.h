@@ -58,6 +58,10 @@ class TrainingData {
   std::vector<std::pair<std::string, std::vector<size_t>>> scenes_;
   int width_, height_, num_sources_, num_depths_;
   DepthSampling sampling_;
+  bool fixed_range_;
+  // Prepared samples are kept until they fill this much memory; the rest are loaded each time.
+  static constexpr size_t kMaxCacheBytes = size_t{4} << 30;
+  size_t cached_bytes_ = 0;
   bool cache_;
   torch::Device device_;
   std::mutex mutex_;

@@ -19,7 +19,8 @@ namespace adaptive_mvs {
 struct MvsNetConfig {
   int num_depths = 192;  // D: a multiple of 8
   DepthSampling depth_sampling = DepthSampling::kUniformDepth;
-  double depth_min = 0.3;  // default range when the data gives none (metres)
+  // Default range when the data gives none (metres); 0..0 = trained on each sample's own range.
+  double depth_min = 0.3;
   double depth_max = 20.0;
   int input_width = 640;  // the size the weights were trained at: multiples of 32
   int input_height = 512;
