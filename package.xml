@@ -28,6 +28,8 @@
   <depend>libtorch-dev</depend>
   <depend>libcli11-dev</depend>
   <depend>nlohmann-json3-dev</depend>
+  <depend>libpcl-all-dev</depend>
+  <depend>yaml-cpp</depend>
   <test_depend>gtest</test_depend>
   <test_depend>rostest</test_depend>
 </package>

@@ -27,6 +27,24 @@ def mean_std(values):
     return m, s
 
 
+def cloud_metrics(out, seed, key):
+    """Mean over the evaluation scans of scripts/ablation_clouds.sh's results, or None."""
+    folder = os.path.join(out, f"seed{seed}", key, "clouds")
+    if not os.path.exists(os.path.join(folder, "done")):
+        return None
+    rows = []
+    for name in sorted(os.listdir(folder)):
+        if name.endswith(".json"):
+            with open(os.path.join(folder, name)) as f:
+                rows.append(json.load(f)["cloud"])
+    if not rows:
+        return None
+    out_row = {k: sum(r[k] for r in rows) / len(rows) for k in ("accuracy", "completeness", "overall")}
+    for i, t in enumerate(rows[0]["thresholds"]):
+        out_row[f"F@{t['threshold']}"] = sum(r["thresholds"][i]["fscore"] for r in rows) / len(rows)
+    return out_row
+
+
 def fmt(m, s, digits=4):
     if m is None:
         return "n/a"
@@ -55,6 +73,13 @@ def main():
     thresholds = thresholds or []
     cols = [m[0] for m in METRICS] + [f"<{t[7:]} %" for t in thresholds] + ["AbsRel before FT",
                                                                          "seeds"]
+    clouds = {key: [cloud_metrics(a.out, seed, key) for seed in a.seeds] for _, key in ROWS}
+    cloud_cols = []
+    for rows in clouds.values():
+        for r in rows:
+            if r and not cloud_cols:
+                cloud_cols = list(r.keys())
+    cols += [f"{c} (cm)" if not c.startswith("F@") else f"F-score {c[2:]} m %" for c in cloud_cols]
     print("| Row | " + " | ".join(cols) + " |")
     print("|---|" + "---|" * len(cols))
     for label, key in ROWS:
@@ -73,6 +98,11 @@ def main():
             m, s = mean_std([r["first_validation"].get("abs_rel") for r in runs])
             cells.append(fmt(m, s))
         cells.append(str(len(runs)))
+        for c in cloud_cols:
+            vals = [r[c] for r in clouds[key] if r]
+            m, s = mean_std(vals)
+            scale = 100
+            cells.append(fmt(None if m is None else m * scale, None if s is None else s * scale, 2))
         print(f"| {label} | " + " | ".join(cells) + " |")
 
 

@@ -13,18 +13,18 @@ bash scripts/build.sh
 amvs="$root/build/amvs"
 
 echo "== rendering synthetic MVSNet scans (4 domains) into $out/mvsnet =="
-"$amvs" render --domain all --scenes 1 --views 16 --out "$out/mvsnet"
+"$amvs" render --domain all --scenes 1 --seed 7 --views 16 --out "$out/mvsnet"   # seed 7: no default-weights training scene
 echo
 echo "== rendering a synthetic RGB-D sequence into $out/rgbd =="
 "$amvs" render --domain indoor-room --format rgbd --views 120 --width 320 --height 256 \
   --out "$out/rgbd"
 echo
 echo "== loading them back with the dataset readers =="
-"$amvs" info "$out/mvsnet/indoor-room_0" --num-sources 4
+"$amvs" info "$out/mvsnet/indoor-room_7" --num-sources 4
 echo
 "$amvs" info "$out/rgbd/indoor-room_0" --num-sources 2 --depth-sampling inverse_depth
 echo
-scan=indoor-room_0
+scan=indoor-room_7
 echo "== depth and confidence of $scan with the default weights (models/adaptive_mvs_default.pt) =="
 "$amvs" infer "$out/mvsnet/$scan" -o "$out/infer" --num-views 3 --max-width 256 --max-height 192 \
   --num-depths 64 --depth-sampling inverse_depth --depth-min 0.3 --depth-max 20

@@ -5,6 +5,7 @@
 
 Reads RUN_DIR/train.csv (per step) and RUN_DIR/val.csv (per validation). Several runs are drawn
 into the same axes, labelled by folder name. Rows repeated after a resume keep their last value.
+RUN_DIR@N shifts a run by N steps (a run that continued another: sup@0 meta@750).
 """
 import argparse
 import csv
@@ -65,14 +66,16 @@ def main():
     p.add_argument("-o", "--output", help="PNG path (default RUN_DIR/curves.png of the first run)")
     p.add_argument("--smooth", type=int, default=20, help="moving-average window of the losses")
     a = p.parse_args()
-    out = a.output or os.path.join(a.runs[0], "curves.png")
+    out = a.output or os.path.join(a.runs[0].partition("@")[0], "curves.png")
     fig, axes = plt.subplots(2, 2, figsize=(12, 8))
     (ax_loss, ax_self), (ax_absrel, ax_within) = axes
     drew = False
-    for run in a.runs:
+    for spec in a.runs:
+        run, _, shift = spec.partition("@")
+        shift = int(shift) if shift else 0
         label = os.path.basename(os.path.normpath(run))
-        train = read_csv(os.path.join(run, "train.csv"))
-        val = read_csv(os.path.join(run, "val.csv"))
+        train = {k + shift: v for k, v in read_csv(os.path.join(run, "train.csv")).items()}
+        val = {k + shift: v for k, v in read_csv(os.path.join(run, "val.csv")).items()}
         if not train and not val:
             print(f"{run}: no train.csv or val.csv, skipped", file=sys.stderr)
             continue
