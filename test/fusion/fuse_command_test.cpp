@@ -1,6 +1,8 @@
 // render -> fuse -> evaluate end to end through the `amvs` program, as a user runs it.
 #include <gtest/gtest.h>
 
+#include "../tools/amvs_command_test.h"
+
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -13,27 +15,9 @@ namespace adaptive_mvs {
 namespace {
 namespace fs = std::filesystem;
 
-class FuseCommandTest : public ::testing::Test {
+class FuseCommandTest : public AmvsCommandTest {
  protected:
-  void SetUp() override {
-    const char* amvs = std::getenv("AMVS_BINARY");
-    if (!amvs || !fs::exists(amvs)) GTEST_SKIP() << "AMVS_BINARY not set (run through ctest)";
-    amvs_ = amvs;
-    dir_ = testing_util::TempDir("fuse_cmd");
-  }
-  void TearDown() override {
-    if (!dir_.empty()) fs::remove_all(dir_);
-  }
-  int Run(const std::string& args) {
-    const std::string cmd = amvs_ + " " + args + " >" + (dir_ / "log.txt").string() + " 2>&1";
-    return std::system(cmd.c_str());
-  }
-  std::string Log() const {
-    std::ifstream in(dir_ / "log.txt");
-    return std::string(std::istreambuf_iterator<char>(in), {});
-  }
-  std::string amvs_;
-  fs::path dir_;
+  FuseCommandTest() : AmvsCommandTest("fuse_cmd") {}
 };
 
 TEST_F(FuseCommandTest, RenderFuseEvaluate) {

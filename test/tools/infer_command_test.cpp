@@ -12,33 +12,15 @@
 #include "adaptive_mvs/data/synthetic_domains.h"
 #include "adaptive_mvs/data/synthetic_export.h"
 #include "adaptive_mvs/model/checkpoint.h"
+#include "amvs_command_test.h"
 
 namespace adaptive_mvs {
 namespace {
 namespace fs = std::filesystem;
 
-class InferCommandTest : public ::testing::Test {
+class InferCommandTest : public AmvsCommandTest {
  protected:
-  void SetUp() override {
-    const char* amvs = std::getenv("AMVS_BINARY");
-    if (!amvs) GTEST_SKIP() << "AMVS_BINARY not set (run through ctest)";
-    amvs_ = amvs;
-    dir_ = fs::temp_directory_path() / ("amvs_infer_" + std::to_string(::getpid()));
-    fs::create_directories(dir_);
-  }
-  void TearDown() override {
-    if (!dir_.empty()) fs::remove_all(dir_);
-  }
-  int Run(const std::string& args) {
-    const std::string cmd = amvs_ + " " + args + " >" + (dir_ / "log.txt").string() + " 2>&1";
-    return std::system(cmd.c_str());
-  }
-  std::string Log() const {
-    std::ifstream in(dir_ / "log.txt");
-    return std::string(std::istreambuf_iterator<char>(in), {});
-  }
-  std::string amvs_;
-  fs::path dir_;
+  InferCommandTest() : AmvsCommandTest("infer") {}
 };
 
 TEST_F(InferCommandTest, WritesDepthConfidenceAndLayoutForFusion) {

@@ -13,19 +13,18 @@
 #include "adaptive_mvs/data/synthetic_domains.h"
 #include "adaptive_mvs/data/synthetic_export.h"
 #include "adaptive_mvs/model/checkpoint.h"
+#include "amvs_command_test.h"
 
 namespace adaptive_mvs {
 namespace {
 namespace fs = std::filesystem;
 
-class TrainCommandTest : public ::testing::Test {
+class TrainCommandTest : public AmvsCommandTest {
  protected:
+  TrainCommandTest() : AmvsCommandTest("train_cmd") {}
   void SetUp() override {
-    const char* amvs = std::getenv("AMVS_BINARY");
-    if (!amvs) GTEST_SKIP() << "AMVS_BINARY not set (run through ctest)";
-    amvs_ = amvs;
-    dir_ = fs::temp_directory_path() / ("amvs_train_cmd_" + std::to_string(::getpid()));
-    fs::create_directories(dir_);
+    AmvsCommandTest::SetUp();
+    if (IsSkipped()) return;
     SyntheticSequenceRequest request;
     request.domain = "indoor-room";
     request.num_views = 8;
@@ -37,23 +36,11 @@ class TrainCommandTest : public ::testing::Test {
     scan_ = ExportMvsnet(BuildSyntheticSequence(request), (dir_ / "data").string(), options)
                 .directory;
   }
-  void TearDown() override {
-    if (!dir_.empty()) fs::remove_all(dir_);
-  }
   std::string Args(const std::string& mode, int iterations, const std::string& out) const {
     return "train --mode " + mode + " --train " + scan_ + " --val " + scan_ +
            " --width 96 --height 64 --num-depths 16 --depth-sampling uniform_depth --threads 1 "
            "--val-samples 2 --log-every 1 --checkpoint-every 1 --iterations " +
            std::to_string(iterations) + " --out " + out;
-  }
-  int Run(const std::string& args) {
-    const std::string cmd = amvs_ + " " + args + " >" + (dir_ / "log.txt").string() + " 2>&1";
-    const int status = std::system(cmd.c_str());
-    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  }
-  std::string Log() const {
-    std::ifstream in(dir_ / "log.txt");
-    return std::string(std::istreambuf_iterator<char>(in), {});
   }
   static int Lines(const fs::path& p) {
     std::ifstream in(p);
@@ -61,8 +48,7 @@ class TrainCommandTest : public ::testing::Test {
     for (std::string line; std::getline(in, line);) ++n;
     return n;
   }
-  std::string amvs_, scan_;
-  fs::path dir_;
+  std::string scan_;
 };
 
 TEST_F(TrainCommandTest, MetaRunWritesLogsCheckpointsAndConfig) {
