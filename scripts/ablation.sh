@@ -54,7 +54,9 @@ run() {  # run NAME ARGS...: skipped when its summary exists (the script resumes
   echo "== $name"
   mkdir -p "$(dirname "$out/$name")"
   local t0=$(date +%s)
-  "$AMVS" train "$@" --out "$out/$name" > "$out/$name.log" 2>&1 || { echo "$name failed, see $out/$name.log"; tail -5 "$out/$name.log"; exit 1; }
+  local resume=()
+  [ -f "$out/$name/train_state.pt" ] && resume=(--resume)  # a run stopped part-way continues
+  "$AMVS" train "$@" "${resume[@]}" --out "$out/$name" >> "$out/$name.log" 2>&1 || { echo "$name failed, see $out/$name.log"; tail -5 "$out/$name.log"; exit 1; }
   echo "   $(( $(date +%s) - t0 )) s, $(grep -m1 'last validation' "$out/$name.log" || true)"
 }
 
