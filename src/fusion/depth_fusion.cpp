@@ -242,20 +242,20 @@ DepthFusionSummary MvsnetDepthFusion::FuseAll(PointCloud* cloud,
                                               const std::function<void(size_t, size_t)>& progress) {
   const auto start = std::chrono::steady_clock::now();
   DepthFusionSummary summary;
-  std::vector<size_t> todo;
+  std::vector<size_t> pending;
   for (size_t i = 0; i < pairs_.size(); ++i) {
     if (HasDepth(pairs_[i].ref)) {
-      todo.push_back(i);
+      pending.push_back(i);
     } else {
       summary.skipped_references.push_back(pairs_[i].ref);
     }
   }
-  if (todo.empty()) {
+  if (pending.empty()) {
     throw InputError(layout_.depth_dir, "no depth map of any view listed in " + layout_.pair_file +
                                             " (expected <id:08>.pfm files)");
   }
-  for (size_t k = 0; k < todo.size(); ++k) {
-    const ViewFusionStats s = FuseReference(todo[k], cloud);
+  for (size_t k = 0; k < pending.size(); ++k) {
+    const ViewFusionStats s = FuseReference(pending[k], cloud);
     if (k == 0) {
       const auto ref = LoadView(s.id);
       summary.depth_width = ref->depth.cols;
@@ -267,7 +267,7 @@ DepthFusionSummary MvsnetDepthFusion::FuseAll(PointCloud* cloud,
     summary.confident_pixels += s.confident_pixels;
     summary.kept_pixels += s.kept_pixels;
     summary.views.push_back(s);
-    if (progress) progress(k + 1, todo.size());
+    if (progress) progress(k + 1, pending.size());
   }
   summary.cache_hits = hits_;
   summary.cache_misses = misses_;
