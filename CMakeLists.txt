@@ -40,13 +40,14 @@ find_package(yaml-cpp REQUIRED)
 find_package(PCL 1.10 REQUIRED COMPONENTS common kdtree search)
 
 if(BUILD_ROS)
-  set(AMVS_ROS_DEPS roscpp std_msgs sensor_msgs geometry_msgs cv_bridge image_transport tf2_ros)
+  set(AMVS_ROS_DEPS roscpp std_msgs std_srvs sensor_msgs geometry_msgs nav_msgs diagnostic_msgs
+    cv_bridge image_transport tf2 tf2_ros tf2_geometry_msgs rosbag nodelet pluginlib)
   find_package(catkin REQUIRED COMPONENTS ${AMVS_ROS_DEPS} message_generation)
   add_message_files(FILES AdaptationStatus.msg)
   generate_messages(DEPENDENCIES std_msgs)
   catkin_package(
     INCLUDE_DIRS include
-    LIBRARIES adaptive_mvs_core adaptive_mvs_ros
+    LIBRARIES adaptive_mvs_core adaptive_mvs_ros adaptive_mvs_nodelet
     CATKIN_DEPENDS ${AMVS_ROS_DEPS} message_runtime)
   set(AMVS_BIN_DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
   set(AMVS_LIB_DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
@@ -100,6 +101,16 @@ if(AMVS_PRECOMPILED_HEADERS)
     <torch/nn/modules/conv.h> <torch/nn/modules/batchnorm.h>)
 endif()
 target_compile_options(amvs PRIVATE -Wall -Wextra)
+if(BUILD_ROS)
+  # The rosbag subcommands (make-bag, adapt-bag): ROS headers, so under src/ros/tools.
+  file(GLOB AMVS_ROS_TOOL_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/ros/tools/*.cpp)
+  if(AMVS_SOURCE_EXCLUDE)
+    list(FILTER AMVS_ROS_TOOL_SOURCES EXCLUDE REGEX "${AMVS_SOURCE_EXCLUDE}")
+  endif()
+  target_sources(amvs PRIVATE ${AMVS_ROS_TOOL_SOURCES})
+  target_link_libraries(amvs PRIVATE adaptive_mvs_ros)
+  target_include_directories(amvs PRIVATE ${PROJECT_SOURCE_DIR}/src/tools)
+endif()
 # Where `amvs infer` (and the other tools) find the default weights when no checkpoint is given.
 target_compile_definitions(amvs PRIVATE
   AMVS_MODEL_DIRS="${PROJECT_SOURCE_DIR}/models:${CMAKE_INSTALL_PREFIX}/${AMVS_SHARE_DESTINATION}/models")
@@ -112,15 +123,32 @@ endif()
 # ---------------------------------------------------------------------------------------------
 if(BUILD_ROS)
   file(GLOB AMVS_ROS_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/ros/*.cpp)
-  list(FILTER AMVS_ROS_SOURCES EXCLUDE REGEX "_node\\.cpp$")
+  list(FILTER AMVS_ROS_SOURCES EXCLUDE REGEX "_(node|nodelet)\\.cpp$")
+  if(AMVS_SOURCE_EXCLUDE)
+    list(FILTER AMVS_ROS_SOURCES EXCLUDE REGEX "${AMVS_SOURCE_EXCLUDE}")
+  endif()
   add_library(adaptive_mvs_ros ${AMVS_ROS_SOURCES})
   target_include_directories(adaptive_mvs_ros PUBLIC ${catkin_INCLUDE_DIRS})
   target_link_libraries(adaptive_mvs_ros PUBLIC adaptive_mvs_core ${catkin_LIBRARIES})
   add_dependencies(adaptive_mvs_ros ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPORTED_TARGETS})
   target_compile_options(adaptive_mvs_ros PRIVATE -Wall -Wextra)
   set(AMVS_ROS_TARGETS adaptive_mvs_ros)
+  # Nodelets: src/ros/*_nodelet.cpp in one plugin library (nodelet_plugins.xml).
+  file(GLOB AMVS_NODELET_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/ros/*_nodelet.cpp)
+  if(AMVS_SOURCE_EXCLUDE)
+    list(FILTER AMVS_NODELET_SOURCES EXCLUDE REGEX "${AMVS_SOURCE_EXCLUDE}")
+  endif()
+  if(AMVS_NODELET_SOURCES)
+    add_library(adaptive_mvs_nodelet ${AMVS_NODELET_SOURCES})
+    target_link_libraries(adaptive_mvs_nodelet PUBLIC adaptive_mvs_ros)
+    target_compile_options(adaptive_mvs_nodelet PRIVATE -Wall -Wextra)
+    list(APPEND AMVS_ROS_TARGETS adaptive_mvs_nodelet)
+  endif()
   # ROS nodes: src/ros/<name>_node.cpp -> executable <name>.
   file(GLOB AMVS_ROS_NODES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/ros/*_node.cpp)
+  if(AMVS_SOURCE_EXCLUDE)
+    list(FILTER AMVS_ROS_NODES EXCLUDE REGEX "${AMVS_SOURCE_EXCLUDE}")
+  endif()
   foreach(node_source ${AMVS_ROS_NODES})
     get_filename_component(node_name ${node_source} NAME_WE)
     string(REGEX REPLACE "_node$" "" node_name ${node_name})
@@ -138,6 +166,7 @@ install(TARGETS adaptive_mvs_core amvs ${AMVS_ROS_TARGETS}
   RUNTIME DESTINATION ${AMVS_BIN_DESTINATION})
 install(DIRECTORY include/adaptive_mvs DESTINATION ${AMVS_INCLUDE_DESTINATION})
 install(DIRECTORY launch config models DESTINATION ${AMVS_SHARE_DESTINATION} OPTIONAL)
+install(FILES nodelet_plugins.xml DESTINATION ${AMVS_SHARE_DESTINATION} OPTIONAL)
 
 # ---------------------------------------------------------------------------------------------
 # Tests: one gtest executable per test/<module>/<name>_test.cpp, registered with ctest.

@@ -13,7 +13,12 @@ packages=(
   catkin python3-catkin-pkg ros-core-dev ros-message-generation libroscpp-dev
   libsensor-msgs-dev libstd-msgs-dev libgeometry-msgs-dev libcv-bridge-dev
   libimage-transport-dev libtf2-ros-dev libpcl-conversions-dev librosbag-dev python3-rosbag
-  python3-rostest librostest-dev python3-rospy
+  python3-rostest librostest-dev python3-rospy libstd-srvs-dev python3-std-srvs libnav-msgs-dev
+  libdiagnostic-msgs-dev python3-diagnostic-msgs libtf2-geometry-msgs-dev libnodeletlib-dev
+  libnodelet-dev libnodeletlib-tools python3-nodelet pluginlib-dev python3-sensor-msgs
+  python3-geometry-msgs python3-nav-msgs python3-tf2-msgs python3-rostopic
+  # rviz (headless under xvfb for screenshots with imagemagick)
+  rviz xvfb imagemagick
   # tests and tools
   libgtest-dev libbenchmark-dev python3-matplotlib python3-numpy
 )

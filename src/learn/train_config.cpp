@@ -1,124 +1,20 @@
 #include "adaptive_mvs/learn/train_config.h"
 
-#include <yaml-cpp/yaml.h>
-
 #include <cmath>
 #include <iomanip>
 #include <limits>
 #include <set>
 #include <sstream>
 
+#include "adaptive_mvs/common/config_fields.h"
 #include "adaptive_mvs/common/error.h"
 
 namespace adaptive_mvs {
 namespace {
 
-std::string Trim(const std::string& s) {
-  const size_t a = s.find_first_not_of(" \t");
-  if (a == std::string::npos) return "";
-  const size_t b = s.find_last_not_of(" \t");
-  return s.substr(a, b - a + 1);
-}
-
-double ParseDouble(const std::string& text, const std::string& name) {
-  const std::string t = Trim(text);
-  size_t used = 0;
-  double v = 0;
-  try {
-    v = std::stod(t, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used == 0 || used != t.size() || !std::isfinite(v)) {
-    throw InputError(name, "expected a number, found '" + text + "'");
-  }
-  return v;
-}
-
-int64_t ParseInt(const std::string& text, const std::string& name) {
-  const double v = ParseDouble(text, name);
-  if (v != std::floor(v) || std::fabs(v) > 9e15) {
-    throw InputError(name, "expected a whole number, found '" + text + "'");
-  }
-  return static_cast<int64_t>(v);
-}
-
-bool ParseBool(const std::string& text, const std::string& name) {
-  const std::string t = Trim(text);
-  if (t == "true" || t == "1" || t == "yes" || t == "on") return true;
-  if (t == "false" || t == "0" || t == "no" || t == "off") return false;
-  throw InputError(name, "expected true or false, found '" + text + "'");
-}
-
-std::string FormatDouble(double v) {
-  std::ostringstream s;
-  s << std::setprecision(std::numeric_limits<double>::max_digits10) << v;
-  // Shortest text that reads back to the same value.
-  for (int p = 1; p <= std::numeric_limits<double>::max_digits10; ++p) {
-    std::ostringstream t;
-    t << std::setprecision(p) << v;
-    if (std::stod(t.str()) == v) return t.str();
-  }
-  return s.str();
-}
-
-std::vector<double> ParseDoubleList(const std::string& text, const std::string& name) {
-  std::string t = Trim(text);
-  if (!t.empty() && t.front() == '[' && t.back() == ']') t = t.substr(1, t.size() - 2);
-  std::vector<double> out;
-  std::stringstream s(t);
-  std::string token;
-  while (std::getline(s, token, ',')) {
-    if (Trim(token).empty()) continue;
-    out.push_back(ParseDouble(token, name));
-  }
-  return out;
-}
-
 template <typename T>
 TrainConfigField Field(const std::string& name, const std::string& help, T TrainConfig::*member) {
-  TrainConfigField f;
-  f.name = name;
-  f.help = help;
-  f.set = [member, name](TrainConfig& c, const std::string& v) {
-    if constexpr (std::is_same_v<T, bool>) {
-      c.*member = ParseBool(v, name);
-    } else if constexpr (std::is_same_v<T, double>) {
-      c.*member = ParseDouble(v, name);
-    } else if constexpr (std::is_same_v<T, std::string>) {
-      c.*member = Trim(v);
-    } else if constexpr (std::is_same_v<T, std::vector<double>>) {
-      c.*member = ParseDoubleList(v, name);
-    } else if constexpr (std::is_same_v<T, uint64_t>) {
-      const int64_t i = ParseInt(v, name);
-      if (i < 0) throw InputError(name, "must not be negative, got " + v);
-      c.*member = static_cast<uint64_t>(i);
-    } else {
-      const int64_t i = ParseInt(v, name);
-      if (i < std::numeric_limits<T>::min() || i > std::numeric_limits<T>::max()) {
-        throw InputError(name, "value " + v + " is out of range");
-      }
-      c.*member = static_cast<T>(i);
-    }
-  };
-  f.get = [member](const TrainConfig& c) -> std::string {
-    if constexpr (std::is_same_v<T, bool>) {
-      return c.*member ? "true" : "false";
-    } else if constexpr (std::is_same_v<T, double>) {
-      return FormatDouble(c.*member);
-    } else if constexpr (std::is_same_v<T, std::string>) {
-      return c.*member;
-    } else if constexpr (std::is_same_v<T, std::vector<double>>) {
-      std::string s = "[";
-      for (size_t i = 0; i < (c.*member).size(); ++i) {
-        s += (i ? ", " : "") + FormatDouble((c.*member)[i]);
-      }
-      return s + "]";
-    } else {
-      return std::to_string(c.*member);
-    }
-  };
-  return f;
+  return MakeConfigField(name, help, member);
 }
 
 void Require(bool ok, const std::string& name, const std::string& what) {
@@ -140,7 +36,7 @@ std::string TrainModeName(TrainMode mode) {
 TrainMode ParseTrainMode(const std::string& name, const std::string& source) {
   for (TrainMode m : {TrainMode::kSupervised, TrainMode::kSelfSupervised, TrainMode::kMeta,
                       TrainMode::kFinetune}) {
-    if (TrainModeName(m) == Trim(name)) return m;
+    if (TrainModeName(m) == TrimSpaces(name)) return m;
   }
   throw InputError(source, "unknown training mode '" + name +
                                "'; use sup (supervised), self (self-supervised), meta "
@@ -262,54 +158,11 @@ const std::vector<TrainConfigField>& TrainConfigFields() {
 }
 
 void LoadTrainConfigYaml(const std::string& path, TrainConfig* config) {
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(path);
-  } catch (const YAML::BadFile&) {
-    throw InputError(path, "cannot open the training config (missing or unreadable)");
-  } catch (const YAML::Exception& e) {
-    throw InputError(path, std::string("malformed YAML: ") + e.what());
-  }
-  if (root.IsNull()) return;
-  if (!root.IsMap()) throw InputError(path, "expected a mapping of field: value");
-  const auto& fields = TrainConfigFields();
-  for (const auto& kv : root) {
-    const std::string key = kv.first.as<std::string>();
-    const TrainConfigField* field = nullptr;
-    for (const auto& f : fields) {
-      if (f.name == key) field = &f;
-    }
-    if (!field) {
-      std::string names;
-      for (const auto& f : fields) names += " " + f.name;
-      throw InputError(path, "unknown key '" + key + "'; valid keys:" + names);
-    }
-    std::string value;
-    if (kv.second.IsSequence()) {
-      value = "[";
-      for (size_t i = 0; i < kv.second.size(); ++i) {
-        value += (i ? "," : "") + kv.second[i].as<std::string>();
-      }
-      value += "]";
-    } else if (kv.second.IsScalar()) {
-      value = kv.second.as<std::string>();
-    } else {
-      throw InputError(path, "key '" + key + "' needs a value or a list");
-    }
-    try {
-      field->set(*config, value);
-    } catch (const InputError& e) {
-      throw InputError(path, e.what());
-    }
-  }
+  ApplyConfigValues(ReadYamlKeyValues(path), TrainConfigFields(), path, config);
 }
 
 std::string TrainConfigToYaml(const TrainConfig& config) {
-  std::ostringstream s;
-  for (const auto& f : TrainConfigFields()) {
-    s << f.name << ": " << f.get(config) << "  # " << f.help << "\n";
-  }
-  return s.str();
+  return ConfigToYamlText(TrainConfigFields(), config);
 }
 
 }  // namespace adaptive_mvs

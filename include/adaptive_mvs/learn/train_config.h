@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "adaptive_mvs/common/config_fields.h"
 #include "adaptive_mvs/geometry/depth_hypotheses.h"
 
 namespace adaptive_mvs {
@@ -82,12 +83,7 @@ struct TrainConfig {
 
 // One entry per TrainConfig field: its name (as in YAML and --name on the command line), a
 // help line, and accessors converting from / to text.
-struct TrainConfigField {
-  std::string name;
-  std::string help;
-  std::function<void(TrainConfig&, const std::string&)> set;  // throws InputError
-  std::function<std::string(const TrainConfig&)> get;
-};
+using TrainConfigField = ConfigField<TrainConfig>;
 const std::vector<TrainConfigField>& TrainConfigFields();
 
 // Applies a YAML mapping (file) of field names to values on top of `config`. Unknown keys and

@@ -1,0 +1,128 @@
+// Online self-supervised adaptation (DESIGN.md section 2): windows of recent keyframes go into
+// a bounded replay buffer; a worker takes L_self steps on a candidate copy of the weights (tau
+// frozen); a guard decides from ground-truth-free evidence (photometric + SSIM error on held-out
+// windows) whether the candidate replaces the serving weights; divergence rolls the candidate
+// back. Serving weights are published as immutable WeightSets, so a reader (the inference
+// worker) swaps them in between two forward passes and never sees half an update.
+#pragma once
+
+#include <torch/types.h>
+
+#include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <random>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "adaptive_mvs/learn/online_adapter_config.h"
+#include "adaptive_mvs/learn/training_data.h"
+#include "adaptive_mvs/model/checkpoint.h"
+
+namespace torch::optim {
+class Optimizer;
+}
+
+namespace adaptive_mvs {
+
+// A frozen copy of every parameter and buffer of a model (model order), with a version.
+struct WeightSet {
+  int64_t version = 0;
+  std::vector<torch::Tensor> tensors;
+};
+std::shared_ptr<const WeightSet> CaptureWeights(AdaptiveMvsNetImpl& model, int64_t version);
+// Copies `weights` into `model` (same architecture). Throws InputError on a mismatch.
+void LoadWeights(const WeightSet& weights, AdaptiveMvsNetImpl& model);
+
+class OnlineAdapter {
+ public:
+  using Config = OnlineAdapterConfig;
+  using PublishCallback = std::function<void(std::shared_ptr<const WeightSet>)>;
+
+  // Copies `initial` (it is not modified). Throws InputError for an invalid config.
+  OnlineAdapter(Config config, AdaptiveMvsNetImpl& initial, const CheckpointInfo& info,
+                const torch::Device& device);
+  ~OnlineAdapter();  // stops the worker
+
+  // Adds a window (prepared like a training example, no ground truth needed) to the replay
+  // buffer or the held-out set. Thread-safe.
+  void AddWindow(const TrainingExample& window);
+
+  // The worker: takes one step per granted step while enabled. Start/Stop are not thread-safe
+  // with each other; everything else is.
+  void Start();
+  void Stop();
+  // Grants `steps` steps. block = true waits while max_pending_steps are pending (offline
+  // replay); false drops what does not fit (live) and counts it.
+  void Grant(int steps, bool block);
+  // Waits until no granted step is pending (or the worker is stopped / disabled).
+  void WaitIdle();
+
+  // One step now, on the calling thread (the guard check too when it is due). Returns false
+  // when the replay buffer is empty or adaptation is disabled. Must not run while the worker
+  // runs.
+  bool StepOnce();
+  // Runs the guard check now (tests, end of a replay). Must not run while the worker runs.
+  void CheckNow();
+
+  std::shared_ptr<const WeightSet> serving() const;  // thread-safe
+  void SetPublishCallback(PublishCallback cb);      // called on the worker thread
+  void SetEnabled(bool enabled);
+  bool enabled() const;
+  // Back to the initial weights (published as a new version), buffers emptied, counters zeroed.
+  void Reset();
+  // The serving weights as a checkpoint, atomically. Thread-safe.
+  void SaveWeights(const std::string& path, const std::string& description = "") const;
+  AdaptationStats stats() const;
+  const Config& config() const { return config_; }
+
+ private:
+  void WorkerLoop();
+  // The guard check; model_mutex_ held.
+  void CheckModelLocked();
+  double HoldoutError(AdaptiveMvsNetImpl& model, const std::vector<TrainingExample>& windows);
+  void RestartCandidate();  // candidate := serving, fresh optimiser; model_mutex_ held
+  void Publish();           // serving := candidate, new version; model_mutex_ held
+  void ApplyTrainMode();
+  void MaybeSnapshot();  // model_mutex_ held
+
+  Config config_;
+  CheckpointInfo info_;
+  torch::Device device_;
+  SelfSupervisedLossConfig holdout_loss_;
+
+  // Models: only the worker (or StepOnce's caller) trains the candidate; model_mutex_ guards
+  // the serving model (saving, publishing) and the candidate against Reset.
+  mutable std::mutex model_mutex_;
+  AdaptiveMvsNet candidate_{nullptr};
+  mutable AdaptiveMvsNet serving_model_{nullptr};
+  std::shared_ptr<const WeightSet> initial_;
+  std::vector<torch::Tensor> trained_params_;
+  std::unique_ptr<torch::optim::Optimizer> optimizer_;
+
+  // Buffers, counters, worker control.
+  mutable std::mutex mutex_;
+  std::condition_variable cv_;
+  std::deque<TrainingExample> replay_;
+  std::deque<TrainingExample> holdout_;
+  int64_t windows_seen_ = 0;
+  int64_t pending_ = 0;
+  int64_t version_ = 0;
+  bool busy_ = false;
+  bool enabled_ = true;
+  bool stop_ = false;
+  int consecutive_rejections_ = 0;
+  int steps_since_check_ = 0;
+  AdaptationStats stats_;
+  std::shared_ptr<const WeightSet> serving_;
+  PublishCallback publish_;
+  std::mt19937_64 rng_;
+  double last_snapshot_time_ = 0;
+  std::thread worker_;
+};
+
+}  // namespace adaptive_mvs

@@ -1,0 +1,74 @@
+// Settings and figures of the OnlineAdapter, without LibTorch (the ROS adapter and the tools
+// include this).
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "adaptive_mvs/loss/self_supervised_loss.h"
+
+namespace adaptive_mvs {
+
+struct OnlineAdapterConfig {
+  bool enabled = true;
+  // Self-supervised steps (L_self, tau frozen) on windows drawn from a replay buffer of recent
+  // keyframes.
+  std::string optimizer = "adam";  // adam | sgd
+  double lr = 1e-5;
+  double grad_clip = 1.0;   // max gradient norm; <= 0 = off
+  bool freeze_bn = true;    // BatchNorm keeps its running statistics (batch of one window)
+  int steps_per_keyframe = 1;  // steps granted per new keyframe
+  int max_pending_steps = 4;   // granted steps not yet taken; more are dropped (and counted)
+  int replay_size = 16;        // windows kept for the steps (oldest replaced first)
+  // Guard: every holdout_every-th window goes to a held-out set (at most holdout_size, newest
+  // kept) that no step trains on. Every validate_every steps the candidate (adapted) weights and
+  // the serving weights are scored there with the photometric + SSIM error; the candidate
+  // replaces the serving weights only if its error is lower by more than min_improvement
+  // (relative). guard = false accepts every check.
+  bool guard = true;
+  int holdout_every = 4;
+  int holdout_size = 4;
+  int validate_every = 8;
+  double min_improvement = 0.0;
+  // After this many rejections in a row the candidate restarts from the serving weights.
+  int reset_after_rejections = 3;
+  // Divergence: a non-finite loss or gradient, or a loss above divergence_factor x its running
+  // mean (after divergence_warmup steps), rolls the candidate back to the serving weights (the
+  // last good ones) and restarts the optimiser.
+  double divergence_factor = 5.0;
+  int divergence_warmup = 5;
+  double loss_running_decay = 0.9;  // running mean: m = decay * m + (1 - decay) * loss
+  // Periodic snapshot of the serving weights (atomic); 0 or an empty path = none.
+  double snapshot_every_s = 0;
+  std::string snapshot_path;
+  SelfSupervisedLossConfig loss;
+  int threads = 1;  // intra-op threads of the adaptation worker (CPU); 0 = all cores
+  uint64_t seed = 1;
+
+  void Validate() const;  // throws InputError naming the field
+};
+
+struct AdaptationStats {
+  std::string state = "idle";  // idle | running | paused | rolled-back | disabled
+  int64_t steps = 0;            // steps taken since start or reset
+  int64_t accepted_updates = 0;
+  int64_t rejected_updates = 0;
+  int64_t rollbacks = 0;
+  int64_t dropped_steps = 0;  // granted steps dropped because max_pending_steps was reached
+  int64_t pending_steps = 0;
+  double loss = 0;          // L_self of the last step
+  double loss_running = 0;  // running mean of L_self
+  LossTerms last_terms;     // of the last step (total undefined)
+  double holdout_error_serving = 0;
+  double holdout_error_candidate = 0;
+  double lr = 0;
+  int replay_size = 0;
+  int holdout_windows = 0;
+  double last_step_ms = 0;
+  double mean_step_ms = 0;
+  int64_t weights_version = 0;  // of the serving weights; +1 per accepted update / reset
+  int64_t snapshots_written = 0;
+  std::string last_event;  // the last rollback / rejection / snapshot error, for people
+};
+
+}  // namespace adaptive_mvs

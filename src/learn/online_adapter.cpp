@@ -1,0 +1,439 @@
+#include "adaptive_mvs/learn/online_adapter.h"
+
+#include <ATen/Parallel.h>
+#include <torch/nn/utils/clip_grad.h>
+#include <torch/optim/adam.h>
+#include <torch/optim/sgd.h>
+
+#include <chrono>
+#include <cmath>
+
+#include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/learn/objectives.h"
+#include "adaptive_mvs/loss/self_supervised_loss.h"
+
+namespace adaptive_mvs {
+namespace {
+
+double NowSeconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+}  // namespace
+
+std::shared_ptr<const WeightSet> CaptureWeights(AdaptiveMvsNetImpl& model, int64_t version) {
+  auto w = std::make_shared<WeightSet>();
+  w->version = version;
+  torch::NoGradGuard no_grad;
+  for (const auto& p : model.parameters(true)) w->tensors.push_back(p.detach().clone());
+  for (const auto& b : model.buffers(true)) w->tensors.push_back(b.detach().clone());
+  return w;
+}
+
+void LoadWeights(const WeightSet& weights, AdaptiveMvsNetImpl& model) {
+  std::vector<torch::Tensor> targets = model.parameters(true);
+  for (const auto& b : model.buffers(true)) targets.push_back(b);
+  if (targets.size() != weights.tensors.size()) {
+    throw InputError("weights", "a weight set of " + std::to_string(weights.tensors.size()) +
+                                    " tensors does not fit a model with " +
+                                    std::to_string(targets.size()));
+  }
+  torch::NoGradGuard no_grad;
+  for (size_t i = 0; i < targets.size(); ++i) {
+    if (!targets[i].sizes().equals(weights.tensors[i].sizes())) {
+      throw InputError("weights", "tensor " + std::to_string(i) + " has another shape");
+    }
+    targets[i].copy_(weights.tensors[i]);
+  }
+}
+
+OnlineAdapter::OnlineAdapter(Config config, AdaptiveMvsNetImpl& initial,
+                             const CheckpointInfo& info, const torch::Device& device)
+    : config_(std::move(config)), info_(info), device_(device), rng_(config_.seed) {
+  config_.Validate();
+  enabled_ = config_.enabled;
+  holdout_loss_ = config_.loss;
+  // The guard's score: photometric + SSIM reconstruction error where the views overlap, with
+  // no learned mask (tau could otherwise hide errors) and no smoothness prior.
+  holdout_loss_.gamma_smooth = 0;
+  holdout_loss_.gamma_mask = 0;
+  holdout_loss_.use_confidence_mask = false;
+  initial_ = CaptureWeights(initial, 0);
+  candidate_ = AdaptiveMvsNet(info.config);
+  serving_model_ = AdaptiveMvsNet(info.config);
+  candidate_->to(device_);
+  serving_model_->to(device_);
+  LoadWeights(*initial_, *serving_model_);
+  serving_model_->eval();
+  for (auto& p : serving_model_->parameters(true)) p.set_requires_grad(false);
+  for (const auto& p : candidate_->named_parameters(true)) {
+    const bool trained = !IsConfidenceParameter(p.key());  // tau stays frozen
+    p.value().set_requires_grad(trained);
+    if (trained) trained_params_.push_back(p.value());
+  }
+  serving_ = CaptureWeights(*serving_model_, 0);
+  std::lock_guard<std::mutex> lock(model_mutex_);
+  RestartCandidate();
+  stats_.lr = config_.lr;
+  stats_.state = enabled_ ? "idle" : "disabled";
+}
+
+OnlineAdapter::~OnlineAdapter() { Stop(); }
+
+void OnlineAdapter::RestartCandidate() {
+  LoadWeights(*CaptureWeights(*serving_model_, 0), *candidate_);
+  if (config_.optimizer == "adam") {
+    optimizer_ = std::make_unique<torch::optim::Adam>(trained_params_,
+                                                      torch::optim::AdamOptions(config_.lr));
+  } else {
+    optimizer_ = std::make_unique<torch::optim::SGD>(trained_params_,
+                                                     torch::optim::SGDOptions(config_.lr));
+  }
+}
+
+void OnlineAdapter::ApplyTrainMode() {
+  candidate_->train(true);
+  candidate_->confidence->eval();  // tau frozen, its BatchNorm statistics too
+  if (!config_.freeze_bn) return;
+  for (const auto& m : candidate_->modules(/*include_self=*/false)) {
+    if (m->as<torch::nn::BatchNorm2d>() || m->as<torch::nn::BatchNorm3d>()) m->eval();
+  }
+}
+
+void OnlineAdapter::AddWindow(const TrainingExample& window) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  ++windows_seen_;
+  if (windows_seen_ % config_.holdout_every == 0) {
+    holdout_.push_back(window);
+    while (static_cast<int>(holdout_.size()) > config_.holdout_size) holdout_.pop_front();
+  } else {
+    replay_.push_back(window);
+    while (static_cast<int>(replay_.size()) > config_.replay_size) replay_.pop_front();
+  }
+  cv_.notify_all();
+}
+
+void OnlineAdapter::Start() {
+  if (worker_.joinable()) return;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stop_ = false;
+  }
+  worker_ = std::thread([this] { WorkerLoop(); });
+}
+
+void OnlineAdapter::Stop() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stop_ = true;
+  }
+  cv_.notify_all();
+  if (worker_.joinable()) worker_.join();
+}
+
+void OnlineAdapter::WorkerLoop() {
+  // Per-thread with OpenMP: this worker's thread count does not change inference's.
+  at::set_num_threads(config_.threads > 0 ? config_.threads
+                                          : static_cast<int>(std::thread::hardware_concurrency()));
+  while (true) {
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      cv_.wait(lock, [&] { return stop_ || (pending_ > 0 && enabled_ && !replay_.empty()); });
+      if (stop_) return;
+      busy_ = true;
+    }
+    try {
+      StepOnce();
+    } catch (const std::exception& e) {
+      // Anything else (out of memory, a bad window) must not kill the worker: note it, go on.
+      std::lock_guard<std::mutex> lock(mutex_);
+      stats_.last_event = std::string("step failed: ") + e.what();
+    }
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (pending_ > 0) --pending_;
+      busy_ = false;
+    }
+    cv_.notify_all();
+  }
+}
+
+void OnlineAdapter::Grant(int steps, bool block) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  if (!enabled_) return;
+  for (int i = 0; i < steps; ++i) {
+    if (pending_ >= config_.max_pending_steps) {
+      if (!block) {
+        ++stats_.dropped_steps;
+        continue;
+      }
+      cv_.wait(lock, [&] {
+        return stop_ || !enabled_ || !worker_.joinable() || pending_ < config_.max_pending_steps;
+      });
+      if (stop_ || !enabled_ || !worker_.joinable()) return;
+    }
+    ++pending_;
+    cv_.notify_all();
+  }
+}
+
+void OnlineAdapter::WaitIdle() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  cv_.wait(lock, [&] {
+    return stop_ || !worker_.joinable() || !enabled_ || (!busy_ && (pending_ == 0 || replay_.empty()));
+  });
+}
+
+bool OnlineAdapter::StepOnce() {
+  TrainingExample ex;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!enabled_ || replay_.empty()) return false;
+    ex = replay_[std::uniform_int_distribution<size_t>(0, replay_.size() - 1)(rng_)];
+    stats_.state = "running";
+  }
+  std::lock_guard<std::mutex> model_lock(model_mutex_);
+  const double t0 = NowSeconds();
+  double running;
+  int64_t steps;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    running = stats_.loss_running;
+    steps = stats_.steps;
+  }
+  std::string diverged;
+  LossTerms terms;
+  double loss = NAN;
+  try {
+    ApplyTrainMode();
+    optimizer_->zero_grad();
+    terms = SelfSupervisedObjective(*candidate_, ex, config_.loss);
+    loss = terms.total.item<double>();
+    if (!std::isfinite(loss)) {
+      diverged = "non-finite L_self";
+    } else if (steps >= config_.divergence_warmup && running > 0 &&
+               loss > config_.divergence_factor * running) {
+      diverged = "L_self " + std::to_string(loss) + " is above " +
+                 std::to_string(config_.divergence_factor) + " x its running mean " +
+                 std::to_string(running);
+    } else {
+      terms.total.backward();
+      const double norm = torch::nn::utils::clip_grad_norm_(
+          trained_params_, config_.grad_clip > 0 ? config_.grad_clip : INFINITY);
+      if (!std::isfinite(norm)) {
+        diverged = "non-finite gradient";
+      } else {
+        optimizer_->step();
+      }
+    }
+  } catch (const NonFiniteLossError& e) {
+    diverged = e.what();
+  }
+  const double ms = (NowSeconds() - t0) * 1000.0;
+  bool check_due = false;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stats_.last_step_ms = ms;
+    if (!diverged.empty()) {
+      ++stats_.rollbacks;
+      stats_.state = "rolled-back";
+      stats_.last_event = ex.name + ": " + diverged + "; rolled back to the last good weights";
+      stats_.loss = loss;
+    } else {
+      ++stats_.steps;
+      stats_.mean_step_ms += (ms - stats_.mean_step_ms) / static_cast<double>(stats_.steps);
+      stats_.loss = loss;
+      stats_.loss_running = stats_.steps == 1 ? loss
+                                              : config_.loss_running_decay * stats_.loss_running +
+                                                    (1 - config_.loss_running_decay) * loss;
+      terms.total = torch::Tensor();
+      stats_.last_terms = terms;
+      check_due = ++steps_since_check_ >= config_.validate_every;
+    }
+  }
+  if (!diverged.empty()) {
+    optimizer_->zero_grad();
+    RestartCandidate();
+  } else if (check_due) {
+    CheckModelLocked();
+  }
+  MaybeSnapshot();
+  return true;
+}
+
+void OnlineAdapter::CheckNow() {
+  std::lock_guard<std::mutex> model_lock(model_mutex_);
+  CheckModelLocked();
+}
+
+double OnlineAdapter::HoldoutError(AdaptiveMvsNetImpl& model,
+                                   const std::vector<TrainingExample>& windows) {
+  const bool was_training = model.is_training();
+  model.eval();
+  torch::NoGradGuard no_grad;
+  double sum = 0;
+  for (const auto& w : windows) {
+    ForwardOptions options;
+    options.synthesize_views = true;
+    try {
+      const MvsOutput out = model.forward(w.input, options);
+      sum += SelfSupervisedLoss(out, holdout_loss_).total.item<double>();
+    } catch (const NonFiniteLossError&) {
+      sum = INFINITY;
+    }
+  }
+  model.train(was_training);
+  return windows.empty() ? NAN : sum / static_cast<double>(windows.size());
+}
+
+void OnlineAdapter::CheckModelLocked() {
+  std::vector<TrainingExample> windows;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    steps_since_check_ = 0;
+    windows.assign(holdout_.begin(), holdout_.end());
+  }
+  if (config_.guard && windows.empty()) return;  // nothing to judge on yet: keep adapting
+  double err_candidate = NAN, err_serving = NAN;
+  bool accept = true;
+  if (config_.guard) {
+    err_candidate = HoldoutError(*candidate_, windows);
+    err_serving = HoldoutError(*serving_model_, windows);
+    accept = std::isfinite(err_candidate) &&
+             err_candidate < err_serving * (1.0 - config_.min_improvement);
+  }
+  bool restart = false;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stats_.holdout_error_candidate = err_candidate;
+    stats_.holdout_error_serving = err_serving;
+    if (accept) {
+      ++stats_.accepted_updates;
+      consecutive_rejections_ = 0;
+    } else {
+      ++stats_.rejected_updates;
+      if (++consecutive_rejections_ >= config_.reset_after_rejections) {
+        restart = true;
+        consecutive_rejections_ = 0;
+        stats_.last_event = "candidate rejected " + std::to_string(config_.reset_after_rejections) +
+                            " times in a row: restarted from the serving weights";
+      }
+    }
+  }
+  if (accept) {
+    Publish();
+  } else if (restart) {
+    RestartCandidate();
+  }
+}
+
+void OnlineAdapter::Publish() {
+  LoadWeights(*CaptureWeights(*candidate_, 0), *serving_model_);
+  std::shared_ptr<const WeightSet> published;
+  PublishCallback cb;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    published = CaptureWeights(*serving_model_, ++version_);
+    serving_ = published;
+    stats_.weights_version = version_;
+    cb = publish_;
+  }
+  if (cb) cb(published);
+}
+
+void OnlineAdapter::MaybeSnapshot() {
+  if (config_.snapshot_every_s <= 0 || config_.snapshot_path.empty()) return;
+  const double now = NowSeconds();
+  if (last_snapshot_time_ == 0) last_snapshot_time_ = now;
+  if (now - last_snapshot_time_ < config_.snapshot_every_s) return;
+  last_snapshot_time_ = now;
+  try {
+    CheckpointInfo info = info_;
+    info.description = "online adaptation snapshot (" + info_.description + ")";
+    SaveCheckpoint(config_.snapshot_path, *serving_model_, info);
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++stats_.snapshots_written;
+  } catch (const std::exception& e) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stats_.last_event = std::string("snapshot failed: ") + e.what();
+  }
+}
+
+std::shared_ptr<const WeightSet> OnlineAdapter::serving() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return serving_;
+}
+
+void OnlineAdapter::SetPublishCallback(PublishCallback cb) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  publish_ = std::move(cb);
+}
+
+void OnlineAdapter::SetEnabled(bool enabled) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    enabled_ = enabled;
+    if (!enabled) pending_ = 0;
+    stats_.state = enabled ? "idle" : "paused";
+  }
+  cv_.notify_all();
+}
+
+bool OnlineAdapter::enabled() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return enabled_;
+}
+
+void OnlineAdapter::Reset() {
+  std::lock_guard<std::mutex> model_lock(model_mutex_);
+  LoadWeights(*initial_, *serving_model_);
+  RestartCandidate();
+  std::shared_ptr<const WeightSet> published;
+  PublishCallback cb;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    replay_.clear();
+    holdout_.clear();
+    pending_ = 0;
+    windows_seen_ = 0;
+    steps_since_check_ = 0;
+    consecutive_rejections_ = 0;
+    const std::string state = enabled_ ? "idle" : "paused";
+    stats_ = AdaptationStats();
+    stats_.state = state;
+    stats_.lr = config_.lr;
+    published = CaptureWeights(*serving_model_, ++version_);
+    serving_ = published;
+    stats_.weights_version = version_;
+    stats_.last_event = "reset to the initial weights";
+    cb = publish_;
+  }
+  cv_.notify_all();
+  if (cb) cb(published);
+}
+
+void OnlineAdapter::SaveWeights(const std::string& path, const std::string& description) const {
+  std::lock_guard<std::mutex> model_lock(model_mutex_);
+  CheckpointInfo info = info_;
+  info.description = description.empty()
+                         ? "adapted online from: " + info_.description
+                         : description;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    info.step = stats_.steps;
+  }
+  SaveCheckpoint(path, *serving_model_, info);
+}
+
+AdaptationStats OnlineAdapter::stats() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  AdaptationStats s = stats_;
+  s.pending_steps = pending_;
+  s.replay_size = static_cast<int>(replay_.size());
+  s.holdout_windows = static_cast<int>(holdout_.size());
+  if (!enabled_) s.state = "paused";
+  return s;
+}
+
+}  // namespace adaptive_mvs

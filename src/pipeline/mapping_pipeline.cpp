@@ -1,0 +1,468 @@
+#include "adaptive_mvs/pipeline/mapping_pipeline.h"
+
+#include <ATen/Parallel.h>
+#include <torch/cuda.h>
+
+#include <algorithm>
+#include <chrono>
+#include <condition_variable>
+#include <deque>
+#include <filesystem>
+#include <mutex>
+#include <opencv2/core.hpp>
+#include <thread>
+
+#include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/data/sample_transforms.h"
+#include "adaptive_mvs/geometry/depth_hypotheses.h"
+#include "adaptive_mvs/learn/online_adapter.h"
+#include "adaptive_mvs/model/checkpoint.h"
+#include "adaptive_mvs/model/sample_tensors.h"
+#include "adaptive_mvs/pipeline/depth_upsampling.h"
+
+namespace adaptive_mvs {
+namespace {
+
+torch::Device ResolveDevice(const std::string& name) {
+  if (name == "auto") {
+    return torch::cuda::is_available() ? torch::Device(torch::kCUDA) : torch::Device(torch::kCPU);
+  }
+  torch::Device device(torch::kCPU);
+  try {
+    device = torch::Device(name);
+  } catch (const std::exception&) {
+    throw InputError("device", "unknown device '" + name + "' (use auto, cpu, cuda or cuda:N)");
+  }
+  if (device.is_cuda() && !torch::cuda::is_available()) {
+    throw InputError("device", "'" + name + "' asked for, but this LibTorch build or machine has "
+                               "no CUDA device; use device: cpu or auto");
+  }
+  return device;
+}
+
+cv::Mat TensorToMat(const torch::Tensor& t) {  // [h,w] float -> CV_32FC1 (copied)
+  const torch::Tensor c = t.to(torch::kCPU, torch::kFloat).contiguous();
+  return cv::Mat(static_cast<int>(c.size(0)), static_cast<int>(c.size(1)), CV_32FC1,
+                 const_cast<float*>(c.data_ptr<float>()))
+      .clone();
+}
+
+cv::Mat TensorToRgb8(const torch::Tensor& chw) {  // [3,h,w] in [0,1] -> CV_8UC3 RGB
+  const torch::Tensor c =
+      (chw.to(torch::kCPU, torch::kFloat).clamp(0, 1) * 255.0).round().to(torch::kUInt8)
+          .permute({1, 2, 0})
+          .contiguous();
+  return cv::Mat(static_cast<int>(c.size(0)), static_cast<int>(c.size(1)), CV_8UC3,
+                 c.data_ptr<uint8_t>())
+      .clone();
+}
+
+double MedianValid(const cv::Mat& depth) {
+  std::vector<float> v;
+  v.reserve(depth.total());
+  for (auto it = depth.begin<float>(); it != depth.end<float>(); ++it) {
+    if (std::isfinite(*it) && *it > 0) v.push_back(*it);
+  }
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+double Ms(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+}  // namespace
+
+struct KeyframeEntry {
+  int64_t id = -1;
+  double stamp = 0;
+  std::string frame_id;
+  cv::Mat image;  // network input size
+  PinholeCamera camera;
+  Eigen::Isometry3d T_world_cam = Eigen::Isometry3d::Identity();
+  cv::Mat depth_gt;                     // network input size, or empty
+  std::shared_ptr<const DepthView> depth;  // set once inferred (worker thread, under mutex_)
+};
+
+struct Job {
+  std::shared_ptr<KeyframeEntry> reference;
+  std::vector<std::shared_ptr<KeyframeEntry>> neighbours;  // best first
+  int adaptation_neighbours = 0;  // the first this many also form the adaptation window
+};
+
+class MappingPipeline::Impl {
+ public:
+  explicit Impl(Config config) : config_(std::move(config)), selector_(config_.keyframes) {
+    config_.Validate();
+    device_ = ResolveDevice(config_.device);
+    if (!std::filesystem::exists(config_.model_path)) {
+      throw InputError(config_.model_path, "model file not found (model_path); the default "
+                                           "weights are models/adaptive_mvs_default.pt");
+    }
+    model_ = LoadCheckpoint(config_.model_path, device_, &info_);
+    model_->eval();
+    for (auto& p : model_->parameters(true)) p.set_requires_grad(false);
+    const MvsNetConfig& mc = info_.config;
+    const int d = config_.num_depths > 0 ? config_.num_depths : mc.num_depths;
+    const DepthSampling sampling = config_.depth_sampling.empty()
+                                       ? mc.depth_sampling
+                                       : ParseDepthSampling(config_.depth_sampling);
+    double dmin = config_.depth_min, dmax = config_.depth_max;
+    if (dmin <= 0 || dmax <= 0) {
+      dmin = mc.depth_min;
+      dmax = mc.depth_max;
+    }
+    if (!(dmin > 0 && dmax > dmin)) {
+      throw InputError(config_.model_path, "the checkpoint has no depth range; set depth_min and "
+                                           "depth_max");
+    }
+    hypotheses_ = SampleDepthHypotheses(dmin, dmax, d, sampling);
+    map_ = std::make_unique<IncrementalMap>(config_.map);
+    adapter_ = std::make_unique<OnlineAdapter>(config_.adaptation, *model_, info_, device_);
+    adapter_->SetPublishCallback([this](std::shared_ptr<const WeightSet> w) {
+      WeightsCallback cb;
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        cb = weights_cb_;
+      }
+      if (cb) cb(w);
+    });
+    scene_depth_ = config_.windows.scene_depth;
+  }
+
+  ~Impl() { Stop(); }
+
+  void Start() {
+    if (worker_.joinable()) return;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_ = false;
+    }
+    adapter_->Start();
+    worker_ = std::thread([this] { WorkerLoop(); });
+  }
+
+  void Stop() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_ = true;
+      queue_.clear();
+    }
+    cv_.notify_all();
+    if (worker_.joinable()) worker_.join();
+    adapter_->Stop();
+  }
+
+  bool AddFrame(const Frame& frame) {
+    try {
+      frame.Check("frame at " + std::to_string(frame.stamp) + " s");
+    } catch (const InputError&) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      ++stats_.frames_received;
+      ++stats_.frames_rejected;
+      throw;
+    }
+    std::unique_lock<std::mutex> lock(mutex_);
+    ++stats_.frames_received;
+    if (!selector_.Accept(frame)) return false;
+    auto entry = Prepare(frame);
+    entry->id = stats_.keyframes++;
+    // Neighbours among the keyframes kept so far (the reference is the newest keyframe).
+    std::vector<PosedView> candidates;
+    const std::vector<std::shared_ptr<KeyframeEntry>> entries(keyframes_.begin(), keyframes_.end());
+    for (const auto& k : entries) candidates.push_back({k->id, k->camera, k->T_world_cam});
+    keyframes_.push_back(entry);
+    while (static_cast<int>(keyframes_.size()) > config_.windows.max_keyframes) {
+      keyframes_.pop_front();
+    }
+    const int n = std::max(config_.windows.inference_neighbours,
+                           config_.windows.adaptation_neighbours);
+    const auto chosen = SelectNeighbours({entry->id, entry->camera, entry->T_world_cam},
+                                         candidates, n, scene_depth_, config_.windows);
+    if (chosen.empty()) {
+      ++stats_.keyframes_without_neighbours;
+      return true;
+    }
+    Job job;
+    job.reference = entry;
+    for (const auto& [index, score] : chosen) job.neighbours.push_back(entries[index]);
+    job.adaptation_neighbours = std::min<int>(config_.windows.adaptation_neighbours,
+                                              static_cast<int>(job.neighbours.size()));
+    if (static_cast<int>(queue_.size()) >= config_.inference_queue_size) {
+      if (config_.queue_policy == "block") {
+        cv_.wait(lock, [&] {
+          return stop_ || static_cast<int>(queue_.size()) < config_.inference_queue_size;
+        });
+        if (stop_) return true;
+      } else {
+        queue_.pop_front();
+        ++stats_.keyframes_dropped;
+      }
+    }
+    queue_.push_back(std::move(job));
+    cv_.notify_all();
+    return true;
+  }
+
+  void Flush() {
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      cv_.wait(lock, [&] { return stop_ || !worker_.joinable() || (queue_.empty() && !busy_); });
+    }
+    adapter_->WaitIdle();
+  }
+
+  PipelineStats Stats() const {
+    PipelineStats s;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      s = stats_;
+      s.queued = static_cast<int>(queue_.size());
+    }
+    s.map = map_->stats();
+    s.adaptation = adapter_->stats();
+    return s;
+  }
+
+  Config config_;
+  torch::Device device_{torch::kCPU};
+  CheckpointInfo info_;
+  AdaptiveMvsNet model_{nullptr};
+  std::vector<double> hypotheses_;
+  std::unique_ptr<IncrementalMap> map_;
+  std::unique_ptr<OnlineAdapter> adapter_;
+  KeyframeSelector selector_;
+  int input_width_ = 0, input_height_ = 0;
+  OutputCallback output_cb_;
+  WeightsCallback weights_cb_;
+
+ private:
+  // The frame at the network's input size (scaled to fit, cropped to multiples of 32).
+  std::shared_ptr<KeyframeEntry> Prepare(const Frame& frame) {
+    MultiViewSample s;
+    s.scene = "live";
+    s.name = "frame";
+    ViewData v;
+    v.image = frame.image;
+    v.camera = frame.camera;
+    v.T_world_cam = frame.T_world_cam;
+    s.views.push_back(v);
+    s.depth_hypotheses = hypotheses_;
+    s.depth_min = hypotheses_.front();
+    s.depth_max = hypotheses_.back();
+    if (!frame.depth_gt.empty()) {
+      s.depth_gt = frame.depth_gt;
+      s.mask_gt = frame.depth_gt > 0;
+    }
+    NetworkSizeConfig size;
+    size.max_width = config_.max_input_width;
+    size.max_height = config_.max_input_height;
+    const MultiViewSample r = MakeNetworkCompatible(s, size);
+    auto e = std::make_shared<KeyframeEntry>();
+    e->stamp = frame.stamp;
+    e->frame_id = frame.frame_id;
+    e->image = r.views[0].image;
+    e->camera = r.views[0].camera;
+    e->T_world_cam = r.views[0].T_world_cam;
+    e->depth_gt = r.depth_gt;
+    input_width_ = e->image.cols;
+    input_height_ = e->image.rows;
+    return e;
+  }
+
+  MultiViewSample WindowSample(const Job& job, int num_neighbours) const {
+    MultiViewSample s;
+    s.scene = "live";
+    s.name = "keyframe " + std::to_string(job.reference->id);
+    auto add = [&](const KeyframeEntry& k) {
+      ViewData v;
+      v.id = static_cast<int>(k.id);
+      v.image = k.image;
+      v.camera = k.camera;
+      v.T_world_cam = k.T_world_cam;
+      s.views.push_back(v);
+    };
+    add(*job.reference);
+    for (int i = 0; i < num_neighbours; ++i) add(*job.neighbours[i]);
+    s.depth_hypotheses = hypotheses_;
+    s.depth_min = hypotheses_.front();
+    s.depth_max = hypotheses_.back();
+    return s;
+  }
+
+  void WorkerLoop() {
+    at::set_num_threads(config_.inference_threads > 0
+                            ? config_.inference_threads
+                            : static_cast<int>(std::thread::hardware_concurrency()));
+    while (true) {
+      Job job;
+      {
+        std::unique_lock<std::mutex> lock(mutex_);
+        cv_.wait(lock, [&] { return stop_ || !queue_.empty(); });
+        if (stop_) return;
+        job = std::move(queue_.front());
+        queue_.pop_front();
+        busy_ = true;
+      }
+      cv_.notify_all();
+      try {
+        Process(job);
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        stats_.last_error = std::string("keyframe ") + std::to_string(job.reference->id) + ": " +
+                      e.what();
+      }
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        busy_ = false;
+      }
+      cv_.notify_all();
+    }
+  }
+
+  void Process(const Job& job) {
+    // New serving weights are swapped in here, between two forward passes: the adapter
+    // publishes immutable copies, so a forward pass never sees half an update.
+    const std::shared_ptr<const WeightSet> serving = adapter_->serving();
+    if (serving->version != weights_version_) {
+      LoadWeights(*serving, *model_);
+      weights_version_ = serving->version;
+    }
+    const auto t0 = std::chrono::steady_clock::now();
+    const int num = static_cast<int>(job.neighbours.size());
+    const MultiViewSample sample = WindowSample(job, std::min(num, config_.windows.inference_neighbours));
+    const MvsInput input = SampleToInput(sample, -1, device_);
+    MvsOutput out;
+    {
+      c10::InferenceMode guard;
+      out = model_->forward(input);
+    }
+    KeyframeOutput o;
+    const cv::Mat depth_low = TensorToMat(out.depth[0]);
+    const cv::Mat conf_low = TensorToMat(out.photometric_confidence[0]);
+    o.inference_ms = Ms(t0);
+    const KeyframeEntry& ref = *job.reference;
+
+    // The keyframe on the depth grid, for the map and for its neighbours' consistency tests.
+    auto view = std::make_shared<DepthView>();
+    view->id = static_cast<int>(ref.id);
+    view->depth = depth_low;
+    view->confidence = conf_low;
+    view->colors = TensorToRgb8(DownsampleToDepthGrid(input.images.select(1, 0))[0]);
+    view->camera = ref.camera.ScaledForStride(4);
+    view->T_world_cam = ref.T_world_cam;
+    view->image_width = ref.image.cols;
+    view->image_height = ref.image.rows;
+    std::vector<std::shared_ptr<const DepthView>> neighbour_depths;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      job.reference->depth = view;
+      for (const auto& n : job.neighbours) {
+        if (n->depth) neighbour_depths.push_back(n->depth);
+      }
+      const double median = MedianValid(depth_low);
+      if (median > 0) scene_depth_ = median;
+    }
+    if (config_.integrate_map && !neighbour_depths.empty()) {
+      std::vector<const DepthView*> ptrs;
+      for (const auto& n : neighbour_depths) ptrs.push_back(n.get());
+      o.map_update = map_->Integrate(*view, ptrs);
+    }
+
+    // What is published: at the output resolution, low-confidence depth invalid.
+    const PipelineOutputConfig& oc = config_.output;
+    const int f = oc.upsample_factor;
+    o.keyframe_id = ref.id;
+    o.stamp = ref.stamp;
+    o.frame_id = ref.frame_id;
+    o.T_world_cam = ref.T_world_cam;
+    o.image = ref.image;
+    o.camera = ref.camera.ScaledForStride(4 / f);
+    o.depth = f == 1 ? depth_low.clone()
+              : oc.upsample == "guided" ? UpsampleGuided(depth_low, ref.image, f)
+                                        : UpsampleBilinear(depth_low, f);
+    o.confidence = UpsampleBilinear(conf_low, f);
+    if (!ref.depth_gt.empty()) o.depth_gt = SampleOnGrid(ref.depth_gt, f);
+    o.depth_min = hypotheses_.front();
+    o.depth_max = hypotheses_.back();
+    o.weights_version = weights_version_;
+    for (const auto& n : job.neighbours) o.neighbour_ids.push_back(n->id);
+    const cv::Mat colors = SampleOnGrid(ref.image, f);
+    for (int y = 0; y < o.depth.rows; ++y) {
+      for (int x = 0; x < o.depth.cols; ++x) {
+        float& d = o.depth.at<float>(y, x);
+        const float c = o.confidence.at<float>(y, x);
+        if (!(d > 0) || c < oc.depth_min_confidence) {
+          d = 0;
+          continue;
+        }
+        if (c <= oc.cloud_min_confidence) continue;
+        o.cloud.points.push_back(o.camera.Backproject(x, y, d).cast<float>());
+        const cv::Vec3f rgb = colors.at<cv::Vec3f>(y, x);
+        o.cloud.colors.push_back({static_cast<uint8_t>(std::lround(std::clamp(rgb[0], 0.f, 1.f) * 255)),
+                                  static_cast<uint8_t>(std::lround(std::clamp(rgb[1], 0.f, 1.f) * 255)),
+                                  static_cast<uint8_t>(std::lround(std::clamp(rgb[2], 0.f, 1.f) * 255))});
+        o.cloud.confidence.push_back(c);
+      }
+    }
+    OutputCallback cb;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      ++stats_.inferences;
+      stats_.last_inference_ms = o.inference_ms;
+      stats_.mean_inference_ms +=
+          (o.inference_ms - stats_.mean_inference_ms) / static_cast<double>(stats_.inferences);
+      stats_.weights_version = weights_version_;
+      cb = output_cb_;
+    }
+    if (cb) cb(o);
+
+    // The adaptation window: the reference with its best adaptation_neighbours neighbours.
+    if (job.adaptation_neighbours > 0 && adapter_->enabled()) {
+      TrainingExample window;
+      const MultiViewSample a = WindowSample(job, job.adaptation_neighbours);
+      window.name = a.name;
+      window.input = SampleToInput(a, -1, device_);
+      adapter_->AddWindow(window);
+      adapter_->Grant(config_.adaptation.steps_per_keyframe, config_.queue_policy == "block");
+    }
+  }
+
+  mutable std::mutex mutex_;
+  std::condition_variable cv_;
+  std::deque<std::shared_ptr<KeyframeEntry>> keyframes_;
+  std::deque<Job> queue_;
+  bool stop_ = false;
+  bool busy_ = false;
+  double scene_depth_ = 2.0;
+  int64_t weights_version_ = 0;
+  PipelineStats stats_;
+  std::thread worker_;
+};
+
+MappingPipeline::MappingPipeline(Config config) : impl_(std::make_unique<Impl>(std::move(config))) {}
+MappingPipeline::~MappingPipeline() = default;
+
+void MappingPipeline::SetOutputCallback(OutputCallback cb) { impl_->output_cb_ = std::move(cb); }
+void MappingPipeline::SetWeightsCallback(WeightsCallback cb) { impl_->weights_cb_ = std::move(cb); }
+void MappingPipeline::Start() { impl_->Start(); }
+void MappingPipeline::Stop() { impl_->Stop(); }
+bool MappingPipeline::AddFrame(const Frame& frame) { return impl_->AddFrame(frame); }
+void MappingPipeline::Flush() { impl_->Flush(); }
+IncrementalMap& MappingPipeline::map() { return *impl_->map_; }
+void MappingPipeline::SaveMap(const std::string& path) const { impl_->map_->SavePly(path); }
+void MappingPipeline::SaveWeights(const std::string& path) const {
+  impl_->adapter_->SaveWeights(path);
+}
+void MappingPipeline::SetAdaptationEnabled(bool enabled) { impl_->adapter_->SetEnabled(enabled); }
+bool MappingPipeline::adaptation_enabled() const { return impl_->adapter_->enabled(); }
+void MappingPipeline::ResetAdaptation() { impl_->adapter_->Reset(); }
+void MappingPipeline::ClearMap() { impl_->map_->Clear(); }
+PipelineStats MappingPipeline::stats() const { return impl_->Stats(); }
+const MappingPipeline::Config& MappingPipeline::config() const { return impl_->config_; }
+std::string MappingPipeline::device_name() const { return impl_->device_.str(); }
+int MappingPipeline::input_width() const { return impl_->input_width_; }
+int MappingPipeline::input_height() const { return impl_->input_height_; }
+
+}  // namespace adaptive_mvs

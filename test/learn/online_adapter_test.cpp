@@ -1,0 +1,240 @@
+#include "adaptive_mvs/learn/online_adapter.h"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <filesystem>
+#include <mutex>
+#include <set>
+#include <thread>
+
+#include "adaptive_mvs/learn/objectives.h"
+#include "adaptive_mvs/model/sample_tensors.h"
+#include "pipeline/pipeline_test_util.h"
+
+namespace adaptive_mvs {
+namespace {
+
+namespace fs = std::filesystem;
+
+class OnlineAdapterTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    torch::manual_seed(0);
+    at::set_num_threads(2);
+    const std::vector<Frame> frames = test::RenderFrames("indoor-room", 10, 160, 128);
+    model_ = new AdaptiveMvsNet(LoadCheckpoint(test::DefaultModelFile(), torch::kCPU, &info_));
+    const std::vector<double> hyps = SampleDepthHypotheses(
+        info_.config.depth_min, info_.config.depth_max, info_.config.num_depths,
+        info_.config.depth_sampling);
+    windows_ = new std::vector<TrainingExample>();
+    for (size_t r = 2; r + 2 < frames.size(); ++r) {  // reference r, neighbours r-2 and r+2
+      MultiViewSample s;
+      s.name = "window " + std::to_string(r);
+      for (size_t i : {r, r - 2, r + 2}) {
+        ViewData v;
+        v.id = static_cast<int>(i);
+        v.image = frames[i].image;
+        v.camera = frames[i].camera;
+        v.T_world_cam = frames[i].T_world_cam;
+        s.views.push_back(v);
+      }
+      s.depth_hypotheses = hyps;
+      s.depth_min = hyps.front();
+      s.depth_max = hyps.back();
+      TrainingExample ex;
+      ex.name = s.name;
+      ex.input = SampleToInput(s, -1, torch::kCPU);
+      windows_->push_back(ex);
+    }
+  }
+  static void TearDownTestSuite() {
+    delete windows_;
+    delete model_;
+  }
+
+  static OnlineAdapterConfig Config() {
+    OnlineAdapterConfig c;
+    c.lr = 1e-4;
+    c.threads = 2;
+    c.holdout_every = 3;
+    c.validate_every = 2;
+    c.divergence_warmup = 2;
+    return c;
+  }
+  static std::vector<torch::Tensor> Tensors(const WeightSet& w) { return w.tensors; }
+  static bool Equal(const WeightSet& a, const WeightSet& b) {
+    if (a.tensors.size() != b.tensors.size()) return false;
+    for (size_t i = 0; i < a.tensors.size(); ++i) {
+      if (!torch::equal(a.tensors[i], b.tensors[i])) return false;
+    }
+    return true;
+  }
+
+  static AdaptiveMvsNet* model_;
+  static CheckpointInfo info_;
+  static std::vector<TrainingExample>* windows_;
+};
+AdaptiveMvsNet* OnlineAdapterTest::model_ = nullptr;
+CheckpointInfo OnlineAdapterTest::info_;
+std::vector<TrainingExample>* OnlineAdapterTest::windows_ = nullptr;
+
+TEST_F(OnlineAdapterTest, InjectedNanRollsBackAndAdaptationGoesOn) {
+  OnlineAdapterConfig c = Config();
+  c.guard = false;
+  c.validate_every = 1;
+  OnlineAdapter a(c, **model_, info_, torch::kCPU);
+  const auto initial = a.serving();
+  a.AddWindow(windows_->at(0));
+  ASSERT_TRUE(a.StepOnce());
+  EXPECT_EQ(a.stats().steps, 1);
+  EXPECT_EQ(a.stats().accepted_updates, 1);
+  const auto after_good = a.serving();
+  EXPECT_FALSE(Equal(*initial, *after_good));
+
+  OnlineAdapter b(c, **model_, info_, torch::kCPU);
+  TrainingExample poisoned = windows_->at(0);
+  poisoned.input.images = poisoned.input.images.clone();
+  poisoned.input.images[0][1].fill_(NAN);  // a neighbour image full of NaN
+  b.AddWindow(poisoned);
+  ASSERT_TRUE(b.StepOnce());
+  const AdaptationStats s = b.stats();
+  EXPECT_EQ(s.rollbacks, 1);
+  EXPECT_EQ(s.steps, 0);
+  EXPECT_EQ(s.state, "rolled-back");
+  EXPECT_NE(s.last_event.find("rolled back"), std::string::npos) << s.last_event;
+  EXPECT_TRUE(Equal(*b.serving(), *initial)) << "the serving weights never saw the NaN";
+  // After the rollback the candidate is clean: a good window adapts normally.
+  b.Reset();
+  b.AddWindow(windows_->at(0));
+  ASSERT_TRUE(b.StepOnce());
+  EXPECT_EQ(b.stats().steps, 1);
+  EXPECT_TRUE(std::isfinite(b.stats().loss));
+}
+
+TEST_F(OnlineAdapterTest, ExplodingLossIsADivergence) {
+  OnlineAdapterConfig c = Config();
+  c.guard = false;
+  c.divergence_factor = 1.5;
+  c.divergence_warmup = 2;
+  c.holdout_every = 1000;
+  TrainingExample noisy = windows_->at(0);
+  noisy.input.images = noisy.input.images.clone();
+  noisy.input.images[0][1].copy_(torch::rand_like(noisy.input.images[0][1]));
+  noisy.input.images[0][2].copy_(torch::rand_like(noisy.input.images[0][2]));
+  OnlineAdapterConfig only_noise = c;
+  only_noise.replay_size = 1;
+  OnlineAdapter d(only_noise, **model_, info_, torch::kCPU);
+  d.AddWindow(windows_->at(0));
+  for (int i = 0; i < 3; ++i) ASSERT_TRUE(d.StepOnce());
+  ASSERT_EQ(d.stats().rollbacks, 0);
+  d.AddWindow(noisy);  // replaces the clean window (replay_size 1)
+  ASSERT_TRUE(d.StepOnce());
+  EXPECT_EQ(d.stats().rollbacks, 1) << d.stats().last_event;
+  EXPECT_NE(d.stats().last_event.find("running mean"), std::string::npos) << d.stats().last_event;
+}
+
+TEST_F(OnlineAdapterTest, TauStaysFrozenAndWeightsSave) {
+  OnlineAdapterConfig c = Config();
+  c.guard = false;
+  c.validate_every = 1;
+  c.lr = 1e-3;
+  OnlineAdapter a(c, **model_, info_, torch::kCPU);
+  for (int i = 0; i < 4; ++i) a.AddWindow(windows_->at(i));
+  for (int i = 0; i < 3; ++i) ASSERT_TRUE(a.StepOnce());
+  const fs::path path = fs::temp_directory_path() / ("amvs_online_" + std::to_string(::getpid()) + ".pt");
+  a.SaveWeights(path.string());
+  AdaptiveMvsNet saved = LoadCheckpoint(path.string(), torch::kCPU);
+  const auto before = NamedTensors(**model_);
+  const auto after = NamedTensors(*saved);
+  int changed = 0;
+  for (const auto& [name, t] : before) {
+    const bool same = torch::equal(t, after.at(name));
+    if (IsConfidenceParameter(name)) {
+      EXPECT_TRUE(same) << name << " (tau) changed";
+    } else if (!same) {
+      ++changed;
+    }
+  }
+  EXPECT_GT(changed, 10);
+  fs::remove(path);
+}
+
+TEST_F(OnlineAdapterTest, GuardRejectsACandidateThatReconstructsWorse) {
+  OnlineAdapterConfig c = Config();
+  c.optimizer = "sgd";
+  c.lr = 0.5;  // far too large: the candidate is wrecked
+  c.grad_clip = 0;
+  c.divergence_factor = 1e9;  // let it through to the guard
+  c.holdout_every = 2;
+  c.validate_every = 2;
+  c.reset_after_rejections = 1;
+  OnlineAdapter a(c, **model_, info_, torch::kCPU);
+  for (const auto& w : *windows_) a.AddWindow(w);
+  ASSERT_GT(a.stats().holdout_windows, 0);
+  const auto initial = a.serving();
+  for (int i = 0; i < 2; ++i) a.StepOnce();
+  const AdaptationStats s = a.stats();
+  if (s.rollbacks == 0) {
+    EXPECT_EQ(s.rejected_updates, 1) << "serving " << s.holdout_error_serving << " candidate "
+                                     << s.holdout_error_candidate;
+    EXPECT_GT(s.holdout_error_candidate, s.holdout_error_serving);
+  }
+  EXPECT_EQ(s.accepted_updates, 0);
+  EXPECT_TRUE(Equal(*a.serving(), *initial));
+  EXPECT_EQ(a.serving()->version, 0);
+}
+
+// The inference side swaps weights while the adapter publishes new ones: every forward pass
+// must be the one of exactly the weight set it reports, bit for bit.
+TEST_F(OnlineAdapterTest, WeightSwapWhileInferenceRunsNeverTears) {
+  OnlineAdapterConfig c = Config();
+  c.guard = false;
+  c.validate_every = 1;
+  c.lr = 1e-3;
+  c.threads = 1;
+  c.max_pending_steps = 8;
+  OnlineAdapter a(c, **model_, info_, torch::kCPU);
+  for (int i = 0; i < 4; ++i) a.AddWindow(windows_->at(i));
+  a.Start();
+  a.Grant(6, /*block=*/false);
+  const MvsInput input = windows_->at(5).input;
+  AdaptiveMvsNet reader = AdaptiveMvsNet(info_.config);
+  reader->eval();
+  struct Record {
+    std::shared_ptr<const WeightSet> weights;
+    torch::Tensor depth;
+  };
+  std::vector<Record> records;
+  int64_t loaded = -1;
+  at::set_num_threads(1);
+  for (int i = 0; i < 40 && (records.empty() || records.back().weights->version < 6); ++i) {
+    const auto w = a.serving();
+    if (w->version != loaded) {
+      LoadWeights(*w, *reader);
+      loaded = w->version;
+    }
+    c10::InferenceMode guard;
+    records.push_back({w, reader->forward(input).depth.clone()});
+  }
+  a.WaitIdle();
+  a.Stop();
+  at::set_num_threads(2);
+  ASSERT_GT(a.stats().accepted_updates, 0);
+  std::set<int64_t> versions;
+  for (const auto& r : records) versions.insert(r.weights->version);
+  EXPECT_GE(versions.size(), 2u) << "the reader saw more than one weight set";
+  at::set_num_threads(1);
+  for (const auto& r : records) {
+    AdaptiveMvsNet check = AdaptiveMvsNet(info_.config);
+    check->eval();
+    LoadWeights(*r.weights, *check);
+    c10::InferenceMode guard;
+    EXPECT_TRUE(torch::equal(check->forward(input).depth, r.depth))
+        << "output of version " << r.weights->version << " differs from its weights";
+  }
+  at::set_num_threads(2);
+}
+
+}  // namespace
+}  // namespace adaptive_mvs
