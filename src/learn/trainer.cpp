@@ -346,8 +346,21 @@ StepStats Trainer::MetaStep() {
       if (g.defined()) p.value().mutable_grad() = g.detach().clone();
     }
   }
-  s.grad_norm = torch::nn::utils::clip_grad_norm_(
-      trained_params_, config_.grad_clip > 0 ? config_.grad_clip : INFINITY);
+  // The depth weights' gradient comes from L_sup, tau's from L_self: two losses of different
+  // scale, so each group is clipped on its own (one joint norm would let the larger one decide
+  // how much the other may move).
+  {
+    const double clip = config_.grad_clip > 0 ? config_.grad_clip : INFINITY;
+    std::vector<torch::Tensor> depth_params, tau_params;
+    for (const auto& p : model_->named_parameters(true)) {
+      if (!p.value().requires_grad()) continue;
+      (IsConfidenceParameter(p.key()) ? tau_params : depth_params).push_back(p.value());
+    }
+    const double depth_norm = torch::nn::utils::clip_grad_norm_(depth_params, clip);
+    const double tau_norm =
+        tau_params.empty() ? 0.0 : torch::nn::utils::clip_grad_norm_(tau_params, clip);
+    s.grad_norm = std::sqrt(depth_norm * depth_norm + tau_norm * tau_norm);
+  }
   if (!std::isfinite(s.grad_norm)) {
     optimizer_->zero_grad();
     s.skipped = true;
@@ -415,6 +428,12 @@ void Trainer::SaveModel(const std::string& path) {
   SaveCheckpoint(path, *model_, info);
 }
 
+double Trainer::ElapsedSeconds() const {
+  if (segment_start_ == std::chrono::steady_clock::time_point{}) return elapsed_before_;
+  return elapsed_before_ +
+         std::chrono::duration<double>(std::chrono::steady_clock::now() - segment_start_).count();
+}
+
 void Trainer::SaveState() {
   torch::serialize::OutputArchive archive, weights, optimizer;
   for (const auto& [name, t] : NamedTensors(*model_)) {
@@ -429,6 +448,10 @@ void Trainer::SaveState() {
   archive.write("rng", c10::IValue(rng.str()));
   archive.write("best_abs_rel", c10::IValue(best_abs_rel_));
   archive.write("mode", c10::IValue(TrainModeName(config_.mode)));
+  // What summary.json needs to describe the whole run after a resume, not only its last part.
+  archive.write("elapsed_seconds", c10::IValue(ElapsedSeconds()));
+  archive.write("segments", c10::IValue(segments_));
+  archive.write("first_validation", c10::IValue(first_validation_json_));
   WriteWithTemporaryPath((fs::path(out_dir_) / "train_state.pt").string(),
                          [&](const std::string& tmp) {
                            archive.save_to(tmp);
@@ -469,6 +492,13 @@ void Trainer::Resume() {
     std::istringstream r(rng.toStringRef());
     r >> rng_;
     best_abs_rel_ = best.toDouble();
+    // Older states lack these: the summary then covers the resumed part only.
+    c10::IValue elapsed, segments, first_validation;
+    if (archive.try_read("elapsed_seconds", elapsed)) elapsed_before_ = elapsed.toDouble();
+    if (archive.try_read("segments", segments)) segments_ = segments.toInt() + 1;
+    if (archive.try_read("first_validation", first_validation)) {
+      first_validation_json_ = first_validation.toStringRef();
+    }
   } catch (const c10::Error& e) {
     throw InputError(path, std::string("unreadable or mismatched training state (") +
                                e.what_without_backtrace() + ")");
@@ -514,9 +544,12 @@ void Trainer::WriteSummary(const ValidationResult& first, const ValidationResult
   j["mode"] = TrainModeName(config_.mode);
   j["steps"] = step_;
   j["iterations"] = config_.iterations;
-  j["seconds"] = seconds;
+  j["seconds"] = seconds;  // all segments of the run (resumes included)
+  j["segments"] = segments_;
   j["description"] = description_;
-  j["first_validation"] = ValidationJson(first);
+  j["first_validation"] = first_validation_json_.empty()
+                              ? ValidationJson(first)
+                              : nlohmann::json::parse(first_validation_json_);
   j["last_validation"] = ValidationJson(last);
   j["best_abs_rel"] = std::isfinite(best_abs_rel_) ? nlohmann::json(best_abs_rel_) : nullptr;
   WriteFileAtomically((fs::path(out_dir_) / "summary.json").string(),
@@ -529,6 +562,7 @@ ValidationResult Trainer::Run(const std::atomic<bool>* stop) {
       << TrainConfigToYaml(config_);
   }, false);
   const auto start = std::chrono::steady_clock::now();
+  segment_start_ = start;
   const int64_t start_step = step_;
   const std::string tag = "[" + TrainModeName(config_.mode) + "] ";
   auto validate = [&]() {
@@ -548,6 +582,7 @@ ValidationResult Trainer::Run(const std::atomic<bool>* stop) {
     return v;
   };
   ValidationResult first = validate();
+  if (first_validation_json_.empty()) first_validation_json_ = ValidationJson(first).dump();
   ValidationResult last = first;
   double step_seconds = 0;
   int64_t timed_steps = 0;
@@ -602,7 +637,7 @@ ValidationResult Trainer::Run(const std::atomic<bool>* stop) {
   SaveState();
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  WriteSummary(first, last, seconds);
+  WriteSummary(first, last, ElapsedSeconds());
   if (interrupted) {
     std::cerr << tag << "interrupted at step " << step_ << ": state saved to " << out_dir_
               << "/train_state.pt (continue with --resume)\n";

@@ -150,8 +150,9 @@ class MappingPipeline::Impl {
       queue_.clear();
     }
     cv_.notify_all();
-    if (worker_.joinable()) worker_.join();
+    // The adapter first: an offline ("block") worker may be waiting in Grant for its steps.
     adapter_->Stop();
+    if (worker_.joinable()) worker_.join();
   }
 
   bool AddFrame(const Frame& frame) {

@@ -1,5 +1,8 @@
 // `amvs train` run as a user runs it: outputs, Ctrl-C, --resume, and errors for bad input.
 #include <gtest/gtest.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -100,6 +103,12 @@ TEST_F(TrainCommandTest, InterruptSavesStateAndResumeFinishes) {
   EXPECT_NE(Log().find("resumed at step " + std::to_string(stopped_at)), std::string::npos)
       << Log();
   EXPECT_EQ(ReadCheckpointInfo((out / "model_last.pt").string()).step, stopped_at + 2);
+  // The summary describes the whole run: both segments, the first validation of the first.
+  std::ifstream summary_file(out / "summary.json");
+  const nlohmann::json summary = nlohmann::json::parse(summary_file);
+  EXPECT_EQ(summary["segments"], 2);
+  EXPECT_EQ(summary["first_validation"]["step"], 0);
+  EXPECT_EQ(summary["steps"], stopped_at + 2);
 }
 
 TEST_F(TrainCommandTest, ResumeKeepsTheRunsSettingsAndFreshRunsDoNotMix) {

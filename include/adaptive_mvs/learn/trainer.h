@@ -22,6 +22,7 @@
 #pragma once
 
 #include <atomic>
+#include <chrono>
 #include <memory>
 #include <random>
 #include <string>
@@ -88,6 +89,7 @@ class Trainer {
   StepStats SupervisedOrSelfStep();
   StepStats MetaStep();
   double LearningRate(int64_t step) const;
+  double ElapsedSeconds() const;  // this run, earlier segments (before resumes) included
   void SetLearningRate(double lr);
   void ApplyTrainMode(AdaptiveMvsNetImpl& model) const;
   size_t Uniform(size_t n);
@@ -108,6 +110,10 @@ class Trainer {
   std::mt19937_64 rng_;
   int64_t step_ = 0;
   double best_abs_rel_ = INFINITY;
+  double elapsed_before_ = 0;  // seconds of the segments before the last resume
+  int64_t segments_ = 1;
+  std::string first_validation_json_;  // the run's first validation, kept across resumes
+  std::chrono::steady_clock::time_point segment_start_{};
   int consecutive_skips_ = 0;
   bool train_tau_ = false;  // whether tau (the confidence net) is trained in this mode
   // Meta: per scene, the inner and outer example indices (scenes lacking either are left out).
