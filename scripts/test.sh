@@ -34,18 +34,23 @@ ln -sfn "$root" "$ws/src/adaptive_mvs"
 test -f "$ws/devel/include/adaptive_mvs/AdaptationStatus.h"
 test -f "$ws/devel/lib/libadaptive_mvs_ros.so"
 echo "catkin_make: package built, amvs runs, messages generated"
-rm -rf "$ws/test_data"
-"$ws/devel/lib/adaptive_mvs/amvs" render --domain indoor-room --format rgbd --views 12 \
+rm -rf "$ws/test_data" "$ws/test_data.bag"
+# 24 views: enough keyframes for the mapping node's windows and adaptation steps.
+"$ws/devel/lib/adaptive_mvs/amvs" render --domain indoor-room --format rgbd --views 24 \
   --width 160 --height 128 --out "$ws/test_data" >"$ws/test_data.log" 2>&1 || {
   cat "$ws/test_data.log"; exit 1; }
+# The same sequence as a bag (image, camera_info, tf, ground-truth depth) for the node's test.
+"$ws/devel/lib/adaptive_mvs/amvs" make-bag "$ws/test_data/indoor-room_0" -o "$ws/test_data.bag" \
+  --with-depth >>"$ws/test_data.log" 2>&1 || { cat "$ws/test_data.log"; exit 1; }
 (
   set +u
   # ROS's Python nodes (rostest's hztest) start with `env python3`: use Debian's, which has rospy.
   export PATH="/usr/bin:$PATH"
   # shellcheck disable=SC1091
   source "$ws/devel/setup.bash"
+  # Every test gets both inputs (roslaunch ignores arguments a file does not declare).
   for t in "$root"/test/ros/*.test; do
-    rostest "$t" dataset:="$ws/test_data/indoor-room_0"
+    rostest "$t" dataset:="$ws/test_data/indoor-room_0" bag:="$ws/test_data.bag"
   done
 )
 

@@ -4,6 +4,7 @@
 #include <torch/cuda.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <deque>
@@ -234,7 +235,7 @@ class MappingPipeline::Impl {
   std::unique_ptr<IncrementalMap> map_;
   std::unique_ptr<OnlineAdapter> adapter_;
   KeyframeSelector selector_;
-  int input_width_ = 0, input_height_ = 0;
+  std::atomic<int> input_width_{0}, input_height_{0};  // read from any thread
   OutputCallback output_cb_;
   WeightsCallback weights_cb_;
 

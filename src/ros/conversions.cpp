@@ -1,6 +1,7 @@
 #include "adaptive_mvs/ros/conversions.h"
 
 #include <sensor_msgs/image_encodings.h>
+#include <sensor_msgs/point_cloud2_iterator.h>
 
 #include <cmath>
 #include <cstring>
@@ -8,6 +9,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/common/text_values.h"
 
 namespace adaptive_mvs_ros {
 namespace enc = sensor_msgs::image_encodings;
@@ -188,6 +190,22 @@ sensor_msgs::Image DepthToImageMsg(const cv::Mat& depth, const std_msgs::Header&
   return msg;
 }
 
+sensor_msgs::Image FloatImageToMsg(const cv::Mat& image, const std_msgs::Header& header) {
+  if (image.type() != CV_32FC1) throw InputError("float image", "expected a CV_32FC1 image");
+  sensor_msgs::Image msg;
+  msg.header = header;
+  msg.width = image.cols;
+  msg.height = image.rows;
+  msg.encoding = enc::TYPE_32FC1;
+  msg.is_bigendian = false;
+  msg.step = image.cols * sizeof(float);
+  msg.data.resize(static_cast<size_t>(msg.step) * image.rows);
+  for (int r = 0; r < image.rows; ++r) {
+    std::memcpy(msg.data.data() + static_cast<size_t>(r) * msg.step, image.ptr(r), msg.step);
+  }
+  return msg;
+}
+
 cv::Mat ImageMsgToDepth(const sensor_msgs::Image& msg) {
   const std::string what = "depth image (frame '" + msg.header.frame_id + "')";
   cv::Mat depth(static_cast<int>(msg.height), static_cast<int>(msg.width), CV_32FC1);
@@ -207,6 +225,116 @@ cv::Mat ImageMsgToDepth(const sensor_msgs::Image& msg) {
                                "'; expected 32FC1 (metres) or 16UC1 (millimetres)");
   }
   return depth;
+}
+
+sensor_msgs::PointCloud2 PointCloudToMsg(const adaptive_mvs::PointCloud& cloud,
+                                         const std_msgs::Header& header) {
+  cloud.CheckConsistent("point cloud to publish");
+  sensor_msgs::PointCloud2 msg;
+  msg.header = header;
+  sensor_msgs::PointCloud2Modifier modifier(msg);
+  modifier.setPointCloud2Fields(5, "x", 1, sensor_msgs::PointField::FLOAT32, "y", 1,
+                                sensor_msgs::PointField::FLOAT32, "z", 1,
+                                sensor_msgs::PointField::FLOAT32, "rgb", 1,
+                                sensor_msgs::PointField::FLOAT32, "confidence", 1,
+                                sensor_msgs::PointField::FLOAT32);
+  modifier.resize(cloud.size());  // height 1, width n
+  msg.is_dense = true;
+  for (const auto& p : cloud.points) {
+    if (!p.allFinite()) {
+      msg.is_dense = false;
+      break;
+    }
+  }
+  if (cloud.empty()) return msg;
+  sensor_msgs::PointCloud2Iterator<float> x(msg, "x"), y(msg, "y"), z(msg, "z");
+  sensor_msgs::PointCloud2Iterator<float> rgb(msg, "rgb"), confidence(msg, "confidence");
+  for (size_t i = 0; i < cloud.size(); ++i, ++x, ++y, ++z, ++rgb, ++confidence) {
+    const Eigen::Vector3f& p = cloud.points[i];
+    *x = p.x();
+    *y = p.y();
+    *z = p.z();
+    const adaptive_mvs::Rgb8 c =
+        cloud.has_colors() ? cloud.colors[i] : adaptive_mvs::Rgb8{128, 128, 128};
+    // rviz and PCL read rgb as the bits of a float: 0x00RRGGBB.
+    const uint32_t packed = (static_cast<uint32_t>(c[0]) << 16) |
+                            (static_cast<uint32_t>(c[1]) << 8) | static_cast<uint32_t>(c[2]);
+    std::memcpy(&*rgb, &packed, sizeof(packed));
+    *confidence = cloud.has_confidence() ? cloud.confidence[i] : 1.f;
+  }
+  return msg;
+}
+
+adaptive_mvs::PointCloud MsgToPointCloud(const sensor_msgs::PointCloud2& msg) {
+  auto find = [&](const std::string& name) -> const sensor_msgs::PointField* {
+    for (const auto& f : msg.fields) {
+      if (f.name == name) {
+        if (f.datatype != sensor_msgs::PointField::FLOAT32) {
+          throw InputError("PointCloud2", "field '" + name + "' is not float32");
+        }
+        return &f;
+      }
+    }
+    return nullptr;
+  };
+  for (const char* name : {"x", "y", "z"}) {
+    if (!find(name)) throw InputError("PointCloud2", std::string("has no field '") + name + "'");
+  }
+  const size_t n = static_cast<size_t>(msg.width) * msg.height;
+  if (msg.data.size() < n * msg.point_step) {
+    throw InputError("PointCloud2", "data is shorter than width x height x point_step");
+  }
+  adaptive_mvs::PointCloud cloud;
+  cloud.points.reserve(n);
+  const bool has_rgb = find("rgb") != nullptr, has_confidence = find("confidence") != nullptr;
+  if (n == 0) return cloud;
+  sensor_msgs::PointCloud2ConstIterator<float> x(msg, "x"), y(msg, "y"), z(msg, "z");
+  for (size_t i = 0; i < n; ++i, ++x, ++y, ++z) cloud.points.emplace_back(*x, *y, *z);
+  if (has_rgb) {
+    sensor_msgs::PointCloud2ConstIterator<float> rgb(msg, "rgb");
+    for (size_t i = 0; i < n; ++i, ++rgb) {
+      uint32_t packed;
+      std::memcpy(&packed, &*rgb, sizeof(packed));
+      cloud.colors.push_back({static_cast<uint8_t>(packed >> 16),
+                              static_cast<uint8_t>(packed >> 8), static_cast<uint8_t>(packed)});
+    }
+  }
+  if (has_confidence) {
+    sensor_msgs::PointCloud2ConstIterator<float> confidence(msg, "confidence");
+    for (size_t i = 0; i < n; ++i, ++confidence) cloud.confidence.push_back(*confidence);
+  }
+  return cloud;
+}
+
+std::string XmlRpcValueToText(const XmlRpc::XmlRpcValue& value) {
+  using V = XmlRpc::XmlRpcValue;
+  switch (value.getType()) {
+    case V::TypeBoolean:
+      return static_cast<const bool&>(value) ? "true" : "false";
+    case V::TypeInt:
+      return std::to_string(static_cast<const int&>(value));
+    case V::TypeDouble:
+      return adaptive_mvs::FormatDoubleValue(static_cast<const double&>(value));
+    case V::TypeString:
+      return static_cast<const std::string&>(value);
+    case V::TypeArray: {
+      std::string text = "[";
+      for (int i = 0; i < value.size(); ++i) {
+        const V& item = value[i];
+        if (item.getType() != V::TypeInt && item.getType() != V::TypeDouble) {
+          throw InputError("", "list items must be numbers");
+        }
+        text += (i ? ", " : "") + XmlRpcValueToText(item);
+      }
+      return text + "]";
+    }
+    case V::TypeStruct:
+      throw InputError("", "value is a mapping; expected a single value (bool, number, string "
+                           "or list of numbers)");
+    default:
+      throw InputError("", "value has an unsupported type (binary, date or invalid); expected "
+                           "bool, number, string or list of numbers");
+  }
 }
 
 }  // namespace adaptive_mvs_ros

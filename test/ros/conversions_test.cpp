@@ -4,8 +4,13 @@
 #include <sensor_msgs/image_encodings.h>
 
 #include <cmath>
+#include <cstring>
+#include <set>
 
+#include "adaptive_mvs/common/config_fields.h"
 #include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/pipeline/mapping_pipeline.h"
+#include "adaptive_mvs/ros/mapping_node_params.h"
 
 namespace adaptive_mvs_ros {
 namespace {
@@ -112,6 +117,146 @@ TEST(ConversionsTest, DepthFollowsRep118) {
   mm.data[0] = 0xE8;  // 1000 mm, little endian
   mm.data[1] = 0x03;
   EXPECT_FLOAT_EQ(ImageMsgToDepth(mm).at<float>(0, 0), 1.0f);
+}
+
+TEST(ConversionsTest, ConfidenceKeepsItsValues) {
+  cv::Mat confidence(2, 2, CV_32FC1, cv::Scalar(0.25f));
+  confidence.at<float>(1, 1) = 0.f;  // a valid confidence, not "invalid" as in depth
+  const sensor_msgs::Image msg = FloatImageToMsg(confidence, std_msgs::Header());
+  EXPECT_EQ(msg.encoding, "32FC1");
+  const float* data = reinterpret_cast<const float*>(msg.data.data());
+  EXPECT_FLOAT_EQ(data[0], 0.25f);
+  EXPECT_FLOAT_EQ(data[3], 0.f);
+  EXPECT_THROW(FloatImageToMsg(cv::Mat(2, 2, CV_8UC1), std_msgs::Header()),
+               adaptive_mvs::InputError);
+}
+
+TEST(ConversionsTest, PointCloudHasXyzRgbConfidence) {
+  adaptive_mvs::PointCloud cloud;
+  cloud.points = {{1, 2, 3}, {-1, 0.5f, 4}};
+  cloud.colors = {{255, 0, 16}, {1, 2, 3}};
+  cloud.confidence = {0.9f, 0.6f};
+  std_msgs::Header header;
+  header.frame_id = "world";
+  const sensor_msgs::PointCloud2 msg = PointCloudToMsg(cloud, header);
+  EXPECT_EQ(msg.header.frame_id, "world");
+  EXPECT_EQ(msg.width, 2u);
+  EXPECT_EQ(msg.height, 1u);
+  EXPECT_TRUE(msg.is_dense);
+  ASSERT_EQ(msg.fields.size(), 5u);
+  const char* names[] = {"x", "y", "z", "rgb", "confidence"};
+  for (size_t i = 0; i < 5; ++i) {
+    EXPECT_EQ(msg.fields[i].name, names[i]);
+    EXPECT_EQ(msg.fields[i].datatype, sensor_msgs::PointField::FLOAT32);
+  }
+  // rviz / PCL packing: the float's bits are 0x00RRGGBB.
+  uint32_t packed;
+  std::memcpy(&packed, msg.data.data() + msg.fields[3].offset, 4);
+  EXPECT_EQ(packed, 0xFF0010u);
+  const adaptive_mvs::PointCloud back = MsgToPointCloud(msg);
+  ASSERT_EQ(back.size(), 2u);
+  EXPECT_FLOAT_EQ(back.points[1].z(), 4.f);
+  EXPECT_EQ(back.colors[1], (adaptive_mvs::Rgb8{1, 2, 3}));
+  EXPECT_FLOAT_EQ(back.confidence[0], 0.9f);
+
+  // Without colours and confidence: grey, confidence 1; an empty cloud is a valid message.
+  adaptive_mvs::PointCloud bare;
+  bare.points = {{0, 0, 1}};
+  const adaptive_mvs::PointCloud grey = MsgToPointCloud(PointCloudToMsg(bare, header));
+  EXPECT_EQ(grey.colors[0], (adaptive_mvs::Rgb8{128, 128, 128}));
+  EXPECT_FLOAT_EQ(grey.confidence[0], 1.f);
+  const sensor_msgs::PointCloud2 empty = PointCloudToMsg(adaptive_mvs::PointCloud(), header);
+  EXPECT_EQ(empty.width, 0u);
+  EXPECT_EQ(empty.fields.size(), 5u);
+  EXPECT_TRUE(MsgToPointCloud(empty).empty());
+
+  adaptive_mvs::PointCloud broken = cloud;
+  broken.confidence.pop_back();
+  EXPECT_THROW(PointCloudToMsg(broken, header), adaptive_mvs::InputError);
+}
+
+TEST(ConversionsTest, ParameterValuesBecomeConfigText) {
+  EXPECT_EQ(XmlRpcValueToText(XmlRpc::XmlRpcValue(true)), "true");
+  EXPECT_EQ(XmlRpcValueToText(XmlRpc::XmlRpcValue(42)), "42");
+  EXPECT_EQ(XmlRpcValueToText(XmlRpc::XmlRpcValue(0.25)), "0.25");
+  EXPECT_EQ(XmlRpcValueToText(XmlRpc::XmlRpcValue(1e-5)), "1e-05");
+  EXPECT_EQ(XmlRpcValueToText(XmlRpc::XmlRpcValue(std::string("inverse_depth"))),
+            "inverse_depth");
+  XmlRpc::XmlRpcValue list;
+  list[0] = 1;
+  list[1] = 2.5;
+  EXPECT_EQ(XmlRpcValueToText(list), "[1, 2.5]");
+  XmlRpc::XmlRpcValue nested;
+  nested[0] = list;
+  EXPECT_THROW(XmlRpcValueToText(nested), adaptive_mvs::InputError);
+  XmlRpc::XmlRpcValue mapping;
+  mapping["a"] = 1;
+  EXPECT_THROW(XmlRpcValueToText(mapping), adaptive_mvs::InputError);
+  // The text goes through the same parsers as YAML: a ROS int is a valid double, and the
+  // reverse is an error that names the field.
+  adaptive_mvs::MappingPipelineConfig config;
+  const auto& fields = adaptive_mvs::MappingPipelineConfigFields();
+  adaptive_mvs::FindConfigField(fields, "adaptation_lr")
+      ->set(config, XmlRpcValueToText(XmlRpc::XmlRpcValue(1)));
+  EXPECT_DOUBLE_EQ(config.adaptation.lr, 1.0);
+  try {
+    adaptive_mvs::FindConfigField(fields, "max_input_width")
+        ->set(config, XmlRpcValueToText(XmlRpc::XmlRpcValue(0.5)));
+    FAIL() << "0.5 accepted as a width";
+  } catch (const adaptive_mvs::InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("max_input_width"), std::string::npos);
+  }
+}
+
+// config/default.yaml lists every pipeline field and, besides them, only the node's own
+// parameters; and its values are the defaults of the structs.
+TEST(NodeParamsTest, DefaultYamlHasEveryParameterWithItsDefault) {
+  const std::string path = std::string(AMVS_SOURCE_DIR) + "/config/default.yaml";
+  const auto values = adaptive_mvs::ReadYamlKeyValues(path);
+  std::set<std::string> keys;
+  for (const auto& kv : values) keys.insert(kv.first);
+  const std::set<std::string> node(NodeParameterNames().begin(), NodeParameterNames().end());
+  const auto& fields = adaptive_mvs::MappingPipelineConfigFields();
+  const adaptive_mvs::MappingPipelineConfig defaults;
+  for (const auto& f : fields) {
+    EXPECT_TRUE(keys.count(f.name)) << f.name << " missing from " << path;
+    EXPECT_FALSE(node.count(f.name)) << f.name << " is both a node and a pipeline parameter";
+  }
+  for (const auto& name : node) EXPECT_TRUE(keys.count(name)) << name << " missing from " << path;
+  for (const auto& [key, value] : values) {
+    const auto* field = adaptive_mvs::FindConfigField(fields, key);
+    if (!field) {
+      EXPECT_TRUE(node.count(key)) << key << " in " << path << " is no parameter";
+      continue;
+    }
+    adaptive_mvs::MappingPipelineConfig c;
+    field->set(c, value);
+    EXPECT_EQ(field->get(c), field->get(defaults)) << key << " in " << path;
+  }
+  // Exactly what `amvs adapt-bag` does with the file.
+  adaptive_mvs::MappingPipelineConfig loaded;
+  EXPECT_NO_THROW(adaptive_mvs::LoadMappingPipelineConfigYaml(path, &loaded, NodeParameterNames()));
+  MappingNodeParams params;
+  EXPECT_NO_THROW(params.Validate());
+}
+
+TEST(NodeParamsTest, NodeParametersAreValidated) {
+  MappingNodeParams p;
+  p.pose_source = "gps";
+  EXPECT_THROW(p.Validate(), adaptive_mvs::InputError);
+  p = MappingNodeParams();
+  p.camera_frame = p.world_frame;
+  EXPECT_THROW(p.Validate(), adaptive_mvs::InputError);
+  p = MappingNodeParams();
+  p.map_publish_rate = -1;
+  EXPECT_THROW(p.Validate(), adaptive_mvs::InputError);
+  p = MappingNodeParams();
+  p.max_frames_waiting_for_tf = 0;
+  EXPECT_THROW(p.Validate(), adaptive_mvs::InputError);
+  EXPECT_EQ(ExpandUserPath("/abs/x.ply"), "/abs/x.ply");
+  if (const char* home = std::getenv("HOME")) {
+    EXPECT_EQ(ExpandUserPath("~/.ros/x.ply"), std::string(home) + "/.ros/x.ply");
+  }
 }
 
 }  // namespace

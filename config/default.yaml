@@ -1,0 +1,89 @@
+# Parameters of the mapping node (mapping_node / adaptive_mvs/MappingNodelet), with their
+# defaults. The launch files load this file into the node's private namespace, then override
+# model_path and the frames from their arguments. `amvs adapt-bag --config` reads the same
+# file: it skips the node-only parameters (first block). Reference: docs/ROS_API.md.
+
+# ---- Node only (ROS side) --------------------------------------------------------------------
+world_frame: world            # fixed frame of the poses and of ~map (REP 105)
+camera_frame: ""              # optical frame of the camera; "" = the image header's frame_id
+pose_source: tf               # tf | pose (geometry_msgs/PoseStamped) | odometry (nav_msgs/Odometry)
+pose_topic: pose              # pose_source pose|odometry: topic with T_world_cam of the camera
+pose_tolerance: 0.05          # s: nearest pose message must be this close to the image stamp
+tf_wait_timeout: 0.5          # s (wall clock) a frame waits for its pose before it is dropped
+max_frames_waiting_for_tf: 10 # frames waiting for their pose at most (oldest dropped first)
+map_publish_rate: 1.0         # Hz of ~map (latched); 0 = never (~save_map still works)
+status_publish_rate: 2.0      # Hz of ~adaptation besides one per keyframe; 0 = per keyframe only
+diagnostics_rate: 1.0         # Hz of /diagnostics; 0 = none
+map_path: ~/.ros/adaptive_mvs_map.ply         # ~save_map and shutdown write the map here (PLY)
+weights_path: ~/.ros/adaptive_mvs_weights.pt  # ~save_weights and shutdown write weights here
+save_on_shutdown: true        # on shutdown: the map if it has points, weights if they changed
+image_queue_size: 2           # subscriber queue of image + camera_info
+image_transport: raw          # raw | compressed | ... (image_transport plugin of ~image)
+
+# ---- Network and inference -----------------------------------------------------------------
+model_path: ""                # checkpoint (.pt); launch files: models/adaptive_mvs_default.pt
+device: auto                  # auto | cpu | cuda | cuda:N (auto = cuda when available)
+inference_threads: 0          # intra-op threads of inference on CPU (0 = all cores)
+max_input_width: 320          # network input: scale down (never up) to fit, then crop to x32
+max_input_height: 256         # network input height limit (pixels)
+num_depths: 0                 # depth hypotheses D, multiple of 8 (0 = the checkpoint's)
+depth_sampling: ""            # uniform_depth | inverse_depth ("" = the checkpoint's)
+depth_min: 0.0                # nearest hypothesis in metres (0 and depth_max 0 = checkpoint's)
+depth_max: 0.0                # farthest hypothesis in metres
+inference_queue_size: 2       # keyframes waiting for inference
+queue_policy: drop_oldest     # drop_oldest (live: never blocks the callback) | block (offline)
+integrate_map: true           # fuse the inferred keyframes into the global map
+
+# ---- Keyframes and windows -----------------------------------------------------------------
+keyframe_min_translation: 0.05  # new keyframe after this much camera motion (m)
+keyframe_min_rotation_deg: 5.0  # ... or this much rotation (degrees)
+keyframe_min_interval: 0.0      # at least this many seconds between keyframes
+inference_neighbours: 4         # N neighbours of an inference window (paper: 4)
+adaptation_neighbours: 2        # N neighbours of an adaptation window (paper: 2)
+min_baseline: 0.03              # neighbours closer than this are skipped (m, no parallax)
+max_baseline: 1.0               # neighbours further than this are skipped (m, little overlap)
+scene_depth: 2.0                # depth for the overlap score before any prediction (m)
+max_keyframes: 32               # keyframes kept as neighbour candidates
+
+# ---- Online adaptation (self-supervised, tau frozen) -----------------------------------------
+adaptation_enabled: true               # adapt the network online (~set_adaptation switches it)
+adaptation_optimizer: adam             # adam | sgd
+adaptation_lr: 1.0e-5                  # learning rate of the self-supervised steps
+adaptation_grad_clip: 1.0              # max gradient norm (<= 0: off)
+adaptation_freeze_bn: true             # BatchNorm keeps its running statistics
+adaptation_steps_per_keyframe: 1       # steps granted per keyframe
+adaptation_max_pending_steps: 4        # granted steps waiting at most (more are dropped)
+adaptation_replay_size: 16             # windows in the replay buffer
+adaptation_guard: true                 # accept adapted weights only if held-out error improves
+adaptation_holdout_every: 4            # every n-th window is held out (never trained on)
+adaptation_holdout_size: 4             # held-out windows kept
+adaptation_validate_every: 8           # steps between guard checks
+adaptation_min_improvement: 0.0        # relative held-out gain needed to accept
+adaptation_reset_after_rejections: 3   # restart the candidate after this many rejections
+adaptation_divergence_factor: 5.0      # loss above this x its running mean = divergence
+adaptation_divergence_warmup: 5        # steps before the running-mean test
+adaptation_loss_running_decay: 0.9     # decay of the loss's running mean
+adaptation_snapshot_every_s: 0.0       # seconds between weight snapshots (0 = none)
+adaptation_snapshot_path: ""           # where snapshots go (.pt)
+adaptation_threads: 1                  # intra-op threads of adaptation on CPU (0 = all cores)
+adaptation_seed: 1                     # seed of the replay sampling
+adaptation_gamma_photo: 5.0            # L_self: photometric weight
+adaptation_gamma_ssim: 1.0             # L_self: SSIM weight
+adaptation_gamma_smooth: 0.01          # L_self: smoothness weight
+adaptation_gamma_mask: 0.5             # L_self: -log C_tau weight
+
+# ---- Global map ----------------------------------------------------------------------------
+map_voxel_size: 0.02            # voxel edge (m)
+map_max_voxels: 2000000         # voxels kept at most (least recently seen evicted; 0 = unbounded)
+map_max_radius: 0.0             # voxels further from the camera are dropped (m, 0 = off)
+map_min_observations: 1         # voxels seen fewer times are left out of ~map
+map_min_confidence: 0.8         # pixels with confidence above this go into the map
+map_min_consistent_views: 1     # agreeing neighbour depth maps a pixel needs
+map_max_reprojection_px: 1.0    # consistency: reprojection error (px)
+map_max_relative_depth: 0.01    # consistency: relative depth difference
+
+# ---- Published depth and clouds ------------------------------------------------------------
+depth_upsample: bilinear        # bilinear | guided (edge-preserving) when upsampling
+depth_upsample_factor: 1        # 1 (network grid, input/4) | 2 | 4 (network input size)
+depth_min_confidence: 0.0       # ~depth is NaN below this confidence
+cloud_min_confidence: 0.5       # ~cloud keeps points above this confidence

@@ -1,0 +1,140 @@
+// The mapping node as a class, shared by the executable (mapping_node) and the nodelet
+// (adaptive_mvs/MappingNodelet). It only translates: image + camera_info + pose -> Frame ->
+// MappingPipeline, and the pipeline's outputs -> depth, confidence, clouds, map, status,
+// diagnostics. The pipeline owns the threads that run the network; no callback here waits for
+// inference or adaptation. Parameters, topics and services: docs/ROS_API.md.
+#pragma once
+
+#include <geometry_msgs/PoseStamped.h>
+#include <image_transport/image_transport.h>
+#include <nav_msgs/Odometry.h>
+#include <ros/ros.h>
+#include <sensor_msgs/CameraInfo.h>
+#include <sensor_msgs/Image.h>
+#include <std_srvs/SetBool.h>
+#include <std_srvs/Trigger.h>
+#include <tf2_ros/buffer.h>
+#include <tf2_ros/transform_listener.h>
+
+#include <atomic>
+#include <cstdint>
+#include <deque>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "adaptive_mvs/pipeline/mapping_pipeline.h"
+#include "adaptive_mvs/ros/mapping_node_params.h"
+
+namespace adaptive_mvs_ros {
+
+class MappingNodeRos {
+ public:
+  // Reads and validates the parameters of `pnh`, loads the model and starts the pipeline.
+  // Throws adaptive_mvs::InputError (bad parameter, missing or corrupt model file) with a
+  // message that names the parameter or file; nothing is advertised then.
+  // `nh` resolves the input topics (image, camera_info, the pose topic); outputs and services
+  // live in `pnh`.
+  MappingNodeRos(ros::NodeHandle nh, ros::NodeHandle pnh);
+  // Stops the inputs and the pipeline, then saves map and weights if ~save_on_shutdown.
+  ~MappingNodeRos();
+
+  MappingNodeRos(const MappingNodeRos&) = delete;
+  MappingNodeRos& operator=(const MappingNodeRos&) = delete;
+
+  // Counters of the ROS side (the pipeline keeps its own). Thread-safe.
+  struct Counters {
+    int64_t frames_received = 0;
+    int64_t frames_unsupported = 0;
+    int64_t frames_without_pose = 0;
+    int64_t frames_rejected = 0;      // conversion or AddFrame refused the frame
+    int64_t frames_out_of_order = 0;  // pose came after a newer frame was already used
+  };
+  Counters counters() const;
+
+ private:
+  // A frame whose pose is not known yet.
+  struct PendingFrame {
+    sensor_msgs::ImageConstPtr image;
+    sensor_msgs::CameraInfoConstPtr info;
+    std::string frame_id;  // camera frame of the lookup and of the outputs
+    ros::SteadyTime arrival;
+  };
+
+  void ImageCallback(const sensor_msgs::ImageConstPtr& image,
+                     const sensor_msgs::CameraInfoConstPtr& info);
+  void PoseCallback(const geometry_msgs::PoseStampedConstPtr& msg);
+  void OdometryCallback(const nav_msgs::OdometryConstPtr& msg);
+  void AddPose(const std_msgs::Header& header, const geometry_msgs::Pose& pose);
+  // Sends every pending frame whose pose is known, drops those that waited too long.
+  // Caller holds pending_mutex_.
+  void ProcessPendingLocked(ros::SteadyTime now);
+  // The pose of `frame_id` in world_frame at `stamp`: true when found; `give_up` is set when it
+  // can never be found (pose topic moved past the stamp without a close pose).
+  bool LookupPose(const std::string& frame_id, const ros::Time& stamp,
+                  Eigen::Isometry3d* T_world_cam, bool* give_up, std::string* why);
+  void SendFrame(const PendingFrame& pending, const Eigen::Isometry3d& T_world_cam);
+  void AddDroppedName(const std::string& frame_id, const ros::Time& stamp);  // pending_mutex_
+  void RetryTimerCallback(const ros::SteadyTimerEvent&);
+
+  void OnOutput(const adaptive_mvs::KeyframeOutput& output);  // pipeline's inference thread
+  void PublishStatus();
+  void StatusTimerCallback(const ros::SteadyTimerEvent&);
+  void MapTimerCallback(const ros::SteadyTimerEvent&);
+  void DiagnosticsTimerCallback(const ros::SteadyTimerEvent&);
+  ros::Time OriginalStamp(double stamp) const;
+
+  bool SaveMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
+  bool SaveWeights(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
+  bool ResetAdaptation(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
+  bool ClearMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
+  bool SetAdaptation(std_srvs::SetBool::Request& req, std_srvs::SetBool::Response& res);
+
+  ros::NodeHandle nh_, pnh_;
+  MappingNodeParams params_;
+  std::unique_ptr<adaptive_mvs::MappingPipeline> pipeline_;
+
+  tf2_ros::Buffer tf_buffer_;
+  std::unique_ptr<tf2_ros::TransformListener> tf_listener_;
+
+  image_transport::ImageTransport it_, pit_;
+  image_transport::CameraSubscriber camera_sub_;
+  ros::Subscriber pose_sub_;
+  image_transport::Publisher depth_pub_, confidence_pub_;
+  image_transport::CameraPublisher depth_camera_pub_;
+  ros::Publisher cloud_pub_, map_pub_, status_pub_, diagnostics_pub_;
+  ros::ServiceServer save_map_srv_, save_weights_srv_, reset_adaptation_srv_, clear_map_srv_,
+      set_adaptation_srv_;
+  ros::SteadyTimer retry_timer_, status_timer_, map_timer_, diagnostics_timer_;
+
+  mutable std::mutex pending_mutex_;  // pending_, last_sent_stamp_, tf_drop_*
+  std::deque<PendingFrame> pending_;
+  ros::Time last_sent_stamp_;
+  std::string tf_drop_names_;  // frames dropped since the last warning, for the message
+  std::string tf_drop_why_;    // the last reason among them
+  ros::SteadyTime tf_drop_warned_;
+
+  mutable std::mutex poses_mutex_;
+  std::deque<std::pair<ros::Time, Eigen::Isometry3d>> poses_;  // pose_source pose|odometry
+
+  // Header stamps of the frames given to the pipeline, by the double it carries, so that the
+  // outputs keep the exact ros::Time of their image (a double loses nanoseconds).
+  mutable std::mutex stamps_mutex_;
+  std::map<double, ros::Time> stamps_;
+
+  mutable std::mutex counters_mutex_;
+  Counters counters_;
+  std::map<std::string, int64_t> unsupported_encodings_;  // encoding -> frames (diagnostics)
+  Counters diagnostics_last_;  // counters at the last diagnostics message
+  adaptive_mvs::PipelineStats diagnostics_last_stats_;
+  std::string last_input_error_;
+
+  std::atomic<bool> map_changed_{true};  // an empty map is published once, latched
+  std::atomic<bool> map_published_once_{false};
+  std::atomic<bool> status_dirty_{false};
+  std::atomic<bool> shutting_down_{false};
+  ros::SteadyTime last_status_;
+};
+
+}  // namespace adaptive_mvs_ros

@@ -1,0 +1,753 @@
+#include "adaptive_mvs/ros/mapping_node_ros.h"
+
+#include <adaptive_mvs/AdaptationStatus.h>
+#include <diagnostic_msgs/DiagnosticArray.h>
+#include <sensor_msgs/PointCloud2.h>
+#include <tf2/exceptions.h>
+
+#include <algorithm>
+#include <boost/make_shared.hpp>
+#include <cmath>
+#include <filesystem>
+#include <iomanip>
+#include <sstream>
+#include <utility>
+#include <vector>
+
+#include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/ros/conversions.h"
+
+namespace adaptive_mvs_ros {
+using adaptive_mvs::InputError;
+
+namespace {
+
+// Pose messages kept for the nearest-in-time lookup: far more than any frame waits.
+constexpr size_t kMaxPoses = 2000;
+// Output stamps remembered: more than the keyframes that can be queued or in flight.
+constexpr size_t kMaxStamps = 512;
+// Retry period of the frames waiting for their pose; small against tf_wait_timeout.
+constexpr double kRetryPeriod = 0.01;
+// Status is checked this often so that a keyframe's status follows it closely, without calling
+// into the pipeline from its own inference thread.
+constexpr double kStatusPollPeriod = 0.05;
+constexpr double kWarnPeriod = 5.0;  // seconds between repeated warnings of one kind
+
+std::string StripSlash(std::string frame) {
+  while (!frame.empty() && frame.front() == '/') frame.erase(0, 1);
+  return frame;
+}
+
+std::string StampText(const ros::Time& t) {
+  std::ostringstream s;
+  s << t.sec << "." << std::setw(9) << std::setfill('0') << t.nsec;
+  return s.str();
+}
+
+void CreateParentDirectory(const std::string& path) {
+  const std::filesystem::path parent = std::filesystem::path(path).parent_path();
+  if (parent.empty()) return;
+  std::error_code ec;
+  std::filesystem::create_directories(parent, ec);
+  if (ec) {
+    throw InputError(path, "cannot create its folder " + parent.string() + ": " + ec.message());
+  }
+}
+
+diagnostic_msgs::KeyValue Kv(const std::string& key, const std::string& value) {
+  diagnostic_msgs::KeyValue kv;
+  kv.key = key;
+  kv.value = value;
+  return kv;
+}
+
+template <typename T>
+diagnostic_msgs::KeyValue Kv(const std::string& key, T value) {
+  std::ostringstream s;
+  s << value;
+  return Kv(key, s.str());
+}
+
+uint32_t U32(int64_t v) { return static_cast<uint32_t>(std::clamp<int64_t>(v, 0, UINT32_MAX)); }
+
+}  // namespace
+
+MappingNodeRos::MappingNodeRos(ros::NodeHandle nh, ros::NodeHandle pnh)
+    : nh_(nh), pnh_(pnh), it_(nh), pit_(pnh) {
+  params_ = ReadNodeParams(pnh_);
+  adaptive_mvs::MappingPipelineConfig config;
+  ReadPipelineConfig(pnh_, &config);
+  if (config.queue_policy == "block") {
+    ROS_WARN_STREAM(pnh_.getNamespace()
+                    << ": queue_policy block makes the image callback wait for inference; live "
+                       "cameras want drop_oldest (offline replay: use amvs adapt-bag)");
+  }
+  // Throws for a missing or corrupt model file, naming it.
+  pipeline_ = std::make_unique<adaptive_mvs::MappingPipeline>(config);
+  pipeline_->SetOutputCallback(
+      [this](const adaptive_mvs::KeyframeOutput& output) { OnOutput(output); });
+
+  if (params_.pose_source == "tf") {
+    // Its own thread: transforms keep arriving while the callback threads are busy.
+    tf_listener_ = std::make_unique<tf2_ros::TransformListener>(tf_buffer_, nh_, true);
+  }
+
+  // image_transport pairs an image with the camera_info beside it (".../camera_info" in the
+  // same namespace), so ~depth/camera_info belongs to ~depth/image; ~depth carries the same
+  // image for consumers that only want the picture (rviz, rostopic).
+  depth_pub_ = pit_.advertise("depth", 2);
+  depth_camera_pub_ = pit_.advertiseCamera("depth/image", 2);
+  confidence_pub_ = pit_.advertise("confidence", 2);
+  cloud_pub_ = pnh_.advertise<sensor_msgs::PointCloud2>("cloud", 2);
+  map_pub_ = pnh_.advertise<sensor_msgs::PointCloud2>("map", 1, /*latch=*/true);
+  status_pub_ = pnh_.advertise<adaptive_mvs::AdaptationStatus>("adaptation", 10);
+  diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
+
+  save_map_srv_ = pnh_.advertiseService("save_map", &MappingNodeRos::SaveMap, this);
+  save_weights_srv_ = pnh_.advertiseService("save_weights", &MappingNodeRos::SaveWeights, this);
+  reset_adaptation_srv_ =
+      pnh_.advertiseService("reset_adaptation", &MappingNodeRos::ResetAdaptation, this);
+  clear_map_srv_ = pnh_.advertiseService("clear_map", &MappingNodeRos::ClearMap, this);
+  set_adaptation_srv_ =
+      pnh_.advertiseService("set_adaptation", &MappingNodeRos::SetAdaptation, this);
+
+  pipeline_->Start();
+
+  // Wall-clock (steady) timers: under /use_sim_time the clock stops with the bag, but services
+  // (clear_map) and late subscribers still expect a fresh map and status.
+  last_status_ = ros::SteadyTime::now();
+  retry_timer_ = pnh_.createSteadyTimer(ros::WallDuration(kRetryPeriod),
+                                        &MappingNodeRos::RetryTimerCallback, this);
+  status_timer_ = pnh_.createSteadyTimer(ros::WallDuration(kStatusPollPeriod),
+                                         &MappingNodeRos::StatusTimerCallback, this);
+  if (params_.map_publish_rate > 0) {
+    map_timer_ = pnh_.createSteadyTimer(ros::WallDuration(1.0 / params_.map_publish_rate),
+                                        &MappingNodeRos::MapTimerCallback, this);
+  }
+  if (params_.diagnostics_rate > 0) {
+    diagnostics_timer_ = pnh_.createSteadyTimer(ros::WallDuration(1.0 / params_.diagnostics_rate),
+                                                &MappingNodeRos::DiagnosticsTimerCallback, this);
+  }
+
+  if (params_.pose_source == "pose") {
+    pose_sub_ = nh_.subscribe(params_.pose_topic, 50, &MappingNodeRos::PoseCallback, this);
+  } else if (params_.pose_source == "odometry") {
+    pose_sub_ = nh_.subscribe(params_.pose_topic, 50, &MappingNodeRos::OdometryCallback, this);
+  }
+  const image_transport::TransportHints hints(params_.image_transport, ros::TransportHints(), pnh_);
+  camera_sub_ = it_.subscribeCamera("image", params_.image_queue_size,
+                                    &MappingNodeRos::ImageCallback, this, hints);
+
+  const auto& c = pipeline_->config();
+  ROS_INFO_STREAM(pnh_.getNamespace()
+                  << ": model " << c.model_path << " on " << pipeline_->device_name()
+                  << ", input at most " << c.max_input_width << "x" << c.max_input_height
+                  << ", adaptation " << (c.adaptation.enabled ? "on" : "off") << "; images "
+                  << camera_sub_.getTopic() << " + " << camera_sub_.getInfoTopic() << ", pose from "
+                  << (params_.pose_source == "tf"
+                          ? "tf (" + params_.world_frame + " -> " +
+                                (params_.camera_frame.empty() ? std::string("image frame_id")
+                                                              : params_.camera_frame) +
+                                ")"
+                          : params_.pose_source + " on " + nh_.resolveName(params_.pose_topic)));
+}
+
+MappingNodeRos::~MappingNodeRos() {
+  shutting_down_ = true;
+  camera_sub_.shutdown();
+  pose_sub_.shutdown();
+  retry_timer_.stop();
+  status_timer_.stop();
+  map_timer_.stop();
+  diagnostics_timer_.stop();
+  if (!pipeline_) return;
+  pipeline_->Stop();
+  if (params_.save_on_shutdown) {
+    const adaptive_mvs::PipelineStats stats = pipeline_->stats();
+    // Nothing to keep from a node that never mapped or adapted: leave earlier files alone.
+    try {
+      if (stats.map.voxels > 0) {
+        CreateParentDirectory(params_.map_path);
+        pipeline_->SaveMap(params_.map_path);
+        ROS_INFO_STREAM(pnh_.getNamespace() << ": saved the map (" << stats.map.voxels
+                                            << " voxels) to " << params_.map_path);
+      }
+    } catch (const std::exception& e) {
+      ROS_ERROR_STREAM(pnh_.getNamespace() << ": could not save the map on shutdown: " << e.what());
+    }
+    try {
+      // Version 0 = still the weights of model_path (no accepted update, no reset).
+      if (stats.adaptation.weights_version > 0) {
+        CreateParentDirectory(params_.weights_path);
+        pipeline_->SaveWeights(params_.weights_path);
+        ROS_INFO_STREAM(pnh_.getNamespace()
+                        << ": saved the adapted weights (version "
+                        << stats.adaptation.weights_version << ") to " << params_.weights_path);
+      }
+    } catch (const std::exception& e) {
+      ROS_ERROR_STREAM(pnh_.getNamespace()
+                       << ": could not save the weights on shutdown: " << e.what());
+    }
+  }
+  pipeline_.reset();
+}
+
+MappingNodeRos::Counters MappingNodeRos::counters() const {
+  std::lock_guard<std::mutex> lock(counters_mutex_);
+  return counters_;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Input
+
+void MappingNodeRos::ImageCallback(const sensor_msgs::ImageConstPtr& image,
+                                   const sensor_msgs::CameraInfoConstPtr& info) {
+  if (shutting_down_) return;
+  {
+    std::lock_guard<std::mutex> lock(counters_mutex_);
+    ++counters_.frames_received;
+    if (!IsSupportedEncoding(image->encoding)) {
+      ++counters_.frames_unsupported;
+      const int64_t n = ++unsupported_encodings_[image->encoding];
+      std::ostringstream message;
+      message << pnh_.getNamespace() << ": refusing images with encoding '" << image->encoding
+              << "' on " << camera_sub_.getTopic() << " (" << n
+              << " so far); publish rgb8, bgr8, rgba8, bgra8 or mono8 (image_proc debayers raw "
+                 "images)";
+      // The first image of each encoding is always named; repeats are throttled.
+      if (n == 1) {
+        ROS_WARN_STREAM(message.str());
+      } else {
+        ROS_WARN_STREAM_THROTTLE(kWarnPeriod, message.str());
+      }
+      return;
+    }
+  }
+  const std::string frame_id =
+      StripSlash(params_.camera_frame.empty() ? image->header.frame_id : params_.camera_frame);
+  if (frame_id.empty()) {
+    std::lock_guard<std::mutex> lock(counters_mutex_);
+    ++counters_.frames_rejected;
+    last_input_error_ = "image without frame_id";
+    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
+                                              << ": image without header.frame_id: set "
+                                                 "~camera_frame to the camera's frame");
+    return;
+  }
+  const ros::SteadyTime now = ros::SteadyTime::now();
+  std::lock_guard<std::mutex> lock(pending_mutex_);
+  pending_.push_back({image, info, frame_id, now});
+  while (static_cast<int>(pending_.size()) > params_.max_frames_waiting_for_tf) {
+    // The queue stays bounded however long the pose is missing: the oldest frame goes first.
+    const PendingFrame& oldest = pending_.front();
+    {
+      std::lock_guard<std::mutex> clock(counters_mutex_);
+      ++counters_.frames_without_pose;
+      last_input_error_ = "more than ~max_frames_waiting_for_tf frames waited for a pose";
+    }
+    AddDroppedName(oldest.frame_id, oldest.image->header.stamp);
+    tf_drop_why_ = "waiting queue full";
+    pending_.pop_front();
+  }
+  ProcessPendingLocked(now);
+}
+
+void MappingNodeRos::PoseCallback(const geometry_msgs::PoseStampedConstPtr& msg) {
+  AddPose(msg->header, msg->pose);
+}
+
+void MappingNodeRos::OdometryCallback(const nav_msgs::OdometryConstPtr& msg) {
+  AddPose(msg->header, msg->pose.pose);
+}
+
+void MappingNodeRos::AddPose(const std_msgs::Header& header, const geometry_msgs::Pose& pose) {
+  if (!header.frame_id.empty() && StripSlash(header.frame_id) != params_.world_frame) {
+    ROS_WARN_STREAM_THROTTLE(
+        kWarnPeriod, pnh_.getNamespace() << ": pose on " << pose_sub_.getTopic() << " is in frame '"
+                                         << header.frame_id << "', not ~world_frame '"
+                                         << params_.world_frame << "'; using it as given");
+  }
+  Eigen::Isometry3d T;
+  try {
+    T = PoseToIsometry(pose);
+  } catch (const InputError& e) {
+    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
+                                              << ": ignoring pose on " << pose_sub_.getTopic()
+                                              << ": " << e.what());
+    return;
+  }
+  std::lock_guard<std::mutex> lock(poses_mutex_);
+  if (!poses_.empty() && header.stamp < poses_.back().first) poses_.clear();  // time jumped back
+  poses_.emplace_back(header.stamp, T);
+  while (poses_.size() > kMaxPoses) poses_.pop_front();
+}
+
+bool MappingNodeRos::LookupPose(const std::string& frame_id, const ros::Time& stamp,
+                                Eigen::Isometry3d* T_world_cam, bool* give_up, std::string* why) {
+  *give_up = false;
+  if (params_.pose_source == "tf") {
+    std::string error;
+    if (!tf_buffer_.canTransform(params_.world_frame, frame_id, stamp, &error)) {
+      *why = error;
+      return false;
+    }
+    try {
+      *T_world_cam = TransformToIsometry(
+          tf_buffer_.lookupTransform(params_.world_frame, frame_id, stamp).transform);
+      return true;
+    } catch (const tf2::TransformException& e) {
+      *why = e.what();
+    } catch (const InputError& e) {
+      *why = e.what();
+      *give_up = true;
+    }
+    return false;
+  }
+  std::lock_guard<std::mutex> lock(poses_mutex_);
+  if (poses_.empty()) {
+    *why = "no message on " + pose_sub_.getTopic() + " yet";
+    return false;
+  }
+  auto best = poses_.end();
+  double best_dt = 0;
+  for (auto it = poses_.begin(); it != poses_.end(); ++it) {
+    const double dt = std::abs((it->first - stamp).toSec());
+    if (best == poses_.end() || dt < best_dt) {
+      best = it;
+      best_dt = dt;
+    }
+  }
+  if (best_dt <= params_.pose_tolerance) {
+    *T_world_cam = best->second;
+    return true;
+  }
+  std::ostringstream s;
+  s << "nearest pose on " << pose_sub_.getTopic() << " is " << best_dt
+    << " s away (~pose_tolerance " << params_.pose_tolerance << " s)";
+  *why = s.str();
+  // Poses arrive in time order: once one is past the tolerance window, none closer will come.
+  *give_up = (poses_.back().first - stamp).toSec() > params_.pose_tolerance;
+  return false;
+}
+
+void MappingNodeRos::ProcessPendingLocked(ros::SteadyTime now) {
+  std::string last_why;
+  for (auto it = pending_.begin(); it != pending_.end();) {
+    const ros::Time stamp = it->image->header.stamp;
+    Eigen::Isometry3d T_world_cam;
+    bool give_up = false;
+    std::string why;
+    if (LookupPose(it->frame_id, stamp, &T_world_cam, &give_up, &why)) {
+      if (!last_sent_stamp_.isZero() && stamp <= last_sent_stamp_ &&
+          ros::Time::now() < last_sent_stamp_) {
+        // The clock itself went back (a bag restarted or loops): the stream starts over.
+        ROS_WARN_STREAM(pnh_.getNamespace()
+                        << ": ROS time jumped back from " << StampText(last_sent_stamp_) << " to "
+                        << StampText(ros::Time::now())
+                        << " (bag restarted?); mapping on into the same map (~clear_map "
+                           "empties it)");
+        last_sent_stamp_ = ros::Time();
+      }
+      if (!last_sent_stamp_.isZero() && stamp <= last_sent_stamp_) {
+        std::lock_guard<std::mutex> lock(counters_mutex_);
+        ++counters_.frames_out_of_order;
+        ROS_WARN_STREAM_THROTTLE(
+            kWarnPeriod, pnh_.getNamespace()
+                             << ": dropping frame " << it->frame_id << "@" << StampText(stamp)
+                             << ": not newer than the last frame mapped (its pose "
+                                "came after a newer frame's)");
+      } else {
+        SendFrame(*it, T_world_cam);
+        last_sent_stamp_ = stamp;
+      }
+      it = pending_.erase(it);
+      continue;
+    }
+    if (give_up || (now - it->arrival).toSec() >= params_.tf_wait_timeout) {
+      {
+        std::lock_guard<std::mutex> lock(counters_mutex_);
+        ++counters_.frames_without_pose;
+        last_input_error_ = "no pose for " + it->frame_id + ": " + why;
+      }
+      AddDroppedName(it->frame_id, stamp);
+      last_why = why;
+      it = pending_.erase(it);
+      continue;
+    }
+    ++it;
+  }
+  if (!last_why.empty()) tf_drop_why_ = last_why;
+  // Throttled by hand: names collected while a warning is held back go into the next one.
+  if (!tf_drop_names_.empty() &&
+      (tf_drop_warned_.isZero() || (now - tf_drop_warned_).toSec() >= kWarnPeriod)) {
+    ROS_WARN_STREAM(pnh_.getNamespace()
+                    << ": dropped frame(s) without a pose in '" << params_.world_frame
+                    << "' within ~tf_wait_timeout " << params_.tf_wait_timeout
+                    << " s:" << tf_drop_names_
+                    << (tf_drop_why_.empty() ? std::string() : " (" + tf_drop_why_ + ")") << "; "
+                    << counters().frames_without_pose << " so far");
+    tf_drop_names_.clear();
+    tf_drop_why_.clear();
+    tf_drop_warned_ = now;
+  }
+}
+
+void MappingNodeRos::AddDroppedName(const std::string& frame_id, const ros::Time& stamp) {
+  constexpr size_t kMaxNamesText = 300;  // a warning names the first frames, then "..."
+  if (tf_drop_names_.size() < kMaxNamesText) {
+    tf_drop_names_ += " " + frame_id + "@" + StampText(stamp);
+  } else if (tf_drop_names_.compare(tf_drop_names_.size() - 4, 4, " ...") != 0) {
+    tf_drop_names_ += " ...";
+  }
+}
+
+void MappingNodeRos::SendFrame(const PendingFrame& pending, const Eigen::Isometry3d& T_world_cam) {
+  try {
+    adaptive_mvs::Frame frame;
+    frame.stamp = pending.image->header.stamp.toSec();
+    frame.frame_id = pending.frame_id;
+    frame.image = ImageToRgbFloat(*pending.image);
+    frame.camera = CameraInfoToPinhole(*pending.info, frame.image.cols, frame.image.rows);
+    frame.T_world_cam = T_world_cam;
+    {
+      std::lock_guard<std::mutex> lock(stamps_mutex_);
+      stamps_[frame.stamp] = pending.image->header.stamp;
+      while (stamps_.size() > kMaxStamps) stamps_.erase(stamps_.begin());
+    }
+    pipeline_->AddFrame(frame);
+  } catch (const std::exception& e) {
+    // Bad input (InputError) never stops the node: it is counted and reported.
+    std::lock_guard<std::mutex> lock(counters_mutex_);
+    ++counters_.frames_rejected;
+    last_input_error_ = e.what();
+    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
+                                              << ": refusing frame " << pending.frame_id << "@"
+                                              << StampText(pending.image->header.stamp) << ": "
+                                              << e.what());
+  }
+}
+
+void MappingNodeRos::RetryTimerCallback(const ros::SteadyTimerEvent&) {
+  if (shutting_down_) return;
+  std::lock_guard<std::mutex> lock(pending_mutex_);
+  if (!pending_.empty() || !tf_drop_names_.empty()) ProcessPendingLocked(ros::SteadyTime::now());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Output
+
+ros::Time MappingNodeRos::OriginalStamp(double stamp) const {
+  std::lock_guard<std::mutex> lock(stamps_mutex_);
+  const auto it = stamps_.find(stamp);
+  if (it != stamps_.end()) return it->second;
+  ros::Time t;
+  t.fromSec(stamp);
+  return t;
+}
+
+void MappingNodeRos::OnOutput(const adaptive_mvs::KeyframeOutput& output) {
+  if (shutting_down_) return;
+  try {
+    std_msgs::Header header;
+    header.stamp = OriginalStamp(output.stamp);
+    header.frame_id = output.frame_id;
+    if (depth_pub_.getNumSubscribers() > 0 || depth_camera_pub_.getNumSubscribers() > 0) {
+      const sensor_msgs::ImagePtr depth =
+          boost::make_shared<sensor_msgs::Image>(DepthToImageMsg(output.depth, header));
+      if (depth_pub_.getNumSubscribers() > 0) depth_pub_.publish(depth);
+      depth_camera_pub_.publish(depth, boost::make_shared<sensor_msgs::CameraInfo>(
+                                           PinholeToCameraInfo(output.camera, header)));
+    }
+    if (confidence_pub_.getNumSubscribers() > 0) {
+      confidence_pub_.publish(FloatImageToMsg(output.confidence, header));
+    }
+    if (cloud_pub_.getNumSubscribers() > 0) {
+      cloud_pub_.publish(PointCloudToMsg(output.cloud, header));
+    }
+  } catch (const std::exception& e) {
+    ROS_ERROR_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
+                                               << ": could not publish keyframe "
+                                               << output.keyframe_id << ": " << e.what());
+  }
+  map_changed_ = true;
+  status_dirty_ = true;
+}
+
+void MappingNodeRos::PublishStatus() {
+  const adaptive_mvs::PipelineStats s = pipeline_->stats();
+  const Counters c = counters();
+  adaptive_mvs::AdaptationStatus msg;
+  msg.header.stamp = ros::Time::now();
+  msg.header.frame_id = params_.world_frame;
+  const auto& a = s.adaptation;
+  msg.state = a.state;
+  msg.enabled = pipeline_->adaptation_enabled();
+  msg.steps = U32(a.steps);
+  msg.accepted_updates = U32(a.accepted_updates);
+  msg.rejected_updates = U32(a.rejected_updates);
+  msg.rollbacks = U32(a.rollbacks);
+  msg.dropped_steps = U32(a.dropped_steps);
+  msg.pending_steps = U32(a.pending_steps);
+  msg.loss = a.loss;
+  msg.loss_running = a.loss_running;
+  msg.holdout_error_serving = a.holdout_error_serving;
+  msg.holdout_error_candidate = a.holdout_error_candidate;
+  msg.learning_rate = a.lr;
+  msg.replay_size = U32(a.replay_size);
+  msg.holdout_windows = U32(a.holdout_windows);
+  msg.weights_version = U32(a.weights_version);
+  msg.adaptation_ms = a.last_step_ms;
+  msg.mean_adaptation_ms = a.mean_step_ms;
+  msg.last_event = a.last_event;
+  msg.frames_received = U32(c.frames_received);
+  msg.frames_unsupported = U32(c.frames_unsupported);
+  msg.frames_without_pose = U32(c.frames_without_pose);
+  msg.frames_rejected = U32(c.frames_rejected + c.frames_out_of_order + s.frames_rejected);
+  msg.keyframes = U32(s.keyframes);
+  msg.keyframes_dropped = U32(s.keyframes_dropped);
+  msg.inferences = U32(s.inferences);
+  msg.inference_ms = s.last_inference_ms;
+  msg.mean_inference_ms = s.mean_inference_ms;
+  msg.map_voxels = U32(static_cast<int64_t>(s.map.voxels));
+  status_pub_.publish(msg);
+  last_status_ = ros::SteadyTime::now();
+}
+
+void MappingNodeRos::StatusTimerCallback(const ros::SteadyTimerEvent&) {
+  if (shutting_down_) return;
+  const bool periodic =
+      params_.status_publish_rate > 0 &&
+      (ros::SteadyTime::now() - last_status_).toSec() >= 1.0 / params_.status_publish_rate;
+  if (status_dirty_.exchange(false) || periodic) PublishStatus();
+}
+
+void MappingNodeRos::MapTimerCallback(const ros::SteadyTimerEvent&) {
+  if (shutting_down_ || !map_changed_) return;
+  // Latched: a later subscriber gets the last map, so a changed map waits for one (the flag
+  // stays set) instead of paying a snapshot nobody reads.
+  if (map_pub_.getNumSubscribers() == 0 && map_published_once_) return;
+  map_changed_ = false;  // before the snapshot: a keyframe merged meanwhile sets it again
+  std_msgs::Header header;
+  header.stamp = ros::Time::now();
+  header.frame_id = params_.world_frame;
+  try {
+    map_pub_.publish(PointCloudToMsg(pipeline_->map().SnapshotPoints(), header));
+    map_published_once_ = true;
+  } catch (const std::exception& e) {
+    ROS_ERROR_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
+                                               << ": could not publish the map: " << e.what());
+  }
+}
+
+void MappingNodeRos::DiagnosticsTimerCallback(const ros::SteadyTimerEvent&) {
+  if (shutting_down_) return;
+  using diagnostic_msgs::DiagnosticStatus;
+  const adaptive_mvs::PipelineStats s = pipeline_->stats();
+  Counters c;
+  Counters last;
+  adaptive_mvs::PipelineStats last_stats;
+  std::string encodings, input_error;
+  {
+    std::lock_guard<std::mutex> lock(counters_mutex_);
+    c = counters_;
+    last = diagnostics_last_;
+    last_stats = diagnostics_last_stats_;
+    diagnostics_last_ = c;
+    diagnostics_last_stats_ = s;
+    for (const auto& [encoding, n] : unsupported_encodings_) {
+      encodings += (encodings.empty() ? "" : ", ") + encoding + ": " + std::to_string(n);
+    }
+    input_error = last_input_error_;
+  }
+  size_t waiting = 0;
+  {
+    std::lock_guard<std::mutex> lock(pending_mutex_);
+    waiting = pending_.size();
+  }
+  const std::string name = ros::this_node::getName() == pnh_.getNamespace()
+                               ? pnh_.getNamespace()
+                               : ros::this_node::getName() + " " + pnh_.getNamespace();
+  diagnostic_msgs::DiagnosticArray array;
+  array.header.stamp = ros::Time::now();
+
+  {
+    DiagnosticStatus st;
+    st.name = name + ": input";
+    st.hardware_id = camera_sub_.getTopic();
+    const int64_t received = c.frames_received - last.frames_received;
+    const int64_t unsupported = c.frames_unsupported - last.frames_unsupported;
+    const int64_t no_pose = c.frames_without_pose - last.frames_without_pose;
+    const int64_t rejected = c.frames_rejected - last.frames_rejected + c.frames_out_of_order -
+                             last.frames_out_of_order + s.frames_rejected -
+                             last_stats.frames_rejected;
+    std::vector<std::string> problems;
+    if (unsupported > 0) problems.push_back("unsupported encoding (" + encodings + ")");
+    if (no_pose > 0) problems.push_back(std::to_string(no_pose) + " frame(s) without pose");
+    if (rejected > 0) problems.push_back(std::to_string(rejected) + " frame(s) refused");
+    st.level = DiagnosticStatus::OK;
+    st.message = "receiving images";
+    if (received == 0) {
+      st.level = DiagnosticStatus::WARN;
+      st.message = "no images on " + camera_sub_.getTopic();
+    } else if (!problems.empty()) {
+      const bool none_used = unsupported + no_pose + rejected >= received;
+      st.level = none_used ? DiagnosticStatus::ERROR : DiagnosticStatus::WARN;
+      st.message.clear();
+      for (const auto& p : problems) st.message += (st.message.empty() ? "" : "; ") + p;
+    }
+    st.values.push_back(Kv("frames_received", c.frames_received));
+    st.values.push_back(Kv("frames_unsupported", c.frames_unsupported));
+    st.values.push_back(Kv("unsupported_encodings", encodings));
+    st.values.push_back(Kv("frames_without_pose", c.frames_without_pose));
+    st.values.push_back(Kv("frames_waiting_for_pose", waiting));
+    st.values.push_back(Kv("frames_rejected", c.frames_rejected + s.frames_rejected));
+    st.values.push_back(Kv("frames_out_of_order", c.frames_out_of_order));
+    st.values.push_back(Kv("last_input_error", input_error));
+    st.values.push_back(Kv("pose_source", params_.pose_source));
+    st.values.push_back(Kv("world_frame", params_.world_frame));
+    array.status.push_back(st);
+  }
+  {
+    DiagnosticStatus st;
+    st.name = name + ": inference";
+    st.hardware_id = pipeline_->device_name();
+    const int64_t dropped = s.keyframes_dropped - last_stats.keyframes_dropped;
+    st.level = DiagnosticStatus::OK;
+    st.message = std::to_string(s.inferences) + " keyframe(s) inferred";
+    if (!s.last_error.empty() && s.last_error != last_stats.last_error) {
+      st.level = DiagnosticStatus::ERROR;
+      st.message = "inference failed: " + s.last_error;
+    } else if (dropped > 0) {
+      st.level = DiagnosticStatus::WARN;
+      st.message = std::to_string(dropped) +
+                   " keyframe(s) dropped: inference is slower than the keyframe rate (lower "
+                   "max_input_width/height or num_depths, or raise keyframe_min_translation)";
+    }
+    st.values.push_back(Kv("device", pipeline_->device_name()));
+    st.values.push_back(Kv("input_size", std::to_string(pipeline_->input_width()) + "x" +
+                                             std::to_string(pipeline_->input_height())));
+    st.values.push_back(Kv("keyframes", s.keyframes));
+    st.values.push_back(Kv("keyframes_dropped", s.keyframes_dropped));
+    st.values.push_back(Kv("keyframes_without_neighbours", s.keyframes_without_neighbours));
+    st.values.push_back(Kv("inferences", s.inferences));
+    st.values.push_back(Kv("queued", s.queued));
+    st.values.push_back(Kv("last_inference_ms", s.last_inference_ms));
+    st.values.push_back(Kv("mean_inference_ms", s.mean_inference_ms));
+    st.values.push_back(Kv("weights_version", s.weights_version));
+    st.values.push_back(Kv("last_error", s.last_error));
+    array.status.push_back(st);
+  }
+  {
+    const auto& a = s.adaptation;
+    DiagnosticStatus st;
+    st.name = name + ": adaptation";
+    st.hardware_id = pipeline_->device_name();
+    const int64_t rollbacks = a.rollbacks - last_stats.adaptation.rollbacks;
+    st.level =
+        (rollbacks > 0 || a.state == "rolled-back") ? DiagnosticStatus::WARN : DiagnosticStatus::OK;
+    st.message = a.state + (a.last_event.empty() ? std::string() : ": " + a.last_event);
+    st.values.push_back(Kv("state", a.state));
+    st.values.push_back(Kv("enabled", pipeline_->adaptation_enabled() ? "true" : "false"));
+    st.values.push_back(Kv("steps", a.steps));
+    st.values.push_back(Kv("accepted_updates", a.accepted_updates));
+    st.values.push_back(Kv("rejected_updates", a.rejected_updates));
+    st.values.push_back(Kv("rollbacks", a.rollbacks));
+    st.values.push_back(Kv("dropped_steps", a.dropped_steps));
+    st.values.push_back(Kv("loss", a.loss));
+    st.values.push_back(Kv("loss_running", a.loss_running));
+    st.values.push_back(Kv("learning_rate", a.lr));
+    st.values.push_back(Kv("replay_size", a.replay_size));
+    st.values.push_back(Kv("mean_step_ms", a.mean_step_ms));
+    st.values.push_back(Kv("weights_version", a.weights_version));
+    array.status.push_back(st);
+  }
+  {
+    DiagnosticStatus st;
+    st.name = name + ": map";
+    st.hardware_id = params_.world_frame;
+    st.level = DiagnosticStatus::OK;
+    st.message = std::to_string(s.map.voxels) + " voxels";
+    st.values.push_back(Kv("voxels", s.map.voxels));
+    st.values.push_back(Kv("keyframes", s.map.keyframes));
+    st.values.push_back(Kv("points_integrated", s.map.points_integrated));
+    st.values.push_back(Kv("evicted_by_count", s.map.evicted_by_count));
+    st.values.push_back(Kv("evicted_by_radius", s.map.evicted_by_radius));
+    array.status.push_back(st);
+  }
+  diagnostics_pub_.publish(array);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Services: failures are answered (success false, message), never thrown at the caller.
+
+bool MappingNodeRos::SaveMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
+  try {
+    CreateParentDirectory(params_.map_path);
+    pipeline_->SaveMap(params_.map_path);
+    res.success = true;
+    res.message = "saved the map (" + std::to_string(pipeline_->stats().map.voxels) +
+                  " voxels) to " + params_.map_path;
+  } catch (const std::exception& e) {
+    res.success = false;
+    res.message = std::string("could not save the map: ") + e.what();
+  }
+  return true;
+}
+
+bool MappingNodeRos::SaveWeights(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
+  try {
+    CreateParentDirectory(params_.weights_path);
+    pipeline_->SaveWeights(params_.weights_path);
+    res.success = true;
+    res.message = "saved the serving weights (version " +
+                  std::to_string(pipeline_->stats().adaptation.weights_version) + ") to " +
+                  params_.weights_path;
+  } catch (const std::exception& e) {
+    res.success = false;
+    res.message = std::string("could not save the weights: ") + e.what();
+  }
+  return true;
+}
+
+bool MappingNodeRos::ResetAdaptation(std_srvs::Trigger::Request&,
+                                     std_srvs::Trigger::Response& res) {
+  try {
+    pipeline_->ResetAdaptation();
+    res.success = true;
+    res.message = "adaptation reset to the weights of " + pipeline_->config().model_path;
+  } catch (const std::exception& e) {
+    res.success = false;
+    res.message = std::string("could not reset the adaptation: ") + e.what();
+  }
+  status_dirty_ = true;
+  return true;
+}
+
+bool MappingNodeRos::ClearMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
+  try {
+    pipeline_->ClearMap();
+    res.success = true;
+    res.message = "map cleared";
+  } catch (const std::exception& e) {
+    res.success = false;
+    res.message = std::string("could not clear the map: ") + e.what();
+  }
+  map_changed_ = true;
+  return true;
+}
+
+bool MappingNodeRos::SetAdaptation(std_srvs::SetBool::Request& req,
+                                   std_srvs::SetBool::Response& res) {
+  try {
+    pipeline_->SetAdaptationEnabled(req.data);
+    res.success = true;
+    res.message = req.data ? "adaptation on" : "adaptation paused";
+  } catch (const std::exception& e) {
+    res.success = false;
+    res.message = std::string("could not switch the adaptation: ") + e.what();
+  }
+  status_dirty_ = true;
+  return true;
+}
+
+}  // namespace adaptive_mvs_ros
