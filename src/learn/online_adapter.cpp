@@ -263,7 +263,11 @@ bool OnlineAdapter::StepOnce() {
 }
 
 void OnlineAdapter::CheckNow() {
-  std::lock_guard<std::mutex> model_lock(model_mutex_);
+  std::lock_guard<std::mutex> model_lock(model_mutex_);  // excludes a step in progress
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (steps_since_check_ == 0) return;  // the candidate is what was last judged
+  }
   CheckModelLocked();
 }
 

@@ -460,6 +460,7 @@ void MappingPipeline::SaveWeights(const std::string& path) const {
 void MappingPipeline::SetAdaptationEnabled(bool enabled) { impl_->adapter_->SetEnabled(enabled); }
 bool MappingPipeline::adaptation_enabled() const { return impl_->adapter_->enabled(); }
 void MappingPipeline::ResetAdaptation() { impl_->adapter_->Reset(); }
+void MappingPipeline::CheckAdaptationNow() { impl_->adapter_->CheckNow(); }
 void MappingPipeline::ClearMap() { impl_->map_->Clear(); }
 PipelineStats MappingPipeline::stats() const { return impl_->Stats(); }
 const MappingPipeline::Config& MappingPipeline::config() const { return impl_->config_; }

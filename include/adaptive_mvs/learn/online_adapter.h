@@ -66,7 +66,8 @@ class OnlineAdapter {
   // when the replay buffer is empty or adaptation is disabled. Must not run while the worker
   // runs.
   bool StepOnce();
-  // Runs the guard check now (tests, end of a replay). Must not run while the worker runs.
+  // Runs the guard check now on the steps since the last check (tests, end of a replay); does
+  // nothing when there were none. Thread-safe: waits for a step in progress.
   void CheckNow();
 
   std::shared_ptr<const WeightSet> serving() const;  // thread-safe

@@ -136,6 +136,9 @@ class MappingPipeline {
   void SetAdaptationEnabled(bool enabled);
   bool adaptation_enabled() const;
   void ResetAdaptation();
+  // Runs the adapter's guard check now on the steps taken since the last one (none: nothing
+  // happens), so that the end of a replay is judged too. Waits for a step in progress.
+  void CheckAdaptationNow();
   void ClearMap();
   PipelineStats stats() const;
   const Config& config() const;

@@ -1,0 +1,453 @@
+// `amvs make-bag` and `amvs adapt-bag` end to end, run as a user runs them: a rendered RGB-D
+// sequence becomes a bag whose messages are checked against the files, and the bag is replayed
+// offline through the mapping pipeline. No ROS master is needed: both sides use the rosbag API.
+#include <geometry_msgs/TransformStamped.h>
+#include <rosbag/bag.h>
+#include <rosbag/view.h>
+#include <sensor_msgs/CameraInfo.h>
+#include <sensor_msgs/Image.h>
+#include <tf2_msgs/TFMessage.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <string>
+#include <vector>
+
+#include "adaptive_mvs/data/pfm.h"
+#include "adaptive_mvs/data/rgbd_sequence_dataset.h"
+#include "adaptive_mvs/fusion/ply_io.h"
+#include "adaptive_mvs/model/checkpoint.h"
+#include "adaptive_mvs/ros/conversions.h"
+#include "tools/amvs_command_test.h"
+
+namespace adaptive_mvs {
+namespace {
+namespace fs = std::filesystem;
+
+constexpr int kViews = 16;
+constexpr int kWidth = 160;
+constexpr int kHeight = 128;
+
+std::string FramePrefix(int i) {
+  char buffer[32];
+  std::snprintf(buffer, sizeof(buffer), "frame-%06d", i);
+  return buffer;
+}
+
+// One rendered sequence and its bag for the whole suite: rendering and writing take seconds
+// that every test would otherwise pay again.
+class BagToolsTest : public AmvsCommandTest {
+ protected:
+  BagToolsTest() : AmvsCommandTest("bag_tools") {}
+
+  static void SetUpTestSuite() {
+    const char* amvs = std::getenv("AMVS_BINARY");
+    if (!amvs || !fs::exists(amvs)) return;
+    shared_ = fs::temp_directory_path() / ("amvs_bag_tools_shared_" + std::to_string(::getpid()));
+    fs::remove_all(shared_);
+    fs::create_directories(shared_);
+    const std::string log = (shared_ / "setup_log.txt").string();
+    const std::string render = std::string(amvs) +
+                               " render --domain indoor-room --format rgbd --views " +
+                               std::to_string(kViews) + " --width " + std::to_string(kWidth) +
+                               " --height " + std::to_string(kHeight) + " --threads 2 --out " +
+                               (shared_ / "render").string() + " >" + log + " 2>&1";
+    if (std::system(render.c_str()) != 0) return;
+    sequence_ = shared_ / "render" / "indoor-room_0";
+    // The room has depth everywhere: punch holes (both "no measurement" codes of 16-bit depth)
+    // so that the NaN of REP 118 is exercised.
+    for (const auto& [frame, code] : {std::make_pair(0, 0), std::make_pair(1, 65535)}) {
+      const std::string path = (sequence_ / (FramePrefix(frame) + ".depth.png")).string();
+      cv::Mat depth = cv::imread(path, cv::IMREAD_UNCHANGED);
+      if (depth.type() != CV_16UC1) return;
+      depth(cv::Rect(0, 0, 32, 16)).setTo(code);
+      if (!cv::imwrite(path, depth)) return;
+    }
+    bag_ = shared_ / "sequence.bag";
+    const std::string make = std::string(amvs) + " make-bag " + sequence_.string() + " -o " +
+                             bag_.string() + " --with-depth >>" + log + " 2>&1";
+    make_bag_status_ = std::system(make.c_str());
+  }
+  static void TearDownTestSuite() {
+    if (!shared_.empty()) fs::remove_all(shared_);
+  }
+
+  void SetUp() override {
+    AmvsCommandTest::SetUp();
+    if (IsSkipped()) return;
+    std::ifstream in(shared_ / "setup_log.txt");
+    setup_log_ = std::string(std::istreambuf_iterator<char>(in), {});
+    ASSERT_TRUE(fs::is_directory(sequence_)) << "render failed:\n" << setup_log_;
+    ASSERT_EQ(make_bag_status_, 0) << setup_log_;
+    ASSERT_TRUE(fs::is_regular_file(bag_)) << setup_log_;
+  }
+
+  // The default weights of the source tree, which adapt-bag is told to start from.
+  static std::string StartWeights() {
+    return std::string(AMVS_SOURCE_DIR) + "/models/adaptive_mvs_default.pt";
+  }
+  // A small, quick run: the network at the rendered size, a keyframe every other frame, and a
+  // guard check after every two steps that always accepts (so weights provably move).
+  static std::string SmallRunFlags() {
+    return " -c " + StartWeights() +
+           " --threads 1 --device cpu --set max_input_width=160 --set max_input_height=128"
+           " --set keyframe_min_translation=0.03 --set adaptation_steps_per_keyframe=1"
+           " --set adaptation_validate_every=2 --set adaptation_guard=false";
+  }
+
+  static nlohmann::json ReadJson(const fs::path& path) {
+    std::ifstream in(path);
+    return nlohmann::json::parse(in);
+  }
+
+  static fs::path shared_, sequence_, bag_;
+  static int make_bag_status_;
+  std::string setup_log_;
+};
+
+fs::path BagToolsTest::shared_;
+fs::path BagToolsTest::sequence_;
+fs::path BagToolsTest::bag_;
+int BagToolsTest::make_bag_status_ = -1;
+
+template <typename M>
+std::vector<typename M::ConstPtr> ReadTopic(const rosbag::Bag& bag, const std::string& topic) {
+  std::vector<typename M::ConstPtr> out;
+  for (const rosbag::MessageInstance& m : rosbag::View(bag, rosbag::TopicQuery(topic))) {
+    auto msg = m.instantiate<M>();
+    EXPECT_TRUE(msg) << topic << " holds " << m.getDataType();
+    if (msg) out.push_back(msg);
+  }
+  return out;
+}
+
+TEST_F(BagToolsTest, MakeBagWritesImagesCameraInfoTfAndDepth) {
+  rosbag::Bag bag(bag_.string(), rosbag::bagmode::Read);
+  std::map<std::string, std::string> types;
+  std::map<std::string, std::string> latching;
+  rosbag::View all(bag);
+  for (const rosbag::ConnectionInfo* c : all.getConnections()) {
+    types[c->topic] = c->datatype;
+    if (c->header && c->header->count("latching")) latching[c->topic] = c->header->at("latching");
+  }
+  const std::map<std::string, std::string> expected_types = {
+      {"/camera/image_raw", "sensor_msgs/Image"},
+      {"/camera/camera_info", "sensor_msgs/CameraInfo"},
+      {"/camera/depth/image", "sensor_msgs/Image"},
+      {"/camera/depth/camera_info", "sensor_msgs/CameraInfo"},
+      {"/tf", "tf2_msgs/TFMessage"},
+      {"/tf_static", "tf2_msgs/TFMessage"}};
+  EXPECT_EQ(types, expected_types);
+  EXPECT_EQ(latching["/tf_static"], "1");
+  EXPECT_EQ(latching["/tf"], "0");
+
+  const auto images = ReadTopic<sensor_msgs::Image>(bag, "/camera/image_raw");
+  const auto infos = ReadTopic<sensor_msgs::CameraInfo>(bag, "/camera/camera_info");
+  const auto depths = ReadTopic<sensor_msgs::Image>(bag, "/camera/depth/image");
+  const auto depth_infos = ReadTopic<sensor_msgs::CameraInfo>(bag, "/camera/depth/camera_info");
+  const auto tfs = ReadTopic<tf2_msgs::TFMessage>(bag, "/tf");
+  const auto statics = ReadTopic<tf2_msgs::TFMessage>(bag, "/tf_static");
+  ASSERT_EQ(images.size(), static_cast<size_t>(kViews));
+  ASSERT_EQ(infos.size(), images.size());
+  ASSERT_EQ(depths.size(), images.size());
+  ASSERT_EQ(depth_infos.size(), images.size());
+  ASSERT_EQ(tfs.size(), images.size());
+  ASSERT_EQ(statics.size(), 1u);
+  ASSERT_EQ(statics[0]->transforms.size(), 1u);
+
+  // The optical frame: z forward = body x, x right = body -y, y down = body -z (REP 103).
+  const geometry_msgs::TransformStamped& st = statics[0]->transforms[0];
+  EXPECT_EQ(st.header.frame_id, "camera_link");
+  EXPECT_EQ(st.child_frame_id, "camera_optical");
+  const Eigen::Isometry3d T_link_optical = adaptive_mvs_ros::TransformToIsometry(st.transform);
+  EXPECT_TRUE((T_link_optical.linear() * Eigen::Vector3d::UnitZ())
+                  .isApprox(Eigen::Vector3d::UnitX(), 1e-12));
+  EXPECT_TRUE((T_link_optical.linear() * Eigen::Vector3d::UnitX())
+                  .isApprox(-Eigen::Vector3d::UnitY(), 1e-12));
+  EXPECT_TRUE((T_link_optical.linear() * Eigen::Vector3d::UnitY())
+                  .isApprox(-Eigen::Vector3d::UnitZ(), 1e-12));
+  EXPECT_NEAR(T_link_optical.translation().norm(), 0.0, 1e-12);
+  EXPECT_NEAR(st.transform.rotation.x, -0.5, 1e-12);
+  EXPECT_NEAR(st.transform.rotation.y, 0.5, 1e-12);
+  EXPECT_NEAR(st.transform.rotation.z, -0.5, 1e-12);
+  EXPECT_NEAR(st.transform.rotation.w, 0.5, 1e-12);
+
+  const Eigen::Matrix3d K = ReadMatrix3File((sequence_ / "camera-intrinsics.txt").string());
+  for (int i = 0; i < kViews; ++i) {
+    SCOPED_TRACE("frame " + std::to_string(i));
+    const sensor_msgs::Image& image = *images[i];
+    const ros::Time stamp = ros::Time(1e9) + ros::Duration(i / 10.0);
+    EXPECT_EQ(image.header.stamp, stamp);
+    EXPECT_EQ(image.header.frame_id, "camera_optical");
+    EXPECT_EQ(image.encoding, "rgb8");
+    EXPECT_EQ(image.width, static_cast<uint32_t>(kWidth));
+    EXPECT_EQ(image.height, static_cast<uint32_t>(kHeight));
+    EXPECT_EQ(image.step, static_cast<uint32_t>(3 * kWidth));
+    // Pixels as in the PNG (lossless both ways).
+    cv::Mat bgr = cv::imread((sequence_ / (FramePrefix(i) + ".color.png")).string());
+    ASSERT_FALSE(bgr.empty());
+    cv::Mat rgb;
+    cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+    const cv::Mat msg_rgb(kHeight, kWidth, CV_8UC3, const_cast<uint8_t*>(image.data.data()));
+    EXPECT_EQ(cv::norm(rgb, msg_rgb, cv::NORM_INF), 0.0);
+
+    for (const auto* info : {infos[i].get(), depth_infos[i].get()}) {
+      EXPECT_EQ(info->header.stamp, stamp);
+      EXPECT_EQ(info->header.frame_id, "camera_optical");
+      EXPECT_EQ(info->width, image.width);
+      EXPECT_EQ(info->height, image.height);
+      EXPECT_NEAR(info->K[0], K(0, 0), 1e-9);
+      EXPECT_NEAR(info->K[2], K(0, 2), 1e-9);
+      EXPECT_NEAR(info->K[4], K(1, 1), 1e-9);
+      EXPECT_NEAR(info->K[5], K(1, 2), 1e-9);
+      for (double d : info->D) EXPECT_EQ(d, 0.0);
+    }
+
+    // /tf then /tf_static give the dataset's camera-to-world pose.
+    ASSERT_EQ(tfs[i]->transforms.size(), 1u);
+    const geometry_msgs::TransformStamped& t = tfs[i]->transforms[0];
+    EXPECT_EQ(t.header.stamp, stamp);
+    EXPECT_EQ(t.header.frame_id, "world");
+    EXPECT_EQ(t.child_frame_id, "camera_link");
+    const Eigen::Isometry3d T_world_optical =
+        adaptive_mvs_ros::TransformToIsometry(t.transform) * T_link_optical;
+    const Eigen::Matrix4d expected =
+        ReadMatrix4File((sequence_ / (FramePrefix(i) + ".pose.txt")).string());
+    EXPECT_LT((T_world_optical.matrix() - expected).cwiseAbs().maxCoeff(), 1e-6)
+        << T_world_optical.matrix() << "\nvs\n"
+        << expected;
+
+    // REP 118 depth: metres, NaN where the PNG has no measurement.
+    const sensor_msgs::Image& depth = *depths[i];
+    EXPECT_EQ(depth.header.stamp, stamp);
+    EXPECT_EQ(depth.header.frame_id, "camera_optical");
+    EXPECT_EQ(depth.encoding, "32FC1");
+    ASSERT_EQ(depth.width, image.width);
+    ASSERT_EQ(depth.height, image.height);
+    const cv::Mat png =
+        cv::imread((sequence_ / (FramePrefix(i) + ".depth.png")).string(), cv::IMREAD_UNCHANGED);
+    ASSERT_EQ(png.type(), CV_16UC1);
+    const cv::Mat d(kHeight, kWidth, CV_32FC1, const_cast<uint8_t*>(depth.data.data()));
+    int invalid = 0, mismatched = 0;
+    for (int r = 0; r < kHeight; ++r) {
+      for (int c = 0; c < kWidth; ++c) {
+        const uint16_t mm = png.at<uint16_t>(r, c);
+        const float m = d.at<float>(r, c);
+        if (mm == 0 || mm == 65535) {
+          ++invalid;
+          mismatched += !std::isnan(m);
+        } else {
+          mismatched += !(std::abs(m - mm / 1000.0) < 1e-6);
+        }
+      }
+    }
+    EXPECT_EQ(mismatched, 0) << invalid << " invalid pixels";
+    if (i < 2) EXPECT_EQ(invalid, 32 * 16);
+  }
+}
+
+TEST_F(BagToolsTest, MakeBagRefusesBadInputsWithAClearMessage) {
+  EXPECT_NE(
+      Run("make-bag " + (dir_ / "no_such_folder").string() + " -o " + (dir_ / "x.bag").string()),
+      0);
+  EXPECT_NE(Log().find("no_such_folder"), std::string::npos) << Log();
+  EXPECT_NE(Log().find("does not exist"), std::string::npos) << Log();
+
+  EXPECT_NE(Run("make-bag " + sequence_.string() + " -o " + (dir_ / "missing" / "x.bag").string()),
+            0);
+  EXPECT_NE(Log().find("does not exist"), std::string::npos) << Log();
+  EXPECT_FALSE(fs::exists(dir_ / "missing"));
+
+  EXPECT_NE(Run("make-bag " + sequence_.string() + " -o " + dir_.string()), 0);
+  EXPECT_NE(Log().find("is a folder"), std::string::npos) << Log();
+
+  EXPECT_NE(Run("make-bag " + sequence_.string() + " -o " + bag_.string()), 0);
+  EXPECT_NE(Log().find("--force"), std::string::npos) << Log();
+
+  if (::geteuid() != 0) {  // root writes anywhere
+    const fs::path locked = dir_ / "locked";
+    fs::create_directories(locked);
+    fs::permissions(locked, fs::perms::owner_read | fs::perms::owner_exec);
+    EXPECT_NE(Run("make-bag " + sequence_.string() + " -o " + (locked / "x.bag").string()), 0);
+    EXPECT_NE(Log().find("not writable"), std::string::npos) << Log();
+    fs::permissions(locked, fs::perms::owner_all);
+  }
+  EXPECT_NE(
+      Run("make-bag " + sequence_.string() + " -o " + (dir_ / "x.bag").string() + " --rate 0"), 0);
+  EXPECT_NE(Log().find("--rate"), std::string::npos) << Log();
+  // Nothing half-written is left behind.
+  for (const auto& e : fs::directory_iterator(dir_)) {
+    EXPECT_EQ(e.path().extension() == ".bag", false) << e.path();
+  }
+}
+
+TEST_F(BagToolsTest, AdaptBagRefusesABagWithoutTheImageTopic) {
+  const fs::path other = dir_ / "other.bag";
+  ASSERT_EQ(Run("make-bag " + sequence_.string() + " -o " + other.string() +
+                " --image-topic /other/image --limit 2"),
+            0)
+      << Log();
+  EXPECT_NE(Run("adapt-bag " + other.string() + " -o " + (dir_ / "out").string() + " -c " +
+                StartWeights()),
+            0);
+  EXPECT_NE(Log().find("no messages on /camera/image_raw"), std::string::npos) << Log();
+  EXPECT_NE(Log().find("/other/image"), std::string::npos) << Log();
+  EXPECT_NE(Log().find("--image-topic"), std::string::npos) << Log();
+
+  EXPECT_NE(Run("adapt-bag " + (dir_ / "none.bag").string() + " -o " + (dir_ / "out").string()), 0);
+  EXPECT_NE(Log().find("does not exist"), std::string::npos) << Log();
+  {
+    std::ofstream garbage(dir_ / "garbage.bag");
+    garbage << "not a bag";
+  }
+  EXPECT_NE(Run("adapt-bag " + (dir_ / "garbage.bag").string() + " -o " + (dir_ / "out").string() +
+                " -c " + StartWeights()),
+            0);
+  EXPECT_NE(Log().find("not a readable ROS bag"), std::string::npos) << Log();
+  EXPECT_NE(Run("adapt-bag " + bag_.string() + " -o " + (dir_ / "out").string() + " -c " +
+                StartWeights() + " --set no_such_key=1"),
+            0);
+  EXPECT_NE(Log().find("no_such_key"), std::string::npos) << Log();
+  EXPECT_NE(Run("adapt-bag " + bag_.string() + " -o " + (dir_ / "out").string() + " -c " +
+                StartWeights() + " --world-frame map"),
+            0);
+  EXPECT_NE(Log().find("'map' is not a frame of the bag's tf"), std::string::npos) << Log();
+  EXPECT_NE(Log().find("camera_link, camera_optical, world"), std::string::npos) << Log();
+}
+
+TEST_F(BagToolsTest, AdaptBagSkipsAndCountsFramesWithoutAPose) {
+  if (!fs::exists(StartWeights())) GTEST_SKIP() << "no default weights at " << StartWeights();
+  // The same bag with /tf starting at the fourth frame: the first three images have no pose.
+  const fs::path late = dir_ / "late_tf.bag";
+  {
+    rosbag::Bag in(bag_.string(), rosbag::bagmode::Read);
+    rosbag::Bag out(late.string(), rosbag::bagmode::Write);
+    int tf_seen = 0;
+    for (const rosbag::MessageInstance& m : rosbag::View(in)) {
+      if (m.getTopic() == "/tf" && tf_seen++ < 3) continue;
+      out.write(m.getTopic(), m.getTime(), m, m.getConnectionHeader());
+    }
+  }
+  const fs::path out = dir_ / "late";
+  ASSERT_EQ(Run("adapt-bag " + late.string() + " -o " + out.string() + SmallRunFlags() +
+                " --no-adapt --no-images --limit 6"),
+            0)
+      << Log();
+  const nlohmann::json s = ReadJson(out / "summary.json");
+  EXPECT_EQ(s["frames"]["read"], 6) << s.dump(2);
+  EXPECT_EQ(s["frames"]["without_pose"], 3) << s.dump(2);
+  EXPECT_EQ(s["frames"]["fed"], 3) << s.dump(2);
+  EXPECT_NE(Log().find("3 skipped without a pose"), std::string::npos) << Log();
+  EXPECT_NE(Log().find("no transform world <- camera_optical"), std::string::npos) << Log();
+}
+
+std::map<std::string, torch::Tensor> Weights(const std::string& path) {
+  AdaptiveMvsNet net = LoadCheckpoint(path, torch::kCPU);
+  return NamedTensors(*net);
+}
+
+// Largest absolute difference over all parameters and buffers.
+double MaxDifference(const std::map<std::string, torch::Tensor>& a,
+                     const std::map<std::string, torch::Tensor>& b) {
+  EXPECT_EQ(a.size(), b.size());
+  double max_diff = 0;
+  for (const auto& [name, t] : a) {
+    const auto it = b.find(name);
+    if (it == b.end()) {
+      ADD_FAILURE() << "missing " << name;
+      continue;
+    }
+    max_diff = std::max(max_diff, (t - it->second).abs().max().item<double>());
+  }
+  return max_diff;
+}
+
+TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
+  if (!fs::exists(StartWeights())) GTEST_SKIP() << "no default weights at " << StartWeights();
+  const fs::path out = dir_ / "adapt";
+  ASSERT_EQ(Run("adapt-bag " + bag_.string() + " -o " + out.string() + SmallRunFlags()), 0)
+      << Log();
+  const nlohmann::json s = ReadJson(out / "summary.json");
+  SCOPED_TRACE(s.dump(2) + "\n" + Log());
+  EXPECT_EQ(s["frames"]["read"], kViews);
+  EXPECT_EQ(s["frames"]["fed"], kViews);
+  EXPECT_EQ(s["frames"]["without_pose"], 0);
+  EXPECT_EQ(s["frames"]["with_gt"], kViews);
+  const int inferred = s["keyframes"]["inferred"];
+  EXPECT_GE(inferred, 3);
+  EXPECT_EQ(s["keyframes"]["written"], inferred);
+  EXPECT_GT(s["keyframes"]["mean_inference_ms"].get<double>(), 0);
+  EXPECT_GT(s["adaptation"]["steps"].get<int>(), 0);
+  EXPECT_GT(s["adaptation"]["accepted_updates"].get<int>(), 0);
+  ASSERT_TRUE(s["depth_metrics"].is_object());
+  EXPECT_GT(s["depth_metrics"]["keyframes"].get<int>(), 0);
+  for (const char* key : {"abs_rel", "mae", "rmse", "delta_125"}) {
+    const double v = s["depth_metrics"][key];
+    EXPECT_TRUE(std::isfinite(v)) << key;
+    EXPECT_GE(v, 0) << key;
+  }
+  EXPECT_LE(s["depth_metrics"]["delta_125"].get<double>(), 1.0);
+
+  // Weights: a loadable checkpoint that moved away from the start.
+  EXPECT_EQ(s["outputs"]["weights"], (out / "adapted.pt").string());
+  EXPECT_GT(MaxDifference(Weights(StartWeights()), Weights((out / "adapted.pt").string())), 0);
+
+  const PointCloud map = ReadPly((out / "map.ply").string());
+  EXPECT_GT(map.size(), 0u);
+  EXPECT_EQ(s["map"]["points"].get<int64_t>(), static_cast<int64_t>(map.size()));
+
+  int pfms = 0;
+  for (const auto& e : fs::directory_iterator(out / "depth")) {
+    const cv::Mat depth = ReadPfm(e.path().string());
+    const cv::Mat conf = ReadPfm((out / "confidence" / e.path().filename()).string());
+    EXPECT_EQ(depth.cols, kWidth / 4);
+    EXPECT_EQ(depth.rows, kHeight / 4);
+    EXPECT_EQ(conf.size(), depth.size());
+    const std::string png = e.path().stem().string() + ".png";
+    EXPECT_TRUE(fs::exists(out / "depth_vis" / png)) << png;
+    EXPECT_TRUE(fs::exists(out / "confidence_vis" / png)) << png;
+    EXPECT_EQ(cv::imread((out / "images" / png).string()).cols, kWidth);
+    ++pfms;
+  }
+  EXPECT_EQ(pfms, inferred);
+
+  std::ifstream csv(out / "keyframes.csv");
+  std::string header, line;
+  std::getline(csv, header);
+  EXPECT_EQ(header.rfind("keyframe,stamp,", 0), 0u) << header;
+  EXPECT_NE(header.find("abs_rel"), std::string::npos);
+  int rows = 0;
+  while (std::getline(csv, line)) rows += !line.empty();
+  EXPECT_EQ(rows, inferred);
+
+  // The same folder again is refused (results would mix) unless --force.
+  EXPECT_NE(Run("adapt-bag " + bag_.string() + " -o " + out.string() + SmallRunFlags()), 0);
+  EXPECT_NE(Log().find("--force"), std::string::npos) << Log();
+}
+
+TEST_F(BagToolsTest, AdaptBagNoAdaptKeepsTheStartWeights) {
+  if (!fs::exists(StartWeights())) GTEST_SKIP() << "no default weights at " << StartWeights();
+  const fs::path out = dir_ / "frozen";
+  ASSERT_EQ(Run("adapt-bag " + bag_.string() + " -o " + out.string() + SmallRunFlags() +
+                " --no-adapt --no-images --limit 8"),
+            0)
+      << Log();
+  const nlohmann::json s = ReadJson(out / "summary.json");
+  EXPECT_EQ(s["frames"]["read"], 8) << s.dump(2);
+  EXPECT_EQ(s["adaptation"]["steps"], 0) << s.dump(2);
+  EXPECT_EQ(s["adaptation"]["enabled"], false);
+  EXPECT_FALSE(fs::exists(out / "images"));
+  EXPECT_EQ(MaxDifference(Weights(StartWeights()), Weights((out / "adapted.pt").string())), 0.0);
+}
+
+}  // namespace
+}  // namespace adaptive_mvs
