@@ -378,7 +378,10 @@ void OnlineAdapter::SetEnabled(bool enabled) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
     enabled_ = enabled;
-    if (!enabled) pending_ = 0;
+    if (!enabled) {
+      pending_ = 0;
+      paused_ = true;
+    }
     stats_.state = enabled ? "idle" : "paused";
   }
   cv_.notify_all();
@@ -403,7 +406,7 @@ void OnlineAdapter::Reset() {
     windows_seen_ = 0;
     steps_since_check_ = 0;
     consecutive_rejections_ = 0;
-    const std::string state = enabled_ ? "idle" : "paused";
+    const std::string state = enabled_ ? "idle" : paused_ ? "paused" : "disabled";
     stats_ = AdaptationStats();
     stats_.state = state;
     stats_.lr = config_.lr;
@@ -436,7 +439,8 @@ AdaptationStats OnlineAdapter::stats() const {
   s.pending_steps = pending_;
   s.replay_size = static_cast<int>(replay_.size());
   s.holdout_windows = static_cast<int>(holdout_.size());
-  if (!enabled_) s.state = "paused";
+  // "disabled": off from the start (config); "paused": switched off while running.
+  if (!enabled_) s.state = paused_ ? "paused" : "disabled";
   return s;
 }
 

@@ -15,6 +15,14 @@ torch::Tensor ImageToTensor(const cv::Mat& image) {
       .clone();
 }
 
+cv::Mat MapTensorToMat(const torch::Tensor& map) {
+  TORCH_CHECK(map.dim() == 2, "expected an [h,w] map");
+  const torch::Tensor c = map.to(torch::kCPU, torch::kFloat).contiguous();
+  return cv::Mat(static_cast<int>(c.size(0)), static_cast<int>(c.size(1)), CV_32FC1,
+                 const_cast<float*>(c.data_ptr<float>()))
+      .clone();
+}
+
 MvsInput SampleToInput(const MultiViewSample& sample, int num_sources,
                        const torch::Device& device) {
   const int available = sample.num_sources();

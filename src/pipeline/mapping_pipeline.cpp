@@ -41,13 +41,6 @@ torch::Device ResolveDevice(const std::string& name) {
   return device;
 }
 
-cv::Mat TensorToMat(const torch::Tensor& t) {  // [h,w] float -> CV_32FC1 (copied)
-  const torch::Tensor c = t.to(torch::kCPU, torch::kFloat).contiguous();
-  return cv::Mat(static_cast<int>(c.size(0)), static_cast<int>(c.size(1)), CV_32FC1,
-                 const_cast<float*>(c.data_ptr<float>()))
-      .clone();
-}
-
 cv::Mat TensorToRgb8(const torch::Tensor& chw) {  // [3,h,w] in [0,1] -> CV_8UC3 RGB
   const torch::Tensor c =
       (chw.to(torch::kCPU, torch::kFloat).clamp(0, 1) * 255.0).round().to(torch::kUInt8)
@@ -341,8 +334,8 @@ class MappingPipeline::Impl {
       out = model_->forward(input);
     }
     KeyframeOutput o;
-    const cv::Mat depth_low = TensorToMat(out.depth[0]);
-    const cv::Mat conf_low = TensorToMat(out.photometric_confidence[0]);
+    const cv::Mat depth_low = MapTensorToMat(out.depth[0]);
+    const cv::Mat conf_low = MapTensorToMat(out.photometric_confidence[0]);
     o.inference_ms = Ms(t0);
     const KeyframeEntry& ref = *job.reference;
 

@@ -42,13 +42,6 @@ std::string Id(int id) {
   return buffer;
 }
 
-cv::Mat TensorToMat(const torch::Tensor& t) {  // [h,w] float -> CV_32FC1 (copied)
-  const torch::Tensor c = t.to(torch::kCPU, torch::kFloat).contiguous();
-  return cv::Mat(static_cast<int>(c.size(0)), static_cast<int>(c.size(1)), CV_32FC1,
-                 const_cast<float*>(c.data_ptr<float>()))
-      .clone();
-}
-
 void Run(InferOptions& o) {
   if (o.num_views == 1) throw InputError("--num-views", "needs a reference and >= 1 source (>= 2)");
   if (o.num_views >= 2) o.dataset.config.num_sources = o.num_views - 1;
@@ -93,8 +86,8 @@ void Run(InferOptions& o) {
       c10::InferenceMode guard;
       out = model->forward(input);
     }
-    const cv::Mat depth = TensorToMat(out.depth[0]);
-    const cv::Mat confidence = TensorToMat(out.photometric_confidence[0]);
+    const cv::Mat depth = MapTensorToMat(out.depth[0]);
+    const cv::Mat confidence = MapTensorToMat(out.photometric_confidence[0]);
     const double elapsed =
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     ms.push_back(elapsed);

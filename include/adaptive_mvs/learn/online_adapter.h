@@ -115,6 +115,7 @@ class OnlineAdapter {
   int64_t version_ = 0;
   bool busy_ = false;
   bool enabled_ = true;
+  bool paused_ = false;  // switched off by SetEnabled(false), not by the config
   bool stop_ = false;
   int consecutive_rejections_ = 0;
   int steps_since_check_ = 0;

@@ -19,6 +19,8 @@ MvsInput StackInputs(const std::vector<MvsInput>& inputs);
 
 // CV_32FC3 [H,W,3] -> [3,H,W] float tensor (copied).
 torch::Tensor ImageToTensor(const cv::Mat& image);
+// [h,w] tensor (any device, floating type) -> CV_32FC1 (copied): depth and confidence maps.
+cv::Mat MapTensorToMat(const torch::Tensor& map);
 
 // Ground truth of the sample resampled (nearest) to the depth grid h x w: depth [1,h,w] and
 // mask [1,h,w] (1 = valid). Undefined tensors when the sample has no ground truth.
