@@ -33,6 +33,12 @@ echo "== depth error of those maps against the renderer's exact depth =="
 "$amvs" evaluate --depth-dir "$out/infer/$scan/depth_est" --gt-depth-dir "$out/mvsnet/$scan/depths" \
   --abs-thresholds 0.05 0.1 --json "$out/infer/$scan/depth_metrics.json"
 echo
+echo "== the classical floor: plane-sweep ZNCC stereo over the same hypotheses, scored the same way =="
+"$amvs" infer "$out/mvsnet/$scan" -o "$out/infer_zncc" --num-views 3 --max-width 256 --max-height 192 \
+  --num-depths 64 --depth-sampling inverse_depth --depth-min 0.3 --depth-max 20 --method zncc
+"$amvs" evaluate --depth-dir "$out/infer_zncc/$scan/depth_est" --gt-depth-dir "$out/mvsnet/$scan/depths" \
+  --abs-thresholds 0.05 0.1 --json "$out/infer_zncc/$scan/depth_metrics.json"
+echo
 echo "== fusing them into a point cloud =="
 "$amvs" fuse "$out/infer/$scan" --pair "$out/mvsnet/$scan/pair.txt" --min-views 2 --conf 0.3 \
   -o "$out/infer/$scan.ply"

@@ -15,8 +15,10 @@
 #include "adaptive_mvs/data/mvsnet_io.h"
 #include "adaptive_mvs/data/pfm.h"
 #include "adaptive_mvs/data/sample_transforms.h"
+#include "adaptive_mvs/geometry/plane_sweep_stereo.h"
 #include "adaptive_mvs/model/checkpoint.h"
 #include "adaptive_mvs/model/sample_tensors.h"
+#include "adaptive_mvs/pipeline/depth_upsampling.h"
 #include "commands.h"
 #include "dataset_options.h"
 #include "runtime_options.h"
@@ -34,6 +36,8 @@ struct InferOptions {
   int max_width = 0, max_height = 0;
   size_t limit = 0;
   bool no_images = false;
+  std::string method = "network";  // network | zncc | sad
+  int window = 7;
 };
 
 std::string Id(int id) {
@@ -46,11 +50,21 @@ void Run(InferOptions& o) {
   if (o.num_views == 1) throw InputError("--num-views", "needs a reference and >= 1 source (>= 2)");
   if (o.num_views >= 2) o.dataset.config.num_sources = o.num_views - 1;
   const torch::Device device = ApplyRuntimeOptions(o.runtime);
+  const bool network = o.method == "network";
+  PlaneSweepConfig sweep;
+  if (!network) {
+    sweep.cost = ParseMatchingCost(o.method, "--method");
+    sweep.window = o.window;
+    sweep.Validate();
+  }
   CheckpointInfo info;
-  if (o.checkpoint.empty()) o.checkpoint = DefaultModelPath();
-  AdaptiveMvsNet model = LoadCheckpoint(o.checkpoint, device, &info);
-  model->eval();
-  if (o.runtime.half) model->to(torch::kHalf);
+  AdaptiveMvsNet model{nullptr};
+  if (network) {
+    if (o.checkpoint.empty()) o.checkpoint = DefaultModelPath();
+    model = LoadCheckpoint(o.checkpoint, device, &info);
+    model->eval();
+    if (o.runtime.half) model->to(torch::kHalf);
+  }
   const auto dataset = OpenDatasetFromCli(o.dataset);
   const size_t count = o.limit > 0 ? std::min(o.limit, dataset->size()) : dataset->size();
   std::cerr << "infer: " << count << " reference view(s) of " << dataset->format() << " data, "
@@ -78,16 +92,25 @@ void Run(InferOptions& o) {
                             "images"}) {
       CreateDirectories((scene_dir / sub).string());
     }
-    MvsInput input = SampleToInput(sample, o.dataset.config.num_sources, device);
-    if (o.runtime.half) input.images = input.images.to(torch::kHalf);
     const auto t0 = std::chrono::steady_clock::now();
-    MvsOutput out;
-    {
-      c10::InferenceMode guard;
-      out = model->forward(input);
+    cv::Mat depth, confidence;
+    if (network) {
+      MvsInput input = SampleToInput(sample, o.dataset.config.num_sources, device);
+      if (o.runtime.half) input.images = input.images.to(torch::kHalf);
+      MvsOutput out;
+      {
+        c10::InferenceMode guard;
+        out = model->forward(input);
+      }
+      depth = MapTensorToMat(out.depth[0]);
+      confidence = MapTensorToMat(out.photometric_confidence[0]);
+    } else {
+      // Matched at full resolution, reported on the network's depth grid (every 4th pixel) so
+      // that both methods' outputs are scored and fused the same way.
+      const PlaneSweepResult r = PlaneSweepStereo(sample, sweep);
+      depth = SampleOnGrid(r.depth, 1);
+      confidence = SampleOnGrid(r.confidence, 1);
     }
-    const cv::Mat depth = MapTensorToMat(out.depth[0]);
-    const cv::Mat confidence = MapTensorToMat(out.photometric_confidence[0]);
     const double elapsed =
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     ms.push_back(elapsed);
@@ -128,9 +151,15 @@ void Run(InferOptions& o) {
   std::sort(sorted.begin(), sorted.end());
   double total = 0;
   for (double m : ms) total += m;
-  std::cout << "amvs infer summary\n"
-            << "  checkpoint: " << o.checkpoint << " (D trained " << info.config.num_depths
-            << ", " << info.config.input_width << "x" << info.config.input_height << ")\n"
+  std::cout << "amvs infer summary\n";
+  if (network) {
+    std::cout << "  checkpoint: " << o.checkpoint << " (D trained " << info.config.num_depths
+              << ", " << info.config.input_width << "x" << info.config.input_height << ")\n";
+  } else {
+    std::cout << "  method: plane-sweep stereo, " << o.method << " cost, " << o.window << "x"
+              << o.window << " window, winner-take-all\n";
+  }
+  std::cout
             << "  reference views: " << ms.size() << " in " << pairs.size() << " scene(s)\n"
             << "  ms per view: median " << (sorted.empty() ? 0 : sorted[sorted.size() / 2])
             << ", mean " << (ms.empty() ? 0 : total / ms.size()) << " (first includes warm-up)\n"
@@ -161,6 +190,12 @@ void AddInferCommand(CLI::App& parent) {
   cmd->add_option("--max-height", opts->max_height, "Scale inputs down to at most this height");
   cmd->add_option("--limit", opts->limit, "Only the first K reference views");
   cmd->add_flag("--no-images", opts->no_images, "Do not write the images/ folder");
+  cmd->add_option("--method", opts->method,
+                  "network (the checkpoint) | zncc | sad: classical plane-sweep stereo over the "
+                  "same depth hypotheses, winner-take-all, no training")
+      ->capture_default_str();
+  cmd->add_option("--window", opts->window, "zncc / sad: matching window side (odd)")
+      ->capture_default_str();
   cmd->callback([opts]() { Run(*opts); });
 }
 

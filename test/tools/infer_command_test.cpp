@@ -69,6 +69,19 @@ TEST_F(InferCommandTest, WritesDepthConfidenceAndLayoutForFusion) {
   const auto pairs = ReadPairFile((scene / "pair.txt").string());
   ASSERT_EQ(pairs.size(), 2u);
   EXPECT_EQ(pairs[0].sources.size(), 2u);
+
+  // The classical baseline writes the same layout on the same grid, without any checkpoint.
+  const fs::path zncc = dir_ / "zncc";
+  ASSERT_EQ(Run("infer " + scan.directory + " -o " + zncc.string() +
+                " --num-views 3 --limit 1 --method zncc --window 5"),
+            0)
+      << Log();
+  EXPECT_NE(Log().find("plane-sweep stereo, zncc cost"), std::string::npos) << Log();
+  const cv::Mat sweep = ReadPfm((zncc / seq.name / "depth_est" / "00000000.pfm").string());
+  EXPECT_EQ(sweep.cols, 40);
+  EXPECT_EQ(sweep.rows, 24);
+  EXPECT_NE(Run("infer " + scan.directory + " -o " + zncc.string() + " --method census"), 0);
+  EXPECT_NE(Log().find("census"), std::string::npos) << Log();
 }
 
 TEST_F(InferCommandTest, BadInputsFailWithAMessage) {
