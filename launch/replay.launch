@@ -1,7 +1,8 @@
 <!-- Replays a bag (e.g. from `amvs make-bag`) into the mapping node under simulated time:
        roslaunch adaptive_mvs replay.launch bag:=/abs/path/room.bag rate:=0.5 rviz:=true
      Sets /use_sim_time and runs `rosbag play` with its clock option; record:=true records the
-     node's outputs (and tf) to record_path. Topics default to what amvs make-bag writes. -->
+     node's outputs (and tf) to record_path; exit_at_end:=true ends the launch with the bag
+     (the node saves the map and the weights on shutdown). Topics default to what amvs make-bag writes. -->
 <launch>
   <arg name="bag" doc="bag to replay (absolute path)"/>
   <arg name="rate" default="1.0" doc="replay speed factor (lower it when keyframes are dropped)"/>
@@ -21,6 +22,11 @@
        doc="bag the outputs are recorded to (record:=true)"/>
   <arg name="rviz" default="false" doc="start rviz with config/adaptive_mvs.rviz"/>
   <arg name="output" default="screen"/>
+  <arg name="exit_at_end" default="false"
+       doc="end the launch when the bag has been played (the node then saves map and weights)"/>
+  <arg name="map_path" default="~/.ros/adaptive_mvs_map.ply" doc="where the map is saved"/>
+  <arg name="weights_path" default="~/.ros/adaptive_mvs_weights.pt"
+       doc="where the adapted weights are saved"/>
 
   <param name="/use_sim_time" value="true"/>
 
@@ -37,8 +43,11 @@
     <arg name="output" value="$(arg output)"/>
   </include>
 
+  <param name="$(arg node_name)/map_path" value="$(arg map_path)"/>
+  <param name="$(arg node_name)/weights_path" value="$(arg weights_path)"/>
+
   <node pkg="rosbag" type="play" name="adaptive_mvs_player" output="$(arg output)"
-        args="--clock --delay=$(arg start_delay) --rate=$(arg rate) $(arg bag)"/>
+        required="$(arg exit_at_end)" args="--clock --delay=$(arg start_delay) --rate=$(arg rate) $(arg bag)"/>
 
   <node if="$(arg record)" pkg="rosbag" type="record" name="adaptive_mvs_recorder"
         output="$(arg output)"

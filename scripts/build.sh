@@ -6,6 +6,10 @@
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 build_dir=${BUILD_DIR:-$root/build}
+# ccache (when installed) serves recompiles of unchanged files, also through the precompiled
+# LibTorch headers, whichever folder the checkout is in.
+export CCACHE_BASEDIR=${CCACHE_BASEDIR:-$root} CCACHE_NOHASHDIR=${CCACHE_NOHASHDIR:-1}
+export CCACHE_SLOPPINESS=${CCACHE_SLOPPINESS:-pch_defines,time_macros,include_file_mtime,include_file_ctime}
 args=(-S "$root" -B "$build_dir" -DPYTHON_EXECUTABLE=/usr/bin/python3 -DBUILD_ROS="${BUILD_ROS:-ON}")
 [ -n "${Torch_DIR:-}" ] && args+=(-DTorch_DIR="$Torch_DIR")
 mkdir -p "$build_dir"

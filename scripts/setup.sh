@@ -9,6 +9,9 @@ packages=(
   # core: LibTorch (CPU build), OpenCV, Eigen, CLI11, YAML, JSON, PCL
   libtorch-dev python3-torch libopencv-dev libeigen3-dev libcli11-dev libyaml-cpp-dev
   nlohmann-json3-dev libpcl-dev
+  # an optimised BLAS behind libblas.so.3 (Debian's default is the slow reference one;
+  # the OpenMP build shares LibTorch's thread pool): docs/PERFORMANCE.md
+  libopenblas0-openmp
   # ROS 1 (Debian's packaging) for the node and the catkin build
   catkin python3-catkin-pkg ros-core-dev ros-message-generation libroscpp-dev
   libsensor-msgs-dev libstd-msgs-dev libgeometry-msgs-dev libcv-bridge-dev
@@ -16,7 +19,8 @@ packages=(
   python3-rostest librostest-dev python3-rospy libstd-srvs-dev python3-std-srvs libnav-msgs-dev
   libdiagnostic-msgs-dev python3-diagnostic-msgs libtf2-geometry-msgs-dev libnodeletlib-dev
   libnodelet-dev libnodeletlib-tools python3-nodelet pluginlib-dev python3-sensor-msgs
-  python3-geometry-msgs python3-nav-msgs python3-tf2-msgs python3-rostopic
+  python3-geometry-msgs python3-nav-msgs python3-tf2-msgs python3-rostopic python3-roslaunch
+  python3-rosnode python3-rosservice python3-rosgraph-msgs
   # rviz (headless under xvfb for screenshots with imagemagick)
   rviz xvfb imagemagick
   # tests and tools

@@ -119,6 +119,14 @@ void Run(InferOptions& o) {
     const std::string id = Id(ref.id);
     WritePfm((scene_dir / "depth_est" / (id + ".pfm")).string(), depth);
     WritePfm((scene_dir / "confidence" / (id + ".pfm")).string(), confidence);
+    if (sample.has_depth_gt()) {
+      // The reference's ground truth as the network saw it (resized and cropped with the image;
+      // 7-Scenes: re-projected into the colour camera), 0 = invalid, for `amvs evaluate`.
+      cv::Mat gt = sample.depth_gt.clone();
+      if (!sample.mask_gt.empty()) gt.setTo(0.0f, sample.mask_gt == 0);
+      CreateDirectories((scene_dir / "depth_gt").string());
+      WritePfm((scene_dir / "depth_gt" / (id + ".pfm")).string(), gt);
+    }
     WriteImageAtomically((scene_dir / "depth_vis" / (id + ".png")).string(),
                          ColorizeDepth(depth, sample.depth_min, sample.depth_max));
     WriteImageAtomically((scene_dir / "confidence_vis" / (id + ".png")).string(),
@@ -175,7 +183,9 @@ void AddInferCommand(CLI::App& parent) {
   cmd->footer(std::string("Writes OUT/<scene>/depth_est/<id>.pfm and confidence/<id>.pfm (at 1/4 "
                           "of the network input size), colour-mapped PNGs, the network-size "
                           "images/ and cams/ and a pair.txt, so `amvs fuse` and MVSNet-style "
-                          "tools can fuse them.\n\n") +
+                          "tools can fuse them. With ground truth in the dataset, also "
+                          "depth_gt/<id>.pfm: the reference's true depth at the network input "
+                          "size (0 = invalid), for `amvs evaluate --gt-depth-dir`.\n\n") +
               kDatasetFormatsHelp);
   AddDatasetOptions(cmd, opts->dataset);
   AddRuntimeOptions(cmd, opts->runtime);

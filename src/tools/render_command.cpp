@@ -294,7 +294,7 @@ void AddRenderCommand(CLI::App& parent) {
   cmd->footer(kFooter);
   cmd->add_option("--domain", args->domain,
                   "Scene family: object-turntable, indoor-room, outdoor-facades, "
-                  "low-light-noisy, or 'all' (see --list-domains)")
+                  "low-light-noisy, warehouse-aisle, or 'all' (see --list-domains)")
       ->capture_default_str();
   cmd->add_option("--out", args->out, "Output directory (required; created if missing)");
   cmd->add_option("--format", args->format, "mvsnet (DTU test layout + depths/) or rgbd (7-Scenes)")

@@ -20,7 +20,8 @@ struct SyntheticDomainInfo {
   std::string description;  // one line
 };
 
-// The domains, in a fixed order: object-turntable, indoor-room, outdoor-facades, low-light-noisy.
+// The domains, in a fixed order: object-turntable, indoor-room, outdoor-facades, low-light-noisy,
+// warehouse-aisle (the last two are held out of the default weights' training).
 const std::vector<SyntheticDomainInfo>& SyntheticDomains();
 
 struct SyntheticSequenceRequest {
