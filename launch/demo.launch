@@ -36,6 +36,7 @@
   </include>
   <rosparam command="load" file="$(arg demo_config)" ns="adaptive_mvs"/>
   <group ns="adaptive_mvs">
+    <param name="model_path" value="$(arg model)"/>
     <param name="adaptation_enabled" value="$(arg adaptation)"/>
     <param name="map_path" value="$(arg out)/map.ply"/>
     <param name="weights_path" value="$(arg out)/weights.pt"/>

@@ -142,14 +142,14 @@ class DemoRecorder(object):
         stale = os.path.join(self.out, 'metrics.json')
         if os.path.exists(stale):
             os.remove(stale)
-        self.bag = Bag(rospy.get_param('~bag'), rospy.get_param('~image_topic', '/camera/image_raw'),
-                       rospy.get_param('~depth_topic', '/camera/depth/image'))
         self.lock = threading.Lock()
         self.depth, self.depth_info, self.conf = {}, {}, {}
         self.depth_wall = {}
         self.status = []
         self.clock_ns = 0
         self.clock_change_wall = time.time()
+        self.first_clock_wall = None
+        self.bag = None
         self.last_change_wall = time.time()
         self.start_wall = None
         rospy.Subscriber('/clock', Clock, self.on_clock, queue_size=10)
@@ -159,6 +159,12 @@ class DemoRecorder(object):
         rospy.Subscriber(self.node + '/confidence', Image, self.on_conf, queue_size=50)
         rospy.Subscriber(self.node + '/adaptation', AdaptationStatus, self.on_status,
                          queue_size=100)
+        # Subscribed first: reading a large bag takes a while, and the replay does not wait.
+        self.bag = Bag(rospy.get_param('~bag'), rospy.get_param('~image_topic', '/camera/image_raw'),
+                       rospy.get_param('~depth_topic', '/camera/depth/image'))
+        with self.lock:
+            if self.start_wall is None and self.clock_ns >= self.bag.first_stamp:
+                self.start_wall = self.first_clock_wall or time.time()
 
     # --- callbacks -----------------------------------------------------------------------
     def on_clock(self, msg):
@@ -166,7 +172,10 @@ class DemoRecorder(object):
             if msg.clock.to_nsec() != self.clock_ns:
                 self.clock_change_wall = time.time()
             self.clock_ns = msg.clock.to_nsec()
-            if self.start_wall is None and self.clock_ns >= self.bag.first_stamp:
+            if self.first_clock_wall is None and self.clock_ns > 0:
+                self.first_clock_wall = time.time()
+            if self.start_wall is None and self.bag is not None and \
+                    self.clock_ns >= self.bag.first_stamp:
                 self.start_wall = time.time()
 
     def on_depth(self, msg):

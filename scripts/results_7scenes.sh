@@ -4,7 +4,7 @@
 # (every 10th of 700..999 a reference with 4 sources within 40 frames) against the Kinect depth
 # re-projected into the colour camera. Rows: the ZNCC plane-sweep baseline; the default weights
 # without adaptation; after `amvs adapt-bag` (offline, every keyframe); after a live
-# `replay.launch` run at real time; and the supervised-only base weights before and after
+# replay at real time (demo.launch: replay.launch plus a recorder); and the supervised-only base weights before and after
 # adapt-bag. Then the maps of the adaptation bag against a cloud back-projected from the Kinect
 # depth (accuracy, completeness, F-score at 2 and 5 cm).
 #   scripts/results_7scenes.sh [SEQUENCE] [OUT]  (defaults: ../shared/data/7scenes-redkitchen,
@@ -71,8 +71,8 @@ if want adapt; then
 fi
 
 if want live; then
-  if [ ! -f "$out/live_default/weights.pt" ]; then
-    log "live: roslaunch adaptive_mvs replay.launch at real time, adaptation on"
+  if [ ! -f "$out/live_default/metrics.json" ]; then
+    log "live: the mapping node on the bag replayed at real time, adaptation on (demo.launch)"
     set +u
     # shellcheck disable=SC1091
     source "$root/build/devel/setup.bash"
@@ -81,9 +81,12 @@ if want live; then
     export ROS_MASTER_URI=http://localhost:$((11800 + RANDOM % 100))
     export ROS_HOME=$out/live_default/ros_home
     mkdir -p "$ROS_HOME"
-    roslaunch adaptive_mvs replay.launch bag:="$bag" rate:=1.0 exit_at_end:=true \
-      weights_path:="$out/live_default/weights.pt" map_path:="$out/live_default/map.ply" \
-      output:=log 2>&1 | tee "$out/live_default/roslaunch.log" | grep -v "^\s*$" | tail -20
+    # demo.launch = replay.launch's node and player plus the recorder, which waits for the node
+    # to finish the bag, saves map and weights through the services and logs ~adaptation; the
+    # node runs with config/default.yaml unchanged (demo_config is the same file).
+    roslaunch adaptive_mvs demo.launch bag:="$bag" out:="$out/live_default" rate:=1.0 \
+      demo_config:="$root/config/default.yaml" label:="7-Scenes live, adaptation on" \
+      2>&1 | tee "$out/live_default/roslaunch.log" | grep "demo_recorder" | tail -5
   fi
   [ -f "$out/live_default/weights.pt" ] || { echo "results_7scenes.sh: the live run saved no weights" >&2; exit 1; }
   eval_split live_default -c "$out/live_default/weights.pt"

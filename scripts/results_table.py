@@ -2,11 +2,14 @@
 """Markdown tables of scripts/results_7scenes.sh: depth on the held-out frames per row
 (OUT/eval/<row>/metrics.json from `amvs evaluate`), the adaptation runs (OUT/<run>/summary.json
 from `amvs adapt-bag`) and the maps against the Kinect cloud (OUT/<run>/map_metrics.json).
-  /usr/bin/python3 scripts/results_table.py OUT
+  /usr/bin/python3 scripts/results_table.py OUT [--segments 700-749,750-849,850-999]
+
+--segments adds the mean per-view AbsRel of frame ranges (on redkitchen, 750-849 is where the
+camera nearly stops: at most 9-16 cm of baseline within 40 frames at 1.7 m depth).
 """
+import argparse
 import json
 import os
-import sys
 
 ROWS = [
     ('zncc', 'ZNCC plane sweep (no learning)'),
@@ -39,22 +42,36 @@ def within(depth, t):
     return '-'
 
 
+def segment_means(depth, segments):
+    cells = []
+    for lo, hi in segments:
+        v = [i['abs_rel'] for i in depth['images'] if lo <= int(i['name']) <= hi]
+        cells.append('%.3f' % (sum(v) / len(v)) if v else '-')
+    return cells
+
+
 def main():
-    if len(sys.argv) != 2:
-        sys.exit(__doc__)
-    out = sys.argv[1]
+    ap = argparse.ArgumentParser()
+    ap.add_argument('out')
+    ap.add_argument('--segments', default='700-749,750-849,850-999')
+    args = ap.parse_args()
+    out = args.out
+    segments = [tuple(int(x) for x in part.split('-')) for part in args.segments.split(',')
+                if part]
     print('### Depth on the held-out frames (Kinect depth as ground truth)\n')
     print('| row | AbsRel | MAE (m) | RMSE (m) | delta < 1.25 % | < 5 cm % | < 10 cm % | '
-          '< 20 cm % | coverage % | views |')
-    print('|---|---|---|---|---|---|---|---|---|---|')
+          '< 20 cm % | coverage % | views | ' +
+          ' | '.join('AbsRel %d-%d' % seg for seg in segments) + ' |')
+    print('|---|---|---|---|---|---|---|---|---|---|' + '---|' * len(segments))
     for key, name in ROWS:
         j = load(os.path.join(out, 'eval', key, 'metrics.json'))
         if not j:
             continue
         d = j['depth']
-        print('| %s | %.4f | %.3f | %.3f | %.1f | %s | %s | %s | %.1f | %d |' % (
+        print('| %s | %.4f | %.3f | %.3f | %.1f | %s | %s | %s | %.1f | %d | %s |' % (
             name, d['abs_rel'], d['mae'], d['rmse'], 100 * d['delta_1.25'], within(d, 0.05),
-            within(d, 0.1), within(d, 0.2), 100 * d['coverage'], len(d['images'])))
+            within(d, 0.1), within(d, 0.2), 100 * d['coverage'], len(d['images']),
+            ' | '.join(segment_means(d, segments))))
     print('\n### Adaptation runs over the adaptation frames\n')
     print('| run | wall s | keyframes selected / inferred / dropped | keyframes/s | steps | '
           'step ms | accepted / rejected / rollbacks | AbsRel of its own outputs |')
