@@ -33,6 +33,7 @@ depth_max: 0.0                # farthest hypothesis in metres
 inference_queue_size: 2       # keyframes waiting for inference
 queue_policy: drop_oldest     # drop_oldest (live: never blocks the callback) | block (offline)
 integrate_map: true           # fuse the inferred keyframes into the global map
+fast_inference: true          # BatchNorm folded into the convolutions (false: reference path)
 
 # ---- Keyframes and windows -----------------------------------------------------------------
 keyframe_min_translation: 0.05  # new keyframe after this much camera motion (m)

@@ -11,7 +11,7 @@
 #                                                 output/results_7scenes)
 # env: SUP_WEIGHTS (supervised-only base weights; default output/default_weights/sup_long/
 #      model_last.pt from STAGES="sup sup_long" scripts/train_default_weights.sh; the rows are
-#      skipped without it), STEPS ("bags eval adapt live sup maps": the stages to run; a stage
+#      skipped without it), ADAPT_ARGS (more amvs adapt-bag options, e.g. --config F --set k=v), STEPS ("bags eval adapt live sup maps": the stages to run; a stage
 #      whose results exist is not rerun), AMVS (build/amvs)
 # Writes OUT/table.md (printed at the end) and OUT/<row>/ with the raw outputs.
 set -euo pipefail
@@ -62,7 +62,8 @@ adapt_bag() {  # NAME CHECKPOINT [adapt-bag options...]
   local name=$1 ckpt=$2; shift 2
   [ -f "$out/$name/summary.json" ] && return 0
   log "amvs adapt-bag over frames 0..$adapt_last: $name"
-  "$AMVS" adapt-bag "$bag" -o "$out/$name" -c "$ckpt" --force --no-images "$@"
+  # shellcheck disable=SC2086
+  "$AMVS" adapt-bag "$bag" -o "$out/$name" -c "$ckpt" --force --no-images ${ADAPT_ARGS:-} "$@"
 }
 
 if want adapt; then

@@ -15,14 +15,14 @@ ROWS = [
     ('zncc', 'ZNCC plane sweep (no learning)'),
     ('default', 'default weights (meta), no adaptation'),
     ('adapt_bag_default', 'default weights after `amvs adapt-bag` (offline)'),
-    ('live_default', 'default weights after a live `replay.launch` run'),
+    ('live_default', 'default weights after a live run (the node at real time)'),
     ('sup_only', 'supervised-only base weights, no adaptation'),
     ('adapt_bag_sup_only', 'supervised-only base weights after `amvs adapt-bag`'),
 ]
 MAPS = [
     ('adapt_bag_default_noadapt', 'default weights, adaptation off (adapt-bag --no-adapt)'),
     ('adapt_bag_default', 'default weights, adaptation on (adapt-bag)'),
-    ('live_default', 'default weights, live replay.launch, adaptation on'),
+    ('live_default', 'default weights, live run (the node at real time), adaptation on'),
     ('adapt_bag_sup_only', 'supervised-only base weights, adaptation on (adapt-bag)'),
 ]
 

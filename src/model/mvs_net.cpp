@@ -50,22 +50,17 @@ MvsNetImpl::MvsNetImpl(const MvsNetConfig& config) : config_(config) {
   cost_regularization = register_module("cost_regularization", CostRegNet());
 }
 
-MvsOutput MvsNetImpl::forward(const MvsInput& in, const ForwardOptions& options) {
-  CheckMvsInput(in);
-  TORCH_CHECK(in.images.scalar_type() == feature->feature->weight.scalar_type(),
-              "images are ", in.images.scalar_type(), " but the network weights are ",
-              feature->feature->weight.scalar_type(), ": convert both (half precision: "
-              "model->to(torch::kHalf) and images.to(torch::kHalf), on CUDA)");
+torch::Tensor VarianceCostVolume(const MvsInput& in, const FeatureFunction& features) {
   const int64_t V = in.images.size(1);
   const int64_t h = in.images.size(3) / FeatureNetImpl::kStride;
   const int64_t w = in.images.size(4) / FeatureNetImpl::kStride;
   const torch::Tensor K_small = ScaleIntrinsics(in.intrinsics, 1.0 / FeatureNetImpl::kStride);
 
-  const torch::Tensor ref_feature = feature->forward(in.images.select(1, 0));  // [B,32,h,w]
-  const torch::Tensor ref_volume = ref_feature.unsqueeze(2);                     // [B,32,1,h,w]
+  const torch::Tensor ref_feature = features(in.images.select(1, 0));  // [B,32,h,w]
+  const torch::Tensor ref_volume = ref_feature.unsqueeze(2);           // [B,32,1,h,w]
   torch::Tensor volume_sum, volume_sq_sum;  // [B,32,D,h,w]
   for (int64_t v = 1; v < V; ++v) {
-    const torch::Tensor src_feature = feature->forward(in.images.select(1, v));
+    const torch::Tensor src_feature = features(in.images.select(1, v));
     const torch::Tensor T_src_ref =
         at::matmul(at::inverse(in.T_world_cam.select(1, v)), in.T_world_cam.select(1, 0));
     torch::Tensor warped = PlaneSweepWarp(src_feature, K_small.select(1, 0), K_small.select(1, v),
@@ -83,21 +78,19 @@ MvsOutput MvsNetImpl::forward(const MvsInput& in, const ForwardOptions& options)
   }
   const double inv_views = 1.0 / static_cast<double>(V);
   // Variance over views: E[x^2] - E[x]^2.
-  torch::Tensor variance;
   if (GradMode::is_enabled()) {
-    variance = volume_sq_sum * inv_views - (volume_sum * inv_views).pow(2);
-  } else {
-    volume_sum.mul_(inv_views);
-    variance = volume_sq_sum.mul_(inv_views).sub_(volume_sum.mul_(volume_sum));
-    volume_sum = torch::Tensor();
+    return volume_sq_sum * inv_views - (volume_sum * inv_views).pow(2);
   }
-  const torch::Tensor cost = cost_regularization->forward(variance).squeeze(1);  // [B,D,h,w]
-  const torch::Tensor prob = at::softmax(cost, 1);                                // [B,D,h,w]
-  const int64_t D = prob.size(1);
+  volume_sum.mul_(inv_views);
+  return volume_sq_sum.mul_(inv_views).sub_(volume_sum.mul_(volume_sum));
+}
 
-  MvsOutput out;
-  const torch::Tensor depth_values = in.depth_values.view({-1, D, 1, 1});
-  out.depth = (prob * depth_values).sum(1);  // [B,h,w] soft argmin
+void RegressDepth(const torch::Tensor& cost, const torch::Tensor& depth_values_bd,
+                  bool keep_prob_volume, MvsOutput* out) {
+  const torch::Tensor prob = at::softmax(cost, 1);  // [B,D,h,w]
+  const int64_t D = prob.size(1);
+  const torch::Tensor depth_values = depth_values_bd.view({-1, D, 1, 1});
+  out->depth = (prob * depth_values).sum(1);  // [B,h,w] soft argmin
   {
     at::NoGradGuard no_grad;
     // Probability of the 4 bins idx-1 .. idx+2 around the expected bin index.
@@ -107,9 +100,22 @@ MvsOutput MvsNetImpl::forward(const MvsInput& in, const ForwardOptions& options)
     const torch::Tensor bins = at::arange(D, prob.options()).view({1, D, 1, 1});
     const torch::Tensor index =
         (prob * bins).sum(1, true).to(at::kLong).clamp(0, D - 1);  // [B,1,h,w]
-    out.photometric_confidence = sum4.gather(1, index).squeeze(1).clamp(0.0, 1.0);
+    out->photometric_confidence = sum4.gather(1, index).squeeze(1).clamp(0.0, 1.0);
   }
-  if (options.return_prob_volume) out.prob_volume = prob;
+  if (keep_prob_volume) out->prob_volume = prob;
+}
+
+MvsOutput MvsNetImpl::forward(const MvsInput& in, const ForwardOptions& options) {
+  CheckMvsInput(in);
+  TORCH_CHECK(in.images.scalar_type() == feature->feature->weight.scalar_type(),
+              "images are ", in.images.scalar_type(), " but the network weights are ",
+              feature->feature->weight.scalar_type(), ": convert both (half precision: "
+              "model->to(torch::kHalf) and images.to(torch::kHalf), on CUDA)");
+  const torch::Tensor variance =
+      VarianceCostVolume(in, [this](const torch::Tensor& x) { return feature->forward(x); });
+  const torch::Tensor cost = cost_regularization->forward(variance).squeeze(1);  // [B,D,h,w]
+  MvsOutput out;
+  RegressDepth(cost, in.depth_values, options.return_prob_volume, &out);
   if (options.synthesize_views) out.views = SynthesizeViews(in, out.depth, &out.reference_small);
   return out;
 }

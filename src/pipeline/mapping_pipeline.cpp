@@ -9,6 +9,7 @@
 #include <condition_variable>
 #include <deque>
 #include <filesystem>
+#include <memory>
 #include <mutex>
 #include <opencv2/core.hpp>
 #include <thread>
@@ -18,6 +19,7 @@
 #include "adaptive_mvs/geometry/depth_hypotheses.h"
 #include "adaptive_mvs/learn/online_adapter.h"
 #include "adaptive_mvs/model/checkpoint.h"
+#include "adaptive_mvs/model/folded_mvs_net.h"
 #include "adaptive_mvs/model/sample_tensors.h"
 #include "adaptive_mvs/pipeline/depth_upsampling.h"
 
@@ -224,6 +226,7 @@ class MappingPipeline::Impl {
   torch::Device device_{torch::kCPU};
   CheckpointInfo info_;
   AdaptiveMvsNet model_{nullptr};
+  std::unique_ptr<FoldedMvsNet> folded_;  // fast_inference: the serving weights, folded
   std::vector<double> hypotheses_;
   std::unique_ptr<IncrementalMap> map_;
   std::unique_ptr<OnlineAdapter> adapter_;
@@ -320,16 +323,19 @@ class MappingPipeline::Impl {
     // New serving weights are swapped in here, between two forward passes: the adapter
     // publishes immutable copies, so a forward pass never sees half an update.
     const std::shared_ptr<const WeightSet> serving = adapter_->serving();
-    if (serving->version != weights_version_) {
+    if (serving->version != weights_version_ || (config_.fast_inference && !folded_)) {
       LoadWeights(*serving, *model_);
       weights_version_ = serving->version;
+      if (config_.fast_inference) folded_ = std::make_unique<FoldedMvsNet>(*model_);
     }
     const auto t0 = std::chrono::steady_clock::now();
     const int num = static_cast<int>(job.neighbours.size());
     const MultiViewSample sample = WindowSample(job, std::min(num, config_.windows.inference_neighbours));
     const MvsInput input = SampleToInput(sample, -1, device_);
     MvsOutput out;
-    {
+    if (folded_) {
+      out = folded_->forward(input);
+    } else {
       c10::InferenceMode guard;
       out = model_->forward(input);
     }

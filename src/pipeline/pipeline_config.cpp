@@ -148,6 +148,9 @@ const std::vector<ConfigField<MappingPipelineConfig>>& MappingPipelineConfigFiel
                                 &C::queue_policy));
     f.push_back(MakeConfigField("integrate_map", "fuse keyframes into the global map",
                                 &C::integrate_map));
+    f.push_back(MakeConfigField("fast_inference",
+                                "folded-BatchNorm inference path (false: reference forward)",
+                                &C::fast_inference));
     f.push_back(Nested("keyframe_min_translation", "new keyframe after this much motion (m)",
                        &C::keyframes, &KeyframeSelectorConfig::min_translation));
     f.push_back(Nested("keyframe_min_rotation_deg", "... or this much rotation (degrees)",

@@ -4,8 +4,10 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <filesystem>
 #include <regex>
 #include <torch/cuda.h>
 #include <torch/nn/module.h>
@@ -16,6 +18,7 @@
 #include "adaptive_mvs/geometry/warping.h"
 #include "adaptive_mvs/loss/self_supervised_loss.h"
 #include "adaptive_mvs/model/checkpoint.h"
+#include "adaptive_mvs/model/folded_mvs_net.h"
 #include "adaptive_mvs/model/flops.h"
 #include "commands.h"
 #include "runtime_options.h"
@@ -75,8 +78,31 @@ MvsInput MakeInput(const BenchConfig& c, const torch::Device& device) {
   return in;
 }
 
+double in_range(const MvsInput& in) {
+  return (in.depth_values.max() - in.depth_values.min()).item<double>();
+}
+
 void Synchronize(const torch::Device& device) {
   if (device.is_cuda()) torch::cuda::synchronize();
+}
+
+// The BLAS library this process loaded (Debian: the libblas.so.3 alternative, the reference
+// implementation unless OpenBLAS is installed; LD_LIBRARY_PATH can pick another).
+std::string LoadedBlas() {
+  std::ifstream maps("/proc/self/maps");
+  std::string line;
+  while (std::getline(maps, line)) {
+    const size_t slash = line.find('/');
+    if (slash == std::string::npos) continue;
+    const std::string path = line.substr(slash);
+    if (path.find("libblas.so") != std::string::npos ||
+        path.find("libopenblas") != std::string::npos) {
+      std::error_code ec;
+      const std::string real = std::filesystem::canonical(path, ec).string();
+      return ec ? path : real;
+    }
+  }
+  return "none loaded";
 }
 
 double Median(std::vector<double> v) {
@@ -110,8 +136,11 @@ void Run(BenchOptions& o) {
   std::printf("amvs bench: device %s%s, %d thread(s), %d repeat(s) after %d warm-up, %s weights\n",
               device.str().c_str(), o.runtime.half ? " fp16" : " fp32", at::get_num_threads(),
               o.repeats, o.warmup, o.checkpoint.empty() ? "random" : o.checkpoint.c_str());
-  std::printf("%-22s %10s %9s %10s %9s %12s %10s %10s\n", "config", "fwd s", "views/s", "GFLOP",
-              "GFLOP/s", "fwd peak MiB", "adapt s", "adapt MiB");
+  const std::string blas = LoadedBlas();
+  std::printf("BLAS: %s\n", blas.c_str());
+  std::printf("%-22s %10s %9s %10s %9s %12s %10s %10s %9s %8s %10s\n", "config", "fwd s",
+              "views/s", "GFLOP", "GFLOP/s", "fwd peak MiB", "adapt s", "adapt MiB", "fast s",
+              "speed-up", "max dd/rng");
   nlohmann::json results = nlohmann::json::array();
   for (const BenchConfig& c : configs) {
     MvsInput input = MakeInput(c, device);
@@ -126,6 +155,29 @@ void Run(BenchOptions& o) {
     });
     const double fwd_peak = PeakRssMiB();
     const double fwd_median = Median(fwd);
+    // The fast path (BatchNorm folded, in-place skips) on the same input, and its largest depth
+    // difference from the reference relative to the depth range.
+    double fast_median = 0, max_diff = 0, folded_only_median = 0, folded_only_volume_s = 0;
+    FoldedProfile profile;
+    if (!o.runtime.half) {
+      FoldedInferenceOptions unfused;
+      unfused.fused_cost_volume = false;
+      const FoldedMvsNet folded_only(*model, unfused);
+      FoldedProfile folded_profile;
+      folded_only_median = Median(
+          Time(o.warmup, o.repeats, device, [&] { (void)folded_only.forward(input); }));
+      (void)folded_only.forward(input, &folded_profile);
+      folded_only_volume_s = folded_profile.cost_volume_s - folded_profile.features_s;
+      const FoldedMvsNet folded(*model);
+      const auto fast = Time(o.warmup, o.repeats, device, [&] { (void)folded.forward(input); });
+      fast_median = Median(fast);
+      (void)folded.forward(input, &profile);
+      c10::InferenceMode guard;
+      const torch::Tensor ref_depth = model->forward(input).depth;
+      const torch::Tensor fast_depth = folded.forward(input).depth;
+      const double range = in_range(input);
+      max_diff = (fast_depth - ref_depth).abs().max().item<double>() / range;
+    }
     nlohmann::json r = {{"config", c.Name()},
                         {"width", c.width},
                         {"height", c.height},
@@ -140,7 +192,19 @@ void Run(BenchOptions& o) {
                         {"gflop_regularization", flops.regularization / 1e9},
                         {"gflops_per_s", flops.total() / 1e9 / fwd_median},
                         {"forward_peak_rss_mib", fwd_peak},
-                        {"rss_before_mib", rss_before}};
+                        {"rss_before_mib", rss_before},
+                        {"fast_forward_median_s", fast_median},
+                        {"fast_speedup", fast_median > 0 ? fwd_median / fast_median : 0.0},
+                        {"fast_gflops_per_s", fast_median > 0 ? flops.total() / 1e9 / fast_median : 0.0},
+                        {"fast_max_depth_difference_of_range", max_diff},
+                        {"folded_only_forward_median_s", folded_only_median},
+                        {"folded_only_warping_variance_s", folded_only_volume_s},
+                        {"fast_profile_s",
+                         {{"cost_volume", profile.cost_volume_s},
+                          {"features", profile.features_s},
+                          {"regularization", profile.regularization_s},
+                          {"regression", profile.regression_s}}},
+                        {"blas", blas}};
     double adapt_median = 0, adapt_peak = 0;
     if (o.backward) {
       model->train();
@@ -158,14 +222,29 @@ void Run(BenchOptions& o) {
       r["adapt_step_median_s"] = adapt_median;
       r["adapt_peak_rss_mib"] = adapt_peak;
     }
-    std::printf("%-22s %10.3f %9.2f %10.1f %9.1f %12.0f %10s %10s\n", c.Name().c_str(), fwd_median,
-                1.0 / fwd_median, flops.total() / 1e9, flops.total() / 1e9 / fwd_median, fwd_peak,
+    std::printf("%-22s %10.3f %9.2f %10.1f %9.1f %12.0f %10s %10s %9.3f %8.2f %10.2g\n",
+                c.Name().c_str(), fwd_median, 1.0 / fwd_median, flops.total() / 1e9,
+                flops.total() / 1e9 / fwd_median, fwd_peak,
                 o.backward ? std::to_string(adapt_median).substr(0, 6).c_str() : "-",
-                o.backward ? std::to_string(static_cast<int>(adapt_peak)).c_str() : "-");
+                o.backward ? std::to_string(static_cast<int>(adapt_peak)).c_str() : "-",
+                fast_median, fast_median > 0 ? fwd_median / fast_median : 0.0, max_diff);
+    if (fast_median > 0) {
+      std::printf("%-22s fast path profile: cost volume %.3f s (2D features %.3f s at %.1f GFLOP/s, "
+                  "warping + variance %.3f s), 3D regularisation %.3f s (%.1f GFLOP/s), depth "
+                  "regression %.3f s; BatchNorm folded alone (reference cost volume): %.3f s, "
+                  "its warping + variance %.3f s\n", "",
+                  profile.cost_volume_s, profile.features_s,
+                  flops.feature / 1e9 / std::max(profile.features_s, 1e-9),
+                  profile.cost_volume_s - profile.features_s, profile.regularization_s,
+                  flops.regularization / 1e9 / std::max(profile.regularization_s, 1e-9),
+                  profile.regression_s, folded_only_median, folded_only_volume_s);
+    }
     std::fflush(stdout);
     results.push_back(r);
   }
-  std::printf("peak MiB: resident set of the whole process (CPU); GFLOP counts the forward pass\n");
+  std::printf("peak MiB: resident set of the whole process (CPU); GFLOP counts the forward pass; "
+              "fast = BatchNorm folded (model/folded_mvs_net.h), speed-up = fwd s / fast s, max "
+              "dd/rng = largest |depth difference| between the paths / depth range\n");
   if (!o.json.empty()) {
     nlohmann::json doc = {{"device", device.str()},
                           {"threads", at::get_num_threads()},

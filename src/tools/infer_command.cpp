@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <torch/nn/module.h>
 
 #include "adaptive_mvs/common/atomic_file.h"
@@ -14,6 +15,7 @@
 #include "adaptive_mvs/common/visualization.h"
 #include "adaptive_mvs/data/mvsnet_io.h"
 #include "adaptive_mvs/data/pfm.h"
+#include "adaptive_mvs/model/folded_mvs_net.h"
 #include "adaptive_mvs/data/sample_transforms.h"
 #include "adaptive_mvs/geometry/plane_sweep_stereo.h"
 #include "adaptive_mvs/model/checkpoint.h"
@@ -36,6 +38,7 @@ struct InferOptions {
   int max_width = 0, max_height = 0;
   size_t limit = 0;
   bool no_images = false;
+  std::string path = "fast";
   std::string method = "network";  // network | zncc | sad
   int window = 7;
 };
@@ -65,6 +68,8 @@ void Run(InferOptions& o) {
     model->eval();
     if (o.runtime.half) model->to(torch::kHalf);
   }
+  std::unique_ptr<FoldedMvsNet> folded;
+  if (network && o.path == "fast" && !o.runtime.half) folded = std::make_unique<FoldedMvsNet>(*model);
   const auto dataset = OpenDatasetFromCli(o.dataset);
   const size_t count = o.limit > 0 ? std::min(o.limit, dataset->size()) : dataset->size();
   std::cerr << "infer: " << count << " reference view(s) of " << dataset->format() << " data, "
@@ -98,7 +103,9 @@ void Run(InferOptions& o) {
       MvsInput input = SampleToInput(sample, o.dataset.config.num_sources, device);
       if (o.runtime.half) input.images = input.images.to(torch::kHalf);
       MvsOutput out;
-      {
+      if (folded) {
+        out = folded->forward(input);
+      } else {
         c10::InferenceMode guard;
         out = model->forward(input);
       }
@@ -200,6 +207,11 @@ void AddInferCommand(CLI::App& parent) {
   cmd->add_option("--max-height", opts->max_height, "Scale inputs down to at most this height");
   cmd->add_option("--limit", opts->limit, "Only the first K reference views");
   cmd->add_flag("--no-images", opts->no_images, "Do not write the images/ folder");
+  cmd->add_option("--path", opts->path,
+                  "fast (BatchNorm folded into the convolutions) | reference (the plain forward "
+                  "pass); the same depth within 1e-4 of the depth range")
+      ->check(CLI::IsMember({"fast", "reference"}))
+      ->capture_default_str();
   cmd->add_option("--method", opts->method,
                   "network (the checkpoint) | zncc | sad: classical plane-sweep stereo over the "
                   "same depth hypotheses, winner-take-all, no training")

@@ -6,6 +6,7 @@
 // confidence net lives under "confidence.".
 #pragma once
 
+#include <functional>
 #include <vector>
 
 #include "adaptive_mvs/geometry/depth_hypotheses.h"
@@ -88,6 +89,18 @@ class AdaptiveMvsNetImpl : public MvsNetImpl {
   ConfidenceNet confidence{nullptr};
 };
 TORCH_MODULE(AdaptiveMvsNet);
+
+// The pieces of MvsNet's forward pass that the reference network and the folded inference
+// network (model/folded_mvs_net.h) share:
+// the variance cost volume [B,32,D,h,w] over all views, with the features of each view from
+// `features` ([B,3,H,W] -> [B,32,H/4,W/4]), accumulated one source at a time (in place without
+// gradients: never N warped volumes at once);
+using FeatureFunction = std::function<torch::Tensor(const torch::Tensor&)>;
+torch::Tensor VarianceCostVolume(const MvsInput& input, const FeatureFunction& features);
+// soft-argmin depth and the photometric confidence (4-bin probability mass) of a regularised
+// cost [B,D,h,w] over depth_values [B,D]; keeps the probability volume when asked.
+void RegressDepth(const torch::Tensor& cost, const torch::Tensor& depth_values,
+                  bool keep_prob_volume, MvsOutput* out);
 
 // Checks an input against the network's constraints and says what to change. Throws
 // c10::Error (TORCH_CHECK) with the message.

@@ -1,0 +1,154 @@
+// The fast inference path (BatchNorm folded into the convolutions) against the reference
+// network in eval mode: same depth within 1e-4 of the depth range, same confidence.
+#include "adaptive_mvs/model/folded_mvs_net.h"
+
+#include <ATen/ATen.h>
+#include <gtest/gtest.h>
+#include <torch/nn/modules/batchnorm.h>
+
+#include <filesystem>
+
+#include "adaptive_mvs/geometry/pose.h"
+#include "adaptive_mvs/geometry/warping.h"
+#include "adaptive_mvs/model/checkpoint.h"
+
+namespace adaptive_mvs {
+namespace {
+
+MvsInput RandomInput(int64_t num_views, int64_t H, int64_t W, int64_t D, double d0, double d1) {
+  const PinholeCamera cam(0.8 * W, 0.8 * W, (W - 1) / 2.0, (H - 1) / 2.0, W, H);
+  std::vector<at::Tensor> Ks, Ts;
+  for (int64_t v = 0; v < num_views; ++v) {
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.translation() = Eigen::Vector3d(0.08 * v, 0.015 * v, 0.01 * v);
+    Ks.push_back(IntrinsicsTensor(cam, at::kFloat).squeeze(0));
+    Ts.push_back(PoseTensor(T, at::kFloat).squeeze(0));
+  }
+  MvsInput in;
+  in.images = at::rand({1, num_views, 3, H, W});
+  in.intrinsics = at::stack(Ks).unsqueeze(0);
+  in.T_world_cam = at::stack(Ts).unsqueeze(0);
+  in.depth_values = at::linspace(d0, d1, D).unsqueeze(0);
+  return in;
+}
+
+// BatchNorm statistics and affine parameters far from their initial 0 / 1, so that folding
+// them wrongly shows.
+void RandomizeBatchNorm(torch::nn::Module& model) {
+  at::NoGradGuard no_grad;
+  for (const auto& m : model.modules(/*include_self=*/false)) {
+    torch::Tensor mean, var, weight, bias;
+    if (auto* bn = m->as<torch::nn::BatchNorm2dImpl>()) {
+      mean = bn->running_mean, var = bn->running_var, weight = bn->weight, bias = bn->bias;
+    } else if (auto* bn3 = m->as<torch::nn::BatchNorm3dImpl>()) {
+      mean = bn3->running_mean, var = bn3->running_var, weight = bn3->weight, bias = bn3->bias;
+    } else {
+      continue;
+    }
+    mean.copy_(at::randn_like(mean) * 0.3);
+    var.copy_(at::rand_like(var) * 2.0 + 0.2);
+    weight.copy_(at::rand_like(weight) + 0.5);
+    bias.copy_(at::randn_like(bias) * 0.2);
+  }
+}
+
+struct Difference {
+  double depth = 0, confidence = 0;
+};
+
+Difference Compare(AdaptiveMvsNet& net, const MvsInput& in, FoldedInferenceOptions options = {}) {
+  net->eval();
+  MvsOutput ref;
+  {
+    c10::InferenceMode guard;
+    ref = net->forward(in);
+  }
+  const FoldedMvsNet folded(*net, options);
+  const MvsOutput fast = folded.forward(in);
+  EXPECT_EQ(fast.depth.sizes(), ref.depth.sizes());
+  Difference d;
+  d.depth = (fast.depth - ref.depth).abs().max().item<double>();
+  d.confidence = (fast.photometric_confidence - ref.photometric_confidence).abs().max().item<double>();
+  return d;
+}
+
+TEST(FoldedMvsNetTest, MatchesTheReferenceWithRandomBatchNorm) {
+  at::manual_seed(3);
+  AdaptiveMvsNet net;
+  RandomizeBatchNorm(*net);
+  const double d0 = 0.5, d1 = 10.0;
+  const Difference d = Compare(net, RandomInput(3, 128, 160, 48, d0, d1));
+  std::printf("random weights: max |depth difference| %.3g m (%.3g of the range), confidence %.3g\n",
+              d.depth, d.depth / (d1 - d0), d.confidence);
+  EXPECT_LE(d.depth, 1e-4 * (d1 - d0));
+  EXPECT_LE(d.confidence, 1e-3);
+}
+
+TEST(FoldedMvsNetTest, MatchesTheReferenceWithTheDefaultWeightsAndChannelsLast) {
+  const std::filesystem::path model =
+      std::filesystem::path(AMVS_SOURCE_DIR) / "models" / "adaptive_mvs_default.pt";
+  ASSERT_TRUE(std::filesystem::exists(model)) << model;
+  AdaptiveMvsNet net = LoadCheckpoint(model.string(), torch::kCPU);
+  at::manual_seed(4);
+  const double d0 = 0.3, d1 = 20.0;
+  const MvsInput in = RandomInput(5, 128, 160, 64, d0, d1);
+  for (const bool channels_last : {false, true}) {
+    FoldedInferenceOptions options;
+    options.channels_last = channels_last;
+    const Difference d = Compare(net, in, options);
+    std::printf("default weights, channels_last %d: max |depth difference| %.3g m (%.3g of the "
+                "range), confidence %.3g\n",
+                channels_last, d.depth, d.depth / (d1 - d0), d.confidence);
+    EXPECT_LE(d.depth, 1e-4 * (d1 - d0));
+    EXPECT_LE(d.confidence, 1e-3);
+  }
+}
+
+TEST(FoldedMvsNetTest, IsASnapshotThatFoldsAgainAfterTheWeightsChange) {
+  at::manual_seed(5);
+  AdaptiveMvsNet net;
+  RandomizeBatchNorm(*net);
+  net->eval();
+  const MvsInput in = RandomInput(3, 64, 96, 16, 1.0, 4.0);
+  const FoldedMvsNet before(*net);
+  {
+    at::NoGradGuard no_grad;
+    for (auto& p : net->cost_regularization->parameters()) p.add_(at::randn_like(p) * 0.05);
+  }
+  const FoldedMvsNet after(*net);
+  MvsOutput ref;
+  {
+    c10::InferenceMode guard;
+    ref = net->forward(in);
+  }
+  const double stale = (before.forward(in).depth - ref.depth).abs().max().item<double>();
+  const double fresh = (after.forward(in).depth - ref.depth).abs().max().item<double>();
+  EXPECT_GT(stale, 1e-3);
+  EXPECT_LE(fresh, 1e-4 * 3.0);
+}
+
+TEST(FoldedMvsNetTest, FusedCostVolumeEqualsTheReferenceVolume) {
+  at::manual_seed(6);
+  AdaptiveMvsNet net;
+  net->eval();
+  MvsInput in = RandomInput(4, 64, 96, 16, 0.5, 6.0);
+  // Source 3 turned by 70 degrees and moved forward: many hypotheses fall outside its image or
+  // behind it, which both paths must treat as zero padding.
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::AngleAxisd(70.0 * M_PI / 180.0, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(0.3, 0.0, 1.5);
+  in.T_world_cam.select(1, 3).copy_(PoseTensor(T, at::kFloat).squeeze(0));
+  c10::InferenceMode guard;
+  const FeatureFunction features = [&](const torch::Tensor& x) { return net->feature->forward(x); };
+  const torch::Tensor ref = VarianceCostVolume(in, features);
+  const torch::Tensor fused = FusedVarianceCostVolume(in, features);
+  ASSERT_EQ(fused.sizes(), ref.sizes());
+  const double scale = ref.abs().max().item<double>();
+  const double diff = (fused - ref).abs().max().item<double>();
+  std::printf("fused cost volume: max |difference| %.3g (volume max %.3g)\n", diff, scale);
+  EXPECT_GT(scale, 0.0);
+  EXPECT_LE(diff, 1e-4 * scale);
+}
+
+}  // namespace
+}  // namespace adaptive_mvs
