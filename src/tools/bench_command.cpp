@@ -90,19 +90,20 @@ void Synchronize(const torch::Device& device) {
 // implementation unless OpenBLAS is installed; LD_LIBRARY_PATH can pick another).
 std::string LoadedBlas() {
   std::ifstream maps("/proc/self/maps");
-  std::string line;
+  std::string line, openblas;
   while (std::getline(maps, line)) {
     const size_t slash = line.find('/');
     if (slash == std::string::npos) continue;
     const std::string path = line.substr(slash);
-    if (path.find("libblas.so") != std::string::npos ||
-        path.find("libopenblas") != std::string::npos) {
-      std::error_code ec;
-      const std::string real = std::filesystem::canonical(path, ec).string();
-      return ec ? path : real;
+    std::error_code ec;
+    const std::string real = std::filesystem::canonical(path, ec).string();
+    // libblas.so.3 is what LibTorch links; an OpenBLAS LAPACK may be loaded beside it.
+    if (path.find("libblas.so") != std::string::npos) return ec ? path : real;
+    if (openblas.empty() && path.find("libopenblas") != std::string::npos) {
+      openblas = ec ? path : real;
     }
   }
-  return "none loaded";
+  return openblas.empty() ? "none loaded" : openblas;
 }
 
 double Median(std::vector<double> v) {
