@@ -25,19 +25,19 @@ train=(--train "$data/train/object-turntable" --train "$data/train/indoor-room"
        --train "$data/train/outdoor-facades")
 val=(--val "$data/val/object-turntable" --val "$data/val/indoor-room" --val "$data/val/outdoor-facades")
 stages=" ${STAGES:-sup meta} "
-todo() { [[ "$stages" == *" $1 "* ]] && [ ! -f "$out/$1/model_last.pt" ]; }
-if todo sup || { [[ "$stages" != *" sup "* ]] && [ ! -f "$out/sup/model_last.pt" ]; }; then
+stage_needed() { [[ "$stages" == *" $1 "* ]] && [ ! -f "$out/$1/model_last.pt" ]; }
+if stage_needed sup || { [[ "$stages" != *" sup "* ]] && [ ! -f "$out/sup/model_last.pt" ]; }; then
   "$AMVS" train --mode sup "${train[@]}" "${val[@]}" "${common[@]}" --iterations 750 --lr 1e-3 \
     --val-every 250 --checkpoint-every 250 --out "$out/sup"
 fi
-if todo meta; then
+if stage_needed meta; then
   "$AMVS" train --mode meta "${train[@]}" "${val[@]}" "${common[@]}" --iterations 150 \
     --val-every 25 --checkpoint-every 25 --log-every 5 --init "$out/sup/model_last.pt" \
     --description "adaptive_mvs default weights: sup 750 steps then FOMAML" --out "$out/meta"
   cp "$out/meta/model_last.pt" "$out/adaptive_mvs_default.pt"
   echo "weights: $out/adaptive_mvs_default.pt (copy to models/ to make them the default)"
 fi
-if todo sup_long; then
+if stage_needed sup_long; then
   "$AMVS" train --mode sup "${train[@]}" "${val[@]}" "${common[@]}" --iterations 600 --lr 1e-4 \
     --val-every 100 --checkpoint-every 100 --log-every 10 --init "$out/sup/model_last.pt" \
     --description "supervised-only baseline: sup 750 steps at 1e-3 then 600 at 1e-4" --out "$out/sup_long"
