@@ -9,9 +9,9 @@
 # depth (accuracy, completeness, F-score at 2 and 5 cm).
 #   scripts/results_7scenes.sh [SEQUENCE] [OUT]  (defaults: ../shared/data/7scenes-redkitchen,
 #                                                 output/results_7scenes)
-# env: SUP_WEIGHTS (supervised-only base weights; default output/default_weights/sup_long/
-#      model_last.pt from STAGES="sup sup_long" scripts/train_default_weights.sh; the rows are
-#      skipped without it), ADAPT_ARGS (more amvs adapt-bag options, e.g. --config F --set k=v), STEPS ("bags eval adapt live sup maps": the stages to run; a stage
+# env: SUP_WEIGHTS (supervised-only base weights; default models/adaptive_mvs_sup_only.pt, which
+#      STAGES="sup sup_long" scripts/train_default_weights.sh reproduces; the rows are skipped
+#      without it), ADAPT_ARGS (more amvs adapt-bag options, e.g. --config F --set k=v), STEPS ("bags eval adapt live sup maps": the stages to run; a stage
 #      whose results exist is not rerun), AMVS (build/amvs)
 # Writes OUT/table.md (printed at the end) and OUT/<row>/ with the raw outputs.
 set -euo pipefail
@@ -19,7 +19,7 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 seq=$(realpath "${1:-$root/../shared/data/7scenes-redkitchen}")
 out=$(realpath -m "${2:-$root/output/results_7scenes}")
 AMVS=${AMVS:-$root/build/amvs}
-SUP_WEIGHTS=${SUP_WEIGHTS:-$root/output/default_weights/sup_long/model_last.pt}
+SUP_WEIGHTS=${SUP_WEIGHTS:-$root/models/adaptive_mvs_sup_only.pt}
 steps=" ${STEPS:-bags eval adapt live sup maps} "
 adapt_last=${ADAPT_LAST:-699}
 default_model=$root/models/adaptive_mvs_default.pt
