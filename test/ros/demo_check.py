@@ -33,9 +33,18 @@ class DemoCheck(unittest.TestCase):
         cls.out = rospy.get_param('~out')
         cls.max_abs_rel = float(rospy.get_param('~max_abs_rel', 0.15))
         path = os.path.join(cls.out, 'metrics.json')
-        end = time.time() + 180
-        while time.time() < end and not os.path.isfile(path):
+        # Only a metrics.json written by this run counts: the output folder may hold an
+        # earlier run's files.
+        start = time.time()
+        end = start + 180
+
+        def fresh():
+            return os.path.isfile(path) and os.path.getmtime(path) >= start - 1.0
+        while time.time() < end and not fresh():
             time.sleep(0.5)
+        if not fresh():
+            raise AssertionError('the demo recorder wrote no new %s within 180 s '
+                                 '(see its log and the node\'s)' % path)
         with open(path) as f:
             cls.metrics = json.load(f)
 

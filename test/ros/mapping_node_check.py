@@ -315,8 +315,14 @@ class MappingNodeTest(unittest.TestCase):
             self.image_pub.publish(img)
             self.info_pub.publish(info)
 
+        # Image and camera_info travel on separate connections and the node pairs them by stamp
+        # in a short queue (~image_queue_size): frames published back to back can overtake each
+        # other's camera_info and be dropped unpaired, which a camera at frame rate never does.
+        # Pace them like a camera.
         publish('16UC1', 2, self.camera_frame, stamp)
+        time.sleep(0.3)  # wall time: /clock stopped with the bag
         publish('yuv422', 2, self.camera_frame, stamp + rospy.Duration(1))
+        time.sleep(0.3)  # wall time: /clock stopped with the bag
         publish('rgb8', 3, 'frame_without_tf', stamp + rospy.Duration(2))
 
         def counted():
