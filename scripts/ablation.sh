@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The ablation of the paper's Table 2 on synthetic domains, end to end:
 #   sources  object-turntable, indoor-room, outdoor-facades  (pre-training / meta-training)
-#   target   low-light-noisy: 4 scans for self-supervised fine-tuning, 3 other scans with
-#            ground truth for evaluation (never seen in training)
+#   target   TARGET (default low-light-noisy): 4 scans for self-supervised fine-tuning, 3 other
+#            scans with ground truth for evaluation (never seen in training)
 # Rows (same compute per row: PT_PASSES forward+backward passes of pre-training, a meta-iteration
 # counting as k+1 passes; then FT_STEPS fine-tuning steps):
 #   self_only    Self on the target only (PT_PASSES + FT_STEPS steps, from scratch)
@@ -12,7 +12,9 @@
 #   meta         Meta PT + Self FT
 # Usage: scripts/ablation.sh [OUT_DIR] (default output/ablation); env: SEEDS ("1 2"),
 # PT_PASSES (240), FT_STEPS (40), WIDTH/HEIGHT (160x128), DEPTHS (16), THREADS (1), AMVS, DATA
-# (an existing render of the same commands, skips rendering).
+# (an existing render of the same commands, skips rendering), TARGET (low-light-noisy; any
+# domain of `amvs render --list-domains` but the three sources), K (3, inner steps of a
+# meta-iteration), ROWS (all five: "self_only self sup meta_nomask meta").
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 out=${1:-$root/output/ablation}
@@ -24,7 +26,13 @@ WIDTH=${WIDTH:-160}
 HEIGHT=${HEIGHT:-128}
 DEPTHS=${DEPTHS:-16}
 THREADS=${THREADS:-1}
-K=3
+K=${K:-3}
+TARGET=${TARGET:-low-light-noisy}
+ROWS=${ROWS:-"self_only self sup meta_nomask meta"}
+case " object-turntable indoor-room outdoor-facades " in
+  *" $TARGET "*) echo "TARGET=$TARGET is a source domain; hold out another one" >&2; exit 2;;
+esac
+want() { case " $ROWS " in *" $1 "*) return 0;; *) return 1;; esac; }
 META_ITERS=$((PT_PASSES / (K + 1)))
 data=${DATA:-$out/data}
 mkdir -p "$out"
@@ -35,8 +43,9 @@ if [ -z "${DATA:-}" ] && [ ! -f "$data/.complete" ]; then
     "$AMVS" render --domain $d --scenes 6 --seed 0 --views 16 --width 320 --height 256 --out "$data/train/$d"
     "$AMVS" render --domain $d --scenes 2 --seed 100 --views 16 --width 320 --height 256 --out "$data/val/$d"
   done
-  "$AMVS" render --domain low-light-noisy --scenes 4 --seed 0 --views 16 --width 320 --height 256 --out "$data/target_ft"
-  "$AMVS" render --domain low-light-noisy --scenes 3 --seed 100 --views 16 --width 320 --height 256 --out "$data/target_eval"
+  "$AMVS" render --domain "$TARGET" --scenes 4 --seed 0 --views 16 --width 320 --height 256 --out "$data/target_ft"
+  "$AMVS" render --domain "$TARGET" --scenes 3 --seed 100 --views 16 --width 320 --height 256 --out "$data/target_eval"
+  echo "$TARGET" > "$data/target_domain"
   touch "$data/.complete"
 fi
 
@@ -62,19 +71,21 @@ run() {  # run NAME ARGS...: skipped when its summary exists (the script resumes
 
 for seed in $SEEDS; do
   s="--seed $seed"
-  run "seed$seed/self_only" --mode self "${target[@]}" "${common[@]}" $s \
+  want self_only && run "seed$seed/self_only" --mode self "${target[@]}" "${common[@]}" $s \
       --iterations $((PT_PASSES + FT_STEPS)) --lr 1e-3 --val-every 0
-  run "seed$seed/self_pt" --mode self "${sources[@]}" "${source_val[@]}" "${common[@]}" $s \
-      --iterations "$PT_PASSES" --lr 1e-3 --val-every 0
-  run "seed$seed/sup_pt" --mode sup "${sources[@]}" "${source_val[@]}" "${common[@]}" $s \
-      --iterations "$PT_PASSES" --lr 1e-3 --val-every 0
-  run "seed$seed/meta_nomask_pt" --mode meta --use-confidence-mask false "${sources[@]}" \
-      "${source_val[@]}" "${common[@]}" $s --iterations "$META_ITERS" --lr 1e-3 --val-every 0
-  run "seed$seed/meta_pt" --mode meta "${sources[@]}" "${source_val[@]}" "${common[@]}" $s \
+  want self && run "seed$seed/self_pt" --mode self "${sources[@]}" "${source_val[@]}" \
+      "${common[@]}" $s --iterations "$PT_PASSES" --lr 1e-3 --val-every 0
+  want sup && run "seed$seed/sup_pt" --mode sup "${sources[@]}" "${source_val[@]}" \
+      "${common[@]}" $s --iterations "$PT_PASSES" --lr 1e-3 --val-every 0
+  want meta_nomask && run "seed$seed/meta_nomask_pt" --mode meta --use-confidence-mask false \
+      --meta-k "$K" "${sources[@]}" "${source_val[@]}" "${common[@]}" $s \
       --iterations "$META_ITERS" --lr 1e-3 --val-every 0
-  for pt in self_pt sup_pt meta_nomask_pt meta_pt; do
-    mask=true; [ $pt = meta_nomask_pt ] && mask=false
-    run "seed$seed/${pt%_pt}_ft" --mode finetune --init "$out/seed$seed/$pt/model_last.pt" \
+  want meta && run "seed$seed/meta_pt" --mode meta --meta-k "$K" "${sources[@]}" \
+      "${source_val[@]}" "${common[@]}" $s --iterations "$META_ITERS" --lr 1e-3 --val-every 0
+  for row in self sup meta_nomask meta; do
+    want $row || continue
+    mask=true; [ $row = meta_nomask ] && mask=false
+    run "seed$seed/${row}_ft" --mode finetune --init "$out/seed$seed/${row}_pt/model_last.pt" \
         --use-confidence-mask $mask "${target[@]}" "${common[@]}" $s --iterations "$FT_STEPS" \
         --lr 1e-4 --val-every 0
   done

@@ -1,6 +1,10 @@
 #include "adaptive_mvs/model/cost_reg_net.h"
 
 #include <torch/nn/modules/activation.h>
+#include <torch/nn/modules/batchnorm.h>
+#include <torch/nn/modules/conv.h>
+
+#include "adaptive_mvs/model/conv3d_kernels.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -13,6 +17,18 @@ torch::nn::Sequential UpBlock(int64_t in, int64_t out) {
                                      .output_padding(1)
                                      .bias(false)),
       torch::nn::BatchNorm3d(out), torch::nn::ReLU(torch::nn::ReLUOptions(true)));
+}
+
+// An up-sampling block; while gradients are recorded, its transposed convolution runs as the
+// 8 parity convolutions through oneDNN (model/conv3d_kernels.h), on the same parameters.
+torch::Tensor Up(torch::nn::Sequential& block, const torch::Tensor& x) {
+  if (!UseOneDnnForTraining(x)) return block->forward(x);
+  auto* conv = block->ptr(0)->as<torch::nn::ConvTranspose3dImpl>();
+  auto* bn = block->ptr(1)->as<torch::nn::BatchNorm3dImpl>();
+  TORCH_CHECK(conv != nullptr && bn != nullptr, "unexpected up-sampling block layout");
+  const torch::Tensor y = ParityTransposedConv3d(
+      x, ParityWeights(conv->weight), conv->options.bias() ? conv->bias : torch::Tensor());
+  return bn->forward(y).relu_();
 }
 
 }  // namespace
@@ -43,9 +59,10 @@ torch::Tensor CostRegNetImpl::forward(const torch::Tensor& cost) {
   const torch::Tensor c2 = conv2->forward(conv1->forward(c0));
   const torch::Tensor c4 = conv4->forward(conv3->forward(c2));
   torch::Tensor x = conv6->forward(conv5->forward(c4));
-  x = c4 + conv7->forward(x);
-  x = c2 + conv9->forward(x);
-  x = c0 + conv11->forward(x);
+  x = c4 + Up(conv7, x);
+  x = c2 + Up(conv9, x);
+  x = c0 + Up(conv11, x);
+  if (UseOneDnnForTraining(x)) return OneDnnConv3d(x, prob->weight, prob->bias, 1, 1);
   return prob->forward(x);
 }
 

@@ -1,5 +1,7 @@
 #include "adaptive_mvs/model/folded_mvs_net.h"
 
+#include "adaptive_mvs/model/conv3d_kernels.h"
+
 #include <ATen/ATen.h>
 #include <c10/core/GradMode.h>
 #include <torch/nn/modules/batchnorm.h>
@@ -149,15 +151,39 @@ torch::Tensor FusedVarianceCostVolume(const MvsInput& in, const FeatureFunction&
   return sq.mul_(inv_views).sub_(sum.mul_(sum)).permute({0, 4, 1, 2, 3});
 }
 
-namespace {
-}  // namespace
+void SplitTransposed(FoldedConv& conv) {
+  TORCH_CHECK(conv.transposed && conv.dims == 3 && conv.stride == 2 && conv.padding == 1,
+              "SplitTransposed: expected a 3x3x3 transposed convolution with stride 2");
+  conv.parity_weights = ParityWeights(conv.weight);
+}
 
 torch::Tensor FoldedConv::operator()(const torch::Tensor& x) const {
   torch::Tensor y;
   if (dims == 2) {
     y = at::conv2d(x, weight, bias, {stride, stride}, {padding, padding});
   } else if (!transposed) {
-    y = at::conv3d(x, weight, bias, {stride, stride, stride}, {padding, padding, padding});
+    y = onednn && OneDnnUsable(x)
+            ? OneDnnConv3d(x, weight, bias, stride, padding)
+            : at::conv3d(x, weight, bias, {stride, stride, stride}, {padding, padding, padding});
+  } else if (!parity_weights.empty()) {
+    // The 8 output parities as ordinary convolutions over the input padded by one at the end
+    // of each axis (an odd output's second tap reads input m + 1).
+    const int64_t D = x.size(2), H = x.size(3), W = x.size(4);
+    const torch::Tensor padded = at::constant_pad_nd(x, {0, 1, 0, 1, 0, 1});
+    y = at::empty({x.size(0), bias.size(0), 2 * D, 2 * H, 2 * W}, x.options(),
+                  x.suggest_memory_format());
+    int index = 0;
+    for (int64_t pd = 0; pd < 2; ++pd) {
+      for (int64_t ph = 0; ph < 2; ++ph) {
+        for (int64_t pw = 0; pw < 2; ++pw) {
+          const torch::Tensor in = padded.slice(2, 0, D + pd).slice(3, 0, H + ph).slice(4, 0, W + pw);
+          const torch::Tensor& w = parity_weights[index++];
+          const torch::Tensor part =
+              onednn && OneDnnUsable(in) ? OneDnnConv3d(in, w, bias, 1, 0) : at::conv3d(in, w, bias);
+          y.slice(2, pd, 2 * D, 2).slice(3, ph, 2 * H, 2).slice(4, pw, 2 * W, 2).copy_(part);
+        }
+      }
+    }
   } else {
     y = at::conv_transpose3d(x, weight, bias, {stride, stride, stride},
                              {padding, padding, padding}, {1, 1, 1});
@@ -186,6 +212,10 @@ FoldedMvsNet::FoldedMvsNet(MvsNetImpl& model, FoldedInferenceOptions options)
   if (options_.channels_last) {
     for (FoldedConv& c : cost_) c.weight = c.weight.contiguous(at::MemoryFormat::ChannelsLast3d);
   }
+  for (FoldedConv& c : cost_) {
+    c.onednn = options_.onednn_3d;
+    if (c.transposed && options_.split_transposed) SplitTransposed(c);
+  }
 }
 
 torch::Tensor FoldedMvsNet::Features(const torch::Tensor& images) const {
@@ -194,17 +224,26 @@ torch::Tensor FoldedMvsNet::Features(const torch::Tensor& images) const {
   return x;
 }
 
-torch::Tensor FoldedMvsNet::Regularize(const torch::Tensor& variance) const {
+torch::Tensor FoldedMvsNet::Regularize(const torch::Tensor& variance,
+                                       FoldedProfile* profile) const {
   torch::Tensor v = variance;
   v = options_.channels_last ? v.contiguous(at::MemoryFormat::ChannelsLast3d) : v.contiguous();
-  const torch::Tensor c0 = cost_[0](v);
-  const torch::Tensor c2 = cost_[2](cost_[1](c0));
-  const torch::Tensor c4 = cost_[4](cost_[3](c2));
-  torch::Tensor x = cost_[6](cost_[5](c4));
-  x = cost_[7](x).add_(c4);
-  x = cost_[8](x).add_(c2);
-  x = cost_[9](x).add_(c0);
-  return cost_[10](x).squeeze(1).contiguous();
+  if (profile) profile->regularization_layer_s.assign(cost_.size(), 0.0);
+  const auto layer = [&](size_t i, const torch::Tensor& x) {
+    if (!profile) return cost_[i](x);
+    const auto t0 = Clock::now();
+    torch::Tensor y = cost_[i](x);
+    profile->regularization_layer_s[i] = Since(t0);
+    return y;
+  };
+  const torch::Tensor c0 = layer(0, v);
+  const torch::Tensor c2 = layer(2, layer(1, c0));
+  const torch::Tensor c4 = layer(4, layer(3, c2));
+  torch::Tensor x = layer(6, layer(5, c4));
+  x = layer(7, x).add_(c4);
+  x = layer(8, x).add_(c2);
+  x = layer(9, x).add_(c0);
+  return layer(10, x).squeeze(1).contiguous();
 }
 
 MvsOutput FoldedMvsNet::forward(const MvsInput& in, FoldedProfile* profile) const {
@@ -227,7 +266,7 @@ MvsOutput FoldedMvsNet::forward(const MvsInput& in, FoldedProfile* profile) cons
     profile->features_s = features_s;
   }
   t0 = Clock::now();
-  const torch::Tensor cost = Regularize(variance);
+  const torch::Tensor cost = Regularize(variance, profile);
   if (profile) profile->regularization_s = Since(t0);
   t0 = Clock::now();
   MvsOutput out;

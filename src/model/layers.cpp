@@ -2,6 +2,8 @@
 
 #include <torch/nn/functional/activation.h>
 
+#include "adaptive_mvs/model/conv3d_kernels.h"
+
 namespace adaptive_mvs {
 
 ConvBnRelu2dImpl::ConvBnRelu2dImpl(int64_t in, int64_t out, int64_t kernel, int64_t stride,
@@ -27,6 +29,13 @@ ConvBnRelu3dImpl::ConvBnRelu3dImpl(int64_t in, int64_t out, int64_t kernel, int6
 }
 
 torch::Tensor ConvBnRelu3dImpl::forward(const torch::Tensor& x) {
+  if (UseOneDnnForTraining(x)) {  // model/conv3d_kernels.h: LibTorch would pick slow_conv3d
+    const auto& o = conv->options;
+    const int64_t padding = c10::get<torch::ExpandingArray<3>>(o.padding())->at(0);
+    const torch::Tensor y = OneDnnConv3d(x, conv->weight, o.bias() ? conv->bias : torch::Tensor(),
+                                         o.stride()->at(0), padding);
+    return bn->forward(y).relu_();
+  }
   return bn->forward(conv->forward(x)).relu_();
 }
 

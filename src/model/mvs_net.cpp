@@ -65,12 +65,14 @@ torch::Tensor VarianceCostVolume(const MvsInput& in, const FeatureFunction& feat
         at::matmul(at::inverse(in.T_world_cam.select(1, v)), in.T_world_cam.select(1, 0));
     torch::Tensor warped = PlaneSweepWarp(src_feature, K_small.select(1, 0), K_small.select(1, v),
                                           T_src_ref, in.depth_values, h, w);
+    // Squares as products: the backward of pow(x, 2) evaluates pow(x, 1) element by element,
+    // several times slower than the backward of x * x on these volumes.
     if (!volume_sum.defined()) {
       volume_sum = warped + ref_volume;
-      volume_sq_sum = warped.pow(2) + ref_volume.pow(2);
+      volume_sq_sum = warped * warped + ref_volume * ref_volume;
     } else if (GradMode::is_enabled()) {
       volume_sum = volume_sum + warped;
-      volume_sq_sum = volume_sq_sum + warped.pow(2);
+      volume_sq_sum = at::addcmul(volume_sq_sum, warped, warped);
     } else {
       volume_sum.add_(warped);
       volume_sq_sum.addcmul_(warped, warped);
@@ -79,7 +81,8 @@ torch::Tensor VarianceCostVolume(const MvsInput& in, const FeatureFunction& feat
   const double inv_views = 1.0 / static_cast<double>(V);
   // Variance over views: E[x^2] - E[x]^2.
   if (GradMode::is_enabled()) {
-    return volume_sq_sum * inv_views - (volume_sum * inv_views).pow(2);
+    const torch::Tensor mean = volume_sum * inv_views;
+    return at::addcmul(volume_sq_sum * inv_views, mean, mean, -1.0);
   }
   volume_sum.mul_(inv_views);
   return volume_sq_sum.mul_(inv_views).sub_(volume_sum.mul_(volume_sum));

@@ -2,6 +2,7 @@
 // only and forward + backward of L_self (one online adaptation step), for the sizes given.
 #include <CLI/CLI.hpp>
 #include <algorithm>
+#include <map>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -18,6 +19,7 @@
 #include "adaptive_mvs/geometry/warping.h"
 #include "adaptive_mvs/loss/self_supervised_loss.h"
 #include "adaptive_mvs/model/checkpoint.h"
+#include "adaptive_mvs/model/conv3d_kernels.h"
 #include "adaptive_mvs/model/folded_mvs_net.h"
 #include "adaptive_mvs/model/flops.h"
 #include "commands.h"
@@ -41,6 +43,7 @@ struct BenchOptions {
   int repeats = 5;
   int warmup = 1;
   bool backward = true;
+  bool fast_only = false;  // the fast path alone (scaling tables): no reference, no variants
   std::string json;
 };
 
@@ -106,6 +109,30 @@ std::string LoadedBlas() {
   return openblas.empty() ? "none loaded" : openblas;
 }
 
+const char* const kRegularizationLayerNames[] = {"conv0", "conv1", "conv2", "conv3",
+                                                 "conv4", "conv5", "conv6", "conv7^T",
+                                                 "conv9^T", "conv11^T", "prob"};
+
+// Multiply-adds x 2 of each 3D layer at the 1/4-resolution volume of `c`, counting a
+// transposed convolution's real taps only (27 per input voxel and channel pair).
+std::vector<double> RegularizationLayerFlops(const FoldedMvsNet& net, const BenchConfig& c) {
+  std::vector<double> flops;
+  double voxels = static_cast<double>(c.depths) * (c.height / 4) * (c.width / 4);
+  for (const FoldedConv& l : net.regularization_layers()) {
+    const double taps = static_cast<double>(l.weight.size(2) * l.weight.size(3) * l.weight.size(4));
+    const double in_c = static_cast<double>(l.weight.size(l.transposed ? 0 : 1));
+    const double out_c = static_cast<double>(l.weight.size(l.transposed ? 1 : 0));
+    if (l.transposed) {
+      flops.push_back(2 * voxels * taps * in_c * out_c);  // over input voxels
+      voxels *= 8;
+    } else {
+      if (l.stride == 2) voxels /= 8;
+      flops.push_back(2 * voxels * taps * in_c * out_c);
+    }
+  }
+  return flops;
+}
+
 double Median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v.empty() ? 0 : v[v.size() / 2];
@@ -150,34 +177,68 @@ void Run(BenchOptions& o) {
     model->eval();
     ResetPeakRss();
     const double rss_before = PeakRssMiB();
-    const auto fwd = Time(o.warmup, o.repeats, device, [&] {
-      c10::InferenceMode guard;
-      (void)model->forward(input);
-    });
+    std::vector<double> fwd;
+    if (!o.fast_only) {
+      fwd = Time(o.warmup, o.repeats, device, [&] {
+        c10::InferenceMode guard;
+        (void)model->forward(input);
+      });
+    }
     const double fwd_peak = PeakRssMiB();
     const double fwd_median = Median(fwd);
     // The fast path (BatchNorm folded, in-place skips) on the same input, and its largest depth
     // difference from the reference relative to the depth range.
     double fast_median = 0, max_diff = 0, folded_only_median = 0, folded_only_volume_s = 0;
     FoldedProfile profile;
+    std::vector<double> layer_flops;
+    std::map<std::string, double> without_option;  // fast path median with one option off
     if (!o.runtime.half) {
       FoldedInferenceOptions unfused;
       unfused.fused_cost_volume = false;
       const FoldedMvsNet folded_only(*model, unfused);
       FoldedProfile folded_profile;
-      folded_only_median = Median(
-          Time(o.warmup, o.repeats, device, [&] { (void)folded_only.forward(input); }));
-      (void)folded_only.forward(input, &folded_profile);
-      folded_only_volume_s = folded_profile.cost_volume_s - folded_profile.features_s;
+      if (!o.fast_only) {
+        folded_only_median = Median(
+            Time(o.warmup, o.repeats, device, [&] { (void)folded_only.forward(input); }));
+        (void)folded_only.forward(input, &folded_profile);
+        folded_only_volume_s = folded_profile.cost_volume_s - folded_profile.features_s;
+      }
       const FoldedMvsNet folded(*model);
       const auto fast = Time(o.warmup, o.repeats, device, [&] { (void)folded.forward(input); });
       fast_median = Median(fast);
-      (void)folded.forward(input, &profile);
-      c10::InferenceMode guard;
-      const torch::Tensor ref_depth = model->forward(input).depth;
-      const torch::Tensor fast_depth = folded.forward(input).depth;
-      const double range = in_range(input);
-      max_diff = (fast_depth - ref_depth).abs().max().item<double>() / range;
+      // The profile: per-stage and per-layer seconds, averaged over `repeats` passes.
+      for (int i = 0; i < o.repeats; ++i) {
+        FoldedProfile p;
+        (void)folded.forward(input, &p);
+        profile.cost_volume_s += p.cost_volume_s / o.repeats;
+        profile.features_s += p.features_s / o.repeats;
+        profile.regularization_s += p.regularization_s / o.repeats;
+        profile.regression_s += p.regression_s / o.repeats;
+        profile.regularization_layer_s.resize(p.regularization_layer_s.size(), 0.0);
+        for (size_t l = 0; l < p.regularization_layer_s.size(); ++l) {
+          profile.regularization_layer_s[l] += p.regularization_layer_s[l] / o.repeats;
+        }
+      }
+      layer_flops = RegularizationLayerFlops(folded, c);
+      // What each option of the fast path gives: the fast path with one option off.
+      for (const char* option : {"onednn_3d", "split_transposed", "channels_last"}) {
+        if (o.fast_only) break;
+        FoldedInferenceOptions without;
+        if (std::string(option) == "onednn_3d") without.onednn_3d = false;
+        if (std::string(option) == "split_transposed") without.split_transposed = false;
+        if (std::string(option) == "channels_last") without.channels_last = false;
+        const FoldedMvsNet variant(*model, without);
+        without_option[option] = Median(
+            Time(o.warmup, o.repeats, device, [&] { (void)variant.forward(input); }));
+      }
+      if (!o.fast_only) without_option["fused_cost_volume"] = folded_only_median;
+      if (!o.fast_only) {
+        c10::InferenceMode guard;
+        const torch::Tensor ref_depth = model->forward(input).depth;
+        const torch::Tensor fast_depth = folded.forward(input).depth;
+        const double range = in_range(input);
+        max_diff = (fast_depth - ref_depth).abs().max().item<double>() / range;
+      }
     }
     nlohmann::json r = {{"config", c.Name()},
                         {"width", c.width},
@@ -186,12 +247,12 @@ void Run(BenchOptions& o) {
                         {"sources", c.sources},
                         {"forward_seconds", fwd},
                         {"forward_median_s", fwd_median},
-                        {"views_per_s", 1.0 / fwd_median},
+                        {"views_per_s", fwd_median > 0 ? 1.0 / fwd_median : 0.0},
                         {"gflop", flops.total() / 1e9},
                         {"gflop_feature", flops.feature / 1e9},
                         {"gflop_cost_volume", flops.cost_volume / 1e9},
                         {"gflop_regularization", flops.regularization / 1e9},
-                        {"gflops_per_s", flops.total() / 1e9 / fwd_median},
+                        {"gflops_per_s", fwd_median > 0 ? flops.total() / 1e9 / fwd_median : 0.0},
                         {"forward_peak_rss_mib", fwd_peak},
                         {"rss_before_mib", rss_before},
                         {"fast_forward_median_s", fast_median},
@@ -204,48 +265,91 @@ void Run(BenchOptions& o) {
                          {{"cost_volume", profile.cost_volume_s},
                           {"features", profile.features_s},
                           {"regularization", profile.regularization_s},
-                          {"regression", profile.regression_s}}},
+                          {"regression", profile.regression_s},
+                          {"regularization_layers", profile.regularization_layer_s},
+                          {"regularization_layer_gflop", layer_flops}}},
+                        {"fast_without_option_median_s", without_option},
                         {"blas", blas}};
-    double adapt_median = 0, adapt_peak = 0;
+    double adapt_median = 0, adapt_peak = 0, adapt_libtorch_median = 0;
     if (o.backward) {
       model->train();
       ResetPeakRss();
       ForwardOptions options;
       options.synthesize_views = true;
-      const auto adapt = Time(o.warmup, o.repeats, device, [&] {
+      const auto step = [&] {
         model->zero_grad();
         const MvsOutput out = model->forward(input, options);
         SelfSupervisedLoss(out).total.backward();
-      });
+      };
+      const TrainingConvKernels chosen = GetTrainingConvKernels();
+      const auto adapt = Time(o.warmup, o.repeats, device, step);
       adapt_median = Median(adapt);
       adapt_peak = PeakRssMiB();
       r["adapt_step_seconds"] = adapt;
       r["adapt_step_median_s"] = adapt_median;
       r["adapt_peak_rss_mib"] = adapt_peak;
+      if (!o.fast_only && device.is_cpu() && !o.runtime.half) {
+        // The baseline: the same step with LibTorch's own choice of 3D convolution kernels.
+        SetTrainingConvKernels(TrainingConvKernels::kLibTorch);
+        adapt_libtorch_median = Median(Time(o.warmup, o.repeats, device, step));
+        SetTrainingConvKernels(chosen);
+        r["adapt_step_libtorch_kernels_median_s"] = adapt_libtorch_median;
+      }
     }
+    // With --fast-only, the forward columns show the fast path.
+    const double shown = o.fast_only ? fast_median : fwd_median;
     std::printf("%-22s %10.3f %9.2f %10.1f %9.1f %12.0f %10s %10s %9.3f %8.2f %10.2g\n",
-                c.Name().c_str(), fwd_median, 1.0 / fwd_median, flops.total() / 1e9,
-                flops.total() / 1e9 / fwd_median, fwd_peak,
+                c.Name().c_str(), shown, shown > 0 ? 1.0 / shown : 0.0, flops.total() / 1e9,
+                shown > 0 ? flops.total() / 1e9 / shown : 0.0, fwd_peak,
                 o.backward ? std::to_string(adapt_median).substr(0, 6).c_str() : "-",
                 o.backward ? std::to_string(static_cast<int>(adapt_peak)).c_str() : "-",
                 fast_median, fast_median > 0 ? fwd_median / fast_median : 0.0, max_diff);
     if (fast_median > 0) {
       std::printf("%-22s fast path profile: cost volume %.3f s (2D features %.3f s at %.1f GFLOP/s, "
                   "warping + variance %.3f s), 3D regularisation %.3f s (%.1f GFLOP/s), depth "
-                  "regression %.3f s; BatchNorm folded alone (reference cost volume): %.3f s, "
-                  "its warping + variance %.3f s\n", "",
+                  "regression %.3f s", "",
                   profile.cost_volume_s, profile.features_s,
                   flops.feature / 1e9 / std::max(profile.features_s, 1e-9),
                   profile.cost_volume_s - profile.features_s, profile.regularization_s,
                   flops.regularization / 1e9 / std::max(profile.regularization_s, 1e-9),
-                  profile.regression_s, folded_only_median, folded_only_volume_s);
+                  profile.regression_s);
+      if (!o.fast_only) {
+        std::printf("; BatchNorm folded alone (reference cost volume): %.3f s, its warping + "
+                    "variance %.3f s", folded_only_median, folded_only_volume_s);
+      }
+      std::printf("\n");
+      std::string layers;
+      for (size_t l = 0; l < profile.regularization_layer_s.size(); ++l) {
+        char item[96];
+        std::snprintf(item, sizeof(item), "%s%s %.3f s %.0f GF/s", l ? ", " : "",
+                      kRegularizationLayerNames[std::min<size_t>(l, 10)],
+                      profile.regularization_layer_s[l],
+                      l < layer_flops.size()
+                          ? layer_flops[l] / 1e9 / std::max(profile.regularization_layer_s[l], 1e-9)
+                          : 0.0);
+        layers += item;
+      }
+      std::printf("%-22s 3D layers: %s\n", "", layers.c_str());
+      if (!o.fast_only) {
+        std::printf("%-22s fast path with one option off: oneDNN 3D convolutions %.3f s, split "
+                    "transposed %.3f s, channels last %.3f s, fused cost volume %.3f s\n", "",
+                    without_option["onednn_3d"], without_option["split_transposed"],
+                    without_option["channels_last"], without_option["fused_cost_volume"]);
+      }
+    }
+    if (adapt_libtorch_median > 0) {
+      std::printf("%-22s adaptation step %.3f s with oneDNN 3D kernels (model/conv3d_kernels.h) vs "
+                  "%.3f s with LibTorch's choice (%.2fx)\n", "", adapt_median,
+                  adapt_libtorch_median, adapt_libtorch_median / adapt_median);
     }
     std::fflush(stdout);
     results.push_back(r);
   }
   std::printf("peak MiB: resident set of the whole process (CPU); GFLOP counts the forward pass; "
               "fast = BatchNorm folded (model/folded_mvs_net.h), speed-up = fwd s / fast s, max "
-              "dd/rng = largest |depth difference| between the paths / depth range\n");
+              "dd/rng = largest |depth difference| between the paths / depth range%s\n",
+              o.fast_only ? "; --fast-only: fwd s, views/s and GFLOP/s are the fast path's, "
+                            "no reference run" : "");
   if (!o.json.empty()) {
     nlohmann::json doc = {{"device", device.str()},
                           {"threads", at::get_num_threads()},
@@ -270,6 +374,9 @@ void AddBenchCommand(CLI::App& parent) {
   cmd->add_option("--repeats", opts->repeats, "Timed runs per measurement")->capture_default_str();
   cmd->add_option("--warmup", opts->warmup, "Untimed runs first")->capture_default_str();
   cmd->add_flag("!--no-backward", opts->backward, "Skip the forward+backward (adaptation) timing");
+  cmd->add_flag("--fast-only", opts->fast_only,
+                "Time the fast path alone (no reference path, no per-option runs; for scaling "
+                "tables)");
   cmd->add_option("--json", opts->json, "Also write the figures to this JSON file");
   cmd->callback([opts]() { Run(*opts); });
 }

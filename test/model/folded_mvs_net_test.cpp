@@ -93,15 +93,57 @@ TEST(FoldedMvsNetTest, MatchesTheReferenceWithTheDefaultWeightsAndChannelsLast) 
   const double d0 = 0.3, d1 = 20.0;
   const MvsInput in = RandomInput(5, 128, 160, 64, d0, d1);
   for (const bool channels_last : {false, true}) {
-    FoldedInferenceOptions options;
-    options.channels_last = channels_last;
-    const Difference d = Compare(net, in, options);
-    std::printf("default weights, channels_last %d: max |depth difference| %.3g m (%.3g of the "
-                "range), confidence %.3g\n",
-                channels_last, d.depth, d.depth / (d1 - d0), d.confidence);
-    EXPECT_LE(d.depth, 1e-4 * (d1 - d0));
-    EXPECT_LE(d.confidence, 1e-3);
+    for (const bool split : {false, true}) {
+      FoldedInferenceOptions options;
+      options.channels_last = channels_last;
+      options.split_transposed = split;
+      options.onednn_3d = split;  // both off, both on
+      const Difference d = Compare(net, in, options);
+      std::printf("default weights, channels_last %d, split transposed + oneDNN %d: max |depth "
+                  "difference| %.3g m (%.3g of the range), confidence %.3g\n",
+                  channels_last, split, d.depth, d.depth / (d1 - d0), d.confidence);
+      EXPECT_LE(d.depth, 1e-4 * (d1 - d0));
+      EXPECT_LE(d.confidence, 1e-3);
+    }
   }
+}
+
+TEST(FoldedMvsNetTest, SplitTransposedEqualsTheTransposedConvolution) {
+  at::manual_seed(5);
+  // Odd and unequal sizes, so that a parity or axis mix-up cannot cancel out.
+  const at::Tensor x = at::randn({2, 6, 3, 5, 4});
+  for (const bool channels_last : {false, true}) {
+    FoldedConv conv;
+    conv.transposed = true;
+    conv.dims = 3;
+    conv.stride = 2;
+    conv.padding = 1;
+    conv.relu = false;
+    conv.weight = at::randn({6, 7, 3, 3, 3});  // [in, out, k, k, k]
+    conv.bias = at::randn({7});
+    at::Tensor in = x;
+    if (channels_last) {
+      conv.weight = conv.weight.contiguous(at::MemoryFormat::ChannelsLast3d);
+      in = x.contiguous(at::MemoryFormat::ChannelsLast3d);
+    }
+    const at::Tensor expected = conv(in);
+    SplitTransposed(conv);
+    ASSERT_EQ(conv.parity_weights.size(), 8u);
+    for (const bool onednn : {false, true}) {
+      conv.onednn = onednn;
+      const at::Tensor got = conv(in);
+      ASSERT_EQ(got.sizes(), expected.sizes());
+      EXPECT_EQ(got.sizes(), (std::vector<int64_t>{2, 7, 6, 10, 8}));
+      const double diff = (got - expected).abs().max().item<double>();
+      std::printf("channels_last %d, oneDNN %d: max |difference| %.3g (values up to %.3g)\n",
+                  channels_last, onednn, diff, expected.abs().max().item<double>());
+      EXPECT_LE(diff, 1e-4);
+    }
+  }
+  FoldedConv plain;
+  plain.weight = at::randn({7, 6, 3, 3, 3});
+  plain.dims = 3;
+  EXPECT_THROW(SplitTransposed(plain), c10::Error);
 }
 
 TEST(FoldedMvsNetTest, IsASnapshotThatFoldsAgainAfterTheWeightsChange) {

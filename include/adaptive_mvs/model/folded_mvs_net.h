@@ -19,11 +19,22 @@ namespace adaptive_mvs {
 struct FoldedConv {
   torch::Tensor weight, bias;  // BatchNorm folded in
   int64_t stride = 1, padding = 1;
-  bool transposed = false;  // ConvTranspose3d (stride 2, output padding 1)
+  bool transposed = false;  // ConvTranspose3d (kernel 3, stride 2, padding 1, output padding 1)
   bool relu = true;
   int dims = 2;
+  // Transposed only, when set: the 8 ordinary convolutions (kernels 1 or 2 taps per axis) of
+  // its output parities, in the order (d, h, w) = 000, 001, ..., 111 (see SplitTransposed).
+  std::vector<torch::Tensor> parity_weights;
+  bool onednn = false;  // 3D: call oneDNN directly (model/conv3d_kernels.h) where it can run
   torch::Tensor operator()(const torch::Tensor& x) const;
 };
+
+// Rewrites a transposed 3D convolution (kernel 3, stride 2, padding 1, output padding 1) as the
+// 8 ordinary convolutions of its output parities (ParityWeights, model/conv3d_kernels.h): the
+// transposed convolution's arithmetic without its zero-inserted taps, and ordinary
+// convolutions run in oneDNN where LibTorch's transposed one does not. Fills
+// `conv.parity_weights`.
+void SplitTransposed(FoldedConv& conv);
 
 struct FoldedInferenceOptions {
   // Run the 3D regularisation on channels-last (NDHWC) volumes; oneDNN's preferred layout.
@@ -31,6 +42,12 @@ struct FoldedInferenceOptions {
   // Build the variance cost volume with FusedVarianceCostVolume (CPU fp32; other devices and
   // types use the reference VarianceCostVolume).
   bool fused_cost_volume = true;
+  // Run the transposed convolutions of the 3D regularisation as 8 ordinary convolutions each
+  // (SplitTransposed).
+  bool split_transposed = true;
+  // Call oneDNN for every 3D convolution rather than LibTorch's heuristic, which sends small
+  // single volumes to its slow im2col kernel (model/conv3d_kernels.h).
+  bool onednn_3d = true;
 };
 
 // The variance cost volume of VarianceCostVolume (model/mvs_net.h) without a warped volume per
@@ -46,6 +63,7 @@ struct FoldedProfile {
   double features_s = 0;     // of which the 2D feature network (all views)
   double regularization_s = 0;
   double regression_s = 0;
+  std::vector<double> regularization_layer_s;  // per layer: conv0..conv6, conv7, conv9, conv11, prob
 };
 
 class FoldedMvsNet {
@@ -55,10 +73,12 @@ class FoldedMvsNet {
   // Depth and photometric confidence (no prob volume, no view synthesis). Runs without
   // gradients; inputs as MvsNetImpl::forward.
   MvsOutput forward(const MvsInput& input, FoldedProfile* profile = nullptr) const;
+  // The 3D regularisation's layers, in FoldedProfile::regularization_layer_s's order.
+  const std::vector<FoldedConv>& regularization_layers() const { return cost_; }
 
  private:
   torch::Tensor Features(const torch::Tensor& images) const;
-  torch::Tensor Regularize(const torch::Tensor& variance) const;
+  torch::Tensor Regularize(const torch::Tensor& variance, FoldedProfile* profile) const;
 
   std::vector<FoldedConv> feature_;  // conv0..conv6, then the final conv (bias, no ReLU)
   std::vector<FoldedConv> cost_;     // conv0..conv6, conv7, conv9, conv11, prob

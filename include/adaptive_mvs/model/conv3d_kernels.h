@@ -1,0 +1,49 @@
+// Which kernels run the 3D convolutions of the cost regularisation.
+//
+// LibTorch 1.13 sends a CPU convolution to oneDNN only when a heuristic says it pays off; for
+// a batch of one 3D volume it requires batch x channels x depth x height > 20480 and otherwise
+// runs its own im2col + BLAS kernel (`slow_conv3d`), 10-50x slower on these layers (a 16-channel
+// 32x32x40 volume, the 8 -> 1 output layer at 160x128). Transposed 3D convolutions never go to
+// oneDNN (`slow_conv_transpose3d`). These helpers call oneDNN directly and write a transposed
+// convolution (kernel 3, stride 2, padding 1, output padding 1) as the 8 ordinary convolutions
+// of its output parities, which oneDNN runs. Same arithmetic; the results differ from
+// LibTorch's kernels by float rounding only (tests: test/model/conv3d_kernels_test.cpp).
+#pragma once
+
+#include <ATen/core/Tensor.h>
+
+#include <vector>
+
+namespace adaptive_mvs {
+
+// The kernels of the network while gradients are recorded (online adaptation, `amvs train`):
+// kOneDnn (default) or kLibTorch (LibTorch's own choice, as the modules' forward). The eval
+// forward without gradients (the reference inference path) always uses LibTorch's choice; the
+// fast inference path (model/folded_mvs_net.h) has its own option. Process-wide.
+enum class TrainingConvKernels { kOneDnn, kLibTorch };
+void SetTrainingConvKernels(TrainingConvKernels kernels);
+TrainingConvKernels GetTrainingConvKernels();
+// True when the network being run records gradients and kOneDnn is chosen and usable for x.
+bool UseOneDnnForTraining(const at::Tensor& x);
+
+// oneDNN can run a convolution on x: a CPU fp32 dense tensor and a LibTorch built with it.
+bool OneDnnUsable(const at::Tensor& x);
+
+// 3D convolution through oneDNN (x [B,C,D,H,W], weight [out,in,k,k,k], bias [out] or undefined;
+// differentiable). Requires OneDnnUsable(x).
+at::Tensor OneDnnConv3d(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias,
+                        int64_t stride, int64_t padding);
+
+// The 8 ordinary convolution weights of a transposed convolution's output parities, from its
+// weight [in,out,3,3,3] (differentiable), in the order (d, h, w) = 000, 001, ..., 111. Along
+// an axis, output o = 2 i - 1 + k (tap k of input i): even outputs o = 2m take tap 1 of input
+// m; odd outputs o = 2m + 1 take tap 2 of input m and tap 0 of input m + 1.
+std::vector<at::Tensor> ParityWeights(const at::Tensor& transposed_weight);
+
+// The transposed convolution (kernel 3, stride 2, padding 1, output padding 1) from its parity
+// weights: [B,in,D,H,W] -> [B,out,2D,2H,2W]. oneDNN when usable, LibTorch's conv3d otherwise.
+// Differentiable in x, the weights and the bias.
+at::Tensor ParityTransposedConv3d(const at::Tensor& x, const std::vector<at::Tensor>& parity_weights,
+                                  const at::Tensor& bias);
+
+}  // namespace adaptive_mvs
