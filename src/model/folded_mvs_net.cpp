@@ -224,26 +224,79 @@ torch::Tensor FoldedMvsNet::Features(const torch::Tensor& images) const {
   return x;
 }
 
+torch::Tensor FoldedMvsNet::Layer(size_t i, const torch::Tensor& x, FoldedProfile* profile) const {
+  if (!profile) return cost_[i](x);
+  const auto t0 = Clock::now();
+  torch::Tensor y = cost_[i](x);
+  profile->regularization_layer_s[i] += Since(t0);
+  return y;
+}
+
 torch::Tensor FoldedMvsNet::Regularize(const torch::Tensor& variance,
                                        FoldedProfile* profile) const {
   torch::Tensor v = variance;
   v = options_.channels_last ? v.contiguous(at::MemoryFormat::ChannelsLast3d) : v.contiguous();
-  if (profile) profile->regularization_layer_s.assign(cost_.size(), 0.0);
-  const auto layer = [&](size_t i, const torch::Tensor& x) {
-    if (!profile) return cost_[i](x);
-    const auto t0 = Clock::now();
-    torch::Tensor y = cost_[i](x);
-    profile->regularization_layer_s[i] = Since(t0);
-    return y;
+  return RegularizeFrom(Layer(0, v, profile), profile);
+}
+
+torch::Tensor FoldedMvsNet::RegularizeFrom(const torch::Tensor& c0, FoldedProfile* profile) const {
+  const torch::Tensor c2 = Layer(2, Layer(1, c0, profile), profile);
+  const torch::Tensor c4 = Layer(4, Layer(3, c2, profile), profile);
+  torch::Tensor x = Layer(6, Layer(5, c4, profile), profile);
+  x = Layer(7, x, profile).add_(c4);
+  x = Layer(8, x, profile).add_(c2);
+  x = Layer(9, x, profile).add_(c0);
+  return Layer(10, x, profile).squeeze(1).contiguous();
+}
+
+torch::Tensor FoldedMvsNet::ChunkedFirstLayer(const MvsInput& in, FoldedProfile* profile) const {
+  const int64_t V = in.images.size(1), D = in.depth_values.size(1);
+  // The 2D features of every view, once; the slices' cost volumes look them up by view.
+  const auto f0 = Clock::now();
+  std::vector<torch::Tensor> views, feats;
+  for (int64_t v = 0; v < V; ++v) {
+    views.push_back(in.images.select(1, v));
+    feats.push_back(Features(views.back()));
+  }
+  if (profile) profile->features_s = Since(f0);
+  const FeatureFunction cached = [&](const torch::Tensor& x) {
+    for (size_t v = 0; v < views.size(); ++v) {
+      if (x.data_ptr() == views[v].data_ptr()) return feats[v];
+    }
+    return Features(x);
   };
-  const torch::Tensor c0 = layer(0, v);
-  const torch::Tensor c2 = layer(2, layer(1, c0));
-  const torch::Tensor c4 = layer(4, layer(3, c2));
-  torch::Tensor x = layer(6, layer(5, c4));
-  x = layer(7, x).add_(c4);
-  x = layer(8, x).add_(c2);
-  x = layer(9, x).add_(c0);
-  return layer(10, x).squeeze(1).contiguous();
+  const FoldedConv& first = cost_[0];
+  TORCH_CHECK(!first.transposed && first.stride == 1 && first.padding == 1 &&
+                  first.weight.size(2) == 3,
+              "the first 3D layer is expected to be a 3x3x3 convolution with stride 1");
+  torch::Tensor c0;
+  const int64_t grid = in.images.size(3) / FeatureNetImpl::kStride * (in.images.size(4) / FeatureNetImpl::kStride);
+  const int64_t chunk = options_.depth_chunk > 0
+                            ? options_.depth_chunk
+                            : std::max<int64_t>(1, 8 * 80 * 64 / std::max<int64_t>(1, grid));
+  for (int64_t lo = 0; lo < D; lo += chunk) {
+    const int64_t hi = std::min(D, lo + chunk);
+    const int64_t a = std::max<int64_t>(0, lo - 1), b = std::min(D, hi + 1);  // with the halo
+    MvsInput part = in;
+    part.depth_values = in.depth_values.slice(1, a, b);
+    torch::Tensor v = FusedVarianceCostVolume(part, cached);  // [B,C,b-a,H,W], channels last
+    v = options_.channels_last ? v.contiguous(at::MemoryFormat::ChannelsLast3d) : v.contiguous();
+    // Zero hypotheses beyond the ends of the volume, as the whole-volume convolution's padding.
+    if (a == lo || b == hi) v = at::constant_pad_nd(v, {0, 0, 0, 0, a == lo ? 1 : 0, b == hi ? 1 : 0});
+    const auto t0 = Clock::now();
+    torch::Tensor y =
+        first.onednn && OneDnnUsable(v)
+            ? at::mkldnn_convolution(v, first.weight, first.bias, {0, 1, 1}, {1, 1, 1}, {1, 1, 1}, 1)
+            : at::conv3d(v, first.weight, first.bias, {1, 1, 1}, {0, 1, 1});
+    y.relu_();
+    if (!c0.defined()) {
+      c0 = at::empty({y.size(0), y.size(1), D, y.size(3), y.size(4)}, y.options(),
+                     y.suggest_memory_format());
+    }
+    c0.slice(2, lo, hi).copy_(y);
+    if (profile) profile->regularization_layer_s[0] += Since(t0);
+  }
+  return c0;
 }
 
 MvsOutput FoldedMvsNet::forward(const MvsInput& in, FoldedProfile* profile) const {
@@ -252,22 +305,40 @@ MvsOutput FoldedMvsNet::forward(const MvsInput& in, FoldedProfile* profile) cons
               in.images.scalar_type(), " but the folded weights are ",
               feature_.front().weight.scalar_type());
   c10::InferenceMode guard;
-  auto t0 = Clock::now();
-  double features_s = 0;
-  const auto volume = options_.fused_cost_volume ? FusedVarianceCostVolume : VarianceCostVolume;
-  const torch::Tensor variance = volume(in, [&](const torch::Tensor& x) {
-    const auto f0 = Clock::now();
-    torch::Tensor f = Features(x);
-    features_s += Since(f0);
-    return f;
-  });
   if (profile) {
-    profile->cost_volume_s = Since(t0);
-    profile->features_s = features_s;
+    *profile = FoldedProfile();
+    profile->regularization_layer_s.assign(cost_.size(), 0.0);
   }
-  t0 = Clock::now();
-  const torch::Tensor cost = Regularize(variance, profile);
-  if (profile) profile->regularization_s = Since(t0);
+  auto t0 = Clock::now();
+  torch::Tensor cost;
+  const bool fused = options_.fused_cost_volume && in.images.device().is_cpu() &&
+                     in.images.scalar_type() == at::kFloat;
+  if (fused && options_.depth_chunk != 0) {
+    const torch::Tensor c0 = ChunkedFirstLayer(in, profile);
+    if (profile) {
+      // The slices' first layer counts as regularisation, the rest as cost volume.
+      profile->cost_volume_s = Since(t0) - profile->regularization_layer_s[0];
+    }
+    t0 = Clock::now();
+    cost = RegularizeFrom(c0, profile);
+    if (profile) profile->regularization_s = Since(t0) + profile->regularization_layer_s[0];
+  } else {
+    double features_s = 0;
+    const auto volume = options_.fused_cost_volume ? FusedVarianceCostVolume : VarianceCostVolume;
+    const torch::Tensor variance = volume(in, [&](const torch::Tensor& x) {
+      const auto f0 = Clock::now();
+      torch::Tensor f = Features(x);
+      features_s += Since(f0);
+      return f;
+    });
+    if (profile) {
+      profile->cost_volume_s = Since(t0);
+      profile->features_s = features_s;
+    }
+    t0 = Clock::now();
+    cost = Regularize(variance, profile);
+    if (profile) profile->regularization_s = Since(t0);
+  }
   t0 = Clock::now();
   MvsOutput out;
   RegressDepth(cost, in.depth_values, false, &out);

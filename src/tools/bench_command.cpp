@@ -221,9 +221,10 @@ void Run(BenchOptions& o) {
       }
       layer_flops = RegularizationLayerFlops(folded, c);
       // What each option of the fast path gives: the fast path with one option off.
-      for (const char* option : {"onednn_3d", "split_transposed", "channels_last"}) {
+      for (const char* option : {"depth_chunk", "onednn_3d", "split_transposed", "channels_last"}) {
         if (o.fast_only) break;
         FoldedInferenceOptions without;
+        if (std::string(option) == "depth_chunk") without.depth_chunk = 0;
         if (std::string(option) == "onednn_3d") without.onednn_3d = false;
         if (std::string(option) == "split_transposed") without.split_transposed = false;
         if (std::string(option) == "channels_last") without.channels_last = false;
@@ -331,8 +332,9 @@ void Run(BenchOptions& o) {
       }
       std::printf("%-22s 3D layers: %s\n", "", layers.c_str());
       if (!o.fast_only) {
-        std::printf("%-22s fast path with one option off: oneDNN 3D convolutions %.3f s, split "
-                    "transposed %.3f s, channels last %.3f s, fused cost volume %.3f s\n", "",
+        std::printf("%-22s fast path with one option off: depth slices %.3f s, oneDNN 3D "
+                    "convolutions %.3f s, split transposed %.3f s, channels last %.3f s, fused "
+                    "cost volume %.3f s\n", "", without_option["depth_chunk"],
                     without_option["onednn_3d"], without_option["split_transposed"],
                     without_option["channels_last"], without_option["fused_cost_volume"]);
       }

@@ -106,6 +106,18 @@ TEST(FoldedMvsNetTest, MatchesTheReferenceWithTheDefaultWeightsAndChannelsLast) 
       EXPECT_LE(d.confidence, 1e-3);
     }
   }
+  // The cost volume and first layer in slices of hypotheses: none, automatic (the default), a
+  // ragged last slice (64 = 12 x 5 + 4), and single hypotheses.
+  for (const int64_t chunk : {0, -1, 5, 1}) {
+    FoldedInferenceOptions options;
+    options.depth_chunk = chunk;
+    const Difference d = Compare(net, in, options);
+    std::printf("default weights, depth chunk %ld: max |depth difference| %.3g m (%.3g of the "
+                "range), confidence %.3g\n",
+                static_cast<long>(chunk), d.depth, d.depth / (d1 - d0), d.confidence);
+    EXPECT_LE(d.depth, 1e-4 * (d1 - d0));
+    EXPECT_LE(d.confidence, 1e-3);
+  }
 }
 
 TEST(FoldedMvsNetTest, SplitTransposedEqualsTheTransposedConvolution) {

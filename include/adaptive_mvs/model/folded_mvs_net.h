@@ -48,6 +48,13 @@ struct FoldedInferenceOptions {
   // Call oneDNN for every 3D convolution rather than LibTorch's heuristic, which sends small
   // single volumes to its slow im2col kernel (model/conv3d_kernels.h).
   bool onednn_3d = true;
+  // With the fused cost volume: build the variance volume and run the first 3D layer on it in
+  // slices of this many hypotheses (plus one on either side for the 3x3x3 kernel), so that the
+  // 32-channel volume is never held whole: at 320x256/D=64 it is 42 MB, and both the kernel and
+  // oneDNN run several times slower once it no longer fits the caches. 0: the whole volume;
+  // -1: automatic, 8 hypotheses per slice at a 80x64 feature grid (320x256 input), fewer for
+  // larger grids, so that a slice stays near 5 MB.
+  int64_t depth_chunk = -1;
 };
 
 // The variance cost volume of VarianceCostVolume (model/mvs_net.h) without a warped volume per
@@ -79,6 +86,11 @@ class FoldedMvsNet {
  private:
   torch::Tensor Features(const torch::Tensor& images) const;
   torch::Tensor Regularize(const torch::Tensor& variance, FoldedProfile* profile) const;
+  // Layers 1.. of the regularisation from the first layer's output.
+  torch::Tensor RegularizeFrom(const torch::Tensor& c0, FoldedProfile* profile) const;
+  torch::Tensor Layer(size_t i, const torch::Tensor& x, FoldedProfile* profile) const;
+  // The fused cost volume and the first 3D layer, slice by slice (depth_chunk).
+  torch::Tensor ChunkedFirstLayer(const MvsInput& input, FoldedProfile* profile) const;
 
   std::vector<FoldedConv> feature_;  // conv0..conv6, then the final conv (bias, no ReLU)
   std::vector<FoldedConv> cost_;     // conv0..conv6, conv7, conv9, conv11, prob
