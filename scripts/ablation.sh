@@ -59,7 +59,12 @@ target=(--train "$data/target_ft" --val "$data/target_eval")
 
 run() {  # run NAME ARGS...: skipped when its summary exists (the script resumes where it stopped)
   local name=$1; shift
-  if [ -f "$out/$name/summary.json" ]; then echo "== $name: done before"; return; fi
+  # Done when its summary says all steps ran (an interrupted run also writes a summary).
+  if [ -f "$out/$name/summary.json" ] && /usr/bin/python3 -c "import json, sys
+s = json.load(open(sys.argv[1])); sys.exit(0 if s['steps'] >= s['iterations'] else 1)" \
+      "$out/$name/summary.json"; then
+    echo "== $name: done before"; return
+  fi
   echo "== $name"
   mkdir -p "$(dirname "$out/$name")"
   local t0=$(date +%s)
