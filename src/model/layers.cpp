@@ -1,6 +1,7 @@
 #include "adaptive_mvs/model/layers.h"
 
 #include <torch/nn/functional/activation.h>
+#include <torch/version.h>
 
 #include "adaptive_mvs/model/conv3d_kernels.h"
 
@@ -31,7 +32,11 @@ ConvBnRelu3dImpl::ConvBnRelu3dImpl(int64_t in, int64_t out, int64_t kernel, int6
 torch::Tensor ConvBnRelu3dImpl::forward(const torch::Tensor& x) {
   if (UseOneDnnForTraining(x)) {  // model/conv3d_kernels.h: LibTorch would pick slow_conv3d
     const auto& o = conv->options;
+#if TORCH_VERSION_MAJOR > 2 || (TORCH_VERSION_MAJOR == 2 && TORCH_VERSION_MINOR >= 1)
+    const int64_t padding = std::get<torch::ExpandingArray<3>>(o.padding())->at(0);  // std::variant
+#else
     const int64_t padding = c10::get<torch::ExpandingArray<3>>(o.padding())->at(0);
+#endif
     const torch::Tensor y = OneDnnConv3d(x, conv->weight, o.bias() ? conv->bias : torch::Tensor(),
                                          o.stride()->at(0), padding);
     return bn->forward(y).relu_();
