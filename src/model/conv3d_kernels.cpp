@@ -60,31 +60,28 @@ std::vector<at::Tensor> ParityWeights(const at::Tensor& transposed_weight) {
 }
 
 at::Tensor ParityTransposedConv3d(const at::Tensor& x, const std::vector<at::Tensor>& parity_weights,
-                                  const at::Tensor& bias) {
+                                  const at::Tensor& bias, bool use_onednn) {
   TORCH_CHECK(x.dim() == 5 && parity_weights.size() == 8,
               "ParityTransposedConv3d expects [B,C,D,H,W] and 8 parity weights");
-  const int64_t B = x.size(0), D = x.size(2), H = x.size(3), W = x.size(4);
-  const int64_t out = parity_weights[0].size(0);
-  const bool onednn = OneDnnUsable(x);
+  const int64_t D = x.size(2), H = x.size(3), W = x.size(4);
+  const bool onednn = use_onednn && OneDnnUsable(x);
   // An odd output's second tap reads input m + 1: pad one zero at the end of each axis.
   const at::Tensor padded = at::constant_pad_nd(x, {0, 1, 0, 1, 0, 1});
-  std::vector<at::Tensor> parts;
-  parts.reserve(8);
+  // Each parity is written into its interleaved positions (differentiable: copy into views).
+  at::Tensor y = at::empty({x.size(0), parity_weights[0].size(0), 2 * D, 2 * H, 2 * W},
+                           x.options(), x.suggest_memory_format());
   int index = 0;
   for (int64_t pd = 0; pd < 2; ++pd) {
     for (int64_t ph = 0; ph < 2; ++ph) {
       for (int64_t pw = 0; pw < 2; ++pw) {
         const at::Tensor in = padded.slice(2, 0, D + pd).slice(3, 0, H + ph).slice(4, 0, W + pw);
         const at::Tensor& w = parity_weights[index++];
-        parts.push_back(onednn ? OneDnnConv3d(in, w, bias, 1, 0) : at::conv3d(in, w, bias));
+        const at::Tensor part = onednn ? OneDnnConv3d(in, w, bias, 1, 0) : at::conv3d(in, w, bias);
+        y.slice(2, pd, 2 * D, 2).slice(3, ph, 2 * H, 2).slice(4, pw, 2 * W, 2).copy_(part);
       }
     }
   }
-  // Interleave: [2(d), 2(h), 2(w), B, out, D, H, W] -> [B, out, D, 2, H, 2, W, 2].
-  const at::MemoryFormat format = x.suggest_memory_format();
-  at::Tensor y = at::stack(parts).view({2, 2, 2, B, out, D, H, W});
-  y = y.permute({3, 4, 5, 0, 6, 1, 7, 2}).reshape({B, out, 2 * D, 2 * H, 2 * W});
-  return y.contiguous(format);
+  return y;
 }
 
 }  // namespace adaptive_mvs

@@ -166,24 +166,7 @@ torch::Tensor FoldedConv::operator()(const torch::Tensor& x) const {
             ? OneDnnConv3d(x, weight, bias, stride, padding)
             : at::conv3d(x, weight, bias, {stride, stride, stride}, {padding, padding, padding});
   } else if (!parity_weights.empty()) {
-    // The 8 output parities as ordinary convolutions over the input padded by one at the end
-    // of each axis (an odd output's second tap reads input m + 1).
-    const int64_t D = x.size(2), H = x.size(3), W = x.size(4);
-    const torch::Tensor padded = at::constant_pad_nd(x, {0, 1, 0, 1, 0, 1});
-    y = at::empty({x.size(0), bias.size(0), 2 * D, 2 * H, 2 * W}, x.options(),
-                  x.suggest_memory_format());
-    int index = 0;
-    for (int64_t pd = 0; pd < 2; ++pd) {
-      for (int64_t ph = 0; ph < 2; ++ph) {
-        for (int64_t pw = 0; pw < 2; ++pw) {
-          const torch::Tensor in = padded.slice(2, 0, D + pd).slice(3, 0, H + ph).slice(4, 0, W + pw);
-          const torch::Tensor& w = parity_weights[index++];
-          const torch::Tensor part =
-              onednn && OneDnnUsable(in) ? OneDnnConv3d(in, w, bias, 1, 0) : at::conv3d(in, w, bias);
-          y.slice(2, pd, 2 * D, 2).slice(3, ph, 2 * H, 2).slice(4, pw, 2 * W, 2).copy_(part);
-        }
-      }
-    }
+    y = ParityTransposedConv3d(x, parity_weights, bias, onednn);
   } else {
     y = at::conv_transpose3d(x, weight, bias, {stride, stride, stride},
                              {padding, padding, padding}, {1, 1, 1});
