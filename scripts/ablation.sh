@@ -71,7 +71,7 @@ s = json.load(open(sys.argv[1])); sys.exit(0 if s['steps'] >= s['iterations'] el
   local resume=()
   [ -f "$out/$name/train_state.pt" ] && resume=(--resume)  # a run stopped part-way continues
   "$AMVS" train "$@" "${resume[@]}" --out "$out/$name" >> "$out/$name.log" 2>&1 || { echo "$name failed, see $out/$name.log"; tail -5 "$out/$name.log"; exit 1; }
-  echo "   $(( $(date +%s) - t0 )) s, $(grep -m1 'last validation' "$out/$name.log" || true)"
+  echo "   $(( $(date +%s) - t0 )) s, $(grep 'last validation' "$out/$name.log" | tail -1 || true)"
 }
 
 for seed in $SEEDS; do

@@ -1,4 +1,5 @@
 #include "adaptive_mvs/learn/online_adapter.h"
+#include "adaptive_mvs/learn/worker_thread.h"
 
 #include <ATen/Parallel.h>
 #include <torch/nn/utils/clip_grad.h>
@@ -102,6 +103,8 @@ void OnlineAdapter::ApplyTrainMode() {
 }
 
 void OnlineAdapter::AddWindow(const TrainingExample& window) {
+  // The window was made on the caller's stream (CUDA); the worker reads it on its own.
+  SynchronizeCurrentStream(device_);
   std::lock_guard<std::mutex> lock(mutex_);
   ++windows_seen_;
   if (windows_seen_ % config_.holdout_every == 0) {
@@ -136,6 +139,13 @@ void OnlineAdapter::WorkerLoop() {
   // Per-thread with OpenMP: this worker's thread count does not change inference's.
   at::set_num_threads(config_.threads > 0 ? config_.threads
                                           : static_cast<int>(std::thread::hardware_concurrency()));
+  const WorkerStream stream(device_);  // CUDA: steps on a stream of their own
+  const std::string nice_error = NiceCallingThread(config_.nice);
+  if (!nice_error.empty()) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stats_.last_event = "adaptation_nice " + std::to_string(config_.nice) +
+                        " not applied (" + nice_error + "); the worker runs at normal priority";
+  }
   while (true) {
     {
       std::unique_lock<std::mutex> lock(mutex_);
@@ -343,6 +353,8 @@ void OnlineAdapter::Publish() {
     stats_.weights_version = version_;
     cb = publish_;
   }
+  // CUDA: the copies are complete before inference reads them on its stream.
+  SynchronizeCurrentStream(device_);
   if (cb) cb(published);
 }
 

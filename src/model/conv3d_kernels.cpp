@@ -4,6 +4,9 @@
 #include <ATen/Config.h>
 #include <c10/core/GradMode.h>
 
+#include <torch/csrc/autograd/custom_function.h>
+
+#include <array>
 #include <atomic>
 
 namespace adaptive_mvs {
@@ -27,9 +30,10 @@ bool UseOneDnnForTraining(const at::Tensor& x) {
          OneDnnUsable(x);
 }
 
-at::Tensor OneDnnConv3d(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias,
-                        int64_t stride, int64_t padding) {
-  TORCH_CHECK(x.dim() == 5 && weight.dim() == 5, "OneDnnConv3d expects 5-D input and weight");
+namespace {
+
+at::Tensor OneDnnForward(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias,
+                         int64_t stride, int64_t padding) {
   // oneDNN wants input and weight in the same layout.
   const at::MemoryFormat format = x.suggest_memory_format();
   const at::Tensor w = weight.suggest_memory_format() == format ? weight : weight.contiguous(format);
@@ -37,6 +41,85 @@ at::Tensor OneDnnConv3d(const at::Tensor& x, const at::Tensor& weight, const at:
                                 bias.defined() ? c10::optional<at::Tensor>(bias) : c10::nullopt,
                                 {padding, padding, padding}, {stride, stride, stride}, {1, 1, 1},
                                 1);
+}
+
+// Volumes of at most this many voxels get their weight gradient from 27 matrix products (one
+// per tap); larger ones from oneDNN. On a 2-core AVX-512 machine oneDNN's weight gradient took
+// 161 ms for a 16 -> 16 channel 32x32x40 volume where the products took 21 ms, and 39 ms for
+// the 8 -> 1 output layer at 64x64x80 where they took 115 ms.
+constexpr int64_t kTapProductsMaxVoxels = 65536;
+
+// The weight gradient of a 3x3x3, stride 1, padding 1 convolution:
+// dW[o, i, k] = sum over batch and voxels p of dY[o, p] X[i, p + k - 1].
+at::Tensor WeightGradient(const at::Tensor& x, const at::Tensor& grad_y, const at::Tensor& weight) {
+  const int64_t B = x.size(0), in = x.size(1), D = x.size(2), H = x.size(3), W = x.size(4);
+  const int64_t out = grad_y.size(1), voxels = D * H * W;
+  if (voxels > kTapProductsMaxVoxels) {
+    return std::get<1>(at::convolution_backward(grad_y, x, weight, c10::nullopt, {1, 1, 1},
+                                                {1, 1, 1}, {1, 1, 1}, false, {0, 0, 0}, 1,
+                                                {false, true, false}));
+  }
+  const at::Tensor padded = at::constant_pad_nd(x, {1, 1, 1, 1, 1, 1});
+  const at::Tensor dy = grad_y.reshape({B, out, voxels});
+  at::Tensor grad_w = at::empty({out, in, 3, 3, 3}, weight.options());
+  for (int64_t a = 0; a < 3; ++a) {
+    for (int64_t b = 0; b < 3; ++b) {
+      for (int64_t c = 0; c < 3; ++c) {
+        const at::Tensor shifted =
+            padded.slice(2, a, a + D).slice(3, b, b + H).slice(4, c, c + W).reshape({B, in, voxels});
+        grad_w.select(4, c).select(3, b).select(2, a).copy_(
+            at::matmul(dy, shifted.transpose(1, 2)).sum(0));
+      }
+    }
+  }
+  return grad_w;
+}
+
+// A 3x3x3 convolution with stride 1 and padding 1 through oneDNN, with its own backward:
+// LibTorch 1.13's oneDNN backward took 160 ms for the input gradient of a 16-channel 32x32x40
+// volume that a forward convolution computes in 2 ms. The input gradient of such a
+// convolution is the convolution of the output gradient with the weights flipped in space and
+// with input and output channels swapped.
+class StrideOneConv3d : public torch::autograd::Function<StrideOneConv3d> {
+ public:
+  static at::Tensor forward(torch::autograd::AutogradContext* ctx, const at::Tensor& x,
+                            const at::Tensor& weight, const c10::optional<at::Tensor>& bias) {
+    ctx->save_for_backward({x, weight});
+    ctx->saved_data["bias"] = bias.has_value();
+    return OneDnnForward(x, weight, bias.value_or(at::Tensor()), 1, 1);
+  }
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const at::Tensor& x = saved[0];
+    const at::Tensor& weight = saved[1];
+    const at::Tensor grad_y = grads[0].contiguous();
+    at::Tensor grad_x, grad_w, grad_b;
+    if (ctx->needs_input_grad(0)) {
+      grad_x = OneDnnForward(grad_y, weight.flip({2, 3, 4}).transpose(0, 1).contiguous(),
+                             at::Tensor(), 1, 1);
+    }
+    if (ctx->needs_input_grad(1)) grad_w = WeightGradient(x.contiguous(), grad_y, weight);
+    if (ctx->saved_data["bias"].toBool() && ctx->needs_input_grad(2)) {
+      grad_b = grad_y.sum({0, 2, 3, 4});
+    }
+    return {grad_x, grad_w, grad_b};
+  }
+};
+
+}  // namespace
+
+at::Tensor OneDnnConv3d(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias,
+                        int64_t stride, int64_t padding) {
+  TORCH_CHECK(x.dim() == 5 && weight.dim() == 5, "OneDnnConv3d expects 5-D input and weight");
+  if (at::GradMode::is_enabled() && stride == 1 && padding == 1 && weight.size(2) == 3 &&
+      weight.size(3) == 3 && weight.size(4) == 3 &&
+      (x.requires_grad() || weight.requires_grad() || (bias.defined() && bias.requires_grad()))) {
+    // An absent bias as nullopt: autograd cannot record an undefined tensor as an input.
+    return StrideOneConv3d::apply(
+        x, weight, bias.defined() ? c10::optional<at::Tensor>(bias) : c10::nullopt);
+  }
+  return OneDnnForward(x, weight, bias, stride, padding);
 }
 
 std::vector<at::Tensor> ParityWeights(const at::Tensor& transposed_weight) {

@@ -8,6 +8,10 @@
 #include <torch/nn/modules/conv.h>
 
 #include <ATen/Parallel.h>
+#include <torch/csrc/autograd/custom_function.h>
+
+#include <algorithm>
+#include <atomic>
 
 #include <chrono>
 #include <cmath>
@@ -64,91 +68,246 @@ FoldedConv FoldUp(torch::nn::Sequential& up) {
 }
 
 
-// Adds one source's plane-sweep samples to the running sums of the variance cost volume:
-// for every hypothesis d and reference pixel (x, y) the source point is d * A [x y 1]^T + b
-// (A = K_src R K_ref^-1, b = K_src t, at the feature grid), bilinearly sampled with zero
-// padding as grid_sampler(align_corners=true) does, all C channels of a source pixel read from
-// one place (src is [Hs, Ws, C]); sum and sq are [D, H, W, C] (channels last: every write
-// contiguous). Never materialises the warped volume.
-void AccumulateSource(const float* src, int64_t Hs, int64_t Ws, int64_t C, const double* A,
-                      const double* b, const float* depths, int64_t D, int64_t H, int64_t W,
-                      float* sum, float* sq) {
-  at::parallel_for(0, D * H, 1, [&](int64_t begin, int64_t end) {
-    std::vector<float> acc(C);
+// Bilinear taps of one source sample: the point d * (A [x y 1]^T) + b (A = K_src R K_ref^-1,
+// b = K_src t, at the feature grid), sampled with zero padding as grid_sampler(align_corners=
+// true) does. Writes up to 4 (offset into the Hs x Ws grid, weight) pairs and returns their
+// number; none for a point behind the source camera or outside the image.
+int SourceTaps(const double* A, const double* b, double depth, int64_t x, int64_t y, int64_t Hs,
+               int64_t Ws, int64_t* offset, float* weight) {
+  const double X = depth * (A[0] * x + A[1] * y + A[2]) + b[0];
+  const double Y = depth * (A[3] * x + A[4] * y + A[5]) + b[1];
+  const double Z = depth * (A[6] * x + A[7] * y + A[8]) + b[2];
+  if (!(Z > 1e-6)) return 0;
+  const double u = X / Z, v = Y / Z;
+  if (!(u > -1.0 && v > -1.0 && u < static_cast<double>(Ws) && v < static_cast<double>(Hs))) {
+    return 0;
+  }
+  const int64_t x0 = static_cast<int64_t>(std::floor(u));
+  const int64_t y0 = static_cast<int64_t>(std::floor(v));
+  const float fx = static_cast<float>(u - x0), fy = static_cast<float>(v - y0);
+  const float w[4] = {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy};
+  const int64_t xs[4] = {x0, x0 + 1, x0, x0 + 1}, ys[4] = {y0, y0, y0 + 1, y0 + 1};
+  int n = 0;
+  for (int k = 0; k < 4; ++k) {
+    if (xs[k] < 0 || xs[k] >= Ws || ys[k] < 0 || ys[k] >= Hs) continue;
+    offset[n] = ys[k] * Ws + xs[k];
+    weight[n] = w[k];
+    ++n;
+  }
+  return n;
+}
+
+// The geometry and the views of one batch element of the fused cost volume.
+struct FusedViews {
+  const float* feats;     // [V, H, W, C]: view 0 is the reference; channels last
+  const double* A;        // [V, 9]; row 0 unused
+  const double* b;        // [V, 3]; row 0 unused
+  const float* depths;    // [D]
+  int64_t V, D, H, W, C;
+};
+
+// Samples every source at hypothesis d and reference pixel (x, y): vals [V, C] (row 0 the
+// reference feature, a source without taps all zeros), taps [V] with their offsets/weights.
+void SampleViews(const FusedViews& f, int64_t d, int64_t y, int64_t x, float* vals, int* taps,
+                 int64_t* offsets, float* weights) {
+  const int64_t C = f.C, plane = f.H * f.W * C;
+  std::copy_n(f.feats + (y * f.W + x) * C, C, vals);
+  for (int64_t v = 1; v < f.V; ++v) {
+    float* a = vals + v * C;
+    std::fill_n(a, C, 0.0f);
+    taps[v] = SourceTaps(f.A + 9 * v, f.b + 3 * v, f.depths[d], x, y, f.H, f.W, offsets + 4 * v,
+                         weights + 4 * v);
+    const float* src = f.feats + v * plane;
+    for (int k = 0; k < taps[v]; ++k) {
+      const float* p = src + offsets[4 * v + k] * C;
+      const float wk = weights[4 * v + k];
+      for (int64_t c = 0; c < C; ++c) a[c] += wk * p[c];
+    }
+  }
+}
+
+// Element strides of a [C, D, H, W] volume of one batch element, in any memory layout.
+struct VolumeStrides {
+  int64_t c, d, y, x;
+  int64_t operator()(int64_t ch, int64_t d_, int64_t y_, int64_t x_) const {
+    return ch * c + d_ * d + y_ * y + x_ * x;
+  }
+};
+
+VolumeStrides StridesOf(const torch::Tensor& volume /*[C,D,H,W]*/) {
+  return {volume.stride(0), volume.stride(1), volume.stride(2), volume.stride(3)};
+}
+
+// The variance over views E[x^2] - E[x]^2 of every hypothesis, pixel and channel, written once
+// into out [C, D, H, W] (strides `so`); no warped volume and no running sums are held.
+void VarianceForward(const FusedViews& f, float* out, const VolumeStrides& so) {
+  const float inv_views = 1.0f / static_cast<float>(f.V);
+  at::parallel_for(0, f.D * f.H, 1, [&](int64_t begin, int64_t end) {
+    std::vector<float> vals(f.V * f.C), weights(4 * f.V);
+    std::vector<int64_t> offsets(4 * f.V);
+    std::vector<int> taps(f.V);
     for (int64_t row = begin; row < end; ++row) {
-      const int64_t d = row / H, y = row % H;
-      const double depth = depths[d];
-      for (int64_t x = 0; x < W; ++x) {
-        const double X = depth * (A[0] * x + A[1] * y + A[2]) + b[0];
-        const double Y = depth * (A[3] * x + A[4] * y + A[5]) + b[1];
-        const double Z = depth * (A[6] * x + A[7] * y + A[8]) + b[2];
-        if (!(Z > 1e-6)) continue;
-        const double u = X / Z, v = Y / Z;
-        if (!(u > -1.0 && v > -1.0 && u < static_cast<double>(Ws) &&
-              v < static_cast<double>(Hs))) {
-          continue;
-        }
-        const int64_t x0 = static_cast<int64_t>(std::floor(u));
-        const int64_t y0 = static_cast<int64_t>(std::floor(v));
-        const float fx = static_cast<float>(u - x0), fy = static_cast<float>(v - y0);
-        const float w[4] = {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy};
-        const int64_t xs[4] = {x0, x0 + 1, x0, x0 + 1}, ys[4] = {y0, y0, y0 + 1, y0 + 1};
-        std::fill(acc.begin(), acc.end(), 0.0f);
-        for (int k = 0; k < 4; ++k) {
-          if (xs[k] < 0 || xs[k] >= Ws || ys[k] < 0 || ys[k] >= Hs) continue;
-          const float* p = src + (ys[k] * Ws + xs[k]) * C;
-          const float wk = w[k];
-          for (int64_t c = 0; c < C; ++c) acc[c] += wk * p[c];
-        }
-        float* s = sum + ((d * H + y) * W + x) * C;
-        float* q = sq + ((d * H + y) * W + x) * C;
-        for (int64_t c = 0; c < C; ++c) {
-          s[c] += acc[c];
-          q[c] += acc[c] * acc[c];
+      const int64_t d = row / f.H, y = row % f.H;
+      for (int64_t x = 0; x < f.W; ++x) {
+        SampleViews(f, d, y, x, vals.data(), taps.data(), offsets.data(), weights.data());
+        float* o = out + so(0, d, y, x);
+        for (int64_t c = 0; c < f.C; ++c) {
+          float s = 0, q = 0;
+          for (int64_t v = 0; v < f.V; ++v) {
+            const float a = vals[v * f.C + c];
+            s += a;
+            q += a * a;
+          }
+          const float m = s * inv_views;
+          o[c * so.c] = q * inv_views - m * m;
         }
       }
     }
   });
 }
 
+// The gradient of the variance with respect to every view's features: d var / d x_v =
+// 2 (x_v - mean) / V, gathered straight back for the reference and scattered through the
+// bilinear taps for the sources. Each thread scatters into its own copy of the (small) feature
+// maps, summed at the end, so no two threads write the same place.
+void VarianceBackward(const FusedViews& f, const float* grad /*[C,D,H,W], strides sg*/,
+                      const VolumeStrides& sg, float* grad_feats /*[V,H,W,C], zeroed*/) {
+  const int64_t C = f.C, plane = f.H * f.W * C, size = f.V * plane;
+  const int threads = std::max(1, at::get_num_threads());
+  std::vector<float> partial(static_cast<size_t>(threads) * size, 0.0f);
+  const float two_over_views = 2.0f / static_cast<float>(f.V);
+  const float inv_views = 1.0f / static_cast<float>(f.V);
+  at::parallel_for(0, f.D * f.H, 1, [&](int64_t begin, int64_t end) {
+    const int t = std::min(std::max(0, at::get_thread_num()), threads - 1);
+    float* g_feats = partial.data() + static_cast<size_t>(t) * size;
+    std::vector<float> vals(f.V * C), weights(4 * f.V), mean(C), coeff(C), g(C);
+    std::vector<int64_t> offsets(4 * f.V);
+    std::vector<int> taps(f.V);
+    for (int64_t row = begin; row < end; ++row) {
+      const int64_t d = row / f.H, y = row % f.H;
+      for (int64_t x = 0; x < f.W; ++x) {
+        SampleViews(f, d, y, x, vals.data(), taps.data(), offsets.data(), weights.data());
+        const float* gp = grad + sg(0, d, y, x);
+        for (int64_t c = 0; c < C; ++c) g[c] = gp[c * sg.c];
+        for (int64_t c = 0; c < C; ++c) {
+          float s = 0;
+          for (int64_t v = 0; v < f.V; ++v) s += vals[v * C + c];
+          mean[c] = s * inv_views;
+        }
+        float* gr = g_feats + (y * f.W + x) * C;
+        for (int64_t c = 0; c < C; ++c) gr[c] += g[c] * two_over_views * (vals[c] - mean[c]);
+        for (int64_t v = 1; v < f.V; ++v) {
+          if (taps[v] == 0) continue;
+          const float* a = vals.data() + v * C;
+          for (int64_t c = 0; c < C; ++c) coeff[c] = g[c] * two_over_views * (a[c] - mean[c]);
+          float* gs = g_feats + v * plane;
+          for (int k = 0; k < taps[v]; ++k) {
+            float* p = gs + offsets[4 * v + k] * C;
+            const float wk = weights[4 * v + k];
+            for (int64_t c = 0; c < C; ++c) p[c] += wk * coeff[c];
+          }
+        }
+      }
+    }
+  });
+  at::parallel_for(0, size, 4096, [&](int64_t begin, int64_t end) {
+    for (int t = 0; t < threads; ++t) {
+      const float* p = partial.data() + static_cast<size_t>(t) * size;
+      for (int64_t i = begin; i < end; ++i) grad_feats[i] += p[i];
+    }
+  });
+}
+
+FusedViews ViewsOf(const torch::Tensor& feats, const torch::Tensor& A, const torch::Tensor& b,
+                   const torch::Tensor& depths, int64_t i) {
+  return {feats[i].data_ptr<float>(), A[i].data_ptr<double>(), b[i].data_ptr<double>(),
+          depths[i].data_ptr<float>(), feats.size(1), depths.size(1), feats.size(2),
+          feats.size(3), feats.size(4)};
+}
+
+// feats [B,V,H,W,C] fp32, A [B,V,9] and b [B,V,3] fp64, depths [B,D] fp32, all contiguous;
+// returns the variance [B,C,D,H,W], contiguous or with channels-last strides.
+torch::Tensor RunVarianceForward(const torch::Tensor& feats, const torch::Tensor& A,
+                                 const torch::Tensor& b, const torch::Tensor& depths,
+                                 bool channels_last) {
+  const int64_t B = feats.size(0), D = depths.size(1);
+  const int64_t H = feats.size(2), W = feats.size(3), C = feats.size(4);
+  const torch::Tensor out =
+      channels_last ? at::empty({B, D, H, W, C}, feats.options()).permute({0, 4, 1, 2, 3})
+                    : at::empty({B, C, D, H, W}, feats.options());
+  for (int64_t i = 0; i < B; ++i) {
+    const torch::Tensor o = out[i];
+    VarianceForward(ViewsOf(feats, A, b, depths, i), o.data_ptr<float>(), StridesOf(o));
+  }
+  return out;
+}
+
+// The cost volume as an autograd node: the forward kernel above, and its own backward into
+// the features (the geometry carries no gradient). First-order only: the backward is not
+// itself differentiable.
+class FusedVarianceFunction : public torch::autograd::Function<FusedVarianceFunction> {
+ public:
+  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& feats,
+                               const torch::Tensor& A, const torch::Tensor& b,
+                               const torch::Tensor& depths) {
+    ctx->save_for_backward({feats, A, b, depths});
+    // Contiguous: LibTorch 1.13's oneDNN 3D convolution (forward and backward) turns a
+    // channels-last volume into a contiguous one first, a slow transposing copy of 42 MB at
+    // 320x256/D=64.
+    return RunVarianceForward(feats, A, b, depths, /*channels_last=*/false);
+  }
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const torch::Tensor& feats = saved[0];
+    const torch::Tensor grad = grads[0].to(at::kFloat);  // any layout: read by its strides
+    torch::Tensor grad_feats = at::zeros_like(feats, at::MemoryFormat::Contiguous);
+    for (int64_t i = 0; i < feats.size(0); ++i) {
+      const torch::Tensor g = grad[i];
+      VarianceBackward(ViewsOf(feats, saved[1], saved[2], saved[3], i), g.data_ptr<float>(),
+                       StridesOf(g), grad_feats[i].data_ptr<float>());
+    }
+    return {grad_feats, torch::Tensor(), torch::Tensor(), torch::Tensor()};
+  }
+};
+
+std::atomic<bool> g_fused_training_cost_volume{true};
+
 }  // namespace
+
+void SetFusedTrainingCostVolume(bool on) { g_fused_training_cost_volume = on; }
+bool FusedTrainingCostVolume() { return g_fused_training_cost_volume; }
 
 torch::Tensor FusedVarianceCostVolume(const MvsInput& in, const FeatureFunction& features) {
   const bool cpu_float = in.images.device().is_cpu() && in.images.scalar_type() == at::kFloat;
   if (!cpu_float) return VarianceCostVolume(in, features);
-  const int64_t B = in.images.size(0), V = in.images.size(1), D = in.depth_values.size(1);
+  const int64_t B = in.images.size(0), V = in.images.size(1);
   const int64_t H = in.images.size(3) / FeatureNetImpl::kStride;
   const int64_t W = in.images.size(4) / FeatureNetImpl::kStride;
-  const torch::Tensor K = in.intrinsics.to(at::kDouble).clone();
+  torch::Tensor K = in.intrinsics.to(at::kDouble).clone();
   K.narrow(-2, 0, 2).mul_(1.0 / FeatureNetImpl::kStride);
   const torch::Tensor T = in.T_world_cam.to(at::kDouble);
   const torch::Tensor depths = in.depth_values.to(at::kFloat).contiguous();
-  const torch::Tensor ref = features(in.images.select(1, 0));  // [B,C,h,w]
-  const int64_t C = ref.size(1);
-  TORCH_CHECK(ref.size(2) == H && ref.size(3) == W, "features are ", ref.sizes(),
-              ", expected ", H, "x", W);
-  // Sums start from the reference view, broadcast over the hypotheses; [B,D,H,W,C].
-  torch::Tensor sum = ref.permute({0, 2, 3, 1}).unsqueeze(1).expand({B, D, H, W, C}).contiguous();
-  torch::Tensor sq = sum.square();
-  for (int64_t v = 1; v < V; ++v) {
-    const torch::Tensor src = features(in.images.select(1, v)).permute({0, 2, 3, 1}).contiguous();
+  torch::Tensor A = at::zeros({B, V, 9}, K.options()), b = at::zeros({B, V, 3}, K.options());
+  std::vector<torch::Tensor> views;
+  for (int64_t v = 0; v < V; ++v) {
+    views.push_back(features(in.images.select(1, v)));  // [B,C,h,w]
+    TORCH_CHECK(views.back().size(2) == H && views.back().size(3) == W, "features are ",
+                views.back().sizes(), ", expected ", H, "x", W);
+    if (v == 0) continue;
     const torch::Tensor T_src_ref = at::matmul(at::inverse(T.select(1, v)), T.select(1, 0));
     const torch::Tensor R = T_src_ref.slice(1, 0, 3).slice(2, 0, 3);
     const torch::Tensor t = T_src_ref.slice(1, 0, 3).slice(2, 3, 4);
-    const torch::Tensor A =
-        at::matmul(at::matmul(K.select(1, v), R), at::inverse(K.select(1, 0))).contiguous();
-    const torch::Tensor bb = at::matmul(K.select(1, v), t).contiguous();
-    for (int64_t i = 0; i < B; ++i) {
-      AccumulateSource(src[i].data_ptr<float>(), src.size(1), src.size(2), C,
-                       A[i].data_ptr<double>(), bb[i].data_ptr<double>(),
-                       depths[i].data_ptr<float>(), D, H, W, sum[i].data_ptr<float>(),
-                       sq[i].data_ptr<float>());
-    }
+    A.select(1, v).copy_(
+        at::matmul(at::matmul(K.select(1, v), R), at::inverse(K.select(1, 0))).reshape({B, 9}));
+    b.select(1, v).copy_(at::matmul(K.select(1, v), t).reshape({B, 3}));
   }
-  const double inv_views = 1.0 / static_cast<double>(V);
-  sum.mul_(inv_views);
-  // [B,C,D,H,W] with channels-last strides (what oneDNN's 3D convolution prefers).
-  return sq.mul_(inv_views).sub_(sum.mul_(sum)).permute({0, 4, 1, 2, 3});
+  // [B,V,h,w,C]: all C channels of a source pixel in one place.
+  const torch::Tensor feats = at::stack(views, 1).permute({0, 1, 3, 4, 2}).contiguous();
+  // Inference: [B,C,D,H,W] with channels-last strides, the layout the fast path's slices want.
+  return c10::GradMode::is_enabled() && feats.requires_grad()
+             ? FusedVarianceFunction::apply(feats, A, b, depths)
+             : RunVarianceForward(feats, A, b, depths, /*channels_last=*/true);
 }
 
 void SplitTransposed(FoldedConv& conv) {

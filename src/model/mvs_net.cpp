@@ -4,6 +4,7 @@
 #include <c10/core/GradMode.h>
 
 #include "adaptive_mvs/geometry/warping.h"
+#include "adaptive_mvs/model/folded_mvs_net.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -114,8 +115,11 @@ MvsOutput MvsNetImpl::forward(const MvsInput& in, const ForwardOptions& options)
               "images are ", in.images.scalar_type(), " but the network weights are ",
               feature->feature->weight.scalar_type(), ": convert both (half precision: "
               "model->to(torch::kHalf) and images.to(torch::kHalf), on CUDA)");
-  const torch::Tensor variance =
-      VarianceCostVolume(in, [this](const torch::Tensor& x) { return feature->forward(x); });
+  // Training on CPU: the fused volume with its own backward (model/folded_mvs_net.h).
+  const bool fused = GradMode::is_enabled() && FusedTrainingCostVolume() &&
+                     in.images.device().is_cpu() && in.images.scalar_type() == at::kFloat;
+  const torch::Tensor variance = (fused ? FusedVarianceCostVolume : VarianceCostVolume)(
+      in, [this](const torch::Tensor& x) { return feature->forward(x); });
   const torch::Tensor cost = cost_regularization->forward(variance).squeeze(1);  // [B,D,h,w]
   MvsOutput out;
   RegressDepth(cost, in.depth_values, options.return_prob_volume, &out);

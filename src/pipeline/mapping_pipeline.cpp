@@ -18,6 +18,7 @@
 #include "adaptive_mvs/data/sample_transforms.h"
 #include "adaptive_mvs/geometry/depth_hypotheses.h"
 #include "adaptive_mvs/learn/online_adapter.h"
+#include "adaptive_mvs/learn/worker_thread.h"
 #include "adaptive_mvs/model/checkpoint.h"
 #include "adaptive_mvs/model/folded_mvs_net.h"
 #include "adaptive_mvs/model/sample_tensors.h"
@@ -293,6 +294,7 @@ class MappingPipeline::Impl {
     at::set_num_threads(config_.inference_threads > 0
                             ? config_.inference_threads
                             : static_cast<int>(std::thread::hardware_concurrency()));
+    const WorkerStream stream(device_);  // CUDA: forward passes on a stream of their own
     while (true) {
       Job job;
       {
@@ -325,6 +327,8 @@ class MappingPipeline::Impl {
     const std::shared_ptr<const WeightSet> serving = adapter_->serving();
     if (serving->version != weights_version_ || (config_.fast_inference && !folded_)) {
       LoadWeights(*serving, *model_);
+      // CUDA: the copy is done before the adapter may free or reuse the published tensors.
+      SynchronizeCurrentStream(device_);
       weights_version_ = serving->version;
       if (config_.fast_inference) folded_ = std::make_unique<FoldedMvsNet>(*model_);
     }

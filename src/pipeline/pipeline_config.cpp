@@ -63,6 +63,8 @@ void OnlineAdapterConfig::Validate() const {
   Require(std::isfinite(snapshot_every_s) && snapshot_every_s >= 0, "adaptation_snapshot_every_s",
           "must be >= 0 seconds (0 = no snapshots)");
   Require(threads >= 0, "adaptation_threads", "must be >= 0 (0 = all cores)");
+  Require(nice >= 0 && nice <= 19, "adaptation_nice",
+          "must be in 0..19 (added to the adaptation thread's nice value; 19 = lowest priority)");
   for (double g : {loss.gamma_photo, loss.gamma_ssim, loss.gamma_smooth, loss.gamma_mask}) {
     Require(std::isfinite(g) && g >= 0, "adaptation_gamma_*", "loss weights must be >= 0");
   }
@@ -212,6 +214,9 @@ const std::vector<ConfigField<MappingPipelineConfig>>& MappingPipelineConfigFiel
                        &A::snapshot_path));
     f.push_back(Nested("adaptation_threads", "intra-op threads of adaptation (0 = all)",
                        &C::adaptation, &A::threads));
+    f.push_back(Nested("adaptation_nice", "added to the adaptation thread's nice value (0..19; "
+                                          "19 = runs on the cycles inference leaves)",
+                       &C::adaptation, &A::nice));
     f.push_back(Nested("adaptation_seed", "seed of the replay sampling", &C::adaptation,
                        &A::seed));
     auto loss_field = [&](const std::string& name, const std::string& help,

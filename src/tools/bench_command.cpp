@@ -13,6 +13,8 @@
 #include <torch/cuda.h>
 #include <torch/nn/module.h>
 
+#include <torch/csrc/autograd/profiler_legacy.h>
+
 #include "adaptive_mvs/common/atomic_file.h"
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/geometry/pose.h"
@@ -45,6 +47,7 @@ struct BenchOptions {
   bool backward = true;
   bool fast_only = false;  // the fast path alone (scaling tables): no reference, no variants
   std::string json;
+  std::string trace;  // a Chrome trace of one adaptation step per configuration
 };
 
 BenchConfig ParseConfig(const std::string& s) {
@@ -272,6 +275,7 @@ void Run(BenchOptions& o) {
                         {"fast_without_option_median_s", without_option},
                         {"blas", blas}};
     double adapt_median = 0, adapt_peak = 0, adapt_libtorch_median = 0;
+    double adapt_reference_volume_median = 0;
     if (o.backward) {
       model->train();
       ResetPeakRss();
@@ -289,11 +293,33 @@ void Run(BenchOptions& o) {
       r["adapt_step_seconds"] = adapt;
       r["adapt_step_median_s"] = adapt_median;
       r["adapt_peak_rss_mib"] = adapt_peak;
+      if (!o.trace.empty()) {
+        // One more step under LibTorch's profiler: every operator, forward and backward.
+        std::string file = o.trace;
+        if (o.configs.size() > 1) {
+          std::string name = c.Name();
+          for (char& ch : name) ch = ch == '/' || ch == '=' ? '_' : ch;
+          file += "." + name + ".json";
+        }
+        {
+          torch::autograd::profiler::RecordProfile profile(file);
+          step();
+        }
+        std::printf("%-22s trace of one adaptation step: %s (scripts/trace_summary.py sums it "
+                    "by operator)\n", "", file.c_str());
+      }
       if (!o.fast_only && device.is_cpu() && !o.runtime.half) {
-        // The baseline: the same step with LibTorch's own choice of 3D convolution kernels.
+        // Without the fused cost volume's own backward (autograd through grid_sampler and the
+        // reference volume), then also with LibTorch's own choice of 3D convolution kernels:
+        // the baseline.
+        const bool fused_volume = FusedTrainingCostVolume();
+        SetFusedTrainingCostVolume(false);
+        adapt_reference_volume_median = Median(Time(o.warmup, o.repeats, device, step));
         SetTrainingConvKernels(TrainingConvKernels::kLibTorch);
         adapt_libtorch_median = Median(Time(o.warmup, o.repeats, device, step));
         SetTrainingConvKernels(chosen);
+        SetFusedTrainingCostVolume(fused_volume);
+        r["adapt_step_reference_volume_median_s"] = adapt_reference_volume_median;
         r["adapt_step_libtorch_kernels_median_s"] = adapt_libtorch_median;
       }
     }
@@ -340,9 +366,11 @@ void Run(BenchOptions& o) {
       }
     }
     if (adapt_libtorch_median > 0) {
-      std::printf("%-22s adaptation step %.3f s with oneDNN 3D kernels (model/conv3d_kernels.h) vs "
-                  "%.3f s with LibTorch's choice (%.2fx)\n", "", adapt_median,
-                  adapt_libtorch_median, adapt_libtorch_median / adapt_median);
+      std::printf("%-22s adaptation step %.3f s with the fused cost volume's backward and oneDNN 3D "
+                  "kernels; %.3f s with the reference volume; %.3f s with that and LibTorch's "
+                  "kernels, the baseline (%.2fx)\n", "", adapt_median,
+                  adapt_reference_volume_median, adapt_libtorch_median,
+                  adapt_libtorch_median / adapt_median);
     }
     std::fflush(stdout);
     results.push_back(r);
@@ -380,6 +408,9 @@ void AddBenchCommand(CLI::App& parent) {
                 "Time the fast path alone (no reference path, no per-option runs; for scaling "
                 "tables)");
   cmd->add_option("--json", opts->json, "Also write the figures to this JSON file");
+  cmd->add_option("--trace", opts->trace,
+                  "Write a Chrome trace (chrome://tracing) of one adaptation step to this file "
+                  "(several configurations: one file each, the configuration appended)");
   cmd->callback([opts]() { Run(*opts); });
 }
 

@@ -1,6 +1,9 @@
 #include "adaptive_mvs/learn/online_adapter.h"
 
 #include <gtest/gtest.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <filesystem>
@@ -9,6 +12,7 @@
 #include <thread>
 
 #include "adaptive_mvs/learn/objectives.h"
+#include "adaptive_mvs/learn/worker_thread.h"
 #include "adaptive_mvs/model/sample_tensors.h"
 #include "pipeline/pipeline_test_util.h"
 
@@ -234,6 +238,30 @@ TEST_F(OnlineAdapterTest, WeightSwapWhileInferenceRunsNeverTears) {
         << "output of version " << r.weights->version << " differs from its weights";
   }
   at::set_num_threads(2);
+}
+
+TEST(WorkerThreadTest, NiceRaisesOnlyTheCallingThreadsNiceValue) {
+  const auto own_nice = [] {
+    return ::getpriority(PRIO_PROCESS, static_cast<id_t>(::syscall(SYS_gettid)));
+  };
+  const int main_before = own_nice();
+  int before = 0, after = 0;
+  std::string error = "not run";
+  std::thread worker([&] {
+    before = own_nice();
+    error = NiceCallingThread(3);
+    after = own_nice();
+  });
+  worker.join();
+  EXPECT_EQ(error, "");
+  EXPECT_EQ(after, std::min(before + 3, 19));
+  EXPECT_EQ(own_nice(), main_before) << "the calling process's other threads keep their priority";
+  EXPECT_EQ(NiceCallingThread(0), "");
+  EXPECT_EQ(own_nice(), main_before);
+  // No stream on the CPU; synchronising there is a no-op.
+  const WorkerStream cpu(torch::kCPU);
+  EXPECT_FALSE(cpu.active());
+  SynchronizeCurrentStream(torch::kCPU);
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 // The oneDNN 3D convolution kernels (model/conv3d_kernels.h) against LibTorch's own: the same
 // outputs and gradients, per layer and for a whole training step of the network.
 #include "adaptive_mvs/model/conv3d_kernels.h"
+#include "adaptive_mvs/model/folded_mvs_net.h"
 
 #include <ATen/ATen.h>
 #include <gtest/gtest.h>
@@ -41,6 +42,30 @@ TEST(Conv3dKernelsTest, OneDnnConvolutionEqualsLibTorchsWhereLibTorchWouldNotUse
         EXPECT_LE(MaxDiff(gg[i], ge[i]), 1e-3 * (1 + ge[i].abs().max().item<double>()))
             << "gradient " << i << ", channels_last " << channels_last << " stride " << stride;
       }
+    }
+  }
+}
+
+TEST(Conv3dKernelsTest, StrideOneBackwardEqualsLibTorchsOnBatchesAndLargeVolumes) {
+  if (!OneDnnUsable(at::zeros({1}))) GTEST_SKIP() << "LibTorch built without oneDNN";
+  at::manual_seed(2);
+  // A batch of two (weight gradient from the per-tap products) and a volume above their size
+  // limit (from oneDNN); gradients asked for one input at a time as well.
+  for (const auto& shape : {std::vector<int64_t>{2, 4, 6, 8, 10}, std::vector<int64_t>{1, 2, 48, 40, 40}}) {
+    const at::Tensor x = at::randn(shape).requires_grad_();
+    const at::Tensor w = at::randn({3, shape[1], 3, 3, 3}).requires_grad_();
+    const at::Tensor b = at::randn({3}).requires_grad_();
+    const at::Tensor expected = at::conv3d(x, w, b, {1, 1, 1}, {1, 1, 1});
+    const at::Tensor got = OneDnnConv3d(x, w, b, 1, 1);
+    EXPECT_LE(MaxDiff(got, expected), 1e-4 * (1 + expected.abs().max().item<double>()));
+    const at::Tensor g = at::randn_like(expected);
+    const std::vector<at::Tensor> inputs = {x, w, b};
+    for (size_t i = 0; i < 3; ++i) {
+      const at::Tensor ge = torch::autograd::grad({expected}, {inputs[i]}, {g}, true)[0];
+      const at::Tensor gg = torch::autograd::grad({got}, {inputs[i]}, {g}, true)[0];
+      ASSERT_TRUE(gg.defined());
+      EXPECT_LE(MaxDiff(gg, ge), 1e-4 * (1 + ge.abs().max().item<double>()))
+          << "gradient " << i << " at " << x.sizes();
     }
   }
 }
@@ -86,10 +111,13 @@ MvsInput SmallInput() {
   return in;
 }
 
-// L_self and every parameter's gradient of one training step with the given kernels.
+// L_self and every parameter's gradient of one training step with the given kernels: ours
+// (oneDNN and the fused cost volume with its own backward) or LibTorch's (its convolutions,
+// grid_sampler and autograd through the reference volume).
 std::pair<double, std::vector<at::Tensor>> TrainingStep(AdaptiveMvsNet& net, const MvsInput& in,
                                                         TrainingConvKernels kernels) {
   SetTrainingConvKernels(kernels);
+  SetFusedTrainingCostVolume(kernels == TrainingConvKernels::kOneDnn);
   net->zero_grad();
   ForwardOptions options;
   options.synthesize_views = true;
@@ -100,6 +128,7 @@ std::pair<double, std::vector<at::Tensor>> TrainingStep(AdaptiveMvsNet& net, con
     grads.push_back(p.grad().defined() ? p.grad().clone() : at::zeros_like(p));
   }
   SetTrainingConvKernels(TrainingConvKernels::kOneDnn);
+  SetFusedTrainingCostVolume(true);
   return {loss.item<double>(), grads};
 }
 

@@ -30,7 +30,10 @@ bool UseOneDnnForTraining(const at::Tensor& x);
 bool OneDnnUsable(const at::Tensor& x);
 
 // 3D convolution through oneDNN (x [B,C,D,H,W], weight [out,in,k,k,k], bias [out] or undefined;
-// differentiable). Requires OneDnnUsable(x).
+// differentiable). Requires OneDnnUsable(x). While gradients are recorded, a 3x3x3 convolution
+// with stride 1 and padding 1 has its own backward: the input gradient as a oneDNN forward
+// convolution with the flipped weights, the weight gradient as 27 matrix products on small
+// volumes (oneDNN's on large ones), where LibTorch 1.13's oneDNN backward is up to 80x slower.
 at::Tensor OneDnnConv3d(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias,
                         int64_t stride, int64_t padding);
 

@@ -62,7 +62,18 @@ struct FoldedInferenceOptions {
 // adds it straight into the running sum and sum of squares (zero padding, align-corners
 // sampling, points behind the source camera skipped: the reference's semantics). CPU fp32
 // only (the result has channels-last strides); anything else falls back to VarianceCostVolume.
+// While gradients are recorded it is an autograd node with its own backward: the gradient of
+// the variance scattered straight into the features through the same bilinear taps, so that
+// training holds neither a warped volume per source nor the products of their backward. It is
+// first-order only (its backward is not differentiable again).
 torch::Tensor FusedVarianceCostVolume(const MvsInput& input, const FeatureFunction& features);
+
+// Whether MvsNetImpl::forward builds its cost volume with FusedVarianceCostVolume while
+// gradients are recorded (training, adaptation, on CPU fp32). On by default; off, training uses
+// the reference VarianceCostVolume. Inference without gradients (the reference path of eval
+// mode) always uses VarianceCostVolume. Process-wide.
+void SetFusedTrainingCostVolume(bool on);
+bool FusedTrainingCostVolume();
 
 // Seconds spent per stage of the last forward pass (CPU; for `amvs bench`'s profile).
 struct FoldedProfile {
