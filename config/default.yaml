@@ -67,6 +67,7 @@ adaptation_loss_running_decay: 0.9     # decay of the loss's running mean
 adaptation_snapshot_every_s: 0.0       # seconds between weight snapshots (0 = none)
 adaptation_snapshot_path: ""           # where snapshots go (.pt)
 adaptation_threads: 1                  # intra-op threads of adaptation on CPU (0 = all cores)
+adaptation_nice: 19                    # adaptation thread nice +19: it runs on what inference leaves idle
 adaptation_seed: 1                     # seed of the replay sampling
 adaptation_gamma_photo: 5.0            # L_self: photometric weight
 adaptation_gamma_ssim: 1.0             # L_self: SSIM weight

@@ -106,26 +106,6 @@ struct FusedViews {
   int64_t V, D, H, W, C;
 };
 
-// Samples every source at hypothesis d and reference pixel (x, y): vals [V, C] (row 0 the
-// reference feature, a source without taps all zeros), taps [V] with their offsets/weights.
-void SampleViews(const FusedViews& f, int64_t d, int64_t y, int64_t x, float* vals, int* taps,
-                 int64_t* offsets, float* weights) {
-  const int64_t C = f.C, plane = f.H * f.W * C;
-  std::copy_n(f.feats + (y * f.W + x) * C, C, vals);
-  for (int64_t v = 1; v < f.V; ++v) {
-    float* a = vals + v * C;
-    std::fill_n(a, C, 0.0f);
-    taps[v] = SourceTaps(f.A + 9 * v, f.b + 3 * v, f.depths[d], x, y, f.H, f.W, offsets + 4 * v,
-                         weights + 4 * v);
-    const float* src = f.feats + v * plane;
-    for (int k = 0; k < taps[v]; ++k) {
-      const float* p = src + offsets[4 * v + k] * C;
-      const float wk = weights[4 * v + k];
-      for (int64_t c = 0; c < C; ++c) a[c] += wk * p[c];
-    }
-  }
-}
-
 // Element strides of a [C, D, H, W] volume of one batch element, in any memory layout.
 struct VolumeStrides {
   int64_t c, d, y, x;
@@ -138,31 +118,157 @@ VolumeStrides StridesOf(const torch::Tensor& volume /*[C,D,H,W]*/) {
   return {volume.stride(0), volume.stride(1), volume.stride(2), volume.stride(3)};
 }
 
-// The variance over views E[x^2] - E[x]^2 of every hypothesis, pixel and channel, written once
-// into out [C, D, H, W] (strides `so`); no warped volume and no running sums are held.
-void VarianceForward(const FusedViews& f, float* out, const VolumeStrides& so) {
+// Samples every source at hypothesis d and reference pixel (x, y): vals [V, C] (row 0 the
+// reference feature, a source without taps all zeros), taps [V] with their offsets/weights.
+// kC > 0: the channel count known at compile time (the network's 32), so that the channel loops
+// become a few vector instructions; 0: f.C.
+template <int64_t kC>
+inline __attribute__((always_inline)) void SampleViews(const FusedViews& f, int64_t d, int64_t y,
+                                                       int64_t x, float* vals, int* taps,
+                                                       int64_t* offsets, float* weights) {
+  const int64_t C = kC > 0 ? kC : f.C, plane = f.H * f.W * C;
+  const float* r = f.feats + (y * f.W + x) * C;
+  for (int64_t c = 0; c < C; ++c) vals[c] = r[c];
+  for (int64_t v = 1; v < f.V; ++v) {
+    float* a = vals + v * C;
+    for (int64_t c = 0; c < C; ++c) a[c] = 0.0f;
+    taps[v] = SourceTaps(f.A + 9 * v, f.b + 3 * v, f.depths[d], x, y, f.H, f.W, offsets + 4 * v,
+                         weights + 4 * v);
+    const float* src = f.feats + v * plane;
+    for (int k = 0; k < taps[v]; ++k) {
+      const float* p = src + offsets[4 * v + k] * C;
+      const float wk = weights[4 * v + k];
+      for (int64_t c = 0; c < C; ++c) a[c] += wk * p[c];
+    }
+  }
+}
+
+// Scratch space of one thread: every view's samples of one pixel and their taps.
+struct SampleScratch {
+  explicit SampleScratch(const FusedViews& f)
+      : vals(f.V * f.C), weights(4 * f.V), mean(f.C), coeff(f.C), g(f.C), offsets(4 * f.V),
+        taps(f.V) {}
+  std::vector<float> vals, weights, mean, coeff, g;
+  std::vector<int64_t> offsets;
+  std::vector<int> taps;
+};
+
+// Rows [begin, end) of (d, y) of the variance over views E[x^2] - E[x]^2.
+template <int64_t kC>
+inline __attribute__((always_inline)) void ForwardRows(const FusedViews& f, int64_t begin,
+                                                       int64_t end, float* out,
+                                                       const VolumeStrides& so,
+                                                       SampleScratch& w) {
+  const int64_t C = kC > 0 ? kC : f.C;
   const float inv_views = 1.0f / static_cast<float>(f.V);
-  at::parallel_for(0, f.D * f.H, 1, [&](int64_t begin, int64_t end) {
-    std::vector<float> vals(f.V * f.C), weights(4 * f.V);
-    std::vector<int64_t> offsets(4 * f.V);
-    std::vector<int> taps(f.V);
-    for (int64_t row = begin; row < end; ++row) {
-      const int64_t d = row / f.H, y = row % f.H;
-      for (int64_t x = 0; x < f.W; ++x) {
-        SampleViews(f, d, y, x, vals.data(), taps.data(), offsets.data(), weights.data());
-        float* o = out + so(0, d, y, x);
-        for (int64_t c = 0; c < f.C; ++c) {
-          float s = 0, q = 0;
-          for (int64_t v = 0; v < f.V; ++v) {
-            const float a = vals[v * f.C + c];
-            s += a;
-            q += a * a;
-          }
-          const float m = s * inv_views;
-          o[c * so.c] = q * inv_views - m * m;
+  float* vals = w.vals.data();
+  for (int64_t row = begin; row < end; ++row) {
+    const int64_t d = row / f.H, y = row % f.H;
+    for (int64_t x = 0; x < f.W; ++x) {
+      SampleViews<kC>(f, d, y, x, vals, w.taps.data(), w.offsets.data(), w.weights.data());
+      float* s = w.mean.data();
+      float* q = w.coeff.data();
+      for (int64_t c = 0; c < C; ++c) {
+        s[c] = vals[c];
+        q[c] = vals[c] * vals[c];
+      }
+      for (int64_t v = 1; v < f.V; ++v) {
+        const float* a = vals + v * C;
+        for (int64_t c = 0; c < C; ++c) {
+          s[c] += a[c];
+          q[c] += a[c] * a[c];
+        }
+      }
+      float* o = out + so(0, d, y, x);
+      if (so.c == 1) {  // channels last: one contiguous store
+        for (int64_t c = 0; c < C; ++c) o[c] = q[c] * inv_views - (s[c] * inv_views) * (s[c] * inv_views);
+      } else {
+        for (int64_t c = 0; c < C; ++c) {
+          o[c * so.c] = q[c] * inv_views - (s[c] * inv_views) * (s[c] * inv_views);
         }
       }
     }
+  }
+}
+
+// Rows [begin, end) of the backward (VarianceBackward).
+template <int64_t kC>
+inline __attribute__((always_inline)) void BackwardRows(const FusedViews& f, int64_t begin,
+                                                        int64_t end, const float* grad,
+                                                        const VolumeStrides& sg, float* g_feats,
+                                                        SampleScratch& w) {
+  const int64_t C = kC > 0 ? kC : f.C, plane = f.H * f.W * C;
+  const float two_over_views = 2.0f / static_cast<float>(f.V);
+  const float inv_views = 1.0f / static_cast<float>(f.V);
+  float* vals = w.vals.data();
+  float* mean = w.mean.data();
+  float* coeff = w.coeff.data();
+  float* g = w.g.data();
+  for (int64_t row = begin; row < end; ++row) {
+    const int64_t d = row / f.H, y = row % f.H;
+    for (int64_t x = 0; x < f.W; ++x) {
+      SampleViews<kC>(f, d, y, x, vals, w.taps.data(), w.offsets.data(), w.weights.data());
+      const float* gp = grad + sg(0, d, y, x);
+      if (sg.c == 1) {
+        for (int64_t c = 0; c < C; ++c) g[c] = gp[c] * two_over_views;
+      } else {
+        for (int64_t c = 0; c < C; ++c) g[c] = gp[c * sg.c] * two_over_views;
+      }
+      for (int64_t c = 0; c < C; ++c) mean[c] = vals[c];
+      for (int64_t v = 1; v < f.V; ++v) {
+        for (int64_t c = 0; c < C; ++c) mean[c] += vals[v * C + c];
+      }
+      for (int64_t c = 0; c < C; ++c) mean[c] *= inv_views;
+      float* gr = g_feats + (y * f.W + x) * C;
+      for (int64_t c = 0; c < C; ++c) gr[c] += g[c] * (vals[c] - mean[c]);
+      for (int64_t v = 1; v < f.V; ++v) {
+        const int taps = w.taps[v];
+        if (taps == 0) continue;
+        const float* a = vals + v * C;
+        for (int64_t c = 0; c < C; ++c) coeff[c] = g[c] * (a[c] - mean[c]);
+        float* gs = g_feats + v * plane;
+        for (int k = 0; k < taps; ++k) {
+          float* p = gs + w.offsets[4 * v + k] * C;
+          const float wk = w.weights[4 * v + k];
+          for (int64_t c = 0; c < C; ++c) p[c] += wk * coeff[c];
+        }
+      }
+    }
+  }
+}
+
+// The hot loops, compiled for AVX-512, AVX2 and the x86-64 baseline (GCC picks the clone for
+// the CPU when the library loads), for 32 channels and for any count.
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+#define AMVS_VECTOR_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+#else
+#define AMVS_VECTOR_CLONES
+#endif
+
+AMVS_VECTOR_CLONES void ForwardRows32(const FusedViews& f, int64_t begin, int64_t end, float* out,
+                                      const VolumeStrides& so, SampleScratch& w) {
+  ForwardRows<32>(f, begin, end, out, so, w);
+}
+void ForwardRowsAny(const FusedViews& f, int64_t begin, int64_t end, float* out,
+                    const VolumeStrides& so, SampleScratch& w) {
+  ForwardRows<0>(f, begin, end, out, so, w);
+}
+AMVS_VECTOR_CLONES void BackwardRows32(const FusedViews& f, int64_t begin, int64_t end,
+                                       const float* grad, const VolumeStrides& sg,
+                                       float* g_feats, SampleScratch& w) {
+  BackwardRows<32>(f, begin, end, grad, sg, g_feats, w);
+}
+void BackwardRowsAny(const FusedViews& f, int64_t begin, int64_t end, const float* grad,
+                     const VolumeStrides& sg, float* g_feats, SampleScratch& w) {
+  BackwardRows<0>(f, begin, end, grad, sg, g_feats, w);
+}
+
+// The variance over views E[x^2] - E[x]^2 of every hypothesis, pixel and channel, written once
+// into out [C, D, H, W] (strides `so`); no warped volume and no running sums are held.
+void VarianceForward(const FusedViews& f, float* out, const VolumeStrides& so) {
+  at::parallel_for(0, f.D * f.H, 1, [&](int64_t begin, int64_t end) {
+    SampleScratch w(f);
+    (f.C == 32 ? ForwardRows32 : ForwardRowsAny)(f, begin, end, out, so, w);
   });
 }
 
@@ -172,43 +278,14 @@ void VarianceForward(const FusedViews& f, float* out, const VolumeStrides& so) {
 // maps, summed at the end, so no two threads write the same place.
 void VarianceBackward(const FusedViews& f, const float* grad /*[C,D,H,W], strides sg*/,
                       const VolumeStrides& sg, float* grad_feats /*[V,H,W,C], zeroed*/) {
-  const int64_t C = f.C, plane = f.H * f.W * C, size = f.V * plane;
+  const int64_t size = f.V * f.H * f.W * f.C;
   const int threads = std::max(1, at::get_num_threads());
   std::vector<float> partial(static_cast<size_t>(threads) * size, 0.0f);
-  const float two_over_views = 2.0f / static_cast<float>(f.V);
-  const float inv_views = 1.0f / static_cast<float>(f.V);
   at::parallel_for(0, f.D * f.H, 1, [&](int64_t begin, int64_t end) {
     const int t = std::min(std::max(0, at::get_thread_num()), threads - 1);
-    float* g_feats = partial.data() + static_cast<size_t>(t) * size;
-    std::vector<float> vals(f.V * C), weights(4 * f.V), mean(C), coeff(C), g(C);
-    std::vector<int64_t> offsets(4 * f.V);
-    std::vector<int> taps(f.V);
-    for (int64_t row = begin; row < end; ++row) {
-      const int64_t d = row / f.H, y = row % f.H;
-      for (int64_t x = 0; x < f.W; ++x) {
-        SampleViews(f, d, y, x, vals.data(), taps.data(), offsets.data(), weights.data());
-        const float* gp = grad + sg(0, d, y, x);
-        for (int64_t c = 0; c < C; ++c) g[c] = gp[c * sg.c];
-        for (int64_t c = 0; c < C; ++c) {
-          float s = 0;
-          for (int64_t v = 0; v < f.V; ++v) s += vals[v * C + c];
-          mean[c] = s * inv_views;
-        }
-        float* gr = g_feats + (y * f.W + x) * C;
-        for (int64_t c = 0; c < C; ++c) gr[c] += g[c] * two_over_views * (vals[c] - mean[c]);
-        for (int64_t v = 1; v < f.V; ++v) {
-          if (taps[v] == 0) continue;
-          const float* a = vals.data() + v * C;
-          for (int64_t c = 0; c < C; ++c) coeff[c] = g[c] * two_over_views * (a[c] - mean[c]);
-          float* gs = g_feats + v * plane;
-          for (int k = 0; k < taps[v]; ++k) {
-            float* p = gs + offsets[4 * v + k] * C;
-            const float wk = weights[4 * v + k];
-            for (int64_t c = 0; c < C; ++c) p[c] += wk * coeff[c];
-          }
-        }
-      }
-    }
+    SampleScratch w(f);
+    (f.C == 32 ? BackwardRows32 : BackwardRowsAny)(
+        f, begin, end, grad, sg, partial.data() + static_cast<size_t>(t) * size, w);
   });
   at::parallel_for(0, size, 4096, [&](int64_t begin, int64_t end) {
     for (int t = 0; t < threads; ++t) {

@@ -208,40 +208,45 @@ TEST(FoldedMvsNetTest, FusedCostVolumeEqualsTheReferenceVolume) {
 TEST(FoldedMvsNetTest, FusedCostVolumeGradientEqualsTheReferenceGradient) {
   // The fused volume's own backward against autograd through grid_sampler and the reference
   // volume: the gradients of a random linear function of the volume with respect to the
-  // feature weights and to every view's image, with a source partly behind and outside.
-  at::manual_seed(8);
-  MvsInput in = RandomInput(3, 64, 96, 16, 0.5, 6.0);
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = Eigen::AngleAxisd(60.0 * M_PI / 180.0, Eigen::Vector3d::UnitY()).toRotationMatrix();
-  T.translation() = Eigen::Vector3d(0.3, 0.0, 1.2);
-  in.T_world_cam.select(1, 2).copy_(PoseTensor(T, at::kFloat).squeeze(0));
-  in.images.requires_grad_(true);
-  const at::Tensor weight = (at::randn({6, 3, 4, 4}) * 0.3).requires_grad_(true);
-  const FeatureFunction features = [&](const torch::Tensor& x) {
-    return at::conv2d(x, weight, {}, 4).tanh();  // stride 4, as the feature network
-  };
-  const at::Tensor probe = at::randn({1, 6, 16, 16, 24});
-  const auto gradients = [&](bool fused) {
-    const at::Tensor volume =
-        fused ? FusedVarianceCostVolume(in, features) : VarianceCostVolume(in, features);
-    EXPECT_EQ(volume.sizes(), probe.sizes());
-    const auto g = torch::autograd::grad({(volume * probe).sum()}, {weight, in.images});
-    return std::make_pair(volume.detach(), g);
-  };
-  const auto ref = gradients(false);
-  const auto fused = gradients(true);
-  EXPECT_LE((fused.first - ref.first).abs().max().item<double>(),
-            1e-4 * ref.first.abs().max().item<double>());
-  for (size_t i = 0; i < 2; ++i) {
-    const double scale = ref.second[i].abs().max().item<double>();
-    const double diff = (fused.second[i] - ref.second[i]).abs().max().item<double>();
-    std::printf("gradient %zu: max |difference| %.3g of scale %.3g\n", i, diff, scale);
-    EXPECT_GT(scale, 0.0);
-    EXPECT_LE(diff, 1e-3 * scale) << (i == 0 ? "feature weights" : "images");
-  }
-  // Every view got gradient, the source partly out of view too.
-  for (int64_t v = 0; v < 3; ++v) {
-    EXPECT_GT(fused.second[1].select(1, v).abs().sum().item<double>(), 0.0) << "view " << v;
+  // feature weights and to every view's image, with a source partly behind and outside; with
+  // the network's 32 channels (the vectorised kernels) and with 6 (the generic ones).
+  for (const int64_t channels : {32, 6}) {
+    at::manual_seed(8);
+    MvsInput in = RandomInput(3, 64, 96, 16, 0.5, 6.0);
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.linear() = Eigen::AngleAxisd(60.0 * M_PI / 180.0, Eigen::Vector3d::UnitY()).toRotationMatrix();
+    T.translation() = Eigen::Vector3d(0.3, 0.0, 1.2);
+    in.T_world_cam.select(1, 2).copy_(PoseTensor(T, at::kFloat).squeeze(0));
+    in.images.requires_grad_(true);
+    const at::Tensor weight = (at::randn({channels, 3, 4, 4}) * 0.3).requires_grad_(true);
+    const FeatureFunction features = [&](const torch::Tensor& x) {
+      return at::conv2d(x, weight, {}, 4).tanh();  // stride 4, as the feature network
+    };
+    const at::Tensor probe = at::randn({1, channels, 16, 16, 24});
+    const auto gradients = [&](bool fused) {
+      const at::Tensor volume =
+          fused ? FusedVarianceCostVolume(in, features) : VarianceCostVolume(in, features);
+      EXPECT_EQ(volume.sizes(), probe.sizes());
+      const auto g = torch::autograd::grad({(volume * probe).sum()}, {weight, in.images});
+      return std::make_pair(volume.detach(), g);
+    };
+    const auto ref = gradients(false);
+    const auto fused = gradients(true);
+    EXPECT_LE((fused.first - ref.first).abs().max().item<double>(),
+              1e-4 * ref.first.abs().max().item<double>());
+    for (size_t i = 0; i < 2; ++i) {
+      const double scale = ref.second[i].abs().max().item<double>();
+      const double diff = (fused.second[i] - ref.second[i]).abs().max().item<double>();
+      std::printf("%lld channels, gradient %zu: max |difference| %.3g of scale %.3g\n",
+                  static_cast<long long>(channels), i, diff, scale);
+      EXPECT_GT(scale, 0.0);
+      EXPECT_LE(diff, 1e-3 * scale) << (i == 0 ? "feature weights" : "images") << ", "
+                                    << channels << " channels";
+    }
+    // Every view got gradient, the source partly out of view too.
+    for (int64_t v = 0; v < 3; ++v) {
+      EXPECT_GT(fused.second[1].select(1, v).abs().sum().item<double>(), 0.0) << "view " << v;
+    }
   }
 }
 

@@ -43,10 +43,10 @@ struct OnlineAdapterConfig {
   std::string snapshot_path;
   SelfSupervisedLossConfig loss;
   int threads = 1;  // intra-op threads of the adaptation worker (CPU); 0 = all cores
-  // Added to the adaptation worker's nice value (0..19; Linux, per thread). 19: the worker runs
-  // on what inference leaves idle, so a step never slows a forward pass down; 0: the two share
-  // the cores equally.
-  int nice = 0;
+  // Added to the adaptation worker's nice value (0..19; Linux, per thread). 19 (default): the
+  // worker runs on what inference leaves idle, so a step hardly slows a forward pass down;
+  // 0: the two share the cores equally.
+  int nice = 19;
   uint64_t seed = 1;
 
   void Validate() const;  // throws InputError naming the field
