@@ -55,6 +55,13 @@ def main():
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("out", help="the ablation output folder")
     p.add_argument("--seeds", nargs="+", default=["1", "2"])
+    p.add_argument("--plot", metavar="PNG",
+                   help="also draw target AbsRel before and after fine-tuning per row (PNG)")
+    p.add_argument("--title", help="the plot's title (default: the folder's name)")
+    p.add_argument("--extra-row", nargs=3, action="append", default=[],
+                   metavar=("LABEL", "OUT", "KEY"),
+                   help="add a row from another ablation folder to the plot, e.g. "
+                        "'Meta PT k=1 + Self FT' output/ablation_k1 meta_ft")
     a = p.parse_args()
     summaries = {}
     thresholds = None
@@ -104,6 +111,48 @@ def main():
             scale = 100
             cells.append(fmt(None if m is None else m * scale, None if s is None else s * scale, 2))
         print(f"| {label} | " + " | ".join(cells) + " |")
+    if a.plot:
+        plot(a, summaries)
+
+
+def plot(a, summaries):
+    """Bars: mean target AbsRel before and after fine-tuning per row, a dot per seed."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    rows = [(label, summaries.get(key, [])) for label, key in ROWS]
+    for label, out, key in a.extra_row:
+        runs = []
+        for seed in a.seeds:
+            path = os.path.join(out, f"seed{seed}", key, "summary.json")
+            if os.path.exists(path):
+                with open(path) as f:
+                    runs.append(json.load(f))
+        if not runs:
+            sys.exit(f"--extra-row {label!r}: no {out}/seed*/{key}/summary.json")
+        rows.append((label, runs))
+    rows = [(label, runs) for label, runs in rows if runs]
+    fig, ax = plt.subplots(figsize=(1.6 * len(rows) + 2, 4.2))
+    width = 0.38
+    for i, (label, runs) in enumerate(rows):
+        for j, (field, colour, name) in enumerate((("first_validation", "#9ab", "before fine-tuning"),
+                                                   ("last_validation", "#258", "after fine-tuning"))):
+            vals = [r[field]["abs_rel"] for r in runs]
+            m, s = mean_std(vals)
+            x = i + (j - 0.5) * width
+            ax.bar(x, m, width, yerr=s, color=colour, capsize=3, label=name if i == 0 else None)
+            ax.plot([x] * len(vals), vals, "k.", markersize=5)
+    ax.set_xticks(range(len(rows)))
+    ax.set_xticklabels([label.replace(" + ", "\n+ ") for label, _ in rows], fontsize=8)
+    ax.set_ylabel("target AbsRel (lower is better)")
+    title = a.title or os.path.basename(os.path.normpath(a.out))
+    ax.set_title(f"{title}: mean of seeds {', '.join(a.seeds)}, dots = single seeds", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    tmp = a.plot + ".tmp.png"
+    fig.savefig(tmp, dpi=110)
+    os.replace(tmp, a.plot)  # written atomically
+    print(f"wrote {a.plot}", file=sys.stderr)
 
 
 if __name__ == "__main__":
