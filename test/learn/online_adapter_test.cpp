@@ -198,6 +198,9 @@ TEST_F(OnlineAdapterTest, WeightSwapWhileInferenceRunsNeverTears) {
   c.lr = 1e-3;
   c.threads = 1;
   c.max_pending_steps = 8;
+  // Steps must run while this thread infers: the default nice 19 would leave the adapter
+  // almost no CPU time beside a busy reader on a loaded machine.
+  c.nice = 0;
   OnlineAdapter a(c, **model_, info_, torch::kCPU);
   for (int i = 0; i < 4; ++i) a.AddWindow(windows_->at(i));
   a.Start();
