@@ -175,6 +175,8 @@ std::vector<Eigen::Isometry3d> HandheldPath(const HandheldPathConfig& c) {
   Rng rng(HashSeed(c.seed, 0x4A4E));
   Rng gaze_rng(HashSeed(c.seed, 0x4A4F));
   Rng shake_rng(HashSeed(c.seed, 0x4A50));
+  Rng stop_rng(HashSeed(c.seed, 0x4A51));
+  Require(c.stop_share >= 0 && c.stop_share <= 1, src, "stop_share must be in [0, 1]");
   const double duration = (c.num_frames - 1) / c.frame_rate;
   const double path_length = duration * c.speed;
 
@@ -199,7 +201,22 @@ std::vector<Eigen::Isometry3d> HandheldPath(const HandheldPathConfig& c) {
     for (int i = 0; i < 4; ++i) add_control();
     spline = ArcLengthSpline(control);
   }
-  auto position_at = [&](double t) { return spline.At(std::min(t * c.speed, spline.length())); };
+  // Moving time: the clock of the walk, which stands still in the windows with a stop.
+  const int num_windows = static_cast<int>(std::ceil(duration / c.gaze_hold_s)) + 4;
+  std::vector<double> moved_before(num_windows + 1, 0.0);  // moving time at each window start
+  std::vector<bool> stopped(num_windows, false);
+  for (int k = 0; k < num_windows; ++k) {
+    stopped[k] = c.stop_share > 0 && k > 0 && stop_rng.Bernoulli(c.stop_share);
+    moved_before[k + 1] = moved_before[k] + (stopped[k] ? 0.0 : c.gaze_hold_s);
+  }
+  auto moving_time = [&](double t) {
+    if (c.stop_share <= 0) return t;
+    const int k = std::clamp(static_cast<int>(std::floor(t / c.gaze_hold_s)), 0, num_windows - 1);
+    return moved_before[k] + (stopped[k] ? 0.0 : t - k * c.gaze_hold_s);
+  };
+  auto position_at = [&](double t) {
+    return spline.At(std::min(moving_time(t) * c.speed, spline.length()));
+  };
 
   // Gaze targets, redrawn while they come too close to the camera during their active window
   // or would need a whip-pan from the previous target.
@@ -268,8 +285,11 @@ std::vector<Eigen::Isometry3d> RobotPath(const RobotPathConfig& c) {
   Require(c.num_frames >= 1, src, "num_frames must be at least 1");
   Require(c.frame_rate > 0 && c.speed > 0 && c.max_yaw_rate_deg > 0 && c.waypoint_radius > 0, src,
           "frame_rate, speed, max_yaw_rate_deg and waypoint_radius must be positive");
+  Require(c.spin_share >= 0 && c.spin_share <= 1, src, "spin_share must be in [0, 1]");
   Rng rng(HashSeed(c.seed, 0x524F));
+  Rng spin_rng(HashSeed(c.seed, 0x5250));
   const Wobble pitch_wobble(rng, 0.8, 3.0), yaw_wobble(rng, 0.3, 1.5);
+  double spin_left = 0;  // radians still to turn on the spot, signed
   const double dt = 1.0 / c.frame_rate;
   const double max_rate = c.max_yaw_rate_deg * kDegToRad;
   Eigen::Vector2d pos = c.start;
@@ -296,11 +316,22 @@ std::vector<Eigen::Isometry3d> RobotPath(const RobotPathConfig& c) {
 
     // Steer towards the current waypoint; skip one that cannot be reached in reasonable time
     // (e.g. inside the turning circle).
+    if (spin_left != 0) {
+      const double step = std::clamp(spin_left, -max_rate * dt, max_rate * dt);
+      yaw = WrapAngle(yaw + step);
+      spin_left = std::abs(spin_left - step) < 1e-9 ? 0 : spin_left - step;
+      continue;
+    }
     Eigen::Vector2d to_target = c.waypoints[target] - pos;
     if (to_target.norm() < c.waypoint_radius ||
         frames_on_target * dt > 30.0 + 3.0 * to_target.norm() / c.speed) {
+      const bool reached = to_target.norm() < c.waypoint_radius;
       next_target();
       to_target = c.waypoints[target] - pos;
+      if (reached && c.spin_share > 0 && spin_rng.Bernoulli(c.spin_share)) {
+        spin_left = (spin_rng.Bernoulli(0.5) ? 1 : -1) * spin_rng.Uniform(60, 180) * kDegToRad;
+        continue;
+      }
     }
     ++frames_on_target;
     const double error =

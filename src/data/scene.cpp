@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/data/photo_textures.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -203,6 +204,15 @@ Eigen::Vector3f EvaluateTexture(const Texture& t, const Eigen::Vector3d& p,
       } else {
         albedo = t.color_a;
       }
+      break;
+    }
+    case TextureKind::kPhoto: {
+      if (!t.photo) break;
+      const Eigen::Vector2d q = Eigen::Rotation2Dd(t.photo_rotation) * PlanarCoordinates(p, n);
+      // v grows downwards in the picture and "up" is the second planar axis.
+      const Eigen::Vector2d uv(q.x() / scale + t.photo_offset.x(),
+                               -q.y() / scale + t.photo_offset.y());
+      albedo = t.photo->Sample(uv.x(), uv.y()).cwiseProduct(t.color_a);
       break;
     }
   }

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/geometry/pose.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -186,6 +187,10 @@ void ValidateOptions(const RenderOptions& o) {
       !std::isfinite(o.shot_noise)) {
     throw InputError("render options", "noise levels must be non-negative and finite");
   }
+  if (o.motion_blur &&
+      (!o.shutter_open.matrix().allFinite() || !o.shutter_close.matrix().allFinite())) {
+    throw InputError("render options", "motion blur needs finite shutter poses");
+  }
 }
 
 }  // namespace
@@ -239,6 +244,7 @@ std::optional<RayHit> SceneRenderer::Intersect(const Eigen::Vector3d& origin,
   out.normal = (p.T_world_object.linear() * best_hit.normal).normalized();
   if (out.normal.dot(direction) > 0) out.normal = -out.normal;
   out.primitive = best_index;
+  out.view = direction.normalized();
   return out;
 }
 
@@ -262,6 +268,11 @@ bool SceneRenderer::Occluded(const Eigen::Vector3d& origin, const Eigen::Vector3
 }
 
 Eigen::Vector3f SceneRenderer::Shade(const RayHit& hit, bool shadows) const {
+  return ShadeSurface(hit, shadows, true);
+}
+
+Eigen::Vector3f SceneRenderer::ShadeSurface(const RayHit& hit, bool shadows,
+                                            bool reflections) const {
   const Primitive& p = scene_.primitives[hit.primitive];
   const Prepared& q = prepared_[hit.primitive];
   const Eigen::Vector3d p_local = q.R_object_world * hit.point + q.t_object_world;
@@ -280,12 +291,20 @@ Eigen::Vector3f SceneRenderer::Shade(const RayHit& hit, bool shadows) const {
   const double eps = 1e-6 * std::max(1.0, hit.point.cwiseAbs().maxCoeff()) + 1e-7;
   const Eigen::Vector3d origin = hit.point + hit.normal * (eps * 10);
   Eigen::Vector3f irradiance = scene_.ambient;
+  Eigen::Vector3f highlight = Eigen::Vector3f::Zero();
+  const bool glossy = p.specular > 0;
+  // Blinn-Phong half vector between the light and the direction back to the viewer.
+  auto add_highlight = [&](const Eigen::Vector3d& l, const Eigen::Vector3f& radiance) {
+    const double nh = hit.normal.dot((l - hit.view).normalized());
+    if (nh > 0) highlight += radiance * static_cast<float>(std::pow(nh, p.shininess));
+  };
   for (const DirectionalLight& light : scene_.directional_lights) {
     const Eigen::Vector3d l = light.direction_to_light.normalized();
     const double cos_theta = hit.normal.dot(l);
     if (cos_theta <= 0) continue;
     if (shadows && light.casts_shadows && Occluded(origin, l, 1e300)) continue;
     irradiance += light.radiance * static_cast<float>(cos_theta);
+    if (glossy) add_highlight(l, light.radiance);
   }
   for (const PointLight& light : scene_.point_lights) {
     const Eigen::Vector3d to_light = light.position - hit.point;
@@ -296,8 +315,17 @@ Eigen::Vector3f SceneRenderer::Shade(const RayHit& hit, bool shadows) const {
     // t in units of to_light: the light sits at t = 1.
     if (shadows && light.casts_shadows && Occluded(origin, to_light, 1.0 - 1e-6)) continue;
     irradiance += light.intensity * static_cast<float>(cos_theta / dist2);
+    if (glossy) add_highlight(to_light / std::sqrt(dist2), light.intensity / dist2);
   }
-  return albedo.cwiseProduct(irradiance);
+  Eigen::Vector3f radiance = albedo.cwiseProduct(irradiance) + p.specular * highlight;
+  if (reflections && p.reflectivity > 0) {
+    const Eigen::Vector3d r = hit.view - 2 * hit.view.dot(hit.normal) * hit.normal;
+    const std::optional<RayHit> mirrored = Intersect(origin, r);
+    const Eigen::Vector3f seen =
+        mirrored ? ShadeSurface(*mirrored, shadows, false) : scene_.background;
+    radiance = (1.f - p.reflectivity) * radiance + p.reflectivity * seen;
+  }
+  return radiance;
 }
 
 RenderedView SceneRenderer::Render(const PinholeCamera& camera,
@@ -328,6 +356,18 @@ RenderedView SceneRenderer::Render(const PinholeCamera& camera,
   auto radiance = [&](const std::optional<RayHit>& hit) -> Eigen::Vector3f {
     return hit ? Shade(*hit, options.shadows) : scene_.background;
   };
+  // Motion blur: one camera pose per colour sample, spread evenly over the exposure.
+  const int num_samples = ss * ss;
+  std::vector<Eigen::Matrix3d> sample_R;
+  std::vector<Eigen::Vector3d> sample_origin;
+  if (options.motion_blur) {
+    for (int k = 0; k < num_samples; ++k) {
+      const Eigen::Isometry3d T = InterpolatePose(options.shutter_open, options.shutter_close,
+                                                  (k + 0.5) / num_samples);
+      sample_R.push_back(T.linear());
+      sample_origin.push_back(T.translation());
+    }
+  }
 
   auto render_row = [&](int v) {
     float* depth_row = view.depth.ptr<float>(v);
@@ -342,7 +382,16 @@ RenderedView SceneRenderer::Render(const PinholeCamera& camera,
         for (int sy = 0; sy < ss; ++sy) {
           for (int sx = 0; sx < ss; ++sx) {
             const double du = (sx + 0.5) / ss - 0.5, dv = (sy + 0.5) / ss - 0.5;
-            sum += radiance(Intersect(origin, ray_direction(u + du, v + dv)));
+            if (options.motion_blur) {
+              // The time of a sample is decorrelated from its position in the pixel (a
+              // per-pixel rotation of the order), so the blur shows no pattern.
+              const int k = (sy * ss + sx + 3 * u + 5 * v) % num_samples;
+              const Eigen::Vector3d d =
+                  sample_R[k] * Eigen::Vector3d((u + du - cx) / fx, (v + dv - cy) / fy, 1.0);
+              sum += radiance(Intersect(sample_origin[k], d));
+            } else {
+              sum += radiance(Intersect(origin, ray_direction(u + du, v + dv)));
+            }
           }
         }
         sum /= static_cast<float>(ss * ss);

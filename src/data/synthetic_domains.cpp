@@ -6,6 +6,8 @@
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/data/camera_paths.h"
+#include "adaptive_mvs/data/photo_textures.h"
+#include "adaptive_mvs/geometry/pose.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -31,6 +33,10 @@ Eigen::Vector3f Hsv(double h, double s, double v) {
     r = c, b = x;
   }
   return Eigen::Vector3f(r + m, g + m, b + m);
+}
+
+Eigen::Vector3f Mix3(const Eigen::Vector3f& a, const Eigen::Vector3f& b, double t) {
+  return a * static_cast<float>(1 - t) + b * static_cast<float>(t);
 }
 
 Eigen::Isometry3d Pose(const Eigen::Vector3d& t, double yaw_rad = 0) {
@@ -103,10 +109,20 @@ double SequenceFrames(const SyntheticSequenceRequest& r) {
   return static_cast<double>(r.num_views - 1) * r.frame_stride + 1;
 }
 
-std::vector<Eigen::Isometry3d> EveryKth(const std::vector<Eigen::Isometry3d>& poses, int k) {
-  std::vector<Eigen::Isometry3d> out;
-  for (size_t i = 0; i < poses.size(); i += k) out.push_back(poses[i]);
-  return out;
+// Keeps every k-th pose of a 30 Hz path as the views, with their neighbouring frames (the
+// shutter interval of motion blur).
+void KeepEveryKth(const std::vector<Eigen::Isometry3d>& poses, int k, SyntheticSequence* s) {
+  s->T_world_cam.clear();
+  s->T_world_cam_prev.clear();
+  s->T_world_cam_next.clear();
+  for (size_t i = 0; i < poses.size(); i += k) {
+    s->T_world_cam.push_back(poses[i]);
+    // At the ends of the path the neighbour on the missing side mirrors the other one.
+    const Eigen::Isometry3d& next = i + 1 < poses.size() ? poses[i + 1] : poses[i];
+    const Eigen::Isometry3d& prev = i > 0 ? poses[i - 1] : poses[i];
+    s->T_world_cam_prev.push_back(i > 0 ? prev : poses[i] * next.inverse() * poses[i]);
+    s->T_world_cam_next.push_back(i + 1 < poses.size() ? next : poses[i] * prev.inverse() * poses[i]);
+  }
 }
 
 RenderOptions BaseOptions(const SyntheticSequenceRequest& r) {
@@ -365,7 +381,8 @@ void BuildIndoorRoom(const SyntheticSequenceRequest& r, Rng& rng, SyntheticSeque
   path.gaze_max = {hx - 0.05, hy - 0.05, 2.0};
   path.num_frames = static_cast<int>(SequenceFrames(r));
   path.seed = rng.Next();
-  s->T_world_cam = EveryKth(HandheldPath(path), r.frame_stride);
+  if (r.realism) path.stop_share = 0.25;
+  KeepEveryKth(HandheldPath(path), r.frame_stride, s);
   RenderOptions o = BaseOptions(r);
   o.noise_sigma = 0.006;
   o.shot_noise = 0.008;
@@ -477,7 +494,8 @@ void BuildOutdoorFacades(const SyntheticSequenceRequest& r, Rng& rng, SyntheticS
   path.waypoint_radius = 1.5;
   path.num_frames = static_cast<int>(SequenceFrames(r));
   path.seed = rng.Next();
-  s->T_world_cam = EveryKth(RobotPath(path), r.frame_stride);
+  if (r.realism) path.spin_share = 0.3;
+  KeepEveryKth(RobotPath(path), r.frame_stride, s);
   RenderOptions o = BaseOptions(r);
   o.exposure = 0.55;
   o.noise_sigma = 0.003;
@@ -556,8 +574,9 @@ void BuildLowLightNoisy(const SyntheticSequenceRequest& r, Rng& rng, SyntheticSe
   path.pitch_wobble_deg = 1.0;
   path.num_frames = static_cast<int>(SequenceFrames(r));
   path.seed = rng.Next();
+  if (r.realism) path.spin_share = 0.3;
   const std::vector<Eigen::Isometry3d> all = RobotPath(path);
-  s->T_world_cam = EveryKth(all, r.frame_stride);
+  KeepEveryKth(all, r.frame_stride, s);
 
   // Auto-exposure hunting: a smooth random gain over the 30 Hz frames, plus occasional steps.
   const double base = rng.Uniform(2.5, 3.5);
@@ -679,15 +698,335 @@ void BuildWarehouseAisle(const SyntheticSequenceRequest& r, Rng& rng, SyntheticS
   path.pitch_deg = 2;
   path.num_frames = static_cast<int>(SequenceFrames(r));
   path.seed = rng.Next();
-  s->T_world_cam = EveryKth(RobotPath(path), r.frame_stride);
+  if (r.realism) path.spin_share = 0.3;
+  KeepEveryKth(RobotPath(path), r.frame_stride, s);
   // Camera y points down: a negative turn about it looks to the left of the heading.
-  for (Eigen::Isometry3d& T : s->T_world_cam)
-    T.rotate(Eigen::AngleAxisd(-0.5 * M_PI, Eigen::Vector3d::UnitY()));
+  for (auto* poses : {&s->T_world_cam, &s->T_world_cam_prev, &s->T_world_cam_next}) {
+    for (Eigen::Isometry3d& T : *poses)
+      T.rotate(Eigen::AngleAxisd(-0.5 * M_PI, Eigen::Vector3d::UnitY()));
+  }
   RenderOptions o = BaseOptions(r);
   o.vignetting = 0.25;
   o.noise_sigma = 0.012;
   o.shot_noise = 0.015;
   s->render_options.assign(s->T_world_cam.size(), o);
+}
+
+// --------------------------------------------------------------------------------------------
+// A kitchen seen from close up by a handheld camera: counters with clutter, wall cabinets and
+// open shelves, a table with chairs (thin legs and slats), a shiny fridge and kettle, a lamp on
+// a cable, plain painted walls and a tiled backsplash. Depths from about 0.3 m to 5 m.
+Texture PaintTexture(Rng& rng) {
+  // Nearly untextured paint: large surfaces on which stereo has little to match.
+  Texture t = MakeTexture(TextureKind::kValueNoise, Hsv(rng.Uniform(0, 360), rng.Uniform(0, 0.25),
+                                                        rng.Uniform(0.45, 0.8)),
+                          Hsv(rng.Uniform(0, 360), 0.1, 0.55), rng.Uniform(0.3, 0.8), rng);
+  t.octaves = 3;
+  t.detail = 0.03;
+  t.color_b = Mix3(t.color_a, t.color_b, 0.15);
+  return t;
+}
+
+void AddClutter(Rng& rng, const Eigen::Vector2d& lo, const Eigen::Vector2d& hi, double z,
+                int count, Scene* scene) {
+  std::vector<Footprint> taken;
+  for (int attempt = 0, added = 0; attempt < count * 20 && added < count; ++attempt) {
+    const Eigen::Vector2d c(rng.Uniform(lo.x(), hi.x()), rng.Uniform(lo.y(), hi.y()));
+    const int kind = rng.UniformInt(0, 4);
+    const double r = kind == 3 ? rng.Uniform(0.06, 0.12) : rng.Uniform(0.03, 0.06);
+    if (Overlaps(taken, {c, r}, 0.01)) continue;
+    taken.push_back({c, r});
+    ++added;
+    const std::string name = "clutter" + std::to_string(added);
+    Primitive p;
+    if (kind == 0) {  // cup or jar
+      const double hh = rng.Uniform(0.04, 0.09);
+      p = MakeCylinder(Pose({c.x(), c.y(), z + hh}), r, hh, ObjectTexture(rng), name);
+    } else if (kind == 1) {  // bottle: tall and thin
+      const double hh = rng.Uniform(0.1, 0.17);
+      p = MakeCylinder(Pose({c.x(), c.y(), z + hh}), r * 0.7, hh, ObjectTexture(rng), name);
+      if (rng.Bernoulli(0.5)) p.reflectivity = static_cast<float>(rng.Uniform(0.2, 0.5));
+    } else if (kind == 2) {  // fruit
+      p = MakeSphere({c.x(), c.y(), z + r}, r, ObjectTexture(rng), name);
+    } else if (kind == 3) {  // a packet or a toaster
+      const double hz = rng.Uniform(0.06, 0.16);
+      p = MakeBox(Pose({c.x(), c.y(), z + hz}, rng.Uniform(0, M_PI)), {r, r * 0.45, hz},
+                  ObjectTexture(rng), name);
+    } else {  // a kettle or pot: shiny metal
+      const double hh = rng.Uniform(0.06, 0.11);
+      p = MakeCylinder(Pose({c.x(), c.y(), z + hh}), r * 1.4, hh,
+                       MakeTexture(TextureKind::kSolid, Hsv(0, 0, rng.Uniform(0.5, 0.8)),
+                                   Hsv(0, 0, 0.3), 0.1, rng),
+                       name);
+      p.reflectivity = static_cast<float>(rng.Uniform(0.3, 0.6));
+      p.specular = 0.6f;
+      p.shininess = 80;
+    }
+    scene->primitives.push_back(p);
+  }
+}
+
+// A chair facing +x at (x, y) rotated by yaw: four thin legs, a seat, a backrest of slats.
+void AddChair(const Eigen::Vector2d& at, double yaw, const Texture& tex, Scene* scene) {
+  const Eigen::Isometry3d base = Pose({at.x(), at.y(), 0}, yaw);
+  const double seat = 0.45, half = 0.2, leg_r = 0.012;
+  for (int k = 0; k < 4; ++k) {
+    const Eigen::Vector3d leg((k & 1 ? 1 : -1) * (half - 0.02), (k & 2 ? 1 : -1) * (half - 0.02),
+                              seat / 2);
+    scene->primitives.push_back(
+        MakeCylinder(base * Pose(leg), leg_r, seat / 2, tex, "chair_leg"));
+  }
+  scene->primitives.push_back(
+      MakeBox(base * Pose({0, 0, seat + 0.015}), {half, half, 0.015}, tex, "chair_seat"));
+  for (int k = -1; k <= 1; ++k) {  // slats of the backrest
+    scene->primitives.push_back(MakeBox(base * Pose({-half + 0.01, k * 0.12, seat + 0.25}),
+                                        {0.01, 0.015, 0.22}, tex, "chair_slat"));
+  }
+  scene->primitives.push_back(MakeBox(base * Pose({-half + 0.01, 0, seat + 0.48}),
+                                      {0.012, half, 0.025}, tex, "chair_rail"));
+}
+
+void BuildKitchenClutter(const SyntheticSequenceRequest& r, Rng& rng, SyntheticSequence* s) {
+  Scene& scene = s->scene;
+  const double hx = rng.Uniform(1.8, 2.6), hy = rng.Uniform(1.5, 2.2);
+  const double height = rng.Uniform(2.4, 2.7);
+  std::vector<Texture> faces;
+  const Texture paint = PaintTexture(rng);
+  for (int i = 0; i < 4; ++i) faces.push_back(rng.Bernoulli(0.7) ? paint : PaintTexture(rng));
+  Texture floor = rng.Bernoulli(0.5)
+                      ? MakeTexture(TextureKind::kChecker, Hsv(rng.Uniform(0, 50), 0.15, 0.8),
+                                    Hsv(rng.Uniform(0, 50), 0.2, 0.35), rng.Uniform(0.2, 0.4), rng)
+                      : FurnitureTexture(rng);
+  floor.detail = 0.25;
+  faces.push_back(floor);
+  faces.push_back(PaintTexture(rng));
+  scene.primitives.push_back(
+      MakeRoom(Pose({0, 0, height / 2}), {hx, hy, height / 2}, faces, "kitchen"));
+  scene.primitives.back().specular = rng.Bernoulli(0.4) ? 0.3f : 0.f;  // polished floor
+  scene.primitives.back().shininess = 60;
+
+  // Counter along the -y wall, leaving the +x corner for the fridge.
+  const double counter_h = rng.Uniform(0.86, 0.92), depth = 0.6;
+  const double x0 = -hx + 0.02, x1 = hx - 0.8;
+  const Texture cabinet = FurnitureTexture(rng);
+  scene.primitives.push_back(MakeBox(Pose({(x0 + x1) / 2, -hy + depth / 2, (counter_h - 0.04) / 2}),
+                                     {(x1 - x0) / 2, depth / 2 - 0.02, (counter_h - 0.04) / 2},
+                                     cabinet, "cabinets"));
+  Primitive top = MakeBox(Pose({(x0 + x1) / 2, -hy + depth / 2, counter_h - 0.02}),
+                          {(x1 - x0) / 2, depth / 2, 0.02}, ObjectTexture(rng), "worktop");
+  top.texture.scale *= 3;
+  top.specular = static_cast<float>(rng.Uniform(0.2, 0.7));
+  top.shininess = rng.Uniform(30, 150);
+  scene.primitives.push_back(top);
+  // Tiled backsplash between the worktop and the wall cabinets.
+  Texture tiles = MakeTexture(TextureKind::kBricks, Hsv(rng.Uniform(0, 360), 0.2, 0.85),
+                              Hsv(0, 0, 0.6), rng.Uniform(0.1, 0.2), rng);
+  tiles.mortar = 0.06;
+  Primitive splash = MakeQuad(Pose({(x0 + x1) / 2, -hy + 0.005, counter_h + 0.3}) *
+                                  Eigen::Isometry3d(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitX())),
+                              (x1 - x0) / 2, 0.3, tiles, "backsplash");
+  splash.specular = 0.4f;
+  scene.primitives.push_back(splash);
+  AddClutter(rng, {x0 + 0.1, -hy + 0.08}, {x1 - 0.1, -hy + depth - 0.1}, counter_h,
+             rng.UniformInt(6, 14), &scene);
+  // Wall cabinets with a gap of open shelf.
+  for (double x = x0; x < x1 - 0.3;) {
+    const double w = std::min(rng.Uniform(0.4, 0.9), x1 - x);
+    if (rng.Bernoulli(0.3)) {  // an open shelf with jars
+      scene.primitives.push_back(MakeBox(Pose({x + w / 2, -hy + 0.14, 1.55}), {w / 2, 0.14, 0.012},
+                                         cabinet, "shelf"));
+      AddClutter(rng, {x + 0.06, -hy + 0.05}, {x + w - 0.06, -hy + 0.22}, 1.562,
+                 rng.UniformInt(1, 4), &scene);
+    } else {
+      scene.primitives.push_back(MakeBox(Pose({x + w / 2, -hy + 0.18, 1.85}),
+                                         {w / 2 - 0.01, 0.17, 0.33}, cabinet, "wall_cabinet"));
+    }
+    x += w;
+  }
+  // Fridge in the corner: tall, smooth and shiny.
+  Primitive fridge = MakeBox(Pose({hx - 0.4, -hy + 0.36, 0.9}), {0.36, 0.34, 0.9},
+                             PaintTexture(rng), "fridge");
+  fridge.specular = 0.6f;
+  fridge.shininess = 90;
+  fridge.reflectivity = static_cast<float>(rng.Uniform(0.1, 0.35));
+  scene.primitives.push_back(fridge);
+
+  // Table with chairs in the middle of the room, a lamp on a cable above it.
+  const Eigen::Vector2d table_c(rng.Uniform(-0.3, 0.3), rng.Uniform(0.1, 0.5));
+  const double table_h = 0.74, tx = rng.Uniform(0.4, 0.6), ty = rng.Uniform(0.35, 0.45);
+  const Texture wood = FurnitureTexture(rng);
+  scene.primitives.push_back(
+      MakeBox(Pose({table_c.x(), table_c.y(), table_h - 0.02}), {tx, ty, 0.02}, wood, "table"));
+  for (int k = 0; k < 4; ++k) {
+    const Eigen::Vector2d leg =
+        table_c + Eigen::Vector2d((k & 1 ? 1 : -1) * (tx - 0.05), (k & 2 ? 1 : -1) * (ty - 0.05));
+    scene.primitives.push_back(MakeCylinder(Pose({leg.x(), leg.y(), (table_h - 0.04) / 2}), 0.02,
+                                            (table_h - 0.04) / 2, wood, "table_leg"));
+  }
+  AddClutter(rng, table_c - Eigen::Vector2d(tx - 0.1, ty - 0.1),
+             table_c + Eigen::Vector2d(tx - 0.1, ty - 0.1), table_h, rng.UniformInt(2, 6), &scene);
+  const Texture chair = FurnitureTexture(rng);
+  for (int k = 0, n = rng.UniformInt(2, 4); k < n; ++k) {
+    const double side = (k % 2 == 0) ? -1 : 1;
+    const Eigen::Vector2d at = table_c + Eigen::Vector2d(side * (tx + 0.3), (k < 2 ? -1 : 1) * 0.2);
+    AddChair(at, side < 0 ? 0 : M_PI, chair, &scene);
+  }
+  const Texture metal = MakeTexture(TextureKind::kSolid, Hsv(0, 0, 0.2), Hsv(0, 0, 0.2), 0.1, rng);
+  scene.primitives.push_back(MakeCylinder(Pose({table_c.x(), table_c.y(), (height + 2.12) / 2}),
+                                          0.004, (height - 2.12) / 2, metal, "lamp_cable"));
+  Primitive shade = MakeSphere({table_c.x(), table_c.y(), 2.05}, 0.09, ObjectTexture(rng), "lamp");
+  shade.casts_shadows = false;
+  scene.primitives.push_back(shade);
+  // A coat stand in a free corner: a thin pole with a few pegs.
+  const Eigen::Vector2d corner(-hx + 0.3, hy - 0.3);
+  scene.primitives.push_back(MakeCylinder(Pose({corner.x(), corner.y(), 0.9}), 0.015, 0.9, wood,
+                                          "coat_stand"));
+  for (int k = 0; k < 3; ++k) {
+    Eigen::Isometry3d peg = Pose({corner.x(), corner.y(), 1.6 + 0.1 * k}, k * 2.1);
+    peg.rotate(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitY()));
+    scene.primitives.push_back(MakeCylinder(peg * Pose({0, 0, 0.1}), 0.008, 0.1, wood, "peg"));
+  }
+
+  PointLight lamp;
+  lamp.position = {table_c.x(), table_c.y(), 1.9};
+  lamp.intensity = Eigen::Vector3f(1.0f, 0.9f, 0.75f) * static_cast<float>(rng.Uniform(0.6, 1.2));
+  scene.point_lights.push_back(lamp);
+  PointLight ceiling;
+  ceiling.position = {rng.Uniform(-0.5, 0.5), -hy + 1.0, height - 0.1};
+  ceiling.intensity = Eigen::Vector3f(0.95f, 0.95f, 1.0f) * static_cast<float>(rng.Uniform(0.8, 1.5));
+  scene.point_lights.push_back(ceiling);
+  DirectionalLight window;
+  window.direction_to_light = {rng.Normal(), 1.0, 0.7};
+  window.radiance = Eigen::Vector3f(0.3f, 0.32f, 0.36f) * static_cast<float>(rng.Uniform(0.4, 1.0));
+  window.casts_shadows = false;
+  scene.directional_lights.push_back(window);
+  scene.ambient = Eigen::Vector3f::Constant(static_cast<float>(rng.Uniform(0.1, 0.2)));
+  scene.background = Eigen::Vector3f::Zero();
+
+  s->camera = PinholeCamera(0.85 * r.width, 0.85 * r.width, (r.width - 1) / 2.0,
+                            (r.height - 1) / 2.0, r.width, r.height);
+  // Close to the counter and the table: the nearest surfaces are 0.3-0.5 m away.
+  HandheldPathConfig path;
+  path.region_min = {-hx + 0.9, -hy + depth + 0.12, 1.15};
+  path.region_max = {hx - 1.0, hy - 0.6, 1.65};
+  path.gaze_min = {-hx + 0.05, -hy + 0.05, 0.6};
+  path.gaze_max = {hx - 0.05, hy - 0.05, 1.7};
+  path.min_gaze_distance = 0.35;
+  path.speed = rng.Uniform(0.25, 0.5);
+  path.control_step = 0.6;
+  path.num_frames = static_cast<int>(SequenceFrames(r));
+  path.seed = rng.Next();
+  if (r.realism) path.stop_share = 0.25;
+  KeepEveryKth(HandheldPath(path), r.frame_stride, s);
+  RenderOptions o = BaseOptions(r);
+  o.noise_sigma = 0.006;
+  o.shot_noise = 0.01;
+  o.vignetting = 0.15;
+  s->render_options.assign(s->T_world_cam.size(), o);
+}
+
+// --------------------------------------------------------------------------------------------
+// Realism for training corpora (SyntheticSequenceRequest::realism, photo_share). It runs after
+// the domain's builder on its own random stream, so the layout and the path of a seed are the
+// same with and without it.
+Texture PhotoTexture(const PhotoLibrary& photos, double width_m, Rng& rng) {
+  Texture t;
+  t.kind = TextureKind::kPhoto;
+  // Detailed photographs are preferred: smooth abstract art is taken only now and then, since
+  // real surfaces carry texture at every scale.
+  for (int attempt = 0; attempt < 8; ++attempt) {
+    const int last = static_cast<int>(photos.size()) - 1;
+    t.photo = photos.Load(static_cast<size_t>(rng.UniformInt(0, last)));
+    if (rng.Uniform() < std::clamp((t.photo->detail - 0.012) / 0.04, 0.05, 1.0)) break;
+  }
+  t.scale = width_m;
+  // Brightness of a plausible surface whatever the picture's exposure, with a slight tint.
+  const Eigen::Vector3f& m = t.photo->mean;
+  const double luminance = 0.2126 * m.x() + 0.7152 * m.y() + 0.0722 * m.z();
+  const double gain = std::clamp(rng.Uniform(0.2, 0.7) / std::max(0.02, luminance), 0.3, 4.0);
+  for (int c = 0; c < 3; ++c) {
+    t.color_a[c] = static_cast<float>(gain * std::clamp(1.0 + 0.08 * rng.Normal(), 0.8, 1.2));
+  }
+  t.photo_rotation = rng.Bernoulli(0.3) ? rng.UniformInt(0, 3) * M_PI / 2 : rng.Uniform(-0.1, 0.1);
+  t.photo_offset = {rng.Uniform(0, 1), rng.Uniform(0, 1)};
+  t.detail = 0;
+  return t;
+}
+
+void ApplyRealism(const SyntheticSequenceRequest& r, double photo_share, uint64_t seed,
+                  SyntheticSequence* s) {
+  Rng rng(seed);
+  const PhotoLibrary* photos = nullptr;
+  if (photo_share > 0) {
+    photos = r.photo_library ? r.photo_library : &PhotoLibrary::Installed();
+    if (photos->empty()) {
+      throw InputError("synthetic sequence",
+                       "photo textures were asked for but no photograph was found (" +
+                           photos->Describe() +
+                           "); install the wallpaper packages with scripts/setup.sh, point "
+                           "AMVS_PHOTO_DIRS at folders of photographs, or set the photo share "
+                           "to 0");
+    }
+  }
+  const double untextured_share = r.realism ? 0.1 : 0.0;
+  for (Primitive& p : s->scene.primitives) {
+    const Eigen::Vector3d& h = p.half_extents;
+    const double size = 2 * (p.kind == PrimitiveKind::kSphere ? h.x() : h.maxCoeff());
+    auto restyle = [&](Texture& t, double width_lo, double width_hi) {
+      const double u = rng.Uniform();
+      if (photos && u < photo_share) {
+        t = PhotoTexture(*photos, rng.Uniform(width_lo, width_hi), rng);
+      } else if (u < photo_share + untextured_share) {
+        t.kind = TextureKind::kSolid;  // a plain surface: nothing for stereo to match
+        t.detail = 0.02;
+      }
+    };
+    if (!p.face_textures.empty()) {
+      for (Texture& t : p.face_textures) restyle(t, 0.8, 3.5);
+    } else if (p.kind == PrimitiveKind::kQuad && size > 4) {
+      restyle(p.texture, 1.5, 6.0);  // ground, road
+    } else {
+      restyle(p.texture, 0.7 * size, 2.5 * size);
+    }
+    if (!r.realism || p.inside_out) continue;
+    if (rng.Bernoulli(0.2)) {
+      p.specular = static_cast<float>(rng.Uniform(0.15, 0.7));
+      p.shininess = rng.Uniform(15, 200);
+    }
+    if (rng.Bernoulli(0.05)) p.reflectivity = static_cast<float>(rng.Uniform(0.15, 0.5));
+  }
+  if (!r.realism) return;
+
+  // Sensor noise of this camera, auto-exposure drifting over time with occasional steps.
+  const double read_noise = rng.Uniform(0.002, 0.02), shot_noise = rng.Uniform(0.0, 0.03);
+  const double f1 = rng.Uniform(0.05, 0.3), f2 = rng.Uniform(0.4, 1.0);
+  const double p1 = rng.Uniform(0, 2 * M_PI), p2 = rng.Uniform(0, 2 * M_PI);
+  const double drift = rng.Uniform(0.05, 0.3);
+  const bool timed = s->T_world_cam_prev.size() == s->T_world_cam.size();
+  const bool blur = timed && rng.Bernoulli(0.6);
+  const double shutter = rng.Uniform(0.3, 1.0);  // share of the 1/30 s frame the shutter is open
+  double step = 1.0;
+  for (size_t i = 0; i < s->render_options.size(); ++i) {
+    RenderOptions& o = s->render_options[i];
+    const double t = timed ? i * r.frame_stride / 30.0 : 0.5 * i;
+    if (rng.Bernoulli(0.03)) step = rng.Uniform(0.8, 1.25);
+    o.exposure *= step * std::exp(drift * std::sin(2 * M_PI * f1 * t + p1) +
+                                  0.3 * drift * std::sin(2 * M_PI * f2 * t + p2));
+    o.noise_sigma = std::max(o.noise_sigma, read_noise);
+    o.shot_noise = std::max(o.shot_noise, shot_noise);
+    if (!blur) continue;
+    const Eigen::Isometry3d& T = s->T_world_cam[i];
+    o.shutter_open = InterpolatePose(T, s->T_world_cam_prev[i], shutter / 2);
+    o.shutter_close = InterpolatePose(T, s->T_world_cam_next[i], shutter / 2);
+    // Blur only where it shows: over half a pixel of motion at 1 m.
+    const Eigen::Isometry3d delta = o.shutter_open.inverse() * o.shutter_close;
+    const double angle = Eigen::AngleAxisd(delta.linear()).angle();
+    const double pixels = s->camera.fx() * (angle + delta.translation().norm() / 1.0);
+    if (pixels > 0.5) {
+      o.motion_blur = true;
+      o.supersampling = std::max(o.supersampling, 2);
+    }
+  }
 }
 
 struct DomainEntry {
@@ -718,6 +1057,10 @@ const std::vector<DomainEntry>& Registry() {
         "walls, bright overhead lamps, shelf-scanning robot driving down the aisle and back "
         "with its camera turned to the shelves"},
        BuildWarehouseAisle},
+      {{"kitchen-clutter",
+        "kitchen seen from close up by a handheld camera: counters with clutter, cabinets and "
+        "shelves, table and chairs (thin legs), shiny fridge and kettle, plain walls"},
+       BuildKitchenClutter},
   };
   return entries;
 }
@@ -757,6 +1100,9 @@ SyntheticSequence BuildSyntheticSequence(const SyntheticSequenceRequest& r) {
   CheckRange(r.num_views, 1, 100000, "the number of views");
   CheckRange(r.frame_stride, 1, 1000, "the frame stride");
   CheckRange(r.supersampling, 1, 8, "supersampling");
+  if (!(r.photo_share <= 1) || std::isnan(r.photo_share)) {
+    throw InputError("synthetic sequence", "the photo share must be at most 1 (< 0 = default)");
+  }
   if (!std::isfinite(r.noise_sigma) || r.noise_sigma > 1) {
     throw InputError("synthetic sequence", "noise sigma must be at most 1 (values are in [0, 1])");
   }
@@ -771,6 +1117,10 @@ SyntheticSequence BuildSyntheticSequence(const SyntheticSequenceRequest& r) {
   for (const char ch : r.domain) domain_hash = HashSeed(domain_hash, static_cast<uint8_t>(ch));
   Rng rng(HashSeed(r.seed, domain_hash));
   entry->build(r, rng, &s);
+  const double photo_share = r.photo_share >= 0 ? r.photo_share : (r.realism ? 0.55 : 0.0);
+  if (r.realism || photo_share > 0) {
+    ApplyRealism(r, photo_share, HashSeed(r.seed ^ domain_hash, 0x5245414C), &s);
+  }
   ValidateScene(s.scene);
 
   for (size_t i = 0; i < s.render_options.size(); ++i) {

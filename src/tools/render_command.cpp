@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <iomanip>
 #include <iostream>
 #include <memory>
@@ -37,6 +38,9 @@ struct RenderArgs {
   int num_depths = 192;
   double noise = -1;
   int supersampling = 2;
+  bool realism = false;
+  double photo_share = -1;
+  bool resume = false;
   int threads = 0;
   bool list_domains = false;
   bool gt_points = false;
@@ -215,8 +219,16 @@ void RunRender(const RenderArgs& a) {
   std::vector<SyntheticExportSummary> rows;
   std::vector<GtPointsSummary> gt_rows;
   const auto start = std::chrono::steady_clock::now();
+  int skipped = 0;
   for (const std::string& domain : domains) {
     for (int k = 0; k < a.scenes; ++k) {
+      // A scene folder is whole once its marker is written (after every file of the scene).
+      const std::string name = domain + "_" + std::to_string(a.seed + static_cast<uint64_t>(k));
+      const std::filesystem::path marker = std::filesystem::path(a.out) / name / ".complete";
+      if (a.resume && std::filesystem::exists(marker)) {
+        ++skipped;
+        continue;
+      }
       SyntheticSequenceRequest request;
       request.domain = domain;
       request.seed = a.seed + static_cast<uint64_t>(k);
@@ -226,6 +238,8 @@ void RunRender(const RenderArgs& a) {
       request.frame_stride = a.stride > 0 ? a.stride : (mvsnet ? kDefaultStrideMvsnet : 1);
       request.noise_sigma = a.noise;
       request.supersampling = a.supersampling;
+      request.realism = a.realism;
+      request.photo_share = a.photo_share;
       const SyntheticSequence sequence = BuildSyntheticSequence(request);
 
       SyntheticExportOptions options;
@@ -253,13 +267,16 @@ void RunRender(const RenderArgs& a) {
                      1)
             << " s)\n";
       }
+      std::ofstream(std::filesystem::path(rows.back().directory) / ".complete") << "complete\n";
     }
   }
   const double total =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
   std::cout << "Rendered " << rows.size() << " scene(s) in " << a.format << " format under "
-            << a.out << " in " << Fixed(total, 1) << " s:\n";
+            << a.out << " in " << Fixed(total, 1) << " s"
+            << (skipped > 0 ? " (" + std::to_string(skipped) + " complete ones skipped)" : "")
+            << ":\n";
   for (const SyntheticExportSummary& s : rows) {
     std::string files;
     for (const auto& [name, count] : s.file_counts) {
@@ -317,6 +334,16 @@ void AddRenderCommand(CLI::App& parent) {
   cmd->add_option("--supersampling", args->supersampling,
                   "n x n colour samples per pixel against aliasing (1..8)")
       ->capture_default_str();
+  cmd->add_flag("--realism", args->realism,
+               "Training-corpus realism: photographs on surfaces, untextured and glossy or "
+               "mirror-like surfaces, exposure drift, sensor noise, motion blur, pauses and "
+               "pure rotations (docs/DATASETS.md)");
+  cmd->add_option("--photo-share", args->photo_share,
+                  "Share of surfaces painted with installed photographs (wallpaper packages or "
+                  "AMVS_PHOTO_DIRS); < 0 = 0.55 with --realism, else 0")
+      ->capture_default_str();
+  cmd->add_flag("--resume", args->resume,
+               "Skip scenes whose folder is complete (holds .complete) from an earlier run");
   cmd->add_option("--threads", args->threads, "Render threads (0 = all cores)")
       ->capture_default_str();
   cmd->add_flag("--gt-points", args->gt_points,

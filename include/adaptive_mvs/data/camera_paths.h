@@ -39,6 +39,9 @@ struct HandheldPathConfig {
   double gaze_hold_s = 2.5;          // seconds per gaze target, half of it spent turning
   double shake_translation = 0.002;  // m, amplitude of the hand shake
   double shake_rotation_deg = 0.25;
+  // Share of the gaze windows in which the person stands still: the camera centre stops while
+  // the gaze holds and then turns to the next target (a pause, then a pure rotation).
+  double stop_share = 0;
   uint64_t seed = 0;
 };
 std::vector<Eigen::Isometry3d> HandheldPath(const HandheldPathConfig& config);
@@ -59,6 +62,9 @@ struct RobotPathConfig {
   double pitch_deg = 4;          // downwards
   double pitch_wobble_deg = 0.6;
   double yaw_wobble_deg = 0.4;
+  // Chance that the robot, on reaching a waypoint, stops and turns on the spot (60..180 degrees
+  // at max_yaw_rate_deg, either way) before it drives on: a pure rotation.
+  double spin_share = 0;
   uint64_t seed = 0;
 };
 std::vector<Eigen::Isometry3d> RobotPath(const RobotPathConfig& config);

@@ -8,6 +8,7 @@
 
 #include <Eigen/Geometry>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -41,7 +42,10 @@ enum class TextureKind {
   kBricks,         // bricks of length `scale`, height scale / 2.5, mortar = color_b
   kMarble,         // veins along `axis`, turbulence from gradient-noise fbm
   kWindows,        // facade: wall color_a with a grid of window panes color_b, spacing `scale`
+  kPhoto,          // a photograph (`photo`) `scale` metres wide, tinted by color_a, mirror-tiled
 };
+
+struct PhotoImage;  // photo_textures.h
 
 struct Texture {
   TextureKind kind = TextureKind::kSolid;
@@ -55,6 +59,12 @@ struct Texture {
   double cell_variation = 0.1;  // random brightness per brick / pane / checker cell
   Eigen::Vector3d axis = Eigen::Vector3d::UnitX();  // stripes / marble direction (object frame)
   uint32_t seed = 0;                                // decorrelates textures of the same kind
+  // kPhoto: the picture, laid out in the planar coordinates of the face (see EvaluateTexture),
+  // rotated by photo_rotation (radians) and shifted by photo_offset (in picture widths). A
+  // kPhoto texture without a picture renders as color_a.
+  std::shared_ptr<const PhotoImage> photo;
+  double photo_rotation = 0;
+  Eigen::Vector2d photo_offset = Eigen::Vector2d::Zero();
 };
 
 // Albedo of `texture` at p (object frame) on a surface with normal n (object frame). Planar
@@ -88,6 +98,13 @@ struct Primitive {
   Texture texture;
   // Box only: empty, or six textures for the faces -x, +x, -y, +y, -z, +z (object frame).
   std::vector<Texture> face_textures;
+  // View-dependent light, which breaks the photo-consistency multi-view stereo relies on, as
+  // glossy and shiny surfaces do: a Blinn-Phong highlight of the lights (weight `specular`,
+  // exponent `shininess`) and a mirror reflection of the scene (weight `reflectivity`, one
+  // bounce, the reflected surface shaded without further reflections).
+  float specular = 0.f;
+  double shininess = 40;
+  float reflectivity = 0.f;
   std::string name;
 };
 

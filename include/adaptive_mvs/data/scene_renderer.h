@@ -23,6 +23,13 @@ struct RenderOptions {
   double noise_sigma = 0.0;  // Gaussian read noise (std) on the encoded [0, 1] values
   double shot_noise = 0.0;   // signal-dependent noise: std += shot_noise * sqrt(value)
   uint64_t noise_seed = 0;   // noise is a function of (seed, pixel, channel) only
+  // Motion blur: with it, the colour samples of a pixel are spread over the exposure, the
+  // camera moving from shutter_open to shutter_close (translation interpolated, rotation
+  // slerped), while the depth stays that of the frame's own pose. supersampling sets the
+  // number of samples (n x n), so use 2 or more.
+  bool motion_blur = false;
+  Eigen::Isometry3d shutter_open = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d shutter_close = Eigen::Isometry3d::Identity();
 };
 
 struct RenderedView {
@@ -35,6 +42,7 @@ struct RayHit {
   Eigen::Vector3d point = Eigen::Vector3d::Zero();    // world
   Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();  // world, unit, facing the ray origin
   int primitive = -1;                                 // index into Scene::primitives
+  Eigen::Vector3d view = Eigen::Vector3d::UnitZ();    // world, unit, from the origin to point
 };
 
 struct SceneRendererConfig {
@@ -57,7 +65,8 @@ class SceneRenderer {
   std::optional<RayHit> Intersect(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction,
                                   double t_min = 1e-9, double t_max = 1e300) const;
 
-  // Linear radiance leaving `hit` (albedo x (ambient + lights)), before the camera model.
+  // Linear radiance leaving `hit` towards the ray's origin (albedo x (ambient + lights), plus
+  // highlights and reflections of shiny primitives), before the camera model.
   Eigen::Vector3f Shade(const RayHit& hit, bool shadows = true) const;
 
   // z-depth range seen from these cameras, from a sparse grid of `grid` x `grid` rays per view;
@@ -78,6 +87,7 @@ class SceneRenderer {
 
   bool Occluded(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction,
                 double t_max) const;
+  Eigen::Vector3f ShadeSurface(const RayHit& hit, bool shadows, bool reflections) const;
 
   Scene scene_;
   Config config_;

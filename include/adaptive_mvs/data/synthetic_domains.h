@@ -15,13 +15,16 @@
 
 namespace adaptive_mvs {
 
+class PhotoLibrary;  // photo_textures.h
+
 struct SyntheticDomainInfo {
   std::string name;
   std::string description;  // one line
 };
 
 // The domains, in a fixed order: object-turntable, indoor-room, outdoor-facades, low-light-noisy,
-// warehouse-aisle (the last two are held out of the default weights' training).
+// warehouse-aisle, kitchen-clutter (low-light-noisy and warehouse-aisle are held out of the
+// default weights' training).
 const std::vector<SyntheticDomainInfo>& SyntheticDomains();
 
 struct SyntheticSequenceRequest {
@@ -36,6 +39,15 @@ struct SyntheticSequenceRequest {
   // >= 0 replaces the domain's sensor noise by Gaussian noise of this std (0 = noise-free).
   double noise_sigma = -1;
   int supersampling = 2;
+  // Realism for training corpora, off by default so that every domain renders as it always
+  // has: photographs on a share of the surfaces (photo_share), some surfaces left untextured,
+  // some glossy or mirror-like, auto-exposure drift, per-sequence sensor noise, motion blur
+  // (paths simulated at 30 Hz) and, on handheld and robot paths, pauses and pure rotations.
+  bool realism = false;
+  // Share of the textures replaced by photographs; < 0 = 0.55 with realism and 0 without.
+  // Throws InputError when > 0 and the library is empty.
+  double photo_share = -1;
+  const PhotoLibrary* photo_library = nullptr;  // nullptr = PhotoLibrary::Installed()
 };
 
 struct SyntheticSequence {
@@ -46,6 +58,9 @@ struct SyntheticSequence {
   PinholeCamera camera;                        // the same for every view
   std::vector<Eigen::Isometry3d> T_world_cam;  // one per view
   std::vector<RenderOptions> render_options;   // one per view
+  // Paths simulated at 30 Hz: the poses one frame before and after each view, for motion blur
+  // (empty for orbits, which have no time).
+  std::vector<Eigen::Isometry3d> T_world_cam_prev, T_world_cam_next;
   // z-depth range the cameras see (sparse rays per view, 5 % margin); the exporters refine it
   // from the rendered depth.
   double depth_min = 0, depth_max = 0;
