@@ -13,6 +13,7 @@
 #include "adaptive_mvs/data/middlebury_dataset.h"
 #include "adaptive_mvs/data/mvsnet_dataset.h"
 #include "adaptive_mvs/data/rgbd_sequence_dataset.h"
+#include "adaptive_mvs/data/tum_rgbd_dataset.h"
 
 namespace adaptive_mvs {
 namespace fs = std::filesystem;
@@ -42,6 +43,14 @@ void DatasetConfig::Validate() const {
   if (!(rgbd.depth_units_per_metre > 0)) fail("rgbd depth_units_per_metre must be positive");
   if ((rgbd.color_fx > 0) != (rgbd.color_fy > 0)) {
     fail("rgbd colour intrinsics need both fx and fy (and cx, cy)");
+  }
+  if (!(tum.max_depth_gap > 0) || !(tum.max_pose_gap > 0) || !std::isfinite(tum.max_depth_gap) ||
+      !std::isfinite(tum.max_pose_gap)) {
+    fail("tum max_depth_gap and max_pose_gap must be positive (seconds)");
+  }
+  if (!(tum.depth_units_per_metre > 0)) fail("tum depth_units_per_metre must be positive");
+  if (!(tum.quaternion_tolerance > 0 && tum.quaternion_tolerance < 1)) {
+    fail("tum quaternion_tolerance must be in (0, 1)");
   }
   if (middlebury.has_bounding_box &&
       !(middlebury.bbox_min.array() < middlebury.bbox_max.array()).all()) {
@@ -76,7 +85,7 @@ std::vector<std::string> SortedSubdirectories(const std::string& dir) {
 }
 
 std::vector<std::string> DatasetFormats() {
-  return {"dtu-train", "dtu-test", "blendedmvs", "rgbd", "middlebury", "colmap"};
+  return {"dtu-train", "dtu-test", "blendedmvs", "rgbd", "tum", "middlebury", "colmap"};
 }
 
 namespace {
@@ -111,6 +120,8 @@ const char* kFormatNeeds =
     "  blendedmvs: <PID>/blended_images/, <PID>/cams/pair.txt (or the PID folder itself)\n"
     "  rgbd:       camera-intrinsics.txt and frame-NNNNNN.{color.jpg|color.png,depth.png,"
     "pose.txt}\n"
+    "  tum:        rgb.txt and depth.txt (or associated.txt), groundtruth.txt, rgb/, depth/ (TUM "
+    "RGB-D)\n"
     "  middlebury: a *_par.txt file (the folder holding it, or the file)\n"
     "  colmap:     cameras.txt, images.txt, points3D.txt (the model folder, or a workspace with "
     "sparse/ or sparse/0/)";
@@ -152,6 +163,11 @@ FormatDetection DetectDatasetFormat(const std::string& path) {
     return {"dtu-test", std::to_string(dtu) +
                             " subfolder(s) with cams/, images/ and pair.txt (MVSNet scan layout)"};
   }
+  const bool tum_lists = IsFile(p / "rgb.txt") && IsFile(p / "depth.txt");
+  if (tum_lists || IsFile(p / "associated.txt")) {
+    return {"tum", std::string(tum_lists ? "rgb.txt and depth.txt" : "associated.txt") +
+                       " (TUM RGB-D sequence)"};
+  }
   if (IsFile(p / "camera-intrinsics.txt") || HasFileMatching(p, ".pose.txt", "frame-")) {
     return {"rgbd", "camera-intrinsics.txt / frame-*.pose.txt (RGB-D sequence, 7-Scenes layout)"};
   }
@@ -187,6 +203,8 @@ std::unique_ptr<MultiViewDataset> OpenDataset(const std::string& format, const s
     dataset = std::make_unique<MvsnetDataset>(MvsnetLayout::kBlendedMvs, path, config);
   } else if (f == "rgbd") {
     dataset = std::make_unique<RgbdSequenceDataset>(path, config);
+  } else if (f == "tum") {
+    dataset = std::make_unique<TumRgbdDataset>(path, config);
   } else if (f == "middlebury") {
     dataset = std::make_unique<MiddleburyDataset>(path, config);
   } else if (f == "colmap") {

@@ -4,22 +4,16 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
-#include <limits>
 #include <opencv2/imgcodecs.hpp>
 #include <regex>
 #include <sstream>
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/geometry/pose.h"
-#include "adaptive_mvs/geometry/view_selection.h"
 
 namespace adaptive_mvs {
 namespace fs = std::filesystem;
 namespace {
-
-// Sources closer than this fraction of the scene depth (a triangulation angle of ~0.3 degrees)
-// add no parallax; PoseScore still rates a view rotated about the same centre slightly positive.
-constexpr double kMinBaselineFraction = 0.005;
 
 std::vector<double> ReadNumbers(const std::string& path, size_t expected, const std::string& what) {
   std::ifstream in(path);
@@ -44,13 +38,6 @@ std::vector<double> ReadNumbers(const std::string& path, size_t expected, const 
   return values;
 }
 
-std::string ImageProblem(const std::string& path) {
-  std::error_code ec;
-  if (!fs::is_regular_file(path, ec)) return path + " is missing";
-  if (fs::file_size(path, ec) == 0) return path + " is empty (0 bytes)";
-  return "";
-}
-
 }  // namespace
 
 Eigen::Matrix4d ReadMatrix4File(const std::string& path) {
@@ -67,69 +54,10 @@ Eigen::Matrix3d ReadMatrix3File(const std::string& path) {
   return M;
 }
 
-cv::Mat ReadDepthPng16(const std::string& path, double units_per_metre) {
-  std::error_code ec;
-  if (!fs::is_regular_file(path, ec)) throw InputError(path, "depth image is missing");
-  const cv::Mat raw = cv::imread(path, cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
-  if (raw.empty()) throw InputError(path, "cannot decode depth image (corrupt or not a PNG)");
-  if (raw.depth() != CV_16U || raw.channels() != 1) {
-    throw InputError(path, "depth image must be 16-bit single channel (depth in mm), found " +
-                               std::to_string(raw.elemSize1() * 8) + "-bit");
-  }
-  cv::Mat depth(raw.size(), CV_32FC1);
-  const float scale = static_cast<float>(1.0 / units_per_metre);
-  for (int r = 0; r < raw.rows; ++r) {
-    const uint16_t* s = raw.ptr<uint16_t>(r);
-    float* d = depth.ptr<float>(r);
-    for (int c = 0; c < raw.cols; ++c) {
-      d[c] = (s[c] == 0 || s[c] == 65535) ? 0.f : s[c] * scale;
-    }
-  }
-  return depth;
-}
-
-cv::Mat ReprojectDepth(const cv::Mat& depth, const PinholeCamera& from, const PinholeCamera& to,
-                       const Eigen::Isometry3d& T_to_from) {
-  CV_Assert(depth.type() == CV_32FC1);
-  cv::Mat out(to.height(), to.width(), CV_32FC1, cv::Scalar(0));
-  const double sx0 = to.fx() / from.fx(), sy0 = to.fy() / from.fy();
-  for (int v = 0; v < depth.rows; ++v) {
-    const float* d = depth.ptr<float>(v);
-    for (int u = 0; u < depth.cols; ++u) {
-      const double z = d[u];
-      if (!(z > 0) || !std::isfinite(z)) continue;
-      const Eigen::Vector3d q = T_to_from * from.Backproject(u, v, z);
-      if (q.z() <= 1e-9) continue;
-      const Eigen::Vector2d uv = to.Project(q);
-      // Footprint of the source pixel in the target: neighbouring footprints abut, so the
-      // covered region has no holes whatever the focal length ratio.
-      const double hx = 0.5 * sx0 * z / q.z(), hy = 0.5 * sy0 * z / q.z();
-      const int c0 = std::max(0, static_cast<int>(std::ceil(uv.x() - hx)));
-      const int c1 = std::min(to.width() - 1, static_cast<int>(std::ceil(uv.x() + hx)) - 1);
-      const int r0 = std::max(0, static_cast<int>(std::ceil(uv.y() - hy)));
-      const int r1 = std::min(to.height() - 1, static_cast<int>(std::ceil(uv.y() + hy)) - 1);
-      const float zq = static_cast<float>(q.z());
-      for (int r = r0; r <= r1; ++r) {
-        float* o = out.ptr<float>(r);
-        for (int c = c0; c <= c1; ++c) {
-          if (o[c] == 0 || zq < o[c]) o[c] = zq;
-        }
-      }
-    }
-  }
-  return out;
-}
-
 RgbdSequenceDataset::RgbdSequenceDataset(const std::string& dir, const DatasetConfig& config)
-    : dir_(dir), config_(config) {
-  config_.Validate();
+    : FrameSequenceDataset(dir, config, config.rgbd.depth_units_per_metre) {
   const RgbdOptions& opt = config_.rgbd;
   std::error_code ec;
-  if (!fs::is_directory(dir, ec)) throw InputError(dir, "RGB-D sequence folder does not exist");
-  fs::path normal = fs::absolute(dir).lexically_normal();
-  if (normal.filename().empty()) normal = normal.parent_path();
-  name_ = normal.filename().string();
-
   const std::string intrinsics_path = (fs::path(dir) / "camera-intrinsics.txt").string();
   if (!fs::is_regular_file(intrinsics_path, ec)) {
     throw InputError(intrinsics_path,
@@ -146,31 +74,28 @@ RgbdSequenceDataset::RgbdSequenceDataset(const std::string& dir, const DatasetCo
     std::smatch m;
     if (!std::regex_match(name, m, pose_re)) continue;
     const int id = std::stoi(m[1].str());
-    if (id < opt.first_frame || (opt.last_frame >= 0 && id > opt.last_frame)) continue;
-    if ((id - opt.first_frame) % opt.frame_stride != 0) continue;
+    if (!FrameSelected(id)) continue;
     ids.emplace_back(id, m[1].str());
   }
   std::sort(ids.begin(), ids.end());
   if (ids.empty()) {
-    throw InputError(dir, "no frame-NNNNNN.pose.txt in the frame range " +
-                              std::to_string(opt.first_frame) + ".." +
-                              (opt.last_frame < 0 ? "end" : std::to_string(opt.last_frame)));
+    throw InputError(dir, "no frame-NNNNNN.pose.txt in the frame range " + FrameRangeText());
   }
   for (const auto& [id, digits] : ids) {
     Frame f;
     f.id = id;
     const fs::path base = fs::path(dir) / ("frame-" + digits);
-    f.pose_path = base.string() + ".pose.txt";
+    const std::string pose_path = base.string() + ".pose.txt";
     f.depth_path = base.string() + ".depth.png";
     f.color_path = base.string() + ".color.png";
     if (!fs::exists(f.color_path, ec)) f.color_path = base.string() + ".color.jpg";
     const std::string label = name_ + "/frame " + std::to_string(id);
-    if (const std::string p = ImageProblem(f.color_path); !p.empty()) {
+    if (const std::string p = ImageFileProblem(f.color_path); !p.empty()) {
       Skip(label + ": colour image " + p + " (frame not used)");
       continue;
     }
     try {
-      f.T_world_cam = PoseFromMatrix(ReadMatrix4File(f.pose_path), f.pose_path);
+      f.T_world_cam = PoseFromMatrix(ReadMatrix4File(pose_path), pose_path);
     } catch (const InputError& e) {
       Skip(label + ": " + e.what() + " (frame not used)");
       continue;
@@ -210,147 +135,20 @@ RgbdSequenceDataset::RgbdSequenceDataset(const std::string& dir, const DatasetCo
         PinholeCamera::FromK(K_depth, first_color.cols, first_color.rows, intrinsics_path);
   }
 
-  // References and their neighbours.
-  const bool need_depth = !(opt.scene_depth > 0) || !config_.has_depth_range();
-  for (size_t r = 0; r < frames_.size(); r += opt.reference_stride) {
-    const Frame& ref = frames_[r];
-    const std::string label = name_ + "/ref " + std::to_string(ref.id);
-    Sample sample;
-    double scene_depth = opt.scene_depth;
-    sample.depth_min = config_.depth_min;
-    sample.depth_max = config_.depth_max;
-    if (need_depth) {
-      cv::Mat depth;
-      try {
-        depth = ReadDepthPng16(ref.depth_path, opt.depth_units_per_metre);
-      } catch (const InputError& e) {
-        Skip(label + ": " + e.what() + " (needed for the automatic depth range; set one)");
-        continue;
-      }
-      double lo = 0, hi = 0, med_lo = 0, med_hi = 0;
-      if (!RobustDepthRange(depth, config_.depth_percentile_low, config_.depth_percentile_high,
-                            config_.depth_margin, &lo, &hi) ||
-          !RobustDepthRange(depth, 0.5, 0.5, 0.0, &med_lo, &med_hi)) {
-        Skip(label + ": too few valid depths in " + ref.depth_path +
-             " for an automatic depth range (set depth_min/depth_max and scene_depth)");
-        continue;
-      }
-      if (!(scene_depth > 0)) scene_depth = med_lo;
-      if (!config_.has_depth_range()) {
-        sample.depth_min = lo;
-        sample.depth_max = hi;
-      }
-    }
-    std::vector<double> scores(frames_.size(), 0.0);
-    for (size_t s = 0; s < frames_.size(); ++s) {
-      const int gap = std::abs(frames_[s].id - ref.id);
-      if (s == r || gap < opt.min_frame_gap || gap > opt.max_frame_gap) continue;
-      if (Baseline(ref.T_world_cam, frames_[s].T_world_cam) < kMinBaselineFraction * scene_depth) {
-        continue;
-      }
-      scores[s] = PoseScore(color_camera_, ref.T_world_cam, color_camera_, frames_[s].T_world_cam,
-                            scene_depth, config_.view_selection);
-    }
-    const auto top = SelectTopViews(scores, config_.num_sources, static_cast<int>(r));
-    if (static_cast<int>(top.size()) < config_.num_sources) {
-      std::ostringstream s;
-      s << label << ": only " << top.size() << " neighbour(s) with a positive view score within "
-        << opt.min_frame_gap << ".." << opt.max_frame_gap << " frames, need " << config_.num_sources
-        << " (raise max_frame_gap?)";
-      Skip(s.str());
-      continue;
-    }
-    sample.frames.push_back(static_cast<int>(r));
-    for (const auto& [idx, score] : top) sample.frames.push_back(idx);
-    samples_.push_back(std::move(sample));
-  }
-  if (samples_.empty()) {
-    throw InputError(
-        dir, "no usable reference (" + std::to_string(skipped().size()) +
-                 " skipped). First problem: " + (skipped().empty() ? "none" : skipped().front()));
-  }
-}
-
-std::vector<int> RgbdSequenceDataset::frame_ids() const {
-  std::vector<int> ids;
-  for (const auto& f : frames_) ids.push_back(f.id);
-  return ids;
-}
-
-std::string RgbdSequenceDataset::SampleName(size_t i) const {
-  CheckIndex(i);
-  return name_ + "/ref " + std::to_string(frames_[samples_[i].frames[0]].id);
-}
-
-cv::Mat RgbdSequenceDataset::LoadDepthAtColor(const Frame& frame) const {
-  const cv::Mat depth = ReadDepthPng16(frame.depth_path, config_.rgbd.depth_units_per_metre);
-  if (depth.cols != depth_camera_.width() || depth.rows != depth_camera_.height()) {
-    throw InputError(frame.depth_path, "depth image size differs from the sequence's " +
-                                           std::to_string(depth_camera_.width()) + "x" +
-                                           std::to_string(depth_camera_.height()));
-  }
-  if (!reproject_) return depth;
-  return ReprojectDepth(depth, depth_camera_, color_camera_);
-}
-
-MultiViewSample RgbdSequenceDataset::Load(size_t i) const {
-  CheckIndex(i);
-  const Sample& s = samples_[i];
-  MultiViewSample out;
-  out.scene = name_;
-  out.name = SampleName(i);
-  for (int f : s.frames) {
-    const Frame& frame = frames_[f];
-    ViewData view;
-    view.id = frame.id;
-    view.image_path = frame.color_path;
-    view.image = ReadRgbImage(frame.color_path);
-    if (view.image.cols != color_camera_.width() || view.image.rows != color_camera_.height()) {
-      throw InputError(frame.color_path, "image is " + std::to_string(view.image.cols) + "x" +
-                                             std::to_string(view.image.rows) +
-                                             " but the sequence's colour camera is " +
-                                             color_camera_.ToString());
-    }
-    view.camera = color_camera_;
-    view.T_world_cam = frame.T_world_cam;
-    out.views.push_back(std::move(view));
-  }
-  out.depth_hypotheses = ConfiguredDepthHypotheses(config_, s.depth_min, s.depth_max);
-  out.depth_min = out.depth_hypotheses.front();
-  out.depth_max = out.depth_hypotheses.back();
-  if (config_.load_depth_gt) {
-    const Frame& ref = frames_[s.frames[0]];
-    std::error_code ec;
-    if (fs::is_regular_file(ref.depth_path, ec)) {
-      cv::Mat depth = LoadDepthAtColor(ref);
-      out.mask_gt = MakeDepthMask(depth);
-      out.depth_gt = depth;
-    }
-  }
-  return out;
+  SelectReferences();
 }
 
 std::string RgbdSequenceDataset::Describe() const {
   std::ostringstream s;
-  const RgbdOptions& opt = config_.rgbd;
   s << "rgbd sequence " << name_ << " at " << dir_ << ": " << frames_.size()
     << " frame(s) used (numbers " << frames_.front().id << ".." << frames_.back().id << ", stride "
-    << opt.frame_stride << "), " << samples_.size() << " reference(s) (every "
-    << opt.reference_stride << "), " << config_.num_sources << " source(s) within "
-    << opt.min_frame_gap << ".." << opt.max_frame_gap << " frames; depth camera "
+    << config_.rgbd.frame_stride << ")" << DescribeSelection() << "; depth camera "
     << depth_camera_.ToString();
   if (reproject_) {
     s << "; colour camera " << color_camera_.ToString() << " (GT depth re-projected into it)";
   } else {
     s << "; colour camera = depth camera";
   }
-  if (config_.has_depth_range()) {
-    s << "; depth range " << config_.depth_min << ".." << config_.depth_max;
-  } else {
-    s << "; depth range from GT percentiles " << config_.depth_percentile_low << ".."
-      << config_.depth_percentile_high << " +-" << config_.depth_margin * 100 << "%";
-  }
-  s << " (" << ToString(config_.depth_sampling) << ")";
   if (!skipped().empty()) s << "; " << skipped().size() << " skipped";
   return s.str();
 }

@@ -15,6 +15,9 @@ const char* const kDatasetFormatsHelp =
   rgbd        one sequence folder with frame-NNNNNN.{color.jpg|color.png,depth.png,pose.txt}
               and camera-intrinsics.txt (7-Scenes layout). For 7-Scenes add
               --color-intrinsics 525 525 320 240 (the file holds the depth camera's K).
+  tum         one TUM RGB-D sequence folder with rgb.txt, depth.txt, groundtruth.txt (and
+              optionally associated.txt), rgb/ and depth/. K: --color-intrinsics, else the
+              published one of freiburg1/2/3 named in the folder name (e.g. ..._freiburg3_teddy).
   middlebury  the folder holding <name>_par.txt and the images (or the par file itself);
               --bbox gives the object's bounding box for the depth range.
   colmap      an undistorted COLMAP workspace (images/ + sparse/ with cameras.txt, images.txt,
@@ -25,6 +28,7 @@ const char* const kDatasetFormatsHelp =
 Examples:
   amvs info /data/dtu_training --format dtu-train -n 2
   amvs info /data/7scenes/redkitchen --color-intrinsics 525 525 320 240
+  amvs info /data/tum/rgbd_dataset_freiburg3_teddy --ref-stride 30
   amvs info /data/templeSR --bbox -0.074 0.022 -0.013 0.029 0.182 0.063)";
 
 void AddDatasetOptions(CLI::App* cmd, DatasetCliOptions& o) {
@@ -51,23 +55,31 @@ void AddDatasetOptions(CLI::App* cmd, DatasetCliOptions& o) {
   cmd->add_flag_callback(
       "--no-depth-gt", [&c]() { c.load_depth_gt = false; }, "Do not load GT depth");
   cmd->add_option("--lights", c.mvsnet.lights, "dtu-train: lighting conditions (0..6)");
-  cmd->add_option("--first-frame", c.rgbd.first_frame, "rgbd: first frame number");
-  cmd->add_option("--last-frame", c.rgbd.last_frame, "rgbd: last frame number (-1: end)");
-  cmd->add_option("--frame-stride", c.rgbd.frame_stride, "rgbd: use every k-th frame")
+  cmd->add_option("--first-frame", c.rgbd.first_frame, "rgbd, tum: first frame number");
+  cmd->add_option("--last-frame", c.rgbd.last_frame, "rgbd, tum: last frame number (-1: end)");
+  cmd->add_option("--frame-stride", c.rgbd.frame_stride, "rgbd, tum: use every k-th frame")
       ->capture_default_str();
   cmd->add_option("--ref-stride", c.rgbd.reference_stride,
-                  "rgbd: every k-th used frame is a reference")
+                  "rgbd, tum: every k-th used frame is a reference")
       ->capture_default_str();
-  cmd->add_option("--min-frame-gap", c.rgbd.min_frame_gap, "rgbd: nearest allowed neighbour")
+  cmd->add_option("--min-frame-gap", c.rgbd.min_frame_gap, "rgbd, tum: nearest allowed neighbour")
       ->capture_default_str();
-  cmd->add_option("--max-frame-gap", c.rgbd.max_frame_gap, "rgbd: farthest allowed neighbour")
+  cmd->add_option("--max-frame-gap", c.rgbd.max_frame_gap, "rgbd, tum: farthest allowed neighbour")
       ->capture_default_str();
   cmd->add_option("--scene-depth", c.rgbd.scene_depth,
-                  "rgbd: depth for view selection (0: reference's median GT depth)");
+                  "rgbd, tum: depth for view selection (0: reference's median GT depth)");
   cmd->add_option("--color-intrinsics", o.color_intrinsics,
                   "rgbd: colour camera fx fy cx cy when it differs from camera-intrinsics.txt "
-                  "(7-Scenes: 525 525 320 240)")
+                  "(7-Scenes: 525 525 320 240); tum: the colour camera's (default: the published "
+                  "K of the freiburg1/2/3 camera the folder name names)")
       ->expected(4);
+  cmd->add_option("--depth-max-dt", c.tum.max_depth_gap,
+                  "tum: largest colour-depth stamp difference of a pair, s (without "
+                  "associated.txt)")
+      ->capture_default_str();
+  cmd->add_option("--pose-max-dt", c.tum.max_pose_gap,
+                  "tum: largest distance of a colour stamp to the nearest ground-truth sample, s")
+      ->capture_default_str();
   cmd->add_option("--bbox", o.bbox, "middlebury: bounding box xmin ymin zmin xmax ymax zmax")
       ->expected(6);
   cmd->add_option("--images", c.colmap.images_dir,

@@ -47,6 +47,19 @@ struct RgbdOptions {
   bool has_color_intrinsics() const { return color_fx > 0 && color_fy > 0; }
 };
 
+// TUM RGB-D benchmark sequences. The frame range, strides, neighbour gaps, scene depth and colour
+// intrinsics are RgbdOptions' (frame numbers: positions in the time-ordered list of frames
+// with depth and pose).
+struct TumOptions {
+  double max_depth_gap = 0.02;  // s: largest |t_rgb - t_depth| of a colour-depth pair
+  // s: largest distance from a colour stamp to the nearest ground-truth sample (100 Hz: 0.005
+  // between samples; more means the motion capture lost the camera there).
+  double max_pose_gap = 0.05;
+  double depth_units_per_metre = 5000;
+  double quaternion_tolerance = 0.01;  // | |q| - 1 | above this is refused as a broken line
+  bool use_associated = true;          // pair colour and depth as associated.txt does, if present
+};
+
 // Middlebury *_par.txt sets.
 struct MiddleburyOptions {
   // Optional bounding box of the object (world coordinates): when given, the depth range of
@@ -86,6 +99,7 @@ struct DatasetConfig {
   ViewSelectionConfig view_selection;
   MvsnetOptions mvsnet;
   RgbdOptions rgbd;
+  TumOptions tum;
   MiddleburyOptions middlebury;
   ColmapOptions colmap;
 
@@ -99,7 +113,7 @@ class MultiViewDataset {
  public:
   virtual ~MultiViewDataset() = default;
 
-  // Format name as accepted by OpenDataset ("dtu-test", "rgbd", ...).
+  // Format name as accepted by OpenDataset ("dtu-test", "rgbd", "tum", ...).
   virtual std::string format() const = 0;
   virtual size_t size() const = 0;
   // Reads the images (and GT depth) of sample i. Thread-safe. Throws std::out_of_range for a bad
@@ -127,7 +141,7 @@ class MultiViewDataset {
   std::string detection_;
 };
 
-// "dtu-train", "dtu-test", "blendedmvs", "rgbd", "middlebury", "colmap".
+// "dtu-train", "dtu-test", "blendedmvs", "rgbd", "tum", "middlebury", "colmap".
 std::vector<std::string> DatasetFormats();
 
 struct FormatDetection {

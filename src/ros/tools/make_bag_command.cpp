@@ -78,16 +78,18 @@ const char* kMakeBagFooter = R"(What the bag holds (defaults in brackets; all st
   straight to the camera frame (world -> camera_optical) and /tf_static is left out.
 Frame i (in dataset order) is stamped --start-time + i / --rate; the default start is 1e9 s
 (2001-09-09 UTC): replay with `rosbag play --clock BAG` and use_sim_time so that tf lookups at
-image stamps work. Every used frame of an RGB-D sequence is written (--ref-stride defaults to 1
-here); an MVSNet scan is written in the order of its pair.txt. One scene per bag (pick one with
---scenes when the folder holds several). The bag is written to a temporary file beside -o and
-renamed when complete, so an interrupted run (Ctrl-C) leaves no half-written bag.
+image stamps work. Every used frame of an RGB-D sequence (rgbd, tum) is written (--ref-stride
+defaults to 1 here); a TUM sequence's own epoch stamps are not kept (use --rate 30 to replay it at
+its recording rate); an MVSNet scan is written in the order of its pair.txt. One scene per bag
+(pick one with --scenes when the folder holds several). The bag is written to a temporary file
+beside -o and renamed when complete, so an interrupted run (Ctrl-C) leaves no half-written bag.
 
 Examples:
   amvs make-bag ../shared/data/7scenes-redkitchen -o redkitchen.bag \
       --color-intrinsics 525 525 320 240 --with-depth
   amvs render --domain indoor-room --format rgbd --views 100 --out /tmp/room
   amvs make-bag /tmp/room/indoor-room_0 -o room.bag --with-depth --rate 30
+  amvs make-bag ../shared/data/tum-fr3-teddy -o teddy.bag --with-depth --rate 30
   amvs make-bag /data/dtu_test/scan9 -o scan9.bag --format dtu-test)";
 
 bool HasOption(const CLI::App* cmd, const std::string& name) {
@@ -390,8 +392,9 @@ void RunMakeBag(MakeBagOptions& o, const CLI::App* cmd) {
   if (o.with_depth) std::cout << ", " << s.depth_frames << " with ground-truth depth";
   std::cout << "\n";
   if (!dataset->skipped().empty()) {
+    // A line may stand for many frames (a TUM sequence counts its missing files in one).
     std::cout << "  left out while indexing: " << dataset->skipped().size()
-              << " frame(s) (the first listed above)\n";
+              << " line(s) of frames or references (the first listed above)\n";
   }
   if (s.repeated_views > 0) {
     std::cout << "  repeated views skipped: " << s.repeated_views

@@ -1,0 +1,433 @@
+#include "adaptive_mvs/data/tum_rgbd_dataset.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <opencv2/imgcodecs.hpp>
+#include <regex>
+#include <set>
+#include <sstream>
+#include <tuple>
+
+#include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/geometry/pose.h"
+
+namespace adaptive_mvs {
+namespace fs = std::filesystem;
+namespace {
+
+constexpr const char* kIntrinsicsHint =
+    "--color-intrinsics fx fy cx cy (TUM's published colour intrinsics: fr1 517.3 516.5 318.6 "
+    "255.3, fr2 520.9 521.0 325.1 249.7, fr3 535.4 539.2 320.1 247.6)";
+
+struct TextLine {
+  int number = 0;  // 1-based, as an editor shows it
+  std::vector<std::string> tokens;
+};
+
+std::string At(const std::string& path, int line) { return path + ":" + std::to_string(line); }
+
+bool IsComment(const std::string& line) {
+  const size_t first = line.find_first_not_of(" \t\r");
+  return first == std::string::npos || line[first] == '#';
+}
+
+// The lines of a TUM text file that are neither blank nor `#` comments, split at white space.
+std::vector<TextLine> ReadDataLines(const std::string& path, const std::string& what) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path, "cannot open " + what + " (missing or unreadable)");
+  std::vector<TextLine> lines;
+  std::string line;
+  for (int number = 1; std::getline(in, line); ++number) {
+    if (IsComment(line)) continue;
+    TextLine l;
+    l.number = number;
+    std::istringstream tokens(line);
+    for (std::string t; tokens >> t;) l.tokens.push_back(t);
+    lines.push_back(std::move(l));
+  }
+  return lines;
+}
+
+// The `#` lines at the top of a file (TUM's name the bag they came from), "" if unreadable.
+std::string HeaderComments(const std::string& path) {
+  std::ifstream in(path);
+  std::string text, line;
+  while (std::getline(in, line) && IsComment(line)) text += line + "\n";
+  return text;
+}
+
+std::string Joined(const std::vector<std::string>& tokens) {
+  std::string s;
+  for (const auto& t : tokens) s += (s.empty() ? "" : " ") + t;
+  return s;
+}
+
+// tx ty tz qx qy qz qw from tokens[first..first+6].
+Eigen::Isometry3d PoseFromTokens(const std::vector<std::string>& tokens, size_t first,
+                                 const std::string& source, double quaternion_tolerance) {
+  static const char* kNames[] = {"tx", "ty", "tz", "qx", "qy", "qz", "qw"};
+  double v[7];
+  for (int i = 0; i < 7; ++i) v[i] = ParseNumberToken(source, tokens[first + i], kNames[i]);
+  const Eigen::Quaterniond q(v[6], v[3], v[4], v[5]);
+  const double norm = q.norm();
+  if (std::abs(norm - 1) > quaternion_tolerance) {
+    std::ostringstream s;
+    s << "quaternion (qx qy qz qw) = (" << v[3] << " " << v[4] << " " << v[5] << " " << v[6]
+      << ") has norm " << norm << ", not 1 within " << quaternion_tolerance
+      << ": not a rotation (a TUM pose is 'tx ty tz qx qy qz qw')";
+    throw InputError(source, s.str());
+  }
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = q.normalized().toRotationMatrix();
+  T.translation() = Eigen::Vector3d(v[0], v[1], v[2]);
+  return T;
+}
+
+// For each colour image the index of its depth image, or -1: one to one, the pairs closest in
+// time first, none further apart than max_gap (what the benchmark's own association does).
+std::vector<int> MatchNearest(const std::vector<TumListEntry>& rgb,
+                              const std::vector<TumListEntry>& depth, double max_gap) {
+  std::vector<size_t> by_stamp(depth.size());
+  for (size_t j = 0; j < depth.size(); ++j) by_stamp[j] = j;
+  std::stable_sort(by_stamp.begin(), by_stamp.end(),
+                   [&](size_t a, size_t b) { return depth[a].stamp < depth[b].stamp; });
+  std::vector<double> stamps;
+  for (size_t j : by_stamp) stamps.push_back(depth[j].stamp);
+  std::vector<std::tuple<double, size_t, size_t>> candidates;  // |dt|, rgb, depth
+  for (size_t i = 0; i < rgb.size(); ++i) {
+    auto k = std::lower_bound(stamps.begin(), stamps.end(), rgb[i].stamp - max_gap);
+    for (; k != stamps.end() && *k <= rgb[i].stamp + max_gap; ++k) {
+      const size_t j = by_stamp[k - stamps.begin()];
+      candidates.emplace_back(std::abs(depth[j].stamp - rgb[i].stamp), i, j);
+    }
+  }
+  std::sort(candidates.begin(), candidates.end());
+  std::vector<int> match(rgb.size(), -1);
+  std::vector<bool> used(depth.size(), false);
+  for (const auto& [dt, i, j] : candidates) {
+    if (match[i] >= 0 || used[j]) continue;
+    match[i] = static_cast<int>(j);
+    used[j] = true;
+  }
+  return match;
+}
+
+std::string Seconds(double s) {
+  std::ostringstream o;
+  o << s << " s";
+  return o.str();
+}
+
+}  // namespace
+
+std::vector<TumListEntry> ReadTumFileList(const std::string& path) {
+  std::vector<TumListEntry> entries;
+  for (const TextLine& l : ReadDataLines(path, "TUM image list")) {
+    const std::string source = At(path, l.number);
+    if (l.tokens.size() != 2) {
+      throw InputError(source, "expected 'timestamp filename', found '" + Joined(l.tokens) + "'");
+    }
+    entries.push_back({ParseNumberToken(source, l.tokens[0], "the timestamp"), l.tokens[1]});
+  }
+  return entries;
+}
+
+std::vector<TumPoseSample> ReadTumTrajectory(const std::string& path, double quaternion_tolerance) {
+  std::vector<TumPoseSample> samples;
+  for (const TextLine& l : ReadDataLines(path, "TUM ground truth")) {
+    const std::string source = At(path, l.number);
+    if (l.tokens.size() != 8) {
+      throw InputError(source, "expected 'timestamp tx ty tz qx qy qz qw' (8 numbers), found " +
+                                   std::to_string(l.tokens.size()) + " fields: '" +
+                                   Joined(l.tokens) + "'");
+    }
+    TumPoseSample s;
+    s.stamp = ParseNumberToken(source, l.tokens[0], "the timestamp");
+    s.T_world_cam = PoseFromTokens(l.tokens, 1, source, quaternion_tolerance);
+    samples.push_back(s);
+  }
+  std::stable_sort(
+      samples.begin(), samples.end(),
+      [](const TumPoseSample& a, const TumPoseSample& b) { return a.stamp < b.stamp; });
+  return samples;
+}
+
+bool InterpolateTumPose(const std::vector<TumPoseSample>& trajectory, double stamp, double max_gap,
+                        Eigen::Isometry3d* T_world_cam, std::string* why) {
+  if (trajectory.empty()) {
+    *why = "the ground truth is empty";
+    return false;
+  }
+  const auto after = std::lower_bound(trajectory.begin(), trajectory.end(), stamp,
+                                      [](const TumPoseSample& s, double t) { return s.stamp < t; });
+  if (after == trajectory.end() || (after == trajectory.begin() && after->stamp > stamp)) {
+    std::ostringstream s;
+    s << std::fixed << std::setprecision(4) << "stamp " << stamp
+      << " lies outside the ground truth's time span " << trajectory.front().stamp << ".."
+      << trajectory.back().stamp;
+    *why = s.str();
+    return false;
+  }
+  if (after->stamp == stamp) {
+    *T_world_cam = after->T_world_cam;
+    return true;
+  }
+  const TumPoseSample& a = *(after - 1);
+  const TumPoseSample& b = *after;
+  const double nearest = std::min(stamp - a.stamp, b.stamp - stamp);
+  if (nearest > max_gap) {
+    std::ostringstream s;
+    s << std::fixed << std::setprecision(4) << "stamp " << stamp
+      << ": the nearest ground-truth sample is " << nearest << " s away (more than " << max_gap
+      << " s: the motion capture lost the camera there)";
+    *why = s.str();
+    return false;
+  }
+  *T_world_cam =
+      InterpolatePose(a.T_world_cam, b.T_world_cam, (stamp - a.stamp) / (b.stamp - a.stamp));
+  return true;
+}
+
+int TumCameraNumber(const std::string& text) {
+  std::string lower = text;
+  for (char& c : lower) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  static const std::regex re("(^|[^a-z0-9])(freiburg|fr)_?([123])(?![0-9])");
+  std::set<int> found;
+  for (std::sregex_iterator it(lower.begin(), lower.end(), re), end; it != end; ++it) {
+    found.insert((*it)[3].str()[0] - '0');
+  }
+  return found.size() == 1 ? *found.begin() : 0;
+}
+
+Eigen::Vector4d TumColorIntrinsics(int camera_number) {
+  switch (camera_number) {
+    case 1:
+      return {517.3, 516.5, 318.6, 255.3};
+    case 2:
+      return {520.9, 521.0, 325.1, 249.7};
+    case 3:
+      return {535.4, 539.2, 320.1, 247.6};
+    default:
+      throw InputError("TUM camera",
+                       "there are freiburg1, 2 and 3, not " + std::to_string(camera_number));
+  }
+}
+
+TumRgbdDataset::TumRgbdDataset(const std::string& dir, const DatasetConfig& config)
+    : FrameSequenceDataset(dir, config, config.tum.depth_units_per_metre) {
+  const TumOptions& opt = config_.tum;
+  const fs::path root(dir);
+  const std::string rgb_path = (root / "rgb.txt").string();
+  const std::string depth_path = (root / "depth.txt").string();
+  const std::string gt_path = (root / "groundtruth.txt").string();
+  const std::string assoc_path = (root / "associated.txt").string();
+  std::error_code ec;
+  const bool has_assoc = opt.use_associated && fs::is_regular_file(assoc_path, ec);
+  const bool has_gt = fs::is_regular_file(gt_path, ec);
+  if (!has_assoc && !(fs::is_regular_file(rgb_path, ec) && fs::is_regular_file(depth_path, ec))) {
+    throw InputError(dir,
+                     "not a TUM RGB-D sequence: it needs rgb.txt and depth.txt (or associated.txt) "
+                     "beside groundtruth.txt, rgb/ and depth/");
+  }
+  if (!has_gt && !has_assoc) {
+    throw InputError(gt_path,
+                     "missing: a TUM RGB-D sequence needs the camera poses in "
+                     "groundtruth.txt ('timestamp tx ty tz qx qy qz qw' per line)");
+  }
+
+  // Intrinsics first: without them nothing else matters.
+  Eigen::Vector4d k;
+  int camera_number = 0;
+  if (config_.rgbd.has_color_intrinsics()) {
+    k = {config_.rgbd.color_fx, config_.rgbd.color_fy, config_.rgbd.color_cx,
+         config_.rgbd.color_cy};
+    intrinsics_source_ = "as given";
+  } else {
+    std::string from = "the folder name '" + name_ + "'";
+    camera_number = TumCameraNumber(name_);
+    for (const std::string& p : {rgb_path, depth_path, gt_path}) {
+      if (camera_number != 0) break;
+      camera_number = TumCameraNumber(HeaderComments(p));
+      from = fs::path(p).filename().string() + "'s header";
+    }
+    if (camera_number == 0) {
+      throw InputError(dir,
+                       "cannot tell which TUM camera (freiburg1, 2 or 3) recorded this "
+                       "sequence: neither the folder name '" +
+                           name_ +
+                           "' nor the `# file:` headers of rgb.txt, depth.txt and groundtruth.txt "
+                           "name one. Pass " +
+                           kIntrinsicsHint);
+    }
+    k = TumColorIntrinsics(camera_number);
+    intrinsics_source_ = "published K of freiburg" + std::to_string(camera_number) + ", from " +
+                         from + (camera_number == 3 ? "" : "; its lens distortion is ignored");
+  }
+
+  // Frames with colour, depth and pose, in time order.
+  struct Candidate {
+    double stamp = 0;
+    std::string rgb, depth;
+    Eigen::Isometry3d T_world_cam = Eigen::Isometry3d::Identity();
+    bool has_pose = false;
+  };
+  std::vector<Candidate> candidates;
+  std::string first_no_depth;
+  if (has_assoc) {
+    pairing_ = "colour-depth pairs from associated.txt";
+    for (const TextLine& l : ReadDataLines(assoc_path, "TUM association file")) {
+      const std::string source = At(assoc_path, l.number);
+      const size_t n = l.tokens.size();
+      if (n != 12 && n != 4) {
+        throw InputError(source,
+                         "expected 't_gt tx ty tz qx qy qz qw t_rgb rgb/... t_depth depth/...' "
+                         "or 't_rgb rgb/... t_depth depth/...', found " +
+                             std::to_string(n) + " fields: '" + Joined(l.tokens) + "'");
+      }
+      Candidate c;
+      const size_t f = n == 12 ? 8 : 0;
+      c.stamp = ParseNumberToken(source, l.tokens[f], "the colour timestamp");
+      ParseNumberToken(source, l.tokens[f + 2], "the depth timestamp");
+      c.rgb = l.tokens[f + 1];
+      c.depth = l.tokens[f + 3];
+      if (n == 12) {
+        const Eigen::Isometry3d T = PoseFromTokens(l.tokens, 1, source, opt.quaternion_tolerance);
+        const double t_gt = ParseNumberToken(source, l.tokens[0], "the ground-truth timestamp");
+        if (!has_gt && std::abs(t_gt - c.stamp) <= opt.max_pose_gap) {
+          c.T_world_cam = T;
+          c.has_pose = true;
+        }
+      } else if (!has_gt) {
+        throw InputError(gt_path,
+                         "missing: associated.txt holds no poses ('t_rgb rgb t_depth "
+                         "depth' lines), so groundtruth.txt is needed");
+      }
+      candidates.push_back(c);
+    }
+    counts_.listed = candidates.size();
+  } else {
+    const std::vector<TumListEntry> rgb = ReadTumFileList(rgb_path);
+    const std::vector<TumListEntry> depth = ReadTumFileList(depth_path);
+    pairing_ = "colour-depth pairs matched by stamp within " + Seconds(opt.max_depth_gap);
+    const std::vector<int> match = MatchNearest(rgb, depth, opt.max_depth_gap);
+    for (size_t i = 0; i < rgb.size(); ++i) {
+      if (match[i] < 0) {
+        if (counts_.no_depth++ == 0) first_no_depth = rgb[i].file;
+        continue;
+      }
+      Candidate c;
+      c.stamp = rgb[i].stamp;
+      c.rgb = rgb[i].file;
+      c.depth = depth[match[i]].file;
+      candidates.push_back(c);
+    }
+    counts_.listed = rgb.size();
+  }
+  std::stable_sort(candidates.begin(), candidates.end(),
+                   [](const Candidate& a, const Candidate& b) { return a.stamp < b.stamp; });
+  std::string first_no_pose;
+  if (has_gt) {
+    const std::vector<TumPoseSample> trajectory =
+        ReadTumTrajectory(gt_path, opt.quaternion_tolerance);
+    if (trajectory.empty()) throw InputError(gt_path, "holds no pose");
+    poses_ = "poses interpolated in groundtruth.txt at the colour stamps (" +
+             std::to_string(trajectory.size()) + " samples; nearest within " +
+             Seconds(opt.max_pose_gap) + ")";
+    for (Candidate& c : candidates) {
+      std::string why;
+      c.has_pose = InterpolateTumPose(trajectory, c.stamp, opt.max_pose_gap, &c.T_world_cam, &why);
+      if (!c.has_pose && first_no_pose.empty()) first_no_pose = c.rgb + ": " + why;
+    }
+  } else {
+    poses_ = "poses of associated.txt as they are (no groundtruth.txt to interpolate in)";
+    for (const Candidate& c : candidates) {
+      if (!c.has_pose && first_no_pose.empty()) {
+        first_no_pose = c.rgb + ": its ground-truth stamp is more than " +
+                        Seconds(opt.max_pose_gap) + " from the colour stamp";
+      }
+    }
+  }
+
+  std::string first_missing;
+  for (const Candidate& c : candidates) {
+    if (!c.has_pose) {
+      ++counts_.no_pose;
+      continue;
+    }
+    const int id = static_cast<int>(counts_.numbered++);
+    if (!FrameSelected(id)) continue;
+    ++counts_.in_range;
+    Frame f;
+    f.id = id;
+    f.color_path = (root / c.rgb).string();
+    f.depth_path = (root / c.depth).string();
+    std::string problem = ImageFileProblem(f.color_path);
+    if (problem.empty()) problem = ImageFileProblem(f.depth_path);
+    if (!problem.empty()) {
+      if (counts_.files_missing++ == 0) first_missing = problem;
+      continue;
+    }
+    f.T_world_cam = c.T_world_cam;
+    frames_.push_back(std::move(f));
+  }
+  auto note = [&](size_t n, size_t of, const std::string& what, const std::string& why,
+                  const std::string& first) {
+    if (n == 0) return;
+    const std::string text =
+        std::to_string(n) + " of " + std::to_string(of) + " " + what + ": " + why;
+    notes_.push_back(text);
+    Skip(name_ + ": skipped " + text + " (first: " + first + ")");
+  };
+  note(counts_.no_depth, counts_.listed, "listed colour images",
+       "no depth image within " + Seconds(opt.max_depth_gap), first_no_depth);
+  note(counts_.no_pose, counts_.no_pose + counts_.numbered, "colour-depth pairs",
+       "no ground-truth pose at the colour stamp", first_no_pose);
+  note(counts_.files_missing, counts_.in_range, "frames", "image files missing or empty",
+       first_missing);
+  if (frames_.empty()) {
+    std::string reasons;
+    for (const std::string& line : skipped()) reasons += ". " + line;
+    throw InputError(dir, "no usable frame in the frame range " + FrameRangeText() + " (" +
+                              std::to_string(counts_.numbered) + " frames with depth and pose)" +
+                              reasons);
+  }
+
+  // Image size from the first frame; Load() checks every other image against it.
+  const cv::Mat first_color = cv::imread(frames_.front().color_path, cv::IMREAD_COLOR);
+  if (first_color.empty()) throw InputError(frames_.front().color_path, "cannot decode image");
+  if (camera_number != 0 && (first_color.cols != 640 || first_color.rows != 480)) {
+    throw InputError(frames_.front().color_path,
+                     "is " + std::to_string(first_color.cols) + "x" +
+                         std::to_string(first_color.rows) +
+                         ", but TUM's published intrinsics are for 640x480 images; pass " +
+                         kIntrinsicsHint + " scaled to this size");
+  }
+  color_camera_ = PinholeCamera(k[0], k[1], k[2], k[3], first_color.cols, first_color.rows);
+  depth_camera_ = color_camera_;  // registered: the depth images are in the colour camera
+  reproject_ = false;
+  SelectReferences();
+}
+
+std::string TumRgbdDataset::Describe() const {
+  std::ostringstream s;
+  s << "tum sequence " << name_ << " at " << dir_ << ": " << frames_.size()
+    << " frame(s) used (numbers " << frames_.front().id << ".." << frames_.back().id << " of 0.."
+    << counts_.numbered - 1 << ", stride " << config_.rgbd.frame_stride << ")"
+    << DescribeSelection() << "; " << pairing_ << "; " << poses_ << "; colour camera "
+    << color_camera_.ToString() << " (" << intrinsics_source_ << "); depth = value / "
+    << depth_units_per_metre_ << " m, registered to the colour camera";
+  if (!notes_.empty()) {
+    s << "; skipped ";
+    for (size_t i = 0; i < notes_.size(); ++i) s << (i ? ", " : "") << notes_[i];
+  }
+  if (skipped().size() > notes_.size()) {
+    s << "; " << skipped().size() - notes_.size() << " reference(s) skipped";
+  }
+  return s.str();
+}
+
+}  // namespace adaptive_mvs
