@@ -877,6 +877,22 @@ void BuildKitchenClutter(const SyntheticSequenceRequest& r, Rng& rng, SyntheticS
   Primitive shade = MakeSphere({table_c.x(), table_c.y(), 2.05}, 0.09, ObjectTexture(rng), "lamp");
   shade.casts_shadows = false;
   scene.primitives.push_back(shade);
+  // Pictures and boards on the walls, so that a look at a wall still sees something.
+  for (int k = 0, n = rng.UniformInt(2, 5); k < n; ++k) {
+    const int wall = rng.UniformInt(0, 2);  // -x, +x, +y (the counter takes -y)
+    const double w = rng.Uniform(0.25, 0.8), h = rng.Uniform(0.2, 0.6);
+    const double z = rng.Uniform(1.1, 2.0);
+    Eigen::Vector3d c, half;
+    if (wall < 2) {
+      const double sx = wall == 0 ? -1 : 1;
+      c = {sx * (hx - 0.015), rng.Uniform(-hy + 0.9, hy - 0.5), z};
+      half = {0.012, w / 2, h / 2};
+    } else {
+      c = {rng.Uniform(-hx + 0.5, hx - 0.5), hy - 0.015, z};
+      half = {w / 2, 0.012, h / 2};
+    }
+    scene.primitives.push_back(MakeBox(Pose(c), half, ObjectTexture(rng), "wall_picture"));
+  }
   // A coat stand in a free corner: a thin pole with a few pegs.
   const Eigen::Vector2d corner(-hx + 0.3, hy - 0.3);
   scene.primitives.push_back(MakeCylinder(Pose({corner.x(), corner.y(), 0.9}), 0.015, 0.9, wood,
@@ -910,7 +926,8 @@ void BuildKitchenClutter(const SyntheticSequenceRequest& r, Rng& rng, SyntheticS
   path.region_min = {-hx + 0.9, -hy + depth + 0.12, 1.15};
   path.region_max = {hx - 1.0, hy - 0.6, 1.65};
   path.gaze_min = {-hx + 0.05, -hy + 0.05, 0.6};
-  path.gaze_max = {hx - 0.05, hy - 0.05, 1.7};
+  // Most of what people look at in a kitchen: the counter, the shelves and the table.
+  path.gaze_max = {hx - 0.05, std::min(hy - 0.05, table_c.y() + ty + 0.4), 1.7};
   path.min_gaze_distance = 0.35;
   path.speed = rng.Uniform(0.25, 0.5);
   path.control_step = 0.6;
@@ -982,9 +999,13 @@ void ApplyRealism(const SyntheticSequenceRequest& r, double photo_share, uint64_
       }
     };
     if (!p.face_textures.empty()) {
-      for (Texture& t : p.face_textures) restyle(t, 0.8, 3.5);
+      // Walls take pictures often; floors and ceilings (faces -z, +z) seldom, as in real rooms.
+      for (size_t f = 0; f < p.face_textures.size(); ++f) {
+        if (f >= 4 && !rng.Bernoulli(0.3)) continue;
+        restyle(p.face_textures[f], 0.8, 3.5);
+      }
     } else if (p.kind == PrimitiveKind::kQuad && size > 4) {
-      restyle(p.texture, 1.5, 6.0);  // ground, road
+      if (rng.Bernoulli(0.3)) restyle(p.texture, 1.5, 6.0);  // ground, road: seldom a picture
     } else {
       restyle(p.texture, 0.7 * size, 2.5 * size);
     }
