@@ -20,6 +20,21 @@ SelfSupervisedLossConfig SelfLossConfigFor(const TrainConfig& config) {
   return c;
 }
 
+torch::Tensor SupervisedLoss(const MvsOutput& out, const TrainingExample& example) {
+  TORCH_CHECK(example.depth_gt.defined(), "SupervisedLoss: the example has no ground truth");
+  torch::Tensor loss = SupervisedL1(out.depth, example.depth_gt, example.mask_gt);
+  if (out.refined()) {
+    if (example.depth_gt_fine.defined()) {
+      loss = loss + SupervisedL1(out.depth_refined, example.depth_gt_fine, example.mask_gt_fine);
+    } else {
+      const torch::Tensor on_coarse = out.depth_refined.slice(1, 0, c10::nullopt, 2)
+                                          .slice(2, 0, c10::nullopt, 2);  // [B,h,w]
+      loss = loss + SupervisedL1(on_coarse, example.depth_gt, example.mask_gt);
+    }
+  }
+  return loss;
+}
+
 torch::Tensor SupervisedObjective(AdaptiveMvsNetImpl& model, const TrainingExample& example,
                                   MvsOutput* output) {
   if (!example.depth_gt.defined()) {
@@ -27,7 +42,7 @@ torch::Tensor SupervisedObjective(AdaptiveMvsNetImpl& model, const TrainingExamp
                                    "sample has none (use mode self, or data with depth)");
   }
   MvsOutput out = model.forward(example.input);
-  const torch::Tensor loss = SupervisedL1(out.depth, example.depth_gt, example.mask_gt);
+  const torch::Tensor loss = SupervisedLoss(out, example);
   if (!torch::isfinite(loss).item<bool>()) {
     throw NonFiniteLossError(example.name + ": supervised loss is NaN or Inf (check the depth "
                                             "range and ground truth, or lower the rate)");

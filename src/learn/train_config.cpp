@@ -135,6 +135,8 @@ const std::vector<TrainConfigField>& TrainConfigFields() {
     f.push_back(Field("gamma_ssim", "L_self: SSIM weight", &C::gamma_ssim));
     f.push_back(Field("gamma_smooth", "L_self: smoothness weight", &C::gamma_smooth));
     f.push_back(Field("gamma_mask", "L_self: -log(C_tau) regulariser weight", &C::gamma_mask));
+    f.push_back(Field("refine", "half-resolution depth refinement (added to --init weights "
+                                "without one; kept in weights that have one)", &C::refine));
     f.push_back(Field("num_sources", "source views per sample (N)", &C::num_sources));
     f.push_back(Field("num_depths", "depth hypotheses (D, multiple of 8)", &C::num_depths));
     f.push_back(Field("depth_sampling", "uniform_depth | inverse_depth", &C::depth_sampling));

@@ -71,6 +71,10 @@ nlohmann::json ValidationJson(const ValidationResult& v) {
   for (size_t i = 0; i < v.thresholds.size() && i < v.within.size(); ++i) {
     put(("within_" + Num(v.thresholds[i])).c_str(), v.within[i]);
   }
+  if (std::isfinite(v.coarse_abs_rel)) {
+    put("coarse_abs_rel", v.coarse_abs_rel);
+    put("coarse_mae", v.coarse_mae);
+  }
   return j;
 }
 
@@ -92,6 +96,9 @@ std::string FormatValidation(const ValidationResult& v) {
     << "  d<1.25 " << 100 * v.delta_125 << "%";
   for (size_t i = 0; i < v.thresholds.size() && i < v.within.size(); ++i) {
     s << "  <" << v.thresholds[i] << " " << 100 * v.within[i] << "%";
+  }
+  if (std::isfinite(v.coarse_abs_rel)) {
+    s << "  (coarse AbsRel " << v.coarse_abs_rel << "  MAE " << v.coarse_mae << ")";
   }
   s << "  L_sup " << v.sup << "  L_self " << v.self << "  (" << v.samples << " samples)";
   return s.str();
@@ -317,7 +324,7 @@ StepStats Trainer::MetaStep() {
     } else {
       MvsOutput out;
       const LossTerms self = SelfSupervisedObjective(*fast_, ex, loss_config, &out);
-      const torch::Tensor sup = SupervisedL1(out.depth, ex.depth_gt, ex.mask_gt);
+      const torch::Tensor sup = SupervisedLoss(out, ex);
       if (!torch::isfinite(sup).item<bool>()) throw NonFiniteLossError(ex.name + ": L_sup non-finite");
       s.sup = sup.item<double>();
       // Depth weights from L_sup (tau gets none from it), tau from L_self.
@@ -382,7 +389,7 @@ ValidationResult Trainer::Validate() {
   if (!val_ || val_->size() == 0) return v;
   model_->eval();
   const SelfSupervisedLossConfig loss_config = SelfLossConfigFor(config_);
-  DepthErrorAccumulator acc(config_.abs_thresholds);
+  DepthErrorAccumulator acc(config_.abs_thresholds), coarse;
   const size_t n = val_->size();
   const size_t count =
       config_.val_samples > 0 ? std::min(n, static_cast<size_t>(config_.val_samples)) : n;
@@ -400,8 +407,13 @@ ValidationResult Trainer::Validate() {
     } catch (const NonFiniteLossError&) {
     }
     if (ex.depth_gt.defined()) {
-      acc.Add(out.depth, ex.depth_gt, ex.mask_gt);
-      const double l = SupervisedL1(out.depth, ex.depth_gt, ex.mask_gt).item<double>();
+      if (out.refined() && ex.depth_gt_fine.defined()) {
+        acc.Add(out.depth_refined, ex.depth_gt_fine, ex.mask_gt_fine);
+        coarse.Add(out.depth, ex.depth_gt, ex.mask_gt);
+      } else {
+        acc.Add(out.depth, ex.depth_gt, ex.mask_gt);
+      }
+      const double l = SupervisedLoss(out, ex).item<double>();
       if (std::isfinite(l)) {
         sup += l;
         ++sup_count;
@@ -416,6 +428,10 @@ ValidationResult Trainer::Validate() {
   v.rmse = acc.rmse();
   v.delta_125 = acc.delta_125();
   for (size_t i = 0; i < v.thresholds.size(); ++i) v.within.push_back(acc.within(i));
+  if (coarse.count() > 0) {
+    v.coarse_abs_rel = coarse.abs_rel();
+    v.coarse_mae = coarse.mae();
+  }
   return v;
 }
 
@@ -530,12 +546,12 @@ void Trainer::AppendValLog(const ValidationResult& v) const {
   if (fresh) {
     f << "step,samples,sup,self,abs_rel,mae,rmse,delta_1.25";
     for (double t : v.thresholds) f << ",within_" << Num(t);
-    f << "\n";
+    f << ",coarse_abs_rel,coarse_mae\n";
   }
   f << v.step << "," << v.samples << "," << Num(v.sup) << "," << Num(v.self) << ","
     << Num(v.abs_rel) << "," << Num(v.mae) << "," << Num(v.rmse) << "," << Num(v.delta_125);
   for (double w : v.within) f << "," << Num(w);
-  f << "\n";
+  f << "," << Num(v.coarse_abs_rel) << "," << Num(v.coarse_mae) << "\n";
 }
 
 void Trainer::WriteSummary(const ValidationResult& first, const ValidationResult& last,

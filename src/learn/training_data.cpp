@@ -81,14 +81,19 @@ TrainingExample StackExamples(const std::vector<TrainingExample>& examples) {
   if (examples.size() == 1) return examples.front();
   TrainingExample out;
   std::vector<MvsInput> inputs;
-  std::vector<torch::Tensor> depths, masks;
-  bool gt = true;
+  std::vector<torch::Tensor> depths, masks, depths_fine, masks_fine;
+  bool gt = true, gt_fine = true;
   for (const auto& e : examples) {
     inputs.push_back(e.input);
     gt = gt && e.depth_gt.defined();
+    gt_fine = gt_fine && e.depth_gt_fine.defined();
     if (gt) {
       depths.push_back(e.depth_gt);
       masks.push_back(e.mask_gt);
+    }
+    if (gt_fine) {
+      depths_fine.push_back(e.depth_gt_fine);
+      masks_fine.push_back(e.mask_gt_fine);
     }
     out.name += (out.name.empty() ? "" : " + ") + e.name;
   }
@@ -96,6 +101,10 @@ TrainingExample StackExamples(const std::vector<TrainingExample>& examples) {
   if (gt) {
     out.depth_gt = torch::cat(depths, 0);
     out.mask_gt = torch::cat(masks, 0);
+  }
+  if (gt && gt_fine) {
+    out.depth_gt_fine = torch::cat(depths_fine, 0);
+    out.mask_gt_fine = torch::cat(masks_fine, 0);
   }
   return out;
 }
@@ -165,10 +174,14 @@ TrainingExample TrainingData::Get(size_t i) {
   if (depth.defined()) {
     ex.depth_gt = depth;
     ex.mask_gt = mask > 0.5;
+    auto [depth_fine, mask_fine] = GroundTruthOnDepthGrid(sample, 2 * h, 2 * w, device_);
+    ex.depth_gt_fine = depth_fine;
+    ex.mask_gt_fine = mask_fine > 0.5;
   }
   if (cache_) {
     std::lock_guard<std::mutex> lock(mutex_);
-    const size_t bytes = (ex.input.images.numel() + (ex.depth_gt.defined() ? 2 * ex.depth_gt.numel() : 0)) * sizeof(float);
+    const size_t gt_values = ex.depth_gt.defined() ? 2 * 5 * ex.depth_gt.numel() : 0;  // both grids
+    const size_t bytes = (ex.input.images.numel() + gt_values) * sizeof(float);
     if (cached_bytes_ + bytes <= kMaxCacheBytes) {
       cached_.emplace(i, ex);
       cached_bytes_ += bytes;

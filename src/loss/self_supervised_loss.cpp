@@ -26,42 +26,74 @@ std::string LossTerms::ToString() const {
   return s.str();
 }
 
-LossTerms SelfSupervisedLoss(const MvsOutput& out, const SelfSupervisedLossConfig& config) {
-  TORCH_CHECK(!out.views.empty() && out.reference_small.defined(),
-              "SelfSupervisedLoss needs a forward pass with synthesize_views = true");
-  CheckFinite(out.depth, "the predicted depth");
-  CheckFinite(out.reference_small, "the reference image");
-  LossTerms terms;
-  at::Tensor photo = at::zeros({}, out.depth.options());
-  at::Tensor ssim = at::zeros({}, out.depth.options());
-  at::Tensor mask = at::zeros({}, out.depth.options());
-  double valid = 0, confidence = 0;
-  for (size_t i = 0; i < out.views.size(); ++i) {
-    const ViewSynthesis& v = out.views[i];
+namespace {
+
+struct ScaleTerms {
+  at::Tensor photo, ssim, mask, smooth;
+  double valid = 0, confidence = 0;  // summed over views
+};
+
+// The terms of one grid: the depth, the pooled reference and the views warped with that depth.
+ScaleTerms TermsAt(const at::Tensor& depth, const at::Tensor& reference,
+                   const std::vector<ViewSynthesis>& views, const SelfSupervisedLossConfig& config,
+                   const std::string& what) {
+  CheckFinite(depth, "the predicted " + what);
+  CheckFinite(reference, "the reference image");
+  ScaleTerms t;
+  t.photo = at::zeros({}, depth.options());
+  t.ssim = at::zeros({}, depth.options());
+  t.mask = at::zeros({}, depth.options());
+  for (size_t i = 0; i < views.size(); ++i) {
+    const ViewSynthesis& v = views[i];
     CheckFinite(v.warped, "warped source view " + std::to_string(i + 1));
     const at::Tensor weight =
         (config.use_confidence_mask && v.c_tau.defined()) ? v.c_tau * v.c_proj : v.c_proj;
-    photo = photo + MaskedPhotometricL1(out.reference_small, v.warped, weight, v.c_proj);
-    ssim = ssim + MaskedSsimLoss(out.reference_small, v.warped, v.c_proj);
-    valid += v.c_proj.mean().item<double>();
+    t.photo = t.photo + MaskedPhotometricL1(reference, v.warped, weight, v.c_proj);
+    t.ssim = t.ssim + MaskedSsimLoss(reference, v.warped, v.c_proj);
+    t.valid += v.c_proj.mean().item<double>();
     if (config.use_confidence_mask && v.c_tau.defined()) {
       const at::Tensor count = v.c_proj.sum().clamp_min(1.0);
-      mask = mask - (at::log(v.c_tau.clamp_min(1e-6)) * v.c_proj).sum() / count;
-      confidence += ((v.c_tau * v.c_proj).sum() / count).item<double>();
+      t.mask = t.mask - (at::log(v.c_tau.clamp_min(1e-6)) * v.c_proj).sum() / count;
+      t.confidence += ((v.c_tau * v.c_proj).sum() / count).item<double>();
     } else {
-      confidence += 1.0;
+      t.confidence += 1.0;
     }
   }
-  const at::Tensor smooth = EdgeAwareSmoothness(out.depth, out.reference_small);
-  terms.total = config.gamma_photo * photo + config.gamma_ssim * ssim +
-                config.gamma_smooth * smooth + config.gamma_mask * mask;
+  t.smooth = EdgeAwareSmoothness(depth, reference);
+  return t;
+}
+
+}  // namespace
+
+LossTerms SelfSupervisedLoss(const MvsOutput& out, const SelfSupervisedLossConfig& config) {
+  TORCH_CHECK(!out.views.empty() && out.reference_small.defined(),
+              "SelfSupervisedLoss needs a forward pass with synthesize_views = true");
+  ScaleTerms t = TermsAt(out.depth, out.reference_small, out.views, config, "depth");
+  // With the refinement, the same loss on its grid with the refined depth, added (as MVSNet
+  // adds the refined depth's supervised loss): the refinement learns from the sources too.
+  if (!out.views_refined.empty()) {
+    TORCH_CHECK(out.reference_half.defined() && out.depth_refined.defined(),
+                "refined views without the refined depth and reference");
+    const ScaleTerms f = TermsAt(out.depth_refined, out.reference_half, out.views_refined,
+                                 config, "refined depth");
+    t.photo = t.photo + f.photo;
+    t.ssim = t.ssim + f.ssim;
+    t.mask = t.mask + f.mask;
+    t.smooth = t.smooth + f.smooth;
+    t.valid += f.valid;
+    t.confidence += f.confidence;
+  }
+  const double views = static_cast<double>(out.views.size() + out.views_refined.size());
+  LossTerms terms;
+  terms.total = config.gamma_photo * t.photo + config.gamma_ssim * t.ssim +
+                config.gamma_smooth * t.smooth + config.gamma_mask * t.mask;
   CheckFinite(terms.total, "the self-supervised loss");
-  terms.photometric = config.gamma_photo * photo.item<double>();
-  terms.ssim = config.gamma_ssim * ssim.item<double>();
-  terms.smoothness = config.gamma_smooth * smooth.item<double>();
-  terms.mask = config.gamma_mask * mask.item<double>();
-  terms.valid_fraction = valid / out.views.size();
-  terms.mean_confidence = confidence / out.views.size();
+  terms.photometric = config.gamma_photo * t.photo.item<double>();
+  terms.ssim = config.gamma_ssim * t.ssim.item<double>();
+  terms.smoothness = config.gamma_smooth * t.smooth.item<double>();
+  terms.mask = config.gamma_mask * t.mask.item<double>();
+  terms.valid_fraction = t.valid / views;
+  terms.mean_confidence = t.confidence / views;
   return terms;
 }
 

@@ -98,6 +98,9 @@ CheckpointInfo ReadInfo(torch::serialize::InputArchive& a, const std::string& pa
   info.config.confidence_hidden_channels =
       static_cast<int>(ReadInt(a, "confidence_hidden_channels", path));
   info.step = ReadInt(a, "step", path);
+  c10::IValue refine;  // absent in checkpoints written before the refinement existed
+  info.config.refine = a.try_read(std::string(kMetaPrefix) + "refine", refine) &&
+                       refine.isInt() && refine.toInt() != 0;
   c10::IValue d;
   if (a.try_read(std::string(kMetaPrefix) + "description", d) && d.isString()) {
     info.description = d.toStringRef();
@@ -117,10 +120,14 @@ std::map<std::string, torch::Tensor> NamedTensors(AdaptiveMvsNetImpl& model) {
 void SaveCheckpoint(const std::string& path, AdaptiveMvsNetImpl& model,
                     const CheckpointInfo& info) {
   torch::serialize::OutputArchive archive;
+  // From the model, not info.config: what the file holds is what the tensors are.
+  const bool refine = static_cast<bool>(model.refine);
   auto meta = [&](const std::string& key, const c10::IValue& v) {
     archive.write(std::string(kMetaPrefix) + key, v);
   };
-  meta("format_version", kCheckpointFormatVersion);
+  // Format 2 adds the refinement; checkpoints without it stay format 1, which older builds
+  // read, while a refined one tells an older build to update rather than list its tensors.
+  meta("format_version", refine ? kCheckpointFormatVersion : int64_t{1});
   meta("num_depths", static_cast<int64_t>(info.config.num_depths));
   meta("depth_sampling", static_cast<int64_t>(info.config.depth_sampling));
   meta("depth_min", info.config.depth_min);
@@ -128,6 +135,7 @@ void SaveCheckpoint(const std::string& path, AdaptiveMvsNetImpl& model,
   meta("input_width", static_cast<int64_t>(info.config.input_width));
   meta("input_height", static_cast<int64_t>(info.config.input_height));
   meta("confidence_hidden_channels", static_cast<int64_t>(info.config.confidence_hidden_channels));
+  meta("refine", static_cast<int64_t>(refine ? 1 : 0));
   meta("step", info.step);
   meta("description", info.description);
   for (const auto& [name, tensor] : NamedTensors(model)) {

@@ -14,11 +14,12 @@ FeatureNetImpl::FeatureNetImpl() {
       "feature", torch::nn::Conv2d(torch::nn::Conv2dOptions(32, kChannels, 3).padding(1)));
 }
 
-torch::Tensor FeatureNetImpl::forward(const torch::Tensor& images) {
+torch::Tensor FeatureNetImpl::forward(const torch::Tensor& images, torch::Tensor* half) {
   TORCH_CHECK(images.dim() == 4 && images.size(1) == 3, "FeatureNet expects [B,3,H,W], got ",
               images.sizes());
   torch::Tensor x = conv1->forward(conv0->forward(images));
   x = conv4->forward(conv3->forward(conv2->forward(x)));
+  if (half) *half = x;
   x = conv6->forward(conv5->forward(x));
   return feature->forward(x);
 }

@@ -56,7 +56,11 @@ FoldedConv Fold(const torch::Tensor& weight, const torch::Tensor& bias, const Ba
 template <typename Block>
 FoldedConv FoldBlock(Block& block, int dims) {
   const int64_t stride = (*block.conv->options.stride())[0];
-  return Fold(block.conv->weight, torch::Tensor(), block.bn.get(), stride, false, true, dims);
+  FoldedConv c = Fold(block.conv->weight, torch::Tensor(), block.bn.get(), stride, false, true,
+                      dims);
+  c.dilation = (*block.conv->options.dilation())[0];
+  c.padding *= c.dilation;  // "same" padding of a dilated odd kernel
+  return c;
 }
 
 FoldedConv FoldUp(torch::nn::Sequential& up) {
@@ -396,7 +400,7 @@ void SplitTransposed(FoldedConv& conv) {
 torch::Tensor FoldedConv::operator()(const torch::Tensor& x) const {
   torch::Tensor y;
   if (dims == 2) {
-    y = at::conv2d(x, weight, bias, {stride, stride}, {padding, padding});
+    y = at::conv2d(x, weight, bias, {stride, stride}, {padding, padding}, {dilation, dilation});
   } else if (!transposed) {
     y = onednn && OneDnnUsable(x)
             ? OneDnnConv3d(x, weight, bias, stride, padding)
@@ -435,11 +439,24 @@ FoldedMvsNet::FoldedMvsNet(MvsNetImpl& model, FoldedInferenceOptions options)
     c.onednn = options_.onednn_3d;
     if (c.transposed && options_.split_transposed) SplitTransposed(c);
   }
+  if (model.refine && options_.refine) {
+    RefineNetImpl& g = *model.refine;
+    for (ConvBnRelu2d* block : {&g.conv0, &g.conv1, &g.conv2}) {
+      refine_.push_back(FoldBlock(**block, 2));
+    }
+    refine_.push_back(Fold<torch::nn::BatchNorm2dImpl>(g.residual->weight, g.residual->bias,
+                                                       nullptr, 1, false, false, 2));
+  }
 }
 
-torch::Tensor FoldedMvsNet::Features(const torch::Tensor& images) const {
+torch::Tensor FoldedMvsNet::Features(const torch::Tensor& images, torch::Tensor* half) const {
+  // conv4, the last layer at half resolution (FeatureNetImpl::kHalfChannels).
+  constexpr size_t kHalfLayer = 4;
   torch::Tensor x = images;
-  for (const FoldedConv& c : feature_) x = c(x);
+  for (size_t i = 0; i < feature_.size(); ++i) {
+    x = feature_[i](x);
+    if (half && i == kHalfLayer) *half = x;
+  }
   return x;
 }
 
@@ -468,14 +485,15 @@ torch::Tensor FoldedMvsNet::RegularizeFrom(const torch::Tensor& c0, FoldedProfil
   return Layer(10, x, profile).squeeze(1).contiguous();
 }
 
-torch::Tensor FoldedMvsNet::ChunkedFirstLayer(const MvsInput& in, FoldedProfile* profile) const {
+torch::Tensor FoldedMvsNet::ChunkedFirstLayer(const MvsInput& in, FoldedProfile* profile,
+                                              torch::Tensor* guide) const {
   const int64_t V = in.images.size(1), D = in.depth_values.size(1);
   // The 2D features of every view, once; the slices' cost volumes look them up by view.
   const auto f0 = Clock::now();
   std::vector<torch::Tensor> views, feats;
   for (int64_t v = 0; v < V; ++v) {
     views.push_back(in.images.select(1, v));
-    feats.push_back(Features(views.back()));
+    feats.push_back(Features(views.back(), v == 0 ? guide : nullptr));
   }
   if (profile) profile->features_s = Since(f0);
   const FeatureFunction cached = [&](const torch::Tensor& x) {
@@ -530,10 +548,12 @@ MvsOutput FoldedMvsNet::forward(const MvsInput& in, FoldedProfile* profile) cons
   }
   auto t0 = Clock::now();
   torch::Tensor cost;
+  torch::Tensor guide;  // the refinement's: the reference's half-resolution features
+  torch::Tensor* const want_guide = refines() ? &guide : nullptr;
   const bool fused = options_.fused_cost_volume && in.images.device().is_cpu() &&
                      in.images.scalar_type() == at::kFloat;
   if (fused && options_.depth_chunk != 0) {
-    const torch::Tensor c0 = ChunkedFirstLayer(in, profile);
+    const torch::Tensor c0 = ChunkedFirstLayer(in, profile, want_guide);
     if (profile) {
       // The slices' first layer counts as regularisation, the rest as cost volume.
       profile->cost_volume_s = Since(t0) - profile->regularization_layer_s[0];
@@ -544,9 +564,11 @@ MvsOutput FoldedMvsNet::forward(const MvsInput& in, FoldedProfile* profile) cons
   } else {
     double features_s = 0;
     const auto volume = options_.fused_cost_volume ? FusedVarianceCostVolume : VarianceCostVolume;
+    const torch::Tensor reference = in.images.select(1, 0);
     const torch::Tensor variance = volume(in, [&](const torch::Tensor& x) {
       const auto f0 = Clock::now();
-      torch::Tensor f = Features(x);
+      torch::Tensor f =
+          Features(x, x.data_ptr() == reference.data_ptr() ? want_guide : nullptr);
       features_s += Since(f0);
       return f;
     });
@@ -560,8 +582,22 @@ MvsOutput FoldedMvsNet::forward(const MvsInput& in, FoldedProfile* profile) cons
   }
   t0 = Clock::now();
   MvsOutput out;
-  RegressDepth(cost, in.depth_values, false, &out);
+  RegressDepth(cost, in.depth_values, refines(), &out);
   if (profile) profile->regression_s = Since(t0);
+  if (refines()) {
+    t0 = Clock::now();
+    TORCH_CHECK(guide.defined(), "the refinement's guide features were not computed");
+    const RefineInputs r =
+        PrepareRefineInputs(out.depth, out.photometric_confidence, in.depth_values,
+                            DownsampleToGrid(in.images.select(1, 0), 2), guide);
+    torch::Tensor x = r.features;
+    for (const FoldedConv& c : refine_) x = c(x);
+    out.depth_refined = ApplyRefineResidual(r.depth_up, x, in.depth_values);
+    out.confidence_refined = RefinedConfidence(out.prob_volume, in.depth_values,
+                                               out.depth_refined);
+    out.prob_volume = torch::Tensor();
+    if (profile) profile->refinement_s = Since(t0);
+  }
   return out;
 }
 

@@ -8,11 +8,12 @@
 namespace adaptive_mvs {
 
 ConvBnRelu2dImpl::ConvBnRelu2dImpl(int64_t in, int64_t out, int64_t kernel, int64_t stride,
-                                   int64_t padding) {
-  conv = register_module(
-      "conv", torch::nn::Conv2d(
-                  torch::nn::Conv2dOptions(in, out, kernel).stride(stride).padding(padding).bias(
-                      false)));
+                                   int64_t padding, int64_t dilation) {
+  conv = register_module("conv", torch::nn::Conv2d(torch::nn::Conv2dOptions(in, out, kernel)
+                                                       .stride(stride)
+                                                       .padding(padding)
+                                                       .dilation(dilation)
+                                                       .bias(false)));
   bn = register_module("bn", torch::nn::BatchNorm2d(out));
 }
 

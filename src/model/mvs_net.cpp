@@ -40,15 +40,22 @@ void CheckMvsInput(const MvsInput& in) {
               " must be a positive multiple of 8 (the 3D U-Net halves D three times)");
 }
 
-torch::Tensor DownsampleToDepthGrid(const torch::Tensor& images) {
-  // [N,C,H,W] -> [N,C,H/4,W/4]
-  return at::avg_pool2d(images, {5, 5}, {4, 4}, {2, 2}, /*ceil_mode=*/false,
+torch::Tensor DownsampleToGrid(const torch::Tensor& images, int64_t stride) {
+  TORCH_CHECK(stride == 2 || stride == 4, "DownsampleToGrid: stride 2 or 4, not ", stride);
+  // [N,C,H,W] -> [N,C,H/stride,W/stride]
+  return at::avg_pool2d(images, {stride + 1, stride + 1}, {stride, stride},
+                        {stride / 2, stride / 2}, /*ceil_mode=*/false,
                         /*count_include_pad=*/false);
+}
+
+torch::Tensor DownsampleToDepthGrid(const torch::Tensor& images) {
+  return DownsampleToGrid(images, 4);  // [N,C,H,W] -> [N,C,H/4,W/4]
 }
 
 MvsNetImpl::MvsNetImpl(const MvsNetConfig& config) : config_(config) {
   feature = register_module("feature", FeatureNet());
   cost_regularization = register_module("cost_regularization", CostRegNet());
+  if (config_.refine) refine = register_module("refine", RefineNet());
 }
 
 torch::Tensor VarianceCostVolume(const MvsInput& in, const FeatureFunction& features) {
@@ -118,26 +125,45 @@ MvsOutput MvsNetImpl::forward(const MvsInput& in, const ForwardOptions& options)
   // Training on CPU: the fused volume with its own backward (model/folded_mvs_net.h).
   const bool fused = GradMode::is_enabled() && FusedTrainingCostVolume() &&
                      in.images.device().is_cpu() && in.images.scalar_type() == at::kFloat;
-  const torch::Tensor variance = (fused ? FusedVarianceCostVolume : VarianceCostVolume)(
-      in, [this](const torch::Tensor& x) { return feature->forward(x); });
+  // The refinement's guide: the reference's half-resolution features, kept from the pass that
+  // the cost volume makes anyway.
+  const torch::Tensor reference = in.images.select(1, 0);
+  torch::Tensor guide;
+  const FeatureFunction features = [&](const torch::Tensor& x) {
+    if (refine && x.data_ptr() == reference.data_ptr()) return feature->forward(x, &guide);
+    return feature->forward(x);
+  };
+  const torch::Tensor variance =
+      (fused ? FusedVarianceCostVolume : VarianceCostVolume)(in, features);
   const torch::Tensor cost = cost_regularization->forward(variance).squeeze(1);  // [B,D,h,w]
   MvsOutput out;
-  RegressDepth(cost, in.depth_values, options.return_prob_volume, &out);
-  if (options.synthesize_views) out.views = SynthesizeViews(in, out.depth, &out.reference_small);
+  RegressDepth(cost, in.depth_values, options.return_prob_volume || refine, &out);
+  if (refine) {
+    TORCH_CHECK(guide.defined(), "the refinement's guide features were not computed");
+    out.depth_refined = refine->forward(out.depth, out.photometric_confidence, in.depth_values,
+                                        DownsampleToGrid(reference, 2), guide);  // [B,2h,2w]
+    out.confidence_refined = RefinedConfidence(out.prob_volume, in.depth_values,
+                                               out.depth_refined);
+    if (!options.return_prob_volume) out.prob_volume = torch::Tensor();
+  }
+  if (options.synthesize_views) {
+    out.views = SynthesizeViews(in, out.depth, &out.reference_small);
+    if (refine) out.views_refined = SynthesizeViews(in, out.depth_refined, &out.reference_half, 2);
+  }
   return out;
 }
 
 std::vector<ViewSynthesis> SynthesizeViews(const MvsInput& in, const torch::Tensor& depth,
-                                           torch::Tensor* reference_small) {
+                                           torch::Tensor* reference_small, int64_t stride) {
   const int64_t V = in.images.size(1);
-  const torch::Tensor K_small = ScaleIntrinsics(in.intrinsics, 1.0 / FeatureNetImpl::kStride);
-  *reference_small = DownsampleToDepthGrid(in.images.select(1, 0));
+  const torch::Tensor K_small = ScaleIntrinsics(in.intrinsics, 1.0 / static_cast<double>(stride));
+  *reference_small = DownsampleToGrid(in.images.select(1, 0), stride);
   std::vector<ViewSynthesis> views;
   for (int64_t v = 1; v < V; ++v) {
     const torch::Tensor T_src_ref =
         at::matmul(at::inverse(in.T_world_cam.select(1, v)), in.T_world_cam.select(1, 0));
     const InverseWarpResult r =
-        InverseWarp(DownsampleToDepthGrid(in.images.select(1, v)), depth.unsqueeze(1),
+        InverseWarp(DownsampleToGrid(in.images.select(1, v), stride), depth.unsqueeze(1),
                     K_small.select(1, 0), K_small.select(1, v), T_src_ref);
     views.push_back({r.warped, r.in_image, torch::Tensor()});
   }
@@ -154,6 +180,11 @@ MvsOutput AdaptiveMvsNetImpl::forward(const MvsInput& in, const ForwardOptions& 
     // The mask sees the error but does not pass gradient back into the depth through it:
     // depth should improve by lowering the error, not by moving the mask.
     const torch::Tensor error = (out.reference_small - view.warped).abs().detach();
+    view.c_tau = confidence->forward(error, view.c_proj);
+  }
+  // The same (fully convolutional) mask net on the refined depth's grid.
+  for (ViewSynthesis& view : out.views_refined) {
+    const torch::Tensor error = (out.reference_half - view.warped).abs().detach();
     view.c_tau = confidence->forward(error, view.c_proj);
   }
   return out;

@@ -83,6 +83,21 @@ std::pair<torch::Tensor, torch::Tensor> GroundTruthOnDepthGrid(const MultiViewSa
   } else {
     mask = cv::Mat(depth.size(), CV_8UC1, cv::Scalar(255));
   }
+  // Ground truth coarser than the grid (MVSNet's 1/4-size DTU depths on the refinement's 1/2
+  // grid): a grid pixel without a GT sample at its own position would take its neighbour's
+  // depth, half a GT pixel away and from the other side of an edge; those are left invalid.
+  const int gw = sample.depth_gt.cols, gh = sample.depth_gt.rows;
+  if (gw < w || gh < h) {
+    mask = mask.clone();
+    for (int y = 0; y < h; ++y) {
+      for (int x = 0; x < w; ++x) {
+        if ((gw < w && (static_cast<int64_t>(x) * gw) % w != 0) ||
+            (gh < h && (static_cast<int64_t>(y) * gh) % h != 0)) {
+          mask.at<uint8_t>(y, x) = 0;
+        }
+      }
+    }
+  }
   cv::Mat valid = (depth > 0) & (mask > 0);
   cv::Mat valid_f;
   valid.convertTo(valid_f, CV_32F, 1.0 / 255.0);

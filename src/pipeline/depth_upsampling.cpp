@@ -1,5 +1,6 @@
 #include "adaptive_mvs/pipeline/depth_upsampling.h"
 
+#include <algorithm>
 #include <cmath>
 #include <opencv2/core.hpp>
 
@@ -48,9 +49,10 @@ cv::Mat UpsampleBilinear(const cv::Mat& low, int factor) {
   return out;
 }
 
-cv::Mat SampleOnGrid(const cv::Mat& input, int factor) {
-  CheckFactor(factor);
-  const int step = 4 / factor;
+namespace {
+
+// Every step-th pixel of `input` (nearest): CV_32FC3 or CV_32FC1.
+cv::Mat SampleEvery(const cv::Mat& input, int step) {
   const int w = input.cols / step, h = input.rows / step;
   cv::Mat out(h, w, input.type());
   for (int y = 0; y < h; ++y) {
@@ -65,16 +67,35 @@ cv::Mat SampleOnGrid(const cv::Mat& input, int factor) {
   return out;
 }
 
+}  // namespace
+
+cv::Mat SampleOnGrid(const cv::Mat& input, int factor) {
+  CheckFactor(factor);
+  return SampleEvery(input, 4 / factor);
+}
+
+int OutputStride(int upsample_factor, int network_stride) {
+  CheckFactor(upsample_factor);
+  if (network_stride != 2 && network_stride != 4) {
+    throw InputError("depth output", "the network's depth grid must have stride 2 or 4, not " +
+                                         std::to_string(network_stride));
+  }
+  return std::min(4 / upsample_factor, network_stride);
+}
+
 cv::Mat UpsampleGuided(const cv::Mat& low_depth, const cv::Mat& guide, int factor,
                        double sigma_spatial, double sigma_color, int radius) {
   CheckFactor(factor);
   CV_Assert(low_depth.type() == CV_32FC1 && guide.type() == CV_32FC3);
-  if (guide.cols / 4 != low_depth.cols || guide.rows / 4 != low_depth.rows) {
+  const int stride = low_depth.cols > 0 ? guide.cols / low_depth.cols : 0;
+  if ((stride != 2 && stride != 4) || guide.cols != stride * low_depth.cols ||
+      guide.rows != stride * low_depth.rows || stride % factor != 0) {
     throw InputError("guided depth upsampling",
-                     "the guide image must be 4x the depth map (the network's input size)");
+                     "the guide image must be 4x (or, for the refined depth, 2x) the depth map "
+                     "(the network's input size), and the factor must divide that");
   }
-  const cv::Mat guide_low = SampleOnGrid(guide, 1);
-  const cv::Mat guide_high = SampleOnGrid(guide, factor);
+  const cv::Mat guide_low = SampleEvery(guide, stride);
+  const cv::Mat guide_high = SampleEvery(guide, stride / factor);
   cv::Mat out(low_depth.rows * factor, low_depth.cols * factor, CV_32FC1, cv::Scalar(0));
   const double inv_s = 1.0 / (2 * sigma_spatial * sigma_spatial);
   const double inv_c = 1.0 / (2 * sigma_color * sigma_color);

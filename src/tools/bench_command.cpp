@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <filesystem>
 #include <regex>
+#include <tuple>
 #include <torch/cuda.h>
 #include <torch/nn/module.h>
 
@@ -136,9 +137,42 @@ std::vector<double> RegularizationLayerFlops(const FoldedMvsNet& net, const Benc
   return flops;
 }
 
+// Multiply-adds x 2 of the half-resolution refinement (model/refine_net.h): four 3x3
+// convolutions, 21 -> 32 -> 32 -> 32 -> 1 channels, at every pixel of the stride-2 grid.
+double RefinementFlops(const BenchConfig& c) {
+  const double per_pixel =
+      2.0 * 9.0 *
+      (RefineNetImpl::kInputChannels * RefineNetImpl::kHidden +
+       2.0 * RefineNetImpl::kHidden * RefineNetImpl::kHidden + RefineNetImpl::kHidden);
+  return per_pixel * static_cast<double>(c.width / 2) * static_cast<double>(c.height / 2);
+}
+
 double Median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v.empty() ? 0 : v[v.size() / 2];
+}
+
+// Two functions timed in alternation (A, B, A, B, ...), so that a machine whose load changes
+// during the run slows both alike: the medians of each.
+template <typename F, typename G>
+std::pair<double, double> TimePair(int warmup, int repeats, const torch::Device& device, F&& a,
+                                   G&& b) {
+  for (int i = 0; i < warmup; ++i) {
+    a();
+    b();
+  }
+  Synchronize(device);
+  std::vector<double> ta, tb;
+  for (int i = 0; i < repeats; ++i) {
+    for (int k = 0; k < 2; ++k) {
+      const auto t0 = std::chrono::steady_clock::now();
+      k == 0 ? a() : b();
+      Synchronize(device);
+      (k == 0 ? ta : tb)
+          .push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    }
+  }
+  return {Median(ta), Median(tb)};
 }
 
 template <typename F>
@@ -164,6 +198,18 @@ void Run(BenchOptions& o) {
   AdaptiveMvsNet model = o.checkpoint.empty() ? AdaptiveMvsNet() : LoadCheckpoint(o.checkpoint, device);
   model->to(device);
   if (o.runtime.half) model->to(torch::kHalf);
+  // The refinement's cost is timed in every run: weights without one get a fresh one here (its
+  // zero-initialised last layer costs what a trained one does).
+  AdaptiveMvsNet refined = model;
+  if (!model->refine) {
+    MvsNetConfig with_refine = model->config();
+    with_refine.refine = true;
+    refined = AdaptiveMvsNet(with_refine);
+    LoadNamedTensors(NamedTensors(*model), *refined, "bench", {"refine."});
+    refined->to(device);
+    if (o.runtime.half) refined->to(torch::kHalf);
+  }
+  refined->eval();
   std::printf("amvs bench: device %s%s, %d thread(s), %d repeat(s) after %d warm-up, %s weights\n",
               device.str().c_str(), o.runtime.half ? " fp16" : " fp32", at::get_num_threads(),
               o.repeats, o.warmup, o.checkpoint.empty() ? "random" : o.checkpoint.c_str());
@@ -192,6 +238,7 @@ void Run(BenchOptions& o) {
     // The fast path (BatchNorm folded, in-place skips) on the same input, and its largest depth
     // difference from the reference relative to the depth range.
     double fast_median = 0, max_diff = 0, folded_only_median = 0, folded_only_volume_s = 0;
+    double coarse_only_median = 0, refine_median = 0, refine_stage_s = 0, refine_max_diff = 0;
     FoldedProfile profile;
     std::vector<double> layer_flops;
     std::map<std::string, double> without_option;  // fast path median with one option off
@@ -217,6 +264,7 @@ void Run(BenchOptions& o) {
         profile.features_s += p.features_s / o.repeats;
         profile.regularization_s += p.regularization_s / o.repeats;
         profile.regression_s += p.regression_s / o.repeats;
+        profile.refinement_s += p.refinement_s / o.repeats;
         profile.regularization_layer_s.resize(p.regularization_layer_s.size(), 0.0);
         for (size_t l = 0; l < p.regularization_layer_s.size(); ++l) {
           profile.regularization_layer_s[l] += p.regularization_layer_s[l] / o.repeats;
@@ -238,10 +286,26 @@ void Run(BenchOptions& o) {
       if (!o.fast_only) without_option["fused_cost_volume"] = folded_only_median;
       if (!o.fast_only) {
         c10::InferenceMode guard;
-        const torch::Tensor ref_depth = model->forward(input).depth;
-        const torch::Tensor fast_depth = folded.forward(input).depth;
+        const torch::Tensor ref_depth = model->forward(input).finest_depth();
+        const torch::Tensor fast_depth = folded.forward(input).finest_depth();
         const double range = in_range(input);
         max_diff = (fast_depth - ref_depth).abs().max().item<double>() / range;
+      }
+      // The half-resolution refinement: the fast path of the same weights without and with it.
+      FoldedInferenceOptions coarse_only;
+      coarse_only.refine = false;
+      const FoldedMvsNet without_refine(*refined, coarse_only), with_refine(*refined);
+      std::tie(coarse_only_median, refine_median) = TimePair(
+          o.warmup, o.repeats, device, [&] { (void)without_refine.forward(input); },
+          [&] { (void)with_refine.forward(input); });
+      FoldedProfile p;
+      const MvsOutput fast_refined = with_refine.forward(input, &p);
+      refine_stage_s = p.refinement_s;
+      if (!o.fast_only) {
+        c10::InferenceMode guard;
+        const torch::Tensor ref_refined = refined->forward(input).depth_refined;
+        refine_max_diff = (fast_refined.depth_refined - ref_refined).abs().max().item<double>() /
+                          in_range(input);
       }
     }
     nlohmann::json r = {{"config", c.Name()},
@@ -270,9 +334,17 @@ void Run(BenchOptions& o) {
                           {"features", profile.features_s},
                           {"regularization", profile.regularization_s},
                           {"regression", profile.regression_s},
+                          {"refinement", profile.refinement_s},
                           {"regularization_layers", profile.regularization_layer_s},
                           {"regularization_layer_gflop", layer_flops}}},
                         {"fast_without_option_median_s", without_option},
+                        {"fast_coarse_only_median_s", coarse_only_median},
+                        {"fast_refined_median_s", refine_median},
+                        {"fast_refine_ratio",
+                         coarse_only_median > 0 ? refine_median / coarse_only_median : 0.0},
+                        {"fast_refine_stage_s", refine_stage_s},
+                        {"gflop_refinement", RefinementFlops(c) / 1e9},
+                        {"fast_refined_max_depth_difference_of_range", refine_max_diff},
                         {"blas", blas}};
     double adapt_median = 0, adapt_peak = 0, adapt_libtorch_median = 0;
     double adapt_reference_volume_median = 0;
@@ -365,6 +437,15 @@ void Run(BenchOptions& o) {
                     without_option["channels_last"], without_option["fused_cost_volume"]);
       }
     }
+    if (refine_median > 0) {
+      std::printf("%-22s half-resolution refinement: fast path %.3f s without, %.3f s with "
+                  "(x%.3f; the refinement stage %.3f s, %.2f GFLOP)%s",
+                  "", coarse_only_median, refine_median, refine_median / coarse_only_median,
+                  refine_stage_s, RefinementFlops(c) / 1e9,
+                  model->refine ? "" : ", a fresh refinement on these weights");
+      if (!o.fast_only) std::printf("; max dd/rng of the refined depth %.2g", refine_max_diff);
+      std::printf("\n");
+    }
     if (adapt_libtorch_median > 0) {
       std::printf("%-22s adaptation step %.3f s with the fused cost volume's backward and oneDNN 3D "
                   "kernels; %.3f s with the reference volume; %.3f s with that and LibTorch's "
@@ -377,7 +458,9 @@ void Run(BenchOptions& o) {
   }
   std::printf("peak MiB: resident set of the whole process (CPU); GFLOP counts the forward pass; "
               "fast = BatchNorm folded (model/folded_mvs_net.h), speed-up = fwd s / fast s, max "
-              "dd/rng = largest |depth difference| between the paths / depth range%s\n",
+              "dd/rng = largest |depth difference| between the paths / depth range; "
+              "refinement: the fast path of the same weights without and with the "
+              "half-resolution refinement, timed alternately%s\n",
               o.fast_only ? "; --fast-only: fwd s, views/s and GFLOP/s are the fast path's, "
                             "no reference run" : "");
   if (!o.json.empty()) {

@@ -124,6 +124,7 @@ void Run(TrainArgs& a) {
       config.width = c.input_width;
       config.height = c.input_height;
     }
+    config.refine = config.refine || c.refine;  // refined weights stay refined
     config.Validate();
   }
   MvsNetConfig net;
@@ -134,14 +135,23 @@ void Run(TrainArgs& a) {
   net.depth_max = config.depth_max;
   net.input_width = config.width > 0 ? config.width : net.input_width;
   net.input_height = config.height > 0 ? config.height : net.input_height;
+  net.refine = config.refine;
   torch::manual_seed(config.seed);
   AdaptiveMvsNet model(net);
   std::string description = a.description;
   if (!a.init.empty()) {
     CheckpointInfo info;
     AdaptiveMvsNet start = LoadCheckpoint(a.init, torch::kCPU, &info);
-    LoadNamedTensors(NamedTensors(*start), *model, a.init);
+    // Weights without the refinement get the fresh (zero-initialised) one of `model`.
+    LoadNamedTensors(NamedTensors(*start), *model, a.init,
+                     info.config.refine ? std::vector<std::string>{}
+                                        : std::vector<std::string>{"refine."});
     if (description.empty()) description = "from " + a.init + " (" + info.description + ")";
+    if (net.refine && !info.config.refine) {
+      description += " + a new half-resolution refinement";
+      std::cerr << "train: adding a zero-initialised refinement to the weights of " << a.init
+                << "\n";
+    }
   }
   model->to(device);
 

@@ -102,6 +102,39 @@ TEST_F(TrainerTest, FewSupervisedStepsReduceDepthErrorMarkedly) {
   }
 }
 
+// The refinement trains with the rest: L_sup on both grids; validation on the refined depth,
+// the coarse one reported beside it.
+TEST_F(TrainerTest, SupervisedStepsTrainTheRefinement) {
+  TrainConfig c = SmallConfig(TrainMode::kSupervised);
+  c.iterations = 30;
+  c.lr = 2e-3;
+  c.refine = true;
+  TrainingData data({*scan_}, c, torch::kCPU);
+  const TrainingExample ex = data.Get(0);
+  ASSERT_TRUE(ex.depth_gt_fine.defined());
+  EXPECT_EQ(ex.depth_gt_fine.sizes(), (at::IntArrayRef{1, 32, 48}));  // 1/2 of 96x64
+  torch::manual_seed(5);
+  MvsNetConfig net;
+  net.num_depths = c.num_depths;
+  net.input_width = c.width;
+  net.input_height = c.height;
+  net.refine = true;
+  Trainer trainer(c, AdaptiveMvsNet(net), &data, &data, RunDir(), "test");
+  const ValidationResult before = trainer.Validate();
+  const ValidationResult after = trainer.Run();
+  std::printf("supervised with refinement, 30 steps: refined MAE %.4f -> %.4f, coarse MAE %.4f -> "
+              "%.4f\n", before.mae, after.mae, before.coarse_mae, after.coarse_mae);
+  ASSERT_TRUE(std::isfinite(before.coarse_mae) && std::isfinite(after.coarse_mae));
+  EXPECT_LT(after.mae, 0.7 * before.mae);
+  EXPECT_LT(after.coarse_mae, before.coarse_mae);
+  // The refinement moved away from its zero start.
+  EXPECT_GT(trainer.model()->refine->residual->weight.abs().max().item<float>(), 0.0f);
+  std::ifstream val(fs::path(RunDir()) / "val.csv");
+  std::string header;
+  std::getline(val, header);
+  EXPECT_NE(header.find("coarse_mae"), std::string::npos) << header;
+}
+
 // theta is only changed by the outer optimiser: with a vanishing outer rate nothing moves, even
 // though the inner loop took k SGD steps with a large alpha on its copy.
 TEST_F(TrainerTest, InnerLoopNeverModifiesTheta) {

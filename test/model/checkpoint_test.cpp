@@ -64,6 +64,62 @@ TEST_F(CheckpointTest, RoundTripIsBitExactAndKeepsInfo) {
   EXPECT_EQ(files, 1);
 }
 
+TEST_F(CheckpointTest, RefinementRoundTripsAndOldCheckpointsLoadWithout) {
+  at::manual_seed(4);
+  MvsNetConfig config;
+  config.num_depths = 32;
+  config.refine = true;
+  AdaptiveMvsNet net(config);
+  {
+    at::NoGradGuard no_grad;
+    net->refine->residual->weight.uniform_(-0.1, 0.1);
+  }
+  CheckpointInfo info;
+  info.config = config;
+  SaveCheckpoint(Path("refined.pt"), *net, info);
+  CheckpointInfo read;
+  AdaptiveMvsNet loaded = LoadCheckpoint(Path("refined.pt"), torch::kCPU, &read);
+  EXPECT_TRUE(read.config.refine);
+  EXPECT_EQ(read.format_version, 2);
+  ASSERT_TRUE(loaded->refine);
+  EXPECT_TRUE(at::equal(loaded->refine->residual->weight, net->refine->residual->weight));
+  EXPECT_EQ(NamedTensors(*loaded).size(), NamedTensors(*net).size());
+
+  // Without the refinement: format 1 as before, and refine = false when read back.
+  AdaptiveMvsNet plain;
+  SaveCheckpoint(Path("plain.pt"), *plain, CheckpointInfo());
+  const CheckpointInfo plain_info = ReadCheckpointInfo(Path("plain.pt"));
+  EXPECT_FALSE(plain_info.config.refine);
+  EXPECT_EQ(plain_info.format_version, 1);
+  EXPECT_FALSE(LoadCheckpoint(Path("plain.pt"), torch::kCPU)->refine);
+
+  // The shipped weights predate the refinement (no "refine" entry): they load without one.
+  const fs::path shipped = fs::path(AMVS_SOURCE_DIR) / "models" / "adaptive_mvs_default.pt";
+  ASSERT_TRUE(fs::exists(shipped)) << shipped;
+  CheckpointInfo shipped_info;
+  AdaptiveMvsNet old = LoadCheckpoint(shipped.string(), torch::kCPU, &shipped_info);
+  EXPECT_FALSE(shipped_info.config.refine);
+  EXPECT_FALSE(old->refine);
+
+  // Old weights into a refined network (amvs train --init old.pt --refine true): the rest is
+  // copied, the refinement keeps its zero start, so the refined depth is the upsampled coarse.
+  MvsNetConfig with_refine = shipped_info.config;
+  with_refine.refine = true;
+  AdaptiveMvsNet grown(with_refine);
+  LoadNamedTensors(NamedTensors(*old), *grown, shipped.string(), {"refine."});
+  EXPECT_TRUE(at::equal(NamedTensors(*grown).at("feature.conv0.conv.weight"),
+                        NamedTensors(*old).at("feature.conv0.conv.weight")));
+  EXPECT_EQ(grown->refine->residual->weight.abs().max().item<float>(), 0.0f);
+  // ... and without the optional prefix the missing refinement is named.
+  AdaptiveMvsNet strict(with_refine);
+  try {
+    LoadNamedTensors(NamedTensors(*old), *strict, "old.pt");
+    FAIL() << "a refined network accepted weights without its refinement";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("refine.residual.weight"), std::string::npos) << e.what();
+  }
+}
+
 TEST_F(CheckpointTest, MissingOrMisshapedTensorsAreNamed) {
   AdaptiveMvsNet net;
   auto tensors = NamedTensors(*net);

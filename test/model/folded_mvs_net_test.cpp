@@ -121,6 +121,70 @@ TEST(FoldedMvsNetTest, MatchesTheReferenceWithTheDefaultWeightsAndChannelsLast) 
   }
 }
 
+TEST(FoldedMvsNetTest, RefinementMatchesTheReference) {
+  at::manual_seed(9);
+  MvsNetConfig config;
+  config.refine = true;
+  AdaptiveMvsNet net(config);
+  RandomizeBatchNorm(*net);  // the refinement's BatchNorm too
+  {  // a trained-looking residual layer: the zero start would hide a wrong refinement
+    at::NoGradGuard no_grad;
+    net->refine->residual->weight.normal_(0.0, 0.05);
+    net->refine->residual->bias.fill_(0.02);
+  }
+  net->eval();
+  const double d0 = 0.5, d1 = 6.0;
+  const MvsInput in = RandomInput(4, 64, 96, 16, d0, d1);
+  MvsOutput ref;
+  {
+    c10::InferenceMode guard;
+    ref = net->forward(in);
+  }
+  ASSERT_TRUE(ref.refined());
+  const at::Tensor up = UpsampleToHalfGrid(ref.depth.unsqueeze(1)).squeeze(1);
+  EXPECT_GT((ref.depth_refined - up).abs().max().item<double>(), 0.01);  // it does refine
+  // Slices and whole volume, fused or reference cost volume: the guide features are taken from
+  // each path's own feature pass.
+  for (const int64_t chunk : {-1, 0}) {
+    for (const bool fused : {true, false}) {
+      FoldedInferenceOptions options;
+      options.depth_chunk = chunk;
+      options.fused_cost_volume = fused;
+      const FoldedMvsNet folded(*net, options);
+      ASSERT_TRUE(folded.refines());
+      FoldedProfile profile;
+      const MvsOutput fast = folded.forward(in, &profile);
+      ASSERT_TRUE(fast.refined());
+      ASSERT_EQ(fast.depth_refined.sizes(), ref.depth_refined.sizes());
+      const double dd = (fast.depth_refined - ref.depth_refined).abs().max().item<double>();
+      const double dc =
+          (fast.confidence_refined - ref.confidence_refined).abs().max().item<double>();
+      // A bin boundary may fall either side of a refined depth in the two paths' rounding: the
+      // confidence may then differ at a few pixels.
+      const double same_conf = ((fast.confidence_refined - ref.confidence_refined).abs() < 1e-3)
+                                   .to(at::kFloat)
+                                   .mean()
+                                   .item<double>();
+      std::printf("refined, depth chunk %ld, fused %d: max |refined depth difference| %.3g of "
+                  "the range, confidence %.3g (%.4f within 1e-3), refinement %.4f s\n",
+                  static_cast<long>(chunk), fused, dd / (d1 - d0), dc, same_conf,
+                  profile.refinement_s);
+      EXPECT_LE(dd, 1e-4 * (d1 - d0));
+      EXPECT_GE(same_conf, 0.999);
+      EXPECT_LE((fast.depth - ref.depth).abs().max().item<double>(), 1e-4 * (d1 - d0));
+      EXPECT_GT(profile.refinement_s, 0.0);
+    }
+  }
+  // Without it on request: the coarse depth only, as a model without the refinement.
+  FoldedInferenceOptions coarse_only;
+  coarse_only.refine = false;
+  const FoldedMvsNet folded(*net, coarse_only);
+  EXPECT_FALSE(folded.refines());
+  const MvsOutput fast = folded.forward(in);
+  EXPECT_FALSE(fast.refined());
+  EXPECT_LE((fast.depth - ref.depth).abs().max().item<double>(), 1e-4 * (d1 - d0));
+}
+
 TEST(FoldedMvsNetTest, SplitTransposedEqualsTheTransposedConvolution) {
   at::manual_seed(5);
   // Odd and unequal sizes, so that a parity or axis mix-up cannot cancel out.

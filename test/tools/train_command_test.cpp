@@ -136,6 +136,30 @@ TEST_F(TrainCommandTest, ResumeKeepsTheRunsSettingsAndFreshRunsDoNotMix) {
   EXPECT_EQ(info.config.input_width, 96);
 }
 
+TEST_F(TrainCommandTest, InitWithRefineAddsARefinementThatLaterRunsKeep) {
+  const fs::path plain = dir_ / "plain", grown = dir_ / "grown", kept = dir_ / "kept";
+  ASSERT_EQ(Run(Args("sup", 1, plain.string())), 0) << Log();
+  EXPECT_FALSE(ReadCheckpointInfo((plain / "model_last.pt").string()).config.refine);
+  ASSERT_EQ(Run(Args("sup", 1, grown.string()) + " --init " + (plain / "model_last.pt").string() +
+                " --refine true"),
+            0)
+      << Log();
+  EXPECT_NE(Log().find("adding a zero-initialised refinement"), std::string::npos) << Log();
+  EXPECT_TRUE(ReadCheckpointInfo((grown / "model_last.pt").string()).config.refine);
+  std::ifstream val(grown / "val.csv");
+  std::string header;
+  std::getline(val, header);
+  EXPECT_NE(header.find("coarse_abs_rel"), std::string::npos) << header;
+  // Refined weights stay refined without the flag (self-supervised: the refined grid's L_self).
+  ASSERT_EQ(Run(Args("self", 1, kept.string()) + " --init " + (grown / "model_last.pt").string()),
+            0)
+      << Log();
+  EXPECT_TRUE(ReadCheckpointInfo((kept / "model_last.pt").string()).config.refine);
+  std::ifstream config(kept / "config.yaml");
+  const std::string text(std::istreambuf_iterator<char>(config), {});
+  EXPECT_NE(text.find("refine: true"), std::string::npos) << text;
+}
+
 TEST_F(TrainCommandTest, BadInputGetsClearErrors) {
   EXPECT_EQ(Run(Args("sup", 1, (dir_ / "a").string()) + " --num-depths 20"), 2);
   EXPECT_NE(Log().find("multiple of 8"), std::string::npos) << Log();

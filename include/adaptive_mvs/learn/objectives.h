@@ -16,7 +16,13 @@ struct TrainConfig;
 
 SelfSupervisedLossConfig SelfLossConfigFor(const TrainConfig& config);
 
-// L_sup = mean |D - D_gt| over valid ground truth (a forward pass without view synthesis).
+// L_sup = mean |D - D_gt| over valid ground truth; with the refinement, plus the same of the
+// refined depth against the ground truth on its half-resolution grid (MVSNet's loss0 + loss1).
+// An example without the fine ground truth scores the refined depth on the coarse grid's pixels
+// (its even pixels, which sit on them). `example` must have depth_gt.
+torch::Tensor SupervisedLoss(const MvsOutput& output, const TrainingExample& example);
+
+// SupervisedLoss of a forward pass without view synthesis.
 // Throws InputError if the example has no ground truth, NonFiniteLossError for NaN/Inf.
 torch::Tensor SupervisedObjective(AdaptiveMvsNetImpl& model, const TrainingExample& example,
                                   MvsOutput* output = nullptr);

@@ -53,6 +53,11 @@ struct TrainConfig {
   double gamma_smooth = 0.01;
   double gamma_mask = 0.5;  // -log(C_tau) regulariser, keeps the mask from collapsing to 0
 
+  // Model: the half-resolution depth refinement (model/refine_net.h), trained with the rest.
+  // With --init weights that lack it, a fresh one is added (zero-initialised: it starts as the
+  // upsampled coarse depth); weights that have it keep it whatever this says.
+  bool refine = false;
+
   // Data preparation.
   int num_sources = 2;   // N (paper: 2 for training)
   int num_depths = 64;   // D

@@ -55,8 +55,12 @@ struct ValidationResult {
   int64_t samples = 0;
   double sup = NAN;   // mean L_sup (GT available)
   double self = NAN;  // mean L_self
+  // Of the finest depth (MvsOutput::finest_depth: refined, on its grid, when the model has the
+  // refinement).
   double abs_rel = NAN, mae = NAN, rmse = NAN, delta_125 = NAN;
   std::vector<double> thresholds, within;
+  // Of the coarse depth, with the refinement only (else NaN: the same as above).
+  double coarse_abs_rel = NAN, coarse_mae = NAN;
 };
 
 class Trainer {

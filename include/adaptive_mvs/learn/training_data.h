@@ -1,5 +1,6 @@
 // Samples of one or more datasets prepared for training: resized to the training size, turned
-// into network tensors with the ground truth on the depth grid, optionally cached, and grouped by
+// into network tensors with the ground truth on the depth grid (and on the refinement's
+// half-resolution grid), optionally cached, and grouped by
 // scene so that meta-learning can draw one task per scene.
 #pragma once
 
@@ -23,6 +24,9 @@ struct TrainingExample {
   MvsInput input;          // [1,V,...]
   torch::Tensor depth_gt;  // [1,h,w] on the depth grid; undefined without ground truth
   torch::Tensor mask_gt;   // [1,h,w] bool
+  // The same on the refined depth's half-resolution grid, [1,2h,2w] (model/refine_net.h).
+  torch::Tensor depth_gt_fine;
+  torch::Tensor mask_gt_fine;
 };
 
 // Examples stacked into one batch (equal sizes).

@@ -1,5 +1,7 @@
 // L_self = L_recon + gamma_smooth * L_smooth (DESIGN.md section 1) over the views that an
-// AdaptiveMvsNet forward pass synthesised (ForwardOptions::synthesize_views).
+// AdaptiveMvsNet forward pass synthesised (ForwardOptions::synthesize_views). With the
+// refinement (MvsNetConfig::refine), the same terms of the refined depth on its half-resolution
+// grid are added to those of the coarse depth.
 #pragma once
 
 #include <ATen/core/Tensor.h>

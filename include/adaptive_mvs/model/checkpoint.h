@@ -10,7 +10,8 @@
 
 namespace adaptive_mvs {
 
-constexpr int64_t kCheckpointFormatVersion = 1;
+// 1: MVSNet + confidence net; 2: with the refinement (MvsNetConfig::refine, "refine." tensors).
+constexpr int64_t kCheckpointFormatVersion = 2;
 
 struct CheckpointInfo {
   int64_t format_version = kCheckpointFormatVersion;

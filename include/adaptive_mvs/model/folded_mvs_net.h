@@ -1,9 +1,10 @@
 // The fast inference path: an inference-only copy of an AdaptiveMvsNet's depth network with
 // every BatchNorm folded into the convolution before it (running statistics, as in eval mode),
 // so that each layer is one convolution with bias plus an in-place ReLU, and the skip
-// connections of the cost regularisation are added in place. Same cost volume and depth
-// regression code as the reference path (MvsNetImpl::forward in eval mode), which stays the
-// reference: tests hold the two to the same depth within 1e-4 of the depth range.
+// connections of the cost regularisation are added in place. Same cost volume, depth
+// regression and refinement code as the reference path (MvsNetImpl::forward in eval mode),
+// which stays the reference: tests hold the two to the same depth (coarse and refined) within
+// 1e-4 of the depth range.
 //
 // A FoldedMvsNet is a snapshot: after the model's weights change (online adaptation), fold
 // again (cheap: a pass over about 0.3 M weights).
@@ -18,7 +19,7 @@ namespace adaptive_mvs {
 
 struct FoldedConv {
   torch::Tensor weight, bias;  // BatchNorm folded in
-  int64_t stride = 1, padding = 1;
+  int64_t stride = 1, padding = 1, dilation = 1;  // dilation: 2D only
   bool transposed = false;  // ConvTranspose3d (kernel 3, stride 2, padding 1, output padding 1)
   bool relu = true;
   int dims = 2;
@@ -55,6 +56,9 @@ struct FoldedInferenceOptions {
   // -1: automatic, 8 hypotheses per slice at a 80x64 feature grid (320x256 input), fewer for
   // larger grids, so that a slice stays near 5 MB.
   int64_t depth_chunk = -1;
+  // Run the model's refinement when it has one (MvsNetConfig::refine); false: the coarse depth
+  // only, as a model without it (for timing the refinement's cost).
+  bool refine = true;
 };
 
 // The variance cost volume of VarianceCostVolume (model/mvs_net.h) without a warped volume per
@@ -81,6 +85,7 @@ struct FoldedProfile {
   double features_s = 0;     // of which the 2D feature network (all views)
   double regularization_s = 0;
   double regression_s = 0;
+  double refinement_s = 0;  // the half-resolution refinement and its confidence (0 without)
   std::vector<double> regularization_layer_s;  // per layer: conv0..conv6, conv7, conv9, conv11, prob
 };
 
@@ -88,23 +93,30 @@ class FoldedMvsNet {
  public:
   // Folds `model`'s current weights (not modified; its train/eval mode does not matter).
   explicit FoldedMvsNet(MvsNetImpl& model, FoldedInferenceOptions options = {});
-  // Depth and photometric confidence (no prob volume, no view synthesis). Runs without
-  // gradients; inputs as MvsNetImpl::forward.
+  // Depth and photometric confidence, and with the refinement depth_refined and
+  // confidence_refined (no prob volume, no view synthesis). Runs without gradients; inputs as
+  // MvsNetImpl::forward.
   MvsOutput forward(const MvsInput& input, FoldedProfile* profile = nullptr) const;
+  // Whether forward refines (the model has a refinement and options.refine).
+  bool refines() const { return !refine_.empty(); }
   // The 3D regularisation's layers, in FoldedProfile::regularization_layer_s's order.
   const std::vector<FoldedConv>& regularization_layers() const { return cost_; }
 
  private:
-  torch::Tensor Features(const torch::Tensor& images) const;
+  // With `half`, also the half-resolution features (conv4) the refinement takes as guide.
+  torch::Tensor Features(const torch::Tensor& images, torch::Tensor* half = nullptr) const;
   torch::Tensor Regularize(const torch::Tensor& variance, FoldedProfile* profile) const;
   // Layers 1.. of the regularisation from the first layer's output.
   torch::Tensor RegularizeFrom(const torch::Tensor& c0, FoldedProfile* profile) const;
   torch::Tensor Layer(size_t i, const torch::Tensor& x, FoldedProfile* profile) const;
-  // The fused cost volume and the first 3D layer, slice by slice (depth_chunk).
-  torch::Tensor ChunkedFirstLayer(const MvsInput& input, FoldedProfile* profile) const;
+  // The fused cost volume and the first 3D layer, slice by slice (depth_chunk); sets *guide to
+  // the reference's half-resolution features when refining.
+  torch::Tensor ChunkedFirstLayer(const MvsInput& input, FoldedProfile* profile,
+                                  torch::Tensor* guide) const;
 
   std::vector<FoldedConv> feature_;  // conv0..conv6, then the final conv (bias, no ReLU)
   std::vector<FoldedConv> cost_;     // conv0..conv6, conv7, conv9, conv11, prob
+  std::vector<FoldedConv> refine_;   // conv0..conv2, residual (no ReLU); empty: no refinement
   FoldedInferenceOptions options_;
 };
 

@@ -13,7 +13,7 @@ namespace adaptive_mvs {
 class ConvBnRelu2dImpl : public torch::nn::Module {
  public:
   ConvBnRelu2dImpl(int64_t in, int64_t out, int64_t kernel = 3, int64_t stride = 1,
-                   int64_t padding = 1);
+                   int64_t padding = 1, int64_t dilation = 1);
   // [B,in,H,W] -> [B,out,H/stride,W/stride]
   torch::Tensor forward(const torch::Tensor& x);
 

@@ -1,9 +1,11 @@
 // MVSNet without its refinement branch (DESIGN.md section 1), and AdaptiveMvsNet = MVSNet plus
-// the confidence-mask network used by the self-supervised loss.
+// the confidence-mask network used by the self-supervised loss. Optionally (MvsNetConfig::
+// refine) a learned refinement on the half-resolution grid follows the cost volume
+// (model/refine_net.h): depth at 1/2 of the input size instead of 1/4.
 //
 // Parameter names mirror the MVSNet reference implementation's state dict ("feature.conv0.conv.
 // weight", "cost_regularization.conv7.0.weight", ...) so that its weights load name by name; the
-// confidence net lives under "confidence.".
+// confidence net lives under "confidence.", the refinement under "refine.".
 #pragma once
 
 #include <functional>
@@ -13,6 +15,7 @@
 #include "adaptive_mvs/model/confidence_net.h"
 #include "adaptive_mvs/model/cost_reg_net.h"
 #include "adaptive_mvs/model/feature_net.h"
+#include "adaptive_mvs/model/refine_net.h"
 
 namespace adaptive_mvs {
 
@@ -26,6 +29,9 @@ struct MvsNetConfig {
   int input_width = 640;  // the size the weights were trained at: multiples of 32
   int input_height = 512;
   int confidence_hidden_channels = 16;
+  // The half-resolution refinement (model/refine_net.h). Checkpoints without the entry (written
+  // before it existed) load with false.
+  bool refine = false;
 };
 
 struct MvsInput {
@@ -48,6 +54,22 @@ struct MvsOutput {
   torch::Tensor prob_volume;             // [B,D,h,w] when requested
   torch::Tensor reference_small;         // [B,3,h,w] when views are synthesised
   std::vector<ViewSynthesis> views;      // one per source when views are synthesised
+  // With the refinement (undefined / empty without): depth and its confidence on the stride-2
+  // grid, [B,2h,2w] (pixel i on input pixel 2 i: PinholeCamera::ScaledForStride(2)), and, when
+  // views are synthesised, the sources warped with the refined depth on that grid.
+  torch::Tensor depth_refined;
+  torch::Tensor confidence_refined;  // RefinedConfidence (model/refine_net.h)
+  torch::Tensor reference_half;      // [B,3,2h,2w]
+  std::vector<ViewSynthesis> views_refined;
+
+  // The finest depth available (refined, else coarse), its confidence, and the stride of their
+  // grid relative to the input (2 or 4).
+  bool refined() const { return depth_refined.defined(); }
+  const torch::Tensor& finest_depth() const { return refined() ? depth_refined : depth; }
+  const torch::Tensor& finest_confidence() const {
+    return refined() ? confidence_refined : photometric_confidence;
+  }
+  int finest_stride() const { return refined() ? 2 : 4; }
 };
 
 struct ForwardOptions {
@@ -58,22 +80,28 @@ struct ForwardOptions {
 // Images pooled to the depth-map grid: a 5x5 box centred on every 4th pixel, which is where
 // the stride-4 feature net puts its outputs (intrinsics: PinholeCamera::ScaledForStride(4)).
 torch::Tensor DownsampleToDepthGrid(const torch::Tensor& images);  // [N,C,H,W] -> [N,C,H/4,W/4]
+// The same on the grid of stride 2 or 4: a (stride + 1)^2 box centred on every stride-th pixel.
+// [N,C,H,W] -> [N,C,H/stride,W/stride]
+torch::Tensor DownsampleToGrid(const torch::Tensor& images, int64_t stride);
 
-// Inverse-warps every source of `input` into the reference with `depth` [B,h,w] on the depth
-// grid; sets *reference_small to the pooled reference image [B,3,h,w]. c_tau stays undefined.
+// Inverse-warps every source of `input` into the reference with `depth` [B,h,w] on the grid of
+// `stride` (4: the depth grid; 2: the refined depth's); sets *reference_small to the pooled
+// reference image [B,3,h,w]. c_tau stays undefined.
 std::vector<ViewSynthesis> SynthesizeViews(const MvsInput& input, const torch::Tensor& depth,
-                                           torch::Tensor* reference_small);
+                                           torch::Tensor* reference_small, int64_t stride = 4);
 
 class MvsNetImpl : public torch::nn::Module {
  public:
   explicit MvsNetImpl(const MvsNetConfig& config = {});
   // Plane-sweep cost volume over the sources, accumulated one source at a time (never all N
-  // warped volumes at once), regularised, soft-argmin depth and photometric confidence.
+  // warped volumes at once), regularised, soft-argmin depth and photometric confidence; with
+  // the refinement, also depth_refined and confidence_refined.
   MvsOutput forward(const MvsInput& input, const ForwardOptions& options = {});
   const MvsNetConfig& config() const { return config_; }
 
   FeatureNet feature{nullptr};
   CostRegNet cost_regularization{nullptr};
+  RefineNet refine{nullptr};  // registered only with config.refine
 
  protected:
   MvsNetConfig config_;
@@ -83,7 +111,7 @@ TORCH_MODULE(MvsNet);
 class AdaptiveMvsNetImpl : public MvsNetImpl {
  public:
   explicit AdaptiveMvsNetImpl(const MvsNetConfig& config = {});
-  // As MvsNet; with synthesize_views, each view also gets its C_tau mask.
+  // As MvsNet; with synthesize_views, each view (refined views too) also gets its C_tau mask.
   MvsOutput forward(const MvsInput& input, const ForwardOptions& options = {});
 
   ConfidenceNet confidence{nullptr};

@@ -23,7 +23,9 @@ torch::Tensor ImageToTensor(const cv::Mat& image);
 cv::Mat MapTensorToMat(const torch::Tensor& map);
 
 // Ground truth of the sample resampled (nearest) to the depth grid h x w: depth [1,h,w] and
-// mask [1,h,w] (1 = valid). Undefined tensors when the sample has no ground truth.
+// mask [1,h,w] (1 = valid). Undefined tensors when the sample has no ground truth. Nearest, not
+// averaged, so that no depth is made up between a foreground and a background; where the GT is
+// coarser than the grid, only grid pixels on a GT sample are valid.
 std::pair<torch::Tensor, torch::Tensor> GroundTruthOnDepthGrid(const MultiViewSample& sample,
                                                                int64_t h, int64_t w,
                                                                const torch::Device& device);
