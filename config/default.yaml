@@ -28,8 +28,22 @@ max_input_width: 320          # network input: scale down (never up) to fit, the
 max_input_height: 256         # network input height limit (pixels)
 num_depths: 0                 # depth hypotheses D, multiple of 8 (0 = the checkpoint's)
 depth_sampling: ""            # uniform_depth | inverse_depth ("" = the checkpoint's)
-depth_min: 0.0                # nearest hypothesis in metres (0 and depth_max 0 = checkpoint's)
-depth_max: 0.0                # farthest hypothesis in metres
+depth_min: 0.0                # nearest hypothesis in metres; set with depth_max: a fixed range
+depth_max: 0.0                # farthest hypothesis in metres (both 0: chosen by depth_range)
+# Range of each window's D hypotheses (docs/MAPPING_PIPELINE.md): scene = fitted to the depth the
+# nearest inferred keyframes predicted (the checkpoint's range until there is such a history, or
+# when the view moved away from it); checkpoint = the checkpoint's range for every window (0.3..20
+# m for the default weights); fixed = depth_min..depth_max.
+depth_range: scene
+depth_range_percentile_low: 0.02     # scene: quantiles of the history's confident depth ...
+depth_range_percentile_high: 0.98
+depth_range_margin: 0.25             # ... widened to [low / 1.25, high * 1.25]
+depth_range_min_ratio: 2.0           # depth_max / depth_min at least (room to recover)
+depth_range_min_confidence: 0.3      # history pixels below this confidence are not used
+depth_range_history: 4               # inferred keyframes read: the window's neighbours first
+depth_range_max_distance: 1.0        # ... all within this distance of the reference (m)
+depth_range_min_coverage: 0.5        # they must cover this part of the view, else the checkpoint's
+depth_range_saturated_fraction: 0.05 # more history at an end of its planes: that end opens
 inference_queue_size: 2       # keyframes waiting for inference
 queue_policy: drop_oldest     # drop_oldest (live: never blocks the callback) | block (offline)
 integrate_map: true           # fuse the inferred keyframes into the global map
@@ -45,6 +59,7 @@ min_baseline: 0.03              # neighbours closer than this are skipped (m, no
 max_baseline: 1.0               # neighbours further than this are skipped (m, little overlap)
 scene_depth: 2.0                # depth for the overlap score before any prediction (m)
 max_keyframes: 32               # keyframes kept as neighbour candidates
+min_parallax_deg: 1.0           # windows triangulating the scene under this angle publish no depth
 
 # ---- Online adaptation (self-supervised, tau frozen) -----------------------------------------
 adaptation_enabled: true               # adapt the network online (~set_adaptation switches it)
@@ -86,6 +101,6 @@ map_max_relative_depth: 0.01    # consistency: relative depth difference
 
 # ---- Published depth and clouds ------------------------------------------------------------
 depth_upsample: bilinear        # bilinear | guided (edge-preserving) when upsampling
-depth_upsample_factor: 1        # 1 (network grid, input/4) | 2 | 4 (network input size)
+depth_upsample_factor: 1        # 1 (network grid: input/4, input/2 with refined weights) | 2 | 4 (network input size)
 depth_min_confidence: 0.0       # ~depth is NaN below this confidence
 cloud_min_confidence: 0.5       # ~cloud keeps points above this confidence

@@ -31,17 +31,14 @@ double TriangulationScore(const Eigen::Vector3d& center_ref, const Eigen::Vector
   return score;
 }
 
-double PoseScore(const PinholeCamera& cam_ref, const Eigen::Isometry3d& T_world_ref,
-                 const PinholeCamera& cam_src, const Eigen::Isometry3d& T_world_src,
-                 double scene_depth, const ViewSelectionConfig& config) {
-  const double cos_view =
-      T_world_ref.linear().col(2).dot(T_world_src.linear().col(2));
-  const double view_deg = std::acos(std::clamp(cos_view, -1.0, 1.0)) * kRadToDeg;
-  if (view_deg > config.max_viewing_angle_deg || !(scene_depth > 0)) return 0.0;
-
+ViewOverlap PoseOverlap(const PinholeCamera& cam_ref, const Eigen::Isometry3d& T_world_ref,
+                        const PinholeCamera& cam_src, const Eigen::Isometry3d& T_world_src,
+                        double scene_depth, int grid) {
+  ViewOverlap o;
+  if (!(scene_depth > 0)) return o;
   const Eigen::Isometry3d T_src_ref = T_world_src.inverse() * T_world_ref;
   const Eigen::Vector3d c_ref = T_world_ref.translation(), c_src = T_world_src.translation();
-  const int n = std::max(2, config.overlap_grid);
+  const int n = std::max(2, grid);
   int inside = 0;
   double theta_sum = 0;
   for (int iy = 0; iy < n; ++iy) {
@@ -54,17 +51,28 @@ double PoseScore(const PinholeCamera& cam_ref, const Eigen::Isometry3d& T_world_
       const Eigen::Vector2d uv = cam_src.Project(p_src);
       if (!cam_src.Contains(uv.x(), uv.y())) continue;
       ++inside;
-      // Averaged over the shared part of the view: for forward motion the angle at the image
-      // centre is zero whatever the baseline, while the periphery triangulates well.
       theta_sum += RayAngleDeg(T_world_ref * p_ref, c_ref, c_src);
     }
   }
-  if (inside == 0) return 0.0;
-  const double overlap = static_cast<double>(inside) / (n * n);
-  const double theta = theta_sum / inside;
-  if (theta < config.min_triangulation_angle_deg) return 0.0;
+  if (inside == 0) return o;
+  o.fraction = static_cast<double>(inside) / (n * n);
+  o.mean_angle_deg = theta_sum / inside;
+  return o;
+}
+
+double PoseScore(const PinholeCamera& cam_ref, const Eigen::Isometry3d& T_world_ref,
+                 const PinholeCamera& cam_src, const Eigen::Isometry3d& T_world_src,
+                 double scene_depth, const ViewSelectionConfig& config) {
+  const double cos_view =
+      T_world_ref.linear().col(2).dot(T_world_src.linear().col(2));
+  const double view_deg = std::acos(std::clamp(cos_view, -1.0, 1.0)) * kRadToDeg;
+  if (view_deg > config.max_viewing_angle_deg || !(scene_depth > 0)) return 0.0;
+  const ViewOverlap o =
+      PoseOverlap(cam_ref, T_world_ref, cam_src, T_world_src, scene_depth, config.overlap_grid);
+  if (o.fraction <= 0) return 0.0;
+  if (o.mean_angle_deg < config.min_triangulation_angle_deg) return 0.0;
   const double view_term = std::cos(view_deg / config.max_viewing_angle_deg * M_PI / 2);
-  return overlap * AnglePrior(theta, config) * std::max(0.0, view_term);
+  return o.fraction * AnglePrior(o.mean_angle_deg, config) * std::max(0.0, view_term);
 }
 
 std::vector<std::pair<int, double>> SelectTopViews(const std::vector<double>& scores, int n,

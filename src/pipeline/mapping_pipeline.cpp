@@ -11,6 +11,8 @@
 #include <filesystem>
 #include <memory>
 #include <mutex>
+#include <sstream>
+#include <iostream>
 #include <opencv2/core.hpp>
 #include <thread>
 
@@ -80,6 +82,15 @@ struct KeyframeEntry {
   Eigen::Isometry3d T_world_cam = Eigen::Isometry3d::Identity();
   cv::Mat depth_gt;                     // network input size, or empty
   std::shared_ptr<const DepthView> depth;  // set once inferred (worker thread, under mutex_)
+  double near_end = 0, far_end = 0;        // of its hypotheses (RangeHistoryView), with depth
+};
+
+// The hypotheses of one window and how they were chosen.
+struct WindowRange {
+  std::vector<double> hypotheses;
+  std::string source;
+  bool scene_fit = false;  // scene mode: fitted (true) or the wide first pass (false)
+  double median = 0;       // the history's median depth in the reference; 0 = unknown
 };
 
 struct Job {
@@ -105,8 +116,13 @@ class MappingPipeline::Impl {
     const DepthSampling sampling = config_.depth_sampling.empty()
                                        ? mc.depth_sampling
                                        : ParseDepthSampling(config_.depth_sampling);
+    // Explicit depth_min / depth_max fix the range; otherwise the checkpoint's is the outer
+    // limit of the scene-fitted ranges (and the range itself in the checkpoint mode).
     double dmin = config_.depth_min, dmax = config_.depth_max;
-    if (dmin <= 0 || dmax <= 0) {
+    range_mode_ = config_.depth_range.mode;
+    if (dmin > 0 && dmax > 0) {
+      range_mode_ = "fixed";
+    } else {
       dmin = mc.depth_min;
       dmax = mc.depth_max;
     }
@@ -114,6 +130,8 @@ class MappingPipeline::Impl {
       throw InputError(config_.model_path, "the checkpoint has no depth range; set depth_min and "
                                            "depth_max");
     }
+    num_depths_ = d;
+    sampling_ = sampling;
     hypotheses_ = SampleDepthHypotheses(dmin, dmax, d, sampling);
     map_ = std::make_unique<IncrementalMap>(config_.map);
     adapter_ = std::make_unique<OnlineAdapter>(config_.adaptation, *model_, info_, device_);
@@ -228,7 +246,10 @@ class MappingPipeline::Impl {
   CheckpointInfo info_;
   AdaptiveMvsNet model_{nullptr};
   std::unique_ptr<FoldedMvsNet> folded_;  // fast_inference: the serving weights, folded
-  std::vector<double> hypotheses_;
+  std::vector<double> hypotheses_;  // fixed / checkpoint range; the outer limit of scene ranges
+  std::string range_mode_;          // scene | checkpoint | fixed (depth_min/depth_max set)
+  int num_depths_ = 0;
+  DepthSampling sampling_ = DepthSampling::kUniformInverseDepth;
   std::unique_ptr<IncrementalMap> map_;
   std::unique_ptr<OnlineAdapter> adapter_;
   KeyframeSelector selector_;
@@ -270,7 +291,8 @@ class MappingPipeline::Impl {
     return e;
   }
 
-  MultiViewSample WindowSample(const Job& job, int num_neighbours) const {
+  MultiViewSample WindowSample(const Job& job, int num_neighbours,
+                               const std::vector<double>& hypotheses) const {
     MultiViewSample s;
     s.scene = "live";
     s.name = "keyframe " + std::to_string(job.reference->id);
@@ -284,10 +306,59 @@ class MappingPipeline::Impl {
     };
     add(*job.reference);
     for (int i = 0; i < num_neighbours; ++i) add(*job.neighbours[i]);
-    s.depth_hypotheses = hypotheses_;
-    s.depth_min = hypotheses_.front();
-    s.depth_max = hypotheses_.back();
+    s.depth_hypotheses = hypotheses;
+    s.depth_min = hypotheses.front();
+    s.depth_max = hypotheses.back();
     return s;
+  }
+
+  // The window's hypotheses (DepthRangeConfig): in the scene mode fitted to what the nearest
+  // inferred keyframes predicted, seen from the reference; the checkpoint's range while there
+  // is no such history or it does not cover the view.
+  WindowRange ChooseRange(const Job& job) {
+    WindowRange r;
+    if (range_mode_ != "scene") {
+      r.hypotheses = hypotheses_;
+      r.source = range_mode_;
+      return r;
+    }
+    const DepthRangeConfig& rc = config_.depth_range;
+    const KeyframeEntry& ref = *job.reference;
+    std::vector<std::shared_ptr<const DepthView>> views;  // kept alive beyond the lock
+    std::vector<RangeHistoryView> history;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      const Eigen::Vector3d c = ref.T_world_cam.translation();
+      std::vector<std::pair<double, const KeyframeEntry*>> candidates;
+      for (const auto& k : keyframes_) {
+        if (k.get() == &ref || !k->depth) continue;
+        const double distance = (k->T_world_cam.translation() - c).norm();
+        if (distance > rc.max_distance) continue;
+        const bool neighbour = std::any_of(job.neighbours.begin(), job.neighbours.end(),
+                                           [&](const auto& n) { return n == k; });
+        candidates.push_back({neighbour ? -1.0 : distance, k.get()});  // neighbours first
+      }
+      std::stable_sort(candidates.begin(), candidates.end(),
+                       [](const auto& a, const auto& b) { return a.first < b.first; });
+      for (const auto& [distance, k] : candidates) {
+        if (static_cast<int>(views.size()) >= rc.history_keyframes) break;
+        views.push_back(k->depth);
+        history.push_back({views.back().get(), k->near_end, k->far_end});
+      }
+    }
+    const DepthRangeFit fit = FitDepthRangeFromHistory(
+        ref.camera.ScaledForStride(4), ref.T_world_cam, history, rc, hypotheses_.front(),
+        hypotheses_.back());
+    r.median = fit.median;
+    if (fit.fitted) {
+      r.hypotheses = FittedHypotheses(fit.depth_min, fit.depth_max, hypotheses_, sampling_, rc);
+      r.source = "scene";
+      r.scene_fit = true;
+    } else {
+      r.hypotheses = hypotheses_;
+      r.source = "checkpoint (" + fit.reason + ")";
+    }
+    return r;
   }
 
   void WorkerLoop() {
@@ -321,7 +392,87 @@ class MappingPipeline::Impl {
     }
   }
 
+  static void SetRangeFields(const WindowRange& range, double parallax, double scene_depth,
+                             KeyframeOutput* o) {
+    o->depth_hypotheses = range.hypotheses;
+    o->depth_min = range.hypotheses.front();
+    o->depth_max = range.hypotheses.back();
+    o->depth_range_source = range.source;
+    o->parallax_deg = parallax;
+    o->scene_depth = scene_depth;
+  }
+
+  void CountRange(const WindowRange& range) {  // under mutex_
+    if (range_mode_ == "scene") ++(range.scene_fit ? stats_.ranges_fitted : stats_.ranges_wide);
+    stats_.last_depth_min = range.hypotheses.front();
+    stats_.last_depth_max = range.hypotheses.back();
+    stats_.last_depth_range_source = range.source;
+  }
+
+  // A window without parallax: published with no valid depth and counted, with the reason.
+  // It gives no depth to the map, to later windows' ranges and consistency tests, or to the
+  // adapter (its photometric loss would not constrain depth either); the keyframe itself stays
+  // a neighbour candidate.
+  void Withhold(const Job& job, const WindowRange& range, double parallax, double scene_depth) {
+    const KeyframeEntry& ref = *job.reference;
+    // The grid Process publishes on (the refined depth's, stride 2, or finer).
+    const int stride =
+        OutputStride(config_.output.upsample_factor, model_->config().refine ? 2 : 4);
+    KeyframeOutput o;
+    o.keyframe_id = ref.id;
+    o.stamp = ref.stamp;
+    o.frame_id = ref.frame_id;
+    o.T_world_cam = ref.T_world_cam;
+    o.image = ref.image;
+    o.camera = ref.camera.ScaledForStride(stride);
+    o.depth = cv::Mat::zeros(ref.image.rows / stride, ref.image.cols / stride, CV_32FC1);
+    o.confidence = cv::Mat::zeros(o.depth.size(), CV_32FC1);
+    if (!ref.depth_gt.empty()) o.depth_gt = SampleOnGrid(ref.depth_gt, 4 / stride);
+    SetRangeFields(range, parallax, scene_depth, &o);
+    std::ostringstream why;
+    why.precision(2);
+    why << std::fixed << "no parallax: the best neighbour sees the scene at " << scene_depth
+        << " m under " << parallax << " deg (min_parallax_deg " << config_.windows.min_parallax_deg
+        << ")";
+    o.withheld = why.str();
+    o.weights_version = weights_version_;
+    for (const auto& n : job.neighbours) o.neighbour_ids.push_back(n->id);
+    OutputCallback cb;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      ++stats_.keyframes_withheld;
+      stats_.last_withheld = "keyframe " + std::to_string(ref.id) + ": " + o.withheld;
+      CountRange(range);
+      cb = output_cb_;
+    }
+    if (cb) cb(o);
+  }
+
   void Process(const Job& job) {
+    const KeyframeEntry& ref = *job.reference;
+    const int num_inference =
+        std::min(static_cast<int>(job.neighbours.size()), config_.windows.inference_neighbours);
+    const WindowRange range = ChooseRange(job);
+    // Parallax at the scene's depth: the history's median seen from the reference, else the
+    // latest prediction's (or the configured guess before any).
+    double scene_depth = range.median;
+    if (!(scene_depth > 0)) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      scene_depth = scene_depth_;
+    }
+    std::vector<PosedCamera> sources;
+    for (int i = 0; i < num_inference; ++i) {
+      sources.push_back({job.neighbours[i]->camera, job.neighbours[i]->T_world_cam});
+    }
+    const double parallax = WindowParallaxDeg({ref.camera, ref.T_world_cam}, sources, scene_depth);
+    std::cerr << "\nPARALLAX_DEBUG " << ref.id << " " << parallax << " "
+              << MedianPixelParallaxDeg({ref.camera, ref.T_world_cam}, sources, scene_depth)
+              << " " << scene_depth << "\n";
+    if (config_.windows.min_parallax_deg > 0 && parallax < config_.windows.min_parallax_deg) {
+      Withhold(job, range, parallax, scene_depth);
+      return;
+    }
+
     // New serving weights are swapped in here, between two forward passes: the adapter
     // publishes immutable copies, so a forward pass never sees half an update.
     const std::shared_ptr<const WeightSet> serving = adapter_->serving();
@@ -333,8 +484,7 @@ class MappingPipeline::Impl {
       if (config_.fast_inference) folded_ = std::make_unique<FoldedMvsNet>(*model_);
     }
     const auto t0 = std::chrono::steady_clock::now();
-    const int num = static_cast<int>(job.neighbours.size());
-    const MultiViewSample sample = WindowSample(job, std::min(num, config_.windows.inference_neighbours));
+    const MultiViewSample sample = WindowSample(job, num_inference, range.hypotheses);
     const MvsInput input = SampleToInput(sample, -1, device_);
     MvsOutput out;
     if (folded_) {
@@ -344,18 +494,19 @@ class MappingPipeline::Impl {
       out = model_->forward(input);
     }
     KeyframeOutput o;
-    const cv::Mat depth_low = MapTensorToMat(out.depth[0]);
-    const cv::Mat conf_low = MapTensorToMat(out.photometric_confidence[0]);
+    // The finest depth: the refinement's (stride 2) when the weights have one, else stride 4.
+    const int net_stride = out.finest_stride();
+    const cv::Mat depth_low = MapTensorToMat(out.finest_depth()[0]);
+    const cv::Mat conf_low = MapTensorToMat(out.finest_confidence()[0]);
     o.inference_ms = Ms(t0);
-    const KeyframeEntry& ref = *job.reference;
 
     // The keyframe on the depth grid, for the map and for its neighbours' consistency tests.
     auto view = std::make_shared<DepthView>();
     view->id = static_cast<int>(ref.id);
     view->depth = depth_low;
     view->confidence = conf_low;
-    view->colors = TensorToRgb8(DownsampleToDepthGrid(input.images.select(1, 0))[0]);
-    view->camera = ref.camera.ScaledForStride(4);
+    view->colors = TensorToRgb8(DownsampleToGrid(input.images.select(1, 0), net_stride)[0]);
+    view->camera = ref.camera.ScaledForStride(net_stride);
     view->T_world_cam = ref.T_world_cam;
     view->image_width = ref.image.cols;
     view->image_height = ref.image.rows;
@@ -363,6 +514,8 @@ class MappingPipeline::Impl {
     {
       std::lock_guard<std::mutex> lock(mutex_);
       job.reference->depth = view;
+      job.reference->near_end = range.hypotheses[1];
+      job.reference->far_end = range.hypotheses[range.hypotheses.size() - 2];
       for (const auto& n : job.neighbours) {
         if (n->depth) neighbour_depths.push_back(n->depth);
       }
@@ -377,23 +530,23 @@ class MappingPipeline::Impl {
 
     // What is published: at the output resolution, low-confidence depth invalid.
     const PipelineOutputConfig& oc = config_.output;
-    const int f = oc.upsample_factor;
+    const int stride = OutputStride(oc.upsample_factor, net_stride);  // of what is published
+    const int f = net_stride / stride;  // the upsampling of the network's map
     o.keyframe_id = ref.id;
     o.stamp = ref.stamp;
     o.frame_id = ref.frame_id;
     o.T_world_cam = ref.T_world_cam;
     o.image = ref.image;
-    o.camera = ref.camera.ScaledForStride(4 / f);
+    o.camera = ref.camera.ScaledForStride(stride);
     o.depth = f == 1 ? depth_low.clone()
               : oc.upsample == "guided" ? UpsampleGuided(depth_low, ref.image, f)
                                         : UpsampleBilinear(depth_low, f);
     o.confidence = UpsampleBilinear(conf_low, f);
-    if (!ref.depth_gt.empty()) o.depth_gt = SampleOnGrid(ref.depth_gt, f);
-    o.depth_min = hypotheses_.front();
-    o.depth_max = hypotheses_.back();
+    if (!ref.depth_gt.empty()) o.depth_gt = SampleOnGrid(ref.depth_gt, 4 / stride);
+    SetRangeFields(range, parallax, scene_depth, &o);
     o.weights_version = weights_version_;
     for (const auto& n : job.neighbours) o.neighbour_ids.push_back(n->id);
-    const cv::Mat colors = SampleOnGrid(ref.image, f);
+    const cv::Mat colors = SampleOnGrid(ref.image, 4 / stride);
     for (int y = 0; y < o.depth.rows; ++y) {
       for (int x = 0; x < o.depth.cols; ++x) {
         float& d = o.depth.at<float>(y, x);
@@ -415,6 +568,7 @@ class MappingPipeline::Impl {
     {
       std::lock_guard<std::mutex> lock(mutex_);
       ++stats_.inferences;
+      CountRange(range);
       stats_.last_inference_ms = o.inference_ms;
       stats_.mean_inference_ms +=
           (o.inference_ms - stats_.mean_inference_ms) / static_cast<double>(stats_.inferences);
@@ -426,7 +580,7 @@ class MappingPipeline::Impl {
     // The adaptation window: the reference with its best adaptation_neighbours neighbours.
     if (job.adaptation_neighbours > 0 && adapter_->enabled()) {
       TrainingExample window;
-      const MultiViewSample a = WindowSample(job, job.adaptation_neighbours);
+      const MultiViewSample a = WindowSample(job, job.adaptation_neighbours, range.hypotheses);
       window.name = a.name;
       window.input = SampleToInput(a, -1, device_);
       adapter_->AddWindow(window);

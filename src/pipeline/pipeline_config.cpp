@@ -37,6 +37,8 @@ void WindowConfig::Validate() const {
   Require(max_keyframes >= 2, "max_keyframes", "must be >= 2 (a reference and a neighbour)");
   Require(max_keyframes > std::max(inference_neighbours, adaptation_neighbours), "max_keyframes",
           "must exceed the number of neighbours of a window");
+  Require(std::isfinite(min_parallax_deg) && min_parallax_deg >= 0 && min_parallax_deg < 90,
+          "min_parallax_deg", "must be in [0, 90) degrees (0 = off)");
 }
 
 void OnlineAdapterConfig::Validate() const {
@@ -97,6 +99,13 @@ void MappingPipelineConfig::Validate() const {
           "depth_min/depth_max", "must be >= 0 (both 0 = the checkpoint's range)");
   Require((depth_min == 0 && depth_max == 0) || (depth_min > 0 && depth_max > depth_min),
           "depth_min/depth_max", "need 0 < depth_min < depth_max (or both 0)");
+  depth_range.Validate();
+  const bool fixed_range = depth_min > 0 && depth_max > 0;
+  Require(depth_range.mode != "fixed" || fixed_range, "depth_range",
+          "is fixed, but depth_min/depth_max are not set; set both, or use depth_range: scene");
+  Require(depth_range.mode != "checkpoint" || !fixed_range, "depth_range",
+          "is checkpoint, but depth_min/depth_max are set; leave them at 0, or use depth_range: "
+          "fixed");
   Require(inference_queue_size >= 1, "inference_queue_size", "must be >= 1");
   Require(queue_policy == "drop_oldest" || queue_policy == "block", "queue_policy",
           "must be drop_oldest (live) or block (offline), not '" + queue_policy + "'");
@@ -140,10 +149,42 @@ const std::vector<ConfigField<MappingPipelineConfig>>& MappingPipelineConfigFiel
                                 &C::num_depths));
     f.push_back(MakeConfigField("depth_sampling", "uniform_depth | inverse_depth (empty = the "
                                                   "checkpoint's)", &C::depth_sampling));
-    f.push_back(MakeConfigField("depth_min", "nearest hypothesis, metres (0 = checkpoint's)",
-                                &C::depth_min));
-    f.push_back(MakeConfigField("depth_max", "farthest hypothesis, metres (0 = checkpoint's)",
+    f.push_back(MakeConfigField("depth_min", "nearest hypothesis, metres (set with depth_max: a "
+                                             "fixed range)", &C::depth_min));
+    f.push_back(MakeConfigField("depth_max", "farthest hypothesis, metres (0 = per depth_range)",
                                 &C::depth_max));
+    using R = DepthRangeConfig;
+    f.push_back(Nested("depth_range", "scene (fitted per window) | checkpoint | fixed "
+                                      "(depth_min..depth_max)", &C::depth_range, &R::mode));
+    f.push_back(Nested("depth_range_percentile_low", "scene range: low quantile of the "
+                                                     "history's depth", &C::depth_range,
+                       &R::percentile_low));
+    f.push_back(Nested("depth_range_percentile_high", "scene range: high quantile",
+                       &C::depth_range, &R::percentile_high));
+    f.push_back(Nested("depth_range_margin", "scene range: relative widening of the quantiles",
+                       &C::depth_range, &R::margin));
+    f.push_back(Nested("depth_range_min_ratio", "scene range: depth_max / depth_min at least",
+                       &C::depth_range, &R::min_ratio));
+    f.push_back(Nested("depth_range_min_confidence", "scene range: history pixels below this "
+                                                     "confidence are not used", &C::depth_range,
+                       &R::min_confidence));
+    f.push_back(Nested("depth_range_history", "scene range: inferred keyframes read",
+                       &C::depth_range, &R::history_keyframes));
+    f.push_back(Nested("depth_range_max_distance", "scene range: history keyframes within this "
+                                                   "distance (m)", &C::depth_range,
+                       &R::max_distance));
+    f.push_back(Nested("depth_range_min_coverage", "scene range: fraction of the view the "
+                                                   "history must cover (else the checkpoint's)",
+                       &C::depth_range, &R::min_coverage));
+    f.push_back(Nested("depth_range_saturated_fraction", "scene range: history at an end of its "
+                                                         "planes beyond this opens that end",
+                       &C::depth_range, &R::saturated_fraction));
+    f.push_back(Nested("depth_range_planes", "scene range: spacing (the checkpoint's plane "
+                                             "spacing, fewer planes) | all (D planes over it)",
+                       &C::depth_range, &R::planes));
+    f.push_back(Nested("depth_range_min_planes", "scene range, spacing: planes at least "
+                                                 "(multiple of 8)", &C::depth_range,
+                       &R::min_planes));
     f.push_back(MakeConfigField("inference_queue_size", "keyframes waiting for inference",
                                 &C::inference_queue_size));
     f.push_back(MakeConfigField("queue_policy", "drop_oldest (live) | block (offline)",
@@ -171,6 +212,9 @@ const std::vector<ConfigField<MappingPipelineConfig>>& MappingPipelineConfigFiel
                        &C::windows, &WindowConfig::scene_depth));
     f.push_back(Nested("max_keyframes", "keyframes kept as neighbour candidates", &C::windows,
                        &WindowConfig::max_keyframes));
+    f.push_back(Nested("min_parallax_deg", "windows triangulating the scene under this angle "
+                                           "publish no depth (degrees, 0 = off)", &C::windows,
+                       &WindowConfig::min_parallax_deg));
     f.push_back(Nested("adaptation_enabled", "adapt the network online", &C::adaptation,
                        &A::enabled));
     f.push_back(Nested("adaptation_optimizer", "adam | sgd", &C::adaptation, &A::optimizer));

@@ -614,6 +614,9 @@ void MappingNodeRos::DiagnosticsTimerCallback(const ros::SteadyTimerEvent&) {
     const int64_t dropped = s.keyframes_dropped - last_stats.keyframes_dropped;
     st.level = DiagnosticStatus::OK;
     st.message = std::to_string(s.inferences) + " keyframe(s) inferred";
+    if (s.keyframes_withheld > 0) {
+      st.message += ", " + std::to_string(s.keyframes_withheld) + " withheld (no parallax)";
+    }
     if (!s.last_error.empty() && s.last_error != last_stats.last_error) {
       st.level = DiagnosticStatus::ERROR;
       st.message = "inference failed: " + s.last_error;
@@ -629,6 +632,13 @@ void MappingNodeRos::DiagnosticsTimerCallback(const ros::SteadyTimerEvent&) {
     st.values.push_back(Kv("keyframes", s.keyframes));
     st.values.push_back(Kv("keyframes_dropped", s.keyframes_dropped));
     st.values.push_back(Kv("keyframes_without_neighbours", s.keyframes_without_neighbours));
+    st.values.push_back(Kv("keyframes_withheld", s.keyframes_withheld));
+    st.values.push_back(Kv("last_withheld", s.last_withheld));
+    st.values.push_back(Kv("depth_range", std::to_string(s.last_depth_min) + ".." +
+                                              std::to_string(s.last_depth_max) + " m (" +
+                                              s.last_depth_range_source + ")"));
+    st.values.push_back(Kv("depth_ranges_fitted", s.ranges_fitted));
+    st.values.push_back(Kv("depth_ranges_wide", s.ranges_wide));
     st.values.push_back(Kv("inferences", s.inferences));
     st.values.push_back(Kv("queued", s.queued));
     st.values.push_back(Kv("last_inference_ms", s.last_inference_ms));

@@ -20,6 +20,7 @@
 #include "adaptive_mvs/geometry/plane_sweep_stereo.h"
 #include "adaptive_mvs/model/checkpoint.h"
 #include "adaptive_mvs/model/sample_tensors.h"
+#include "adaptive_mvs/pipeline/depth_range.h"
 #include "adaptive_mvs/pipeline/depth_upsampling.h"
 #include "commands.h"
 #include "dataset_options.h"
@@ -41,7 +42,34 @@ struct InferOptions {
   std::string path = "fast";
   std::string method = "network";  // network | zncc | sad
   int window = 7;
+  std::string depth_range = "auto";  // auto | scene | dataset | checkpoint
+  bool depth_sampling_given = false;  // --depth-sampling on the command line
 };
+
+// Readers whose automatic depth range is taken from the ground-truth depth of the reference:
+// fine for training, a peek at the answer at inference.
+bool RangeFromGroundTruth(const std::string& format) { return format == "rgbd" || format == "tum"; }
+
+// depth_range auto -> what it means for this run.
+std::string ResolveDepthRange(const InferOptions& o, bool network) {
+  const bool user_range = o.dataset.config.has_depth_range();
+  if (o.depth_range != "auto") {
+    if (o.depth_range != "dataset" && !network) {
+      throw InputError("--depth-range", o.depth_range + " needs the network's range: use "
+                                        "--depth-range dataset with --method " + o.method);
+    }
+    if (o.depth_range == "checkpoint" && user_range) {
+      throw InputError("--depth-range", "checkpoint, but --depth-min/--depth-max are given; drop "
+                                        "them, or use --depth-range dataset (or scene: fitted "
+                                        "inside them)");
+    }
+    return o.depth_range;
+  }
+  if (!network || user_range) return "dataset";
+  std::string format = o.dataset.format;
+  if (format == "auto") format = DetectDatasetFormat(o.dataset.path).format;
+  return RangeFromGroundTruth(format) ? "scene" : "dataset";
+}
 
 std::string Id(int id) {
   char buffer[16];
@@ -70,6 +98,24 @@ void Run(InferOptions& o) {
   }
   std::unique_ptr<FoldedMvsNet> folded;
   if (network && o.path == "fast" && !o.runtime.half) folded = std::make_unique<FoldedMvsNet>(*model);
+  // checkpoint / scene: the readers give the checkpoint's hypotheses (or those over
+  // --depth-min..--depth-max), so that none needs the ground truth for a range; scene then
+  // fits a second pass to what the first predicted.
+  const std::string range_mode = ResolveDepthRange(o, network);
+  DepthRangeConfig range_config;
+  if (range_mode != "dataset") {
+    DatasetConfig& dc = o.dataset.config;
+    if (!dc.has_depth_range()) {
+      if (!(info.config.depth_min > 0 && info.config.depth_max > info.config.depth_min)) {
+        throw InputError(o.checkpoint, "the checkpoint has no depth range for --depth-range " +
+                                           range_mode + "; give --depth-min/--depth-max");
+      }
+      dc.depth_min = info.config.depth_min;
+      dc.depth_max = info.config.depth_max;
+    }
+    if (dc.num_depths <= 0) dc.num_depths = info.config.num_depths;
+    if (!o.depth_sampling_given) o.dataset.depth_sampling = ToString(info.config.depth_sampling);
+  }
   const auto dataset = OpenDatasetFromCli(o.dataset);
   const size_t count = o.limit > 0 ? std::min(o.limit, dataset->size()) : dataset->size();
   std::cerr << "infer: " << count << " reference view(s) of " << dataset->format() << " data, "
@@ -83,10 +129,13 @@ void Run(InferOptions& o) {
   size.max_height = o.max_height;
   std::map<std::string, std::vector<PairEntry>> pairs;  // per scene
   std::vector<double> ms;
+  std::vector<double> fitted_min, fitted_max, fitted_planes;
+  int64_t unfitted = 0;
+  std::string first_unfitted;
   ResetPeakRss();
   for (size_t i = 0; i < count; ++i) {
-    const MultiViewSample sample = MakeNetworkCompatible(dataset->Load(i), size);
-    const int D = static_cast<int>(sample.depth_hypotheses.size());
+    MultiViewSample sample = MakeNetworkCompatible(dataset->Load(i), size);
+    int D = static_cast<int>(sample.depth_hypotheses.size());
     if (D % 8 != 0) {
       throw InputError(sample.name, "D = " + std::to_string(D) +
                                         " depth hypotheses: the network needs a multiple of 8 "
@@ -99,7 +148,7 @@ void Run(InferOptions& o) {
     }
     const auto t0 = std::chrono::steady_clock::now();
     cv::Mat depth, confidence;
-    if (network) {
+    auto predict = [&]() {
       MvsInput input = SampleToInput(sample, o.dataset.config.num_sources, device);
       if (o.runtime.half) input.images = input.images.to(torch::kHalf);
       MvsOutput out;
@@ -109,8 +158,42 @@ void Run(InferOptions& o) {
         c10::InferenceMode guard;
         out = model->forward(input);
       }
-      depth = MapTensorToMat(out.depth[0]);
-      confidence = MapTensorToMat(out.photometric_confidence[0]);
+      // The finest depth: the refinement's at 1/2 of the input size when the checkpoint has
+      // one, else the cost volume's at 1/4 (`amvs fuse` and `amvs evaluate` take either).
+      depth = MapTensorToMat(out.finest_depth()[0]);
+      confidence = MapTensorToMat(out.finest_confidence()[0]);
+    };
+    if (network) {
+      predict();
+      if (range_mode == "scene") {
+        // The second pass spans what the first (over the whole range) predicted with
+        // confidence, as the mapping pipeline fits its windows (DepthRangeConfig).
+        std::vector<float> confident;
+        for (int y = 0; y < depth.rows; ++y) {
+          for (int x = 0; x < depth.cols; ++x) {
+            if (confidence.at<float>(y, x) >= range_config.min_confidence) {
+              confident.push_back(depth.at<float>(y, x));
+            }
+          }
+        }
+        const DepthRangeFit fit = FitDepthRange(confident, range_config, sample.depth_min,
+                                                sample.depth_max);
+        if (fit.fitted) {
+          sample.depth_hypotheses =
+              FittedHypotheses(fit.depth_min, fit.depth_max, sample.depth_hypotheses,
+                               o.dataset.config.depth_sampling, range_config);
+          sample.depth_min = sample.depth_hypotheses.front();
+          sample.depth_max = sample.depth_hypotheses.back();
+          D = static_cast<int>(sample.depth_hypotheses.size());
+          fitted_planes.push_back(D);
+          fitted_min.push_back(sample.depth_min);
+          fitted_max.push_back(sample.depth_max);
+          predict();
+        } else {
+          ++unfitted;
+          if (first_unfitted.empty()) first_unfitted = sample.name + ": " + fit.reason;
+        }
+      }
     } else {
       // Matched at full resolution, reported on the network's depth grid (every 4th pixel) so
       // that both methods' outputs are scored and fused the same way.
@@ -169,7 +252,34 @@ void Run(InferOptions& o) {
   std::cout << "amvs infer summary\n";
   if (network) {
     std::cout << "  checkpoint: " << o.checkpoint << " (D trained " << info.config.num_depths
-              << ", " << info.config.input_width << "x" << info.config.input_height << ")\n";
+              << ", " << info.config.input_width << "x" << info.config.input_height
+              << (info.config.refine ? ", refined: depth at 1/2 of the input size"
+                                     : ", depth at 1/4 of the input size")
+              << ")\n";
+    std::cout << "  depth range: " << range_mode;
+    if (range_mode == "scene") {
+      auto median = [](std::vector<double> v) {
+        if (v.empty()) return 0.0;
+        std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+        return v[v.size() / 2];
+      };
+      std::cout << " (two passes: the first over " << o.dataset.config.depth_min << ".."
+                << o.dataset.config.depth_max << " m, the second fitted to its confident depth; "
+                << fitted_min.size() << " view(s) fitted, median range " << median(fitted_min)
+                << ".." << median(fitted_max) << " m over " << median(fitted_planes)
+                << " planes";
+      if (unfitted > 0) {
+        std::cout << "; " << unfitted << " kept the first pass, e.g. " << first_unfitted;
+      }
+      std::cout << ")";
+    } else if (range_mode == "checkpoint") {
+      std::cout << " (" << o.dataset.config.depth_min << ".." << o.dataset.config.depth_max
+                << " m)";
+    } else {
+      std::cout << " (the dataset's" << (o.dataset.config.has_depth_range() ? ": --depth-min/--depth-max"
+                                         : "") << ")";
+    }
+    std::cout << "\n";
   } else {
     std::cout << "  method: plane-sweep stereo, " << o.method << " cost, " << o.window << "x"
               << o.window << " window, winner-take-all\n";
@@ -188,7 +298,8 @@ void AddInferCommand(CLI::App& parent) {
   CLI::App* cmd = parent.add_subcommand(
       "infer", "Predict depth and confidence for every reference view of a dataset");
   cmd->footer(std::string("Writes OUT/<scene>/depth_est/<id>.pfm and confidence/<id>.pfm (at 1/4 "
-                          "of the network input size), colour-mapped PNGs, the network-size "
+                          "of the network input size; 1/2 with a checkpoint that has the "
+                          "refinement), colour-mapped PNGs, the network-size "
                           "images/ and cams/ and a pair.txt, so `amvs fuse` and MVSNet-style "
                           "tools can fuse them. With ground truth in the dataset, also "
                           "depth_gt/<id>.pfm: the reference's true depth at the network input "
@@ -218,7 +329,20 @@ void AddInferCommand(CLI::App& parent) {
       ->capture_default_str();
   cmd->add_option("--window", opts->window, "zncc / sad: matching window side (odd)")
       ->capture_default_str();
-  cmd->callback([opts]() { Run(*opts); });
+  cmd->add_option("--depth-range", opts->depth_range,
+                  "Range of the depth hypotheses: scene (two passes: the checkpoint's range, or "
+                  "--depth-min..--depth-max, then a range fitted to the first pass's confident "
+                  "depth), checkpoint (the checkpoint's range and sampling), dataset (what the "
+                  "reader gives). auto: scene for rgbd and tum data without --depth-min/"
+                  "--depth-max (their readers would take the range from the ground-truth "
+                  "depth), dataset otherwise (MVSNet cams, Middlebury, COLMAP points, "
+                  "--depth-min/--depth-max, --method zncc/sad)")
+      ->check(CLI::IsMember({"auto", "scene", "dataset", "checkpoint"}))
+      ->capture_default_str();
+  cmd->callback([opts, cmd]() {
+    opts->depth_sampling_given = cmd->count("--depth-sampling") > 0;
+    Run(*opts);
+  });
 }
 
 const CommandRegistration kRegistration(30, AddInferCommand);

@@ -7,8 +7,14 @@
 #include <filesystem>
 #include <fstream>
 #include <mutex>
+#include <opencv2/core.hpp>
 
 #include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/geometry/depth_hypotheses.h"
+#include "adaptive_mvs/model/checkpoint.h"
+#include "adaptive_mvs/model/folded_mvs_net.h"
+#include "adaptive_mvs/model/sample_tensors.h"
+#include "adaptive_mvs/pipeline/depth_range.h"
 #include "adaptive_mvs/pipeline/depth_upsampling.h"
 #include "pipeline/pipeline_test_util.h"
 
@@ -122,6 +128,156 @@ TEST(DepthUpsamplingTest, BilinearOnTheStrideGridAndGuidedEdges) {
   EXPECT_THROW(UpsampleBilinear(step, 3), InputError);
 }
 
+TEST(DepthUpsamplingTest, TheRefinedDepthsStrideTwoGrid) {
+  // The published grid: as configured (4 / factor), never coarser than the network's.
+  EXPECT_EQ(OutputStride(1, 4), 4);
+  EXPECT_EQ(OutputStride(2, 4), 2);
+  EXPECT_EQ(OutputStride(4, 4), 1);
+  EXPECT_EQ(OutputStride(1, 2), 2);
+  EXPECT_EQ(OutputStride(2, 2), 2);
+  EXPECT_EQ(OutputStride(4, 2), 1);
+  EXPECT_THROW(OutputStride(3, 4), InputError);
+  EXPECT_THROW(OutputStride(1, 8), InputError);
+  // Guided upsampling of a stride-2 map to the input size: the guide is 2x the map.
+  cv::Mat step(8, 8, CV_32FC1), guide(16, 16, CV_32FC3);
+  for (int y = 0; y < 8; ++y)
+    for (int x = 0; x < 8; ++x) step.at<float>(y, x) = x < 4 ? 1.0f : 3.0f;
+  for (int y = 0; y < 16; ++y)
+    for (int x = 0; x < 16; ++x)
+      guide.at<cv::Vec3f>(y, x) = x < 7 ? cv::Vec3f(0.1f, 0.1f, 0.1f) : cv::Vec3f(0.9f, 0.9f, 0.9f);
+  const cv::Mat guided = UpsampleGuided(step, guide, 2);
+  ASSERT_EQ(guided.cols, 16);
+  // Output pixel 7 (bright, between map pixels 3 and 4): 2 when blurred, 3 when guided.
+  EXPECT_NEAR(UpsampleBilinear(step, 2).at<float>(4, 7), 2.0f, 1e-5f);
+  EXPECT_NEAR(guided.at<float>(4, 7), 3.0f, 0.05f);
+  EXPECT_NEAR(guided.at<float>(4, 5), 1.0f, 0.05f);
+  EXPECT_THROW(UpsampleGuided(step, guide, 4), InputError);  // 4 does not divide stride 2
+  EXPECT_THROW(UpsampleGuided(step, cv::Mat(24, 24, CV_32FC3), 2), InputError);
+}
+
+TEST(DepthRangeTest, QuantilesWidenedByTheMarginWithinTheOuterRange) {
+  DepthRangeConfig c;  // 2 % / 98 %, margin 0.25, ratio >= 2
+  std::vector<float> room;
+  for (int i = 0; i <= 1000; ++i) room.push_back(1.0f + 2.0f * i / 1000);  // 1..3 m
+  room.push_back(0.01f);  // outliers beyond the quantiles
+  room.push_back(300.0f);
+  room.push_back(NAN);
+  room.push_back(0.0f);
+  DepthRangeFit f = FitDepthRange(room, c, 0.3, 20);
+  ASSERT_TRUE(f.fitted) << f.reason;
+  EXPECT_NEAR(f.depth_min, 1.04 / 1.25, 0.01);
+  EXPECT_NEAR(f.depth_max, 2.96 * 1.25, 0.02);
+  EXPECT_NEAR(f.median, 2.0, 0.01);
+  // A wall at 2 m: widened to the minimum ratio about 2 m.
+  f = FitDepthRange(std::vector<float>(500, 2.0f), c, 0.3, 20);
+  ASSERT_TRUE(f.fitted);
+  EXPECT_NEAR(f.depth_max / f.depth_min, 2.0, 1e-9);
+  EXPECT_NEAR(std::sqrt(f.depth_min * f.depth_max), 2.0, 1e-9);
+  // Near the outer limit the range slides inside it and keeps its ratio.
+  f = FitDepthRange(std::vector<float>(500, 0.32f), c, 0.3, 20);
+  EXPECT_DOUBLE_EQ(f.depth_min, 0.3);
+  EXPECT_NEAR(f.depth_max, 0.6, 1e-9);
+  // An open end takes the outer one; too few depths keep the outer range.
+  f = FitDepthRange(room, c, 0.3, 20, false, true);
+  EXPECT_DOUBLE_EQ(f.depth_max, 20);
+  EXPECT_NEAR(f.depth_min, 1.04 / 1.25, 0.01);
+  f = FitDepthRange(std::vector<float>(10, 2.0f), c, 0.3, 20);
+  EXPECT_FALSE(f.fitted);
+  EXPECT_DOUBLE_EQ(f.depth_min, 0.3);
+  EXPECT_DOUBLE_EQ(f.depth_max, 20);
+  c.margin = -1;
+  EXPECT_THROW(c.Validate(), InputError);
+}
+
+TEST(DepthRangeTest, FittedRangeKeepsTheCheckpointsPlaneSpacingOrTakesAllPlanes) {
+  const std::vector<double> outer =
+      SampleDepthHypotheses(0.3, 20, 64, DepthSampling::kUniformInverseDepth);
+  const double step = 1 / outer[0] - 1 / outer[1];
+  DepthRangeConfig c;  // spacing, >= 16 planes
+  // 1..3 m spans (1 - 1/3) / step = 12.8 steps: 16 planes, widened to 15 steps.
+  std::vector<double> h = FittedHypotheses(1.0, 3.0, outer, DepthSampling::kUniformInverseDepth, c);
+  ASSERT_EQ(h.size(), 16u);
+  for (size_t i = 1; i < h.size(); ++i) EXPECT_NEAR(1 / h[i - 1] - 1 / h[i], step, 1e-9);
+  EXPECT_LT(h.front(), 1.0);
+  EXPECT_GT(h.back(), 3.0);
+  EXPECT_NEAR(h.front() * h.back(), 1.0 * 3.0, 1e-9);  // one factor on both ends
+  // A wider range takes more planes (a multiple of 8); the outer range all 64.
+  EXPECT_EQ(FittedHypotheses(0.5, 4.0, outer, DepthSampling::kUniformInverseDepth, c).size(), 40u);
+  h = FittedHypotheses(0.3, 20, outer, DepthSampling::kUniformInverseDepth, c);
+  ASSERT_EQ(h.size(), 64u);
+  EXPECT_NEAR(h.front(), 0.3, 1e-9);
+  EXPECT_NEAR(h.back(), 20, 1e-6);
+  // At an end of the outer range the widening goes inwards.
+  h = FittedHypotheses(0.3, 0.35, outer, DepthSampling::kUniformInverseDepth, c);
+  EXPECT_NEAR(h.front(), 0.3, 1e-9);
+  EXPECT_NEAR(1 / h.front() - 1 / h.back(), 15 * step, 1e-9);
+  // "all": the checkpoint's D over exactly the fitted range.
+  c.planes = "all";
+  h = FittedHypotheses(1.0, 3.0, outer, DepthSampling::kUniformInverseDepth, c);
+  ASSERT_EQ(h.size(), 64u);
+  EXPECT_DOUBLE_EQ(h.front(), 1.0);
+  EXPECT_NEAR(h.back(), 3.0, 1e-9);
+  c.planes = "some";
+  EXPECT_THROW(c.Validate(), InputError);
+}
+
+TEST(DepthRangeTest, HistoryIsWarpedIntoTheReferenceAndMustCoverIt) {
+  const PinholeCamera grid(20, 20, 15.5, 11.5, 32, 24);
+  DepthView wall;  // a fronto-parallel wall 2 m in front of the history camera
+  wall.depth = cv::Mat(24, 32, CV_32FC1, cv::Scalar(2.0f));
+  wall.confidence = cv::Mat(24, 32, CV_32FC1, cv::Scalar(0.9f));
+  wall.camera = grid;
+  const std::vector<RangeHistoryView> history = {{&wall, 0.35, 5.0}};
+  DepthRangeConfig c;
+  c.min_ratio = 1.01;
+  // The reference 0.5 m behind the history camera sees the wall at 2.5 m.
+  Eigen::Isometry3d T_ref = Eigen::Isometry3d::Identity();
+  T_ref.translation().z() = -0.5;
+  DepthRangeFit f = FitDepthRangeFromHistory(grid, T_ref, history, c, 0.3, 20);
+  ASSERT_TRUE(f.fitted) << f.reason;
+  EXPECT_NEAR(f.median, 2.5, 1e-4);
+  EXPECT_NEAR(f.depth_min, 2.5 / 1.25, 1e-3);
+  EXPECT_NEAR(f.depth_max, 2.5 * 1.25, 1e-3);
+  EXPECT_GT(f.coverage, 0.5);
+  // Unconfident pixels are not read.
+  c.min_confidence = 0.95;
+  f = FitDepthRangeFromHistory(grid, T_ref, history, c, 0.3, 20);
+  EXPECT_FALSE(f.fitted);
+  c.min_confidence = 0.3;
+  // Turned away from the wall: nothing covers the view, the outer range, and why.
+  Eigen::Isometry3d T_away = Eigen::Isometry3d::Identity();
+  T_away.linear() = Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  f = FitDepthRangeFromHistory(grid, T_away, history, c, 0.3, 20);
+  EXPECT_FALSE(f.fitted);
+  EXPECT_DOUBLE_EQ(f.depth_min, 0.3);
+  EXPECT_DOUBLE_EQ(f.depth_max, 20);
+  EXPECT_NE(f.reason.find("covers"), std::string::npos) << f.reason;
+  EXPECT_FALSE(FitDepthRangeFromHistory(grid, T_ref, {}, c, 0.3, 20).fitted);
+  // History at the far end of its own planes: the scene goes on, the far end opens.
+  const std::vector<RangeHistoryView> saturated = {{&wall, 0.35, 1.9}};
+  f = FitDepthRangeFromHistory(grid, T_ref, saturated, c, 0.3, 20);
+  ASSERT_TRUE(f.fitted);
+  EXPECT_DOUBLE_EQ(f.depth_max, 20);
+  EXPECT_NEAR(f.depth_min, 2.0, 1e-3);
+}
+
+TEST(DepthRangeTest, ParallaxOfAWindow) {
+  const PinholeCamera cam(100, 100, 63.5, 47.5, 128, 96);
+  const PosedCamera ref{cam, Eigen::Isometry3d::Identity()};
+  PosedCamera turned = ref;  // pure rotation: no parallax at any depth
+  turned.T_world_cam.linear() =
+      Eigen::AngleAxisd(0.1, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  EXPECT_NEAR(WindowParallaxDeg(ref, {turned}, 2.0), 0.0, 1e-6);
+  PosedCamera side = ref;  // 0.1 m sideways at 2 m: about atan(0.05) in the centre
+  side.T_world_cam.translation().x() = 0.1;
+  // (Less towards the edges of the view, whose points are further away.)
+  const double angle = WindowParallaxDeg(ref, {turned, side}, 2.0);
+  EXPECT_LT(angle, std::atan(0.1 / 2.0) * 180 / M_PI);
+  EXPECT_GT(angle, 0.8 * std::atan(0.1 / 2.0) * 180 / M_PI);
+  EXPECT_LT(WindowParallaxDeg(ref, {side}, 4.0), 0.6 * angle);  // farther: less
+  EXPECT_EQ(WindowParallaxDeg(ref, {}, 2.0), 0.0);
+}
+
 TEST(MappingPipelineConfigTest, ValidationAndYaml) {
   MappingPipelineConfig c;
   c.model_path = "x.pt";
@@ -149,6 +305,20 @@ TEST(MappingPipelineConfigTest, ValidationAndYaml) {
   b = c;
   b.model_path.clear();
   expect_error(b, "model_path");
+  b = c;
+  b.depth_range.mode = "auto";
+  expect_error(b, "depth_range");
+  b = c;
+  b.depth_range.mode = "fixed";  // without depth_min / depth_max
+  expect_error(b, "depth_range");
+  b.depth_min = 0.5;
+  b.depth_max = 4;
+  EXPECT_NO_THROW(b.Validate());
+  b.depth_range.mode = "checkpoint";  // contradicts the explicit range
+  expect_error(b, "depth_range");
+  b = c;
+  b.windows.min_parallax_deg = -1;
+  expect_error(b, "min_parallax_deg");
 
   const fs::path dir = fs::temp_directory_path() / ("amvs_pcfg_" + std::to_string(::getpid()));
   fs::create_directories(dir);
@@ -251,12 +421,14 @@ TEST_F(PipelineRunTest, InfersPublishesAndGrowsTheMap) {
   ASSERT_GE(keyframes, 6);
   // The first keyframe has no neighbour; with "block" nothing is dropped.
   EXPECT_EQ(s.keyframes_dropped, 0);
-  EXPECT_EQ(s.inferences + s.keyframes_without_neighbours, keyframes);
-  ASSERT_EQ(static_cast<int64_t>(outputs.size()), s.inferences);
+  EXPECT_EQ(s.inferences + s.keyframes_withheld + s.keyframes_without_neighbours, keyframes);
+  ASSERT_EQ(static_cast<int64_t>(outputs.size()), s.inferences + s.keyframes_withheld);
+  ASSERT_GE(s.inferences, 5);
   double abs_rel = 0;
   int64_t n = 0;
   for (const auto& o : outputs) {
     EXPECT_EQ(o.depth.cols, 80);  // 160 / 4 * 2
+    if (!o.withheld.empty()) continue;  // no depth, no cloud (DepthRange tests below)
     EXPECT_EQ(o.depth.rows, 64);
     EXPECT_EQ(o.depth.type(), CV_32FC1);
     EXPECT_EQ(o.confidence.size(), o.depth.size());
@@ -293,6 +465,69 @@ TEST_F(PipelineRunTest, InfersPublishesAndGrowsTheMap) {
   EXPECT_EQ(p.stats().map.voxels, 0u);
 }
 
+TEST_F(PipelineRunTest, ARefinedModelPublishesAndFusesItsHalfResolutionDepth) {
+  // The default weights with a fresh refinement: the refined depth is the upsampled coarse one,
+  // on the stride-2 grid, which upsample_factor 1 ("the network's grid") then publishes.
+  CheckpointInfo info;
+  AdaptiveMvsNet plain = LoadCheckpoint(test::DefaultModelFile(), torch::kCPU, &info);
+  info.config.refine = true;
+  AdaptiveMvsNet refined(info.config);
+  LoadNamedTensors(NamedTensors(*plain), *refined, "default weights", {"refine."});
+  const fs::path weights =
+      fs::temp_directory_path() / ("amvs_refined_" + std::to_string(::getpid()) + ".pt");
+  SaveCheckpoint(weights.string(), *refined, info);
+  MappingPipelineConfig c = Config();
+  c.model_path = weights.string();
+  c.adaptation.enabled = false;
+  c.output.upsample_factor = 1;
+  MappingPipeline p(c);
+  std::mutex m;
+  std::vector<KeyframeOutput> outputs;
+  p.SetOutputCallback([&](const KeyframeOutput& o) {
+    std::lock_guard<std::mutex> lock(m);
+    outputs.push_back(o);
+  });
+  p.Start();
+  for (const Frame& f : *frames_) p.AddFrame(f);
+  p.Flush();
+  const PipelineStats s = p.stats();
+  p.Stop();
+  fs::remove(weights);
+  ASSERT_GE(outputs.size(), 3u);
+  double abs_rel = 0;
+  int64_t n = 0;
+  size_t integrated = 0;
+  for (const auto& o : outputs) {
+    EXPECT_EQ(o.depth.cols, 80);  // 160 / 2
+    EXPECT_EQ(o.depth.rows, 64);
+    EXPECT_EQ(o.camera.width(), 80);
+    EXPECT_EQ(o.camera.width() * 2, o.image.cols);  // ScaledForStride(2) of the input camera
+    ASSERT_EQ(o.confidence.size(), o.depth.size());
+    ASSERT_EQ(o.depth_gt.size(), o.depth.size());
+    for (int y = 0; y < o.depth.rows; ++y) {
+      for (int x = 0; x < o.depth.cols; ++x) {
+        const float g = o.depth_gt.at<float>(y, x), d = o.depth.at<float>(y, x);
+        if (g > 0 && d > 0) {
+          abs_rel += std::fabs(d - g) / g;
+          ++n;
+        }
+      }
+    }
+    for (const auto& pt : o.cloud.points) ASSERT_GT(pt.z(), 0.f);
+    // The map integrates the keyframe on the same grid (once it has neighbours).
+    EXPECT_TRUE(o.map_update.valid_pixels == 0 || o.map_update.valid_pixels == 80 * 64)
+        << o.map_update.valid_pixels;
+    integrated += o.map_update.valid_pixels > 0;
+  }
+  ASSERT_GT(n, 1000);
+  abs_rel /= static_cast<double>(n);
+  std::cout << "pipeline with a fresh refinement, AbsRel over " << outputs.size()
+            << " keyframes: " << abs_rel << "\n";
+  EXPECT_LT(abs_rel, 0.3);
+  // Every inferred keyframe but the first (no neighbour depth yet) went into the map.
+  EXPECT_GE(static_cast<int64_t>(integrated) + 1, s.inferences);
+}
+
 TEST_F(PipelineRunTest, BurstIsBoundedAndCountedWhenDropping) {
   MappingPipelineConfig c = Config();
   c.adaptation.enabled = false;
@@ -317,7 +552,9 @@ TEST_F(PipelineRunTest, BurstIsBoundedAndCountedWhenDropping) {
   EXPECT_LE(max_queued, 1);
   EXPECT_EQ(s.keyframes, 2 * static_cast<int64_t>(frames_->size()));
   EXPECT_GT(s.keyframes_dropped, 0);
-  EXPECT_EQ(s.inferences + s.keyframes_dropped + s.keyframes_without_neighbours, s.keyframes);
+  EXPECT_EQ(s.inferences + s.keyframes_withheld + s.keyframes_dropped +
+                s.keyframes_without_neighbours,
+            s.keyframes);
 }
 
 TEST_F(PipelineRunTest, AdaptationChangesTheServedWeightsAndSavesThem) {
@@ -353,6 +590,224 @@ TEST_F(PipelineRunTest, AdaptationChangesTheServedWeightsAndSavesThem) {
   EXPECT_EQ(p.stats().adaptation.steps, 0);
   p.Stop();
   fs::remove(out);
+}
+
+// Runs `frames` through a pipeline with `c` (adaptation off); its outputs in keyframe order.
+std::vector<KeyframeOutput> RunFrames(MappingPipelineConfig c, const std::vector<Frame>& frames,
+                                      PipelineStats* stats) {
+  c.adaptation.enabled = false;
+  MappingPipeline p(c);
+  std::mutex m;
+  std::vector<KeyframeOutput> outputs;
+  p.SetOutputCallback([&](const KeyframeOutput& o) {
+    std::lock_guard<std::mutex> lock(m);
+    outputs.push_back(o);
+  });
+  p.Start();
+  for (const Frame& f : frames) p.AddFrame(f);
+  p.Flush();
+  *stats = p.stats();
+  p.Stop();
+  return outputs;
+}
+
+// The same frames in a world scaled by `scale` about its origin: the same images, depths and
+// translations times `scale`.
+std::vector<Frame> ScaledWorld(const std::vector<Frame>& frames, double scale) {
+  std::vector<Frame> out;
+  for (const Frame& f : frames) {
+    Frame g = f;
+    g.T_world_cam.translation() *= scale;
+    g.depth_gt = f.depth_gt * scale;
+    out.push_back(g);
+  }
+  return out;
+}
+
+TEST_F(PipelineRunTest, SceneRangeFitsTheRoomAndWidensAfterAJump) {
+  MappingPipelineConfig c = Config();
+  c.windows.min_parallax_deg = 0;  // the range alone
+  c.integrate_map = false;
+  // The room at 0.6 of its size (0.9..2.7 m), then the same frames 10 m away (as after a
+  // relocalisation: no inferred keyframe near the new view).
+  const double scale = 0.6;
+  c.keyframes.min_translation *= scale;
+  c.windows.min_baseline *= scale;
+  const std::vector<Frame> room =
+      ScaledWorld(std::vector<Frame>(frames_->begin(), frames_->begin() + 8), scale);
+  std::vector<Frame> frames = room;
+  for (const Frame& f : std::vector<Frame>(room.begin(), room.begin() + 4)) {
+    Frame g = f;
+    g.stamp += 100;
+    g.T_world_cam.translation() += Eigen::Vector3d(10, 0, 0);
+    frames.push_back(g);
+  }
+  PipelineStats s;
+  const std::vector<KeyframeOutput> outputs = RunFrames(c, frames, &s);
+  ASSERT_GE(outputs.size(), 9u);
+  float gt_lo = 1e9f, gt_hi = 0;
+  for (const auto& o : outputs) {
+    for (auto it = o.depth_gt.begin<float>(); it != o.depth_gt.end<float>(); ++it) {
+      if (*it > 0) gt_lo = std::min(gt_lo, *it), gt_hi = std::max(gt_hi, *it);
+    }
+  }
+  std::cout << "ground truth " << gt_lo << ".." << gt_hi << " m\n";
+  size_t jump = 0;  // the first output after the jump
+  while (jump < outputs.size() && outputs[jump].stamp < 100) ++jump;
+  ASSERT_GE(jump, 4u);
+  ASSERT_LT(jump + 1, outputs.size());
+  for (size_t i = 0; i < outputs.size(); ++i) {
+    const KeyframeOutput& o = outputs[i];
+    int64_t gt = 0, inside = 0;
+    for (auto it = o.depth_gt.begin<float>(); it != o.depth_gt.end<float>(); ++it) {
+      gt += *it > 0;
+      inside += *it >= o.depth_min && *it <= o.depth_max;
+    }
+    const double contained = static_cast<double>(inside) / std::max<int64_t>(1, gt);
+    std::cout << "keyframe " << o.keyframe_id << ": " << o.depth_min << ".." << o.depth_max
+              << " m (" << 100 * contained << " % of the ground truth), " << o.depth_range_source
+              << "\n";
+    // Uniform in inverse depth with the checkpoint's step (64 planes over 0.3..20 m): fewer
+    // planes (a multiple of 8, >= 16) for a narrower range.
+    const size_t d = o.depth_hypotheses.size();
+    ASSERT_GE(d, 16u);
+    ASSERT_LE(d, 64u);
+    EXPECT_EQ(d % 8, 0u);
+    EXPECT_DOUBLE_EQ(o.depth_hypotheses.front(), o.depth_min);
+    EXPECT_DOUBLE_EQ(o.depth_hypotheses.back(), o.depth_max);
+    const double step = (1 / 0.3 - 1 / 20.0) / 63;
+    EXPECT_NEAR(1 / o.depth_hypotheses[0] - 1 / o.depth_hypotheses[1], step, 1e-6);
+    EXPECT_NEAR(1 / o.depth_hypotheses[d - 2] - 1 / o.depth_hypotheses[d - 1], step, 1e-6);
+    const bool wide = i == 0 || i == jump;  // no inferred keyframe near it yet
+    if (wide) {
+      EXPECT_EQ(d, 64u);
+      EXPECT_DOUBLE_EQ(o.depth_min, 0.3);
+      EXPECT_DOUBLE_EQ(o.depth_max, 20.0);
+      EXPECT_NE(o.depth_range_source.find("checkpoint (no inferred keyframe"), std::string::npos)
+          << o.depth_range_source;
+    } else if (i >= 2 && i != jump + 1) {
+      EXPECT_EQ(o.depth_range_source, "scene");
+      EXPECT_GE(o.depth_min, 0.7);
+      EXPECT_LE(o.depth_max, 4.5);
+      EXPECT_GE(contained, 0.95);
+      EXPECT_LT(d, 64u);
+    }
+  }
+  EXPECT_GE(s.ranges_wide, 2);
+  EXPECT_GE(s.ranges_fitted, static_cast<int64_t>(outputs.size()) - 4);
+  EXPECT_EQ(s.ranges_fitted + s.ranges_wide, s.inferences);
+}
+
+TEST_F(PipelineRunTest, ExplicitAndCheckpointRangesAreHonoured) {
+  const std::vector<Frame> frames(frames_->begin(), frames_->begin() + 6);
+  MappingPipelineConfig c = Config();
+  c.windows.min_parallax_deg = 0;
+  c.depth_min = 0.5;  // fixed, in the default (scene) mode as well
+  c.depth_max = 6;
+  PipelineStats s;
+  std::vector<KeyframeOutput> outputs = RunFrames(c, frames, &s);
+  ASSERT_GE(outputs.size(), 3u);
+  for (const auto& o : outputs) {
+    EXPECT_DOUBLE_EQ(o.depth_min, 0.5);
+    EXPECT_DOUBLE_EQ(o.depth_max, 6);
+    EXPECT_EQ(o.depth_range_source, "fixed");
+  }
+  EXPECT_EQ(s.ranges_fitted + s.ranges_wide, 0);
+  c.depth_min = c.depth_max = 0;
+  c.depth_range.mode = "checkpoint";
+  outputs = RunFrames(c, frames, &s);
+  ASSERT_GE(outputs.size(), 3u);
+  for (const auto& o : outputs) {
+    EXPECT_DOUBLE_EQ(o.depth_min, 0.3);
+    EXPECT_DOUBLE_EQ(o.depth_max, 20);
+    EXPECT_EQ(o.depth_range_source, "checkpoint");
+  }
+}
+
+TEST_F(PipelineRunTest, AWindowWithoutParallaxIsWithheldAndCounted) {
+  MappingPipelineConfig c = Config();
+  c.integrate_map = true;
+  // Let a neighbour at the same centre into the window (the defaults would skip it).
+  c.windows.min_baseline = 0;
+  c.windows.view_selection.min_triangulation_angle_deg = 0;
+  ASSERT_DOUBLE_EQ(c.windows.min_parallax_deg, 1.0);
+  // The camera turns in place (5 degrees about its centre), then moves as before.
+  std::vector<Frame> frames = {frames_->front()};
+  Frame turned = frames_->front();
+  turned.stamp += 0.05;
+  turned.T_world_cam.linear() =
+      turned.T_world_cam.linear() *
+      Eigen::AngleAxisd(5 * M_PI / 180, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  frames.push_back(turned);
+  for (size_t i = 1; i < 7; ++i) {
+    Frame g = frames_->at(i);
+    g.stamp += 0.1;
+    frames.push_back(g);
+  }
+  PipelineStats s;
+  const std::vector<KeyframeOutput> outputs = RunFrames(c, frames, &s);
+  ASSERT_GE(outputs.size(), 5u);
+  const KeyframeOutput& rotation = outputs.front();  // keyframe 1: its only neighbour is 0
+  EXPECT_EQ(rotation.keyframe_id, 1);
+  EXPECT_NEAR(rotation.parallax_deg, 0.0, 1e-6);
+  EXPECT_NE(rotation.withheld.find("no parallax"), std::string::npos) << rotation.withheld;
+  EXPECT_EQ(cv::countNonZero(rotation.depth), 0);
+  EXPECT_EQ(cv::countNonZero(rotation.confidence), 0);
+  EXPECT_TRUE(rotation.cloud.empty());
+  EXPECT_EQ(rotation.depth.size(), outputs.back().depth.size());
+  int published = 0;
+  for (size_t i = 1; i < outputs.size(); ++i) {
+    const KeyframeOutput& o = outputs[i];
+    std::cout << "keyframe " << o.keyframe_id << ": parallax " << o.parallax_deg << " deg at "
+              << o.scene_depth << " m" << (o.withheld.empty() ? "" : ", withheld") << "\n";
+    EXPECT_EQ(o.withheld.empty(), o.parallax_deg >= 1.0);
+    if (!o.withheld.empty()) continue;
+    ++published;
+    EXPECT_GT(cv::countNonZero(o.depth), o.depth.total() / 2);
+    EXPECT_FALSE(o.cloud.empty());
+  }
+  EXPECT_GE(published, 4);
+  EXPECT_EQ(s.keyframes_withheld, static_cast<int64_t>(outputs.size()) - published);
+  EXPECT_EQ(s.inferences, published);
+  EXPECT_NE(s.last_withheld.find("keyframe"), std::string::npos);
+}
+
+TEST_F(PipelineRunTest, TheFastPathTakesEachWindowsOwnHypotheses) {
+  // The folded network reads depth_values per call and per batch row: two windows with two
+  // ranges, alone and stacked, give the reference network's depth for each.
+  CheckpointInfo info;
+  AdaptiveMvsNet net = LoadCheckpoint(test::DefaultModelFile(), torch::kCPU, &info);
+  net->eval();
+  const FoldedMvsNet folded(*net);
+  std::vector<MvsInput> inputs;
+  for (const auto& [lo, hi] : {std::pair<double, double>{0.3, 20}, {0.8, 3.5}}) {
+    MultiViewSample s;
+    for (int i : {4, 2, 6}) {
+      ViewData v;
+      v.image = frames_->at(i).image;
+      v.camera = frames_->at(i).camera;
+      v.T_world_cam = frames_->at(i).T_world_cam;
+      s.views.push_back(v);
+    }
+    s.depth_hypotheses = SampleDepthHypotheses(lo, hi, 16, DepthSampling::kUniformInverseDepth);
+    inputs.push_back(SampleToInput(s, -1, torch::kCPU));
+  }
+  const MvsOutput both = folded.forward(StackInputs(inputs));
+  for (int b = 0; b < 2; ++b) {
+    MvsOutput ref;
+    {
+      c10::InferenceMode guard;
+      ref = net->forward(inputs[b]);
+    }
+    const MvsOutput alone = folded.forward(inputs[b]);
+    const double range = inputs[b].depth_values.max().item<double>() -
+                         inputs[b].depth_values.min().item<double>();
+    EXPECT_LT((alone.depth - ref.depth).abs().max().item<double>(), 1e-4 * range);
+    EXPECT_LT((both.depth[b] - ref.depth[0]).abs().max().item<double>(), 1e-4 * range);
+    const double lo = inputs[b].depth_values.min().item<double>();
+    EXPECT_GE(alone.depth.min().item<double>(), lo - 1e-4);
+  }
+  EXPECT_GT((both.depth[0] - both.depth[1]).abs().mean().item<double>(), 0.01);
 }
 
 }  // namespace

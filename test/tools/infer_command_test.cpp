@@ -4,6 +4,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
@@ -82,6 +83,113 @@ TEST_F(InferCommandTest, WritesDepthConfidenceAndLayoutForFusion) {
   EXPECT_EQ(sweep.rows, 24);
   EXPECT_NE(Run("infer " + scan.directory + " -o " + zncc.string() + " --method census"), 0);
   EXPECT_NE(Log().find("census"), std::string::npos) << Log();
+}
+
+TEST_F(InferCommandTest, ARefinedCheckpointWritesHalfResolutionDepth) {
+  SyntheticSequenceRequest request;
+  request.domain = "object-turntable";
+  request.num_views = 3;
+  request.width = 128;
+  request.height = 96;
+  const SyntheticSequence seq = BuildSyntheticSequence(request);
+  SyntheticExportOptions export_options;
+  export_options.num_depths = 16;
+  const SyntheticExportSummary scan = ExportMvsnet(seq, (dir_ / "data").string(), export_options);
+  MvsNetConfig config;
+  config.refine = true;
+  AdaptiveMvsNet net(config);
+  {
+    at::NoGradGuard no_grad;
+    net->refine->residual->weight.normal_(0.0, 0.05);  // so that fast and reference can differ
+  }
+  CheckpointInfo info;
+  info.config = config;
+  SaveCheckpoint((dir_ / "refined.pt").string(), *net, info);
+  std::map<std::string, cv::Mat> depth;
+  for (const std::string path : {"fast", "reference"}) {
+    const fs::path out = dir_ / path;
+    ASSERT_EQ(Run("infer " + scan.directory + " -c " + (dir_ / "refined.pt").string() + " -o " +
+                  out.string() + " --num-views 3 --limit 1 --threads 2 --path " + path),
+              0)
+        << Log();
+    EXPECT_NE(Log().find("refined: depth at 1/2"), std::string::npos) << Log();
+    const fs::path scene = out / seq.name;
+    depth[path] = ReadPfm((scene / "depth_est" / "00000000.pfm").string());
+    EXPECT_EQ(depth[path].cols, 64);  // 1/2 of 128x96
+    EXPECT_EQ(depth[path].rows, 48);
+    EXPECT_EQ(ReadPfm((scene / "confidence" / "00000000.pfm").string()).size(),
+              depth[path].size());
+    EXPECT_EQ(cv::imread((scene / "depth_vis" / "00000000.png").string()).cols, 64);
+  }
+  const MvsnetCam cam =
+      ReadMvsnetCam((dir_ / "fast" / seq.name / "cams" / "00000000_cam.txt").string());
+  EXPECT_LE(cv::norm(depth["fast"], depth["reference"], cv::NORM_INF),
+            1e-4 * (cam.depth_max - cam.depth_min));
+}
+
+TEST_F(InferCommandTest, SceneRangeNarrowsTheHypothesesInASecondPass) {
+  // An RGB-D sequence: its reader would take the range from the ground-truth depth, so auto
+  // runs two passes, the checkpoint's range and then one fitted to the first.
+  SyntheticSequenceRequest request;
+  request.domain = "indoor-room";
+  request.seed = 3;
+  request.num_views = 9;
+  request.width = 160;
+  request.height = 128;
+  request.frame_stride = 3;
+  request.supersampling = 1;
+  const SyntheticSequence seq = BuildSyntheticSequence(request);
+  const SyntheticExportSummary exported = ExportRgbd(seq, (dir_ / "data").string());
+  const std::string model = std::string(AMVS_SOURCE_DIR) + "/models/adaptive_mvs_default.pt";
+  const std::string common = "infer " + exported.directory + " --format rgbd -c " + model +
+                             " --num-views 3 --ref-stride 4 --max-frame-gap 8 --limit 2 "
+                             "--threads 2 --no-images -o ";
+  auto cam_of = [&](const fs::path& out, const std::string& id) {
+    fs::path scene;
+    for (const auto& e : fs::directory_iterator(out)) {
+      if (e.is_directory()) scene = e.path();
+    }
+    return ReadMvsnetCam((scene / "cams" / (id + "_cam.txt")).string());
+  };
+  ASSERT_EQ(Run(common + (dir_ / "checkpoint").string() + " --depth-range checkpoint"), 0)
+      << Log();
+  EXPECT_NE(Log().find("depth range: checkpoint"), std::string::npos) << Log();
+  const MvsnetCam wide = cam_of(dir_ / "checkpoint", "00000000");
+  EXPECT_NEAR(wide.depth_min, 0.3, 1e-4);
+  EXPECT_NEAR(wide.depth_max, 20, 1e-3);
+  EXPECT_EQ(wide.depth_num, 64);
+
+  ASSERT_EQ(Run(common + (dir_ / "scene").string()), 0) << Log();
+  EXPECT_NE(Log().find("depth range: scene (two passes"), std::string::npos) << Log();
+  EXPECT_NE(Log().find("2 view(s) fitted"), std::string::npos) << Log();
+  fs::path scene_dir;
+  for (const auto& e : fs::directory_iterator(dir_ / "scene")) {
+    if (e.is_directory()) scene_dir = e.path();
+  }
+  for (const std::string id : {"00000000", "00000004"}) {
+    const MvsnetCam cam = cam_of(dir_ / "scene", id);
+    // The checkpoint's plane spacing over the fitted range: fewer planes.
+    EXPECT_LT(cam.depth_num, 64);
+    EXPECT_EQ(cam.depth_num % 8, 0);
+    EXPECT_NEAR(1 / cam.depth_min - 1 / cam.depth_max, (cam.depth_num - 1) * (1 / 0.3 - 1 / 20.0) / 63,
+                1e-3);
+    EXPECT_GT(cam.depth_min, 0.6) << id;  // the room is 1.5..4.5 m deep
+    EXPECT_LT(cam.depth_max, 12.0) << id;
+    EXPECT_LT(1 / cam.depth_min - 1 / cam.depth_max, 0.5 * (1 / 0.3 - 1 / 20.0)) << id;
+    // Most of the true depth lies inside, and so does what was predicted.
+    const cv::Mat gt = ReadPfm((scene_dir / "depth_gt" / (id + ".pfm")).string());
+    const cv::Mat est = ReadPfm((scene_dir / "depth_est" / (id + ".pfm")).string());
+    const int valid = cv::countNonZero(gt > 0);
+    const int inside = cv::countNonZero((gt >= cam.depth_min) & (gt <= cam.depth_max));
+    EXPECT_GT(inside, 0.9 * valid) << id;
+    double lo, hi;
+    cv::minMaxLoc(est, &lo, &hi);
+    EXPECT_GE(lo, cam.depth_min - 1e-4);
+    EXPECT_LE(hi, cam.depth_max + 1e-4);
+  }
+  // The classical methods have no range of their own.
+  EXPECT_NE(Run(common + (dir_ / "zncc").string() + " --method zncc --depth-range scene"), 0);
+  EXPECT_NE(Log().find("--depth-range"), std::string::npos) << Log();
 }
 
 TEST_F(InferCommandTest, BadInputsFailWithAMessage) {

@@ -28,6 +28,19 @@ double TriangulationScore(const Eigen::Vector3d& center_ref, const Eigen::Vector
                           const std::vector<Eigen::Vector3d>& shared_points,
                           const ViewSelectionConfig& config = {});
 
+// How a source view sees the reference's scene: the reference's overlap_grid x overlap_grid
+// pixels back-projected at `scene_depth`; `fraction` of them lie in front of the source and
+// inside its image, and `mean_angle_deg` is their mean triangulation angle (0 when none is
+// shared). Averaged over the shared part: for forward motion the angle at the image centre is
+// zero whatever the baseline, while the periphery triangulates well.
+struct ViewOverlap {
+  double fraction = 0;
+  double mean_angle_deg = 0;
+};
+ViewOverlap PoseOverlap(const PinholeCamera& cam_ref, const Eigen::Isometry3d& T_world_ref,
+                        const PinholeCamera& cam_src, const Eigen::Isometry3d& T_world_src,
+                        double scene_depth, int grid = 12);
+
 // Pose-based score when there are no sparse points: the reference image is back-projected at
 // `scene_depth`; score = (fraction of those points inside the source image, in front of it)
 // x (triangulation-angle prior, as above, of the mean angle over the shared points)

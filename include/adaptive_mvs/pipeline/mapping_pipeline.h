@@ -21,6 +21,7 @@
 #include "adaptive_mvs/fusion/incremental_map.h"
 #include "adaptive_mvs/fusion/point_cloud.h"
 #include "adaptive_mvs/learn/online_adapter_config.h"
+#include "adaptive_mvs/pipeline/depth_range.h"
 #include "adaptive_mvs/pipeline/keyframe_selector.h"
 
 namespace adaptive_mvs {
@@ -28,9 +29,11 @@ namespace adaptive_mvs {
 struct WeightSet;
 
 struct PipelineOutputConfig {
-  // The network predicts at a quarter of its input size. upsample_factor 2 or 4 resamples depth
-  // and confidence towards the input size: "bilinear", or "guided" (joint bilateral: edges of
-  // the reference image keep depth edges sharp). 1 = the network's grid.
+  // The network predicts at a quarter of its input size (a half with the refinement,
+  // MvsNetConfig::refine). The published grid has stride 4 / upsample_factor of the input, but
+  // never coarser than the network's (OutputStride, pipeline/depth_upsampling.h): depth and
+  // confidence are resampled to it, "bilinear", or "guided" (joint bilateral: edges of the
+  // reference image keep depth edges sharp). 1 = the network's grid.
   std::string upsample = "bilinear";  // bilinear | guided
   int upsample_factor = 1;            // 1 | 2 | 4
   double depth_min_confidence = 0.0;  // published depth is invalid below this confidence
@@ -46,11 +49,13 @@ struct MappingPipelineConfig {
   // to multiples of 32: the network's input size.
   int max_input_width = 320;
   int max_input_height = 256;
-  // Depth hypotheses; 0 / empty = what the checkpoint was trained with.
+  // Depth hypotheses; 0 / empty = what the checkpoint was trained with. Their range per window:
+  // depth_range (below); depth_min / depth_max, when set, fix it.
   int num_depths = 0;
   std::string depth_sampling;  // uniform_depth | inverse_depth
   double depth_min = 0;
   double depth_max = 0;
+  DepthRangeConfig depth_range;
   // Keyframes waiting for inference; "drop_oldest" drops (and counts) the oldest when full,
   // "block" makes AddFrame wait (offline replay: nothing is lost).
   int inference_queue_size = 2;
@@ -88,7 +93,17 @@ struct KeyframeOutput {
   Eigen::Isometry3d T_world_cam = Eigen::Isometry3d::Identity();
   PointCloud cloud;       // camera frame, points with confidence > cloud_min_confidence
   std::vector<int64_t> neighbour_ids;
-  double depth_min = 0, depth_max = 0;  // of the hypotheses
+  // This window's hypotheses (increasing); depth_min / depth_max = front / back.
+  std::vector<double> depth_hypotheses;
+  double depth_min = 0, depth_max = 0;
+  // How they were chosen: "scene" (fitted), "checkpoint", "fixed", or "checkpoint (<why the
+  // scene mode could not fit>)".
+  std::string depth_range_source;
+  double parallax_deg = 0;  // largest triangulation angle to a neighbour at the scene depth
+  double scene_depth = 0;   // the depth it was measured at
+  // Non-empty: why no depth is published for this window (depth 0 and confidence 0 everywhere,
+  // no cloud, not in the map); e.g. too little parallax.
+  std::string withheld;
   double inference_ms = 0;
   int64_t weights_version = 0;  // serving weights that produced it
   IntegrationResult map_update;
@@ -100,6 +115,14 @@ struct PipelineStats {
   int64_t keyframes = 0;
   int64_t keyframes_dropped = 0;  // inference queue full (drop_oldest)
   int64_t keyframes_without_neighbours = 0;  // no usable neighbour yet: not inferred
+  int64_t keyframes_withheld = 0;  // windows without enough parallax: no depth published
+  std::string last_withheld;       // why the last one was withheld
+  // Windows whose hypotheses were fitted to the scene, and those that fell back to the
+  // checkpoint's range in the scene mode (no history yet, or the view moved away from it).
+  int64_t ranges_fitted = 0;
+  int64_t ranges_wide = 0;
+  double last_depth_min = 0, last_depth_max = 0;  // of the last window
+  std::string last_depth_range_source;
   int64_t inferences = 0;
   double last_inference_ms = 0;
   double mean_inference_ms = 0;

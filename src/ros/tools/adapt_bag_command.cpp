@@ -259,7 +259,7 @@ class KeyframeWriter {
     return "keyframe,stamp,frame_id,neighbours,inference_ms,weights_version,adaptation_steps,"
            "loss,loss_running,accepted,rejected,rollbacks,holdout_error_serving,"
            "holdout_error_candidate,map_kept_pixels,map_voxels,gt_pixels,coverage,abs_rel,mae,"
-           "rmse,delta_125";
+           "rmse,delta_125,depth_min,depth_max,depth_range,parallax_deg,scene_depth,withheld";
   }
 
  private:
@@ -312,6 +312,15 @@ class KeyframeWriter {
     } else {
       row << ",,,,,,";
     }
+    // The window's hypotheses, how they were chosen, and its parallax (text fields quoted: the
+    // reasons hold commas).
+    auto quoted = [](std::string t) {
+      for (size_t i = 0; (i = t.find('"', i)) != std::string::npos; i += 2) t.insert(i, "\"");
+      return "\"" + t + "\"";
+    };
+    row << "," << k.depth_min << "," << k.depth_max << "," << quoted(k.depth_range_source) << ","
+        << Fixed(k.parallax_deg, 3) << "," << Fixed(k.scene_depth, 3) << ","
+        << quoted(k.withheld);
     std::lock_guard<std::mutex> lock(mutex_);
     if (has_gt && m.gt_pixels > 0) {
       all_.Add(k.depth, k.depth_gt, cv::Mat(), "keyframe " + id);
@@ -724,6 +733,10 @@ void RunAdaptBag(AdaptBagOptions& o) {
         {"inferred", stats.inferences},
         {"dropped", stats.keyframes_dropped},
         {"without_neighbours", stats.keyframes_without_neighbours},
+        {"withheld", stats.keyframes_withheld},
+        {"last_withheld", stats.last_withheld},
+        {"ranges_fitted", stats.ranges_fitted},
+        {"ranges_wide", stats.ranges_wide},
         {"written", writer->written()},
         {"per_second", stats.inferences / std::max(wall_s, 1e-9)},
         {"mean_inference_ms", stats.mean_inference_ms}}},
@@ -781,9 +794,19 @@ void RunAdaptBag(AdaptBagOptions& o) {
   std::cout << "  keyframes: " << stats.keyframes << " selected, " << stats.inferences
             << " inferred (" << Fixed(stats.inferences / std::max(wall_s, 1e-9), 2)
             << " per second), " << stats.keyframes_without_neighbours << " without neighbours, "
-            << stats.keyframes_dropped << " dropped; mean inference "
+            << stats.keyframes_withheld << " withheld (no parallax), " << stats.keyframes_dropped
+            << " dropped; mean inference "
             << Fixed(stats.mean_inference_ms, 1) << " ms at " << pipeline.input_width() << "x"
             << pipeline.input_height() << " on " << pipeline.device_name() << "\n"
+            << "  depth hypotheses: "
+            << (config.depth_min > 0 && config.depth_max > 0 ? "fixed"
+                                                              : config.depth_range.mode);
+  if (stats.ranges_fitted + stats.ranges_wide > 0) {
+    std::cout << ", " << stats.ranges_fitted << " windows fitted to the scene, "
+              << stats.ranges_wide << " over the checkpoint's range";
+  }
+  if (!stats.last_withheld.empty()) std::cout << "; last withheld: " << stats.last_withheld;
+  std::cout << "\n"
             << "  adaptation: " << (config.adaptation.enabled ? a.state : std::string("off"))
             << ", " << a.steps << " steps (" << Fixed(a.mean_step_ms, 0) << " ms each), "
             << a.accepted_updates << " accepted, " << a.rejected_updates << " rejected, "
