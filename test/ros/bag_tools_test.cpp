@@ -383,8 +383,12 @@ TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
   EXPECT_EQ(s["frames"]["without_pose"], 0);
   EXPECT_EQ(s["frames"]["with_gt"], kViews);
   const int inferred = s["keyframes"]["inferred"];
+  // Keyframes withheld for lack of parallax are written too (NaN depth, their reason in
+  // keyframes.csv): every keyframe the pipeline delivers has its files.
+  const int withheld = s["keyframes"]["withheld"];
+  const int delivered = inferred + withheld;
   EXPECT_GE(inferred, 3);
-  EXPECT_EQ(s["keyframes"]["written"], inferred);
+  EXPECT_EQ(s["keyframes"]["written"], delivered);
   EXPECT_GT(s["keyframes"]["mean_inference_ms"].get<double>(), 0);
   EXPECT_GT(s["adaptation"]["steps"].get<int>(), 0);
   EXPECT_GT(s["adaptation"]["accepted_updates"].get<int>(), 0);
@@ -418,7 +422,7 @@ TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
     EXPECT_EQ(cv::imread((out / "images" / png).string()).cols, kWidth);
     ++pfms;
   }
-  EXPECT_EQ(pfms, inferred);
+  EXPECT_EQ(pfms, delivered);
 
   std::ifstream csv(out / "keyframes.csv");
   std::string header, line;
@@ -427,7 +431,7 @@ TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
   EXPECT_NE(header.find("abs_rel"), std::string::npos);
   int rows = 0;
   while (std::getline(csv, line)) rows += !line.empty();
-  EXPECT_EQ(rows, inferred);
+  EXPECT_EQ(rows, delivered);
 
   // The same folder again is refused (results would mix) unless --force.
   EXPECT_NE(Run("adapt-bag " + bag_.string() + " -o " + out.string() + SmallRunFlags()), 0);
