@@ -6,7 +6,6 @@
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/common/text_values.h"
-#include "adaptive_mvs/geometry/view_selection.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -188,42 +187,44 @@ DepthRangeFit FitDepthRangeFromHistory(const PinholeCamera& grid_camera,
   return fit;
 }
 
-double WindowParallaxDeg(const PosedCamera& reference, const std::vector<PosedCamera>& sources,
-                         double scene_depth) {
-  double best = 0;
-  for (const PosedCamera& s : sources) {
-    const ViewOverlap o = PoseOverlap(reference.camera, reference.T_world_cam, s.camera,
-                                      s.T_world_cam, scene_depth);
-    if (o.fraction > 0) best = std::max(best, o.mean_angle_deg);
-  }
-  return best;
-}
-
-double MedianPixelParallaxDeg(const PosedCamera& reference, const std::vector<PosedCamera>& sources,
-                              double scene_depth, int grid) {
-  std::vector<double> best;
+WindowParallax MeasureWindowParallax(const PosedCamera& reference,
+                                     const std::vector<PosedCamera>& sources, double scene_depth,
+                                     int grid) {
+  WindowParallax w;
+  if (!(scene_depth > 0) || sources.empty()) return w;
+  const int n = std::max(2, grid);
   const PinholeCamera& cam = reference.camera;
   const Eigen::Vector3d c_ref = reference.T_world_cam.translation();
-  for (int iy = 0; iy < grid; ++iy) {
-    for (int ix = 0; ix < grid; ++ix) {
-      const double u = (ix + 0.5) / grid * (cam.width() - 1);
-      const double v = (iy + 0.5) / grid * (cam.height() - 1);
+  std::vector<Eigen::Isometry3d> T_src_world;
+  for (const PosedCamera& s : sources) T_src_world.push_back(s.T_world_cam.inverse());
+  std::vector<double> best;
+  int seen = 0;
+  for (int iy = 0; iy < n; ++iy) {
+    for (int ix = 0; ix < n; ++ix) {
+      const double u = (ix + 0.5) / n * (cam.width() - 1);
+      const double v = (iy + 0.5) / n * (cam.height() - 1);
       const Eigen::Vector3d p = reference.T_world_cam * cam.Backproject(u, v, scene_depth);
-      double b = 0;
-      for (const PosedCamera& s : sources) {
-        const Eigen::Vector3d q = s.T_world_cam.inverse() * p;
+      const Eigen::Vector3d ray_ref = (c_ref - p).normalized();
+      double angle = 0;
+      bool any = false;
+      for (size_t i = 0; i < sources.size(); ++i) {
+        const Eigen::Vector3d q = T_src_world[i] * p;
         if (q.z() <= 1e-9) continue;
-        const Eigen::Vector2d uv = s.camera.Project(q);
-        if (!s.camera.Contains(uv.x(), uv.y())) continue;
-        const Eigen::Vector3d ra = (c_ref - p).normalized();
-        const Eigen::Vector3d rb = (s.T_world_cam.translation() - p).normalized();
-        b = std::max(b, std::acos(std::clamp(ra.dot(rb), -1.0, 1.0)) * 180 / M_PI);
+        const Eigen::Vector2d uv = sources[i].camera.Project(q);
+        if (!sources[i].camera.Contains(uv.x(), uv.y())) continue;
+        any = true;
+        const Eigen::Vector3d ray_src = (sources[i].T_world_cam.translation() - p).normalized();
+        angle = std::max(angle, std::acos(std::clamp(ray_ref.dot(ray_src), -1.0, 1.0)) * 180 / M_PI);
       }
-      best.push_back(b);
+      seen += any;
+      best.push_back(angle);
     }
   }
-  std::nth_element(best.begin(), best.begin() + best.size() / 2, best.end());
-  return best[best.size() / 2];
+  std::nth_element(best.begin(), best.begin() + static_cast<std::ptrdiff_t>(best.size() / 2),
+                   best.end());
+  w.median_deg = best[best.size() / 2];
+  w.seen_fraction = static_cast<double>(seen) / best.size();
+  return w;
 }
 
 }  // namespace adaptive_mvs

@@ -12,7 +12,6 @@
 #include <memory>
 #include <mutex>
 #include <sstream>
-#include <iostream>
 #include <opencv2/core.hpp>
 #include <thread>
 
@@ -413,7 +412,8 @@ class MappingPipeline::Impl {
   // It gives no depth to the map, to later windows' ranges and consistency tests, or to the
   // adapter (its photometric loss would not constrain depth either); the keyframe itself stays
   // a neighbour candidate.
-  void Withhold(const Job& job, const WindowRange& range, double parallax, double scene_depth) {
+  void Withhold(const Job& job, const WindowRange& range, const WindowParallax& parallax,
+                double scene_depth) {
     const KeyframeEntry& ref = *job.reference;
     // The grid Process publishes on (the refined depth's, stride 2, or finer).
     const int stride =
@@ -428,12 +428,13 @@ class MappingPipeline::Impl {
     o.depth = cv::Mat::zeros(ref.image.rows / stride, ref.image.cols / stride, CV_32FC1);
     o.confidence = cv::Mat::zeros(o.depth.size(), CV_32FC1);
     if (!ref.depth_gt.empty()) o.depth_gt = SampleOnGrid(ref.depth_gt, 4 / stride);
-    SetRangeFields(range, parallax, scene_depth, &o);
+    SetRangeFields(range, parallax.median_deg, scene_depth, &o);
     std::ostringstream why;
     why.precision(2);
-    why << std::fixed << "no parallax: the best neighbour sees the scene at " << scene_depth
-        << " m under " << parallax << " deg (min_parallax_deg " << config_.windows.min_parallax_deg
-        << ")";
+    why << std::fixed << "no parallax: half of the view triangulates under "
+        << parallax.median_deg << " deg at " << scene_depth << " m (min_parallax_deg "
+        << config_.windows.min_parallax_deg << "; "
+        << std::lround(100 * (1 - parallax.seen_fraction)) << " % seen by no neighbour)";
     o.withheld = why.str();
     o.weights_version = weights_version_;
     for (const auto& n : job.neighbours) o.neighbour_ids.push_back(n->id);
@@ -464,12 +465,11 @@ class MappingPipeline::Impl {
     for (int i = 0; i < num_inference; ++i) {
       sources.push_back({job.neighbours[i]->camera, job.neighbours[i]->T_world_cam});
     }
-    const double parallax = WindowParallaxDeg({ref.camera, ref.T_world_cam}, sources, scene_depth);
-    std::cerr << "\nPARALLAX_DEBUG " << ref.id << " " << parallax << " "
-              << MedianPixelParallaxDeg({ref.camera, ref.T_world_cam}, sources, scene_depth)
-              << " " << scene_depth << "\n";
+    const WindowParallax wp =
+        MeasureWindowParallax({ref.camera, ref.T_world_cam}, sources, scene_depth);
+    const double parallax = wp.median_deg;
     if (config_.windows.min_parallax_deg > 0 && parallax < config_.windows.min_parallax_deg) {
-      Withhold(job, range, parallax, scene_depth);
+      Withhold(job, range, wp, scene_depth);
       return;
     }
 

@@ -267,15 +267,25 @@ TEST(DepthRangeTest, ParallaxOfAWindow) {
   PosedCamera turned = ref;  // pure rotation: no parallax at any depth
   turned.T_world_cam.linear() =
       Eigen::AngleAxisd(0.1, Eigen::Vector3d::UnitY()).toRotationMatrix();
-  EXPECT_NEAR(WindowParallaxDeg(ref, {turned}, 2.0), 0.0, 1e-6);
-  PosedCamera side = ref;  // 0.1 m sideways at 2 m: about atan(0.05) in the centre
+  WindowParallax w = MeasureWindowParallax(ref, {turned}, 2.0);
+  EXPECT_NEAR(w.median_deg, 0.0, 1e-6);
+  EXPECT_GT(w.seen_fraction, 0.8);
+  // 0.1 m sideways at 2 m: about atan(0.05) (less towards the edges, which are further away).
+  PosedCamera side = ref;
   side.T_world_cam.translation().x() = 0.1;
-  // (Less towards the edges of the view, whose points are further away.)
-  const double angle = WindowParallaxDeg(ref, {turned, side}, 2.0);
-  EXPECT_LT(angle, std::atan(0.1 / 2.0) * 180 / M_PI);
-  EXPECT_GT(angle, 0.8 * std::atan(0.1 / 2.0) * 180 / M_PI);
-  EXPECT_LT(WindowParallaxDeg(ref, {side}, 4.0), 0.6 * angle);  // farther: less
-  EXPECT_EQ(WindowParallaxDeg(ref, {}, 2.0), 0.0);
+  w = MeasureWindowParallax(ref, {turned, side}, 2.0);
+  const double centre = std::atan(0.1 / 2.0) * 180 / M_PI;
+  EXPECT_LT(w.median_deg, centre);
+  EXPECT_GT(w.median_deg, 0.8 * centre);
+  EXPECT_LT(MeasureWindowParallax(ref, {side}, 4.0).median_deg, 0.6 * w.median_deg);  // farther
+  // A source with a baseline that sees less than half of the view: most pixels get nothing.
+  PosedCamera away = side;
+  away.T_world_cam.linear() =
+      Eigen::AngleAxisd(0.6, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  w = MeasureWindowParallax(ref, {away}, 2.0);
+  EXPECT_LT(w.seen_fraction, 0.5);
+  EXPECT_EQ(w.median_deg, 0.0);
+  EXPECT_EQ(MeasureWindowParallax(ref, {}, 2.0).median_deg, 0.0);
 }
 
 TEST(MappingPipelineConfigTest, ValidationAndYaml) {

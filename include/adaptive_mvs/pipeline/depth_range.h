@@ -95,16 +95,21 @@ DepthRangeFit FitDepthRangeFromHistory(const PinholeCamera& grid_camera,
                                        const DepthRangeConfig& config, double outer_min,
                                        double outer_max);
 
-// The parallax of a window: over its sources, the largest mean triangulation angle (degrees)
-// of the reference's pixels back-projected at `scene_depth` and seen by the source
-// (PoseOverlap). 0 without a source that shares the view.
+// The parallax of a window, on a grid x grid lattice of the reference's pixels back-projected
+// at `scene_depth`: each pixel's triangulation angle with the best source that sees it (in
+// front, inside its image), 0 where none does; `median_deg` over the pixels, so that a window
+// triangulates "well" only if most of its view does (a pure rotation: 0; a view turned away
+// from its sources: 0 on what they do not see).
 struct PosedCamera {
   PinholeCamera camera;
   Eigen::Isometry3d T_world_cam = Eigen::Isometry3d::Identity();
 };
-double WindowParallaxDeg(const PosedCamera& reference, const std::vector<PosedCamera>& sources,
-                         double scene_depth);
-double MedianPixelParallaxDeg(const PosedCamera& reference, const std::vector<PosedCamera>& sources,
-                              double scene_depth, int grid = 12);
+struct WindowParallax {
+  double median_deg = 0;
+  double seen_fraction = 0;  // of the pixels, seen by at least one source
+};
+WindowParallax MeasureWindowParallax(const PosedCamera& reference,
+                                     const std::vector<PosedCamera>& sources, double scene_depth,
+                                     int grid = 12);
 
 }  // namespace adaptive_mvs

@@ -64,8 +64,9 @@ struct WindowConfig {
   // predicted depth of the latest keyframe is used).
   double scene_depth = 2.0;
   int max_keyframes = 32;  // keyframes kept as neighbour candidates (oldest dropped first)
-  // A window whose best neighbour sees the scene depth under a smaller triangulation angle
-  // (degrees, WindowParallaxDeg) publishes no depth: without parallax every depth explains the
+  // A window where half of the reference's view or more triangulates the scene depth under
+  // this angle (degrees; MeasureWindowParallax: each pixel's angle with its best neighbour, 0
+  // where no neighbour sees it) publishes no depth: without parallax every depth explains the
   // images alike, and the network's answer is a guess. 0 = off.
   double min_parallax_deg = 1.0;
   ViewSelectionConfig view_selection;
