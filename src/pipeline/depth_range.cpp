@@ -72,10 +72,9 @@ std::vector<double> FittedHypotheses(double depth_min, double depth_max,
   // span n - 1 steps: k solves to_s(depth_max k) - to_s(depth_min / k) = total. (Evenly in the
   // sampling instead would, in inverse depth, throw the far end towards infinity.)
   const double total = (n - 1) * step;
-  const double k = inverse ? depth_min *
-                                 (total + std::sqrt(total * total + 4 / (depth_min * depth_max))) / 2
-                           : (total + std::sqrt(total * total + 4 * depth_min * depth_max)) /
-                                 (2 * depth_max);
+  const double k =
+      inverse ? depth_min * (total + std::sqrt(total * total + 4 / (depth_min * depth_max))) / 2
+              : (total + std::sqrt(total * total + 4 * depth_min * depth_max)) / (2 * depth_max);
   double a = to_s(depth_min / std::max(1.0, k)), b = a + total;
   if (a < lo) b += lo - a, a = lo;
   if (b > hi) a -= b - hi, b = hi;
@@ -83,9 +82,8 @@ std::vector<double> FittedHypotheses(double depth_min, double depth_max,
   return SampleDepthHypotheses(from_s(a), from_s(b), n, sampling);
 }
 
-DepthRangeFit FitDepthRange(std::vector<float> depths, const DepthRangeConfig& c,
-                            double outer_min, double outer_max, bool near_open, bool far_open,
-                            int min_count) {
+DepthRangeFit FitDepthRange(std::vector<float> depths, const DepthRangeConfig& c, double outer_min,
+                            double outer_max, bool near_open, bool far_open, int min_count) {
   DepthRangeFit fit;
   fit.depth_min = outer_min;
   fit.depth_max = outer_max;
@@ -148,7 +146,8 @@ DepthRangeFit FitDepthRangeFromHistory(const PinholeCamera& grid_camera,
         const Eigen::Vector3d p = T_ref_view * v.camera.Backproject(x, y, d[x]);
         if (!(p.z() > 1e-6)) continue;
         const Eigen::Vector2d uv = grid_camera.Project(p);
-        const int u = static_cast<int>(std::lround(uv.x())), r = static_cast<int>(std::lround(uv.y()));
+        const int u = static_cast<int>(std::lround(uv.x())),
+                  r = static_cast<int>(std::lround(uv.y()));
         if (u < 0 || r < 0 || u >= w || r >= h) continue;
         // Coverage: what part of the view was seen at all; the range: what was seen with
         // confidence.
@@ -175,8 +174,8 @@ DepthRangeFit FitDepthRangeFromHistory(const PinholeCamera& grid_camera,
     fit.reason = "the history covers " + Percent(coverage) + " of the view (< " +
                  Percent(c.min_coverage) + ")";
   } else {
-    fit = FitDepthRange(z, c, outer_min, outer_max,
-                        at_near > c.saturated_fraction * n, at_far > c.saturated_fraction * n);
+    fit = FitDepthRange(z, c, outer_min, outer_max, at_near > c.saturated_fraction * n,
+                        at_far > c.saturated_fraction * n);
   }
   if (!fit.fitted && !z.empty()) {  // the parallax test still wants the scene's depth
     std::vector<float> all = z;
@@ -214,7 +213,8 @@ WindowParallax MeasureWindowParallax(const PosedCamera& reference,
         if (!sources[i].camera.Contains(uv.x(), uv.y())) continue;
         any = true;
         const Eigen::Vector3d ray_src = (sources[i].T_world_cam.translation() - p).normalized();
-        angle = std::max(angle, std::acos(std::clamp(ray_ref.dot(ray_src), -1.0, 1.0)) * 180 / M_PI);
+        angle =
+            std::max(angle, std::acos(std::clamp(ray_ref.dot(ray_src), -1.0, 1.0)) * 180 / M_PI);
       }
       seen += any;
       best.push_back(angle);

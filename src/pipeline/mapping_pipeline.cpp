@@ -11,8 +11,8 @@
 #include <filesystem>
 #include <memory>
 #include <mutex>
-#include <sstream>
 #include <opencv2/core.hpp>
+#include <sstream>
 #include <thread>
 
 #include "adaptive_mvs/common/error.h"
@@ -79,7 +79,7 @@ struct KeyframeEntry {
   cv::Mat image;  // network input size
   PinholeCamera camera;
   Eigen::Isometry3d T_world_cam = Eigen::Isometry3d::Identity();
-  cv::Mat depth_gt;                     // network input size, or empty
+  cv::Mat depth_gt;                        // network input size, or empty
   std::shared_ptr<const DepthView> depth;  // set once inferred (worker thread, under mutex_)
   double near_end = 0, far_end = 0;        // of its hypotheses (RangeHistoryView), with depth
 };
@@ -345,9 +345,9 @@ class MappingPipeline::Impl {
         history.push_back({views.back().get(), k->near_end, k->far_end});
       }
     }
-    const DepthRangeFit fit = FitDepthRangeFromHistory(
-        ref.camera.ScaledForStride(4), ref.T_world_cam, history, rc, hypotheses_.front(),
-        hypotheses_.back());
+    const DepthRangeFit fit =
+        FitDepthRangeFromHistory(ref.camera.ScaledForStride(4), ref.T_world_cam, history, rc,
+                                 hypotheses_.front(), hypotheses_.back());
     r.median = fit.median;
     if (fit.fitted) {
       r.hypotheses = FittedHypotheses(fit.depth_min, fit.depth_max, hypotheses_, sampling_, rc);
@@ -431,10 +431,9 @@ class MappingPipeline::Impl {
     SetRangeFields(range, parallax.median_deg, scene_depth, &o);
     std::ostringstream why;
     why.precision(2);
-    why << std::fixed << "no parallax: half of the view triangulates under "
-        << parallax.median_deg << " deg at " << scene_depth << " m (min_parallax_deg "
-        << config_.windows.min_parallax_deg << "; "
-        << std::lround(100 * (1 - parallax.seen_fraction)) << " % seen by no neighbour)";
+    why << std::fixed << "no parallax: half of the view triangulates under " << parallax.median_deg
+        << " deg at " << scene_depth << " m (min_parallax_deg " << config_.windows.min_parallax_deg
+        << "; " << std::lround(100 * (1 - parallax.seen_fraction)) << " % seen by no neighbour)";
     o.withheld = why.str();
     o.weights_version = weights_version_;
     for (const auto& n : job.neighbours) o.neighbour_ids.push_back(n->id);

@@ -276,8 +276,8 @@ void Run(InferOptions& o) {
       std::cout << " (" << o.dataset.config.depth_min << ".." << o.dataset.config.depth_max
                 << " m)";
     } else {
-      std::cout << " (the dataset's" << (o.dataset.config.has_depth_range() ? ": --depth-min/--depth-max"
-                                         : "") << ")";
+      std::cout << " (the dataset's"
+                << (o.dataset.config.has_depth_range() ? ": --depth-min/--depth-max" : "") << ")";
     }
     std::cout << "\n";
   } else {

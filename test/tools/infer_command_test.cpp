@@ -171,8 +171,8 @@ TEST_F(InferCommandTest, SceneRangeNarrowsTheHypothesesInASecondPass) {
     // The checkpoint's plane spacing over the fitted range: fewer planes.
     EXPECT_LT(cam.depth_num, 64);
     EXPECT_EQ(cam.depth_num % 8, 0);
-    EXPECT_NEAR(1 / cam.depth_min - 1 / cam.depth_max, (cam.depth_num - 1) * (1 / 0.3 - 1 / 20.0) / 63,
-                1e-3);
+    EXPECT_NEAR(1 / cam.depth_min - 1 / cam.depth_max,
+                (cam.depth_num - 1) * (1 / 0.3 - 1 / 20.0) / 63, 1e-3);
     EXPECT_GT(cam.depth_min, 0.6) << id;  // the room is 1.5..4.5 m deep
     EXPECT_LT(cam.depth_max, 12.0) << id;
     EXPECT_LT(1 / cam.depth_min - 1 / cam.depth_max, 0.5 * (1 / 0.3 - 1 / 20.0)) << id;
