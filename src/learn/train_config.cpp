@@ -87,10 +87,21 @@ void TrainConfig::Validate() const {
   Require((depth_min == 0 && depth_max == 0) || (depth_min > 0 && depth_max > depth_min),
           "depth_min/depth_max",
           "give both with 0 < depth_min < depth_max, or neither (the data's own ranges)");
+  Require(!per_sample_range || depth_min > 0, "per_sample_range",
+          "needs depth_min/depth_max: the outer range the checkpoint records");
+  Require(std::isfinite(range_jitter) && range_jitter >= 1 && range_jitter <= 100, "range_jitter",
+          "must be 1..100 (a factor; 1 = off)");
   Require((width == 0) == (height == 0), "width/height", "give both or neither");
   Require(width % 32 == 0 && height % 32 == 0 && width >= 0 && height >= 0, "width/height",
           "must be multiples of 32 (the depth grid is 1/4 size and its sides must divide by 8), "
           "got " + std::to_string(width) + "x" + std::to_string(height));
+  Require((crop_width == 0) == (crop_height == 0), "crop_width/crop_height",
+          "give both or neither");
+  Require(crop_width % 32 == 0 && crop_height % 32 == 0 && crop_width >= 0 && crop_height >= 0,
+          "crop_width/crop_height", "must be multiples of 32");
+  Require(crop_width == 0 || width == 0 || (crop_width <= width && crop_height <= height),
+          "crop_width/crop_height", "must fit in width x height (" + std::to_string(width) + "x" +
+                                        std::to_string(height) + ")");
   Require(val_every >= 0 && checkpoint_every >= 0 && log_every >= 1, "val_every/...",
           "val_every and checkpoint_every must be >= 0, log_every >= 1");
   Require(val_samples >= 0, "val_samples", "must be >= 0");
@@ -142,8 +153,15 @@ const std::vector<TrainConfigField>& TrainConfigFields() {
     f.push_back(Field("depth_sampling", "uniform_depth | inverse_depth", &C::depth_sampling));
     f.push_back(Field("depth_min", "fixed depth range start (0: the data's)", &C::depth_min));
     f.push_back(Field("depth_max", "fixed depth range end (0: the data's)", &C::depth_max));
+    f.push_back(Field("per_sample_range", "each sample's own range inside depth_min..depth_max "
+                                          "(recorded as the outer range)", &C::per_sample_range));
+    f.push_back(Field("range_jitter", "widen each end of a training sample's range by a random "
+                                      "factor in 1..this (1: off)", &C::range_jitter));
     f.push_back(Field("width", "training image width (multiple of 32; 0: data's)", &C::width));
     f.push_back(Field("height", "training image height (multiple of 32; 0: data's)", &C::height));
+    f.push_back(Field("crop_width", "training examples: random crop width (multiple of 32; 0: "
+                                    "whole image)", &C::crop_width));
+    f.push_back(Field("crop_height", "training examples: random crop height", &C::crop_height));
     f.push_back(Field("cache_samples", "keep prepared samples in memory", &C::cache_samples));
     f.push_back(Field("val_every", "steps between validations", &C::val_every));
     f.push_back(Field("val_samples", "validation samples (0: all)", &C::val_samples));

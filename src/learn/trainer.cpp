@@ -186,6 +186,28 @@ size_t Trainer::Uniform(size_t n) {
   return static_cast<size_t>(rng_() % static_cast<uint64_t>(n));
 }
 
+TrainingExample Trainer::Draw(size_t i) {
+  TrainingExample ex = train_->Get(i);
+  if (config_.crop_width > 0) {
+    const int64_t H = ex.input.images.size(3), W = ex.input.images.size(4);
+    const int cw = static_cast<int>(std::min<int64_t>(config_.crop_width, W));
+    const int ch = static_cast<int>(std::min<int64_t>(config_.crop_height, H));
+    const int x = 8 * static_cast<int>(Uniform(static_cast<size_t>((W - cw) / 8 + 1)));
+    const int y = 8 * static_cast<int>(Uniform(static_cast<size_t>((H - ch) / 8 + 1)));
+    CropExample(&ex, x, y, cw, ch);
+  }
+  if (config_.range_jitter > 1) {
+    const double log_max = std::log(config_.range_jitter);
+    // 53 random bits as a double in [0, 1): the same on every standard library.
+    auto unit = [this] { return static_cast<double>(rng_() >> 11) * 0x1.0p-53; };
+    const double near = std::exp(unit() * log_max), far = std::exp(unit() * log_max);
+    const bool outer = config_.per_sample_range;
+    WidenDepthRange(&ex, near, far, config_.depth_sampling_enum(), outer ? config_.depth_min : 0,
+                    outer ? config_.depth_max : 0);
+  }
+  return ex;
+}
+
 double Trainer::LearningRate(int64_t step) const {
   const double lr = config_.effective_lr();
   if (config_.lr_schedule == "step") {
@@ -248,7 +270,7 @@ StepStats Trainer::SupervisedOrSelfStep() {
   try {
     for (int a = 0; a < config_.accumulate; ++a) {
       std::vector<TrainingExample> batch;
-      for (int b = 0; b < config_.batch_size; ++b) batch.push_back(train_->Get(Uniform(train_->size())));
+      for (int b = 0; b < config_.batch_size; ++b) batch.push_back(Draw(Uniform(train_->size())));
       const TrainingExample ex = StackExamples(batch);
       torch::Tensor loss;
       if (config_.mode == TrainMode::kSupervised) {
@@ -304,7 +326,7 @@ StepStats Trainer::MetaStep() {
   try {
     for (size_t id : inner_ids) {  // theta'_i = theta'_{i-1} - alpha grad L_self(theta'_{i-1})
       fast_->zero_grad();
-      s.self = SelfSupervisedObjective(*fast_, train_->Get(id), loss_config);
+      s.self = SelfSupervisedObjective(*fast_, Draw(id), loss_config);
       s.self.total.backward();
       if (config_.grad_clip > 0) torch::nn::utils::clip_grad_norm_(fast_params, config_.grad_clip);
       torch::NoGradGuard no_grad;
@@ -313,7 +335,7 @@ StepStats Trainer::MetaStep() {
       }
     }
     fast_->zero_grad();
-    const TrainingExample ex = train_->Get(outer_id);
+    const TrainingExample ex = Draw(outer_id);
     if (!ex.depth_gt.defined()) {
       throw InputError(ex.name, "meta-learning's outer example needs ground-truth depth");
     }
@@ -396,7 +418,13 @@ ValidationResult Trainer::Validate() {
   double sup = 0, self = 0;
   int64_t sup_count = 0, self_count = 0;
   for (size_t k = 0; k < count; ++k) {
-    const TrainingExample ex = val_->Get(k * n / count);
+    TrainingExample ex = val_->Get(k * n / count);
+    if (config_.range_jitter > 1) {  // the median widening of the training draws
+      const double f = std::sqrt(config_.range_jitter);
+      const bool outer = config_.per_sample_range;
+      WidenDepthRange(&ex, f, f, config_.depth_sampling_enum(), outer ? config_.depth_min : 0,
+                      outer ? config_.depth_max : 0);
+    }
     torch::NoGradGuard no_grad;
     ForwardOptions options;
     options.synthesize_views = true;

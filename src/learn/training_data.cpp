@@ -2,6 +2,7 @@
 
 #include <ATen/ATen.h>
 
+#include <algorithm>
 #include <sstream>
 
 #include "adaptive_mvs/common/error.h"
@@ -16,11 +17,60 @@ DatasetConfig DatasetConfigFor(const TrainConfig& config) {
   d.num_sources = config.num_sources;
   // With the data's own ranges the readers keep their own D (MVSNet: DEPTH_MIN + i * INTERVAL
   // for i < D would cut the range short for a smaller D); Get() resamples the full range.
-  d.num_depths = config.depth_min > 0 ? config.num_depths : 0;
+  // per_sample_range: the readers give each sample's own range too (clipped in Get()).
+  const bool fixed = config.depth_min > 0 && !config.per_sample_range;
+  d.num_depths = fixed ? config.num_depths : 0;
   d.depth_sampling = config.depth_sampling_enum();
-  d.depth_min = config.depth_min;
-  d.depth_max = config.depth_max;
+  d.depth_min = fixed ? config.depth_min : 0;
+  d.depth_max = fixed ? config.depth_max : 0;
   return d;
+}
+
+void WidenDepthRange(TrainingExample* example, double near_factor, double far_factor,
+                     DepthSampling sampling, double outer_min, double outer_max) {
+  torch::Tensor& values = example->input.depth_values;  // [B,D]
+  if (!values.defined() || (near_factor == 1 && far_factor == 1)) return;
+  const torch::Tensor cpu = values.to(torch::kCPU, torch::kDouble).contiguous();
+  const int64_t b = cpu.size(0), d = cpu.size(1);
+  std::vector<torch::Tensor> rows;
+  for (int64_t i = 0; i < b; ++i) {
+    double lo = cpu[i][0].item<double>() / near_factor;
+    double hi = cpu[i][d - 1].item<double>() * far_factor;
+    if (outer_max > 0) {
+      lo = std::max(lo, outer_min);
+      hi = std::min(hi, outer_max);
+    }
+    const std::vector<double> planes = SampleDepthHypotheses(lo, hi, static_cast<int>(d), sampling);
+    rows.push_back(torch::tensor(planes, torch::kDouble));
+  }
+  // A new tensor: the cached example's is shared.
+  values = torch::stack(rows).to(values.options());
+}
+
+void CropExample(TrainingExample* example, int x, int y, int width, int height) {
+  MvsInput& in = example->input;
+  const int64_t H = in.images.size(3), W = in.images.size(4);
+  if (x < 0 || y < 0 || x % 8 || y % 8 || width <= 0 || height <= 0 || width % 8 ||
+      height % 8 || x + width > W || y + height > H) {
+    throw std::invalid_argument("CropExample: window " + std::to_string(width) + "x" +
+                                std::to_string(height) + " at " + std::to_string(x) + "," +
+                                std::to_string(y) + " does not fit " + std::to_string(W) + "x" +
+                                std::to_string(H) + " on the 8-pixel lattice");
+  }
+  in.images = in.images.slice(3, y, y + height).slice(4, x, x + width);
+  torch::Tensor k = in.intrinsics.clone();
+  k.select(-2, 0).select(-1, 2).sub_(x);
+  k.select(-2, 1).select(-1, 2).sub_(y);
+  in.intrinsics = k;
+  auto crop_grid = [&](torch::Tensor& t, int stride) {  // [B,h,w]; pixel i on input pixel s i
+    if (t.defined()) {
+      t = t.slice(1, y / stride, (y + height) / stride).slice(2, x / stride, (x + width) / stride);
+    }
+  };
+  crop_grid(example->depth_gt, 4);
+  crop_grid(example->mask_gt, 4);
+  crop_grid(example->depth_gt_fine, 2);
+  crop_grid(example->mask_gt_fine, 2);
 }
 
 std::string ApplySourceOptions(const std::string& path, const std::string& spec,
@@ -116,7 +166,9 @@ TrainingData::TrainingData(const std::vector<std::string>& sources, const TrainC
       num_sources_(config.num_sources),
       num_depths_(config.num_depths),
       sampling_(config.depth_sampling_enum()),
-      fixed_range_(config.depth_min > 0),
+      fixed_range_(config.depth_min > 0 && !config.per_sample_range),
+      outer_min_(config.per_sample_range ? config.depth_min : 0),
+      outer_max_(config.per_sample_range ? config.depth_max : 0),
       cache_(config.cache_samples),
       device_(device) {
   if (sources.empty()) throw InputError("training data", "no dataset given");
@@ -161,6 +213,19 @@ TrainingExample TrainingData::Get(size_t i) {
     sample = ResizeSample(sample, width_, height_);
   } else {
     sample = MakeNetworkCompatible(sample);
+  }
+  if (outer_max_ > 0) {  // per_sample_range: the sample's own range inside the outer one
+    const double lo = std::clamp(sample.depth_min, outer_min_, outer_max_);
+    const double hi = std::clamp(sample.depth_max, outer_min_, outer_max_);
+    if (!(hi > lo * 1.001)) {
+      throw InputError(e.name, "its depth range " + std::to_string(sample.depth_min) + ".." +
+                                   std::to_string(sample.depth_max) +
+                                   " m lies outside depth_min..depth_max " +
+                                   std::to_string(outer_min_) + ".." + std::to_string(outer_max_) +
+                                   " m; widen them or leave this scene out");
+    }
+    sample.depth_min = lo;
+    sample.depth_max = hi;
   }
   if (!fixed_range_ || static_cast<int>(sample.depth_hypotheses.size()) != num_depths_) {
     sample.depth_hypotheses =

@@ -12,6 +12,7 @@
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/data/synthetic_export.h"
 #include "adaptive_mvs/learn/train_config.h"
+#include "adaptive_mvs/learn/training_data.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -100,6 +101,104 @@ TEST_F(TrainerTest, FewSupervisedStepsReduceDepthErrorMarkedly) {
                         "train_state.pt", "summary.json", "config.yaml"}) {
     EXPECT_TRUE(fs::exists(fs::path(RunDir()) / f)) << f;
   }
+}
+
+// Crops keep the geometry: the window's pixels, the intrinsics moved with it, the ground truth
+// of both grids on the same pixels.
+TEST_F(TrainerTest, CropExampleKeepsImagesIntrinsicsAndGroundTruthAligned) {
+  TrainConfig c = SmallConfig(TrainMode::kSupervised);
+  TrainingData data({*scan_}, c, torch::kCPU);
+  const TrainingExample full = data.Get(0);
+  ASSERT_TRUE(full.depth_gt.defined());
+  TrainingExample crop = data.Get(0);
+  CropExample(&crop, 16, 8, 64, 32);
+  ASSERT_EQ(crop.input.images.size(3), 32);
+  ASSERT_EQ(crop.input.images.size(4), 64);
+  EXPECT_TRUE(torch::equal(crop.input.images,
+                           full.input.images.slice(3, 8, 40).slice(4, 16, 80)));
+  const torch::Tensor dk = full.input.intrinsics - crop.input.intrinsics;  // [1,V,3,3]
+  EXPECT_TRUE(torch::allclose(dk.select(-1, 2).select(-1, 0), torch::full_like(dk.select(-1, 2).select(-1, 0), 16.0)));
+  EXPECT_TRUE(torch::allclose(dk.select(-1, 2).select(-1, 1), torch::full_like(dk.select(-1, 2).select(-1, 1), 8.0)));
+  EXPECT_EQ(dk.select(-1, 0).abs().max().item<double>(), 0.0);
+  // The cached example is untouched.
+  EXPECT_TRUE(torch::equal(data.Get(0).input.intrinsics, full.input.intrinsics));
+  ASSERT_EQ(crop.depth_gt.size(1), 8);
+  ASSERT_EQ(crop.depth_gt.size(2), 16);
+  EXPECT_TRUE(torch::equal(crop.depth_gt, full.depth_gt.slice(1, 2, 10).slice(2, 4, 20)));
+  EXPECT_TRUE(torch::equal(crop.mask_gt, full.mask_gt.slice(1, 2, 10).slice(2, 4, 20)));
+  EXPECT_TRUE(torch::equal(crop.depth_gt_fine, full.depth_gt_fine.slice(1, 4, 20).slice(2, 8, 40)));
+  TrainingExample off = data.Get(0);
+  EXPECT_THROW(CropExample(&off, 4, 0, 64, 32), std::invalid_argument);   // off the lattice
+  EXPECT_THROW(CropExample(&off, 40, 0, 64, 32), std::invalid_argument);  // past the edge
+}
+
+TEST_F(TrainerTest, WidenDepthRangeWidensBothEndsInsideTheOuterRange) {
+  TrainConfig c = SmallConfig(TrainMode::kSupervised);
+  TrainingData data({*scan_}, c, torch::kCPU);
+  TrainingExample ex = data.Get(1);
+  const int64_t d = ex.input.depth_values.size(1);
+  const double lo = ex.input.depth_values[0][0].item<double>();
+  const double hi = ex.input.depth_values[0][d - 1].item<double>();
+  WidenDepthRange(&ex, 2.0, 1.5, DepthSampling::kUniformDepth);
+  ASSERT_EQ(ex.input.depth_values.size(1), d);
+  EXPECT_NEAR(ex.input.depth_values[0][0].item<double>(), lo / 2, 1e-5);
+  EXPECT_NEAR(ex.input.depth_values[0][d - 1].item<double>(), hi * 1.5, 1e-5);
+  const torch::Tensor steps = ex.input.depth_values.diff(1, 1);
+  EXPECT_GT(steps.min().item<double>(), 0);
+  EXPECT_NEAR(steps.max().item<double>(), steps.min().item<double>(), 1e-4);  // still uniform
+  EXPECT_NEAR(data.Get(1).input.depth_values[0][0].item<double>(), lo, 1e-6);  // cache intact
+  TrainingExample clipped = data.Get(1);
+  WidenDepthRange(&clipped, 10.0, 10.0, DepthSampling::kUniformInverseDepth, 0.8 * lo, 1.1 * hi);
+  EXPECT_NEAR(clipped.input.depth_values[0][0].item<double>(), 0.8 * lo, 1e-5);
+  EXPECT_NEAR(clipped.input.depth_values[0][d - 1].item<double>(), 1.1 * hi, 1e-4);
+}
+
+// per_sample_range: each sample keeps its own range, clipped to depth_min..depth_max.
+TEST_F(TrainerTest, PerSampleRangeKeepsTheDataRangeInsideTheOuterOne) {
+  TrainConfig data_range = SmallConfig(TrainMode::kSupervised);
+  TrainingData own({*scan_}, data_range, torch::kCPU);
+  const torch::Tensor v = own.Get(2).input.depth_values;
+  const double lo = v[0][0].item<double>(), hi = v[0][v.size(1) - 1].item<double>();
+  TrainConfig c = data_range;
+  c.per_sample_range = true;
+  c.depth_min = 0.1;
+  c.depth_max = 0.5 * (lo + hi);  // cuts the far end
+  c.Validate();
+  TrainingData clipped({*scan_}, c, torch::kCPU);
+  const torch::Tensor w = clipped.Get(2).input.depth_values;
+  EXPECT_NEAR(w[0][0].item<double>(), lo, 1e-5);
+  EXPECT_NEAR(w[0][w.size(1) - 1].item<double>(), c.depth_max, 1e-5);
+  TrainConfig fixed = c;
+  fixed.per_sample_range = false;  // the same numbers as a fixed range
+  TrainingData all({*scan_}, fixed, torch::kCPU);
+  EXPECT_NEAR(all.Get(2).input.depth_values[0][0].item<double>(), 0.1, 1e-6);
+  TrainConfig bad = data_range;
+  bad.per_sample_range = true;  // no outer range given
+  EXPECT_THROW(bad.Validate(), InputError);
+  bad = data_range;
+  bad.range_jitter = 0.5;
+  EXPECT_THROW(bad.Validate(), InputError);
+  bad = data_range;
+  bad.crop_width = 128;  // wider than the 96x64 images
+  bad.crop_height = 32;
+  EXPECT_THROW(bad.Validate(), InputError);
+}
+
+// Random crops and widened ranges still train: the whole-image validation error falls.
+TEST_F(TrainerTest, CroppedJitteredStepsStillTrain) {
+  TrainConfig c = SmallConfig(TrainMode::kSupervised);
+  c.iterations = 60;
+  c.lr = 2e-3;
+  c.crop_width = 64;
+  c.crop_height = 32;
+  c.range_jitter = 1.5;
+  TrainingData data({*scan_}, c, torch::kCPU);
+  Trainer trainer(c, FreshModel(c), &data, &data, RunDir(), "test");
+  const ValidationResult before = trainer.Validate();
+  const ValidationResult after = trainer.Run();
+  std::printf("64x32 crops, range jitter 1.5, 60 steps: AbsRel %.4f -> %.4f\n", before.abs_rel,
+              after.abs_rel);
+  EXPECT_LT(after.abs_rel, 0.75 * before.abs_rel);
 }
 
 // The refinement trains with the rest: L_sup on both grids; validation on the refined depth,

@@ -64,8 +64,24 @@ struct TrainConfig {
   std::string depth_sampling = "inverse_depth";  // uniform_depth | inverse_depth
   double depth_min = 0;  // both > 0: this range for every sample; else the data's own
   double depth_max = 0;
+  // With depth_min/depth_max set: each sample keeps its own range (the data's, clipped to
+  // depth_min..depth_max), and the checkpoint records depth_min..depth_max as the outer range
+  // that scene-fitted inference starts from (pipeline/depth_range.h). All D planes span the
+  // sample's range, as they span a fitted range at inference (depth_range_planes: all).
+  bool per_sample_range = false;
+  // Training examples: each end of a sample's range is widened by its own random factor,
+  // log-uniform in 1..range_jitter (depth_min / f1, depth_max * f2, inside the outer range when
+  // there is one), so that the network meets ranges as loose as a scene fit's, not only the
+  // ground truth's. Validation widens both ends by sqrt(range_jitter). 1 = off.
+  double range_jitter = 1.0;
   int width = 320;  // every sample resized to this (multiples of 32); 0 = the data's size
   int height = 256;
+  // Training examples: a random crop of this size (multiples of 32, at most width x height;
+  // 0 = the whole image), the same window in every view, offsets on the 8-pixel lattice so the
+  // depth grids stay aligned. The pixels keep the scale of the whole image (the intrinsics
+  // move with the window), at a fraction of the cost of a pass. Validation uses whole images.
+  int crop_width = 0;
+  int crop_height = 0;
   bool cache_samples = true;  // keep prepared tensors in memory (small datasets)
 
   // Bookkeeping.

@@ -97,6 +97,8 @@ class Trainer {
   void SetLearningRate(double lr);
   void ApplyTrainMode(AdaptiveMvsNetImpl& model) const;
   size_t Uniform(size_t n);
+  // Training example i, its depth range widened at random when range_jitter > 1.
+  TrainingExample Draw(size_t i);
   void AppendTrainLog(const StepStats& s) const;
   void AppendValLog(const ValidationResult& v) const;
   void WriteSummary(const ValidationResult& first, const ValidationResult& last,

@@ -63,6 +63,7 @@ class TrainingData {
   int width_, height_, num_sources_, num_depths_;
   DepthSampling sampling_;
   bool fixed_range_;
+  double outer_min_, outer_max_;  // per_sample_range: each sample's range is clipped to these
   // Prepared samples are kept until they fill this much memory; the rest are loaded each time.
   static constexpr size_t kMaxCacheBytes = size_t{4} << 30;
   size_t cached_bytes_ = 0;
@@ -71,6 +72,17 @@ class TrainingData {
   std::mutex mutex_;
   std::map<size_t, TrainingExample> cached_;
 };
+
+// Widens the hypotheses of every batch element to [first / near_factor, last * far_factor]
+// (inside outer_min..outer_max when outer_max > 0), resampled in `sampling` with the same D.
+// Replaces example->input.depth_values (cached examples share theirs).
+void WidenDepthRange(TrainingExample* example, double near_factor, double far_factor,
+                     DepthSampling sampling, double outer_min = 0, double outer_max = 0);
+
+// Crops every view of the example to the window [x, x + width) x [y, y + height) of its
+// images (x, y multiples of 8), the intrinsics shifted with it, the ground truth on both
+// depth grids cropped to match. Throws std::invalid_argument for a window outside the images.
+void CropExample(TrainingExample* example, int x, int y, int width, int height);
 
 // Reader options appended to a dataset path after commas, e.g.
 // "/data/redkitchen,first_frame=0,last_frame=599,color_intrinsics=525/525/320/240": applies them
