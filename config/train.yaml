@@ -28,8 +28,12 @@ num_depths: 64  # depth hypotheses (D, multiple of 8)
 depth_sampling: inverse_depth  # uniform_depth | inverse_depth
 depth_min: 0  # fixed depth range start (0: the data's)
 depth_max: 0  # fixed depth range end (0: the data's)
+per_sample_range: false  # each sample's own range inside depth_min..depth_max (recorded as the outer range)
+range_jitter: 1  # widen each end of a training sample's range by a random factor in 1..this (1: off)
 width: 320  # training image width (multiple of 32; 0: data's)
 height: 256  # training image height (multiple of 32; 0: data's)
+crop_width: 0  # training examples: random crop width (multiple of 32; 0: whole image)
+crop_height: 0  # training examples: random crop height
 cache_samples: true  # keep prepared samples in memory
 val_every: 200  # steps between validations
 val_samples: 32  # validation samples (0: all)
