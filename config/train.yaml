@@ -22,6 +22,7 @@ gamma_photo: 5  # L_self: photometric L1 weight
 gamma_ssim: 1  # L_self: SSIM weight
 gamma_smooth: 0.01  # L_self: smoothness weight
 gamma_mask: 0.5  # L_self: -log(C_tau) regulariser weight
+sup_loss: l1  # supervised loss: l1 (depth units) | relative_l1 (|D - D_gt| / D_gt)
 refine: false  # half-resolution depth refinement (added to --init weights without one; kept in weights that have one)
 num_sources: 2  # source views per sample (N)
 num_depths: 64  # depth hypotheses (D, multiple of 8)

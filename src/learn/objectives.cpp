@@ -20,29 +20,31 @@ SelfSupervisedLossConfig SelfLossConfigFor(const TrainConfig& config) {
   return c;
 }
 
-torch::Tensor SupervisedLoss(const MvsOutput& out, const TrainingExample& example) {
+torch::Tensor SupervisedLoss(const MvsOutput& out, const TrainingExample& example,
+                             bool relative) {
   TORCH_CHECK(example.depth_gt.defined(), "SupervisedLoss: the example has no ground truth");
-  torch::Tensor loss = SupervisedL1(out.depth, example.depth_gt, example.mask_gt);
+  torch::Tensor loss = SupervisedL1(out.depth, example.depth_gt, example.mask_gt, relative);
   if (out.refined()) {
     if (example.depth_gt_fine.defined()) {
-      loss = loss + SupervisedL1(out.depth_refined, example.depth_gt_fine, example.mask_gt_fine);
+      loss = loss + SupervisedL1(out.depth_refined, example.depth_gt_fine, example.mask_gt_fine,
+                                 relative);
     } else {
       const torch::Tensor on_coarse = out.depth_refined.slice(1, 0, c10::nullopt, 2)
                                           .slice(2, 0, c10::nullopt, 2);  // [B,h,w]
-      loss = loss + SupervisedL1(on_coarse, example.depth_gt, example.mask_gt);
+      loss = loss + SupervisedL1(on_coarse, example.depth_gt, example.mask_gt, relative);
     }
   }
   return loss;
 }
 
 torch::Tensor SupervisedObjective(AdaptiveMvsNetImpl& model, const TrainingExample& example,
-                                  MvsOutput* output) {
+                                  MvsOutput* output, bool relative) {
   if (!example.depth_gt.defined()) {
     throw InputError(example.name, "supervised training needs ground-truth depth, and this "
                                    "sample has none (use mode self, or data with depth)");
   }
   MvsOutput out = model.forward(example.input);
-  const torch::Tensor loss = SupervisedLoss(out, example);
+  const torch::Tensor loss = SupervisedLoss(out, example, relative);
   if (!torch::isfinite(loss).item<bool>()) {
     throw NonFiniteLossError(example.name + ": supervised loss is NaN or Inf (check the depth "
                                             "range and ground truth, or lower the rate)");

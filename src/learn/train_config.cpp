@@ -87,6 +87,8 @@ void TrainConfig::Validate() const {
   Require((depth_min == 0 && depth_max == 0) || (depth_min > 0 && depth_max > depth_min),
           "depth_min/depth_max",
           "give both with 0 < depth_min < depth_max, or neither (the data's own ranges)");
+  Require(sup_loss == "l1" || sup_loss == "relative_l1", "sup_loss",
+          "must be l1 or relative_l1, not '" + sup_loss + "'");
   Require(!per_sample_range || depth_min > 0, "per_sample_range",
           "needs depth_min/depth_max: the outer range the checkpoint records");
   Require(std::isfinite(range_jitter) && range_jitter >= 1 && range_jitter <= 100, "range_jitter",
@@ -146,6 +148,8 @@ const std::vector<TrainConfigField>& TrainConfigFields() {
     f.push_back(Field("gamma_ssim", "L_self: SSIM weight", &C::gamma_ssim));
     f.push_back(Field("gamma_smooth", "L_self: smoothness weight", &C::gamma_smooth));
     f.push_back(Field("gamma_mask", "L_self: -log(C_tau) regulariser weight", &C::gamma_mask));
+    f.push_back(Field("sup_loss", "supervised loss: l1 (depth units) | relative_l1 "
+                                  "(|D - D_gt| / D_gt)", &C::sup_loss));
     f.push_back(Field("refine", "half-resolution depth refinement (added to --init weights "
                                 "without one; kept in weights that have one)", &C::refine));
     f.push_back(Field("num_sources", "source views per sample (N)", &C::num_sources));

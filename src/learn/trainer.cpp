@@ -274,7 +274,7 @@ StepStats Trainer::SupervisedOrSelfStep() {
       const TrainingExample ex = StackExamples(batch);
       torch::Tensor loss;
       if (config_.mode == TrainMode::kSupervised) {
-        loss = SupervisedObjective(*model_, ex);
+        loss = SupervisedObjective(*model_, ex, nullptr, config_.relative_sup_loss());
         s.sup = loss.item<double>();
       } else {
         s.self = SelfSupervisedObjective(*model_, ex, loss_config);
@@ -340,13 +340,14 @@ StepStats Trainer::MetaStep() {
       throw InputError(ex.name, "meta-learning's outer example needs ground-truth depth");
     }
     if (tau_params.empty()) {
-      const torch::Tensor sup = SupervisedObjective(*fast_, ex);
+      const torch::Tensor sup =
+          SupervisedObjective(*fast_, ex, nullptr, config_.relative_sup_loss());
       s.sup = sup.item<double>();
       sup.backward();
     } else {
       MvsOutput out;
       const LossTerms self = SelfSupervisedObjective(*fast_, ex, loss_config, &out);
-      const torch::Tensor sup = SupervisedLoss(out, ex);
+      const torch::Tensor sup = SupervisedLoss(out, ex, config_.relative_sup_loss());
       if (!torch::isfinite(sup).item<bool>()) throw NonFiniteLossError(ex.name + ": L_sup non-finite");
       s.sup = sup.item<double>();
       // Depth weights from L_sup (tau gets none from it), tau from L_self.
@@ -441,7 +442,7 @@ ValidationResult Trainer::Validate() {
       } else {
         acc.Add(out.depth, ex.depth_gt, ex.mask_gt);
       }
-      const double l = SupervisedLoss(out, ex).item<double>();
+      const double l = SupervisedLoss(out, ex, config_.relative_sup_loss()).item<double>();
       if (std::isfinite(l)) {
         sup += l;
         ++sup_count;

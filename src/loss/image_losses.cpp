@@ -47,12 +47,14 @@ at::Tensor EdgeAwareSmoothness(const at::Tensor& depth_in, const at::Tensor& ima
 }
 
 at::Tensor SupervisedL1(const at::Tensor& depth, const at::Tensor& depth_gt,
-                        const at::Tensor& mask) {
+                        const at::Tensor& mask, bool relative) {
   TORCH_CHECK(depth.sizes() == depth_gt.sizes() && depth.sizes() == mask.sizes(),
               "depth, ground truth and mask must have the same size, got ", depth.sizes(), ", ",
               depth_gt.sizes(), ", ", mask.sizes());
   const at::Tensor m = mask.to(depth.scalar_type());
-  return ((depth - depth_gt).abs() * m).sum() / SafeCount(m.sum());
+  at::Tensor err = (depth - depth_gt).abs();
+  if (relative) err = err / depth_gt.clamp_min(1e-6);
+  return (err * m).sum() / SafeCount(m.sum());
 }
 
 }  // namespace adaptive_mvs

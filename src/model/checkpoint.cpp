@@ -101,6 +101,10 @@ CheckpointInfo ReadInfo(torch::serialize::InputArchive& a, const std::string& pa
   c10::IValue refine;  // absent in checkpoints written before the refinement existed
   info.config.refine = a.try_read(std::string(kMetaPrefix) + "refine", refine) &&
                        refine.isInt() && refine.toInt() != 0;
+  c10::IValue per_sample;  // absent in checkpoints trained at one fixed range
+  info.config.per_sample_range = a.try_read(std::string(kMetaPrefix) + "per_sample_range",
+                                            per_sample) &&
+                                 per_sample.isInt() && per_sample.toInt() != 0;
   c10::IValue d;
   if (a.try_read(std::string(kMetaPrefix) + "description", d) && d.isString()) {
     info.description = d.toStringRef();
@@ -136,6 +140,7 @@ void SaveCheckpoint(const std::string& path, AdaptiveMvsNetImpl& model,
   meta("input_height", static_cast<int64_t>(info.config.input_height));
   meta("confidence_hidden_channels", static_cast<int64_t>(info.config.confidence_hidden_channels));
   meta("refine", static_cast<int64_t>(refine ? 1 : 0));
+  if (info.config.per_sample_range) meta("per_sample_range", int64_t{1});
   meta("step", info.step);
   meta("description", info.description);
   for (const auto& [name, tensor] : NamedTensors(model)) {

@@ -45,17 +45,22 @@ void DepthRangeConfig::Validate() const {
   Require(min_coverage >= 0 && min_coverage <= 1, "depth_range_min_coverage", "must be in [0, 1]");
   Require(saturated_fraction > 0 && saturated_fraction <= 1, "depth_range_saturated_fraction",
           "must be in (0, 1]");
-  Require(planes == "spacing" || planes == "all", "depth_range_planes",
-          "must be spacing or all, not '" + planes + "'");
+  Require(planes == "auto" || planes == "spacing" || planes == "all", "depth_range_planes",
+          "must be auto, spacing or all, not '" + planes + "'");
   Require(min_planes >= 8 && min_planes % 8 == 0, "depth_range_min_planes",
           "must be a multiple of 8 (the network needs D divisible by 8), >= 8");
+}
+
+std::string ResolvePlanes(const std::string& planes, bool per_sample_range) {
+  if (planes != "auto") return planes;
+  return per_sample_range ? "all" : "spacing";
 }
 
 std::vector<double> FittedHypotheses(double depth_min, double depth_max,
                                      const std::vector<double>& outer, DepthSampling sampling,
                                      const DepthRangeConfig& c) {
   const int d_outer = static_cast<int>(outer.size());
-  if (c.planes == "all" || d_outer < 2) {
+  if (c.planes == "all" || d_outer < 2) {  // auto: resolved by the caller, else spacing
     return SampleDepthHypotheses(depth_min, depth_max, std::max(2, d_outer), sampling);
   }
   // s increases with depth and is uniform in the sampling: depth, or -1 / depth.

@@ -111,6 +111,7 @@ class MappingPipeline::Impl {
     model_->eval();
     for (auto& p : model_->parameters(true)) p.set_requires_grad(false);
     const MvsNetConfig& mc = info_.config;
+    config_.depth_range.planes = ResolvePlanes(config_.depth_range.planes, mc.per_sample_range);
     const int d = config_.num_depths > 0 ? config_.num_depths : mc.num_depths;
     const DepthSampling sampling = config_.depth_sampling.empty()
                                        ? mc.depth_sampling
@@ -408,6 +409,20 @@ class MappingPipeline::Impl {
     stats_.last_depth_range_source = range.source;
   }
 
+  // What every output of the window's reference carries, on the grid of `stride` input pixels.
+  void SetKeyframeFields(const Job& job, int stride, KeyframeOutput* o) const {
+    const KeyframeEntry& ref = *job.reference;
+    o->keyframe_id = ref.id;
+    o->stamp = ref.stamp;
+    o->frame_id = ref.frame_id;
+    o->T_world_cam = ref.T_world_cam;
+    o->image = ref.image;
+    o->camera = ref.camera.ScaledForStride(stride);
+    if (!ref.depth_gt.empty()) o->depth_gt = SampleOnGrid(ref.depth_gt, 4 / stride);
+    o->weights_version = weights_version_;
+    for (const auto& n : job.neighbours) o->neighbour_ids.push_back(n->id);
+  }
+
   // A window without parallax: published with no valid depth and counted, with the reason.
   // It gives no depth to the map, to later windows' ranges and consistency tests, or to the
   // adapter (its photometric loss would not constrain depth either); the keyframe itself stays
@@ -419,15 +434,9 @@ class MappingPipeline::Impl {
     const int stride =
         OutputStride(config_.output.upsample_factor, model_->config().refine ? 2 : 4);
     KeyframeOutput o;
-    o.keyframe_id = ref.id;
-    o.stamp = ref.stamp;
-    o.frame_id = ref.frame_id;
-    o.T_world_cam = ref.T_world_cam;
-    o.image = ref.image;
-    o.camera = ref.camera.ScaledForStride(stride);
+    SetKeyframeFields(job, stride, &o);
     o.depth = cv::Mat::zeros(ref.image.rows / stride, ref.image.cols / stride, CV_32FC1);
     o.confidence = cv::Mat::zeros(o.depth.size(), CV_32FC1);
-    if (!ref.depth_gt.empty()) o.depth_gt = SampleOnGrid(ref.depth_gt, 4 / stride);
     SetRangeFields(range, parallax.median_deg, scene_depth, &o);
     std::ostringstream why;
     why.precision(2);
@@ -435,8 +444,6 @@ class MappingPipeline::Impl {
         << " deg at " << scene_depth << " m (min_parallax_deg " << config_.windows.min_parallax_deg
         << "; " << std::lround(100 * (1 - parallax.seen_fraction)) << " % seen by no neighbour)";
     o.withheld = why.str();
-    o.weights_version = weights_version_;
-    for (const auto& n : job.neighbours) o.neighbour_ids.push_back(n->id);
     OutputCallback cb;
     {
       std::lock_guard<std::mutex> lock(mutex_);
@@ -531,20 +538,12 @@ class MappingPipeline::Impl {
     const PipelineOutputConfig& oc = config_.output;
     const int stride = OutputStride(oc.upsample_factor, net_stride);  // of what is published
     const int f = net_stride / stride;  // the upsampling of the network's map
-    o.keyframe_id = ref.id;
-    o.stamp = ref.stamp;
-    o.frame_id = ref.frame_id;
-    o.T_world_cam = ref.T_world_cam;
-    o.image = ref.image;
-    o.camera = ref.camera.ScaledForStride(stride);
+    SetKeyframeFields(job, stride, &o);
     o.depth = f == 1 ? depth_low.clone()
               : oc.upsample == "guided" ? UpsampleGuided(depth_low, ref.image, f)
                                         : UpsampleBilinear(depth_low, f);
     o.confidence = UpsampleBilinear(conf_low, f);
-    if (!ref.depth_gt.empty()) o.depth_gt = SampleOnGrid(ref.depth_gt, 4 / stride);
     SetRangeFields(range, parallax, scene_depth, &o);
-    o.weights_version = weights_version_;
-    for (const auto& n : job.neighbours) o.neighbour_ids.push_back(n->id);
     const cv::Mat colors = SampleOnGrid(ref.image, 4 / stride);
     for (int y = 0; y < o.depth.rows; ++y) {
       for (int x = 0; x < o.depth.cols; ++x) {

@@ -179,8 +179,10 @@ const std::vector<ConfigField<MappingPipelineConfig>>& MappingPipelineConfigFiel
     f.push_back(Nested("depth_range_saturated_fraction", "scene range: history at an end of its "
                                                          "planes beyond this opens that end",
                        &C::depth_range, &R::saturated_fraction));
-    f.push_back(Nested("depth_range_planes", "scene range: spacing (the checkpoint's plane "
-                                             "spacing, fewer planes) | all (D planes over it)",
+    f.push_back(Nested("depth_range_planes", "scene range: auto (all for weights trained "
+                                             "per sample, else spacing) | spacing (the "
+                                             "checkpoint's plane spacing, fewer planes) | all "
+                                             "(D planes over it)",
                        &C::depth_range, &R::planes));
     f.push_back(Nested("depth_range_min_planes", "scene range, spacing: planes at least "
                                                  "(multiple of 8)", &C::depth_range,

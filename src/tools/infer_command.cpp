@@ -103,6 +103,7 @@ void Run(InferOptions& o) {
   // fits a second pass to what the first predicted.
   const std::string range_mode = ResolveDepthRange(o, network);
   DepthRangeConfig range_config;
+  range_config.planes = ResolvePlanes(range_config.planes, info.config.per_sample_range);
   if (range_mode != "dataset") {
     DatasetConfig& dc = o.dataset.config;
     if (!dc.has_depth_range()) {

@@ -116,13 +116,18 @@ void Run(TrainArgs& a) {
     };
     if (untouched("num_depths")) config.num_depths = c.num_depths;
     if (untouched("depth_sampling")) config.depth_sampling = ToString(c.depth_sampling);
-    if (untouched("depth_min") && untouched("depth_max")) {
+    const bool range_untouched = untouched("depth_min") && untouched("depth_max");
+    if (range_untouched) {
       config.depth_min = c.depth_min;
       config.depth_max = c.depth_max;
     }
     if (untouched("width") && untouched("height")) {
       config.width = c.input_width;
       config.height = c.input_height;
+    }
+    // Weights trained on each sample's own range keep training so (their range is the outer one).
+    if (untouched("per_sample_range") && range_untouched) {
+      config.per_sample_range = c.per_sample_range;
     }
     config.refine = config.refine || c.refine;  // refined weights stay refined
     config.Validate();
@@ -136,6 +141,7 @@ void Run(TrainArgs& a) {
   net.input_width = config.width > 0 ? config.width : net.input_width;
   net.input_height = config.height > 0 ? config.height : net.input_height;
   net.refine = config.refine;
+  net.per_sample_range = config.per_sample_range;
   torch::manual_seed(config.seed);
   AdaptiveMvsNet model(net);
   std::string description = a.description;

@@ -13,6 +13,7 @@
 #include "adaptive_mvs/data/synthetic_export.h"
 #include "adaptive_mvs/learn/train_config.h"
 #include "adaptive_mvs/learn/training_data.h"
+#include "adaptive_mvs/loss/image_losses.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -367,6 +368,21 @@ TEST_F(TrainerTest, ResumeRefusesAnotherMode) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("'sup' run"), std::string::npos) << e.what();
   }
+}
+
+TEST(SupervisedL1Test, RelativeWeighsNearAndFarAlike) {
+  // Two pixels 10 % off, at 1 m and at 20 m, and a masked one.
+  const torch::Tensor gt = torch::tensor({1.0f, 20.0f, 5.0f}).view({1, 1, 3});
+  const torch::Tensor d = torch::tensor({1.1f, 18.0f, 0.0f}).view({1, 1, 3});
+  const torch::Tensor mask = torch::tensor({true, true, false}).view({1, 1, 3});
+  EXPECT_NEAR(SupervisedL1(d, gt, mask).item<double>(), (0.1 + 2.0) / 2, 1e-5);
+  EXPECT_NEAR(SupervisedL1(d, gt, mask, true).item<double>(), 0.1, 1e-5);
+  TrainConfig c;
+  EXPECT_FALSE(c.relative_sup_loss());
+  c.sup_loss = "relative_l1";
+  EXPECT_TRUE(c.relative_sup_loss());
+  c.sup_loss = "l2";
+  EXPECT_THROW(c.Validate(), InputError);
 }
 
 TEST(TrainConfigTest, YamlRoundTripAndErrors) {

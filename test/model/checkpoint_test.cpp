@@ -52,6 +52,11 @@ TEST_F(CheckpointTest, RoundTripIsBitExactAndKeepsInfo) {
   EXPECT_EQ(read.config.input_width, 320);
   EXPECT_EQ(read.step, 1234);
   EXPECT_EQ(read.description, "test weights");
+  EXPECT_FALSE(read.config.per_sample_range);  // no entry: trained at one fixed range
+  info.config.per_sample_range = true;
+  SaveCheckpoint(Path("p.pt"), *net, info);
+  EXPECT_TRUE(ReadCheckpointInfo(Path("p.pt")).config.per_sample_range);
+  fs::remove(Path("p.pt"));
   const auto a = NamedTensors(*net), b = NamedTensors(*loaded);
   ASSERT_EQ(a.size(), b.size());
   for (const auto& [name, t] : a) {

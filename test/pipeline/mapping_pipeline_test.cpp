@@ -219,6 +219,12 @@ TEST(DepthRangeTest, FittedRangeKeepsTheCheckpointsPlaneSpacingOrTakesAllPlanes)
   EXPECT_NEAR(h.back(), 3.0, 1e-9);
   c.planes = "some";
   EXPECT_THROW(c.Validate(), InputError);
+  // auto (the default): all planes for weights trained on each sample's own range.
+  EXPECT_EQ(DepthRangeConfig().planes, "auto");
+  EXPECT_EQ(ResolvePlanes("auto", true), "all");
+  EXPECT_EQ(ResolvePlanes("auto", false), "spacing");
+  EXPECT_EQ(ResolvePlanes("spacing", true), "spacing");
+  EXPECT_EQ(ResolvePlanes("all", false), "all");
 }
 
 TEST(DepthRangeTest, HistoryIsWarpedIntoTheReferenceAndMustCoverIt) {
@@ -706,6 +712,35 @@ TEST_F(PipelineRunTest, SceneRangeFitsTheRoomAndWidensAfterAJump) {
   EXPECT_GE(s.ranges_wide, 2);
   EXPECT_GE(s.ranges_fitted, static_cast<int64_t>(outputs.size()) - 4);
   EXPECT_EQ(s.ranges_fitted + s.ranges_wide, s.inferences);
+}
+
+// Weights trained on each sample's own range get all D planes over every fitted range, the
+// checkpoint's range only for the first, wide pass.
+TEST_F(PipelineRunTest, PerSampleRangeWeightsSpreadAllPlanesOverTheFittedRange) {
+  CheckpointInfo info;
+  AdaptiveMvsNet net = LoadCheckpoint(test::DefaultModelFile(), torch::kCPU, &info);
+  info.config.per_sample_range = true;
+  const fs::path weights =
+      fs::temp_directory_path() / ("amvs_per_sample_" + std::to_string(::getpid()) + ".pt");
+  SaveCheckpoint(weights.string(), *net, info);
+  MappingPipelineConfig c = Config();
+  c.model_path = weights.string();
+  c.adaptation.enabled = false;
+  c.windows.min_parallax_deg = 0;
+  PipelineStats s;
+  const std::vector<KeyframeOutput> outputs =
+      RunFrames(c, std::vector<Frame>(frames_->begin(), frames_->begin() + 8), &s);
+  fs::remove(weights);
+  ASSERT_GE(outputs.size(), 4u);
+  int fitted = 0;
+  for (const auto& o : outputs) {
+    ASSERT_EQ(o.depth_hypotheses.size(), 64u) << o.depth_range_source;
+    if (o.depth_range_source != "scene") continue;
+    ++fitted;
+    EXPECT_LT(1 / o.depth_min - 1 / o.depth_max, 0.5 * (1 / 0.3 - 1 / 20.0));  // narrower
+    EXPECT_DOUBLE_EQ(o.depth_hypotheses.front(), o.depth_min);
+  }
+  EXPECT_GE(fitted, 2);
 }
 
 TEST_F(PipelineRunTest, ExplicitAndCheckpointRangesAreHonoured) {

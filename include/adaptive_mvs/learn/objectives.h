@@ -19,13 +19,15 @@ SelfSupervisedLossConfig SelfLossConfigFor(const TrainConfig& config);
 // L_sup = mean |D - D_gt| over valid ground truth; with the refinement, plus the same of the
 // refined depth against the ground truth on its half-resolution grid (MVSNet's loss0 + loss1).
 // An example without the fine ground truth scores the refined depth on the coarse grid's pixels
-// (its even pixels, which sit on them). `example` must have depth_gt.
-torch::Tensor SupervisedLoss(const MvsOutput& output, const TrainingExample& example);
+// (its even pixels, which sit on them). `example` must have depth_gt. relative: each term
+// |D - D_gt| / D_gt instead (TrainConfig::sup_loss relative_l1).
+torch::Tensor SupervisedLoss(const MvsOutput& output, const TrainingExample& example,
+                             bool relative = false);
 
 // SupervisedLoss of a forward pass without view synthesis.
 // Throws InputError if the example has no ground truth, NonFiniteLossError for NaN/Inf.
 torch::Tensor SupervisedObjective(AdaptiveMvsNetImpl& model, const TrainingExample& example,
-                                  MvsOutput* output = nullptr);
+                                  MvsOutput* output = nullptr, bool relative = false);
 
 // L_self of DESIGN.md section 1 (plus the mask regulariser) on a forward pass with views
 // synthesised.

@@ -53,6 +53,12 @@ struct TrainConfig {
   double gamma_smooth = 0.01;
   double gamma_mask = 0.5;  // -log(C_tau) regulariser, keeps the mask from collapsing to 0
 
+  // Supervised loss: l1 (MVSNet's, in depth units: far scenes weigh the most) | relative_l1
+  // (|D - D_gt| / D_gt, scale-free like AbsRel: for data whose depth spans 0.3 m to tens of
+  // metres). Used by sup, by meta's outer step and by the L_sup of validation.
+  std::string sup_loss = "l1";
+  bool relative_sup_loss() const { return sup_loss == "relative_l1"; }
+
   // Model: the half-resolution depth refinement (model/refine_net.h), trained with the rest.
   // With --init weights that lack it, a fresh one is added (zero-initialised: it starts as the
   // upsampled coarse depth); weights that have it keep it whatever this says.

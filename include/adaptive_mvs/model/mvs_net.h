@@ -32,6 +32,11 @@ struct MvsNetConfig {
   // The half-resolution refinement (model/refine_net.h). Checkpoints without the entry (written
   // before it existed) load with false.
   bool refine = false;
+  // Trained with all D planes over each sample's own range, depth_min..depth_max being only the
+  // outer limit (amvs train --per-sample-range): scene-fitted inference then spreads all D
+  // planes over the fitted range (DepthRangeConfig::planes auto). False in checkpoints without
+  // the entry.
+  bool per_sample_range = false;
 };
 
 struct MvsInput {

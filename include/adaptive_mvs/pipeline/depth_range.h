@@ -48,12 +48,18 @@ struct DepthRangeConfig {
   // How the fitted range is sampled. spacing: planes as far apart as the checkpoint's (in its
   // sampling), as many as the range needs (a multiple of 8, at least min_planes, at most D):
   // the cost regularisation sees the disparity steps it was trained on, and a narrow range
-  // costs fewer planes. all: all D planes over the fitted range (finer steps than trained).
-  std::string planes = "spacing";  // spacing | all
+  // costs fewer planes. all: all D planes over the fitted range (finer steps than trained at a
+  // fixed range; what weights trained on each sample's own range expect). auto: all for those
+  // weights (MvsNetConfig::per_sample_range), spacing for the others (ResolvePlanes).
+  std::string planes = "auto";  // auto | spacing | all
   int min_planes = 16;  // the U-Net halves D three times: 16 keeps 2 planes at its coarsest
 
   void Validate() const;  // throws InputError naming the field
 };
+
+// `planes` with auto replaced by what the checkpoint was trained for: all when it was trained
+// on each sample's own range, spacing otherwise.
+std::string ResolvePlanes(const std::string& planes, bool per_sample_range);
 
 // One inferred keyframe as the fit reads it.
 struct RangeHistoryView {
