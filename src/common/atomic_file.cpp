@@ -3,6 +3,8 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <system_error>
@@ -27,6 +29,10 @@ void CheckParentExists(const std::string& path) {
   if (!parent.empty() && !fs::is_directory(parent)) {
     throw InputError(path, "cannot write: directory '" + parent.string() +
                                "' does not exist (create it or choose another output path)");
+  }
+  std::error_code ec;
+  if (fs::is_directory(path, ec)) {
+    throw InputError(path, "cannot write: this is a directory; give a file name");
   }
 }
 
@@ -57,11 +63,16 @@ void WriteFileAtomically(const std::string& path,
       throw;
     }
     out.flush();
-    if (!out) {
-      out.close();
+    if (out) out.close();  // close() flushes what is left: a full disk may show only here
+    if (out.fail()) {
+      const int err = errno;
+      if (out.is_open()) out.close();
       std::error_code ec;
       fs::remove(tmp, ec);
-      throw InputError(path, "write failed (disk full?); the previous file is unchanged");
+      throw InputError(path, std::string("write failed (") +
+                                 (err ? std::strerror(err) : "disk full?") +
+                                 "); the previous file is unchanged: free space or choose "
+                                 "another output path");
     }
   }
   RenameOver(tmp, path);

@@ -497,11 +497,7 @@ void Trainer::SaveState() {
   archive.write("elapsed_seconds", c10::IValue(ElapsedSeconds()));
   archive.write("segments", c10::IValue(segments_));
   archive.write("first_validation", c10::IValue(first_validation_json_));
-  WriteWithTemporaryPath((fs::path(out_dir_) / "train_state.pt").string(),
-                         [&](const std::string& tmp) {
-                           archive.save_to(tmp);
-                           return true;
-                         });
+  SaveArchiveAtomically(archive, (fs::path(out_dir_) / "train_state.pt").string());
   SaveModel((fs::path(out_dir_) / "model_last.pt").string());
 }
 

@@ -146,9 +146,15 @@ void SaveCheckpoint(const std::string& path, AdaptiveMvsNetImpl& model,
   for (const auto& [name, tensor] : NamedTensors(model)) {
     archive.write(ToKey(name), tensor.detach().to(torch::kCPU).contiguous(), /*is_buffer=*/true);
   }
-  WriteWithTemporaryPath(path, [&](const std::string& tmp) {
-    archive.save_to(tmp);
-    return true;
+  SaveArchiveAtomically(archive, path);
+}
+
+void SaveArchiveAtomically(torch::serialize::OutputArchive& archive, const std::string& path) {
+  std::ostringstream bytes(std::ios::binary);
+  archive.save_to(bytes);
+  const std::string data = bytes.str();
+  WriteFileAtomically(path, [&](std::ostream& out) {
+    out.write(data.data(), static_cast<std::streamsize>(data.size()));
   });
 }
 

@@ -3,6 +3,9 @@
 #include <ATen/ATen.h>
 #include <gtest/gtest.h>
 
+#include <sys/resource.h>
+
+#include <csignal>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -182,6 +185,50 @@ TEST_F(CheckpointTest, CorruptAndMissingFilesGiveClearErrors) {
   fs::copy_file(Path("full.pt"), Path("cut.pt"));
   fs::resize_file(Path("cut.pt"), size / 2);
   EXPECT_THROW(LoadCheckpoint(Path("cut.pt"), torch::kCPU), InputError);
+}
+
+// A full disk (here: a file-size limit, which fails writes the same way) is a clear error; the
+// previous checkpoint stays as it was and no temporary file is left.
+TEST_F(CheckpointTest, AFullDiskIsAClearErrorAndKeepsThePreviousFile) {
+  AdaptiveMvsNet net;
+  SaveCheckpoint(Path("w.pt"), *net, {});
+  const auto before = fs::file_size(Path("w.pt"));
+  AdaptiveMvsNet other;
+  {
+    at::NoGradGuard no_grad;
+    for (auto& p : other->parameters()) p.fill_(0.25);
+  }
+  struct rlimit old_limit {};
+  ASSERT_EQ(::getrlimit(RLIMIT_FSIZE, &old_limit), 0);
+  auto* old_handler = std::signal(SIGXFSZ, SIG_IGN);  // else the write kills the process
+  struct rlimit small = old_limit;
+  small.rlim_cur = 64 * 1024;  // the checkpoint is about 1.4 MB
+  ASSERT_EQ(::setrlimit(RLIMIT_FSIZE, &small), 0);
+  std::string message;
+  try {
+    SaveCheckpoint(Path("w.pt"), *other, {});
+  } catch (const InputError& e) {
+    message = e.what();
+  }
+  ::setrlimit(RLIMIT_FSIZE, &old_limit);
+  std::signal(SIGXFSZ, old_handler);
+  EXPECT_NE(message.find("write failed"), std::string::npos) << message;
+  EXPECT_NE(message.find("w.pt"), std::string::npos) << message;
+  EXPECT_EQ(fs::file_size(Path("w.pt")), before);
+  AdaptiveMvsNet loaded = LoadCheckpoint(Path("w.pt"), torch::kCPU);
+  EXPECT_TRUE(at::equal(NamedTensors(*loaded).at("feature.conv0.conv.weight"),
+                        NamedTensors(*net).at("feature.conv0.conv.weight")));
+  int files = 0;
+  for (const auto& e : fs::directory_iterator(dir_)) files += e.is_regular_file();
+  EXPECT_EQ(files, 1);  // no temporary left
+  // A directory where the file should go is named as such.
+  fs::create_directories(Path("dir.pt"));
+  try {
+    SaveCheckpoint(Path("dir.pt"), *net, {});
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("is a directory"), std::string::npos) << e.what();
+  }
 }
 
 // The MVSNet_pytorch import, end to end: Python writes an old-format .ckpt with "module."

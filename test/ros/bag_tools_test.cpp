@@ -438,6 +438,55 @@ TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
   EXPECT_NE(Log().find("--force"), std::string::npos) << Log();
 }
 
+// --force replaces the earlier run's outputs (no stale depth map stays beside the new ones); a
+// full disk (a file-size limit here) fails with a message naming what was not written, and
+// keeps what fitted, with no temporary files.
+TEST_F(BagToolsTest, AdaptBagForceReplacesTheEarlierRunAndAFullDiskKeepsWhatFits) {
+  if (!fs::exists(StartWeights())) GTEST_SKIP() << "no default weights at " << StartWeights();
+  const fs::path out = dir_ / "again";
+  const std::string flags = SmallRunFlags() + " --no-adapt --no-images";
+  ASSERT_EQ(Run("adapt-bag " + bag_.string() + " -o " + out.string() + flags + " --limit 8"), 0)
+      << Log();
+  std::ofstream(out / "depth" / "stale_99999.pfm") << "from an earlier run";
+  std::ofstream(out / "notes.txt") << "the user's own file";
+  ASSERT_EQ(Run("adapt-bag " + bag_.string() + " -o " + out.string() + flags +
+                " --limit 4 --force"),
+            0)
+      << Log();
+  const nlohmann::json s = ReadJson(out / "summary.json");
+  int depth_files = 0;
+  for (const auto& e : fs::directory_iterator(out / "depth")) {
+    EXPECT_EQ(e.path().filename().string().find("stale"), std::string::npos);
+    ++depth_files;
+  }
+  EXPECT_EQ(depth_files, s["keyframes"]["written"].get<int>()) << s.dump(2);
+  EXPECT_TRUE(fs::exists(out / "notes.txt"));  // not ours: kept
+
+  // About 600 KiB per file: the depth maps, the map and the logs fit, the 1.4 MB weights do not.
+  const fs::path full = dir_ / "full";
+  const std::string cmd = "trap '' XFSZ; ulimit -f 1200; exec " + amvs_ + " adapt-bag " +
+                          bag_.string() + " -o " + full.string() + flags + " --limit 8 >" +
+                          (dir_ / "log.txt").string() + " 2>&1";
+  const int status = std::system(cmd.c_str());
+  ASSERT_TRUE(WIFEXITED(status)) << Log();
+  EXPECT_NE(WEXITSTATUS(status), 0) << Log();
+  const std::string log = Log();
+  EXPECT_NE(log.find("could not write " + (full / "adapted.pt").string()), std::string::npos)
+      << log;
+  EXPECT_NE(log.find("Free space"), std::string::npos) << log;
+  EXPECT_EQ(log.find("terminate called"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(full / "adapted.pt"));
+  ASSERT_TRUE(fs::exists(full / "summary.json")) << log;
+  const nlohmann::json f = ReadJson(full / "summary.json");
+  ASSERT_TRUE(f.contains("not_written")) << f.dump(2);
+  EXPECT_EQ(f["not_written"].size(), 1u) << f.dump(2);
+  EXPECT_TRUE(fs::exists(full / "keyframes.csv"));
+  EXPECT_TRUE(fs::exists(full / "map.ply"));
+  for (const auto& e : fs::recursive_directory_iterator(full)) {
+    EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
+  }
+}
+
 TEST_F(BagToolsTest, AdaptBagNoAdaptKeepsTheStartWeights) {
   if (!fs::exists(StartWeights())) GTEST_SKIP() << "no default weights at " << StartWeights();
   const fs::path out = dir_ / "frozen";

@@ -8,7 +8,16 @@
 
 #include "adaptive_mvs/model/mvs_net.h"
 
+namespace torch::serialize {
+class OutputArchive;
+}
+
 namespace adaptive_mvs {
+
+// Writes a LibTorch archive atomically: serialised in memory first, so that a full disk or a
+// failing write is an InputError naming `path` (the previous file unchanged, no temporary
+// left), not an exception out of LibTorch's zip writer.
+void SaveArchiveAtomically(torch::serialize::OutputArchive& archive, const std::string& path);
 
 // 1: MVSNet + confidence net; 2: with the refinement (MvsNetConfig::refine, "refine." tensors).
 constexpr int64_t kCheckpointFormatVersion = 2;

@@ -447,6 +447,19 @@ void PrepareOutput(const AdaptBagOptions& o) {
   if (::access(o.out.c_str(), W_OK) != 0) {
     throw InputError(o.out, "folder is not writable (permissions?); choose another -o");
   }
+  // --force: the earlier run's outputs go first, so that no stale depth map is left beside the
+  // new ones (only what adapt-bag writes; other files in the folder stay).
+  std::error_code ec;
+  for (const char* file : {"summary.json", "adapted.pt", "map.ply", "keyframes.csv"}) {
+    fs::remove(out / file, ec);
+  }
+  for (const char* sub : {"depth", "confidence", "depth_vis", "confidence_vis", "images"}) {
+    if (fs::is_directory(out / sub, ec)) {
+      for (const auto& e : fs::directory_iterator(out / sub, ec)) {
+        if (e.is_regular_file(ec)) fs::remove(e.path(), ec);
+      }
+    }
+  }
   for (const char* sub : {"depth", "confidence", "depth_vis", "confidence_vis", "images"}) {
     if (o.no_images && std::string(sub) == "images") continue;
     CreateDirectories((out / sub).string());
@@ -692,19 +705,32 @@ void RunAdaptBag(AdaptBagOptions& o) {
   writer->Finish();
   const std::string weights_path = (out / "adapted.pt").string();
   const std::string map_path = (out / "map.ply").string();
-  pipeline.SaveWeights(weights_path);
-  pipeline.SaveMap(map_path);
-  const PipelineStats stats = pipeline.stats();
-
+  // Each output is tried even when an earlier one fails (a full disk): what fits is kept, and
+  // the error at the end names what was not written.
+  std::vector<std::string> failed, written;
+  auto attempt = [&](const std::string& path, const std::function<void()>& write) {
+    try {
+      write();
+      written.push_back(path);
+    } catch (const std::exception& e) {
+      failed.push_back(path + " (" + e.what() + ")");
+      std::cerr << "adapt-bag: could not write " << path << ": " << e.what() << "\n";
+    }
+  };
   const std::string csv_path = (out / "keyframes.csv").string();
   const std::vector<std::string> rows = writer->rows();
-  WriteFileAtomically(
-      csv_path,
-      [&](std::ostream& s) {
-        s << KeyframeWriter::Header() << "\n";
-        for (const std::string& r : rows) s << r << "\n";
-      },
-      false);
+  attempt(csv_path, [&] {
+    WriteFileAtomically(
+        csv_path,
+        [&](std::ostream& s) {
+          s << KeyframeWriter::Header() << "\n";
+          for (const std::string& r : rows) s << r << "\n";
+        },
+        false);
+  });
+  attempt(map_path, [&] { pipeline.SaveMap(map_path); });
+  attempt(weights_path, [&] { pipeline.SaveWeights(weights_path); });
+  const PipelineStats stats = pipeline.stats();
 
   const AdaptationStats& a = stats.adaptation;
   const DepthMetrics metrics = writer->metrics();
@@ -776,8 +802,11 @@ void RunAdaptBag(AdaptBagOptions& o) {
   if (!n.first_rejected.empty()) summary["frames"]["first_rejected"] = n.first_rejected;
   if (!writer->error().empty()) summary["write_error"] = writer->error();
   if (!stats.last_error.empty()) summary["keyframes"]["last_error"] = stats.last_error;
-  WriteFileAtomically((out / "summary.json").string(),
-                      [&](std::ostream& s) { s << summary.dump(2) << "\n"; }, false);
+  if (!failed.empty()) summary["not_written"] = failed;
+  attempt((out / "summary.json").string(), [&] {
+    WriteFileAtomically((out / "summary.json").string(),
+                        [&](std::ostream& s) { s << summary.dump(2) << "\n"; }, false);
+  });
 
   std::cout << "amvs adapt-bag summary" << (interrupted ? " (interrupted)" : "") << "\n"
             << "  frames: " << n.read << " of " << n.images << " read, " << n.fed << " fed";
@@ -832,6 +861,13 @@ void RunAdaptBag(AdaptBagOptions& o) {
             << (o.no_images ? "" : ",images") << "}/\n";
   if (!writer->error().empty()) {
     std::cout << "  warning: some keyframe files could not be written: " << writer->error() << "\n";
+  }
+  if (!failed.empty()) {
+    std::string what, kept;
+    for (const auto& f : failed) what += (what.empty() ? "" : "; ") + f;
+    for (const auto& w : written) kept += (kept.empty() ? "" : ", ") + w;
+    throw InputError(o.out, "could not write " + what + (kept.empty() ? "" : "; written: " + kept) +
+                                ". Free space (or choose another -o) and rerun with --force");
   }
   if (!stats.last_error.empty()) {
     std::cout << "  warning: a keyframe failed in the pipeline: " << stats.last_error << "\n";
