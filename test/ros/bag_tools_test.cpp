@@ -290,6 +290,22 @@ TEST_F(BagToolsTest, MakeBagRefusesBadInputsWithAClearMessage) {
   }
 }
 
+// A full disk while writing (a file-size limit here): a clear error, no bag and no temporary
+// file left, no abort from rosbag's destructor.
+TEST_F(BagToolsTest, MakeBagOnAFullDiskFailsCleanly) {
+  const fs::path out = dir_ / "full";
+  fs::create_directories(out);
+  const std::string cmd = "trap '' XFSZ; ulimit -f 600; exec " + amvs_ + " make-bag " +
+                          sequence_.string() + " -o " + (out / "x.bag").string() +
+                          " --with-depth >" + (dir_ / "log.txt").string() + " 2>&1";
+  const int status = std::system(cmd.c_str());
+  ASSERT_TRUE(WIFEXITED(status)) << Log();
+  EXPECT_NE(WEXITSTATUS(status), 0) << Log();
+  EXPECT_NE(Log().find("writing the bag failed"), std::string::npos) << Log();
+  EXPECT_EQ(Log().find("terminate called"), std::string::npos) << Log();
+  EXPECT_TRUE(fs::is_empty(out)) << Log();
+}
+
 TEST_F(BagToolsTest, AdaptBagRefusesABagWithoutTheImageTopic) {
   const fs::path other = dir_ / "other.bag";
   ASSERT_EQ(Run("make-bag " + sequence_.string() + " -o " + other.string() +

@@ -221,112 +221,121 @@ struct WriteSummary {
 
 void WriteBag(const MakeBagOptions& o, const MultiViewDataset& dataset, size_t count,
               const std::string& path, WriteSummary* s) {
-  rosbag::Bag bag;
+  // A write that fails (a full disk) leaves rosbag's Bag unable to close: its destructor would
+  // retry, throw again and abort the process. So a bag that failed is let go unclosed (the
+  // caller removes its temporary file and reports the error).
+  auto owner = std::make_unique<rosbag::Bag>();
+  rosbag::Bag& bag = *owner;
   try {
-    bag.open(path, rosbag::bagmode::Write);
-  } catch (const rosbag::BagException& e) {
-    throw InputError(o.out, std::string("cannot create the bag (") + e.what() +
-                                "); check that its folder is writable and has space");
-  }
-  if (o.compression == "lz4") bag.setCompression(rosbag::compression::LZ4);
-  if (o.compression == "bz2") bag.setCompression(rosbag::compression::BZ2);
-  const auto image_header = ConnectionHeader<sensor_msgs::Image>(false);
-  const auto info_header = ConnectionHeader<sensor_msgs::CameraInfo>(false);
-  const auto tf_header = ConnectionHeader<tf2_msgs::TFMessage>(false);
-  const auto tf_static_header = ConnectionHeader<tf2_msgs::TFMessage>(true);
-  const std::string depth_info_topic = CameraInfoTopicFor(o.depth_topic);
-  auto count_message = [s](const std::string& topic, const std::string& type) {
-    TopicCount& c = s->topics[topic];
-    c.type = type;
-    ++c.messages;
-  };
-
-  const bool with_body = !o.body_frame.empty();
-  const Eigen::Isometry3d T_body_optical = OpticalInBodyFrame();
-  const ros::Duration lead(kTfLeadSeconds);
-  const ros::Time start(o.start_time);
-  if (with_body) {
-    tf2_msgs::TFMessage tf_static;
-    tf_static.transforms.push_back(Stamped(T_body_optical, start, o.body_frame, o.camera_frame));
-    bag.write("/tf_static", start - lead, tf_static, tf_static_header);
-    count_message("/tf_static", "tf2_msgs/TFMessage");
-  }
-
-  ProgressLine progress;
-  const auto t0 = std::chrono::steady_clock::now();
-  std::map<std::string, std::set<int>> written;  // view ids per scene
-  uint32_t seq = 0;
-  for (size_t i = 0; i < count; ++i) {
-    if (Interrupted()) {
-      progress.Finish();
-      bag.close();
-      throw InputError(o.out, "interrupted after " + std::to_string(s->frames) +
-                                  " frame(s): no bag written (the partial file was removed)");
+    try {
+      bag.open(path, rosbag::bagmode::Write);
+    } catch (const rosbag::BagException& e) {
+      throw InputError(o.out, std::string("cannot create the bag (") + e.what() +
+                                  "); check that its folder is writable and has space");
     }
-    const MultiViewSample sample = dataset.Load(i);
-    const ViewData& view = sample.reference();
-    if (!written[sample.scene].insert(view.id).second) {
-      ++s->repeated_views;
-      continue;
+    if (o.compression == "lz4") bag.setCompression(rosbag::compression::LZ4);
+    if (o.compression == "bz2") bag.setCompression(rosbag::compression::BZ2);
+    const auto image_header = ConnectionHeader<sensor_msgs::Image>(false);
+    const auto info_header = ConnectionHeader<sensor_msgs::CameraInfo>(false);
+    const auto tf_header = ConnectionHeader<tf2_msgs::TFMessage>(false);
+    const auto tf_static_header = ConnectionHeader<tf2_msgs::TFMessage>(true);
+    const std::string depth_info_topic = CameraInfoTopicFor(o.depth_topic);
+    auto count_message = [s](const std::string& topic, const std::string& type) {
+      TopicCount& c = s->topics[topic];
+      c.type = type;
+      ++c.messages;
+    };
+
+    const bool with_body = !o.body_frame.empty();
+    const Eigen::Isometry3d T_body_optical = OpticalInBodyFrame();
+    const ros::Duration lead(kTfLeadSeconds);
+    const ros::Time start(o.start_time);
+    if (with_body) {
+      tf2_msgs::TFMessage tf_static;
+      tf_static.transforms.push_back(Stamped(T_body_optical, start, o.body_frame, o.camera_frame));
+      bag.write("/tf_static", start - lead, tf_static, tf_static_header);
+      count_message("/tf_static", "tf2_msgs/TFMessage");
     }
-    // From the start in whole nanoseconds, so that stamps do not carry the rounding of a double
-    // near 1e9 s.
-    const ros::Time stamp = start + ros::Duration(static_cast<double>(s->frames) / o.rate);
-    std_msgs::Header header;
-    header.seq = seq++;
-    header.stamp = stamp;
-    header.frame_id = o.camera_frame;
 
-    // T_world_body * T_body_optical = T_world_cam: the optical frame sits where the data's
-    // camera is.
-    tf2_msgs::TFMessage tf;
-    tf.transforms.push_back(with_body
-                                ? Stamped(view.T_world_cam * T_body_optical.inverse(), stamp,
-                                          o.world_frame, o.body_frame)
-                                : Stamped(view.T_world_cam, stamp, o.world_frame, o.camera_frame));
-    bag.write("/tf", stamp - lead, tf, tf_header);
-    count_message("/tf", "tf2_msgs/TFMessage");
+    ProgressLine progress;
+    const auto t0 = std::chrono::steady_clock::now();
+    std::map<std::string, std::set<int>> written;  // view ids per scene
+    uint32_t seq = 0;
+    for (size_t i = 0; i < count; ++i) {
+      if (Interrupted()) {
+        progress.Finish();
+        bag.close();
+        throw InputError(o.out, "interrupted after " + std::to_string(s->frames) +
+                                    " frame(s): no bag written (the partial file was removed)");
+      }
+      const MultiViewSample sample = dataset.Load(i);
+      const ViewData& view = sample.reference();
+      if (!written[sample.scene].insert(view.id).second) {
+        ++s->repeated_views;
+        continue;
+      }
+      // From the start in whole nanoseconds, so that stamps do not carry the rounding of a double
+      // near 1e9 s.
+      const ros::Time stamp = start + ros::Duration(static_cast<double>(s->frames) / o.rate);
+      std_msgs::Header header;
+      header.seq = seq++;
+      header.stamp = stamp;
+      header.frame_id = o.camera_frame;
 
-    bag.write(o.image_topic, stamp, adaptive_mvs_ros::RgbFloatToImageMsg(view.image, header),
-              image_header);
-    count_message(o.image_topic, "sensor_msgs/Image");
-    bag.write(o.camera_info_topic, stamp,
-              adaptive_mvs_ros::PinholeToCameraInfo(view.camera, header), info_header);
-    count_message(o.camera_info_topic, "sensor_msgs/CameraInfo");
+      // T_world_body * T_body_optical = T_world_cam: the optical frame sits where the data's
+      // camera is.
+      tf2_msgs::TFMessage tf;
+      tf.transforms.push_back(
+          with_body ? Stamped(view.T_world_cam * T_body_optical.inverse(), stamp, o.world_frame,
+                              o.body_frame)
+                    : Stamped(view.T_world_cam, stamp, o.world_frame, o.camera_frame));
+      bag.write("/tf", stamp - lead, tf, tf_header);
+      count_message("/tf", "tf2_msgs/TFMessage");
 
-    if (o.with_depth && sample.has_depth_gt()) {
-      bag.write(o.depth_topic, stamp, adaptive_mvs_ros::DepthToImageMsg(sample.depth_gt, header),
+      bag.write(o.image_topic, stamp, adaptive_mvs_ros::RgbFloatToImageMsg(view.image, header),
                 image_header);
-      count_message(o.depth_topic, "sensor_msgs/Image");
-      bag.write(depth_info_topic, stamp,
-                adaptive_mvs_ros::PinholeToCameraInfo(DepthCamera(view, sample.depth_gt), header),
-                info_header);
-      count_message(depth_info_topic, "sensor_msgs/CameraInfo");
-      ++s->depth_frames;
-    }
-    if (s->frames == 0) {
-      s->first_stamp = stamp.toSec();
-      s->width = view.image.cols;
-      s->height = view.image.rows;
-    }
-    s->last_stamp = stamp.toSec();
-    ++s->frames;
+      count_message(o.image_topic, "sensor_msgs/Image");
+      bag.write(o.camera_info_topic, stamp,
+                adaptive_mvs_ros::PinholeToCameraInfo(view.camera, header), info_header);
+      count_message(o.camera_info_topic, "sensor_msgs/CameraInfo");
 
-    const double elapsed =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    const double per_frame = elapsed / static_cast<double>(i + 1);
-    progress.Update("make-bag: frame " + std::to_string(i + 1) + "/" + std::to_string(count) +
-                        " (" + Fixed(100.0 * (i + 1) / count, 0) + " %), " +
-                        Fixed(1.0 / std::max(per_frame, 1e-9), 1) + " frames/s, ETA " +
-                        HumanSeconds(per_frame * static_cast<double>(count - i - 1)),
-                    i + 1 == count);
-  }
-  progress.Finish();
-  if (s->frames == 0) {
+      if (o.with_depth && sample.has_depth_gt()) {
+        bag.write(o.depth_topic, stamp, adaptive_mvs_ros::DepthToImageMsg(sample.depth_gt, header),
+                  image_header);
+        count_message(o.depth_topic, "sensor_msgs/Image");
+        bag.write(depth_info_topic, stamp,
+                  adaptive_mvs_ros::PinholeToCameraInfo(DepthCamera(view, sample.depth_gt), header),
+                  info_header);
+        count_message(depth_info_topic, "sensor_msgs/CameraInfo");
+        ++s->depth_frames;
+      }
+      if (s->frames == 0) {
+        s->first_stamp = stamp.toSec();
+        s->width = view.image.cols;
+        s->height = view.image.rows;
+      }
+      s->last_stamp = stamp.toSec();
+      ++s->frames;
+
+      const double elapsed =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      const double per_frame = elapsed / static_cast<double>(i + 1);
+      progress.Update("make-bag: frame " + std::to_string(i + 1) + "/" + std::to_string(count) +
+                          " (" + Fixed(100.0 * (i + 1) / count, 0) + " %), " +
+                          Fixed(1.0 / std::max(per_frame, 1e-9), 1) + " frames/s, ETA " +
+                          HumanSeconds(per_frame * static_cast<double>(count - i - 1)),
+                      i + 1 == count);
+    }
+    progress.Finish();
+    if (s->frames == 0) {
+      bag.close();
+      throw InputError(o.dataset.path, "no frame to write");
+    }
     bag.close();
-    throw InputError(o.dataset.path, "no frame to write");
+  } catch (const rosbag::BagException&) {
+    (void)owner.release();
+    throw;
   }
-  bag.close();
 }
 
 void RunMakeBag(MakeBagOptions& o, const CLI::App* cmd) {
