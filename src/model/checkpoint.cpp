@@ -1,9 +1,11 @@
 #include "adaptive_mvs/model/checkpoint.h"
 
+#include <ATen/ATen.h>
 #include <torch/serialize.h>
 #include <torch/serialize/input-archive.h>
 #include <torch/serialize/output-archive.h>
 
+#include <cmath>
 #include <fstream>
 #include <iterator>
 #include <set>
@@ -98,6 +100,34 @@ CheckpointInfo ReadInfo(torch::serialize::InputArchive& a, const std::string& pa
   info.config.confidence_hidden_channels =
       static_cast<int>(ReadInt(a, "confidence_hidden_channels", path));
   info.step = ReadInt(a, "step", path);
+  // The metadata rebuilds the network: values it cannot be built from are named here, not
+  // left to fail deep in LibTorch.
+  const MvsNetConfig& c = info.config;
+  auto bad = [&](const std::string& what) {
+    throw InputError(path, "checkpoint metadata: " + what +
+                               " (a corrupt or hand-edited file; use another checkpoint)");
+  };
+  if (c.num_depths < 8 || c.num_depths % 8 != 0 || c.num_depths > 4096) {
+    bad("num_depths " + std::to_string(c.num_depths) + " is not a multiple of 8 in 8..4096");
+  }
+  if (c.depth_sampling != DepthSampling::kUniformDepth &&
+      c.depth_sampling != DepthSampling::kUniformInverseDepth) {
+    bad("depth_sampling " + std::to_string(static_cast<int>(c.depth_sampling)) + " is unknown");
+  }
+  if (!(std::isfinite(c.depth_min) && std::isfinite(c.depth_max) && c.depth_min >= 0 &&
+        (c.depth_max == 0 ? c.depth_min == 0 : c.depth_max > c.depth_min))) {
+    bad("depth range " + std::to_string(c.depth_min) + ".." + std::to_string(c.depth_max) +
+        " is not 0..0 or 0 <= min < max");
+  }
+  if (c.input_width <= 0 || c.input_height <= 0 || c.input_width % 32 != 0 ||
+      c.input_height % 32 != 0 || c.input_width > 16384 || c.input_height > 16384) {
+    bad("input size " + std::to_string(c.input_width) + "x" + std::to_string(c.input_height) +
+        " is not a positive multiple of 32");
+  }
+  if (c.confidence_hidden_channels < 1 || c.confidence_hidden_channels > 1024) {
+    bad("confidence_hidden_channels " + std::to_string(c.confidence_hidden_channels) +
+        " is not in 1..1024");
+  }
   c10::IValue refine;  // absent in checkpoints written before the refinement existed
   info.config.refine = a.try_read(std::string(kMetaPrefix) + "refine", refine) &&
                        refine.isInt() && refine.toInt() != 0;
@@ -178,6 +208,10 @@ void LoadNamedTensors(const std::map<std::string, torch::Tensor>& tensors,
       std::ostringstream s;
       s << name << " (file " << it->second.sizes() << ", model " << t.sizes() << ")";
       misshaped.push_back(s.str());
+    } else if (it->second.is_floating_point() && !at::isfinite(it->second).all().item<bool>()) {
+      throw InputError(source, "tensor '" + name + "' holds NaN or Inf values (weights that "
+                               "diverged, or a corrupt file): the network would give NaN "
+                               "depth; use other weights");
     }
   }
   for (const auto& [name, t] : tensors) {

@@ -231,6 +231,48 @@ TEST_F(CheckpointTest, AFullDiskIsAClearErrorAndKeepsThePreviousFile) {
   }
 }
 
+// Weights with NaN or Inf are refused (they would publish NaN depth), and so is metadata the
+// network cannot be built from, each with the tensor or field named.
+TEST_F(CheckpointTest, NonFiniteWeightsAndImpossibleMetadataAreRefused) {
+  AdaptiveMvsNet net;
+  {
+    at::NoGradGuard no_grad;
+    NamedTensors(*net).at("feature.conv0.conv.weight")[0][0][0][0] = NAN;
+  }
+  SaveCheckpoint(Path("nan.pt"), *net, {});
+  try {
+    LoadCheckpoint(Path("nan.pt"), torch::kCPU);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("feature.conv0.conv.weight"), std::string::npos)
+        << e.what();
+    EXPECT_NE(std::string(e.what()).find("NaN or Inf"), std::string::npos) << e.what();
+  }
+  AdaptiveMvsNet good;
+  auto expect_refused = [&](CheckpointInfo info, const std::string& field) {
+    SaveCheckpoint(Path("meta.pt"), *good, info);
+    try {
+      ReadCheckpointInfo(Path("meta.pt"));
+      FAIL() << field;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+    }
+  };
+  CheckpointInfo info;
+  info.config.confidence_hidden_channels = 0;
+  expect_refused(info, "confidence_hidden_channels");
+  info = {};
+  info.config.num_depths = 30;
+  expect_refused(info, "num_depths");
+  info = {};
+  info.config.input_width = 100;
+  expect_refused(info, "input size");
+  info = {};
+  info.config.depth_min = 5;
+  info.config.depth_max = 2;
+  expect_refused(info, "depth range");
+}
+
 // The MVSNet_pytorch import, end to end: Python writes an old-format .ckpt with "module."
 // names and a refinement branch, the script converts it through `amvs import-weights`.
 TEST_F(CheckpointTest, ImportsMvsnetPytorchCheckpoints) {

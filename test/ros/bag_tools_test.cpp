@@ -333,6 +333,17 @@ TEST_F(BagToolsTest, AdaptBagRefusesABagWithoutTheImageTopic) {
                 StartWeights() + " --set no_such_key=1"),
             0);
   EXPECT_NE(Log().find("no_such_key"), std::string::npos) << Log();
+  // queue_policy is adapt-bag's own choice: a --set of it is refused, a bad one in a config
+  // file named.
+  EXPECT_NE(Run("adapt-bag " + bag_.string() + " -o " + (dir_ / "out").string() + " -c " +
+                StartWeights() + " --set queue_policy=bogus"),
+            0);
+  EXPECT_NE(Log().find("adapt-bag chooses queue_policy itself"), std::string::npos) << Log();
+  std::ofstream(dir_ / "bad_policy.yaml") << "queue_policy: bogus\n";
+  EXPECT_NE(Run("adapt-bag " + bag_.string() + " -o " + (dir_ / "out").string() + " -c " +
+                StartWeights() + " --config " + (dir_ / "bad_policy.yaml").string()),
+            0);
+  EXPECT_NE(Log().find("bogus"), std::string::npos) << Log();
   EXPECT_NE(Run("adapt-bag " + bag_.string() + " -o " + (dir_ / "out").string() + " -c " +
                 StartWeights() + " --world-frame map"),
             0);

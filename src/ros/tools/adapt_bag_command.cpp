@@ -496,6 +496,14 @@ void RunAdaptBag(AdaptBagOptions& o) {
     LoadMappingPipelineConfigYaml(config_path, &config, adaptive_mvs_ros::NodeParameterNames());
     config_note = config_path;
   }
+  for (const std::string& set : o.sets) {
+    if (set.rfind("queue_policy", 0) == 0) {
+      throw InputError("--set " + set,
+                       "adapt-bag chooses queue_policy itself: block (every frame waits for "
+                       "the network) without --realtime-factor, drop_oldest with it; remove "
+                       "this --set");
+    }
+  }
   ApplySets(o.sets, &config);
   if (!o.checkpoint.empty()) {
     config.model_path = o.checkpoint;
@@ -514,8 +522,8 @@ void RunAdaptBag(AdaptBagOptions& o) {
     config.inference_threads = o.threads;
     config.adaptation.threads = o.threads;
   }
+  config.Validate();  // as given: a bad queue_policy in the config file is named too
   config.queue_policy = o.realtime_factor > 0 ? "drop_oldest" : "block";
-  config.Validate();
 
   // The bag.
   if (!fs::is_regular_file(o.bag)) {
