@@ -8,6 +8,8 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <sstream>
+#include <string>
 #include <thread>
 
 #include "adaptive_mvs/common/error.h"
@@ -27,11 +29,32 @@ int Threads(int requested) {
   return std::max(1, n);
 }
 
-std::vector<Eigen::Vector3f> Finite(const std::vector<Eigen::Vector3f>& points) {
+// The finite points (NaN / Inf ones are dropped). Coordinates beyond kMaxCoordinate are
+// refused: squared distances overflow near 1.8e19 (every such outlier would count as a match)
+// and the search tree fails near the float maximum; no metric map reaches them, a PLY read
+// with the wrong endianness or type does.
+constexpr float kMaxCoordinate = 1e7f;  // metres (or the cloud's unit)
+std::vector<Eigen::Vector3f> Finite(const std::vector<Eigen::Vector3f>& points,
+                                    const std::string& which) {
   std::vector<Eigen::Vector3f> out;
   out.reserve(points.size());
+  size_t far = 0;
+  Eigen::Vector3f first_far = Eigen::Vector3f::Zero();
   for (const auto& p : points) {
-    if (p.allFinite()) out.push_back(p);
+    if (!p.allFinite()) continue;
+    if (p.cwiseAbs().maxCoeff() > kMaxCoordinate) {
+      if (far++ == 0) first_far = p;
+      continue;
+    }
+    out.push_back(p);
+  }
+  if (far > 0) {
+    std::ostringstream s;
+    s << far << " of " << points.size() << " points lie beyond " << kMaxCoordinate
+      << " in a coordinate (first: " << first_far.x() << " " << first_far.y() << " "
+      << first_far.z() << "): not a metric point cloud (a PLY header with the wrong "
+      << "endianness or type, or depth maps with absurd values); fix the file or remove them";
+    throw InputError(which, s.str());
   }
   return out;
 }
@@ -162,7 +185,8 @@ PointCloudMetrics EvaluatePointClouds(const std::vector<Eigen::Vector3f>& estima
                                       const DtuObservability* observability) {
   config.Validate();
   PointCloudMetrics m;
-  std::vector<Eigen::Vector3f> est = Finite(estimate_in), gt = Finite(ground_truth_in);
+  std::vector<Eigen::Vector3f> est = Finite(estimate_in, config.estimate_name),
+                               gt = Finite(ground_truth_in, config.ground_truth_name);
   m.est_points = est.size();
   m.gt_points = gt.size();
   if (est.empty()) throw InputError("estimate", "the estimated cloud has no (finite) points");

@@ -11,7 +11,10 @@
 namespace adaptive_mvs {
 namespace {
 
-bool ValidDepth(float d) { return d > 0 && std::isfinite(d); }
+// Positive, finite and below a million metres: larger values (3e38 from a broken depth file)
+// are no depth and would put points where float distances overflow.
+constexpr float kMaxDepth = 1e6f;
+bool ValidDepth(float d) { return d > 0 && d < kMaxDepth; }
 
 // Bilinear depth at (u, v) when all four neighbours are valid, else the nearest pixel's depth
 // (0 if that is invalid): interpolating across a depth edge would invent a surface.
@@ -210,7 +213,7 @@ void AppendFusedPoints(const DepthView& view, const ConsistencyResult& result, P
   for (int v = 0; v < H; ++v) {
     const float* f = result.fused_depth.ptr<float>(v);
     for (int u = 0; u < W; ++u) {
-      if (!(f[u] > 0)) continue;
+      if (!ValidDepth(f[u])) continue;
       const Eigen::Vector3d p = R * view.camera.Backproject(u, v, f[u]) + t;
       part.points.push_back(p.cast<float>());
       if (!view.colors.empty()) {

@@ -149,7 +149,10 @@ nlohmann::json EvaluateClouds(const EvaluateOptions& o) {
   DtuObservability obs;
   if (!o.dtu_mask.empty()) obs = ReadDtuObservability(o.dtu_mask);
   const auto t1 = Clock::now();
-  const PointCloudMetrics m = EvaluatePointClouds(est.points, gt.points, o.cloud_config,
+  PointCloudMetricsConfig cloud_config = o.cloud_config;
+  cloud_config.estimate_name = o.cloud;
+  cloud_config.ground_truth_name = o.gt_cloud;
+  const PointCloudMetrics m = EvaluatePointClouds(est.points, gt.points, cloud_config,
                                                   o.dtu_mask.empty() ? nullptr : &obs);
   const double seconds = std::chrono::duration<double>(Clock::now() - t1).count();
   std::cout << "Estimate " << o.cloud << "\nGround truth " << o.gt_cloud << "\n"

@@ -87,6 +87,32 @@ TEST(PointCloudMetricsTest, ThinningAndNonFinitePoints) {
   EXPECT_THROW(EvaluatePointClouds(est, gt, config), InputError);
 }
 
+// Outliers far beyond any metric map (1e30: their squared distance overflows; near the float
+// maximum the search tree fails) are refused with the cloud named, not scored as matches.
+TEST(PointCloudMetricsTest, AbsurdCoordinatesAreRefusedWithTheCloudNamed) {
+  const auto gt = Grid(20, 0.01f);
+  auto est = gt;
+  for (int i = 0; i < 100; ++i) est.emplace_back(1e30f, 0, 0);
+  PointCloudMetricsConfig config;
+  config.thresholds = {0.005};
+  config.estimate_name = "fused.ply";
+  try {
+    EvaluatePointClouds(est, gt, config);
+    FAIL() << "1e30 outliers accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("fused.ply"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("100 of 500 points"), std::string::npos) << e.what();
+  }
+  auto far_gt = gt;
+  far_gt.emplace_back(3e38f, 3e38f, 3e38f);
+  EXPECT_THROW(EvaluatePointClouds(gt, far_gt, config), InputError);
+  // Far but metric (10 km) is scored as it is: an outlier, not a match.
+  auto outlier = gt;
+  outlier.emplace_back(1e4f, 0, 0);
+  const PointCloudMetrics m = EvaluatePointClouds(outlier, gt, config);
+  EXPECT_LT(m.precision[0], 1.0);
+}
+
 TEST(PointCloudMetricsTest, DtuObservabilityRestrictsTheMeans) {
   const fs::path dir = fs::temp_directory_path() / ("amvs_obs_" + std::to_string(::getpid()));
   fs::create_directories(dir);

@@ -132,6 +132,34 @@ TEST_F(DepthFusionTest, CorruptedDepthInOneViewIsDropped) {
             << " kept corrupted, " << kept_clean << " kept clean\n";
 }
 
+// Absurd depth values (3e38, as a broken depth file gives) in every view agree with each
+// other, but are no depth: they are never fused into points (which would break the metrics).
+TEST_F(DepthFusionTest, AbsurdDepthValuesAreNeverFused) {
+  MvsnetFusionLayout layout;
+  layout.scene_dir = scene_;
+  layout.depth_dir = "depths";
+  std::vector<std::pair<std::string, cv::Mat>> originals;
+  for (const auto& e : fs::directory_iterator(fs::path(scene_) / "depths")) {
+    if (e.path().extension() != ".pfm") continue;
+    cv::Mat depth = ReadPfm(e.path().string());
+    originals.emplace_back(e.path().string(), depth.clone());
+    depth(cv::Rect(0, 0, depth.cols, depth.rows / 2)).setTo(3e38f);
+    WritePfm(e.path().string(), depth);
+  }
+  ASSERT_GE(originals.size(), 2u);
+  DepthFusionConfig config;
+  config.consistency.min_consistent_views = 1;
+  config.max_neighbours = 7;
+  MvsnetDepthFusion fusion(layout, config);
+  PointCloud cloud;
+  fusion.FuseAll(&cloud);
+  for (const auto& [path, depth] : originals) WritePfm(path, depth);  // for the other tests
+  EXPECT_GT(cloud.size(), 0u);  // the real half still fuses
+  for (const auto& p : cloud.points) {
+    ASSERT_LT(p.cwiseAbs().maxCoeff(), 1e6f) << p.transpose();
+  }
+}
+
 // amvs infer's layout: depth and confidence at 1/4 of the image, cams at image resolution.
 TEST_F(DepthFusionTest, QuarterResolutionDepthWithConfidence) {
   const fs::path scene(scene_);

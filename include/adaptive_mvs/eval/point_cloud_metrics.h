@@ -11,6 +11,7 @@
 
 #include <Eigen/Core>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "adaptive_mvs/eval/dtu_observability.h"
@@ -22,6 +23,9 @@ struct PointCloudMetricsConfig {
   std::vector<double> thresholds;  // precision / recall / F thresholds (data units)
   double thin_spacing = 0;         // > 0: thin both clouds to this minimum spacing first
   int num_threads = 0;             // 0 = hardware concurrency
+  // How errors name the clouds (their files, in amvs evaluate).
+  std::string estimate_name = "estimate";
+  std::string ground_truth_name = "ground truth";
   // Throws InputError("point cloud metrics config", ...).
   void Validate() const;
 };
