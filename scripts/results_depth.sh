@@ -99,8 +99,8 @@ for run, what in [("7scenes_test", "7-Scenes 700..999"), ("7scenes_map", "7-Scen
             if abs(t["threshold"] - 0.02) < 1e-9: f2 = "%.1f" % (100 * t["fscore"])
     rows.append("| %s | %s | %s | %s | %s | %s | %s | %s |" % (
         what, k.get("inferred", ""), k.get("withheld", ""),
-        "%.3f" % m["abs_rel"] if "abs_rel" in m else "",
-        "%.1f" % (100 * m["delta_125"]) if "delta_125" in m else "",
+        "%.3f" % m["abs_rel"] if m.get("abs_rel") is not None else "n/a",
+        "%.1f" % (100 * m["delta_125"]) if m.get("delta_125") is not None else "n/a",
         "%.1f" % (100 * m["coverage"]) if "coverage" in m else "", f2, f5))
 table = ["weights: " + weights, "",
          "| sequence | keyframes inferred | withheld | AbsRel | delta < 1.25 % | coverage % | map F 2 cm % | map F 5 cm % |",

@@ -72,10 +72,19 @@ std::string Fixed(double v, int digits) {
 
 std::string Pct(double fraction) { return Fixed(100 * fraction, 2) + " %"; }
 
+// A mean over no distances (nothing under --cap) is no score: null in JSON, "n/a" in text.
+nlohmann::json MeanOrNull(double mean, size_t count) {
+  return count > 0 ? nlohmann::json(mean) : nlohmann::json(nullptr);
+}
+std::string MeanOrNa(double mean, size_t count) {
+  return count > 0 ? Fixed(mean, 6) : std::string("n/a (no distance under the cap)");
+}
+
 nlohmann::json CloudJson(const PointCloudMetrics& m, const PointCloudMetricsConfig& c) {
-  nlohmann::json j = {{"accuracy", m.accuracy},
-                      {"completeness", m.completeness},
-                      {"overall", m.overall},
+  const bool both = m.est_below_cap > 0 && m.gt_below_cap > 0;
+  nlohmann::json j = {{"accuracy", MeanOrNull(m.accuracy, m.est_below_cap)},
+                      {"completeness", MeanOrNull(m.completeness, m.gt_below_cap)},
+                      {"overall", MeanOrNull(m.overall, both ? 1 : 0)},
                       {"accuracy_median", m.accuracy_median},
                       {"completeness_median", m.completeness_median},
                       {"cap", c.cap},
@@ -108,11 +117,19 @@ void PrintCloud(const PointCloudMetrics& m, const PointCloudMetricsConfig& c, do
             << "  points: estimate " << m.est_points << " (" << m.est_used << " used, "
             << m.est_below_cap << " below cap), ground truth " << m.gt_points << " (" << m.gt_used
             << " used, " << m.gt_below_cap << " below cap)\n"
-            << "  " << std::left << std::setw(14) << "accuracy" << Fixed(m.accuracy, 6)
-            << "   (median " << Fixed(m.accuracy_median, 6) << ")\n"
-            << "  " << std::setw(14) << "completeness" << Fixed(m.completeness, 6) << "   (median "
-            << Fixed(m.completeness_median, 6) << ")\n"
-            << "  " << std::setw(14) << "overall" << Fixed(m.overall, 6) << "\n";
+            << "  " << std::left << std::setw(14) << "accuracy"
+            << MeanOrNa(m.accuracy, m.est_below_cap) << "   (median "
+            << Fixed(m.accuracy_median, 6) << ")\n"
+            << "  " << std::setw(14) << "completeness" << MeanOrNa(m.completeness, m.gt_below_cap)
+            << "   (median " << Fixed(m.completeness_median, 6) << ")\n"
+            << "  " << std::setw(14) << "overall"
+            << MeanOrNa(m.overall, m.est_below_cap > 0 && m.gt_below_cap > 0 ? 1 : 0) << "\n";
+  if (m.est_below_cap == 0 || m.gt_below_cap == 0) {
+    std::cout << "  note: no " << (m.est_below_cap == 0 ? "estimated" : "ground-truth")
+              << " point lies within --cap " << c.cap
+              << " of the other cloud: the clouds do not overlap (another frame or unit?) or "
+                 "the cap is too small\n";
+  }
   if (!c.thresholds.empty()) {
     std::cout << "  " << std::setw(12) << "threshold" << std::setw(12) << "precision"
               << std::setw(12) << "recall"
@@ -172,14 +189,16 @@ nlohmann::json DepthJson(const DepthMetrics& m, const DepthMetricsConfig& c) {
   for (size_t k = 0; k < c.abs_thresholds.size(); ++k) {
     within.push_back({{"threshold", c.abs_thresholds[k]}, {"fraction", m.within[k]}});
   }
-  return {{"abs_rel", m.abs_rel},
-          {"sq_rel", m.sq_rel},
-          {"rmse", m.rmse},
-          {"log_rmse", m.log_rmse},
-          {"mae", m.mae},
-          {"delta_1.05", m.delta_105},
-          {"delta_1.10", m.delta_110},
-          {"delta_1.25", m.delta_125},
+  // An image with no scored pixel has no errors: null, not a perfect 0.
+  auto v = [&](double x) { return m.pixels > 0 ? nlohmann::json(x) : nlohmann::json(nullptr); };
+  return {{"abs_rel", v(m.abs_rel)},
+          {"sq_rel", v(m.sq_rel)},
+          {"rmse", v(m.rmse)},
+          {"log_rmse", v(m.log_rmse)},
+          {"mae", v(m.mae)},
+          {"delta_1.05", v(m.delta_105)},
+          {"delta_1.10", v(m.delta_110)},
+          {"delta_1.25", v(m.delta_125)},
           {"within", within},
           {"pixels", m.pixels},
           {"gt_pixels", m.gt_pixels},
@@ -280,6 +299,14 @@ nlohmann::json EvaluateDepths(const EvaluateOptions& o) {
                          o.gt_depth_dir);
   }
   const DepthMetrics m = total.Result();
+  if (m.pixels == 0) {
+    throw InputError(o.depth_dir,
+                     "no pixel has both a valid prediction and valid ground truth (" +
+                         std::to_string(m.gt_pixels) + " valid ground-truth pixels in " +
+                         std::to_string(per_image.size()) +
+                         " image(s)): nothing to score; check that the predictions are not "
+                         "all 0 or NaN, and the --png-scale and masks");
+  }
   std::cout << "Depth metrics: " << per_image.size() << " image(s) of " << o.depth_dir
             << " against " << o.gt_depth_dir << " (pooled over " << m.pixels << " pixels)\n";
   if (!unmatched.empty()) {

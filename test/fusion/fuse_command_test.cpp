@@ -7,7 +7,9 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
 
+#include "adaptive_mvs/data/pfm.h"
 #include "adaptive_mvs/fusion/ply_io.h"
 #include "fusion/fusion_test_util.h"
 
@@ -78,6 +80,39 @@ TEST_F(FuseCommandTest, RenderFuseEvaluate) {
   EXPECT_FALSE(fs::exists(dir_ / "x.ply"));
   EXPECT_NE(Run("evaluate --cloud " + fused.string()), 0);
   EXPECT_NE(Log().find("--gt-cloud"), std::string::npos) << Log();
+
+  // Nothing to score is said, never printed as a perfect 0: clouds 1 km apart under a 5 cm
+  // cap...
+  PointCloud moved = ReadPly((scene / "gt_points.ply").string());
+  for (auto& p : moved.points) p.x() += 1000;
+  WritePly((dir_ / "moved.ply").string(), moved);
+  ASSERT_EQ(Run("evaluate --cloud " + fused.string() + " --gt-cloud " +
+                (dir_ / "moved.ply").string() + " --cap 0.05 --thresholds 0.01 --json " +
+                json.string()),
+            0)
+      << Log();
+  EXPECT_NE(Log().find("n/a (no distance under the cap)"), std::string::npos) << Log();
+  EXPECT_NE(Log().find("the clouds do not overlap"), std::string::npos) << Log();
+  {
+    std::ifstream again(json);
+    const nlohmann::json k = nlohmann::json::parse(again);
+    EXPECT_TRUE(k.at("cloud").at("accuracy").is_null()) << k.dump(2);
+    EXPECT_TRUE(k.at("cloud").at("overall").is_null()) << k.dump(2);
+  }
+  // ... and predictions that are all zero.
+  const fs::path zeros = dir_ / "zeros";
+  fs::create_directories(zeros);
+  for (const auto& e : fs::directory_iterator(scene / "depths")) {
+    if (e.path().extension() != ".pfm") continue;
+    const cv::Mat d = ReadPfm(e.path().string());
+    WritePfm((zeros / e.path().filename()).string(), cv::Mat::zeros(d.size(), CV_32FC1));
+  }
+  EXPECT_NE(Run("evaluate --depth-dir " + zeros.string() + " --gt-depth-dir " +
+                (scene / "depths").string()),
+            0);
+  EXPECT_NE(Log().find("no pixel has both a valid prediction and valid ground truth"),
+            std::string::npos)
+      << Log();
 }
 
 }  // namespace

@@ -306,9 +306,11 @@ class KeyframeWriter {
     const bool has_gt = !k.depth_gt.empty() && k.depth_gt.size() == k.depth.size();
     DepthMetrics m;
     if (has_gt) m = ComputeDepthMetrics(k.depth, k.depth_gt);
-    if (has_gt && m.gt_pixels > 0) {
+    if (has_gt && m.gt_pixels > 0 && m.pixels > 0) {
       row << "," << m.gt_pixels << "," << m.coverage << "," << m.abs_rel << "," << m.mae << ","
           << m.rmse << "," << m.delta_125;
+    } else if (has_gt && m.gt_pixels > 0) {  // nothing published (withheld): no error to score
+      row << "," << m.gt_pixels << ",0,,,,";
     } else {
       row << ",,,,,,";
     }
@@ -413,11 +415,14 @@ struct FeedCounts {
   std::string first_without_pose, first_rejected;
 };
 
+// Errors over no pixel (every window withheld) are no score: null, not a perfect 0.
 json MetricsJson(const DepthMetrics& m, int64_t keyframes) {
-  return {{"keyframes", keyframes},   {"gt_pixels", m.gt_pixels}, {"pixels", m.pixels},
-          {"coverage", m.coverage},   {"abs_rel", m.abs_rel},     {"mae", m.mae},
-          {"rmse", m.rmse},           {"sq_rel", m.sq_rel},       {"log_rmse", m.log_rmse},
-          {"delta_105", m.delta_105}, {"delta_110", m.delta_110}, {"delta_125", m.delta_125}};
+  auto v = [&](double x) { return m.pixels > 0 ? json(x) : json(nullptr); };
+  return {{"keyframes", keyframes},      {"gt_pixels", m.gt_pixels},  {"pixels", m.pixels},
+          {"coverage", m.coverage},      {"abs_rel", v(m.abs_rel)},   {"mae", v(m.mae)},
+          {"rmse", v(m.rmse)},           {"sq_rel", v(m.sq_rel)},     {"log_rmse", v(m.log_rmse)},
+          {"delta_105", v(m.delta_105)}, {"delta_110", v(m.delta_110)},
+          {"delta_125", v(m.delta_125)}};
 }
 
 // The vertex count of a PLY we wrote (its header), without reading the points.
@@ -849,7 +854,10 @@ void RunAdaptBag(AdaptBagOptions& o) {
             << a.accepted_updates << " accepted, " << a.rejected_updates << " rejected, "
             << a.rollbacks << " rollbacks, loss " << a.loss << " (running " << a.loss_running
             << "), weights version " << a.weights_version << "\n";
-  if (gt_keyframes > 0) {
+  if (gt_keyframes > 0 && metrics.pixels == 0) {
+    std::cout << "  depth vs ground truth (" << gt_keyframes << " keyframes): no pixel "
+              << "published (coverage 0 %: every window withheld or without confident depth)\n";
+  } else if (gt_keyframes > 0) {
     std::cout << "  depth vs ground truth (" << gt_keyframes << " keyframes): AbsRel "
               << Fixed(metrics.abs_rel, 4) << ", MAE " << Fixed(metrics.mae, 4) << " m, RMSE "
               << Fixed(metrics.rmse, 4) << " m, delta<1.25 " << Fixed(100 * metrics.delta_125, 1)
