@@ -10,6 +10,7 @@
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/data/colmap_dataset.h"
+#include "adaptive_mvs/data/mvsnet_io.h"
 #include "adaptive_mvs/data/middlebury_dataset.h"
 #include "adaptive_mvs/data/mvsnet_dataset.h"
 #include "adaptive_mvs/data/rgbd_sequence_dataset.h"
@@ -22,6 +23,10 @@ void DatasetConfig::Validate() const {
   auto fail = [](const std::string& what) { throw InputError("dataset config", what); };
   if (num_sources < 1) fail("num_sources must be at least 1");
   if (num_depths != 0 && num_depths < 2) fail("num_depths must be 0 (automatic) or at least 2");
+  if (num_depths > kMaxDepthNum) {
+    fail("num_depths " + std::to_string(num_depths) + " is more than " +
+         std::to_string(kMaxDepthNum) + ": no cost volume of that depth fits in memory");
+  }
   if (!(interval_scale > 0) || !std::isfinite(interval_scale)) {
     fail("interval_scale must be positive");
   }

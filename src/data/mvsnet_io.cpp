@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <iomanip>
 #include <sstream>
 
@@ -66,6 +67,14 @@ MvsnetCam ReadMvsnetCam(const std::string& path) {
   if (numbers >= 28) {
     const double n = ParseNumber(path, tokens[29], "DEPTH_NUM");
     if (n < 0 || n != std::floor(n)) throw InputError(path, "DEPTH_NUM must be a whole number");
+    if (n > kMaxDepthNum) {
+      throw InputError(path, "DEPTH_NUM " + tokens[29] + " is more than " +
+                                 std::to_string(kMaxDepthNum) +
+                                 " hypotheses: the cost volume alone would need about " +
+                                 std::to_string(static_cast<long long>(n * 5.2e6 / 1e9)) +
+                                 " GB for a 320x256 view (32 channels x D x 80 x 64 floats and "
+                                 "the regularisation's activations); fix the file");
+    }
     cam.depth_num = static_cast<int>(n);
   }
   if (numbers >= 29) cam.depth_max = ParseNumber(path, tokens[30], "DEPTH_MAX");
@@ -131,6 +140,7 @@ std::vector<PairEntry> ReadPairFile(const std::string& path) {
                                std::to_string((lines.size() - 1) / 2));
   }
   std::vector<PairEntry> pairs(count);
+  std::map<int, int> ref_line;  // a reference listed twice would overwrite its own output
   for (size_t i = 0; i < count; ++i) {
     const auto& [ref_number, ref_text] = lines[1 + 2 * i];
     const std::string where = "line " + std::to_string(ref_number);
@@ -141,6 +151,12 @@ std::vector<PairEntry> ReadPairFile(const std::string& path) {
                                  " values (entries are a view id line, then its neighbour line)");
     }
     pairs[i].ref = whole_number(ref_toks[0], "the view id on " + where);
+    const auto [seen, fresh] = ref_line.emplace(pairs[i].ref, ref_number);
+    if (!fresh) {
+      throw InputError(path, where + ": view " + ref_toks[0] + " is listed as a reference "
+                                     "again (first on line " + std::to_string(seen->second) +
+                                     "); each view may be a reference once");
+    }
     const auto& [src_number, src_text] = lines[2 + 2 * i];
     const std::string where2 = "line " + std::to_string(src_number);
     const auto toks = tokens_of(src_text);

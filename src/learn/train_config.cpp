@@ -79,8 +79,9 @@ void TrainConfig::Validate() const {
   Require(gamma_photo >= 0 && gamma_ssim >= 0 && gamma_smooth >= 0 && gamma_mask >= 0,
           "gamma_*", "loss weights must be >= 0");
   Require(num_sources >= 1 && num_sources <= 16, "num_sources", "must be 1..16");
-  Require(num_depths >= 8 && num_depths % 8 == 0, "num_depths",
-          "must be a multiple of 8 (the cost-regularisation U-Net halves D three times), "
+  Require(num_depths >= 8 && num_depths % 8 == 0 && num_depths <= 1024, "num_depths",
+          "must be a multiple of 8 (the cost-regularisation U-Net halves D three times) up to "
+          "1024 (about 5 MB of cost volume per plane at 320x256, several times that to train), "
           "got " + std::to_string(num_depths));
   depth_sampling_enum();
   Require(depth_min >= 0 && depth_max >= 0, "depth_min/depth_max", "must be >= 0");

@@ -91,8 +91,13 @@ void MappingPipelineConfig::Validate() const {
   Require(inference_threads >= 0, "inference_threads", "must be >= 0 (0 = all cores)");
   Require(max_input_width >= 32 && max_input_height >= 32, "max_input_width/max_input_height",
           "must be >= 32 pixels");
-  Require(num_depths == 0 || (num_depths >= 8 && num_depths % 8 == 0), "num_depths",
-          "must be 0 (the checkpoint's) or a multiple of 8");
+  Require(num_depths == 0 || (num_depths >= 8 && num_depths % 8 == 0 && num_depths <= 1024),
+          "num_depths",
+          "must be 0 (the checkpoint's) or a multiple of 8 up to 1024 (the cost volume of D "
+          "planes at 320x256 takes about 5 MB per plane: 1024 planes are 5 GB), got " +
+              std::to_string(num_depths));
+  Require(max_input_width <= 4096 && max_input_height <= 4096, "max_input_width/max_input_height",
+          "must be <= 4096 pixels (the cost volume grows with the area)");
   if (!depth_sampling.empty()) ParseDepthSampling(depth_sampling);
   Require(std::isfinite(depth_min) && std::isfinite(depth_max) && depth_min >= 0 &&
               depth_max >= 0,

@@ -125,6 +125,13 @@ TEST_F(MvsnetIoTest, CamErrors) {
   frac.replace(frac.find("425.0 2.5"), 9, "425.0 2.5 19.5");
   const std::string fractional = Write("frac_cam.txt", frac);
   ExpectError([&] { ReadMvsnetCam(fractional); }, fractional, "DEPTH_NUM");
+  // A DEPTH_NUM no memory holds is refused with the estimate, also where an int would wrap.
+  for (const char* n : {"1000000000", "5000000000"}) {
+    std::string huge = t;
+    huge.replace(huge.find("425.0 2.5"), 9, std::string("425.0 2.5 ") + n);
+    const std::string path = Write(std::string("huge_") + n + "_cam.txt", huge);
+    ExpectError([&] { ReadMvsnetCam(path); }, path, "would need about");
+  }
 }
 
 TEST_F(MvsnetIoTest, PairFileParsesAndRoundTrips) {
@@ -160,6 +167,9 @@ TEST_F(MvsnetIoTest, PairFileErrors) {
   // Line numbers count blank lines too.
   const std::string blank = Write("blank_pair.txt", "1\n\n\n0\n1 1.5 2.0\n");
   ExpectError([&] { ReadPairFile(blank); }, blank, "line 5");
+  // A reference listed twice would overwrite its own output and skip a view.
+  const std::string twice = Write("twice_pair.txt", "2\n0\n1 1 1.0\n0\n1 2 1.0\n");
+  ExpectError([&] { ReadPairFile(twice); }, twice, "line 4: view 0 is listed as a reference again");
 }
 
 }  // namespace

@@ -188,6 +188,11 @@ TEST_F(RgbdSequenceTest, MalformedFilesAreReportedWithTheirNames) {
   cv::imwrite(depth8, cv::Mat(4, 4, CV_8UC1, cv::Scalar(9)));
   expect_error([&] { ReadDepthPng16(depth8); }, depth8, "16-bit");
   expect_error([&] { ReadDepthPng16(seq_ + "/none.png"); }, seq_ + "/none.png", "missing");
+  // A frame number no int holds is named, not a bare "stoi".
+  std::ofstream(intr) << "50 0 31.5\n0 50 23.5\n0 0 1\n";
+  const std::string long_name = seq_ + "/frame-12345678901234567890.pose.txt";
+  std::ofstream(long_name) << "1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n";
+  expect_error([&] { RgbdSequenceDataset d(seq_); }, long_name, "more than 9 digits");
 }
 
 // ../shared/data/7scenes-redkitchen, when present.

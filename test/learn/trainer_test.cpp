@@ -416,6 +416,9 @@ TEST(TrainConfigTest, YamlRoundTripAndErrors) {
   bad = TrainConfig();
   bad.width = 100;
   EXPECT_THROW(bad.Validate(), InputError);
+  bad = TrainConfig();
+  bad.num_depths = 100000;
+  EXPECT_THROW(bad.Validate(), InputError);
   fs::remove_all(dir);
 }
 

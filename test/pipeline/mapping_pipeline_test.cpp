@@ -322,6 +322,9 @@ TEST(MappingPipelineConfigTest, ValidationAndYaml) {
   b.model_path.clear();
   expect_error(b, "model_path");
   b = c;
+  b.num_depths = 100000;  // a multiple of 8 no memory holds
+  expect_error(b, "num_depths");
+  b = c;
   b.depth_range.mode = "auto";
   expect_error(b, "depth_range");
   b = c;

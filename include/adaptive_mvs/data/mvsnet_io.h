@@ -15,6 +15,9 @@
 
 namespace adaptive_mvs {
 
+// DEPTH_NUM above this is refused: no cost volume of that depth fits in memory.
+constexpr int kMaxDepthNum = 4096;
+
 struct MvsnetCam {
   Eigen::Matrix4d T_cam_world = Eigen::Matrix4d::Identity();  // the "extrinsic" block
   Eigen::Matrix3d K = Eigen::Matrix3d::Identity();
