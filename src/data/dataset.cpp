@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cctype>
 #include <filesystem>
+#include <fstream>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -223,11 +225,41 @@ std::unique_ptr<MultiViewDataset> OpenDataset(const std::string& format, const s
   return dataset;
 }
 
+namespace {
+
+// OpenCV decodes what it can of a truncated JPEG and only warns: a JPEG must end with its
+// end-of-image marker (FF D9; a few padding bytes after it are allowed).
+void CheckJpegComplete(const std::string& path) {
+  std::string ext = fs::path(path).extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  if (ext != ".jpg" && ext != ".jpeg") return;
+  std::ifstream in(path, std::ios::binary | std::ios::ate);
+  const std::streamoff size = in.tellg();
+  const std::streamoff tail = std::min<std::streamoff>(size, 64);
+  std::string bytes(static_cast<size_t>(tail), '\0');
+  in.seekg(size - tail);
+  in.read(&bytes[0], tail);
+  if (bytes.find("\xFF\xD9") == std::string::npos) {
+    throw InputError(path, "truncated JPEG: it has no end-of-image marker (an interrupted copy "
+                           "or download?); copy the file again");
+  }
+}
+
+}  // namespace
+
 cv::Mat ReadRgbImage(const std::string& path) {
   std::error_code ec;
   if (!fs::is_regular_file(path, ec)) throw InputError(path, "image file is missing");
   if (fs::file_size(path, ec) == 0) throw InputError(path, "image file is empty (0 bytes)");
-  const cv::Mat raw = cv::imread(path, cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR);
+  CheckJpegComplete(path);
+  cv::Mat raw;
+  try {
+    raw = cv::imread(path, cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR);
+  } catch (const cv::Exception& e) {  // e.g. a header claiming 100000 x 100000 pixels
+    throw InputError(path, "cannot decode image: " + e.err +
+                               " (a corrupt header, or more pixels than OpenCV reads: "
+                               "CV_IO_MAX_IMAGE_PIXELS raises that limit)");
+  }
   if (raw.empty()) throw InputError(path, "cannot decode image (corrupt or unsupported format)");
   cv::Mat rgb;
   switch (raw.channels()) {

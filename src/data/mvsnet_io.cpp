@@ -77,7 +77,14 @@ MvsnetCam ReadMvsnetCam(const std::string& path) {
     }
     cam.depth_num = static_cast<int>(n);
   }
-  if (numbers >= 29) cam.depth_max = ParseNumber(path, tokens[30], "DEPTH_MAX");
+  if (numbers >= 29) {
+    cam.depth_max = ParseNumber(path, tokens[30], "DEPTH_MAX");
+    if (cam.depth_max > 0 && !(cam.depth_max > cam.depth_min)) {
+      throw InputError(path, "DEPTH_MAX " + tokens[30] + " is not above DEPTH_MIN " + tokens[27] +
+                                 "; fix the depth line (DEPTH_MIN DEPTH_INTERVAL DEPTH_NUM "
+                                 "DEPTH_MAX)");
+    }
+  }
   return cam;
 }
 

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <future>
+#include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
 
@@ -87,6 +88,42 @@ class MvsnetDatasetTest : public ::testing::Test {
 
   std::string root_;
 };
+
+// OpenCV decodes a truncated JPEG with a warning and asserts on a huge header: both are named.
+TEST(ReadRgbImageTest, TruncatedJpegAndImpossibleHeaderAreNamed) {
+  const fs::path dir = fs::temp_directory_path() / ("amvs_read_rgb_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  cv::Mat img(48, 64, CV_8UC3);
+  cv::randu(img, 0, 255);
+  const std::string jpg = (dir / "view.jpg").string();
+  ASSERT_TRUE(cv::imwrite(jpg, img));
+  EXPECT_EQ(ReadRgbImage(jpg).cols, 64);
+  fs::resize_file(jpg, fs::file_size(jpg) / 2);
+  try {
+    ReadRgbImage(jpg);
+    FAIL() << "truncated JPEG accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("truncated JPEG"), std::string::npos) << e.what();
+  }
+  // A BMP header claiming 100000 x 100000 pixels and no pixel data.
+  std::string bmp(54, '\0');
+  auto put32 = [&](size_t at, uint32_t v) {
+    for (int i = 0; i < 4; ++i) bmp[at + i] = static_cast<char>((v >> (8 * i)) & 0xFF);
+  };
+  bmp[0] = 'B';
+  bmp[1] = 'M';
+  put32(2, 54);
+  put32(10, 54);   // pixel data offset
+  put32(14, 40);   // BITMAPINFOHEADER
+  put32(18, 100000);
+  put32(22, 100000);
+  bmp[26] = 1;     // planes
+  bmp[28] = 24;    // bits per pixel
+  const std::string huge = (dir / "huge.bmp").string();
+  std::ofstream(huge, std::ios::binary) << bmp;
+  EXPECT_THROW(ReadRgbImage(huge), InputError);
+  fs::remove_all(dir);
+}
 
 TEST_F(MvsnetDatasetTest, DtuTestLayoutWithSeveralScenesAndGtDepth) {
   WriteScene("scan1", 5);

@@ -125,6 +125,10 @@ TEST_F(MvsnetIoTest, CamErrors) {
   frac.replace(frac.find("425.0 2.5"), 9, "425.0 2.5 19.5");
   const std::string fractional = Write("frac_cam.txt", frac);
   ExpectError([&] { ReadMvsnetCam(fractional); }, fractional, "DEPTH_NUM");
+  std::string inverted = t;
+  inverted.replace(inverted.find("425.0 2.5"), 9, "425.0 2.5 192 300");
+  const std::string inv = Write("inverted_cam.txt", inverted);
+  ExpectError([&] { ReadMvsnetCam(inv); }, inv, "DEPTH_MAX 300 is not above DEPTH_MIN");
   // A DEPTH_NUM no memory holds is refused with the estimate, also where an int would wrap.
   for (const char* n : {"1000000000", "5000000000"}) {
     std::string huge = t;
