@@ -266,6 +266,14 @@ std::map<std::string, torch::Tensor> ReadPythonStateDict(const std::string& path
   try {
     value = torch::pickle_load(bytes);
   } catch (const c10::Error& e) {
+    const bool zip = bytes.size() >= 4 && bytes[0] == 'P' && bytes[1] == 'K' && bytes[2] == 3 &&
+                     bytes[3] == 4;
+    if (zip) {  // torch.save's zip format, holding something LibTorch cannot unpickle
+      throw InputError(path, "a zip-format torch.save file, but its content cannot be read as a "
+                             "state dict (a saved model object or custom classes?): save "
+                             "torch.save(model.state_dict(), path) and import that (" +
+                                 std::string(e.what_without_backtrace()).substr(0, 200) + ")");
+    }
     throw InputError(path, "not a state dict saved by torch.save in zip format (old-format "
                            "files: run scripts/import_mvsnet_pytorch.py, which converts them)");
   }

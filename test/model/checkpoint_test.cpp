@@ -333,6 +333,19 @@ TEST_F(CheckpointTest, ImportsMvsnetPytorchCheckpoints) {
   EXPECT_EQ(i, index);
   // The confidence net keeps its initialisation (not all the same value).
   EXPECT_GT(named.at("confidence.conv0.conv.weight").std().item<double>(), 0.0);
+
+  // A zip-format torch.save of a model object (not a state dict) is called what it is.
+  ASSERT_EQ(std::system(("/usr/bin/python3 -c \"import torch; torch.save(torch.nn.Linear(2, 2), '" +
+                         Path("module.pt") + "')\"")
+                            .c_str()),
+            0);
+  try {
+    ReadPythonStateDict(Path("module.pt"));
+    FAIL() << "a pickled module read as a state dict";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("a zip-format torch.save file"), std::string::npos)
+        << e.what();
+  }
 }
 
 }  // namespace
