@@ -377,6 +377,44 @@ TEST_F(BagToolsTest, AdaptBagSkipsAndCountsFramesWithoutAPose) {
   EXPECT_NE(Log().find("no transform world <- camera_optical"), std::string::npos) << Log();
 }
 
+// Poses with NaN or a non-unit quaternion are left out, counted and named as such (not blamed
+// on --world-frame).
+TEST_F(BagToolsTest, AdaptBagNamesInvalidTransforms) {
+  if (!fs::exists(StartWeights())) GTEST_SKIP() << "no default weights at " << StartWeights();
+  const fs::path broken = dir_ / "broken_tf.bag";
+  {
+    rosbag::Bag in(bag_.string(), rosbag::bagmode::Read);
+    rosbag::Bag out(broken.string(), rosbag::bagmode::Write);
+    int tf_seen = 0;
+    for (const rosbag::MessageInstance& m : rosbag::View(in)) {
+      if (m.getTopic() == "/tf" && tf_seen < 3) {
+        tf2_msgs::TFMessage tf = *m.instantiate<tf2_msgs::TFMessage>();
+        for (auto& t : tf.transforms) {
+          if (tf_seen == 0) t.transform.rotation.w = NAN;
+          else t.transform.rotation.w += 1.0;  // norm far from 1
+        }
+        ++tf_seen;
+        out.write(m.getTopic(), m.getTime(), tf);
+        continue;
+      }
+      out.write(m.getTopic(), m.getTime(), m, m.getConnectionHeader());
+    }
+  }
+  const fs::path out = dir_ / "broken";
+  ASSERT_EQ(Run("adapt-bag " + broken.string() + " -o " + out.string() + SmallRunFlags() +
+                " --no-adapt --no-images --limit 6"),
+            0)
+      << Log();
+  const nlohmann::json s = ReadJson(out / "summary.json");
+  EXPECT_EQ(s["frames"]["without_pose"], 3) << s.dump(2);
+  EXPECT_GE(s["frames"]["invalid_transforms"].get<int>(), 3) << s.dump(2);
+  EXPECT_NE(s["frames"]["first_invalid_transform"].get<std::string>().find("not finite"),
+            std::string::npos)
+      << s.dump(2);
+  EXPECT_NE(Log().find("the bag's tf holds invalid transforms"), std::string::npos) << Log();
+  EXPECT_EQ(Log().find("check --world-frame"), std::string::npos) << Log();
+}
+
 std::map<std::string, torch::Tensor> Weights(const std::string& path) {
   AdaptiveMvsNet net = LoadCheckpoint(path, torch::kCPU);
   return NamedTensors(*net);

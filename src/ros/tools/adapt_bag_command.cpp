@@ -184,7 +184,26 @@ void RequireTopic(const std::map<std::string, TopicInfo>& topics, const std::str
 struct TfSummary {
   size_t dynamic = 0, statics = 0;
   std::set<std::string> frames;
+  size_t invalid = 0;         // NaN / Inf values or a non-unit quaternion: left out
+  std::string first_invalid;  // which, and why
 };
+
+// Why a transform cannot be a pose (empty if it can).
+std::string InvalidTransformReason(const geometry_msgs::TransformStamped& t) {
+  const auto& p = t.transform.translation;
+  const auto& q = t.transform.rotation;
+  if (!(std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z))) {
+    return "translation is not finite";
+  }
+  if (!(std::isfinite(q.x) && std::isfinite(q.y) && std::isfinite(q.z) && std::isfinite(q.w))) {
+    return "rotation quaternion is not finite";
+  }
+  const double norm = std::sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w);
+  if (std::abs(norm - 1) > 1e-3) {
+    return "rotation quaternion has norm " + Fixed(norm, 4) + ", not 1";
+  }
+  return "";
+}
 
 // Every transform of the bag, so that an image's pose can be interpolated from transforms
 // recorded after it as well.
@@ -196,6 +215,15 @@ TfSummary LoadTransforms(const rosbag::Bag& bag, tf2::BufferCore* buffer) {
     if (!tf) continue;
     const bool is_static = m.getTopic() == "/tf_static";
     for (const auto& t : tf->transforms) {
+      const std::string why = InvalidTransformReason(t);
+      if (!why.empty()) {
+        if (s.invalid++ == 0) {
+          s.first_invalid = t.header.frame_id + " <- " + t.child_frame_id + " at " +
+                            Fixed(t.header.stamp.toSec(), 6) + " s on " + m.getTopic() + ": " +
+                            why;
+        }
+        continue;
+      }
       // setTransform prints (through console_bridge) and refuses bad ones; we only count.
       if (buffer->setTransform(t, "bag", is_static)) {
         ++(is_static ? s.statics : s.dynamic);
@@ -553,7 +581,16 @@ void RunAdaptBag(AdaptBagOptions& o) {
   // Keep every transform: lookups go back to the first image, long after later ones arrived.
   tf2::BufferCore buffer(ros::Duration(bag_seconds + 60.0));
   const TfSummary tf = LoadTransforms(bag, &buffer);
+  if (tf.invalid > 0) {
+    std::cerr << "adapt-bag: " << tf.invalid << " transform(s) of the bag left out as invalid; "
+              << "first: " << tf.first_invalid << "\n";
+  }
   if (tf.dynamic + tf.statics == 0) {
+    if (tf.invalid > 0) {
+      throw InputError(o.bag, "every transform on /tf and /tf_static is invalid (" +
+                                  std::to_string(tf.invalid) + "; first: " + tf.first_invalid +
+                                  "): fix the poses the bag was recorded with");
+    }
     throw InputError(o.bag,
                      "has no transforms on /tf or /tf_static: adapt-bag takes each "
                      "image's pose from tf (record /tf and /tf_static with the images, or "
@@ -654,6 +691,11 @@ void RunAdaptBag(AdaptBagOptions& o) {
           n.first_without_pose = "image at " + Fixed(frame.stamp, 6) + " s: no transform " +
                                  o.world_frame + " <- " + frame_id + ": " + e.what() +
                                  " (tf frames in the bag: " + tf_frames + ")";
+          if (tf.invalid > 0) {
+            n.first_without_pose += "; " + std::to_string(tf.invalid) +
+                                    " invalid transform(s) were left out, first: " +
+                                    tf.first_invalid;
+          }
         }
         continue;
       }
@@ -812,6 +854,10 @@ void RunAdaptBag(AdaptBagOptions& o) {
         {"confidence_vis", (out / "confidence_vis").string()},
         {"images", o.no_images ? json(nullptr) : json((out / "images").string())}}}};
   if (!n.first_without_pose.empty()) summary["frames"]["first_without_pose"] = n.first_without_pose;
+  if (tf.invalid > 0) {
+    summary["frames"]["invalid_transforms"] = tf.invalid;
+    summary["frames"]["first_invalid_transform"] = tf.first_invalid;
+  }
   if (!n.first_rejected.empty()) summary["frames"]["first_rejected"] = n.first_rejected;
   if (!writer->error().empty()) summary["write_error"] = writer->error();
   if (!stats.last_error.empty()) summary["keyframes"]["last_error"] = stats.last_error;
@@ -829,8 +875,11 @@ void RunAdaptBag(AdaptBagOptions& o) {
             << " frames/s)\n";
   if (!n.first_without_pose.empty()) {
     std::cout << "    first without a pose: " << n.first_without_pose << "\n"
-              << "    (check --world-frame and the image frame_id, or that /tf covers the "
-                 "image stamps)\n";
+              << (tf.invalid > 0
+                      ? "    (the bag's tf holds invalid transforms: NaN values or non-unit "
+                        "quaternions; fix the poses it was recorded with)\n"
+                      : "    (check --world-frame and the image frame_id, or that /tf covers "
+                        "the image stamps)\n");
   }
   if (!n.first_rejected.empty()) std::cout << "    first rejected: " << n.first_rejected << "\n";
   std::cout << "  keyframes: " << stats.keyframes << " selected, " << stats.inferences
