@@ -316,9 +316,20 @@ ColmapDataset::ColmapDataset(const std::string& path, const DatasetConfig& confi
                                  config_.depth_percentile_high, config_.depth_margin,
                                  &sample.depth_min, &sample.depth_max,
                                  std::max(1, config_.colmap.min_points))) {
-      Skip(label + " (" + ref.name + "): only " + std::to_string(depths.size()) +
-           " observed 3D point(s), need " + std::to_string(config_.colmap.min_points) +
-           " for an automatic depth range");
+      const size_t behind = static_cast<size_t>(
+          std::count_if(depths.begin(), depths.end(), [](double z) { return !(z > 0); }));
+      if (behind > 0) {
+        Skip(label + " (" + ref.name + "): " + std::to_string(behind) + " of its " +
+             std::to_string(depths.size()) + " observed 3D points lie behind the camera (z <= "
+             "0), " + std::to_string(depths.size() - behind) + " in front, need " +
+             std::to_string(config_.colmap.min_points) +
+             ": its pose or the points are wrong (an inverted pose, or images.txt and "
+             "points3D.txt from different models?)");
+      } else {
+        Skip(label + " (" + ref.name + "): only " + std::to_string(depths.size()) +
+             " observed 3D point(s), need " + std::to_string(config_.colmap.min_points) +
+             " for an automatic depth range");
+      }
       continue;
     }
     std::vector<double> scores(images_.size(), 0.0);

@@ -85,6 +85,40 @@ class ColmapTest : public ::testing::Test {
   std::string ws_, model_;
 };
 
+// Points behind the camera (an inverted pose, or points of another model) are named as such,
+// not reported as too few points.
+TEST_F(ColmapTest, PointsBehindTheCameraAreNamed) {
+  std::ifstream in(model_ + "/points3D.txt");
+  std::ostringstream flipped;
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') {
+      flipped << line << "\n";
+      continue;
+    }
+    std::istringstream f(line);
+    long id;
+    double x, y, z;
+    f >> id >> x >> y >> z;
+    std::string rest;
+    std::getline(f, rest);
+    flipped << id << " " << x << " " << y << " " << -z << rest << "\n";
+  }
+  in.close();
+  std::ofstream(model_ + "/points3D.txt") << flipped.str();
+  DatasetConfig config;
+  config.num_sources = 2;
+  std::string said;
+  try {
+    const auto ds = OpenDataset("colmap", ws_, config);
+    for (const auto& s : ds->skipped()) said += s + "\n";
+  } catch (const InputError& e) {
+    said = e.what();
+  }
+  EXPECT_NE(said.find("lie behind the camera"), std::string::npos) << said;
+  EXPECT_EQ(said.find("only"), std::string::npos) << said;
+}
+
 TEST_F(ColmapTest, LoadsWorkspaceAndChoosesNeighboursFromSharedPoints) {
   DatasetConfig config;
   config.num_sources = 2;
