@@ -1,5 +1,6 @@
 #include "adaptive_mvs/data/mvsnet_dataset.h"
 
+#include <cmath>
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
@@ -309,6 +310,21 @@ MultiViewSample MvsnetDataset::Load(size_t i) const {
                                      std::to_string(view.image.cols) + "x" +
                                      std::to_string(view.image.rows) + " image " + view.image_path +
                                      " (K at another resolution?)");
+    }
+    // Images resized after their cams were written (2x larger: the principal point at a
+    // quarter of each side) would be used with the wrong K without a word: a principal point
+    // off-centre by more than a fifth of the image on both axes is refused.
+    const double off_x = std::abs(view.camera.cx() / view.image.cols - 0.5);
+    const double off_y = std::abs(view.camera.cy() / view.image.rows - 0.5);
+    if (off_x > 0.2 && off_y > 0.2) {
+      throw InputError(cam_path, "principal point (" + std::to_string(view.camera.cx()) + ", " +
+                                     std::to_string(view.camera.cy()) + ") is far from the centre "
+                                     "of the " + std::to_string(view.image.cols) + "x" +
+                                     std::to_string(view.image.rows) + " image " +
+                                     view.image_path +
+                                     " on both axes: the cam file was written for images of "
+                                     "another size (were the images resized?); scale K with "
+                                     "them");
     }
     view.T_world_cam = PoseFromMatrix(cam.T_cam_world, cam_path).inverse();
     out.views.push_back(std::move(view));

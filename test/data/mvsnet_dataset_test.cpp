@@ -125,6 +125,25 @@ TEST(ReadRgbImageTest, TruncatedJpegAndImpossibleHeaderAreNamed) {
   fs::remove_all(dir);
 }
 
+// Images resized after their cams were written: K would be wrong without a word.
+TEST_F(MvsnetDatasetTest, ImagesAtAnotherSizeThanTheirCamsAreRefused) {
+  const std::string scene = WriteScene("resized", 3);
+  for (int v = 0; v < 3; ++v) {  // 2x larger images, the cams still for 64x48
+    cv::imwrite((fs::path(scene) / "images" / Fmt("%08d.jpg", v)).string(),
+                TestImage(128, 96, v));
+  }
+  DatasetConfig config;
+  config.num_sources = 2;
+  const auto ds = OpenDataset("dtu-test", scene, config);
+  try {
+    ds->Load(0);
+    FAIL() << "2x images used with the 64x48 K";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("were the images resized?"), std::string::npos)
+        << e.what();
+  }
+}
+
 TEST_F(MvsnetDatasetTest, DtuTestLayoutWithSeveralScenesAndGtDepth) {
   WriteScene("scan1", 5);
   WriteScene("my_rendered_room", 4);
