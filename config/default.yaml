@@ -44,7 +44,8 @@ depth_range_history: 4               # inferred keyframes read: the window's nei
 depth_range_max_distance: 1.0        # ... all within this distance of the reference (m)
 depth_range_min_coverage: 0.5        # they must cover this part of the view, else the checkpoint's
 depth_range_saturated_fraction: 0.05 # more history at an end of its planes: that end opens
-depth_range_planes: spacing          # spacing: the checkpoint's plane spacing, as many planes as
+depth_range_planes: auto             # auto: all for weights trained per sample, else spacing |
+                                     # spacing: the checkpoint's plane spacing, as many planes as
                                      # the range needs (fewer, faster) | all: all D planes over it
 depth_range_min_planes: 16           # spacing: at least this many planes (multiple of 8)
 inference_queue_size: 2       # keyframes waiting for inference
