@@ -1,5 +1,6 @@
 #include "adaptive_mvs/geometry/plane_sweep_stereo.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <opencv2/core.hpp>
@@ -47,6 +48,15 @@ PlaneSweepResult PlaneSweepStereo(const MultiViewSample& sample, const PlaneSwee
   const ViewData& ref = sample.reference();
   const int w = config.window;
   const cv::Size size = ref.image.size();
+  // A source counts only where its whole window is inside the image: a window as large as
+  // the image leaves no pixel to match, and every depth would be 0.
+  if (w > std::min(size.width, size.height) / 2) {
+    throw InputError(sample.name, "plane-sweep window " + std::to_string(w) + " is too large for "
+                                  "the " + std::to_string(size.width) + "x" +
+                                  std::to_string(size.height) + " image (at most half its "
+                                  "smaller side, " + std::to_string(std::min(size.width,
+                                  size.height) / 2) + "; 5 to 11 is usual)");
+  }
   const bool zncc = config.cost == MatchingCost::kZncc;
 
   // Reference window statistics, shared by every hypothesis.

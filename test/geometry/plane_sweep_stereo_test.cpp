@@ -68,6 +68,14 @@ TEST(PlaneSweepStereoTest, ZnccAndSadRecoverRenderedDepthFarBetterThanAConstant)
   PlaneSweepConfig bad;
   bad.window = 4;
   EXPECT_THROW(PlaneSweepStereo(s, bad), InputError);
+  bad.window = 201;  // larger than the 160x128 image: no pixel could be matched
+  try {
+    PlaneSweepStereo(s, bad);
+    FAIL() << "a window larger than the image gave depth";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("too large for the 160x128 image"), std::string::npos)
+        << e.what();
+  }
   EXPECT_THROW(ParseMatchingCost("census", "--method"), InputError);
   MultiViewSample alone = s;
   alone.views.resize(1);
