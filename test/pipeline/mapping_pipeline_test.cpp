@@ -393,6 +393,19 @@ TEST(MappingPipelineTest, MissingAndCorruptModelsAreNamed) {
   fs::remove(corrupt);
 }
 
+// Adds |d - g| / g over the pixels of `o` with both depth and ground truth, and their count.
+void AddAbsRel(const KeyframeOutput& o, double* abs_rel, int64_t* n) {
+  for (int y = 0; y < o.depth.rows; ++y) {
+    for (int x = 0; x < o.depth.cols; ++x) {
+      const float g = o.depth_gt.at<float>(y, x), d = o.depth.at<float>(y, x);
+      if (g > 0 && d > 0) {
+        *abs_rel += std::fabs(d - g) / g;
+        ++*n;
+      }
+    }
+  }
+}
+
 class PipelineRunTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -459,15 +472,7 @@ TEST_F(PipelineRunTest, InfersPublishesAndGrowsTheMap) {
     for (const Frame& f : *frames_) stamp_found |= f.stamp == o.stamp;
     EXPECT_TRUE(stamp_found);
     ASSERT_EQ(o.depth_gt.size(), o.depth.size());
-    for (int y = 0; y < o.depth.rows; ++y) {
-      for (int x = 0; x < o.depth.cols; ++x) {
-        const float g = o.depth_gt.at<float>(y, x), d = o.depth.at<float>(y, x);
-        if (g > 0 && d > 0) {
-          abs_rel += std::fabs(d - g) / g;
-          ++n;
-        }
-      }
-    }
+    AddAbsRel(o, &abs_rel, &n);
     // Cloud points are in the camera frame: in front of it.
     for (const auto& pt : o.cloud.points) ASSERT_GT(pt.z(), 0.f);
   }
@@ -523,15 +528,7 @@ TEST_F(PipelineRunTest, ARefinedModelPublishesAndFusesItsHalfResolutionDepth) {
     EXPECT_EQ(o.camera.width() * 2, o.image.cols);  // ScaledForStride(2) of the input camera
     ASSERT_EQ(o.confidence.size(), o.depth.size());
     ASSERT_EQ(o.depth_gt.size(), o.depth.size());
-    for (int y = 0; y < o.depth.rows; ++y) {
-      for (int x = 0; x < o.depth.cols; ++x) {
-        const float g = o.depth_gt.at<float>(y, x), d = o.depth.at<float>(y, x);
-        if (g > 0 && d > 0) {
-          abs_rel += std::fabs(d - g) / g;
-          ++n;
-        }
-      }
-    }
+    AddAbsRel(o, &abs_rel, &n);
     for (const auto& pt : o.cloud.points) ASSERT_GT(pt.z(), 0.f);
     // The map integrates the keyframe on the same grid (once it has neighbours).
     EXPECT_TRUE(o.map_update.valid_pixels == 0 || o.map_update.valid_pixels == 80 * 64)
