@@ -37,7 +37,7 @@ std::vector<MiddleburyView> ReadMiddleburyParFile(const std::string& path) {
   std::vector<std::pair<int, std::string>> lines;  // (line number, text)
   std::string line;
   for (int n = 1; std::getline(in, line); ++n) {
-    if (line.find_first_not_of(" \t\r") != std::string::npos) lines.emplace_back(n, line);
+    if (line.find_first_not_of(" \t\r\v\f") != std::string::npos) lines.emplace_back(n, line);
   }
   if (lines.empty()) throw InputError(path, "Middlebury camera file is empty");
   std::istringstream first(lines[0].second);
@@ -45,7 +45,7 @@ std::vector<MiddleburyView> ReadMiddleburyParFile(const std::string& path) {
   first >> count_token >> extra;
   const double count_d = ParseNumberToken(
       path, count_token, "the number of images on line " + std::to_string(lines[0].first));
-  if (!extra.empty() || count_d < 1 || count_d != std::floor(count_d)) {
+  if (!extra.empty() || count_d < 1 || count_d > 1e9 || count_d != std::floor(count_d)) {
     throw InputError(path, "line " + std::to_string(lines[0].first) +
                                ": expected the number of images (a positive whole number) "
                                "alone on the first line");

@@ -117,7 +117,7 @@ std::vector<PairEntry> ReadPairFile(const std::string& path) {
   std::vector<std::pair<int, std::string>> lines;  // (line number in the file, text)
   std::string line;
   for (int number = 1; std::getline(in, line); ++number) {
-    if (line.find_first_not_of(" \t\r") != std::string::npos) lines.emplace_back(number, line);
+    if (line.find_first_not_of(" \t\r\v\f") != std::string::npos) lines.emplace_back(number, line);
   }
   if (lines.empty()) throw InputError(path, "pair file is empty");
   auto tokens_of = [](const std::string& text) {
@@ -167,6 +167,7 @@ std::vector<PairEntry> ReadPairFile(const std::string& path) {
     const auto& [src_number, src_text] = lines[2 + 2 * i];
     const std::string where2 = "line " + std::to_string(src_number);
     const auto toks = tokens_of(src_text);
+    if (toks.empty()) throw InputError(path, where2 + ": expected the neighbour count");
     const int n = whole_number(toks[0], "the neighbour count on " + where2);
     if (toks.size() != 1 + 2 * static_cast<size_t>(n)) {
       throw InputError(path, where2 + ": neighbour count " + toks[0] + " does not match the " +

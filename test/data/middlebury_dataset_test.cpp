@@ -129,6 +129,8 @@ TEST_F(MiddleburyTest, MalformedTruncatedAndMissingFiles) {
   ExpectError("two\n" + good + "\n", "'two'");
   ExpectError("2\n" + good + "\n", "truncated: announces 2 images but has only 1");
   ExpectError("1\n" + good + "\n" + good + "\n", "announces 1 images but has 2");
+  // A count beyond any size (found by fuzz_middlebury_par: the cast to size_t was undefined).
+  ExpectError(std::string(60, '2') + "0\n" + good + "\n", "positive whole number");
   ExpectError("1\n" + good.substr(0, good.rfind(' ')) + "\n", "line 2: expected 22 fields");
   std::string bad_num = good;
   bad_num.replace(bad_num.find(" 80 "), 4, " 8O ");

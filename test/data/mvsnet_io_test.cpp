@@ -174,6 +174,10 @@ TEST_F(MvsnetIoTest, PairFileErrors) {
   // A reference listed twice would overwrite its own output and skip a view.
   const std::string twice = Write("twice_pair.txt", "2\n0\n1 1 1.0\n0\n1 2 1.0\n");
   ExpectError([&] { ReadPairFile(twice); }, twice, "line 4: view 0 is listed as a reference again");
+  // A neighbour line of only a vertical tab (found by fuzz_mvsnet_pair: it read a token that
+  // was not there) counts as blank.
+  const std::string vtab = Write("vtab_pair.txt", "1\n00\n\v");
+  ExpectError([&] { ReadPairFile(vtab); }, vtab, "announces 1 views");
 }
 
 }  // namespace
