@@ -25,6 +25,8 @@ packages=(
   rviz xvfb imagemagick
   # tests and tools
   libgtest-dev libbenchmark-dev python3-matplotlib python3-numpy
+  # fuzzing and sanitizers (scripts/fuzz.sh): clang with its libFuzzer and sanitizer runtimes
+  clang libclang-rt-14-dev
   # photographs the renderer paints on surfaces of the training corpus (read where they are
   # installed, never copied; licences in docs/DATASETS.md): KDE's (GPL-2+), MATE's (GPL-2+ and
   # CC-BY-SA), UKUI's (CC-BY-SA-3.0) and GNOME's (CC-BY-SA) wallpapers

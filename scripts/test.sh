@@ -3,7 +3,9 @@
 #   1. core only (BUILD_ROS=OFF: no ROS, no catkin), with its tests;
 #   2. inside a catkin workspace with catkin_make (the package symlinked into <ws>/src), and the
 #      node tests with rostest (a real master) against that workspace;
-#   3. standalone CMake with the ROS adapter (build/), with all tests -- the final report.
+#   3. standalone CMake with the ROS adapter (build/), with all tests;
+#   4. the libFuzzer harnesses of every parser (clang, ASan + UBSan: build-fuzz/), replaying
+#      their seed corpora and the crash files of fixed findings (scripts/fuzz.sh --replay).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
@@ -13,11 +15,11 @@ jobs=$(nproc)
 export CCACHE_BASEDIR="$root" CCACHE_NOHASHDIR=1
 export CCACHE_SLOPPINESS=pch_defines,time_macros,include_file_mtime,include_file_ctime
 
-echo "== 1/3 core-only build (BUILD_ROS=OFF) =="
+echo "== 1/4 core-only build (BUILD_ROS=OFF) =="
 BUILD_ROS=OFF BUILD_DIR="$root/build-core" bash scripts/build.sh
 (cd build-core && ctest --output-on-failure -j"$jobs")
 
-echo "== 2/3 catkin workspace build (catkin_make) and rostest =="
+echo "== 2/4 catkin workspace build (catkin_make) and rostest =="
 # The workspace lives outside the repository: a symlink to the package inside its own tree
 # would make ROS's file lookups recurse. AMVS_CATKIN_WS keeps it somewhere for inspection.
 if [ -n "${AMVS_CATKIN_WS:-}" ]; then
@@ -54,7 +56,9 @@ rm -rf "$ws/test_data" "$ws/test_data.bag"
   done
 )
 
-echo "== 3/3 standalone build with ROS, all tests =="
+echo "== 3/4 standalone build with ROS, all tests =="
 bash scripts/build.sh
-cd build
-ctest --output-on-failure -j"$jobs"
+(cd build && ctest --output-on-failure -j"$jobs")
+
+echo "== 4/4 fuzzing harnesses: seed corpora and fixed crashes replayed (ASan + UBSan) =="
+AMVS="$root/build/amvs" bash scripts/fuzz.sh --replay

@@ -1,0 +1,13 @@
+mode: sup
+width: 320
+height: 256
+num_sources: 2
+num_depths: 64
+depth_min: 0.25
+depth_max: 80
+per_sample_range: true
+range_jitter: 2
+iterations: 100
+lr: 1.0e-3
+lr_schedule: cosine
+sup_loss: relative_l1
