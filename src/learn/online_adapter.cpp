@@ -433,16 +433,22 @@ void OnlineAdapter::Reset() {
 }
 
 void OnlineAdapter::SaveWeights(const std::string& path, const std::string& description) const {
-  std::lock_guard<std::mutex> model_lock(model_mutex_);
+  // From the published weight set, not the serving model: a save (~save_weights, the end of
+  // an interrupted replay) never waits for an adaptation step in progress, which holds
+  // model_mutex_ for seconds on a CPU.
   CheckpointInfo info = info_;
   info.description = description.empty()
                          ? "adapted online from: " + info_.description
                          : description;
+  std::shared_ptr<const WeightSet> serving;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     info.step = stats_.steps;
+    serving = serving_;
   }
-  SaveCheckpoint(path, *serving_model_, info);
+  AdaptiveMvsNet copy(info_.config);
+  LoadWeights(*serving, *copy);
+  SaveCheckpoint(path, *copy, info);
 }
 
 AdaptationStats OnlineAdapter::stats() const {

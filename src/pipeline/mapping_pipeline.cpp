@@ -158,6 +158,17 @@ class MappingPipeline::Impl {
     worker_ = std::thread([this] { WorkerLoop(); });
   }
 
+  void RequestStop() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_ = true;
+      queue_.clear();
+    }
+    cv_.notify_all();
+    // Releases a worker waiting in Grant; the step in progress finishes.
+    adapter_->SetEnabled(false);
+  }
+
   void Stop() {
     {
       std::lock_guard<std::mutex> lock(mutex_);
@@ -605,6 +616,7 @@ void MappingPipeline::SetOutputCallback(OutputCallback cb) { impl_->output_cb_ =
 void MappingPipeline::SetWeightsCallback(WeightsCallback cb) { impl_->weights_cb_ = std::move(cb); }
 void MappingPipeline::Start() { impl_->Start(); }
 void MappingPipeline::Stop() { impl_->Stop(); }
+void MappingPipeline::RequestStop() { impl_->RequestStop(); }
 bool MappingPipeline::AddFrame(const Frame& frame) { return impl_->AddFrame(frame); }
 void MappingPipeline::Flush() { impl_->Flush(); }
 IncrementalMap& MappingPipeline::map() { return *impl_->map_; }

@@ -6,9 +6,12 @@
 #include <rosbag/view.h>
 #include <sensor_msgs/CameraInfo.h>
 #include <sensor_msgs/Image.h>
+#include <sys/wait.h>
 #include <tf2_msgs/TFMessage.h>
 #include <unistd.h>
 
+#include <chrono>
+#include <csignal>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -20,6 +23,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "adaptive_mvs/data/pfm.h"
@@ -501,6 +505,81 @@ TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
   // The same folder again is refused (results would mix) unless --force.
   EXPECT_NE(Run("adapt-bag " + bag_.string() + " -o " + out.string() + SmallRunFlags()), 0);
   EXPECT_NE(Log().find("--force"), std::string::npos) << Log();
+}
+
+// SIGTERM while a window is in flight: adapt-bag gives the work in flight --stop-grace
+// seconds, then writes what is done without it and exits 130; a second signal stops the wait at
+// once. Windows of 512 planes with 4 adaptation steps per keyframe keep a step in flight for
+// seconds at any moment (a run at the largest sizes a config allows takes minutes per step).
+TEST_F(BagToolsTest, AdaptBagInterruptedInFlightWritesWhatIsDoneAndExits130) {
+  if (!fs::exists(StartWeights())) GTEST_SKIP() << "no default weights at " << StartWeights();
+  struct Case {
+    std::string name;
+    double grace;
+    bool second_signal;
+  };
+  for (const Case& c : {Case{"grace", 0.5, false}, Case{"second_signal", 600, true}}) {
+    SCOPED_TRACE(c.name);
+    const fs::path out = dir_ / ("interrupted_" + c.name);
+    const fs::path log = dir_ / ("interrupted_" + c.name + ".txt");
+    const std::string cmd = "exec " + amvs_ + " adapt-bag " + bag_.string() + " -o " +
+                            out.string() + SmallRunFlags() +
+                            " --set num_depths=512 --set adaptation_steps_per_keyframe=4"
+                            " --set adaptation_max_pending_steps=8 --stop-grace " +
+                            std::to_string(c.grace) + " >" + log.string() + " 2>&1";
+    const pid_t pid = fork();
+    ASSERT_GE(pid, 0);
+    if (pid == 0) {
+      execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
+      _exit(127);
+    }
+    auto read_log = [&] {
+      std::ifstream in(log);
+      return std::string(std::istreambuf_iterator<char>(in), {});
+    };
+    // Interrupted once the first keyframe's files are out: adaptation is under way then.
+    auto written = [&] {
+      if (!fs::is_directory(out / "depth")) return 0;
+      int n = 0;
+      for (const auto& e : fs::directory_iterator(out / "depth")) n += e.path().extension() == ".pfm";
+      return n;
+    };
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(300);
+    while (written() < 1 && std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    ASSERT_GE(written(), 1) << read_log();
+    kill(pid, SIGTERM);
+    if (c.second_signal) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(300));
+      kill(pid, SIGTERM);
+    }
+    int status = 0;
+    waitpid(pid, &status, 0);
+    const std::string text = read_log();
+    ASSERT_TRUE(WIFEXITED(status)) << text;
+    EXPECT_EQ(WEXITSTATUS(status), 130) << text;
+    EXPECT_NE(text.find("did not finish " + std::string(c.second_signal
+                                                            ? "before the second interrupt"
+                                                            : "within --stop-grace 0.5 s")),
+              std::string::npos)
+        << text;
+    // Everything that was done is at its final path, complete and loadable.
+    const nlohmann::json s = ReadJson(out / "summary.json");
+    EXPECT_TRUE(s["interrupted"].get<bool>());
+    EXPECT_TRUE(s["in_flight_abandoned"].get<bool>());
+    EXPECT_FALSE(s.contains("not_written")) << s.dump(2);
+    EXPECT_NO_THROW(Weights((out / "adapted.pt").string()));
+    EXPECT_NO_THROW(ReadPly((out / "map.ply").string()));
+    std::ifstream csv(out / "keyframes.csv");
+    std::string line;
+    int rows = -1;  // the header
+    while (std::getline(csv, line)) rows += !line.empty();
+    EXPECT_GE(rows, 1);
+    for (const auto& e : fs::directory_iterator(out)) {
+      EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
+    }
+  }
 }
 
 // --force replaces the earlier run's outputs (no stale depth map stays beside the new ones); a

@@ -149,6 +149,10 @@ class MappingPipeline {
   void SetWeightsCallback(WeightsCallback cb);
   void Start();
   void Stop();  // joins the workers; queued keyframes are dropped
+  // Asks the workers to stop after the keyframe and adaptation step in flight and pauses
+  // adaptation, without waiting (safe from any thread): a feeder blocked in AddFrame and a
+  // Flush return at once, queued keyframes are dropped. Stop() still joins the workers.
+  void RequestStop();
 
   // Takes a frame. Returns true when it became a keyframe. Throws InputError for a bad frame
   // before changing any state.

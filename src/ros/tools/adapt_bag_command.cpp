@@ -18,6 +18,7 @@
 #include <cmath>
 #include <condition_variable>
 #include <cstdio>
+#include <cstdlib>
 #include <deque>
 #include <filesystem>
 #include <fstream>
@@ -71,6 +72,7 @@ struct AdaptBagOptions {
   size_t limit = 0;
   bool no_images = false;
   bool force = false;
+  double stop_grace = 10;  // s the work in flight gets after an interrupt
 };
 
 const char* kAdaptBagFooter = R"(Reads (topics as `amvs make-bag` writes them by default):
@@ -101,8 +103,10 @@ Writes under OUTDIR:
   summary.json                counts, rates, adaptation figures, depth metrics over all
                               keyframes with GT (AbsRel, MAE, RMSE, delta<1.25), map size,
                               the path of every output
-Ctrl-C stops reading, and the weights, map and logs so far are still written (a second
-Ctrl-C ends the program at once).
+Ctrl-C (or SIGTERM) stops reading; the keyframe and adaptation step in flight get
+--stop-grace seconds to finish, then the weights, map and logs so far are written and the
+exit code is 130. Work still in flight after the grace (or at a second Ctrl-C) is left out of
+them (summary.json: in_flight_abandoned); a third Ctrl-C ends the program at once.
 
 Examples:
   amvs make-bag ../shared/data/7scenes-redkitchen -o /tmp/redkitchen.bag \
@@ -641,10 +645,10 @@ void RunAdaptBag(AdaptBagOptions& o) {
     ~StopGuard() { pipeline.Stop(); }
   } stop_guard{pipeline};
   InstallInterruptHandler();
-  // Ctrl-C must not wait for granted adaptation steps (seconds each on a CPU): pausing the
-  // adapter releases a feeder blocked in AddFrame and a Flush alike, and keeps the serving
-  // weights the guard last accepted.
-  InterruptWatcher watcher([&pipeline] { pipeline.SetAdaptationEnabled(false); });
+  // Ctrl-C must not wait for granted adaptation steps or queued keyframes (seconds each on a
+  // CPU): the stop request releases a feeder blocked in AddFrame and a Flush alike, and pauses
+  // the adapter, which keeps the serving weights the guard last accepted.
+  InterruptWatcher watcher([&pipeline] { pipeline.RequestStop(); });
   pipeline.Start();
 
   FeedCounts n;
@@ -755,8 +759,36 @@ void RunAdaptBag(AdaptBagOptions& o) {
   const double wall_s = elapsed();
 
   // Stopped first: the keyframe in flight is finished, fused into the map and logged, so the
-  // files and the figures below describe the same state.
-  pipeline.Stop();
+  // files and the figures below describe the same state. After an interrupt it gets
+  // --stop-grace seconds (a window at the largest sizes takes minutes on a CPU): past them, or
+  // at a second interrupt, what is done is written without it and the process ends without
+  // joining the workers.
+  bool abandoned = false;
+  if (!interrupted) {
+    pipeline.Stop();
+  } else {
+    auto stopped = std::make_shared<std::atomic<bool>>(false);
+    std::thread stopper([&pipeline, stopped] {
+      pipeline.Stop();
+      *stopped = true;
+    });
+    const auto deadline = std::chrono::steady_clock::now() +
+                          std::chrono::duration<double>(std::max(0.0, o.stop_grace));
+    while (!*stopped && InterruptCount() < 2 && std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    if (*stopped) {
+      stopper.join();
+    } else {
+      abandoned = true;
+      stopper.detach();
+      std::cerr << "adapt-bag: the work in flight did not finish "
+                << (InterruptCount() >= 2 ? std::string("before the second interrupt")
+                                          : "within --stop-grace " + Fixed(o.stop_grace, 1) +
+                                                " s")
+                << "; writing what is done without it\n";
+    }
+  }
   writer->Finish();
   const std::string weights_path = (out / "adapted.pt").string();
   const std::string map_path = (out / "map.ply").string();
@@ -800,6 +832,7 @@ void RunAdaptBag(AdaptBagOptions& o) {
       {"queue_policy", config.queue_policy},
       {"realtime_factor", o.realtime_factor},
       {"interrupted", interrupted},
+      {"in_flight_abandoned", abandoned},
       {"wall_seconds", wall_s},
       {"frames",
        {{"images", n.images},
@@ -937,10 +970,17 @@ void RunAdaptBag(AdaptBagOptions& o) {
   if (!stats.last_error.empty()) {
     std::cout << "  warning: a keyframe failed in the pipeline: " << stats.last_error << "\n";
   }
-  if (n.fed == 0) {
+  if (n.fed == 0 && !interrupted) {
     throw InputError(o.bag, "no image could be used (" + std::to_string(n.without_pose) +
                                 " without a pose, " + std::to_string(n.rejected) +
                                 " rejected); see the messages above");
+  }
+  if (interrupted) {
+    std::cout.flush();
+    std::cerr.flush();
+    // Everything is written. A worker still in flight is not joined: the process ends here.
+    if (abandoned) std::_Exit(130);
+    std::exit(130);  // the shell's code for "stopped by Ctrl-C", as amvs train
   }
 }
 
@@ -990,6 +1030,11 @@ void AddAdaptBagCommand(CLI::App& parent) {
                   "keep up with (0 = every frame, as fast as possible)")
       ->capture_default_str();
   cmd->add_option("--limit", o->limit, "Only the first K images (0 = all)");
+  cmd->add_option("--stop-grace", o->stop_grace,
+                  "Seconds the keyframe and adaptation step in flight get after Ctrl-C or "
+                  "SIGTERM before what is done is written without them")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 3600.0));
   cmd->add_flag("--no-images", o->no_images, "Do not write images/");
   cmd->add_flag("--list-keys", *list_keys, "Print the config keys with their defaults and exit");
   cmd->callback([o, list_keys]() {

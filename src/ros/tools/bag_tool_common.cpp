@@ -11,9 +11,17 @@
 namespace adaptive_mvs::tools {
 namespace {
 
-volatile std::sig_atomic_t g_interrupted = 0;
+volatile std::sig_atomic_t g_interrupts = 0;
 
-void OnInterrupt(int) { g_interrupted = 1; }
+void OnInterrupt(int signal_number) {
+  if (g_interrupts < 2) {
+    g_interrupts = g_interrupts + 1;
+    return;
+  }
+  // The third: the default action (the program ends at once).
+  std::signal(signal_number, SIG_DFL);
+  std::raise(signal_number);
+}
 
 }  // namespace
 
@@ -37,16 +45,17 @@ std::string CameraInfoTopicFor(const std::string& image_topic) {
 }
 
 void InstallInterruptHandler() {
-  g_interrupted = 0;
+  g_interrupts = 0;
   struct sigaction action {};
   action.sa_handler = OnInterrupt;
   sigemptyset(&action.sa_mask);
-  action.sa_flags = SA_RESETHAND;
+  action.sa_flags = 0;
   sigaction(SIGINT, &action, nullptr);
   sigaction(SIGTERM, &action, nullptr);
 }
 
-bool Interrupted() { return g_interrupted != 0; }
+bool Interrupted() { return g_interrupts != 0; }
+int InterruptCount() { return g_interrupts; }
 
 std::string Fixed(double value, int digits) {
   std::ostringstream s;

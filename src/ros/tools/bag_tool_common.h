@@ -26,10 +26,12 @@ Eigen::Isometry3d OpticalInBodyFrame();
 // ("/camera/depth/image" -> "/camera/depth/camera_info").
 std::string CameraInfoTopicFor(const std::string& image_topic);
 
-// The first SIGINT / SIGTERM sets a flag that Interrupted() reports, so a long loop can stop
-// at a clean point; the handler is one-shot, so a second Ctrl-C ends the program at once.
+// SIGINT / SIGTERM are counted: the first sets the flag that Interrupted() reports, so a long
+// loop can stop at a clean point; the second (InterruptCount() == 2) asks to stop waiting for
+// work in flight and write what is done; the third ends the program at once.
 void InstallInterruptHandler();
 bool Interrupted();
+int InterruptCount();
 
 std::string Fixed(double value, int digits);
 std::string HumanBytes(uintmax_t bytes);
