@@ -1,0 +1,71 @@
+// `amvs check`: complete files pass with what they hold, files cut off by a crash or a full
+// disk fail with the reason, and the exit code says whether any failed.
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "adaptive_mvs/fusion/ply_io.h"
+#include "tools/amvs_command_test.h"
+
+namespace adaptive_mvs {
+namespace {
+namespace fs = std::filesystem;
+
+class CheckCommandTest : public AmvsCommandTest {
+ protected:
+  CheckCommandTest() : AmvsCommandTest("check_cmd") {}
+  // The first `bytes` bytes of `from` as `to` (a write cut off by a crash).
+  void Truncate(const fs::path& from, const fs::path& to, uintmax_t bytes) {
+    std::ifstream in(from, std::ios::binary);
+    std::string data(std::istreambuf_iterator<char>(in), {});
+    ASSERT_GT(data.size(), bytes);
+    std::ofstream(to, std::ios::binary) << data.substr(0, bytes);
+  }
+  void Write(const fs::path& path, const std::string& text) { std::ofstream(path) << text; }
+};
+
+TEST_F(CheckCommandTest, CompleteFilesPassAndCutOffOnesAreNamed) {
+  const fs::path weights = dir_ / "weights.pt";
+  ASSERT_EQ(Run("init-weights " + weights.string() + " --num-depths 16 --seed 1"), 0) << Log();
+  PointCloud cloud;
+  for (int i = 0; i < 50; ++i) cloud.points.emplace_back(0.1f * i, 0.2f, 1.5f);
+  const fs::path ply = dir_ / "map.ply";
+  WritePly(ply.string(), cloud);
+  Write(dir_ / "log.csv", "step,loss\n1,0.5\n2,0.4\n");
+  Write(dir_ / "summary.json", "{\"steps\": 2, \"loss\": [0.5, 0.4]}\n");
+  Write(dir_ / "config.yaml", "lr: 0.001\niterations: 2\n");
+
+  const std::string good = weights.string() + " " + ply.string() + " " +
+                           (dir_ / "log.csv").string() + " " + (dir_ / "summary.json").string() +
+                           " " + (dir_ / "config.yaml").string();
+  ASSERT_EQ(Run("check " + good), 0) << Log();
+  EXPECT_NE(Log().find("checkpoint: D=16"), std::string::npos) << Log();
+  EXPECT_NE(Log().find("point cloud of 50 points"), std::string::npos) << Log();
+  EXPECT_NE(Log().find("CSV of 2 rows x 2 columns"), std::string::npos) << Log();
+  EXPECT_NE(Log().find("YAML of 2 keys"), std::string::npos) << Log();
+
+  // The same files cut off part-way.
+  Truncate(weights, dir_ / "cut.pt", fs::file_size(weights) / 2);
+  Truncate(ply, dir_ / "cut.ply", fs::file_size(ply) - 7);
+  Write(dir_ / "cut.csv", "step,loss\n1,0.5\n2\n");
+  Write(dir_ / "cut.json", "{\"steps\": 2, \"loss\": [0.5, 0.");
+  const std::string cut = (dir_ / "cut.pt").string() + " " + (dir_ / "cut.ply").string() + " " +
+                          (dir_ / "cut.csv").string() + " " + (dir_ / "cut.json").string();
+  EXPECT_EQ(Run("check " + good + " " + cut), 2) << Log();
+  const std::string log = Log();
+  for (const char* name : {"cut.pt", "cut.ply", "cut.csv", "cut.json"}) {
+    EXPECT_NE(log.find("BAD  " + (dir_ / name).string()), std::string::npos) << name << "\n"
+                                                                           << log;
+  }
+  EXPECT_NE(log.find("line 3 has 1 columns, the header 2"), std::string::npos) << log;
+  EXPECT_NE(log.find("4 of 9 file(s) failed"), std::string::npos) << log;
+  // --quiet prints only the failures.
+  EXPECT_EQ(Run("check -q " + good + " " + (dir_ / "cut.csv").string()), 2);
+  EXPECT_EQ(Log().find("ok   "), std::string::npos) << Log();
+  // A missing file and an unknown kind are failures too, not silently passed.
+  EXPECT_EQ(Run("check " + (dir_ / "none.pt").string() + " " + (dir_ / "notes.txt").string()), 2);
+  EXPECT_NE(Log().find("no such file"), std::string::npos) << Log();
+}
+
+}  // namespace
+}  // namespace adaptive_mvs
