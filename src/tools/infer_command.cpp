@@ -43,6 +43,7 @@ struct InferOptions {
   std::string method = "network";  // network | zncc | sad
   int window = 7;
   std::string depth_range = "auto";  // auto | scene | dataset | checkpoint
+  std::string depth_range_planes = "auto";  // auto | all | spacing (the scene pass's planes)
   bool depth_sampling_given = false;  // --depth-sampling on the command line
 };
 
@@ -103,7 +104,7 @@ void Run(InferOptions& o) {
   // fits a second pass to what the first predicted.
   const std::string range_mode = ResolveDepthRange(o, network);
   DepthRangeConfig range_config;
-  range_config.planes = ResolvePlanes(range_config.planes, info.config.per_sample_range);
+  range_config.planes = ResolvePlanes(o.depth_range_planes, info.config.per_sample_range);
   if (range_mode != "dataset") {
     DatasetConfig& dc = o.dataset.config;
     if (!dc.has_depth_range()) {
@@ -339,6 +340,13 @@ void AddInferCommand(CLI::App& parent) {
                   "depth), dataset otherwise (MVSNet cams, Middlebury, COLMAP points, "
                   "--depth-min/--depth-max, --method zncc/sad)")
       ->check(CLI::IsMember({"auto", "scene", "dataset", "checkpoint"}))
+      ->capture_default_str();
+  cmd->add_option("--depth-range-planes", opts->depth_range_planes,
+                  "Planes of the fitted (scene) pass: all (the checkpoint's D over the fitted "
+                  "range), spacing (the checkpoint's plane step, so fewer planes: weights "
+                  "trained on one fixed range), auto (all for weights trained per sample, "
+                  "else spacing)")
+      ->check(CLI::IsMember({"auto", "all", "spacing"}))
       ->capture_default_str();
   cmd->callback([opts, cmd]() {
     opts->depth_sampling_given = cmd->count("--depth-sampling") > 0;

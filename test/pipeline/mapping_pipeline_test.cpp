@@ -641,7 +641,13 @@ std::vector<Frame> ScaledWorld(const std::vector<Frame>& frames, double scale) {
 }
 
 TEST_F(PipelineRunTest, SceneRangeFitsTheRoomAndWidensAfterAJump) {
+  // The checkpoint's range and plane step, whatever the default weights were trained with;
+  // planes at that step ("spacing"), as for weights trained on one fixed range.
+  const MvsNetConfig net = ReadCheckpointInfo(test::DefaultModelFile()).config;
+  const double lo = net.depth_min, hi = net.depth_max;
+  const size_t planes = static_cast<size_t>(net.num_depths);
   MappingPipelineConfig c = Config();
+  c.depth_range.planes = "spacing";
   c.windows.min_parallax_deg = 0;  // the range alone
   c.integrate_map = false;
   // The room at 0.6 of its size (0.9..2.7 m), then the same frames 10 m away (as after a
@@ -683,22 +689,22 @@ TEST_F(PipelineRunTest, SceneRangeFitsTheRoomAndWidensAfterAJump) {
     std::cout << "keyframe " << o.keyframe_id << ": " << o.depth_min << ".." << o.depth_max
               << " m (" << 100 * contained << " % of the ground truth), " << o.depth_range_source
               << "\n";
-    // Uniform in inverse depth with the checkpoint's step (64 planes over 0.3..20 m): fewer
+    // Uniform in inverse depth with the checkpoint's step (its D planes over its range): fewer
     // planes (a multiple of 8, >= 16) for a narrower range.
     const size_t d = o.depth_hypotheses.size();
     ASSERT_GE(d, 16u);
-    ASSERT_LE(d, 64u);
+    ASSERT_LE(d, planes);
     EXPECT_EQ(d % 8, 0u);
     EXPECT_DOUBLE_EQ(o.depth_hypotheses.front(), o.depth_min);
     EXPECT_DOUBLE_EQ(o.depth_hypotheses.back(), o.depth_max);
-    const double step = (1 / 0.3 - 1 / 20.0) / 63;
+    const double step = (1 / lo - 1 / hi) / static_cast<double>(planes - 1);
     EXPECT_NEAR(1 / o.depth_hypotheses[0] - 1 / o.depth_hypotheses[1], step, 1e-6);
     EXPECT_NEAR(1 / o.depth_hypotheses[d - 2] - 1 / o.depth_hypotheses[d - 1], step, 1e-6);
     const bool wide = i == 0 || i == jump;  // no inferred keyframe near it yet
     if (wide) {
-      EXPECT_EQ(d, 64u);
-      EXPECT_DOUBLE_EQ(o.depth_min, 0.3);
-      EXPECT_DOUBLE_EQ(o.depth_max, 20.0);
+      EXPECT_EQ(d, planes);
+      EXPECT_DOUBLE_EQ(o.depth_min, lo);
+      EXPECT_DOUBLE_EQ(o.depth_max, hi);
       EXPECT_NE(o.depth_range_source.find("checkpoint (no inferred keyframe"), std::string::npos)
           << o.depth_range_source;
     } else if (i >= 2 && i != jump + 1) {
@@ -706,7 +712,7 @@ TEST_F(PipelineRunTest, SceneRangeFitsTheRoomAndWidensAfterAJump) {
       EXPECT_GE(o.depth_min, 0.7);
       EXPECT_LE(o.depth_max, 4.5);
       EXPECT_GE(contained, 0.95);
-      EXPECT_LT(d, 64u);
+      EXPECT_LT(d, planes);
     }
   }
   EXPECT_GE(s.ranges_wide, 2);
@@ -719,6 +725,8 @@ TEST_F(PipelineRunTest, SceneRangeFitsTheRoomAndWidensAfterAJump) {
 TEST_F(PipelineRunTest, PerSampleRangeWeightsSpreadAllPlanesOverTheFittedRange) {
   CheckpointInfo info;
   AdaptiveMvsNet net = LoadCheckpoint(test::DefaultModelFile(), torch::kCPU, &info);
+  const double lo = info.config.depth_min, hi = info.config.depth_max;
+  const size_t planes = static_cast<size_t>(info.config.num_depths);
   info.config.per_sample_range = true;
   const fs::path weights =
       fs::temp_directory_path() / ("amvs_per_sample_" + std::to_string(::getpid()) + ".pt");
@@ -734,10 +742,10 @@ TEST_F(PipelineRunTest, PerSampleRangeWeightsSpreadAllPlanesOverTheFittedRange) 
   ASSERT_GE(outputs.size(), 4u);
   int fitted = 0;
   for (const auto& o : outputs) {
-    ASSERT_EQ(o.depth_hypotheses.size(), 64u) << o.depth_range_source;
+    ASSERT_EQ(o.depth_hypotheses.size(), planes) << o.depth_range_source;
     if (o.depth_range_source != "scene") continue;
     ++fitted;
-    EXPECT_LT(1 / o.depth_min - 1 / o.depth_max, 0.5 * (1 / 0.3 - 1 / 20.0));  // narrower
+    EXPECT_LT(1 / o.depth_min - 1 / o.depth_max, 0.5 * (1 / lo - 1 / hi));  // narrower
     EXPECT_DOUBLE_EQ(o.depth_hypotheses.front(), o.depth_min);
   }
   EXPECT_GE(fitted, 2);
@@ -762,9 +770,10 @@ TEST_F(PipelineRunTest, ExplicitAndCheckpointRangesAreHonoured) {
   c.depth_range.mode = "checkpoint";
   outputs = RunFrames(c, frames, &s);
   ASSERT_GE(outputs.size(), 3u);
+  const MvsNetConfig net = ReadCheckpointInfo(test::DefaultModelFile()).config;
   for (const auto& o : outputs) {
-    EXPECT_DOUBLE_EQ(o.depth_min, 0.3);
-    EXPECT_DOUBLE_EQ(o.depth_max, 20);
+    EXPECT_DOUBLE_EQ(o.depth_min, net.depth_min);
+    EXPECT_DOUBLE_EQ(o.depth_max, net.depth_max);
     EXPECT_EQ(o.depth_range_source, "checkpoint");
   }
 }

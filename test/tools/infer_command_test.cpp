@@ -141,9 +141,14 @@ TEST_F(InferCommandTest, SceneRangeNarrowsTheHypothesesInASecondPass) {
   const SyntheticSequence seq = BuildSyntheticSequence(request);
   const SyntheticExportSummary exported = ExportRgbd(seq, (dir_ / "data").string());
   const std::string model = std::string(AMVS_SOURCE_DIR) + "/models/adaptive_mvs_default.pt";
+  // The checkpoint's range and plane step, whatever the default weights were trained with;
+  // the fitted pass at that step (spacing), as for weights trained on one fixed range.
+  const MvsNetConfig net = ReadCheckpointInfo(model).config;
+  const double lo = net.depth_min, hi = net.depth_max;
+  const int planes = net.num_depths;
   const std::string common = "infer " + exported.directory + " --format rgbd -c " + model +
                              " --num-views 3 --ref-stride 4 --max-frame-gap 8 --limit 2 "
-                             "--threads 2 --no-images -o ";
+                             "--depth-range-planes spacing --threads 2 --no-images -o ";
   auto cam_of = [&](const fs::path& out, const std::string& id) {
     fs::path scene;
     for (const auto& e : fs::directory_iterator(out)) {
@@ -155,9 +160,9 @@ TEST_F(InferCommandTest, SceneRangeNarrowsTheHypothesesInASecondPass) {
       << Log();
   EXPECT_NE(Log().find("depth range: checkpoint"), std::string::npos) << Log();
   const MvsnetCam wide = cam_of(dir_ / "checkpoint", "00000000");
-  EXPECT_NEAR(wide.depth_min, 0.3, 1e-4);
-  EXPECT_NEAR(wide.depth_max, 20, 1e-3);
-  EXPECT_EQ(wide.depth_num, 64);
+  EXPECT_NEAR(wide.depth_min, lo, 1e-4);
+  EXPECT_NEAR(wide.depth_max, hi, 1e-3 * hi);
+  EXPECT_EQ(wide.depth_num, planes);
 
   ASSERT_EQ(Run(common + (dir_ / "scene").string()), 0) << Log();
   EXPECT_NE(Log().find("depth range: scene (two passes"), std::string::npos) << Log();
@@ -169,13 +174,13 @@ TEST_F(InferCommandTest, SceneRangeNarrowsTheHypothesesInASecondPass) {
   for (const std::string id : {"00000000", "00000004"}) {
     const MvsnetCam cam = cam_of(dir_ / "scene", id);
     // The checkpoint's plane spacing over the fitted range: fewer planes.
-    EXPECT_LT(cam.depth_num, 64);
+    EXPECT_LT(cam.depth_num, planes);
     EXPECT_EQ(cam.depth_num % 8, 0);
     EXPECT_NEAR(1 / cam.depth_min - 1 / cam.depth_max,
-                (cam.depth_num - 1) * (1 / 0.3 - 1 / 20.0) / 63, 1e-3);
+                (cam.depth_num - 1) * (1 / lo - 1 / hi) / (planes - 1), 1e-3);
     EXPECT_GT(cam.depth_min, 0.6) << id;  // the room is 1.5..4.5 m deep
     EXPECT_LT(cam.depth_max, 12.0) << id;
-    EXPECT_LT(1 / cam.depth_min - 1 / cam.depth_max, 0.5 * (1 / 0.3 - 1 / 20.0)) << id;
+    EXPECT_LT(1 / cam.depth_min - 1 / cam.depth_max, 0.5 * (1 / lo - 1 / hi)) << id;
     // Most of the true depth lies inside, and so does what was predicted.
     const cv::Mat gt = ReadPfm((scene_dir / "depth_gt" / (id + ".pfm")).string());
     const cv::Mat est = ReadPfm((scene_dir / "depth_est" / (id + ".pfm")).string());
