@@ -2,6 +2,7 @@
 // parameters and services in docs/ROS_API.md.
 #include <ros/ros.h>
 
+#include <csignal>
 #include <exception>
 #include <memory>
 
@@ -9,6 +10,9 @@
 
 int main(int argc, char** argv) {
   ros::init(argc, argv, "mapping_node");
+  // A file-size limit (ulimit -f, a quota) makes a save fail with EFBIG, answered and counted
+  // on /diagnostics like a full disk, instead of ending the node with SIGXFSZ.
+  std::signal(SIGXFSZ, SIG_IGN);
   ros::NodeHandle nh, pnh("~");
   std::unique_ptr<adaptive_mvs_ros::MappingNodeRos> node;
   try {

@@ -546,7 +546,7 @@ void MappingNodeRos::DiagnosticsTimerCallback(const ros::SteadyTimerEvent&) {
   Counters c;
   Counters last;
   adaptive_mvs::PipelineStats last_stats;
-  std::string encodings, input_error;
+  std::string encodings, input_error, save_error;
   {
     std::lock_guard<std::mutex> lock(counters_mutex_);
     c = counters_;
@@ -558,6 +558,7 @@ void MappingNodeRos::DiagnosticsTimerCallback(const ros::SteadyTimerEvent&) {
       encodings += (encodings.empty() ? "" : ", ") + encoding + ": " + std::to_string(n);
     }
     input_error = last_input_error_;
+    save_error = last_save_error_;
   }
   size_t waiting = 0;
   {
@@ -684,6 +685,29 @@ void MappingNodeRos::DiagnosticsTimerCallback(const ros::SteadyTimerEvent&) {
     st.values.push_back(Kv("evicted_by_radius", s.map.evicted_by_radius));
     array.status.push_back(st);
   }
+  {
+    // Saving the map and weights: ERROR while the last save failed (a full disk, a path that
+    // cannot be written), so that the operator frees space before the map is needed.
+    DiagnosticStatus st;
+    st.name = name + ": storage";
+    st.hardware_id = params_.map_path;
+    const int64_t failed = c.saves_failed - last.saves_failed;
+    if (failed > 0) {
+      st.level = DiagnosticStatus::ERROR;
+      st.message = save_error;
+    } else if (!save_error.empty()) {
+      st.level = DiagnosticStatus::WARN;
+      st.message = "the last save failed: " + save_error;
+    } else {
+      st.level = DiagnosticStatus::OK;
+      st.message = c.saves_failed > 0 ? "saving works again" : "no failed save";
+    }
+    st.values.push_back(Kv("saves_failed", c.saves_failed));
+    st.values.push_back(Kv("last_save_error", save_error));
+    st.values.push_back(Kv("map_path", params_.map_path));
+    st.values.push_back(Kv("weights_path", params_.weights_path));
+    array.status.push_back(st);
+  }
   diagnostics_pub_.publish(array);
 }
 
@@ -697,9 +721,11 @@ bool MappingNodeRos::SaveMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Res
     res.success = true;
     res.message = "saved the map (" + std::to_string(pipeline_->stats().map.voxels) +
                   " voxels) to " + params_.map_path;
+    RecordSave("");
   } catch (const std::exception& e) {
     res.success = false;
     res.message = std::string("could not save the map: ") + e.what();
+    RecordSave(res.message);
   }
   return true;
 }
@@ -712,11 +738,20 @@ bool MappingNodeRos::SaveWeights(std_srvs::Trigger::Request&, std_srvs::Trigger:
     res.message = "saved the serving weights (version " +
                   std::to_string(pipeline_->stats().adaptation.weights_version) + ") to " +
                   params_.weights_path;
+    RecordSave("");
   } catch (const std::exception& e) {
     res.success = false;
     res.message = std::string("could not save the weights: ") + e.what();
+    RecordSave(res.message);
   }
   return true;
+}
+
+void MappingNodeRos::RecordSave(const std::string& error) {
+  if (!error.empty()) ROS_ERROR_STREAM(ros::this_node::getName() << ": " << error);
+  std::lock_guard<std::mutex> lock(counters_mutex_);
+  if (!error.empty()) ++counters_.saves_failed;
+  last_save_error_ = error;  // empty again after a save that worked
 }
 
 bool MappingNodeRos::ResetAdaptation(std_srvs::Trigger::Request&,

@@ -50,6 +50,7 @@ class MappingNodeRos {
     int64_t frames_without_pose = 0;
     int64_t frames_rejected = 0;      // conversion or AddFrame refused the frame
     int64_t frames_out_of_order = 0;  // pose came after a newer frame was already used
+    int64_t saves_failed = 0;         // ~save_map / ~save_weights / shutdown saves that failed
   };
   Counters counters() const;
 
@@ -87,6 +88,8 @@ class MappingNodeRos {
 
   bool SaveMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
   bool SaveWeights(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
+  // Counts a failed save (error: what the service answered) for /diagnostics; "" = it worked.
+  void RecordSave(const std::string& error);
   bool ResetAdaptation(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
   bool ClearMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
   bool SetAdaptation(std_srvs::SetBool::Request& req, std_srvs::SetBool::Response& res);
@@ -129,6 +132,7 @@ class MappingNodeRos {
   Counters diagnostics_last_;  // counters at the last diagnostics message
   adaptive_mvs::PipelineStats diagnostics_last_stats_;
   std::string last_input_error_;
+  std::string last_save_error_;  // of the last save; empty when it worked
 
   std::atomic<bool> map_changed_{true};  // an empty map is published once, latched
   std::atomic<bool> map_published_once_{false};

@@ -1,0 +1,277 @@
+#!/usr/bin/env python3
+"""Faults against a running mapping node (rostest, real master, wall clock).
+
+The frames of a bag made by `amvs make-bag` are published again with fresh stamps, camera
+frame images, camera_info and tf as a camera driver and a localisation would, with faults mixed
+in: camera_info with zero or mismatched K or size, zero-size and short images, a padded stride,
+NaN and non-unit tf, time going backwards, tf arriving late and out of order, a burst at 10x
+the camera rate, and saving the weights on a full disk (the node runs under a file-size limit).
+Expected every time: no crash, the fault counted on ~adaptation and /diagnostics with a reason,
+and depth still published afterwards."""
+import copy
+import math
+import os
+import shutil
+import sys
+import threading
+import time
+import unittest
+
+import rosbag
+import rospy
+import rostest
+from adaptive_mvs.msg import AdaptationStatus
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TransformStamped
+from sensor_msgs.msg import CameraInfo, Image
+from std_srvs.srv import Trigger
+from tf2_msgs.msg import TFMessage
+
+PKG = 'adaptive_mvs'
+NODE = '/adaptive_mvs'
+
+
+class Latest:
+    def __init__(self, topic, msg_type):
+        self.lock = threading.Lock()
+        self.msgs = []
+        self.sub = rospy.Subscriber(topic, msg_type, self._cb, queue_size=50)
+
+    def _cb(self, msg):
+        with self.lock:
+            self.msgs.append(msg)
+
+    def last(self):
+        with self.lock:
+            return self.msgs[-1] if self.msgs else None
+
+    def count(self):
+        with self.lock:
+            return len(self.msgs)
+
+    def all(self):
+        with self.lock:
+            return list(self.msgs)
+
+
+def wait_until(pred, timeout):
+    end = time.time() + timeout
+    while time.time() < end and not rospy.is_shutdown():
+        if pred():
+            return True
+        time.sleep(0.05)
+    return pred()
+
+
+class MappingNodeFaultsTest(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        rospy.init_node('mapping_node_faults_check')
+        bag = rospy.get_param('~bag')
+        cls.weights_path = rospy.get_param('~weights_path')
+        # What a full disk must not destroy: a complete weights file from an earlier save.
+        os.makedirs(os.path.dirname(cls.weights_path), exist_ok=True)
+        for name in os.listdir(os.path.dirname(cls.weights_path)):
+            os.remove(os.path.join(os.path.dirname(cls.weights_path), name))
+        shutil.copyfile(rospy.get_param('~default_model'), cls.weights_path)
+        cls.frames = []  # (image, camera_info, transform world -> camera_link)
+        transforms, infos, static = {}, [], []
+        with rosbag.Bag(bag) as b:
+            for topic, msg, _ in b.read_messages(topics=['/tf', '/tf_static',
+                                                          '/camera/camera_info',
+                                                          '/camera/image_raw']):
+                if topic == '/tf':
+                    for t in msg.transforms:
+                        transforms[t.header.stamp.to_nsec()] = t
+                elif topic == '/tf_static':
+                    static.extend(msg.transforms)
+                elif topic == '/camera/camera_info':
+                    infos.append(msg)
+                else:
+                    cls.frames.append([msg, None, transforms.get(msg.header.stamp.to_nsec())])
+        for f in cls.frames:
+            f[1] = min(infos, key=lambda i: abs((i.header.stamp - f[0].header.stamp).to_sec()))
+        cls.frames = [f for f in cls.frames if f[2] is not None]
+        assert len(cls.frames) >= 12, 'the bag has too few posed frames'
+        cls.image_pub = rospy.Publisher('/camera/image_raw', Image, queue_size=50)
+        cls.info_pub = rospy.Publisher('/camera/camera_info', CameraInfo, queue_size=50)
+        cls.tf_pub = rospy.Publisher('/tf', TFMessage, queue_size=200)
+        cls.tf_static_pub = rospy.Publisher('/tf_static', TFMessage, queue_size=1, latch=True)
+        cls.tf_static_pub.publish(TFMessage(transforms=static))
+        cls.status = Latest(NODE + '/adaptation', AdaptationStatus)
+        cls.depth = Latest(NODE + '/depth', Image)
+        cls.diagnostics = Latest('/diagnostics', DiagnosticArray)
+        rospy.wait_for_service(NODE + '/save_weights', timeout=120)
+        cls.save_weights = rospy.ServiceProxy(NODE + '/save_weights', Trigger)
+        cls.save_map = rospy.ServiceProxy(NODE + '/save_map', Trigger)
+        assert wait_until(lambda: cls.image_pub.get_num_connections() > 0 and
+                          cls.info_pub.get_num_connections() > 0, 30), 'node not subscribed'
+        cls.next = 0  # index of the next bag frame
+        cls.stamp = rospy.Time.now()
+
+    # -- publishing ------------------------------------------------------------------------
+    def frame(self, advance=True):
+        """The next bag frame as (image, info, transform) copies; stamps are left to send()."""
+        cls = type(self)
+        f = cls.frames[cls.next % len(cls.frames)]
+        if advance:
+            cls.next += 1
+        return copy.deepcopy(f[0]), copy.deepcopy(f[1]), copy.deepcopy(f[2])
+
+    def new_stamp(self, dt=0.5):
+        cls = type(self)
+        cls.stamp = max(cls.stamp + rospy.Duration(dt), rospy.Time.now())
+        return cls.stamp
+
+    def send(self, image, info, transform, stamp, tf_first=True, tf_delay=0.0, pause=0.25):
+        image.header.stamp = info.header.stamp = stamp
+        if transform is not None:
+            transform.header.stamp = stamp
+        if tf_first and transform is not None:
+            self.tf_pub.publish(TFMessage(transforms=[transform]))
+        self.image_pub.publish(image)
+        self.info_pub.publish(info)
+        if not tf_first and transform is not None:
+            time.sleep(tf_delay)
+            self.tf_pub.publish(TFMessage(transforms=[transform]))
+        time.sleep(pause)  # a camera's pace: image and camera_info pair up by stamp
+
+    def send_good(self, n, pause=0.5):
+        for _ in range(n):
+            img, info, tr = self.frame()
+            self.send(img, info, tr, self.new_stamp(), pause=pause)
+
+    def counters(self):
+        self.assertTrue(wait_until(lambda: self.status.last() is not None, 30), 'no ~adaptation')
+        time.sleep(0.6)  # a status newer than what was just sent (~status_publish_rate 4 Hz)
+        return self.status.last()
+
+    def diagnostic(self, suffix, key=None):
+        for array in reversed(self.diagnostics.all()):
+            for st in array.status:
+                if st.name.endswith(suffix):
+                    return st if key is None else {kv.key: kv.value for kv in st.values}.get(key)
+        return None
+
+    def assert_still_publishing(self):
+        before = self.depth.count()
+        self.send_good(6)
+        self.assertTrue(wait_until(lambda: self.depth.count() > before, 60),
+                        'no depth published after the fault')
+
+    # -- tests (in name order) ----------------------------------------------------------------
+    def test_01_good_frames_give_depth(self):
+        self.send_good(8)
+        self.assertTrue(wait_until(lambda: self.depth.count() > 0, 90), 'no depth published')
+
+    def test_02_bad_camera_info_is_refused_and_counted(self):
+        before = self.counters()
+        img, info, tr = self.frame()
+        info.K = [0.0] * 9
+        self.send(img, info, tr, self.new_stamp())
+        img, info, tr = self.frame()
+        info.width, info.height = 100, 100  # another aspect ratio than the 160x128 image
+        self.send(img, info, tr, self.new_stamp())
+        self.assertTrue(wait_until(
+            lambda: self.status.last().frames_rejected >= before.frames_rejected + 2, 10),
+            'bad camera_info not counted: %s' % self.status.last())
+        self.assertTrue(wait_until(lambda: 'refused' in (self.diagnostic(': input').message
+                                                         if self.diagnostic(': input') else ''),
+                                   5), 'no reason on /diagnostics')
+        self.assert_still_publishing()
+
+    def test_03_bad_images_are_refused_and_a_padded_stride_is_used(self):
+        before = self.counters()
+        img, info, tr = self.frame()
+        img.width = img.height = 0
+        img.step = 0
+        img.data = b''
+        self.send(img, info, tr, self.new_stamp())
+        img, info, tr = self.frame()
+        img.data = img.data[:len(img.data) // 2]  # shorter than step x height
+        self.send(img, info, tr, self.new_stamp())
+        img, info, tr = self.frame()
+        rows = [img.data[r * img.step:(r + 1) * img.step] + bytes(8) for r in range(img.height)]
+        img.step += 8  # padded rows, as some drivers send them: valid
+        img.data = b''.join(rows)
+        self.send(img, info, tr, self.new_stamp())
+        time.sleep(1.0)
+        now = self.counters()
+        self.assertEqual(now.frames_rejected, before.frames_rejected + 2, str(now))
+        self.assertGreaterEqual(now.frames_received, before.frames_received + 3, str(now))
+        self.assert_still_publishing()
+
+    def test_04_invalid_poses_leave_frames_without_a_pose(self):
+        before = self.counters()
+        img, info, tr = self.frame()
+        tr.transform.translation.x = float('nan')
+        self.send(img, info, tr, self.new_stamp())
+        img, info, tr = self.frame()
+        q = tr.transform.rotation
+        q.x, q.y, q.z, q.w = 2 * q.x, 2 * q.y, 2 * q.z, 2 * q.w  # not a rotation
+        self.send(img, info, tr, self.new_stamp())
+        self.assertTrue(wait_until(
+            lambda: self.status.last().frames_without_pose >= before.frames_without_pose + 2,
+            15), 'frames with invalid poses not counted: %s' % self.status.last())
+        self.assert_still_publishing()
+
+    def test_05_time_going_backwards_is_survived(self):
+        before = self.counters()
+        img, info, tr = self.frame()
+        self.send(img, info, tr, self.stamp - rospy.Duration(5))  # older than what was used
+        time.sleep(1.0)
+        now = self.counters()
+        self.assertGreater(now.frames_received, before.frames_received, str(now))
+        self.assertEqual(now.keyframes, before.keyframes, 'an old frame became a keyframe')
+        self.assert_still_publishing()
+
+    def test_06_late_and_out_of_order_tf_still_gives_poses(self):
+        before = self.counters()
+        # The pose arrives 0.2 s after its image (within ~tf_wait_timeout).
+        img, info, tr = self.frame()
+        self.send(img, info, tr, self.new_stamp(), tf_first=False, tf_delay=0.2)
+        # Two frames whose poses arrive newest first.
+        a, b = self.frame(), self.frame()
+        ta, tb = self.new_stamp(), self.new_stamp()
+        a[2].header.stamp, b[2].header.stamp = ta, tb
+        self.send(a[0], a[1], None, ta, pause=0.05)
+        self.send(b[0], b[1], None, tb, pause=0.05)
+        self.tf_pub.publish(TFMessage(transforms=[b[2]]))
+        self.tf_pub.publish(TFMessage(transforms=[a[2]]))
+        time.sleep(1.5)
+        now = self.counters()
+        self.assertEqual(now.frames_without_pose, before.frames_without_pose, str(now))
+        self.assert_still_publishing()
+
+    def test_07_a_burst_at_ten_times_the_rate_is_survived(self):
+        before = self.counters()
+        for _ in range(30):
+            img, info, tr = self.frame()
+            self.send(img, info, tr, self.new_stamp(0.05), pause=0.05)
+        self.assertTrue(wait_until(
+            lambda: self.status.last().frames_received >= before.frames_received + 25, 20),
+            str(self.status.last()))
+        self.assert_still_publishing()
+
+    def test_08_full_disk_when_saving_the_weights(self):
+        with open(self.weights_path, 'rb') as f:
+            previous = f.read()
+        res = self.save_weights()
+        self.assertFalse(res.success, res.message)
+        self.assertIn('could not save the weights', res.message)
+        self.assertIn('unchanged', res.message)  # what was there before is kept
+        with open(self.weights_path, 'rb') as f:
+            self.assertEqual(f.read(), previous, 'the previous weights file was changed')
+        leftovers = [n for n in os.listdir(os.path.dirname(self.weights_path)) if '.tmp' in n]
+        self.assertEqual(leftovers, [], 'temporary files left')
+
+        def reported():
+            st = self.diagnostic(': storage')
+            return st is not None and st.level == 2 and 'could not save the weights' in st.message
+        self.assertTrue(wait_until(reported, 5), 'the failed save is not on /diagnostics')
+        self.assertGreaterEqual(int(self.diagnostic(': storage', 'saves_failed')), 1)
+        self.assert_still_publishing()
+
+
+if __name__ == '__main__':
+    rostest.rosrun(PKG, 'mapping_node_faults_check', MappingNodeFaultsTest, sys.argv)
