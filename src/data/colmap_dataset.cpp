@@ -130,14 +130,16 @@ std::vector<ColmapImage> ReadColmapImages(const std::string& path) {
       v[k] = ParseNumberToken(path, l.tokens[1 + k], std::string(kNames[k]) + " on " + where);
     }
     img.camera_id = static_cast<int>(ParseInteger(path, l.tokens[8], "CAMERA_ID on " + where));
-    // NAME is the rest of the line (it may contain spaces).
+    // NAME is the rest of the line (it may contain spaces). The fields are separated by any
+    // white space, as the tokens were split.
+    const char* kSpace = " \t\r\n\v\f";
     size_t pos = 0;
     for (int k = 0; k < 9; ++k) {
-      pos = l.text.find_first_not_of(" \t", pos);
-      pos = l.text.find_first_of(" \t", pos);
+      pos = l.text.find_first_not_of(kSpace, pos);
+      pos = l.text.find_first_of(kSpace, pos);
     }
-    img.name = l.text.substr(l.text.find_first_not_of(" \t", pos));
-    img.name = img.name.substr(0, img.name.find_last_not_of(" \t") + 1);
+    img.name = l.text.substr(l.text.find_first_not_of(kSpace, pos));
+    img.name = img.name.substr(0, img.name.find_last_not_of(kSpace) + 1);
     Eigen::Quaterniond q(v[0], v[1], v[2], v[3]);
     if (std::abs(q.norm() - 1.0) > 1e-3) {
       throw InputError(path, where + ": quaternion QW QX QY QZ has norm " +

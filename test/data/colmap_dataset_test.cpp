@@ -161,6 +161,12 @@ TEST_F(ColmapTest, ParsersReadCommentsEmptyPointLinesAndSimplePinhole) {
   EXPECT_TRUE(imgs[0].point3d_ids.empty());
   EXPECT_EQ(imgs[1].point3d_ids, std::vector<long>{5});
   EXPECT_NEAR(imgs[1].T_world_cam.translation().x(), -1, 1e-12);
+  // Fields separated by a carriage return (a file edited on another system): found by
+  // fuzz_colmap_text, where locating NAME read past the end of the line.
+  std::ofstream(model_ + "/images.txt") << "3 1 0 0 0\r0.1 0 0 7 c d.png\n\n";
+  const auto cr = ReadColmapImages(model_ + "/images.txt");
+  ASSERT_EQ(cr.size(), 1u);
+  EXPECT_EQ(cr[0].name, "c d.png");
 }
 
 TEST_F(ColmapTest, MalformedTruncatedAndMissingFiles) {
