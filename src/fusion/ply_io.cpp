@@ -7,6 +7,7 @@
 #include <cstring>
 #include <fstream>
 #include <iterator>
+#include <limits>
 #include <sstream>
 #include <vector>
 
@@ -174,16 +175,39 @@ uint8_t ToColor(double v, bool float_color) {
   return static_cast<uint8_t>(std::min(255.0, std::round(v)));
 }
 
-void StoreVertex(const std::vector<double>& values, const VertexLayout& l, PointCloud& cloud) {
-  cloud.points.emplace_back(static_cast<float>(values[l.x]), static_cast<float>(values[l.y]),
-                            static_cast<float>(values[l.z]));
+// A double property as float: values beyond the float range (a header with the wrong type or
+// endianness reads them) are refused, never converted (that is undefined).
+float AsFloat(double v, const std::string& path, size_t vertex, const char* what) {
+  if (std::isfinite(v) && std::abs(v) > std::numeric_limits<float>::max()) {
+    throw InputError(path, "vertex " + std::to_string(vertex) + ": " + what + " " +
+                               std::to_string(v) +
+                               " is beyond the float range (does the header give the right type "
+                               "and endianness?)");
+  }
+  return static_cast<float>(v);
+}
+
+void StoreVertex(const std::vector<double>& values, const VertexLayout& l, PointCloud& cloud,
+                 const std::string& path, size_t vertex) {
+  cloud.points.emplace_back(AsFloat(values[l.x], path, vertex, "x"),
+                            AsFloat(values[l.y], path, vertex, "y"),
+                            AsFloat(values[l.z], path, vertex, "z"));
   if (l.r >= 0) {
     cloud.colors.push_back({ToColor(values[l.r], l.float_color),
                             ToColor(values[l.g], l.float_color),
                             ToColor(values[l.b], l.float_color)});
   }
-  if (l.confidence >= 0) cloud.confidence.push_back(static_cast<float>(values[l.confidence]));
-  if (l.num_views >= 0) cloud.num_views.push_back(static_cast<int32_t>(values[l.num_views]));
+  if (l.confidence >= 0) {
+    cloud.confidence.push_back(AsFloat(values[l.confidence], path, vertex, "confidence"));
+  }
+  if (l.num_views >= 0) {
+    const double n = values[l.num_views];
+    if (!(n >= 0 && n <= std::numeric_limits<int32_t>::max())) {
+      throw InputError(path, "vertex " + std::to_string(vertex) + ": num_views " +
+                                 std::to_string(n) + " is not a count of views");
+    }
+    cloud.num_views.push_back(static_cast<int32_t>(n));
+  }
 }
 
 std::string Trimmed(std::string s) {
@@ -317,7 +341,7 @@ PointCloud ReadPly(const std::string& path) {
             values[k] = tokens.Next(where + " property " + p.name);
           }
         }
-        if (is_vertex) StoreVertex(values, layout, cloud);
+        if (is_vertex) StoreVertex(values, layout, cloud, path, i);
       }
       if (is_vertex) break;  // nothing after the vertices is needed
     }
@@ -363,7 +387,7 @@ PointCloud ReadPly(const std::string& path) {
             values[k] = ReadBinary(p, prop.type, swap);
           }
         }
-        if (is_vertex) StoreVertex(values, layout, cloud);
+        if (is_vertex) StoreVertex(values, layout, cloud, path, i);
       }
       if (is_vertex) break;
     }

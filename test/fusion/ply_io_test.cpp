@@ -147,6 +147,14 @@ TEST_F(PlyIoTest, MalformedFilesGiveClearErrors) {
       ErrorOf(Write("ascii_nan.ply", "ply\nformat ascii 1.0\n" + xyz + "1 2 3\n4 five 6\n7 8 9\n"))
           .find("non-numeric token 'five'"),
       std::string::npos);
+  // Values a float or a count cannot hold (found by fuzz_ply: converting them was undefined).
+  const std::string views =
+      "ply\nformat ascii 1.0\nelement vertex 1\nproperty double x\nproperty double y\n"
+      "property double z\nproperty float views\nend_header\n";
+  EXPECT_NE(ErrorOf(Write("views.ply", views + "1 2 3 -1e37\n")).find("vertex 0: num_views"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(Write("huge.ply", views + "1 1e300 3 2\n")).find("beyond the float range"),
+            std::string::npos);
 }
 
 TEST_F(PlyIoTest, InconsistentCloudIsNotWritten) {
