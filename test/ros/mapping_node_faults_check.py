@@ -13,7 +13,6 @@ import math
 import os
 import shutil
 import sys
-import threading
 import time
 import unittest
 
@@ -27,40 +26,12 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
 
+# The topic recorder and the wait of the mapping node's main test (same folder).
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from mapping_node_check import Recorder, wait_until  # noqa: E402
+
 PKG = 'adaptive_mvs'
 NODE = '/adaptive_mvs'
-
-
-class Latest:
-    def __init__(self, topic, msg_type):
-        self.lock = threading.Lock()
-        self.msgs = []
-        self.sub = rospy.Subscriber(topic, msg_type, self._cb, queue_size=50)
-
-    def _cb(self, msg):
-        with self.lock:
-            self.msgs.append(msg)
-
-    def last(self):
-        with self.lock:
-            return self.msgs[-1] if self.msgs else None
-
-    def count(self):
-        with self.lock:
-            return len(self.msgs)
-
-    def all(self):
-        with self.lock:
-            return list(self.msgs)
-
-
-def wait_until(pred, timeout):
-    end = time.time() + timeout
-    while time.time() < end and not rospy.is_shutdown():
-        if pred():
-            return True
-        time.sleep(0.05)
-    return pred()
 
 
 class MappingNodeFaultsTest(unittest.TestCase):
@@ -98,9 +69,9 @@ class MappingNodeFaultsTest(unittest.TestCase):
         cls.tf_pub = rospy.Publisher('/tf', TFMessage, queue_size=200)
         cls.tf_static_pub = rospy.Publisher('/tf_static', TFMessage, queue_size=1, latch=True)
         cls.tf_static_pub.publish(TFMessage(transforms=static))
-        cls.status = Latest(NODE + '/adaptation', AdaptationStatus)
-        cls.depth = Latest(NODE + '/depth', Image)
-        cls.diagnostics = Latest('/diagnostics', DiagnosticArray)
+        cls.status = Recorder(NODE + '/adaptation', AdaptationStatus)
+        cls.depth = Recorder(NODE + '/depth', Image)
+        cls.diagnostics = Recorder('/diagnostics', DiagnosticArray)
         rospy.wait_for_service(NODE + '/save_weights', timeout=120)
         cls.save_weights = rospy.ServiceProxy(NODE + '/save_weights', Trigger)
         cls.save_map = rospy.ServiceProxy(NODE + '/save_map', Trigger)
