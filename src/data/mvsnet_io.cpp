@@ -68,10 +68,12 @@ MvsnetCam ReadMvsnetCam(const std::string& path) {
     const double n = ParseNumber(path, tokens[29], "DEPTH_NUM");
     if (n < 0 || n != std::floor(n)) throw InputError(path, "DEPTH_NUM must be a whole number");
     if (n > kMaxDepthNum) {
+      std::ostringstream gb;  // any size: a cast to an integer would overflow
+      gb << std::setprecision(3) << n * 5.2e6 / 1e9;
       throw InputError(path, "DEPTH_NUM " + tokens[29] + " is more than " +
                                  std::to_string(kMaxDepthNum) +
                                  " hypotheses: the cost volume alone would need about " +
-                                 std::to_string(static_cast<long long>(n * 5.2e6 / 1e9)) +
+                                 gb.str() +
                                  " GB for a 320x256 view (32 channels x D x 80 x 64 floats and "
                                  "the regularisation's activations); fix the file");
     }

@@ -129,8 +129,9 @@ TEST_F(MvsnetIoTest, CamErrors) {
   inverted.replace(inverted.find("425.0 2.5"), 9, "425.0 2.5 192 300");
   const std::string inv = Write("inverted_cam.txt", inverted);
   ExpectError([&] { ReadMvsnetCam(inv); }, inv, "DEPTH_MAX 300 is not above DEPTH_MIN");
-  // A DEPTH_NUM no memory holds is refused with the estimate, also where an int would wrap.
-  for (const char* n : {"1000000000", "5000000000"}) {
+  // A DEPTH_NUM no memory holds is refused with the estimate, also where an int would wrap
+  // and beyond any integer (1e40: found by fuzz_mvsnet_cam, the estimate's cast overflowed).
+  for (const char* n : {"1000000000", "5000000000", "1e40"}) {
     std::string huge = t;
     huge.replace(huge.find("425.0 2.5"), 9, std::string("425.0 2.5 ") + n);
     const std::string path = Write(std::string("huge_") + n + "_cam.txt", huge);
