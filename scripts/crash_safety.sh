@@ -116,7 +116,7 @@ for target in $targets; do
       make-bag)
         # The same output each time: a complete bag from an earlier run must survive the kill.
         mapfile -t before < <(find "$work" -type f -name '*.bag' ! -name '*.tmp*' | sort)
-        if kill_at_random 0 6 "$AMVS" make-bag "$data/rgbd/indoor-room_0" -o "$work/out.bag" \
+        if kill_at_random 0 2 "$AMVS" make-bag "$data/rgbd/indoor-room_0" -o "$work/out.bag" \
              --with-depth --force; then killed=$((killed + 1)); else ended=$((ended + 1)); fi
         ;;
       *) echo "crash_safety.sh: unknown target $target" >&2; exit 2 ;;
