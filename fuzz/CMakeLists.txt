@@ -87,6 +87,7 @@ if(AMVS_FUZZ_ROS)
   find_library(ROSTIME_LIB rostime)
   find_library(ROS_CPP_COMMON_LIB cpp_common)
   find_library(ROS_SERIALIZATION_LIB roscpp_serialization)
+  find_library(ROS_XMLRPC_LIB xmlrpcpp)
   if(NOT ROS_MSG_INCLUDE OR NOT ROSTIME_LIB)
     message(FATAL_ERROR "ROS message headers not found: install libsensor-msgs-dev (or "
                         "configure with -DAMVS_FUZZ_ROS=OFF)")
@@ -95,7 +96,7 @@ if(AMVS_FUZZ_ROS)
   target_compile_options(amvs_fuzz_ros PRIVATE -fsanitize=fuzzer-no-link)
   target_include_directories(amvs_fuzz_ros SYSTEM PUBLIC ${ROS_MSG_INCLUDE})
   target_link_libraries(amvs_fuzz_ros PUBLIC amvs_fuzz_parsers ${ROSTIME_LIB}
-    ${ROS_CPP_COMMON_LIB} ${ROS_SERIALIZATION_LIB})
+    ${ROS_CPP_COMMON_LIB} ${ROS_SERIALIZATION_LIB} ${ROS_XMLRPC_LIB})
   add_fuzzer(fuzz_ros_conversions amvs_fuzz_ros)
 endif()
 
