@@ -73,7 +73,8 @@ failed=() rows=()
 for f in "${wanted[@]}"; do
   bin="$build/$f"
   [ -x "$bin" ] || { echo "fuzz.sh: no harness $f (built: ${all[*]})" >&2; exit 2; }
-  seeds=("$root/fuzz/corpus/$f" "$(seeds_of "$f")")
+  seeds=()
+  for d in "$root/fuzz/corpus/$f" "$(seeds_of "$f")"; do [ -d "$d" ] && seeds+=("$d"); done
   if [ $replay -eq 1 ]; then
     inputs=()
     for d in "${seeds[@]}" "$root/fuzz/regressions/$f"; do
@@ -84,7 +85,8 @@ for f in "${wanted[@]}"; do
       echo "   $f: ${#inputs[@]} inputs replayed, all clean"
       rows+=("| $f | replay | ${#inputs[@]} inputs | clean |")
     else
-      echo "   $f: FAILED on replay"; grep -E "ERROR|runtime error|not an InputError|accepted|Running:" "$TMPDIR/$f.log" | tail -8
+      echo "   $f: FAILED on replay"
+      grep -E "ERROR|runtime error|not an InputError|accepted|Running:" "$TMPDIR/$f.log" | tail -8 || true
       failed+=("$f"); rows+=("| $f | replay | ${#inputs[@]} inputs | FAILED |")
     fi
     continue
@@ -99,15 +101,16 @@ for f in "${wanted[@]}"; do
      -print_final_stats=1 -artifact_prefix="$work/" "$work/corpus" "${seeds[@]}" >"$work/fuzz.log" 2>&1)
   rc=$?
   set -e
-  runs=$(grep -o "stat::number_of_executed_units: *[0-9]*" "$work/fuzz.log" | awk '{s += $2} END {print s + 0}')
-  cov=$(grep -oE "cov: [0-9]+" "$work/fuzz.log" | tail -1 | awk '{print $2}')
+  runs=$( (grep -o "stat::number_of_executed_units: *[0-9]*" "$work/fuzz.log" || true) |
+         awk '{s += $2} END {print s + 0}')
+  cov=$( (grep -oE "cov: [0-9]+" "$work/fuzz.log" || true) | tail -1 | awk '{print $2}')
   crashes=$(find "$work" -maxdepth 1 -name 'crash-*' -o -maxdepth 1 -name 'oom-*' -o -maxdepth 1 -name 'timeout-*' | wc -l)
   if [ $rc -eq 0 ] && [ "$crashes" -eq 0 ]; then
     echo "   clean: $runs inputs, coverage ${cov:-?} edges, corpus $(ls "$work/corpus" | wc -l) files"
     rows+=("| $f | ${seconds} s | $runs | clean (cov ${cov:-?}) |")
   else
     echo "   FINDINGS (rc $rc): $(ls "$work" | grep -E '^(crash|oom|timeout)-' | tr '\n' ' ')"
-    grep -E "ERROR|runtime error|not an InputError|accepted" "$work/fuzz.log" | head -5
+    grep -E "ERROR|runtime error|not an InputError|accepted|No such file|exiting" "$work/fuzz.log" | head -5 || true
     failed+=("$f"); rows+=("| $f | ${seconds} s | $runs | $crashes finding(s) |")
   fi
 done
