@@ -22,6 +22,13 @@
        doc="nodelet:=true: start the manager here (false: join the camera driver's)"/>
   <arg name="output" default="screen" doc="screen | log"/>
 
+  <!-- OpenMP threads that sleep while they wait instead of spinning: beside other processes
+       (drivers, SLAM, another network) the network then slows in proportion to the cores
+       taken, not 3x (docs/PERFORMANCE.md, "Under load"). Set OMP_WAIT_POLICY in the
+       environment to override; a manager started elsewhere (start_manager:=false) keeps its
+       own environment. -->
+  <env name="OMP_WAIT_POLICY" value="$(optenv OMP_WAIT_POLICY PASSIVE)"/>
+
   <!-- Parameters in the node's private namespace, shared by node and nodelet. -->
   <rosparam command="load" file="$(arg config)" ns="$(arg node_name)"/>
   <param name="$(arg node_name)/model_path" value="$(arg model)"/>

@@ -9,9 +9,11 @@
 #include <torch/serialize/input-archive.h>
 #include <torch/serialize/output-archive.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -19,6 +21,7 @@
 #include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <vector>
 
 #include "adaptive_mvs/common/atomic_file.h"
 #include "adaptive_mvs/common/error.h"
@@ -48,6 +51,34 @@ std::string Duration(double seconds) {
                   static_cast<long long>(s % 60));
   }
   return buffer;
+}
+
+// A resumed run repeats the steps after its last checkpoint: their rows (and a row a kill cut
+// off) are dropped from a CSV log, so that its steps keep increasing. Rewritten atomically.
+void TrimLogAfter(const std::string& path, int64_t step) {
+  std::ifstream in(path);
+  if (!in) return;
+  std::string header, line;
+  if (!std::getline(in, header)) return;
+  const auto columns = [](const std::string& l) { return std::count(l.begin(), l.end(), ','); };
+  std::vector<std::string> kept;
+  bool changed = false;
+  while (std::getline(in, line)) {
+    char* end = nullptr;
+    const long long row_step = std::strtoll(line.c_str(), &end, 10);
+    const bool whole = end != line.c_str() && *end == ',' && columns(line) == columns(header);
+    if (whole && row_step <= step) {
+      kept.push_back(line);
+    } else {
+      changed = true;
+    }
+  }
+  in.close();
+  if (!changed) return;
+  WriteFileAtomically(path, [&](std::ostream& out) {
+    out << header << "\n";
+    for (const std::string& l : kept) out << l << "\n";
+  }, false);
 }
 
 std::string Num(double v) {
@@ -530,6 +561,9 @@ void Trainer::Resume() {
     archive.read("optimizer", optimizer);
     optimizer_->load(optimizer);
     step_ = step.toInt();
+    TrimLogAfter((fs::path(out_dir_) / "train.csv").string(), step_);
+    // The run validates again at the step it resumes from.
+    TrimLogAfter((fs::path(out_dir_) / "val.csv").string(), step_ - 1);
     std::istringstream r(rng.toStringRef());
     r >> rng_;
     best_abs_rel_ = best.toDouble();

@@ -9,6 +9,7 @@
 
 #include <chrono>
 #include <cstdlib>
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <thread>
@@ -98,8 +99,28 @@ TEST_F(TrainCommandTest, InterruptSavesStateAndResumeFinishes) {
   EXPECT_GE(stopped_at, 3);
   EXPECT_LT(stopped_at, 400);
 
+  // What a kill after the checkpoint leaves in the logs: a step past it, and a cut-off row.
+  {
+    std::ofstream(out / "train.csv", std::ios::app)
+        << stopped_at + 1 << ",0.5,0.5,,,,,,,,1,0.001,0.1,0\n" << stopped_at + 2 << ",0.4";
+  }
   ASSERT_EQ(Run(Args("sup", static_cast<int>(stopped_at) + 2, out.string()) + " --resume"), 0)
       << Log();
+  // The logs of the whole run: every step once, in order, each row complete.
+  for (const char* log : {"train.csv", "val.csv"}) {
+    std::ifstream in(out / log);
+    std::string header, line;
+    std::getline(in, header);
+    const auto columns = std::count(header.begin(), header.end(), ',');
+    long previous = -1;
+    while (std::getline(in, line)) {
+      EXPECT_EQ(std::count(line.begin(), line.end(), ','), columns) << log << ": " << line;
+      const long step = std::stol(line);
+      EXPECT_GT(step, previous) << log << ": " << line;
+      previous = step;
+    }
+    EXPECT_EQ(previous, stopped_at + 2) << log;
+  }
   EXPECT_NE(Log().find("resumed at step " + std::to_string(stopped_at)), std::string::npos)
       << Log();
   EXPECT_EQ(ReadCheckpointInfo((out / "model_last.pt").string()).step, stopped_at + 2);
