@@ -94,7 +94,7 @@ for run, what in [("7scenes_test", "7-Scenes 700..999"), ("7scenes_map", "7-Scen
     mp = os.path.join(out, run, "map_metrics.json")
     if os.path.exists(mp):
         mm = json.load(open(mp))
-        for t in mm.get("thresholds", []):
+        for t in mm.get("thresholds") or mm.get("cloud", {}).get("thresholds", []):
             if abs(t["threshold"] - 0.05) < 1e-9: f5 = "%.1f" % (100 * t["fscore"])
             if abs(t["threshold"] - 0.02) < 1e-9: f2 = "%.1f" % (100 * t["fscore"])
     rows.append("| %s | %s | %s | %s | %s | %s | %s | %s |" % (
