@@ -79,6 +79,26 @@ void DepthMetricsAccumulator::Add(const cv::Mat& pred, const cv::Mat& gt, const 
   }
 }
 
+void DepthMetricsAccumulator::Merge(const DepthMetricsAccumulator& other) {
+  if (other.within_.size() != within_.size()) {
+    throw InputError("depth metrics", "cannot merge metrics with " +
+                                          std::to_string(other.within_.size()) +
+                                          " absolute thresholds into metrics with " +
+                                          std::to_string(within_.size()));
+  }
+  gt_pixels_ += other.gt_pixels_;
+  pixels_ += other.pixels_;
+  abs_rel_ += other.abs_rel_;
+  sq_rel_ += other.sq_rel_;
+  sq_ += other.sq_;
+  log_sq_ += other.log_sq_;
+  abs_ += other.abs_;
+  d105_ += other.d105_;
+  d110_ += other.d110_;
+  d125_ += other.d125_;
+  for (size_t i = 0; i < within_.size(); ++i) within_[i] += other.within_[i];
+}
+
 DepthMetrics DepthMetricsAccumulator::Result() const {
   DepthMetrics m;
   m.gt_pixels = gt_pixels_;

@@ -80,6 +80,31 @@ TEST(DepthMetricsTest, InvalidPredictionsLowerCoverageAndMasksAndRangesApply) {
   EXPECT_NEAR(two.Result().mae, 0.4 / 6, 1e-6);
 }
 
+TEST(DepthMetricsTest, MergedAccumulatorsEqualOnePooledAccumulator) {
+  DepthMetricsConfig config;
+  config.abs_thresholds = {0.5};
+  const cv::Mat gt1 = Mat22(1, 2, 3, 4), pred1 = Mat22(1.2f, 2, NAN, 5);
+  const cv::Mat gt2 = Mat22(2, 0, 1, 8), pred2 = Mat22(3, 1, 1.1f, 7);
+  DepthMetricsAccumulator pooled(config), first(config), second(config);
+  pooled.Add(pred1, gt1);
+  pooled.Add(pred2, gt2);
+  first.Add(pred1, gt1);
+  second.Add(pred2, gt2);
+  first.Merge(second);
+  const DepthMetrics a = pooled.Result(), b = first.Result();
+  EXPECT_EQ(b.gt_pixels, a.gt_pixels);
+  EXPECT_EQ(b.pixels, a.pixels);
+  EXPECT_DOUBLE_EQ(b.abs_rel, a.abs_rel);
+  EXPECT_DOUBLE_EQ(b.rmse, a.rmse);
+  EXPECT_DOUBLE_EQ(b.log_rmse, a.log_rmse);
+  EXPECT_DOUBLE_EQ(b.delta_125, a.delta_125);
+  ASSERT_EQ(b.within.size(), 1u);
+  EXPECT_DOUBLE_EQ(b.within[0], a.within[0]);
+  // Different threshold lists do not add up: a clear error.
+  DepthMetricsAccumulator other;
+  EXPECT_THROW(first.Merge(other), InputError);
+}
+
 TEST(DepthMetricsTest, MismatchedInputsAndBadFilesGiveClearErrors) {
   DepthMetricsAccumulator acc;
   try {

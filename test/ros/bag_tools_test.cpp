@@ -470,6 +470,28 @@ TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
   }
   EXPECT_LE(s["depth_metrics"]["delta_125"].get<double>(), 1.0);
 
+  // Prequential halves: together they are every scored keyframe and every pixel; the curve has
+  // one point per keyframe, each with the weights version that inferred it, in order.
+  const nlohmann::json& p = s["prequential"];
+  ASSERT_TRUE(p.is_object());
+  const int scored = s["depth_metrics"]["keyframes"];
+  EXPECT_EQ(p["keyframes"], scored);
+  EXPECT_EQ(p["first_half"]["keyframes"].get<int>() + p["second_half"]["keyframes"].get<int>(),
+            scored);
+  EXPECT_EQ(p["first_half"]["keyframes"], scored / 2);
+  EXPECT_EQ(p["first_half"]["pixels"].get<int64_t>() + p["second_half"]["pixels"].get<int64_t>(),
+            s["depth_metrics"]["pixels"].get<int64_t>());
+  ASSERT_EQ(p["curve"].size(), static_cast<size_t>(scored));
+  int64_t last_keyframe = -1, last_version = -1;
+  for (const auto& point : p["curve"]) {
+    EXPECT_GT(point["keyframe"].get<int64_t>(), last_keyframe);
+    EXPECT_GE(point["weights_version"].get<int64_t>(), last_version);
+    last_keyframe = point["keyframe"];
+    last_version = point["weights_version"];
+  }
+  EXPECT_EQ(p["second_half"]["last_keyframe"], p["curve"].back()["keyframe"]);
+  EXPECT_NE(Log().find("prequential"), std::string::npos) << Log();
+
   // Weights: a loadable checkpoint that moved away from the start.
   EXPECT_EQ(s["outputs"]["weights"], (out / "adapted.pt").string());
   EXPECT_GT(MaxDifference(Weights(StartWeights()), Weights((out / "adapted.pt").string())), 0);

@@ -39,6 +39,8 @@ class DepthMetricsAccumulator {
   // Throws InputError(source, ...) for types or sizes that do not match.
   void Add(const cv::Mat& pred, const cv::Mat& gt, const cv::Mat& mask = cv::Mat(),
            const std::string& source = "");
+  // Adds the sums of `other`, whose config must have the same absolute thresholds.
+  void Merge(const DepthMetricsAccumulator& other);
   DepthMetrics Result() const;
   const DepthMetricsConfig& config() const { return config_; }
 

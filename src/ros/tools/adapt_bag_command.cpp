@@ -239,6 +239,17 @@ TfSummary LoadTransforms(const rosbag::Bag& bag, tf2::BufferCore* buffer) {
   return s;
 }
 
+// One keyframe that has ground truth, scored with the weights it was inferred with: the
+// pipeline adds a keyframe's windows to the adapter only after its inference, so no keyframe is
+// scored by weights adapted on it (prequential scoring).
+struct ScoredKeyframe {
+  int64_t keyframe = 0;
+  double stamp = 0;
+  int64_t weights_version = 0;
+  DepthMetricsAccumulator sums;  // this keyframe's pixels, pooled into halves at the end
+  DepthMetrics metrics;
+};
+
 // Keyframes pass from the inference worker's callback to this thread, which writes their files
 // and log rows: the callback returns at once, and pipeline.stats() is read off the worker.
 class KeyframeWriter {
@@ -273,6 +284,10 @@ class KeyframeWriter {
   DepthMetrics metrics() const {
     std::lock_guard<std::mutex> lock(mutex_);
     return all_.Result();
+  }
+  std::vector<ScoredKeyframe> scored() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return scored_;
   }
   int64_t keyframes_with_gt() const {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -358,6 +373,13 @@ class KeyframeWriter {
     std::lock_guard<std::mutex> lock(mutex_);
     if (has_gt && m.gt_pixels > 0) {
       all_.Add(k.depth, k.depth_gt, cv::Mat(), "keyframe " + id);
+      ScoredKeyframe scored;
+      scored.keyframe = k.keyframe_id;
+      scored.stamp = k.stamp;
+      scored.weights_version = k.weights_version;
+      scored.metrics = m;
+      scored.sums.Add(k.depth, k.depth_gt, cv::Mat(), "keyframe " + id);
+      scored_.push_back(std::move(scored));
       ++with_gt_;
     }
     rows_.push_back(row.str());
@@ -373,6 +395,7 @@ class KeyframeWriter {
   bool done_ = false;
   std::vector<std::string> rows_;
   DepthMetricsAccumulator all_;
+  std::vector<ScoredKeyframe> scored_;
   int64_t with_gt_ = 0;
   int64_t written_ = 0;
   std::string error_;
@@ -455,6 +478,44 @@ json MetricsJson(const DepthMetrics& m, int64_t keyframes) {
           {"rmse", v(m.rmse)},           {"sq_rel", v(m.sq_rel)},     {"log_rmse", v(m.log_rmse)},
           {"delta_105", v(m.delta_105)}, {"delta_110", v(m.delta_110)},
           {"delta_125", v(m.delta_125)}};
+}
+
+// Prequential depth error: the keyframes with ground truth in the order they were inferred, each
+// scored with the weights that inferred it, split into a first and a second half (pixels pooled
+// within each half; an odd keyframe goes to the second), and the per-keyframe curve.
+json PrequentialJson(const std::vector<ScoredKeyframe>& scored) {
+  const size_t first_size = scored.size() / 2;
+  auto half = [&](size_t begin, size_t end) {
+    DepthMetricsAccumulator sums;
+    double sum_abs_rel = 0;
+    int64_t published = 0;
+    for (size_t i = begin; i < end; ++i) {
+      sums.Merge(scored[i].sums);
+      if (scored[i].metrics.pixels > 0) {
+        sum_abs_rel += scored[i].metrics.abs_rel;
+        ++published;
+      }
+    }
+    json h = MetricsJson(sums.Result(), static_cast<int64_t>(end - begin));
+    h["first_keyframe"] = begin < end ? json(scored[begin].keyframe) : json(nullptr);
+    h["last_keyframe"] = begin < end ? json(scored[end - 1].keyframe) : json(nullptr);
+    h["mean_keyframe_abs_rel"] = published > 0 ? json(sum_abs_rel / published) : json(nullptr);
+    return h;
+  };
+  json curve = json::array();
+  for (const ScoredKeyframe& k : scored) {
+    const bool published = k.metrics.pixels > 0;
+    curve.push_back({{"keyframe", k.keyframe},
+                     {"stamp", k.stamp},
+                     {"weights_version", k.weights_version},
+                     {"coverage", k.metrics.coverage},
+                     {"abs_rel", published ? json(k.metrics.abs_rel) : json(nullptr)},
+                     {"delta_125", published ? json(k.metrics.delta_125) : json(nullptr)}});
+  }
+  return {{"keyframes", scored.size()},
+          {"first_half", half(0, first_size)},
+          {"second_half", half(first_size, scored.size())},
+          {"curve", curve}};
 }
 
 // The vertex count of a PLY we wrote (its header), without reading the points.
@@ -871,6 +932,7 @@ void RunAdaptBag(AdaptBagOptions& o) {
         {"weights_version", a.weights_version},
         {"last_event", a.last_event}}},
       {"depth_metrics", gt_keyframes > 0 ? MetricsJson(metrics, gt_keyframes) : json(nullptr)},
+      {"prequential", gt_keyframes > 0 ? PrequentialJson(writer->scored()) : json(nullptr)},
       {"map",
        {{"points", map_points},
         {"voxels", stats.map.voxels},
@@ -944,6 +1006,14 @@ void RunAdaptBag(AdaptBagOptions& o) {
               << Fixed(metrics.abs_rel, 4) << ", MAE " << Fixed(metrics.mae, 4) << " m, RMSE "
               << Fixed(metrics.rmse, 4) << " m, delta<1.25 " << Fixed(100 * metrics.delta_125, 1)
               << " %, coverage " << Fixed(100 * metrics.coverage, 1) << " %\n";
+    const json& p = summary["prequential"];
+    auto abs_rel = [](const json& h) {
+      return h["abs_rel"].is_null() ? std::string("n/a") : Fixed(h["abs_rel"].get<double>(), 4);
+    };
+    std::cout << "  prequential (each keyframe scored with the weights that inferred it): AbsRel "
+              << abs_rel(p["first_half"]) << " over the first " << p["first_half"]["keyframes"]
+              << " keyframes, " << abs_rel(p["second_half"]) << " over the last "
+              << p["second_half"]["keyframes"] << "\n";
   } else if (has_depth && n.with_gt == 0) {
     std::cout << "  depth vs ground truth: no frame had matching ground truth (" << n.gt_unmatched
               << " frames without a depth message within --depth-max-dt " << o.depth_max_dt
