@@ -67,45 +67,46 @@ torch::Tensor ApplyRefineResidual(const torch::Tensor& depth_up, const torch::Te
 }
 
 torch::Tensor RefinedConfidence(const torch::Tensor& prob, const torch::Tensor& depth_values,
-                                const torch::Tensor& refined) {
+                                const torch::Tensor& refined, double relative_band) {
   TORCH_CHECK(prob.dim() == 4 && refined.dim() == 3 && refined.size(0) == prob.size(0) &&
                   refined.size(1) == 2 * prob.size(2) && refined.size(2) == 2 * prob.size(3),
               "RefinedConfidence: prob [B,D,h,w] and refined depth [B,2h,2w] expected, got ",
               prob.sizes(), " and ", refined.sizes());
+  TORCH_CHECK(relative_band >= 0, "RefinedConfidence: relative_band must be >= 0, got ",
+              relative_band);
   at::NoGradGuard no_grad;
   const int64_t B = prob.size(0), D = prob.size(1), h = prob.size(2), w = prob.size(3);
   const int64_t H2 = 2 * h, W2 = 2 * w;
-  // The 4-bin mass of every bin k: p_{k-1} + ... + p_{k+2} (as RegressDepth).
-  const torch::Tensor padded = at::constant_pad_nd(prob.unsqueeze(1), {0, 0, 0, 0, 1, 2});
-  const torch::Tensor mass =
-      (at::avg_pool3d(padded, {4, 1, 1}, {1, 1, 1}) * 4.0).reshape({B, D * h * w});
-  // The refined depth's bin: d_k <= d < d_{k+1}.
-  const torch::Tensor bins =
-      (at::searchsorted(depth_values.contiguous(), refined.reshape({B, -1}).contiguous(),
-                        /*out_int32=*/false, /*right=*/true) -
-       1)
-          .clamp(0, D - 1)
-          .view({B, H2, W2});
-  const torch::Tensor base = bins * (h * w);
   const auto opts = prob.options();
   const auto lopts = opts.dtype(at::kLong);
-  // Half-grid pixel i lies at quarter-grid coordinate i / 2: between samples i / 2 and
-  // i / 2 + 1 with weight 1/2 for odd i, on sample i / 2 for even i.
+  // The coarse distributions at the half-grid pixels: half-grid pixel i lies at quarter-grid
+  // coordinate i / 2, between samples i / 2 and i / 2 + 1 with weight 1/2 for odd i, on sample
+  // i / 2 for even i.
   const torch::Tensor ys = at::arange(H2, lopts), xs = at::arange(W2, lopts);
   const torch::Tensor y0 = at::floor_divide(ys, 2), x0 = at::floor_divide(xs, 2);
   const torch::Tensor y1 = (y0 + 1).clamp_max(h - 1), x1 = (x0 + 1).clamp_max(w - 1);
   const torch::Tensor fy = (ys % 2).to(opts.dtype()) * 0.5, fx = (xs % 2).to(opts.dtype()) * 0.5;
-  torch::Tensor out = at::zeros({B, H2, W2}, opts);
-  for (int dy = 0; dy < 2; ++dy) {
-    for (int dx = 0; dx < 2; ++dx) {
-      const torch::Tensor yy = dy ? y1 : y0, xx = dx ? x1 : x0;
-      const torch::Tensor wy = dy ? fy : 1.0 - fy, wx = dx ? fx : 1.0 - fx;
-      const torch::Tensor pixel = (yy.view({H2, 1}) * w + xx.view({1, W2})).unsqueeze(0);
-      const torch::Tensor v = mass.gather(1, (base + pixel).reshape({B, -1})).view({B, H2, W2});
-      out.add_(v * (wy.view({H2, 1}) * wx.view({1, W2})).unsqueeze(0));
-    }
+  const torch::Tensor rows = at::index_select(prob, 2, y0) * (1.0 - fy).view({1, 1, H2, 1}) +
+                             at::index_select(prob, 2, y1) * fy.view({1, 1, H2, 1});
+  const torch::Tensor up = at::index_select(rows, 3, x0) * (1.0 - fx).view({1, 1, 1, W2}) +
+                           at::index_select(rows, 3, x1) * fx.view({1, 1, 1, W2});  // [B,D,H2,W2]
+  // The refined depth's bin k (d_k <= d < d_{k+1}): bins k-1 .. k+2 always count.
+  const torch::Tensor values = depth_values.contiguous();
+  const torch::Tensor bins =
+      (at::searchsorted(values, refined.reshape({B, -1}).contiguous(), /*out_int32=*/false,
+                        /*right=*/true) -
+       1)
+          .clamp(0, D - 1)
+          .view({B, 1, H2, W2});
+  const torch::Tensor k = at::arange(D, lopts).view({1, D, 1, 1});
+  torch::Tensor inside = (k >= bins - 1).logical_and_(k <= bins + 2);
+  if (relative_band > 0) {
+    // ... and every bin whose inverse depth is within relative_band of the refined depth's.
+    const torch::Tensor inv = refined.reciprocal().unsqueeze(1);            // [B,1,H2,W2]
+    const torch::Tensor inv_bins = values.reciprocal().view({B, D, 1, 1});  // [B,D,1,1]
+    inside.logical_or_((inv_bins - inv).abs() <= inv * relative_band);
   }
-  return out.clamp_(0.0, 1.0);
+  return (up * inside.to(opts.dtype())).sum(1).clamp_(0.0, 1.0);
 }
 
 RefineNetImpl::RefineNetImpl() {

@@ -101,8 +101,9 @@ TEST_F(CheckpointTest, RefinementRoundTripsAndOldCheckpointsLoadWithout) {
   EXPECT_EQ(plain_info.format_version, 1);
   EXPECT_FALSE(LoadCheckpoint(Path("plain.pt"), torch::kCPU)->refine);
 
-  // The shipped weights predate the refinement (no "refine" entry): they load without one.
-  const fs::path shipped = fs::path(AMVS_SOURCE_DIR) / "models" / "adaptive_mvs_default.pt";
+  // The first default weights (models/adaptive_mvs_v1.pt) predate the refinement (no "refine"
+  // entry): they load without one.
+  const fs::path shipped = fs::path(AMVS_SOURCE_DIR) / "models" / "adaptive_mvs_v1.pt";
   ASSERT_TRUE(fs::exists(shipped)) << shipped;
   CheckpointInfo shipped_info;
   AdaptiveMvsNet old = LoadCheckpoint(shipped.string(), torch::kCPU, &shipped_info);

@@ -110,6 +110,31 @@ TEST(RefineNetTest, RefinedConfidenceIsTheMassAroundTheRefinedDepth) {
   EXPECT_NEAR(RefinedConfidence(prob, depth_values, on_left)[0][0][0].item<float>(), 1.0f, 1e-6f);
 }
 
+// The same distribution of the depth (a Gaussian in inverse depth, 6 % wide) over a wide range
+// of hypotheses and over a narrow, scene-fitted one: the 4-bin mass falls with the plane spacing,
+// the mass within the relative band does not.
+TEST(RefineNetTest, RefinedConfidenceWithinTheRelativeBandDoesNotDependOnThePlaneSpacing) {
+  const int64_t D = 64;
+  const double depth = 2.0, sigma = 0.06 / depth;  // in inverse depth
+  auto confidence = [&](double near, double far, double band) {
+    const at::Tensor inv = at::linspace(1.0 / far, 1.0 / near, D, at::kDouble);
+    const at::Tensor values = inv.reciprocal().flip(0).to(at::kFloat).unsqueeze(0);  // near first
+    const at::Tensor p = at::exp(-0.5 * at::pow((values.reciprocal().to(at::kDouble) -
+                                                 1.0 / depth) / sigma, 2));
+    const at::Tensor prob = (p / p.sum()).to(at::kFloat).view({1, D, 1, 1}).expand({1, D, 1, 1});
+    const at::Tensor refined = at::full({1, 2, 2}, static_cast<float>(depth));
+    return RefinedConfidence(prob.contiguous(), values, refined, band)[0][0][0].item<double>();
+  };
+  const double wide4 = confidence(0.25, 80, 0), narrow4 = confidence(1.0, 4.5, 0);
+  const double wide = confidence(0.25, 80, 0.1), narrow = confidence(1.0, 4.5, 0.1);
+  EXPECT_GT(wide4, 0.9);    // 4 bins over 0.25..80 m: +-25 % at 2 m
+  EXPECT_LT(narrow4, 0.6);  // 4 bins over 1..4.5 m: +-6 %
+  EXPECT_GT(wide, 0.9);
+  EXPECT_GT(narrow, 0.85);  // +-10 %: 1.7 sigma each side
+  EXPECT_NEAR(wide, wide4, 1e-6);  // the wide bins already span more than the band
+  EXPECT_THROW(confidence(1.0, 4.5, -0.1), c10::Error);
+}
+
 TEST(RefineNetTest, TheNetworkRefinesAtHalfResolutionAndFreshEqualsTheCoarseDepth) {
   at::manual_seed(2);
   AdaptiveMvsNet net(RefinedConfig());
@@ -129,12 +154,20 @@ TEST(RefineNetTest, TheNetworkRefinesAtHalfResolutionAndFreshEqualsTheCoarseDept
   EXPECT_LE(((out.depth_refined - up).abs() / up).max().item<double>(), 1e-6);
   EXPECT_GE(out.confidence_refined.min().item<float>(), 0.0f);
   EXPECT_LE(out.confidence_refined.max().item<float>(), 1.0f);
-  // Uniform hypotheses: on the coarse pixels the confidence of the unchanged depth is the
-  // photometric confidence (up to a bin boundary that rounding puts on the other side).
-  const at::Tensor on_coarse = out.confidence_refined.slice(1, 0, {}, 2).slice(2, 0, {}, 2);
+  // Uniform hypotheses: on the coarse pixels the 4-bin confidence of the unchanged depth is the
+  // photometric confidence (up to a bin boundary that rounding puts on the other side); the
+  // published one also counts the bins within the relative band, so it is never lower.
+  ForwardOptions with_volume;
+  with_volume.return_prob_volume = true;
+  const MvsOutput full = net->forward(in, with_volume);
+  const at::Tensor four_bins =
+      RefinedConfidence(full.prob_volume, in.depth_values, full.depth_refined, 0.0);
+  const at::Tensor on_coarse = four_bins.slice(1, 0, {}, 2).slice(2, 0, {}, 2);
   const double same =
       ((on_coarse - out.photometric_confidence).abs() < 1e-4).to(at::kFloat).mean().item<double>();
   EXPECT_GE(same, 0.97);
+  EXPECT_TRUE(at::allclose(full.confidence_refined, out.confidence_refined));
+  EXPECT_GE((out.confidence_refined - four_bins).min().item<float>(), -1e-6f);
 
   // Without the refinement nothing of it exists, and the finest depth is the coarse one.
   AdaptiveMvsNet plain;

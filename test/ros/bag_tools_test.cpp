@@ -500,12 +500,14 @@ TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
   EXPECT_GT(map.size(), 0u);
   EXPECT_EQ(s["map"]["points"].get<int64_t>(), static_cast<int64_t>(map.size()));
 
+  // The finest depth the weights give: half the input size with a refinement, else a quarter.
+  const int stride = ReadCheckpointInfo(StartWeights()).config.refine ? 2 : 4;
   int pfms = 0;
   for (const auto& e : fs::directory_iterator(out / "depth")) {
     const cv::Mat depth = ReadPfm(e.path().string());
     const cv::Mat conf = ReadPfm((out / "confidence" / e.path().filename()).string());
-    EXPECT_EQ(depth.cols, kWidth / 4);
-    EXPECT_EQ(depth.rows, kHeight / 4);
+    EXPECT_EQ(depth.cols, kWidth / stride);
+    EXPECT_EQ(depth.rows, kHeight / stride);
     EXPECT_EQ(conf.size(), depth.size());
     const std::string png = e.path().stem().string() + ".png";
     EXPECT_TRUE(fs::exists(out / "depth_vis" / png)) << png;

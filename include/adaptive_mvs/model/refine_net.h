@@ -43,10 +43,15 @@ torch::Tensor ApplyRefineResidual(const torch::Tensor& depth_up, const torch::Te
 // d_k <= d < d_{k+1}), interpolated bilinearly between the 4 coarse pixels around the
 // half-grid pixel. Where the refinement snaps an edge pixel to the foreground or background
 // mode it keeps the mass of that mode; a depth left between two modes (a flying pixel) gets
-// little. prob [B,D,h,w], depth_values [B,D], refined [B,2h,2w] -> [B,2h,2w] in [0,1]. No
-// gradient.
+// little. With relative_band > 0 every bin whose inverse depth lies within relative_band of
+// the refined depth's also counts, so that the confidence says the same on a narrow range with
+// densely packed planes (a scene-fitted range) as on a wide one: 4 bins of 64 over 0.9..4.5 m
+// span +-6 % of the depth, over 0.25..80 m +-25 % at 2 m. prob [B,D,h,w], depth_values [B,D],
+// refined [B,2h,2w] -> [B,2h,2w] in [0,1]. No gradient.
+constexpr double kConfidenceRelativeBand = 0.1;
 torch::Tensor RefinedConfidence(const torch::Tensor& prob, const torch::Tensor& depth_values,
-                                const torch::Tensor& refined);
+                                const torch::Tensor& refined,
+                                double relative_band = kConfidenceRelativeBand);
 
 class RefineNetImpl : public torch::nn::Module {
  public:
