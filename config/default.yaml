@@ -71,9 +71,14 @@ adaptation_optimizer: adam             # adam | sgd
 adaptation_lr: 1.0e-5                  # learning rate of the self-supervised steps
 adaptation_grad_clip: 1.0              # max gradient norm (<= 0: off)
 adaptation_freeze_bn: true             # BatchNorm keeps its running statistics
+adaptation_budget: keyframes           # keyframes: steps_per_keyframe per keyframe |
+                                       # continuous: whenever the adaptation worker is free
+adaptation_max_steps_per_second: 0.0   # continuous: steps per second at most (0 = no limit)
 adaptation_steps_per_keyframe: 1       # steps granted per keyframe
 adaptation_max_pending_steps: 4        # granted steps waiting at most (more are dropped)
 adaptation_replay_size: 16             # windows in the replay buffer
+adaptation_max_input_width: 0          # adaptation windows scaled down to fit (0 = inference's)
+adaptation_max_input_height: 0
 adaptation_guard: true                 # accept adapted weights only if held-out error improves
 adaptation_holdout_every: 4            # every n-th window is held out (never trained on)
 adaptation_holdout_size: 4             # held-out windows kept

@@ -15,14 +15,14 @@
 # env: AMVS (build/amvs), THREADS (0 = one per core), CORPUS (an already rendered corpus),
 #      STAGES ("sup meta"; add sup_long for the supervised-only baseline: stage 1 continued
 #      with supervised steps for the passes of the meta stage), SUP_STEPS (24000),
-#      META_STEPS (1500)
+#      META_STEPS (600)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 out=$(realpath -m "${1:-$root/output/default_weights}")
 AMVS=${AMVS:-$root/build/amvs}
 corpus=$(realpath -m "${CORPUS:-$out/corpus}")
 sup_steps=${SUP_STEPS:-24000}
-meta_steps=${META_STEPS:-1500}
+meta_steps=${META_STEPS:-600}
 stages=" ${STAGES:-sup meta} "
 mkdir -p "$out"
 if [ -z "${CORPUS:-}" ]; then

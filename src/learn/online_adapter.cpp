@@ -149,8 +149,23 @@ void OnlineAdapter::WorkerLoop() {
   while (true) {
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      cv_.wait(lock, [&] { return stop_ || (pending_ > 0 && enabled_ && !replay_.empty()); });
+      const bool continuous = config_.budget == "continuous";
+      cv_.wait(lock, [&] {
+        return stop_ || ((continuous || pending_ > 0) && enabled_ && !replay_.empty());
+      });
       if (stop_) return;
+      // A continuous budget with a rate limit: the next step no earlier than 1 / rate after
+      // the last one began (a stop or a pause ends the wait).
+      if (continuous && config_.max_steps_per_second > 0 && last_step_start_ > 0) {
+        const double due = last_step_start_ + 1.0 / config_.max_steps_per_second;
+        const double wait_s = due - NowSeconds();
+        if (wait_s > 0) {
+          cv_.wait_for(lock, std::chrono::duration<double>(wait_s),
+                       [&] { return stop_ || !enabled_; });
+          continue;  // re-check everything, then step
+        }
+      }
+      last_step_start_ = NowSeconds();
       busy_ = true;
     }
     try {
@@ -171,7 +186,7 @@ void OnlineAdapter::WorkerLoop() {
 
 void OnlineAdapter::Grant(int steps, bool block) {
   std::unique_lock<std::mutex> lock(mutex_);
-  if (!enabled_) return;
+  if (!enabled_ || config_.budget == "continuous") return;
   for (int i = 0; i < steps; ++i) {
     if (pending_ >= config_.max_pending_steps) {
       if (!block) {
@@ -202,6 +217,8 @@ bool OnlineAdapter::StepOnce() {
     if (!enabled_ || replay_.empty()) return false;
     ex = replay_[std::uniform_int_distribution<size_t>(0, replay_.size() - 1)(rng_)];
     stats_.state = "running";
+    stats_.window_width = static_cast<int>(ex.input.images.size(-1));
+    stats_.window_height = static_cast<int>(ex.input.images.size(-2));
   }
   std::lock_guard<std::mutex> model_lock(model_mutex_);
   const double t0 = NowSeconds();

@@ -589,7 +589,12 @@ class MappingPipeline::Impl {
     // The adaptation window: the reference with its best adaptation_neighbours neighbours.
     if (job.adaptation_neighbours > 0 && adapter_->enabled()) {
       TrainingExample window;
-      const MultiViewSample a = WindowSample(job, job.adaptation_neighbours, range.hypotheses);
+      MultiViewSample a = WindowSample(job, job.adaptation_neighbours, range.hypotheses);
+      const OnlineAdapterConfig& ac = config_.adaptation;
+      if (ac.max_input_width > 0 || ac.max_input_height > 0) {
+        // Scaled down (never up) apart from inference: cheaper steps, more of them.
+        a = MakeNetworkCompatible(a, {ac.max_input_width, ac.max_input_height, 32});
+      }
       window.name = a.name;
       window.input = SampleToInput(a, -1, device_);
       adapter_->AddWindow(window);

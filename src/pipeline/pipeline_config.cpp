@@ -46,8 +46,18 @@ void OnlineAdapterConfig::Validate() const {
           "must be adam or sgd, not '" + optimizer + "'");
   Require(std::isfinite(lr) && lr > 0 && lr < 1, "adaptation_lr", "must be in (0, 1)");
   Require(std::isfinite(grad_clip), "adaptation_grad_clip", "must be a number (<= 0: off)");
+  Require(budget == "keyframes" || budget == "continuous", "adaptation_budget",
+          "must be keyframes (steps_per_keyframe per keyframe) or continuous (whenever the "
+          "worker is free), not '" + budget + "'");
+  Require(std::isfinite(max_steps_per_second) && max_steps_per_second >= 0,
+          "adaptation_max_steps_per_second", "must be >= 0 (0 = no limit)");
   Require(steps_per_keyframe >= 0 && steps_per_keyframe <= 100, "adaptation_steps_per_keyframe",
           "must be 0..100");
+  for (const auto& [value, name] : {std::make_pair(max_input_width, "adaptation_max_input_width"),
+                                    std::make_pair(max_input_height, "adaptation_max_input_height")}) {
+    Require(value == 0 || (value >= 32 && value <= 4096), name,
+            "must be 0 (the inference window's size) or 32..4096 pixels");
+  }
   Require(max_pending_steps >= 1, "adaptation_max_pending_steps", "must be >= 1");
   Require(replay_size >= 1, "adaptation_replay_size", "must be >= 1 window");
   Require(holdout_every >= 2, "adaptation_holdout_every",
@@ -231,12 +241,24 @@ const std::vector<ConfigField<MappingPipelineConfig>>& MappingPipelineConfigFiel
                        &A::grad_clip));
     f.push_back(Nested("adaptation_freeze_bn", "BatchNorm keeps its running statistics",
                        &C::adaptation, &A::freeze_bn));
+    f.push_back(Nested("adaptation_budget", "keyframes (steps_per_keyframe per keyframe) | "
+                                            "continuous (whenever the worker is free)",
+                       &C::adaptation, &A::budget));
+    f.push_back(Nested("adaptation_max_steps_per_second", "continuous budget: steps per second "
+                                                          "at most (0 = no limit)",
+                       &C::adaptation, &A::max_steps_per_second));
     f.push_back(Nested("adaptation_steps_per_keyframe", "steps granted per keyframe",
                        &C::adaptation, &A::steps_per_keyframe));
     f.push_back(Nested("adaptation_max_pending_steps", "granted steps waiting at most",
                        &C::adaptation, &A::max_pending_steps));
     f.push_back(Nested("adaptation_replay_size", "windows in the replay buffer", &C::adaptation,
                        &A::replay_size));
+    f.push_back(Nested("adaptation_max_input_width", "adaptation windows scaled down to fit "
+                                                     "(pixels, 0 = the inference window's)",
+                       &C::adaptation, &A::max_input_width));
+    f.push_back(Nested("adaptation_max_input_height", "adaptation window height limit (pixels, "
+                                                      "0 = the inference window's)",
+                       &C::adaptation, &A::max_input_height));
     f.push_back(Nested("adaptation_guard", "accept adapted weights only when the held-out "
                                            "photometric error improves", &C::adaptation,
                        &A::guard));

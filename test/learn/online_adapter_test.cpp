@@ -11,6 +11,7 @@
 #include <set>
 #include <thread>
 
+#include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/learn/objectives.h"
 #include "adaptive_mvs/learn/worker_thread.h"
 #include "adaptive_mvs/model/sample_tensors.h"
@@ -191,6 +192,46 @@ TEST_F(OnlineAdapterTest, GuardRejectsACandidateThatReconstructsWorse) {
 
 // The inference side swaps weights while the adapter publishes new ones: every forward pass
 // must be the one of exactly the weight set it reports, bit for bit.
+// A continuous budget steps without any grant, no faster than its rate limit; grants change
+// nothing then.
+TEST_F(OnlineAdapterTest, ContinuousBudgetStepsWithoutGrantsWithinItsRate) {
+  OnlineAdapterConfig c = Config();
+  c.budget = "continuous";
+  c.max_steps_per_second = 2;
+  c.guard = false;
+  c.threads = 1;
+  c.nice = 0;
+  OnlineAdapter a(c, **model_, info_, torch::kCPU);
+  a.Grant(5, /*block=*/false);  // nothing to grant
+  EXPECT_EQ(a.stats().pending_steps, 0);
+  a.Start();
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  EXPECT_EQ(a.stats().steps, 0) << "no window yet: no step";
+  const auto t0 = std::chrono::steady_clock::now();
+  a.AddWindow(windows_->at(0));
+  a.AddWindow(windows_->at(1));
+  // Steps come by themselves (a loaded machine may take a while for the first).
+  for (int i = 0; i < 600 && a.stats().steps < 2; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  a.Stop();
+  const double elapsed =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const AdaptationStats s = a.stats();
+  EXPECT_GE(s.steps, 2);
+  // At most one step per 0.5 s, plus the one that may start at once.
+  EXPECT_LE(s.steps + s.rollbacks, static_cast<int64_t>(elapsed * 2) + 1) << elapsed << " s";
+  EXPECT_EQ(s.dropped_steps, 0);
+  EXPECT_EQ(s.window_width, windows_->at(0).input.images.size(-1));
+
+  OnlineAdapterConfig bad = Config();
+  bad.budget = "always";
+  EXPECT_THROW(OnlineAdapter(bad, **model_, info_, torch::kCPU), InputError);
+  bad = Config();
+  bad.max_input_width = 16;
+  EXPECT_THROW(OnlineAdapter(bad, **model_, info_, torch::kCPU), InputError);
+}
+
 TEST_F(OnlineAdapterTest, WeightSwapWhileInferenceRunsNeverTears) {
   OnlineAdapterConfig c = Config();
   c.guard = false;

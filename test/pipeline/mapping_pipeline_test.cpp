@@ -579,6 +579,9 @@ TEST_F(PipelineRunTest, AdaptationChangesTheServedWeightsAndSavesThem) {
   c.adaptation.validate_every = 2;
   c.adaptation.steps_per_keyframe = 2;
   c.adaptation.lr = 1e-4;
+  // Adaptation windows at their own, smaller size; inference keeps its own.
+  c.adaptation.max_input_width = 96;
+  c.adaptation.max_input_height = 96;
   MappingPipeline p(c);
   std::mutex m;
   std::vector<int64_t> versions;
@@ -597,6 +600,12 @@ TEST_F(PipelineRunTest, AdaptationChangesTheServedWeightsAndSavesThem) {
   EXPECT_EQ(s.adaptation.weights_version, published.load());
   EXPECT_TRUE(std::is_sorted(versions.begin(), versions.end()));
   EXPECT_GT(versions.back(), 0) << "later keyframes are inferred with adapted weights";
+  EXPECT_GT(s.adaptation.window_width, 0);
+  EXPECT_LE(s.adaptation.window_width, 96);
+  EXPECT_LE(s.adaptation.window_height, 96);
+  EXPECT_EQ(s.adaptation.window_width % 32, 0);
+  EXPECT_EQ(s.adaptation.window_height % 32, 0);
+  EXPECT_LT(s.adaptation.window_width, p.input_width()) << "inference keeps its own size";
   const fs::path out = fs::temp_directory_path() / ("amvs_adapted_" + std::to_string(::getpid()) + ".pt");
   p.SaveWeights(out.string());
   EXPECT_TRUE(fs::exists(out));

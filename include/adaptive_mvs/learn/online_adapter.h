@@ -52,12 +52,14 @@ class OnlineAdapter {
   // buffer or the held-out set. Thread-safe.
   void AddWindow(const TrainingExample& window);
 
-  // The worker: takes one step per granted step while enabled. Start/Stop are not thread-safe
-  // with each other; everything else is.
+  // The worker: takes one step per granted step while enabled (budget "keyframes"), or
+  // whenever it is free (budget "continuous", at most max_steps_per_second). Start/Stop are not
+  // thread-safe with each other; everything else is.
   void Start();
   void Stop();
   // Grants `steps` steps. block = true waits while max_pending_steps are pending (offline
-  // replay); false drops what does not fit (live) and counts it.
+  // replay); false drops what does not fit (live) and counts it. A continuous budget needs no
+  // grants: this does nothing then.
   void Grant(int steps, bool block);
   // Waits until no granted step is pending (or the worker is stopped / disabled).
   void WaitIdle();
@@ -124,6 +126,7 @@ class OnlineAdapter {
   PublishCallback publish_;
   std::mt19937_64 rng_;
   double last_snapshot_time_ = 0;
+  double last_step_start_ = 0;  // worker: when its last step began (rate limit)
   std::thread worker_;
 };
 

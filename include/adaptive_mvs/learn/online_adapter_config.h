@@ -17,9 +17,20 @@ struct OnlineAdapterConfig {
   double lr = 1e-5;
   double grad_clip = 1.0;   // max gradient norm; <= 0 = off
   bool freeze_bn = true;    // BatchNorm keeps its running statistics (batch of one window)
+  // When steps run: "keyframes" grants steps_per_keyframe steps per new keyframe (at most
+  // max_pending_steps waiting); "continuous" steps whenever the worker is free and the replay
+  // buffer holds a window, at most max_steps_per_second (0 = as fast as the worker goes; at
+  // nice 19 on a CPU that is what inference leaves idle).
+  std::string budget = "keyframes";
+  double max_steps_per_second = 0;
   int steps_per_keyframe = 1;  // steps granted per new keyframe
   int max_pending_steps = 4;   // granted steps not yet taken; more are dropped (and counted)
   int replay_size = 16;        // windows kept for the steps (oldest replaced first)
+  // Adaptation windows are scaled down (never up) to fit, then cropped to multiples of 32:
+  // e.g. 160x128 windows beside 320x256 inference make a step about 4x cheaper. 0 = the
+  // inference window's size.
+  int max_input_width = 0;
+  int max_input_height = 0;
   // Guard: every holdout_every-th window goes to a held-out set (at most holdout_size, newest
   // kept) that no step trains on. Every validate_every steps the candidate (adapted) weights and
   // the serving weights are scored there with the photometric + SSIM error; the candidate
@@ -70,6 +81,8 @@ struct AdaptationStats {
   int holdout_windows = 0;
   double last_step_ms = 0;
   double mean_step_ms = 0;
+  int window_width = 0;   // network input of the last step's window (pixels)
+  int window_height = 0;
   int64_t weights_version = 0;  // of the serving weights; +1 per accepted update / reset
   int64_t snapshots_written = 0;
   std::string last_event;  // the last rollback / rejection / snapshot error, for people

@@ -918,6 +918,8 @@ void RunAdaptBag(AdaptBagOptions& o) {
       {"adaptation",
        {{"enabled", config.adaptation.enabled},
         {"state", a.state},
+        {"budget", config.adaptation.budget},
+        {"window_size", {a.window_width, a.window_height}},
         {"steps", a.steps},
         {"steps_per_second", a.steps / std::max(wall_s, 1e-9)},
         {"accepted_updates", a.accepted_updates},
