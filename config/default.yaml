@@ -37,7 +37,7 @@ depth_max: 0.0                # farthest hypothesis in metres (both 0: chosen by
 depth_range: scene
 depth_range_percentile_low: 0.02     # scene: quantiles of the history's confident depth ...
 depth_range_percentile_high: 0.98
-depth_range_margin: 0.25             # ... widened to [low / 1.25, high * 1.25]
+depth_range_margin: 1.0              # ... widened to [low / 2, high * 2]
 depth_range_min_ratio: 2.0           # depth_max / depth_min at least (room to recover)
 depth_range_min_confidence: 0.3      # history pixels below this confidence are not used
 depth_range_history: 4               # inferred keyframes read: the window's neighbours first

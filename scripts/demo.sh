@@ -77,7 +77,7 @@ for mode in on off; do
 done
 
 echo "== 4/4 every keyframe of the bag offline: default vs adapted weights (amvs adapt-bag --no-adapt) =="
-sets=(--set max_input_width=160 --set max_input_height=128 --set depth_upsample_factor=4 --threads 0)
+sets=(--set max_input_width=320 --set max_input_height=256 --set depth_upsample_factor=4 --threads 0)
 "$amvs" adapt-bag "$bag" -o "$out/offline_default" --no-adapt --force --no-images "${sets[@]}"
 "$amvs" adapt-bag "$bag" -o "$out/offline_adapted" --no-adapt --force --no-images "${sets[@]}" \
   -c "$out/adapt_on/weights.pt"

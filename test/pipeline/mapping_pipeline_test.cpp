@@ -156,7 +156,9 @@ TEST(DepthUpsamplingTest, TheRefinedDepthsStrideTwoGrid) {
 }
 
 TEST(DepthRangeTest, QuantilesWidenedByTheMarginWithinTheOuterRange) {
-  DepthRangeConfig c;  // 2 % / 98 %, margin 0.25, ratio >= 2
+  DepthRangeConfig c;  // 2 % / 98 %, ratio >= 2
+  EXPECT_DOUBLE_EQ(c.margin, 1.0);
+  c.margin = 0.25;
   std::vector<float> room;
   for (int i = 0; i <= 1000; ++i) room.push_back(1.0f + 2.0f * i / 1000);  // 1..3 m
   room.push_back(0.01f);  // outliers beyond the quantiles
@@ -236,14 +238,15 @@ TEST(DepthRangeTest, HistoryIsWarpedIntoTheReferenceAndMustCoverIt) {
   const std::vector<RangeHistoryView> history = {{&wall, 0.35, 5.0}};
   DepthRangeConfig c;
   c.min_ratio = 1.01;
+  const double k = 1 + c.margin;
   // The reference 0.5 m behind the history camera sees the wall at 2.5 m.
   Eigen::Isometry3d T_ref = Eigen::Isometry3d::Identity();
   T_ref.translation().z() = -0.5;
   DepthRangeFit f = FitDepthRangeFromHistory(grid, T_ref, history, c, 0.3, 20);
   ASSERT_TRUE(f.fitted) << f.reason;
   EXPECT_NEAR(f.median, 2.5, 1e-4);
-  EXPECT_NEAR(f.depth_min, 2.5 / 1.25, 1e-3);
-  EXPECT_NEAR(f.depth_max, 2.5 * 1.25, 1e-3);
+  EXPECT_NEAR(f.depth_min, 2.5 / k, 1e-3);
+  EXPECT_NEAR(f.depth_max, 2.5 * k, 1e-3);
   EXPECT_GT(f.coverage, 0.5);
   // Unconfident pixels are not read.
   c.min_confidence = 0.95;
@@ -264,7 +267,7 @@ TEST(DepthRangeTest, HistoryIsWarpedIntoTheReferenceAndMustCoverIt) {
   f = FitDepthRangeFromHistory(grid, T_ref, saturated, c, 0.3, 20);
   ASSERT_TRUE(f.fitted);
   EXPECT_DOUBLE_EQ(f.depth_max, 20);
-  EXPECT_NEAR(f.depth_min, 2.0, 1e-3);
+  EXPECT_NEAR(f.depth_min, 2.5 / k, 1e-3);
 }
 
 TEST(DepthRangeTest, ParallaxOfAWindow) {
@@ -657,6 +660,7 @@ TEST_F(PipelineRunTest, SceneRangeFitsTheRoomAndWidensAfterAJump) {
   const size_t planes = static_cast<size_t>(net.num_depths);
   MappingPipelineConfig c = Config();
   c.depth_range.planes = "spacing";
+  c.depth_range.margin = 0.25;  // a tight margin: the fit itself is what is tested
   c.windows.min_parallax_deg = 0;  // the range alone
   c.integrate_map = false;
   // The room at 0.6 of its size (0.9..2.7 m), then the same frames 10 m away (as after a

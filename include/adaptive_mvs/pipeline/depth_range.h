@@ -27,8 +27,12 @@ struct DepthRangeConfig {
   double percentile_low = 0.02;
   double percentile_high = 0.98;
   // ... widened by this relative margin: [low / (1 + margin), high * (1 + margin)], so the
-  // range can follow the scene by this much per keyframe.
-  double margin = 0.25;
+  // range can follow the scene by this much per keyframe. 1 (a factor of 2 at each end): where
+  // the network underestimates far, textureless surfaces, a tighter far end caps the next
+  // windows' depth below the truth and the range shrinks keyframe after keyframe (TUM
+  // fr3/teddy: 80 m down to 2 m over a hall 2-8 m away at margin 0.25); in inverse depth the
+  // wider ends cost few planes.
+  double margin = 1.0;
   // depth_max / depth_min at least (widened about the geometric centre): a flat wall still gets
   // room for error, and a range that was too narrow can grow back.
   double min_ratio = 2.0;
