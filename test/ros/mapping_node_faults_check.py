@@ -124,6 +124,13 @@ class MappingNodeFaultsTest(unittest.TestCase):
                     return st if key is None else {kv.key: kv.value for kv in st.values}.get(key)
         return None
 
+    def diagnostic_messages(self, suffix, since=0):
+        # Every message of the statuses named ...suffix in the arrays from index `since` on:
+        # a period's problems are reported in that period's array only, and the next one may
+        # already have replaced it when a test looks.
+        return [st.message for array in self.diagnostics.all()[since:] for st in array.status
+                if st.name.endswith(suffix)]
+
     def assert_still_publishing(self):
         before = self.depth.count()
         self.send_good(6)
@@ -137,6 +144,7 @@ class MappingNodeFaultsTest(unittest.TestCase):
 
     def test_02_bad_camera_info_is_refused_and_counted(self):
         before = self.counters()
+        diagnostics_before = len(self.diagnostics.all())
         img, info, tr = self.frame()
         info.K = [0.0] * 9
         self.send(img, info, tr, self.new_stamp())
@@ -146,9 +154,11 @@ class MappingNodeFaultsTest(unittest.TestCase):
         self.assertTrue(wait_until(
             lambda: self.status.last().frames_rejected >= before.frames_rejected + 2, 10),
             'bad camera_info not counted: %s' % self.status.last())
-        self.assertTrue(wait_until(lambda: 'refused' in (self.diagnostic(': input').message
-                                                         if self.diagnostic(': input') else ''),
-                                   5), 'no reason on /diagnostics')
+        self.assertTrue(wait_until(
+            lambda: any('refused' in m
+                        for m in self.diagnostic_messages(': input', diagnostics_before)), 5),
+            'no reason on /diagnostics: %s' % self.diagnostic_messages(': input',
+                                                                       diagnostics_before))
         self.assert_still_publishing()
 
     def test_03_bad_images_are_refused_and_a_padded_stride_is_used(self):
