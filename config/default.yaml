@@ -77,6 +77,8 @@ adaptation_max_steps_per_second: 0.0   # continuous: steps per second at most (0
 adaptation_steps_per_keyframe: 1       # steps granted per keyframe
 adaptation_max_pending_steps: 4        # granted steps waiting at most (more are dropped)
 adaptation_replay_size: 16             # windows in the replay buffer
+adaptation_step_windows: 1             # windows per step: 1 = one replayed, B = newest + B-1 replayed
+adaptation_min_parallax_deg: 0.0       # windows under this parallax are not adapted on (0 = off)
 adaptation_max_input_width: 0          # adaptation windows scaled down to fit (0 = inference's)
 adaptation_max_input_height: 0
 adaptation_guard: true                 # accept adapted weights only if held-out error improves
@@ -90,6 +92,7 @@ adaptation_divergence_warmup: 5        # steps before the running-mean test
 adaptation_loss_running_decay: 0.9     # decay of the loss's running mean
 adaptation_snapshot_every_s: 0.0       # seconds between weight snapshots (0 = none)
 adaptation_snapshot_path: ""           # where snapshots go (.pt)
+adaptation_audit: false                # score guard decisions against ground truth (adapt-bag)
 adaptation_threads: 1                  # intra-op threads of adaptation on CPU (0 = all cores)
 adaptation_nice: 19                    # adaptation thread nice +19: it runs on what inference leaves idle
 adaptation_seed: 1                     # seed of the replay sampling

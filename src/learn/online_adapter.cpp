@@ -211,15 +211,29 @@ void OnlineAdapter::WaitIdle() {
 }
 
 bool OnlineAdapter::StepOnce() {
-  TrainingExample ex;
+  std::vector<TrainingExample> batch;  // views of the buffer's tensors (shared, not copied)
   {
     std::lock_guard<std::mutex> lock(mutex_);
     if (!enabled_ || replay_.empty()) return false;
-    ex = replay_[std::uniform_int_distribution<size_t>(0, replay_.size() - 1)(rng_)];
+    const size_t n = replay_.size();
+    if (config_.step_windows <= 1) {
+      batch.push_back(replay_[std::uniform_int_distribution<size_t>(0, n - 1)(rng_)]);
+    } else {
+      // The newest window, then others drawn without repetition from the rest of the buffer.
+      batch.push_back(replay_.back());
+      std::vector<size_t> rest(n - 1);
+      for (size_t i = 0; i + 1 < n; ++i) rest[i] = i;
+      const size_t extra = std::min(rest.size(), static_cast<size_t>(config_.step_windows - 1));
+      for (size_t i = 0; i < extra; ++i) {
+        std::swap(rest[i], rest[std::uniform_int_distribution<size_t>(i, rest.size() - 1)(rng_)]);
+        batch.push_back(replay_[rest[i]]);
+      }
+    }
     stats_.state = "running";
-    stats_.window_width = static_cast<int>(ex.input.images.size(-1));
-    stats_.window_height = static_cast<int>(ex.input.images.size(-2));
+    stats_.window_width = static_cast<int>(batch.front().input.images.size(-1));
+    stats_.window_height = static_cast<int>(batch.front().input.images.size(-2));
   }
+  const TrainingExample& ex = batch.front();
   std::lock_guard<std::mutex> model_lock(model_mutex_);
   const double t0 = NowSeconds();
   double running;
@@ -235,8 +249,37 @@ bool OnlineAdapter::StepOnce() {
   try {
     ApplyTrainMode();
     optimizer_->zero_grad();
-    terms = SelfSupervisedObjective(*candidate_, ex, config_.loss);
-    loss = terms.total.item<double>();
+    // L_self averaged over the step's windows: one backward pass per window (they may differ
+    // in their number of views), the gradients accumulate.
+    const double share = 1.0 / static_cast<double>(batch.size());
+    std::vector<LossTerms> window_terms;
+    loss = 0;
+    for (const TrainingExample& w : batch) {
+      window_terms.push_back(SelfSupervisedObjective(*candidate_, w, config_.loss));
+      const double l = window_terms.back().total.item<double>();
+      loss += share * l;
+      if (!std::isfinite(l)) break;
+      (window_terms.back().total * share).backward();
+      window_terms.back().total = window_terms.back().total.detach();
+    }
+    terms = window_terms.front();
+    if (window_terms.size() > 1) {
+      terms.total = torch::tensor(loss);
+      for (size_t i = 1; i < window_terms.size(); ++i) {
+        const LossTerms& t = window_terms[i];
+        terms.photometric += t.photometric;
+        terms.ssim += t.ssim;
+        terms.smoothness += t.smoothness;
+        terms.mask += t.mask;
+        terms.valid_fraction += t.valid_fraction;
+        terms.mean_confidence += t.mean_confidence;
+      }
+      const double k = static_cast<double>(window_terms.size());
+      for (double* v : {&terms.photometric, &terms.ssim, &terms.smoothness, &terms.mask,
+                        &terms.valid_fraction, &terms.mean_confidence}) {
+        *v /= k;
+      }
+    }
     if (!std::isfinite(loss)) {
       diverged = "non-finite L_self";
     } else if (steps >= config_.divergence_warmup && running > 0 &&
@@ -245,7 +288,6 @@ bool OnlineAdapter::StepOnce() {
                  std::to_string(config_.divergence_factor) + " x its running mean " +
                  std::to_string(running);
     } else {
-      terms.total.backward();
       const double norm = torch::nn::utils::clip_grad_norm_(
           trained_params_, config_.grad_clip > 0 ? config_.grad_clip : INFINITY);
       if (!std::isfinite(norm)) {
@@ -318,6 +360,40 @@ double OnlineAdapter::HoldoutError(AdaptiveMvsNetImpl& model,
   return windows.empty() ? NAN : sum / static_cast<double>(windows.size());
 }
 
+double OnlineAdapter::HoldoutAbsRel(AdaptiveMvsNetImpl& model,
+                                    const std::vector<TrainingExample>& windows) {
+  const bool was_training = model.is_training();
+  model.eval();
+  torch::NoGradGuard no_grad;
+  double sum = 0, count = 0;
+  for (const auto& w : windows) {
+    const MvsOutput out = model.forward(w.input, ForwardOptions());
+    const bool fine = out.finest_stride() == 2 && w.depth_gt_fine.defined();
+    const torch::Tensor& gt = fine ? w.depth_gt_fine : w.depth_gt;
+    const torch::Tensor& mask = fine ? w.mask_gt_fine : w.mask_gt;
+    const torch::Tensor depth = fine ? out.finest_depth() : out.depth;
+    if (!depth.sizes().equals(gt.sizes())) continue;
+    const torch::Tensor valid = mask & (gt > 0) & torch::isfinite(depth);
+    const double n = valid.sum().item<double>();
+    if (n <= 0) continue;
+    sum += ((depth - gt).abs() / gt.clamp_min(1e-6)).masked_select(valid).sum().item<double>();
+    count += n;
+  }
+  model.train(was_training);
+  return count > 0 ? sum / count : NAN;
+}
+
+std::vector<GuardDecision> OnlineAdapter::guard_decisions() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return decisions_;
+}
+
+void OnlineAdapter::SkipWindow(const std::string& why) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  ++stats_.skipped_windows;
+  stats_.last_event = why;
+}
+
 void OnlineAdapter::CheckModelLocked() {
   std::vector<TrainingExample> windows;
   {
@@ -334,11 +410,36 @@ void OnlineAdapter::CheckModelLocked() {
     accept = std::isfinite(err_candidate) &&
              err_candidate < err_serving * (1.0 - config_.min_improvement);
   }
+  // The audit: the same decision seen with ground truth (scored replays only; never decides).
+  GuardDecision decision;
+  if (config_.audit) {
+    std::vector<TrainingExample> scored;
+    for (const auto& w : windows) {
+      if (w.depth_gt.defined()) scored.push_back(w);
+    }
+    if (!scored.empty()) {
+      decision.windows = static_cast<int>(scored.size());
+      decision.abs_rel_candidate = HoldoutAbsRel(*candidate_, scored);
+      decision.abs_rel_serving = HoldoutAbsRel(*serving_model_, scored);
+    }
+  }
   bool restart = false;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     stats_.holdout_error_candidate = err_candidate;
     stats_.holdout_error_serving = err_serving;
+    if (decision.windows > 0) {
+      decision.step = stats_.steps;
+      decision.accepted = accept;
+      decision.photometric_serving = err_serving;
+      decision.photometric_candidate = err_candidate;
+      decisions_.push_back(decision);
+      ++stats_.audited_decisions;
+      const bool better = decision.abs_rel_candidate < decision.abs_rel_serving;
+      const bool worse = decision.abs_rel_candidate > decision.abs_rel_serving;
+      if (accept && worse) ++stats_.accepted_worse;
+      if (!accept && better) ++stats_.rejected_better;
+    }
     if (accept) {
       ++stats_.accepted_updates;
       consecutive_rejections_ = 0;
@@ -437,6 +538,7 @@ void OnlineAdapter::Reset() {
     consecutive_rejections_ = 0;
     const std::string state = enabled_ ? "idle" : paused_ ? "paused" : "disabled";
     stats_ = AdaptationStats();
+    decisions_.clear();
     stats_.state = state;
     stats_.lr = config_.lr;
     published = CaptureWeights(*serving_model_, ++version_);

@@ -588,15 +588,46 @@ class MappingPipeline::Impl {
 
     // The adaptation window: the reference with its best adaptation_neighbours neighbours.
     if (job.adaptation_neighbours > 0 && adapter_->enabled()) {
+      const OnlineAdapterConfig& ac = config_.adaptation;
+      if (ac.min_parallax_deg > 0) {
+        // The adaptation neighbours' own parallax (they may be fewer than inference's).
+        std::vector<PosedCamera> asources;
+        for (int i = 0; i < job.adaptation_neighbours; ++i) {
+          asources.push_back({job.neighbours[i]->camera, job.neighbours[i]->T_world_cam});
+        }
+        const double ap =
+            MeasureWindowParallax({ref.camera, ref.T_world_cam}, asources, scene_depth).median_deg;
+        if (!(ap >= ac.min_parallax_deg)) {
+          std::ostringstream why;
+          why << std::fixed;
+          why.precision(2);
+          why << "keyframe " << ref.id << " not adapted on: its window triangulates under " << ap
+              << " deg (adaptation_min_parallax_deg " << ac.min_parallax_deg << ")";
+          adapter_->SkipWindow(why.str());
+          return;
+        }
+      }
       TrainingExample window;
       MultiViewSample a = WindowSample(job, job.adaptation_neighbours, range.hypotheses);
-      const OnlineAdapterConfig& ac = config_.adaptation;
+      if (ac.audit && !ref.depth_gt.empty()) {  // for the guard's audit only, never trained on
+        a.depth_gt = ref.depth_gt;
+        a.mask_gt = ref.depth_gt > 0;
+      }
       if (ac.max_input_width > 0 || ac.max_input_height > 0) {
         // Scaled down (never up) apart from inference: cheaper steps, more of them.
         a = MakeNetworkCompatible(a, {ac.max_input_width, ac.max_input_height, 32});
       }
       window.name = a.name;
       window.input = SampleToInput(a, -1, device_);
+      if (a.has_depth_gt()) {
+        const int64_t h = window.input.images.size(3) / 4, w = window.input.images.size(4) / 4;
+        auto [depth, mask] = GroundTruthOnDepthGrid(a, h, w, device_);
+        auto [depth_fine, mask_fine] = GroundTruthOnDepthGrid(a, 2 * h, 2 * w, device_);
+        window.depth_gt = depth;
+        window.mask_gt = mask > 0.5;
+        window.depth_gt_fine = depth_fine;
+        window.mask_gt_fine = mask_fine > 0.5;
+      }
       adapter_->AddWindow(window);
       adapter_->Grant(config_.adaptation.steps_per_keyframe, config_.queue_policy == "block");
     }
@@ -633,6 +664,9 @@ void MappingPipeline::SetAdaptationEnabled(bool enabled) { impl_->adapter_->SetE
 bool MappingPipeline::adaptation_enabled() const { return impl_->adapter_->enabled(); }
 void MappingPipeline::ResetAdaptation() { impl_->adapter_->Reset(); }
 void MappingPipeline::CheckAdaptationNow() { impl_->adapter_->CheckNow(); }
+std::vector<GuardDecision> MappingPipeline::guard_decisions() const {
+  return impl_->adapter_->guard_decisions();
+}
 void MappingPipeline::ClearMap() { impl_->map_->Clear(); }
 PipelineStats MappingPipeline::stats() const { return impl_->Stats(); }
 const MappingPipeline::Config& MappingPipeline::config() const { return impl_->config_; }

@@ -60,6 +60,11 @@ void OnlineAdapterConfig::Validate() const {
   }
   Require(max_pending_steps >= 1, "adaptation_max_pending_steps", "must be >= 1");
   Require(replay_size >= 1, "adaptation_replay_size", "must be >= 1 window");
+  Require(step_windows >= 1 && step_windows <= replay_size, "adaptation_step_windows",
+          "must be 1..adaptation_replay_size (" + std::to_string(replay_size) +
+              ") windows per step");
+  Require(std::isfinite(min_parallax_deg) && min_parallax_deg >= 0 && min_parallax_deg < 90,
+          "adaptation_min_parallax_deg", "must be in [0, 90) degrees (0 = every window)");
   Require(holdout_every >= 2, "adaptation_holdout_every",
           "must be >= 2 (every n-th window is held out, the others are trained on)");
   Require(holdout_size >= 1, "adaptation_holdout_size", "must be >= 1 window");
@@ -253,6 +258,12 @@ const std::vector<ConfigField<MappingPipelineConfig>>& MappingPipelineConfigFiel
                        &C::adaptation, &A::max_pending_steps));
     f.push_back(Nested("adaptation_replay_size", "windows in the replay buffer", &C::adaptation,
                        &A::replay_size));
+    f.push_back(Nested("adaptation_step_windows", "windows per step: 1 = one from the replay "
+                                                  "buffer, B = the newest + B-1 replayed",
+                       &C::adaptation, &A::step_windows));
+    f.push_back(Nested("adaptation_min_parallax_deg", "windows under this parallax are not "
+                                                      "adapted on (degrees, 0 = off)",
+                       &C::adaptation, &A::min_parallax_deg));
     f.push_back(Nested("adaptation_max_input_width", "adaptation windows scaled down to fit "
                                                      "(pixels, 0 = the inference window's)",
                        &C::adaptation, &A::max_input_width));
@@ -285,6 +296,9 @@ const std::vector<ConfigField<MappingPipelineConfig>>& MappingPipelineConfigFiel
                        &A::snapshot_every_s));
     f.push_back(Nested("adaptation_snapshot_path", "where snapshots go (.pt)", &C::adaptation,
                        &A::snapshot_path));
+    f.push_back(Nested("adaptation_audit", "score each guard decision against ground truth "
+                                           "(scored replays; never decides)", &C::adaptation,
+                       &A::audit));
     f.push_back(Nested("adaptation_threads", "intra-op threads of adaptation (0 = all)",
                        &C::adaptation, &A::threads));
     f.push_back(Nested("adaptation_nice", "added to the adaptation thread's nice value (0..19; "

@@ -190,6 +190,45 @@ TEST_F(OnlineAdapterTest, GuardRejectsACandidateThatReconstructsWorse) {
   EXPECT_EQ(a.serving()->version, 0);
 }
 
+// step_windows = 2: a step's L_self is the mean over the newest window and one other from the
+// buffer (here the only other one); 1: one window's.
+TEST_F(OnlineAdapterTest, AStepAveragesTheNewestWindowWithAReplayedOne) {
+  std::vector<double> single;
+  {
+    AdaptiveMvsNetImpl& m = **model_;
+    m.eval();  // = the candidate's mode: BatchNorm frozen, tau frozen, nothing else differs
+    torch::NoGradGuard no_grad;
+    for (int i = 0; i < 2; ++i) {
+      single.push_back(SelfSupervisedObjective(m, windows_->at(i), Config().loss).total.item<double>());
+    }
+  }
+  ASSERT_GT(std::fabs(single[0] - single[1]), 1e-3 * single[0]) << "the windows must differ";
+  for (int b : {1, 2}) {
+    OnlineAdapterConfig c = Config();
+    c.step_windows = b;
+    c.holdout_every = 1000;  // both windows go to the replay buffer
+    c.guard = false;
+    OnlineAdapter a(c, **model_, info_, torch::kCPU);
+    a.AddWindow(windows_->at(0));
+    a.AddWindow(windows_->at(1));  // the newest
+    ASSERT_TRUE(a.StepOnce());
+    const double loss = a.stats().loss;
+    if (b == 2) {
+      EXPECT_NEAR(loss, 0.5 * (single[0] + single[1]), 1e-4 * single[0]);
+    } else {
+      EXPECT_TRUE(std::fabs(loss - single[0]) < 1e-4 * single[0] ||
+                  std::fabs(loss - single[1]) < 1e-4 * single[1])
+          << loss << " vs " << single[0] << " / " << single[1];
+    }
+  }
+  OnlineAdapterConfig bad = Config();
+  bad.step_windows = bad.replay_size + 1;
+  EXPECT_THROW(OnlineAdapter(bad, **model_, info_, torch::kCPU), InputError);
+  bad = Config();
+  bad.min_parallax_deg = -1;
+  EXPECT_THROW(OnlineAdapter(bad, **model_, info_, torch::kCPU), InputError);
+}
+
 // The inference side swaps weights while the adapter publishes new ones: every forward pass
 // must be the one of exactly the weight set it reports, bit for bit.
 // A continuous budget steps without any grant, no faster than its rate limit; grants change

@@ -620,6 +620,61 @@ TEST_F(PipelineRunTest, AdaptationChangesTheServedWeightsAndSavesThem) {
   fs::remove(out);
 }
 
+// Adaptation windows without parallax are not added: counted, no step is taken on them; with
+// ground truth on the frames the guard's decisions are audited against it.
+TEST_F(PipelineRunTest, WindowsWithoutParallaxAreNotAdaptedOnAndGuardDecisionsAreAudited) {
+  MappingPipelineConfig c = Config();
+  c.adaptation.max_input_width = 96;
+  c.adaptation.max_input_height = 96;
+  c.adaptation.steps_per_keyframe = 2;
+  c.adaptation.min_parallax_deg = 60;  // no window of a room walk-through triangulates this wide
+  {
+    MappingPipeline p(c);
+    p.Start();
+    for (size_t i = 0; i < 8; ++i) p.AddFrame(frames_->at(i));
+    p.Flush();
+    const PipelineStats s = p.stats();
+    p.Stop();
+    EXPECT_GT(s.inferences, 2);
+    EXPECT_GE(s.adaptation.skipped_windows, s.inferences - s.keyframes_without_neighbours - 1);
+    EXPECT_GT(s.adaptation.skipped_windows, 0);
+    EXPECT_EQ(s.adaptation.steps, 0) << "no window was added, no step granted";
+    EXPECT_EQ(s.adaptation.replay_size + s.adaptation.holdout_windows, 0);
+    EXPECT_NE(s.adaptation.last_event.find("adaptation_min_parallax_deg"), std::string::npos)
+        << s.adaptation.last_event;
+  }
+  c.adaptation.min_parallax_deg = 0.5;
+  c.adaptation.audit = true;
+  c.adaptation.holdout_every = 2;
+  c.adaptation.validate_every = 2;
+  ASSERT_FALSE(frames_->at(0).depth_gt.empty()) << "the rendered frames carry their depth";
+  MappingPipeline p(c);
+  p.Start();
+  for (size_t i = 0; i < 10; ++i) p.AddFrame(frames_->at(i));
+  p.Flush();
+  p.CheckAdaptationNow();
+  const PipelineStats s = p.stats();
+  const std::vector<GuardDecision> d = p.guard_decisions();
+  p.Stop();
+  EXPECT_EQ(s.adaptation.skipped_windows, 0);
+  EXPECT_GT(s.adaptation.steps, 0);
+  ASSERT_FALSE(d.empty());
+  EXPECT_EQ(static_cast<int64_t>(d.size()), s.adaptation.audited_decisions);
+  EXPECT_EQ(static_cast<int64_t>(d.size()),
+            s.adaptation.accepted_updates + s.adaptation.rejected_updates);
+  int64_t accepted_worse = 0, rejected_better = 0;
+  for (const GuardDecision& g : d) {
+    EXPECT_GT(g.windows, 0);
+    EXPECT_TRUE(g.abs_rel_serving > 0 && g.abs_rel_serving < 1) << g.abs_rel_serving;
+    EXPECT_TRUE(g.abs_rel_candidate > 0 && g.abs_rel_candidate < 1) << g.abs_rel_candidate;
+    EXPECT_EQ(g.accepted, g.photometric_candidate < g.photometric_serving);
+    accepted_worse += g.accepted && g.abs_rel_candidate > g.abs_rel_serving;
+    rejected_better += !g.accepted && g.abs_rel_candidate < g.abs_rel_serving;
+  }
+  EXPECT_EQ(s.adaptation.accepted_worse, accepted_worse);
+  EXPECT_EQ(s.adaptation.rejected_better, rejected_better);
+}
+
 // Runs `frames` through a pipeline with `c` (adaptation off); its outputs in keyframe order.
 std::vector<KeyframeOutput> RunFrames(MappingPipelineConfig c, const std::vector<Frame>& frames,
                                       PipelineStats* stats) {

@@ -81,6 +81,10 @@ class OnlineAdapter {
   // The serving weights as a checkpoint, atomically. Thread-safe.
   void SaveWeights(const std::string& path, const std::string& description = "") const;
   AdaptationStats stats() const;
+  // A window the caller did not add (e.g. no parallax): counted, `why` becomes the last event.
+  void SkipWindow(const std::string& why);
+  // Every audited guard decision since the start or the last reset (config audit).
+  std::vector<GuardDecision> guard_decisions() const;
   const Config& config() const { return config_; }
 
  private:
@@ -88,6 +92,8 @@ class OnlineAdapter {
   // The guard check; model_mutex_ held.
   void CheckModelLocked();
   double HoldoutError(AdaptiveMvsNetImpl& model, const std::vector<TrainingExample>& windows);
+  // AbsRel of the finest depth against the windows' ground truth (pixels pooled).
+  double HoldoutAbsRel(AdaptiveMvsNetImpl& model, const std::vector<TrainingExample>& windows);
   void RestartCandidate();  // candidate := serving, fresh optimiser; model_mutex_ held
   void Publish();           // serving := candidate, new version; model_mutex_ held
   void ApplyTrainMode();
@@ -122,6 +128,7 @@ class OnlineAdapter {
   int consecutive_rejections_ = 0;
   int steps_since_check_ = 0;
   AdaptationStats stats_;
+  std::vector<GuardDecision> decisions_;
   std::shared_ptr<const WeightSet> serving_;
   PublishCallback publish_;
   std::mt19937_64 rng_;

@@ -26,6 +26,13 @@ struct OnlineAdapterConfig {
   int steps_per_keyframe = 1;  // steps granted per new keyframe
   int max_pending_steps = 4;   // granted steps not yet taken; more are dropped (and counted)
   int replay_size = 16;        // windows kept for the steps (oldest replaced first)
+  // Windows per step: 1 = one window drawn from the replay buffer; B >= 2 = the newest window
+  // and B - 1 others drawn from the buffer (distinct), their L_self averaged into one step.
+  int step_windows = 1;
+  // Windows whose adaptation neighbours triangulate the scene under this angle (median, at the
+  // scene's depth) are not added (counted as skipped): photometric error does not constrain
+  // depth without parallax, and steps on them drift. 0 = every window is added.
+  double min_parallax_deg = 0;
   // Adaptation windows are scaled down (never up) to fit, then cropped to multiples of 32:
   // e.g. 160x128 windows beside 320x256 inference make a step about 4x cheaper. 0 = the
   // inference window's size.
@@ -53,6 +60,10 @@ struct OnlineAdapterConfig {
   double snapshot_every_s = 0;
   std::string snapshot_path;
   SelfSupervisedLossConfig loss;
+  // Guard audit (scored replays): at each guard check the candidate and the serving weights are
+  // also scored against ground truth (AbsRel of the finest depth) on the held-out windows that
+  // carry it; each decision is kept (guard_decisions()). Never used to decide.
+  bool audit = false;
   int threads = 1;  // intra-op threads of the adaptation worker (CPU); 0 = all cores
   // Added to the adaptation worker's nice value (0..19; Linux, per thread). 19 (default): the
   // worker runs on what inference leaves idle, so a step hardly slows a forward pass down;
@@ -70,6 +81,7 @@ struct AdaptationStats {
   int64_t rejected_updates = 0;
   int64_t rollbacks = 0;
   int64_t dropped_steps = 0;  // granted steps dropped because max_pending_steps was reached
+  int64_t skipped_windows = 0;  // windows not added: no parallax (min_parallax_deg)
   int64_t pending_steps = 0;
   double loss = 0;          // L_self of the last step
   double loss_running = 0;  // running mean of L_self
@@ -85,7 +97,20 @@ struct AdaptationStats {
   int window_height = 0;
   int64_t weights_version = 0;  // of the serving weights; +1 per accepted update / reset
   int64_t snapshots_written = 0;
+  // Guard audit (audit = true): decisions with ground truth on both sides.
+  int64_t audited_decisions = 0;
+  int64_t accepted_worse = 0;   // accepted, but the candidate's AbsRel was higher
+  int64_t rejected_better = 0;  // rejected, but the candidate's AbsRel was lower
   std::string last_event;  // the last rollback / rejection / snapshot error, for people
+};
+
+// One guard check with its ground-truth audit (OnlineAdapterConfig::audit).
+struct GuardDecision {
+  int64_t step = 0;      // steps taken when it was made
+  bool accepted = false;
+  double photometric_serving = 0, photometric_candidate = 0;  // what the guard judged
+  double abs_rel_serving = 0, abs_rel_candidate = 0;          // ground truth, same windows
+  int windows = 0;       // held-out windows with ground truth
 };
 
 }  // namespace adaptive_mvs

@@ -169,6 +169,8 @@ class MappingPipeline {
   // Runs the adapter's guard check now on the steps taken since the last one (none: nothing
   // happens), so that the end of a replay is judged too. Waits for a step in progress.
   void CheckAdaptationNow();
+  // The guard's decisions with their ground-truth audit (adaptation.audit; scored replays).
+  std::vector<GuardDecision> guard_decisions() const;
   void ClearMap();
   PipelineStats stats() const;
   const Config& config() const;

@@ -480,6 +480,29 @@ json MetricsJson(const DepthMetrics& m, int64_t keyframes) {
           {"delta_125", v(m.delta_125)}};
 }
 
+// The guard's audited decisions: counts by outcome and every decision (summary.json).
+json GuardAuditJson(const std::vector<GuardDecision>& decisions) {
+  int64_t counts[2][2] = {{0, 0}, {0, 0}};  // [accepted][candidate better]
+  json list = json::array();
+  for (const GuardDecision& d : decisions) {
+    const bool better = d.abs_rel_candidate < d.abs_rel_serving;
+    ++counts[d.accepted][better];
+    list.push_back({{"step", d.step},
+                    {"accepted", d.accepted},
+                    {"photometric_serving", d.photometric_serving},
+                    {"photometric_candidate", d.photometric_candidate},
+                    {"abs_rel_serving", d.abs_rel_serving},
+                    {"abs_rel_candidate", d.abs_rel_candidate},
+                    {"windows", d.windows}});
+  }
+  return {{"decisions", static_cast<int64_t>(decisions.size())},
+          {"accepted_better", counts[1][1]},
+          {"accepted_worse", counts[1][0]},
+          {"rejected_better", counts[0][1]},
+          {"rejected_worse", counts[0][0]},
+          {"list", list}};
+}
+
 // Prequential depth error: the keyframes with ground truth in the order they were inferred, each
 // scored with the weights that inferred it, split into a first and a second half (pixels pooled
 // within each half; an odd keyframe goes to the second), and the per-keyframe curve.
@@ -622,6 +645,9 @@ void RunAdaptBag(AdaptBagOptions& o) {
   }
   config.Validate();  // as given: a bad queue_policy in the config file is named too
   config.queue_policy = o.realtime_factor > 0 ? "drop_oldest" : "block";
+  // The guard's decisions are audited against the bag's depth when results do not depend on
+  // timing (every frame): two extra forward passes per held-out window and check.
+  bool audit_guard = false;
 
   // The bag.
   if (!fs::is_regular_file(o.bag)) {
@@ -688,6 +714,10 @@ void RunAdaptBag(AdaptBagOptions& o) {
               << TopicsOfType(topics, "sensor_msgs/Image") << ")\n";
   }
 
+  if (has_depth && o.realtime_factor <= 0 && config.adaptation.enabled &&
+      config.adaptation.guard) {
+    config.adaptation.audit = audit_guard = true;
+  }
   PrepareOutput(o);
   const fs::path out(o.out);
   MappingPipeline pipeline(config);
@@ -932,6 +962,7 @@ void RunAdaptBag(AdaptBagOptions& o) {
         {"holdout_error_candidate", a.holdout_error_candidate},
         {"mean_step_ms", a.mean_step_ms},
         {"weights_version", a.weights_version},
+        {"skipped_windows", a.skipped_windows},
         {"last_event", a.last_event}}},
       {"depth_metrics", gt_keyframes > 0 ? MetricsJson(metrics, gt_keyframes) : json(nullptr)},
       {"prequential", gt_keyframes > 0 ? PrequentialJson(writer->scored()) : json(nullptr)},
@@ -950,6 +981,7 @@ void RunAdaptBag(AdaptBagOptions& o) {
         {"depth_vis", (out / "depth_vis").string()},
         {"confidence_vis", (out / "confidence_vis").string()},
         {"images", o.no_images ? json(nullptr) : json((out / "images").string())}}}};
+  if (audit_guard) summary["guard_audit"] = GuardAuditJson(pipeline.guard_decisions());
   if (!n.first_without_pose.empty()) summary["frames"]["first_without_pose"] = n.first_without_pose;
   if (tf.invalid > 0) {
     summary["frames"]["invalid_transforms"] = tf.invalid;
@@ -1000,6 +1032,14 @@ void RunAdaptBag(AdaptBagOptions& o) {
             << a.accepted_updates << " accepted, " << a.rejected_updates << " rejected, "
             << a.rollbacks << " rollbacks, loss " << a.loss << " (running " << a.loss_running
             << "), weights version " << a.weights_version << "\n";
+  if (audit_guard) {
+    const json& g = summary["guard_audit"];
+    std::cout << "  guard audit (held-out windows vs ground truth): " << g["decisions"].get<int64_t>()
+              << " decisions; accepted " << g["accepted_better"].get<int64_t>() << " better + "
+              << g["accepted_worse"].get<int64_t>() << " worse, rejected "
+              << g["rejected_worse"].get<int64_t>() << " worse + "
+              << g["rejected_better"].get<int64_t>() << " better\n";
+  }
   if (gt_keyframes > 0 && metrics.pixels == 0) {
     std::cout << "  depth vs ground truth (" << gt_keyframes << " keyframes): no pixel "
               << "published (coverage 0 %: every window withheld or without confident depth)\n";
