@@ -99,6 +99,8 @@ adaptation_seed: 1                     # seed of the replay sampling
 adaptation_gamma_photo: 5.0            # L_self: photometric weight
 adaptation_gamma_ssim: 1.0             # L_self: SSIM weight
 adaptation_gamma_smooth: 0.01          # L_self: smoothness weight
+adaptation_view_reduction: sum         # L_self: sum over the sources | min per pixel
+adaptation_normalize_exposure: false   # L_self: sources scaled to the reference's mean colour
 adaptation_gamma_mask: 0.5             # L_self: -log C_tau weight
 
 # ---- Global map ----------------------------------------------------------------------------

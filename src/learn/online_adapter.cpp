@@ -11,6 +11,7 @@
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/learn/objectives.h"
+#include "adaptive_mvs/learn/pose_refinement.h"
 #include "adaptive_mvs/loss/self_supervised_loss.h"
 
 namespace adaptive_mvs {
@@ -383,6 +384,58 @@ double OnlineAdapter::HoldoutAbsRel(AdaptiveMvsNetImpl& model,
   return count > 0 ? sum / count : NAN;
 }
 
+void OnlineAdapter::GroundTruthDiagnostics(AdaptiveMvsNetImpl& model,
+                                           const std::vector<TrainingExample>& windows,
+                                           GuardDecision* d) {
+  const bool was_training = model.is_training();
+  model.eval();
+  double sum = 0;
+  int n = 0;
+  double coarse[4] = {0, 0, 0, 0};  // serving / GT with recorded poses, then refined
+  PoseRefinementConfig refine;
+  refine.loss = holdout_loss_;
+  for (const auto& w : windows) {
+    MvsOutput out;
+    {
+      torch::NoGradGuard no_grad;
+      out = model.forward(w.input, ForwardOptions());
+    }
+    const torch::Tensor served = out.depth;
+    // The ground truth where it is valid, the model's depth elsewhere; the views warped with it.
+    const auto substitute = [](const torch::Tensor& depth, const torch::Tensor& gt,
+                               const torch::Tensor& mask) {
+      if (!gt.defined() || !depth.sizes().equals(gt.sizes())) return depth;
+      return torch::where(mask & (gt > 0), gt, depth);
+    };
+    try {
+      torch::NoGradGuard no_grad;
+      out.depth = substitute(out.depth, w.depth_gt, w.mask_gt);
+      out.views = SynthesizeViews(w.input, out.depth, &out.reference_small);
+      if (out.depth_refined.defined()) {
+        out.depth_refined = substitute(out.depth_refined, w.depth_gt_fine, w.mask_gt_fine);
+        out.views_refined = SynthesizeViews(w.input, out.depth_refined, &out.reference_half, 2);
+      }
+      sum += SelfSupervisedLoss(out, holdout_loss_).total.item<double>();
+    } catch (const NonFiniteLossError&) {
+      continue;
+    }
+    // Pose error or depth error: both depths with the recorded and with refined source poses.
+    const PoseRefinementResult rs = RefineSourcePoses(w.input, served, refine);
+    const PoseRefinementResult rg = RefineSourcePoses(w.input, out.depth, refine);
+    coarse[0] += rs.initial_loss;
+    coarse[1] += rg.initial_loss;
+    coarse[2] += rs.final_loss;
+    coarse[3] += rg.final_loss;
+    ++n;
+  }
+  model.train(was_training);
+  d->photometric_ground_truth = n > 0 ? sum / n : NAN;
+  d->coarse_serving = n > 0 ? coarse[0] / n : NAN;
+  d->coarse_ground_truth = n > 0 ? coarse[1] / n : NAN;
+  d->coarse_serving_refined_poses = n > 0 ? coarse[2] / n : NAN;
+  d->coarse_ground_truth_refined_poses = n > 0 ? coarse[3] / n : NAN;
+}
+
 std::vector<GuardDecision> OnlineAdapter::guard_decisions() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return decisions_;
@@ -421,6 +474,7 @@ void OnlineAdapter::CheckModelLocked() {
       decision.windows = static_cast<int>(scored.size());
       decision.abs_rel_candidate = HoldoutAbsRel(*candidate_, scored);
       decision.abs_rel_serving = HoldoutAbsRel(*serving_model_, scored);
+      GroundTruthDiagnostics(*serving_model_, scored, &decision);
     }
   }
   bool restart = false;

@@ -3,8 +3,10 @@
 #include <ATen/ATen.h>
 
 #include <sstream>
+#include <vector>
 
 #include "adaptive_mvs/loss/image_losses.h"
+#include "adaptive_mvs/loss/ssim.h"
 #include "adaptive_mvs/model/mvs_net.h"
 
 namespace adaptive_mvs {
@@ -43,13 +45,29 @@ ScaleTerms TermsAt(const at::Tensor& depth, const at::Tensor& reference,
   t.photo = at::zeros({}, depth.options());
   t.ssim = at::zeros({}, depth.options());
   t.mask = at::zeros({}, depth.options());
+  const bool min_reduction = config.view_reduction == "min";
+  std::vector<at::Tensor> photo_maps, ssim_maps, valid_maps;  // per view [B,1,h,w] ("min")
   for (size_t i = 0; i < views.size(); ++i) {
     const ViewSynthesis& v = views[i];
     CheckFinite(v.warped, "warped source view " + std::to_string(i + 1));
+    at::Tensor warped = v.warped;
+    if (config.normalize_exposure) {
+      const at::Tensor count = v.c_proj.sum({2, 3}, true).clamp_min(1.0);
+      const at::Tensor ref_mean = (reference * v.c_proj).sum({2, 3}, true) / count;
+      const at::Tensor src_mean = (v.warped.detach() * v.c_proj).sum({2, 3}, true) / count;
+      warped = v.warped * (ref_mean / src_mean.clamp_min(1e-3)).detach();
+    }
     const at::Tensor weight =
         (config.use_confidence_mask && v.c_tau.defined()) ? v.c_tau * v.c_proj : v.c_proj;
-    t.photo = t.photo + MaskedPhotometricL1(reference, v.warped, weight, v.c_proj);
-    t.ssim = t.ssim + MaskedSsimLoss(reference, v.warped, v.c_proj);
+    if (min_reduction) {
+      photo_maps.push_back(((reference - warped).abs() * weight).mean(1, true));
+      ssim_maps.push_back(
+          ((1.0 - Ssim(reference * v.c_proj, warped * v.c_proj)) * v.c_proj).mean(1, true));
+      valid_maps.push_back(v.c_proj);
+    } else {
+      t.photo = t.photo + MaskedPhotometricL1(reference, warped, weight, v.c_proj);
+      t.ssim = t.ssim + MaskedSsimLoss(reference, warped, v.c_proj);
+    }
     t.valid += v.c_proj.mean().item<double>();
     if (config.use_confidence_mask && v.c_tau.defined()) {
       const at::Tensor count = v.c_proj.sum().clamp_min(1.0);
@@ -58,6 +76,18 @@ ScaleTerms TermsAt(const at::Tensor& depth, const at::Tensor& reference,
     } else {
       t.confidence += 1.0;
     }
+  }
+  if (min_reduction && !views.empty()) {
+    // Per pixel the view with the lowest weighted error among those that see it.
+    const at::Tensor photo = at::cat(photo_maps, 1), ssim = at::cat(ssim_maps, 1);  // [B,V,h,w]
+    const at::Tensor valid = at::cat(valid_maps, 1) > 0.5;
+    const at::Tensor combined = config.gamma_photo * photo + config.gamma_ssim * ssim;
+    const at::Tensor best =
+        at::where(valid, combined.detach(), at::full_like(combined, 1e9)).argmin(1, true);
+    const at::Tensor seen = valid.any(1, true).to(photo.scalar_type());  // [B,1,h,w]
+    const at::Tensor count = seen.sum().clamp_min(1.0);
+    t.photo = (photo.gather(1, best) * seen).sum() / count;
+    t.ssim = (ssim.gather(1, best) * seen).sum() / count;
   }
   t.smooth = EdgeAwareSmoothness(depth, reference);
   return t;

@@ -82,6 +82,10 @@ void OnlineAdapterConfig::Validate() const {
   Require(threads >= 0, "adaptation_threads", "must be >= 0 (0 = all cores)");
   Require(nice >= 0 && nice <= 19, "adaptation_nice",
           "must be in 0..19 (added to the adaptation thread's nice value; 19 = lowest priority)");
+  Require(loss.view_reduction == "sum" || loss.view_reduction == "min",
+          "adaptation_view_reduction",
+          "must be sum (each source's error added) or min (per pixel the source that sees it "
+          "best), not '" + loss.view_reduction + "'");
   for (double g : {loss.gamma_photo, loss.gamma_ssim, loss.gamma_smooth, loss.gamma_mask}) {
     Require(std::isfinite(g) && g >= 0, "adaptation_gamma_*", "loss weights must be >= 0");
   }
@@ -321,6 +325,21 @@ const std::vector<ConfigField<MappingPipelineConfig>>& MappingPipelineConfigFiel
     loss_field("adaptation_gamma_ssim", "L_self: SSIM weight", &SelfSupervisedLossConfig::gamma_ssim);
     loss_field("adaptation_gamma_smooth", "L_self: smoothness weight", &SelfSupervisedLossConfig::gamma_smooth);
     loss_field("adaptation_gamma_mask", "L_self: -log C_tau weight", &SelfSupervisedLossConfig::gamma_mask);
+    auto loss_option = [&](const std::string& name, const std::string& help, auto member) {
+      ConfigField<C> g;
+      g.name = name;
+      g.help = help;
+      const ConfigField<SelfSupervisedLossConfig> inner = MakeConfigField(name, help, member);
+      g.set = [inner](C& c, const std::string& v) { inner.set(c.adaptation.loss, v); };
+      g.get = [inner](const C& c) { return inner.get(c.adaptation.loss); };
+      f.push_back(g);
+    };
+    loss_option("adaptation_view_reduction", "L_self: sum over the sources | min per pixel "
+                                             "(the view that sees it best)",
+                &SelfSupervisedLossConfig::view_reduction);
+    loss_option("adaptation_normalize_exposure", "L_self: warped sources scaled to the "
+                                                 "reference's mean colour first",
+                &SelfSupervisedLossConfig::normalize_exposure);
     f.push_back(Nested("map_voxel_size", "voxel edge of the global map (m)", &C::map,
                        &IncrementalMapConfig::voxel_size));
     f.push_back(Nested("map_max_voxels", "voxels kept at most (0 = unbounded)", &C::map,

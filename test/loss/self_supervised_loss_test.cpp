@@ -7,6 +7,7 @@
 #include <cstdio>
 
 #include "adaptive_mvs/geometry/warping.h"
+#include "adaptive_mvs/learn/pose_refinement.h"
 #include "adaptive_mvs/loss/image_losses.h"
 #include "adaptive_mvs/loss/ssim.h"
 #include "adaptive_mvs/model/mvs_net.h"
@@ -113,6 +114,78 @@ TEST(SelfSupervisedLossTest, MaskRegulariserKeepsMaskWhereConsistent) {
   out.views = SynthesizeViews(in, out.depth, &out.reference_small);
   for (auto& v : out.views) v.c_tau = at::full_like(v.c_proj, 1e-3);
   EXPECT_LT(SelfSupervisedLoss(out, no_reg).photometric, 1e-2);  // what the regulariser prevents
+}
+
+// A second source darker by 30 % (auto-exposure): at the true depth the plain loss pays for
+// the exposure, the normalised one does not; it still rises away from the true depth.
+TEST(SelfSupervisedLossTest, ExposureNormalisationIgnoresAGainChange) {
+  MvsInput in = PlaneScene(3);
+  in.images.select(1, 2).mul_(0.7);
+  auto loss = [&](double depth, bool normalize) {
+    SelfSupervisedLossConfig c;
+    c.normalize_exposure = normalize;
+    MvsOutput out;
+    out.depth = at::full({1, kH / 4, kW / 4}, depth);
+    out.views = SynthesizeViews(in, out.depth, &out.reference_small);
+    return SelfSupervisedLoss(out, c).photometric;
+  };
+  const double plain = loss(kPlaneDepth, false), normalised = loss(kPlaneDepth, true);
+  EXPECT_GT(plain, 0.3 * 5 * 0.5 * 0.5) << "the darker view's error at the true depth";
+  EXPECT_LT(normalised, 0.2 * plain);
+  EXPECT_GT(loss(1.4, true), 3 * normalised);
+}
+
+// Per-pixel minimum over the sources: a region occluded (replaced) in one source and another in
+// the other cost nothing at the true depth with "min", and half their error with "sum".
+TEST(SelfSupervisedLossTest, MinimumOverViewsForgivesAnOcclusionSeenByTheOtherView) {
+  const MvsInput in = PlaneScene(3);
+  auto loss = [&](double depth, const std::string& reduction) {
+    MvsOutput out;
+    out.depth = at::full({1, kH / 4, kW / 4}, depth);
+    out.views = SynthesizeViews(in, out.depth, &out.reference_small);
+    // Occluders on the warped grids: the left third of view 1, the right third of view 2.
+    const int64_t w = out.reference_small.size(3);
+    out.views[0].warped = out.views[0].warped.clone();
+    out.views[1].warped = out.views[1].warped.clone();
+    out.views[0].warped.narrow(3, 0, w / 3).fill_(0.05);
+    out.views[1].warped.narrow(3, w - w / 3, w / 3).fill_(0.95);
+    SelfSupervisedLossConfig c;
+    c.view_reduction = reduction;
+    return SelfSupervisedLoss(out, c);
+  };
+  const LossTerms s = loss(kPlaneDepth, "sum"), m = loss(kPlaneDepth, "min");
+  EXPECT_GT(s.photometric, 0.1);
+  // What is left: pixels that only the occluded view sees.
+  EXPECT_LT(m.photometric, 0.2 * s.photometric) << m.photometric << " vs " << s.photometric;
+  EXPECT_LT(m.ssim, 0.3 * s.ssim) << m.ssim << " vs " << s.ssim;
+  EXPECT_GT(loss(1.4, "min").photometric, 2 * m.photometric) << "the true depth stays best";
+}
+
+// A source pose off by 0.6 deg and 1.5 cm: with the true depth held fixed, the photometric
+// refinement brings most of the error back and lowers the reconstruction error.
+TEST(PoseRefinementTest, RecoversASmallSourcePoseError) {
+  const MvsInput truth = PlaneScene(3);
+  MvsInput in = truth;
+  Eigen::Isometry3d delta = Eigen::Isometry3d::Identity();
+  delta.linear() = Eigen::AngleAxisd(0.6 * M_PI / 180, Eigen::Vector3d(0.3, 1, 0.2).normalized())
+                       .toRotationMatrix();
+  delta.translation() = Eigen::Vector3d(0.012, -0.008, 0.004);
+  in.T_world_cam = truth.T_world_cam.clone();
+  in.T_world_cam[0][1] = at::matmul(truth.T_world_cam[0][1], PoseTensor(delta, at::kFloat)[0]);
+  const at::Tensor depth = at::full({1, kH / 4, kW / 4}, kPlaneDepth);
+  PoseRefinementConfig c;
+  c.iterations = 60;
+  const PoseRefinementResult r = RefineSourcePoses(in, depth, c);
+  EXPECT_LT(r.final_loss, 0.6 * r.initial_loss) << r.initial_loss << " -> " << r.final_loss;
+  const auto err = [&](const at::Tensor& T) {
+    return (at::matmul(at::inverse(truth.T_world_cam[0][1]), T[0][1]) - at::eye(4)).abs().max()
+        .item<double>();
+  };
+  EXPECT_LT(err(r.input.T_world_cam), 0.5 * err(in.T_world_cam));
+  EXPECT_GT(r.max_rotation_deg, 0.1);
+  EXPECT_TRUE(at::equal(r.input.T_world_cam[0][0], truth.T_world_cam[0][0]))
+      << "the reference stays where it was";
+  EXPECT_FALSE(r.input.T_world_cam.requires_grad());
 }
 
 TEST(ImageLossesTest, SsimOfIdenticalImagesIsOne) {

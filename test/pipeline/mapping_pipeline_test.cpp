@@ -319,6 +319,15 @@ TEST(MappingPipelineConfigTest, ValidationAndYaml) {
   b.adaptation.lr = -1;
   expect_error(b, "adaptation_lr");
   b = c;
+  b.adaptation.loss.view_reduction = "max";
+  expect_error(b, "adaptation_view_reduction");
+  b = c;
+  b.adaptation.step_windows = 0;
+  expect_error(b, "adaptation_step_windows");
+  b = c;
+  b.adaptation.min_parallax_deg = 90;
+  expect_error(b, "adaptation_min_parallax_deg");
+  b = c;
   b.output.upsample_factor = 3;
   expect_error(b, "depth_upsample_factor");
   b = c;

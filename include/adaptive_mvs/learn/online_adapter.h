@@ -94,6 +94,10 @@ class OnlineAdapter {
   double HoldoutError(AdaptiveMvsNetImpl& model, const std::vector<TrainingExample>& windows);
   // AbsRel of the finest depth against the windows' ground truth (pixels pooled).
   double HoldoutAbsRel(AdaptiveMvsNetImpl& model, const std::vector<TrainingExample>& windows);
+  // The guard's error with the ground truth in place of the depth (where it is valid), and
+  // on the depth grid both depths' error with the recorded and with refined source poses.
+  void GroundTruthDiagnostics(AdaptiveMvsNetImpl& model,
+                              const std::vector<TrainingExample>& windows, GuardDecision* d);
   void RestartCandidate();  // candidate := serving, fresh optimiser; model_mutex_ held
   void Publish();           // serving := candidate, new version; model_mutex_ held
   void ApplyTrainMode();

@@ -110,6 +110,14 @@ struct GuardDecision {
   bool accepted = false;
   double photometric_serving = 0, photometric_candidate = 0;  // what the guard judged
   double abs_rel_serving = 0, abs_rel_candidate = 0;          // ground truth, same windows
+  // The guard's error with the ground-truth depth in place of the serving weights' (where it
+  // is valid): above photometric_serving, the error prefers wrong depth on these windows.
+  double photometric_ground_truth = 0;
+  // The same error on the depth grid alone (the ground truth filled in as above), with the
+  // recorded source poses and with source poses refined photometrically for each depth
+  // (learn/pose_refinement.h): tells pose error from depth error.
+  double coarse_serving = 0, coarse_ground_truth = 0;
+  double coarse_serving_refined_poses = 0, coarse_ground_truth_refined_poses = 0;
   int windows = 0;       // held-out windows with ground truth
 };
 

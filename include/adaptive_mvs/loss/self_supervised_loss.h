@@ -23,6 +23,14 @@ struct SelfSupervisedLossConfig {
   double gamma_mask = 0.5;
   // Use C_tau (when the forward pass produced it) to weight the photometric term.
   bool use_confidence_mask = true;
+  // How the source views combine per pixel: "sum" adds each view's mean error (DESIGN.md);
+  // "min" takes, per pixel, the view with the lowest weighted photometric + SSIM error among
+  // those that see it, so a pixel occluded in one view is judged by the view that sees it.
+  std::string view_reduction = "sum";
+  // Each warped source is first scaled per channel to the reference's mean over the pixels it
+  // covers (the gain is not differentiated): auto-exposure and white balance changes between
+  // frames then cost nothing, and depth is not bent to explain them.
+  bool normalize_exposure = false;
 };
 
 struct LossTerms {

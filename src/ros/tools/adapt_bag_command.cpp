@@ -493,13 +493,22 @@ json GuardAuditJson(const std::vector<GuardDecision>& decisions) {
                     {"photometric_candidate", d.photometric_candidate},
                     {"abs_rel_serving", d.abs_rel_serving},
                     {"abs_rel_candidate", d.abs_rel_candidate},
+                    {"photometric_ground_truth", d.photometric_ground_truth},
+                    {"coarse_serving", d.coarse_serving},
+                    {"coarse_ground_truth", d.coarse_ground_truth},
+                    {"coarse_serving_refined_poses", d.coarse_serving_refined_poses},
+                    {"coarse_ground_truth_refined_poses", d.coarse_ground_truth_refined_poses},
                     {"windows", d.windows}});
   }
+  // How often the guard's error is lower at the ground truth than at the served depth.
+  int64_t gt_lower = 0;
+  for (const GuardDecision& d : decisions) gt_lower += d.photometric_ground_truth < d.photometric_serving;
   return {{"decisions", static_cast<int64_t>(decisions.size())},
           {"accepted_better", counts[1][1]},
           {"accepted_worse", counts[1][0]},
           {"rejected_better", counts[0][1]},
           {"rejected_worse", counts[0][0]},
+          {"ground_truth_scores_lower", gt_lower},
           {"list", list}};
 }
 
@@ -1038,7 +1047,9 @@ void RunAdaptBag(AdaptBagOptions& o) {
               << " decisions; accepted " << g["accepted_better"].get<int64_t>() << " better + "
               << g["accepted_worse"].get<int64_t>() << " worse, rejected "
               << g["rejected_worse"].get<int64_t>() << " worse + "
-              << g["rejected_better"].get<int64_t>() << " better\n";
+              << g["rejected_better"].get<int64_t>() << " better; the ground truth's error "
+              << "is lower than the served depth's at " << g["ground_truth_scores_lower"].get<int64_t>()
+              << " of them\n";
   }
   if (gt_keyframes > 0 && metrics.pixels == 0) {
     std::cout << "  depth vs ground truth (" << gt_keyframes << " keyframes): no pixel "
