@@ -440,6 +440,36 @@ double MaxDifference(const std::map<std::string, torch::Tensor>& a,
   return max_diff;
 }
 
+// A scored replay with the guard on: every guard decision is audited against the bag's depth
+// in summary.json and on the console.
+TEST_F(BagToolsTest, AdaptBagAuditsTheGuardsDecisionsAgainstTheDepth) {
+  if (!fs::exists(StartWeights())) GTEST_SKIP() << "no default weights at " << StartWeights();
+  const fs::path out = dir_ / "audit";
+  ASSERT_EQ(Run("adapt-bag " + bag_.string() + " -o " + out.string() + SmallRunFlags() +
+                " --no-images --set adaptation_guard=true --set adaptation_holdout_every=2"
+                " --set adaptation_steps_per_keyframe=2"),
+            0)
+      << Log();
+  const nlohmann::json s = ReadJson(out / "summary.json");
+  SCOPED_TRACE(s.dump(2) + "\n" + Log());
+  ASSERT_TRUE(s.contains("guard_audit"));
+  const nlohmann::json& g = s["guard_audit"];
+  const int64_t decisions = g["decisions"];
+  EXPECT_GT(decisions, 0);
+  EXPECT_EQ(decisions, s["adaptation"]["accepted_updates"].get<int64_t>() +
+                           s["adaptation"]["rejected_updates"].get<int64_t>());
+  EXPECT_EQ(g["accepted_better"].get<int64_t>() + g["accepted_worse"].get<int64_t>(),
+            s["adaptation"]["accepted_updates"].get<int64_t>());
+  ASSERT_EQ(g["list"].size(), static_cast<size_t>(decisions));
+  for (const auto& d : g["list"]) {
+    for (const char* key : {"abs_rel_serving", "abs_rel_candidate", "photometric_serving",
+                            "photometric_ground_truth", "coarse_serving_refined_poses"}) {
+      EXPECT_TRUE(std::isfinite(d[key].get<double>()) && d[key].get<double>() > 0) << key;
+    }
+  }
+  EXPECT_NE(Log().find("guard audit"), std::string::npos);
+}
+
 TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
   if (!fs::exists(StartWeights())) GTEST_SKIP() << "no default weights at " << StartWeights();
   const fs::path out = dir_ / "adapt";
