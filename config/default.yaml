@@ -74,18 +74,18 @@ adaptation_freeze_bn: true             # BatchNorm keeps its running statistics
 adaptation_budget: keyframes           # keyframes: steps_per_keyframe per keyframe |
                                        # continuous: whenever the adaptation worker is free
 adaptation_max_steps_per_second: 0.0   # continuous: steps per second at most (0 = no limit)
-adaptation_steps_per_keyframe: 1       # steps granted per keyframe
+adaptation_steps_per_keyframe: 2       # steps granted per keyframe
 adaptation_max_pending_steps: 4        # granted steps waiting at most (more are dropped)
 adaptation_replay_size: 16             # windows in the replay buffer
-adaptation_step_windows: 1             # windows per step: 1 = one replayed, B = newest + B-1 replayed
-adaptation_min_parallax_deg: 0.0       # windows under this parallax are not adapted on (0 = off)
-adaptation_max_input_width: 0          # adaptation windows scaled down to fit (0 = inference's)
-adaptation_max_input_height: 0
+adaptation_step_windows: 2             # windows per step: 1 = one replayed, B = newest + B-1 replayed
+adaptation_min_parallax_deg: 3.0       # windows under this parallax are not adapted on (0 = off)
+adaptation_max_input_width: 160        # adaptation windows scaled down to fit (0 = inference's)
+adaptation_max_input_height: 128
 adaptation_guard: true                 # accept adapted weights only if held-out error improves
 adaptation_holdout_every: 4            # every n-th window is held out (never trained on)
 adaptation_holdout_size: 4             # held-out windows kept
 adaptation_validate_every: 8           # steps between guard checks
-adaptation_min_improvement: 0.0        # relative held-out gain needed to accept
+adaptation_min_improvement: 0.01       # relative held-out gain needed to accept
 adaptation_reset_after_rejections: 3   # restart the candidate after this many rejections
 adaptation_divergence_factor: 5.0      # loss above this x its running mean = divergence
 adaptation_divergence_warmup: 5        # steps before the running-mean test

@@ -392,13 +392,21 @@ void OnlineAdapter::GroundTruthDiagnostics(AdaptiveMvsNetImpl& model,
   double sum = 0;
   int n = 0;
   double coarse[4] = {0, 0, 0, 0};  // serving / GT with recorded poses, then refined
+  double valid[2] = {0, 0};         // share of pixels the sources see: served / GT depth
   PoseRefinementConfig refine;
   refine.loss = holdout_loss_;
   for (const auto& w : windows) {
     MvsOutput out;
+    double served_valid = NAN;
     {
       torch::NoGradGuard no_grad;
-      out = model.forward(w.input, ForwardOptions());
+      ForwardOptions options;
+      options.synthesize_views = true;
+      out = model.forward(w.input, options);
+      try {
+        served_valid = SelfSupervisedLoss(out, holdout_loss_).valid_fraction;
+      } catch (const NonFiniteLossError&) {
+      }
     }
     const torch::Tensor served = out.depth;
     // The ground truth where it is valid, the model's depth elsewhere; the views warped with it.
@@ -415,7 +423,10 @@ void OnlineAdapter::GroundTruthDiagnostics(AdaptiveMvsNetImpl& model,
         out.depth_refined = substitute(out.depth_refined, w.depth_gt_fine, w.mask_gt_fine);
         out.views_refined = SynthesizeViews(w.input, out.depth_refined, &out.reference_half, 2);
       }
-      sum += SelfSupervisedLoss(out, holdout_loss_).total.item<double>();
+      const LossTerms t = SelfSupervisedLoss(out, holdout_loss_);
+      sum += t.total.item<double>();
+      valid[0] += served_valid;
+      valid[1] += t.valid_fraction;
     } catch (const NonFiniteLossError&) {
       continue;
     }
@@ -430,6 +441,8 @@ void OnlineAdapter::GroundTruthDiagnostics(AdaptiveMvsNetImpl& model,
   }
   model.train(was_training);
   d->photometric_ground_truth = n > 0 ? sum / n : NAN;
+  d->valid_serving = n > 0 ? valid[0] / n : NAN;
+  d->valid_ground_truth = n > 0 ? valid[1] / n : NAN;
   d->coarse_serving = n > 0 ? coarse[0] / n : NAN;
   d->coarse_ground_truth = n > 0 ? coarse[1] / n : NAN;
   d->coarse_serving_refined_poses = n > 0 ? coarse[2] / n : NAN;

@@ -65,6 +65,8 @@ class OnlineAdapterTest : public ::testing::Test {
     c.holdout_every = 3;
     c.validate_every = 2;
     c.divergence_warmup = 2;
+    c.min_improvement = 0;  // the guard's plain comparison (the tests set what they test)
+    c.step_windows = 1;
     return c;
   }
   static std::vector<torch::Tensor> Tensors(const WeightSet& w) { return w.tensors; }

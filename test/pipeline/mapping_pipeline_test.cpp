@@ -431,6 +431,10 @@ class PipelineRunTest : public ::testing::Test {
     c.device = "cpu";
     c.inference_threads = 2;
     c.adaptation.threads = 1;
+    c.adaptation.min_parallax_deg = 0;    // the tests below set what they test
+    c.adaptation.min_improvement = 0;
+    c.adaptation.steps_per_keyframe = 1;
+    c.adaptation.step_windows = 1;
     c.max_input_width = 160;
     c.max_input_height = 128;
     c.queue_policy = "block";

@@ -23,21 +23,21 @@ struct OnlineAdapterConfig {
   // nice 19 on a CPU that is what inference leaves idle).
   std::string budget = "keyframes";
   double max_steps_per_second = 0;
-  int steps_per_keyframe = 1;  // steps granted per new keyframe
+  int steps_per_keyframe = 2;  // steps granted per new keyframe
   int max_pending_steps = 4;   // granted steps not yet taken; more are dropped (and counted)
   int replay_size = 16;        // windows kept for the steps (oldest replaced first)
   // Windows per step: 1 = one window drawn from the replay buffer; B >= 2 = the newest window
   // and B - 1 others drawn from the buffer (distinct), their L_self averaged into one step.
-  int step_windows = 1;
+  int step_windows = 2;
   // Windows whose adaptation neighbours triangulate the scene under this angle (median, at the
   // scene's depth) are not added (counted as skipped): photometric error does not constrain
   // depth without parallax, and steps on them drift. 0 = every window is added.
-  double min_parallax_deg = 0;
+  double min_parallax_deg = 3;
   // Adaptation windows are scaled down (never up) to fit, then cropped to multiples of 32:
   // e.g. 160x128 windows beside 320x256 inference make a step about 4x cheaper. 0 = the
   // inference window's size.
-  int max_input_width = 0;
-  int max_input_height = 0;
+  int max_input_width = 160;
+  int max_input_height = 128;
   // Guard: every holdout_every-th window goes to a held-out set (at most holdout_size, newest
   // kept) that no step trains on. Every validate_every steps the candidate (adapted) weights and
   // the serving weights are scored there with the photometric + SSIM error; the candidate
@@ -47,7 +47,7 @@ struct OnlineAdapterConfig {
   int holdout_every = 4;
   int holdout_size = 4;
   int validate_every = 8;
-  double min_improvement = 0.0;
+  double min_improvement = 0.01;
   // After this many rejections in a row the candidate restarts from the serving weights.
   int reset_after_rejections = 3;
   // Divergence: a non-finite loss or gradient, or a loss above divergence_factor x its running
@@ -117,6 +117,9 @@ struct GuardDecision {
   // recorded source poses and with source poses refined photometrically for each depth
   // (learn/pose_refinement.h): tells pose error from depth error.
   double coarse_serving = 0, coarse_ground_truth = 0;
+  // The share of the reference's pixels that the sources see (C_proj) with either depth: the
+  // error is a mean over them, so a depth that sends hard pixels out of view scores lower.
+  double valid_serving = 0, valid_ground_truth = 0;
   double coarse_serving_refined_poses = 0, coarse_ground_truth_refined_poses = 0;
   int windows = 0;       // held-out windows with ground truth
 };

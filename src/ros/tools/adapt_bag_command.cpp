@@ -494,6 +494,8 @@ json GuardAuditJson(const std::vector<GuardDecision>& decisions) {
                     {"abs_rel_serving", d.abs_rel_serving},
                     {"abs_rel_candidate", d.abs_rel_candidate},
                     {"photometric_ground_truth", d.photometric_ground_truth},
+                    {"valid_serving", d.valid_serving},
+                    {"valid_ground_truth", d.valid_ground_truth},
                     {"coarse_serving", d.coarse_serving},
                     {"coarse_ground_truth", d.coarse_ground_truth},
                     {"coarse_serving_refined_poses", d.coarse_serving_refined_poses},
