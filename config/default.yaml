@@ -79,6 +79,7 @@ adaptation_max_pending_steps: 4        # granted steps waiting at most (more are
 adaptation_replay_size: 16             # windows in the replay buffer
 adaptation_step_windows: 2             # windows per step: 1 = one replayed, B = newest + B-1 replayed
 adaptation_min_parallax_deg: 3.0       # windows under this parallax are not adapted on (0 = off)
+adaptation_loss_views: 0               # later keyframes warped for a window's loss (0 = its own sources)
 adaptation_max_input_width: 160        # adaptation windows scaled down to fit (0 = inference's)
 adaptation_max_input_height: 128
 adaptation_guard: true                 # accept adapted weights only if held-out error improves

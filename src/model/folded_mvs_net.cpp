@@ -536,7 +536,8 @@ torch::Tensor FoldedMvsNet::ChunkedFirstLayer(const MvsInput& in, FoldedProfile*
   return c0;
 }
 
-MvsOutput FoldedMvsNet::forward(const MvsInput& in, FoldedProfile* profile) const {
+MvsOutput FoldedMvsNet::forward(const MvsInput& all_views, FoldedProfile* profile) const {
+  const MvsInput in = CostVolumeInput(all_views);  // no view synthesis here: loss views unused
   CheckMvsInput(in);
   TORCH_CHECK(in.images.scalar_type() == feature_.front().weight.scalar_type(), "images are ",
               in.images.scalar_type(), " but the folded weights are ",

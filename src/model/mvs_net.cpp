@@ -20,6 +20,22 @@ torch::Tensor ScaleIntrinsics(const torch::Tensor& K, double factor) {
 
 }  // namespace
 
+MvsInput CostVolumeInput(const MvsInput& input) {
+  const int64_t n = input.cost_volume_views;
+  if (n <= 0 || !input.images.defined() || n >= input.images.size(1)) {
+    MvsInput all = input;
+    all.cost_volume_views = 0;
+    return all;
+  }
+  TORCH_CHECK(n >= 2, "cost_volume_views must leave the reference and a source, got ", n);
+  MvsInput out;
+  out.images = input.images.narrow(1, 0, n);
+  out.intrinsics = input.intrinsics.narrow(1, 0, n);
+  out.T_world_cam = input.T_world_cam.narrow(1, 0, n);
+  out.depth_values = input.depth_values;
+  return out;
+}
+
 void CheckMvsInput(const MvsInput& in) {
   TORCH_CHECK(in.images.defined() && in.images.dim() == 5 && in.images.size(2) == 3,
               "images must be [B,V,3,H,W]");
@@ -116,7 +132,8 @@ void RegressDepth(const torch::Tensor& cost, const torch::Tensor& depth_values_b
   if (keep_prob_volume) out->prob_volume = prob;
 }
 
-MvsOutput MvsNetImpl::forward(const MvsInput& in, const ForwardOptions& options) {
+MvsOutput MvsNetImpl::forward(const MvsInput& all_views, const ForwardOptions& options) {
+  const MvsInput in = CostVolumeInput(all_views);  // the loss views only go to SynthesizeViews
   CheckMvsInput(in);
   TORCH_CHECK(in.images.scalar_type() == feature->feature->weight.scalar_type(),
               "images are ", in.images.scalar_type(), " but the network weights are ",
@@ -147,8 +164,10 @@ MvsOutput MvsNetImpl::forward(const MvsInput& in, const ForwardOptions& options)
     if (!options.return_prob_volume) out.prob_volume = torch::Tensor();
   }
   if (options.synthesize_views) {
-    out.views = SynthesizeViews(in, out.depth, &out.reference_small);
-    if (refine) out.views_refined = SynthesizeViews(in, out.depth_refined, &out.reference_half, 2);
+    out.views = SynthesizeViews(all_views, out.depth, &out.reference_small);
+    if (refine) {
+      out.views_refined = SynthesizeViews(all_views, out.depth_refined, &out.reference_half, 2);
+    }
   }
   return out;
 }
@@ -156,10 +175,13 @@ MvsOutput MvsNetImpl::forward(const MvsInput& in, const ForwardOptions& options)
 std::vector<ViewSynthesis> SynthesizeViews(const MvsInput& in, const torch::Tensor& depth,
                                            torch::Tensor* reference_small, int64_t stride) {
   const int64_t V = in.images.size(1);
+  // With loss views only they are warped: the cost volume's sources are fitted by the depth.
+  const int64_t first = in.cost_volume_views > 0 && in.cost_volume_views < V
+                            ? in.cost_volume_views : 1;
   const torch::Tensor K_small = ScaleIntrinsics(in.intrinsics, 1.0 / static_cast<double>(stride));
   *reference_small = DownsampleToGrid(in.images.select(1, 0), stride);
   std::vector<ViewSynthesis> views;
-  for (int64_t v = 1; v < V; ++v) {
+  for (int64_t v = first; v < V; ++v) {
     const torch::Tensor T_src_ref =
         at::matmul(at::inverse(in.T_world_cam.select(1, v)), in.T_world_cam.select(1, 0));
     const InverseWarpResult r =

@@ -62,8 +62,11 @@ MvsInput StackInputs(const std::vector<MvsInput>& inputs) {
     Ks.push_back(in.intrinsics);
     Ts.push_back(in.T_world_cam);
     Ds.push_back(in.depth_values);
+    TORCH_CHECK(in.cost_volume_views == inputs.front().cost_volume_views,
+                "StackInputs: inputs with different cost_volume_views");
   }
   MvsInput out;
+  out.cost_volume_views = inputs.front().cost_volume_views;
   out.images = torch::cat(images);
   out.intrinsics = torch::cat(Ks);
   out.T_world_cam = torch::cat(Ts);

@@ -607,31 +607,70 @@ class MappingPipeline::Impl {
           return;
         }
       }
-      TrainingExample window;
-      MultiViewSample a = WindowSample(job, job.adaptation_neighbours, range.hypotheses);
-      if (ac.audit && !ref.depth_gt.empty()) {  // for the guard's audit only, never trained on
-        a.depth_gt = ref.depth_gt;
-        a.mask_gt = ref.depth_gt > 0;
+      if (ac.loss_views == 0) {
+        AddAdaptationWindow(job, range.hypotheses, {});
+        return;
       }
-      if (ac.max_input_width > 0 || ac.max_input_height > 0) {
-        // Scaled down (never up) apart from inference: cheaper steps, more of them.
-        a = MakeNetworkCompatible(a, {ac.max_input_width, ac.max_input_height, 32});
+      // Loss views: a window waits for the next loss_views keyframes that pass this test; they
+      // are warped for its loss only. The network never matched them, and their pose errors
+      // are not those of the reference's earlier neighbours that its depth fits.
+      pending_windows_.push_back({job, range.hypotheses});
+      while (static_cast<int>(pending_windows_.size()) > ac.loss_views) {
+        const PendingWindow p = std::move(pending_windows_.front());
+        pending_windows_.pop_front();
+        std::vector<std::shared_ptr<KeyframeEntry>> later;
+        for (const PendingWindow& q : pending_windows_) later.push_back(q.job.reference);
+        AddAdaptationWindow(p.job, p.hypotheses, later);
       }
-      window.name = a.name;
-      window.input = SampleToInput(a, -1, device_);
-      if (a.has_depth_gt()) {
-        const int64_t h = window.input.images.size(3) / 4, w = window.input.images.size(4) / 4;
-        auto [depth, mask] = GroundTruthOnDepthGrid(a, h, w, device_);
-        auto [depth_fine, mask_fine] = GroundTruthOnDepthGrid(a, 2 * h, 2 * w, device_);
-        window.depth_gt = depth;
-        window.mask_gt = mask > 0.5;
-        window.depth_gt_fine = depth_fine;
-        window.mask_gt_fine = mask_fine > 0.5;
-      }
-      adapter_->AddWindow(window);
-      adapter_->Grant(config_.adaptation.steps_per_keyframe, config_.queue_policy == "block");
     }
   }
+
+  // Adds the adaptation window of `job` (its reference and adaptation neighbours; `loss_views`
+  // after them, warped for the loss only) to the adapter and grants its steps.
+  void AddAdaptationWindow(const Job& job, const std::vector<double>& hypotheses,
+                           const std::vector<std::shared_ptr<KeyframeEntry>>& loss_views) {
+    const OnlineAdapterConfig& ac = config_.adaptation;
+    const KeyframeEntry& ref = *job.reference;
+    TrainingExample window;
+    MultiViewSample a = WindowSample(job, job.adaptation_neighbours, hypotheses);
+    for (const auto& k : loss_views) {
+      ViewData v;
+      v.id = static_cast<int>(k->id);
+      v.image = k->image;
+      v.camera = k->camera;
+      v.T_world_cam = k->T_world_cam;
+      a.views.push_back(v);
+    }
+    if (ac.audit && !ref.depth_gt.empty()) {  // for the guard's audit only, never trained on
+      a.depth_gt = ref.depth_gt;
+      a.mask_gt = ref.depth_gt > 0;
+    }
+    if (ac.max_input_width > 0 || ac.max_input_height > 0) {
+      // Scaled down (never up) apart from inference: cheaper steps, more of them.
+      a = MakeNetworkCompatible(a, {ac.max_input_width, ac.max_input_height, 32});
+    }
+    window.name = a.name;
+    window.input = SampleToInput(a, -1, device_);
+    if (!loss_views.empty()) window.input.cost_volume_views = 1 + job.adaptation_neighbours;
+    if (a.has_depth_gt()) {
+      const int64_t h = window.input.images.size(3) / 4, w = window.input.images.size(4) / 4;
+      auto [depth, mask] = GroundTruthOnDepthGrid(a, h, w, device_);
+      auto [depth_fine, mask_fine] = GroundTruthOnDepthGrid(a, 2 * h, 2 * w, device_);
+      window.depth_gt = depth;
+      window.mask_gt = mask > 0.5;
+      window.depth_gt_fine = depth_fine;
+      window.mask_gt_fine = mask_fine > 0.5;
+    }
+    adapter_->AddWindow(window);
+    adapter_->Grant(config_.adaptation.steps_per_keyframe, config_.queue_policy == "block");
+  }
+
+  struct PendingWindow {
+    Job job;
+    std::vector<double> hypotheses;
+  };
+  // Windows waiting for their loss views (adaptation_loss_views); the worker thread's only.
+  std::deque<PendingWindow> pending_windows_;
 
   mutable std::mutex mutex_;
   std::condition_variable cv_;

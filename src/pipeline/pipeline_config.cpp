@@ -65,6 +65,8 @@ void OnlineAdapterConfig::Validate() const {
               ") windows per step");
   Require(std::isfinite(min_parallax_deg) && min_parallax_deg >= 0 && min_parallax_deg < 90,
           "adaptation_min_parallax_deg", "must be in [0, 90) degrees (0 = every window)");
+  Require(loss_views >= 0 && loss_views <= 14, "adaptation_loss_views",
+          "must be 0..14 views (0 = the loss warps the cost volume's sources)");
   Require(holdout_every >= 2, "adaptation_holdout_every",
           "must be >= 2 (every n-th window is held out, the others are trained on)");
   Require(holdout_size >= 1, "adaptation_holdout_size", "must be >= 1 window");
@@ -268,6 +270,9 @@ const std::vector<ConfigField<MappingPipelineConfig>>& MappingPipelineConfigFiel
     f.push_back(Nested("adaptation_min_parallax_deg", "windows under this parallax are not "
                                                       "adapted on (degrees, 0 = off)",
                        &C::adaptation, &A::min_parallax_deg));
+    f.push_back(Nested("adaptation_loss_views", "later keyframes warped for a window's loss "
+                                                "in place of its own sources (0 = off)",
+                       &C::adaptation, &A::loss_views));
     f.push_back(Nested("adaptation_max_input_width", "adaptation windows scaled down to fit "
                                                      "(pixels, 0 = the inference window's)",
                        &C::adaptation, &A::max_input_width));

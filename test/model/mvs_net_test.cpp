@@ -1,6 +1,7 @@
 #include "adaptive_mvs/model/mvs_net.h"
 
 #include <ATen/ATen.h>
+#include <cmath>
 #include <gtest/gtest.h>
 #include <torch/nn/module.h>
 
@@ -146,6 +147,45 @@ TEST(MvsNetTest, ParameterNamesMirrorTheReferenceStateDict) {
   }
   // FeatureNet + CostRegNet of MVSNet without refinement.
   EXPECT_EQ(mvsnet_params, 338129);  // 40120 (FeatureNet) + 298009 (CostRegNet), by hand
+}
+
+TEST(MvsNetTest, LossViewsAreWarpedButNeverMatched) {
+  at::manual_seed(5);
+  AdaptiveMvsNet net;
+  net->eval();
+  at::NoGradGuard no_grad;
+  MvsInput in = RandomInput(1, 4, 64, 64, 8);
+  in.cost_volume_views = 3;  // reference + 2 sources in the cost volume, view 3 a loss view
+  ForwardOptions options;
+  options.synthesize_views = true;
+  const MvsOutput out = net->forward(in, options);
+  // The depth is that of the first three views alone ...
+  const MvsInput matched = CostVolumeInput(in);
+  ASSERT_EQ(matched.images.size(1), 3);
+  EXPECT_EQ(matched.cost_volume_views, 0);
+  const MvsOutput alone = net->forward(matched, options);
+  EXPECT_TRUE(at::allclose(out.depth, alone.depth, 1e-5, 1e-6));
+  ASSERT_EQ(alone.views.size(), 2u);
+  // ... and another loss view image leaves it unchanged ...
+  MvsInput other = in;
+  other.images = in.images.clone();
+  other.images.select(1, 3).uniform_();
+  EXPECT_TRUE(at::allclose(net->forward(other, options).depth, out.depth, 1e-5, 1e-6));
+  // ... while only the loss view is warped for the loss, with that depth and its own pose.
+  ASSERT_EQ(out.views.size(), 1u);
+  ASSERT_TRUE(out.views[0].c_tau.defined());
+  MvsInput pair;
+  const at::Tensor index = at::tensor(std::vector<int64_t>{0, 3});
+  pair.images = in.images.index_select(1, index);
+  pair.intrinsics = in.intrinsics.index_select(1, index);
+  pair.T_world_cam = in.T_world_cam.index_select(1, index);
+  pair.depth_values = in.depth_values;
+  at::Tensor reference;
+  const auto expected = SynthesizeViews(pair, out.depth, &reference);
+  ASSERT_EQ(expected.size(), 1u);
+  EXPECT_TRUE(at::allclose(out.views[0].warped, expected[0].warped, 1e-5, 1e-6));
+  EXPECT_TRUE(at::equal(out.views[0].c_proj, expected[0].c_proj));
+  EXPECT_TRUE(std::isfinite(SelfSupervisedLoss(out).total.item<double>()));
 }
 
 TEST(MvsNetTest, SelfSupervisedGradientsReachEveryParameter) {

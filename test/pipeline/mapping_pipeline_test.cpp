@@ -688,6 +688,38 @@ TEST_F(PipelineRunTest, WindowsWithoutParallaxAreNotAdaptedOnAndGuardDecisionsAr
   EXPECT_EQ(s.adaptation.rejected_better, rejected_better);
 }
 
+TEST_F(PipelineRunTest, WindowsWithLossViewsWaitForTheNextKeyframes) {
+  MappingPipelineConfig c = Config();
+  c.adaptation.loss_views = 2;
+  c.adaptation.max_input_width = 96;
+  c.adaptation.max_input_height = 96;
+  c.adaptation.audit = true;
+  c.adaptation.holdout_every = 2;
+  c.adaptation.holdout_size = 16;
+  c.adaptation.validate_every = 2;
+  MappingPipeline p(c);
+  p.Start();
+  for (size_t i = 0; i < 10; ++i) p.AddFrame(frames_->at(i));
+  p.Flush();
+  p.CheckAdaptationNow();
+  const PipelineStats s = p.stats();
+  const std::vector<GuardDecision> d = p.guard_decisions();
+  p.Stop();
+  ASSERT_GT(s.inferences, 4);
+  EXPECT_EQ(s.adaptation.skipped_windows, 0);
+  // Every inferred keyframe's window but the last two, which wait for their loss views.
+  EXPECT_EQ(s.adaptation.replay_size + s.adaptation.holdout_windows, s.inferences - 2);
+  EXPECT_GT(s.adaptation.steps, 0);
+  EXPECT_EQ(s.adaptation.rollbacks, 0) << s.adaptation.last_event;
+  ASSERT_FALSE(d.empty()) << "the guard scores held-out windows on their loss views";
+  for (const GuardDecision& g : d) {
+    EXPECT_TRUE(std::isfinite(g.photometric_serving) && g.photometric_serving > 0);
+    EXPECT_TRUE(std::isfinite(g.photometric_ground_truth)) << "the audit warps the loss views";
+  }
+  c.adaptation.loss_views = 15;
+  EXPECT_THROW(c.Validate(), InputError);
+}
+
 // Runs `frames` through a pipeline with `c` (adaptation off); its outputs in keyframe order.
 std::vector<KeyframeOutput> RunFrames(MappingPipelineConfig c, const std::vector<Frame>& frames,
                                       PipelineStats* stats) {

@@ -33,6 +33,13 @@ struct OnlineAdapterConfig {
   // scene's depth) are not added (counted as skipped): photometric error does not constrain
   // depth without parallax, and steps on them drift. 0 = every window is added.
   double min_parallax_deg = 3;
+  // Loss views: each window waits for the next this many keyframes (those adapted on) and
+  // warps them for its self-supervised loss, in the steps and in the guard, in place of the
+  // cost volume's own sources (MvsInput::cost_volume_views). The depth fits the pose and
+  // calibration errors of the earlier views it was matched with, so photometric error there
+  // rewards that fit; on later views the network never saw it does not. A window enters the
+  // replay buffer this many keyframes late. 0 = the loss warps the cost volume's sources.
+  int loss_views = 0;
   // Adaptation windows are scaled down (never up) to fit, then cropped to multiples of 32:
   // e.g. 160x128 windows beside 320x256 inference make a step about 4x cheaper. 0 = the
   // inference window's size.

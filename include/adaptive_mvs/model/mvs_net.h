@@ -44,7 +44,14 @@ struct MvsInput {
   torch::Tensor intrinsics;    // [B,V,3,3] at image resolution H x W
   torch::Tensor T_world_cam;   // [B,V,4,4]
   torch::Tensor depth_values;  // [B,D] increasing
+  // Views [0, cost_volume_views) feed the cost volume; the views after them are loss views:
+  // only warped into the reference for the self-supervised loss (SynthesizeViews), never seen
+  // by the network, so that its depth cannot fit their pose errors. 0 = every view feeds both.
+  int64_t cost_volume_views = 0;
 };
+
+// The views that feed the cost volume (all of them without loss views).
+MvsInput CostVolumeInput(const MvsInput& input);
 
 // One source view inverse-warped into the reference at depth resolution (H/4 x W/4).
 struct ViewSynthesis {
@@ -89,7 +96,8 @@ torch::Tensor DownsampleToDepthGrid(const torch::Tensor& images);  // [N,C,H,W] 
 // [N,C,H,W] -> [N,C,H/stride,W/stride]
 torch::Tensor DownsampleToGrid(const torch::Tensor& images, int64_t stride);
 
-// Inverse-warps every source of `input` into the reference with `depth` [B,h,w] on the grid of
+// Inverse-warps every source of `input` (only its loss views, when it has them:
+// MvsInput::cost_volume_views) into the reference with `depth` [B,h,w] on the grid of
 // `stride` (4: the depth grid; 2: the refined depth's); sets *reference_small to the pooled
 // reference image [B,3,h,w]. c_tau stays undefined.
 std::vector<ViewSynthesis> SynthesizeViews(const MvsInput& input, const torch::Tensor& depth,
