@@ -79,14 +79,14 @@ adaptation_max_pending_steps: 4        # granted steps waiting at most (more are
 adaptation_replay_size: 16             # windows in the replay buffer
 adaptation_step_windows: 2             # windows per step: 1 = one replayed, B = newest + B-1 replayed
 adaptation_min_parallax_deg: 3.0       # windows under this parallax are not adapted on (0 = off)
-adaptation_loss_views: 0               # later keyframes warped for a window's loss (0 = its own sources)
+adaptation_loss_views: 2               # later keyframes warped for a window's loss (0 = its own sources)
 adaptation_max_input_width: 160        # adaptation windows scaled down to fit (0 = inference's)
 adaptation_max_input_height: 128
 adaptation_guard: true                 # accept adapted weights only if held-out error improves
 adaptation_holdout_every: 4            # every n-th window is held out (never trained on)
 adaptation_holdout_size: 4             # held-out windows kept
 adaptation_validate_every: 8           # steps between guard checks
-adaptation_min_improvement: 0.01       # relative held-out gain needed to accept
+adaptation_min_improvement: 0.0        # relative held-out gain needed to accept
 adaptation_reset_after_rejections: 3   # restart the candidate after this many rejections
 adaptation_divergence_factor: 5.0      # loss above this x its running mean = divergence
 adaptation_divergence_warmup: 5        # steps before the running-mean test

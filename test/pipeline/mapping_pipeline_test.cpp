@@ -435,6 +435,7 @@ class PipelineRunTest : public ::testing::Test {
     c.adaptation.min_improvement = 0;
     c.adaptation.steps_per_keyframe = 1;
     c.adaptation.step_windows = 1;
+    c.adaptation.loss_views = 0;
     c.max_input_width = 160;
     c.max_input_height = 128;
     c.queue_policy = "block";

@@ -39,7 +39,7 @@ struct OnlineAdapterConfig {
   // calibration errors of the earlier views it was matched with, so photometric error there
   // rewards that fit; on later views the network never saw it does not. A window enters the
   // replay buffer this many keyframes late. 0 = the loss warps the cost volume's sources.
-  int loss_views = 0;
+  int loss_views = 2;
   // Adaptation windows are scaled down (never up) to fit, then cropped to multiples of 32:
   // e.g. 160x128 windows beside 320x256 inference make a step about 4x cheaper. 0 = the
   // inference window's size.
@@ -54,7 +54,7 @@ struct OnlineAdapterConfig {
   int holdout_every = 4;
   int holdout_size = 4;
   int validate_every = 8;
-  double min_improvement = 0.01;
+  double min_improvement = 0.0;
   // After this many rejections in a row the candidate restarts from the serving weights.
   int reset_after_rejections = 3;
   // Divergence: a non-finite loss or gradient, or a loss above divergence_factor x its running
