@@ -636,6 +636,21 @@ TEST_F(PipelineRunTest, AdaptationChangesTheServedWeightsAndSavesThem) {
 
 // Adaptation windows without parallax are not added: counted, no step is taken on them; with
 // ground truth on the frames the guard's decisions are audited against it.
+// Runs the first `n` frames through a pipeline with `c`, then a guard check; its stats and the
+// guard's decisions.
+PipelineStats RunAndCheckTheGuard(const MappingPipelineConfig& c, const std::vector<Frame>& frames,
+                                  size_t n, std::vector<GuardDecision>* decisions) {
+  MappingPipeline p(c);
+  p.Start();
+  for (size_t i = 0; i < n; ++i) p.AddFrame(frames.at(i));
+  p.Flush();
+  p.CheckAdaptationNow();
+  const PipelineStats s = p.stats();
+  *decisions = p.guard_decisions();
+  p.Stop();
+  return s;
+}
+
 TEST_F(PipelineRunTest, WindowsWithoutParallaxAreNotAdaptedOnAndGuardDecisionsAreAudited) {
   MappingPipelineConfig c = Config();
   c.adaptation.max_input_width = 96;
@@ -662,14 +677,8 @@ TEST_F(PipelineRunTest, WindowsWithoutParallaxAreNotAdaptedOnAndGuardDecisionsAr
   c.adaptation.holdout_every = 2;
   c.adaptation.validate_every = 2;
   ASSERT_FALSE(frames_->at(0).depth_gt.empty()) << "the rendered frames carry their depth";
-  MappingPipeline p(c);
-  p.Start();
-  for (size_t i = 0; i < 10; ++i) p.AddFrame(frames_->at(i));
-  p.Flush();
-  p.CheckAdaptationNow();
-  const PipelineStats s = p.stats();
-  const std::vector<GuardDecision> d = p.guard_decisions();
-  p.Stop();
+  std::vector<GuardDecision> d;
+  const PipelineStats s = RunAndCheckTheGuard(c, *frames_, 10, &d);
   EXPECT_EQ(s.adaptation.skipped_windows, 0);
   EXPECT_GT(s.adaptation.steps, 0);
   ASSERT_FALSE(d.empty());
@@ -698,14 +707,8 @@ TEST_F(PipelineRunTest, WindowsWithLossViewsWaitForTheNextKeyframes) {
   c.adaptation.holdout_every = 2;
   c.adaptation.holdout_size = 16;
   c.adaptation.validate_every = 2;
-  MappingPipeline p(c);
-  p.Start();
-  for (size_t i = 0; i < 10; ++i) p.AddFrame(frames_->at(i));
-  p.Flush();
-  p.CheckAdaptationNow();
-  const PipelineStats s = p.stats();
-  const std::vector<GuardDecision> d = p.guard_decisions();
-  p.Stop();
+  std::vector<GuardDecision> d;
+  const PipelineStats s = RunAndCheckTheGuard(c, *frames_, 10, &d);
   ASSERT_GT(s.inferences, 4);
   EXPECT_EQ(s.adaptation.skipped_windows, 0);
   // Every inferred keyframe's window but the last two, which wait for their loss views.
