@@ -378,15 +378,21 @@ TEST(SyntheticRealismTest, InstalledPhotographsPaintAShareOfTheSurfaces) {
   if (PhotoLibrary::Installed().empty()) {
     GTEST_SKIP() << "no wallpaper package installed (scripts/setup.sh installs them)";
   }
+  // The share is drawn per surface (0.55 by default) and the draws depend on the installed
+  // photographs: counted over several scenes, not one of about ten surfaces.
   SyntheticSequenceRequest r = Small("object-turntable", 1, 2);
   r.realism = true;
-  const SyntheticSequence s = BuildSyntheticSequence(r);
   int photos = 0, textures = 0;
-  for (const Primitive& p : s.scene.primitives) {
-    ++textures;
-    photos += p.texture.kind == TextureKind::kPhoto && p.texture.photo != nullptr;
+  SyntheticSequence s;
+  for (uint64_t seed = 6; seed >= 1; --seed) {
+    r.seed = seed;
+    s = BuildSyntheticSequence(r);
+    for (const Primitive& p : s.scene.primitives) {
+      ++textures;
+      photos += p.texture.kind == TextureKind::kPhoto && p.texture.photo != nullptr;
+    }
   }
-  EXPECT_GT(photos, textures / 4);
+  EXPECT_GT(photos, textures / 4) << photos << " of " << textures;
   EXPECT_LT(photos, textures);
   const SceneRenderer renderer(s.scene, {1});
   const RenderedView v = renderer.Render(s.camera, s.T_world_cam[0], s.render_options[0]);
