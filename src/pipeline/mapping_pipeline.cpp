@@ -587,6 +587,9 @@ class MappingPipeline::Impl {
     if (cb) cb(o);
 
     // The adaptation window: the reference with its best adaptation_neighbours neighbours.
+    // Windows still waiting for their loss views are dropped while adaptation is off: once it
+    // is on again, keyframes from after the pause must not become loss views of older windows.
+    if (!adapter_->enabled()) pending_windows_.clear();
     if (job.adaptation_neighbours > 0 && adapter_->enabled()) {
       const OnlineAdapterConfig& ac = config_.adaptation;
       if (ac.min_parallax_deg > 0) {

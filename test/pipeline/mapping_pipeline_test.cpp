@@ -724,6 +724,37 @@ TEST_F(PipelineRunTest, WindowsWithLossViewsWaitForTheNextKeyframes) {
   EXPECT_THROW(c.Validate(), InputError);
 }
 
+TEST_F(PipelineRunTest, WindowsWaitingForLossViewsAreDroppedWhenAdaptationIsTurnedOff) {
+  MappingPipelineConfig c = Config();
+  c.adaptation.loss_views = 2;
+  c.adaptation.max_input_width = 96;
+  c.adaptation.max_input_height = 96;
+  c.adaptation.holdout_size = 16;  // every window counted, none pushed out
+  MappingPipeline p(c);
+  p.Start();
+  auto run = [&](size_t from, size_t to) {
+    for (size_t i = from; i < to; ++i) p.AddFrame(frames_->at(i));
+    p.Flush();
+    return p.stats();
+  };
+  const PipelineStats before = run(0, 6);
+  ASSERT_GT(before.inferences, 2);
+  const int64_t windows_before = before.adaptation.replay_size + before.adaptation.holdout_windows;
+  EXPECT_EQ(windows_before, before.inferences - 2) << "the last two wait for their loss views";
+  p.SetAdaptationEnabled(false);
+  const PipelineStats paused = run(6, 9);
+  ASSERT_GT(paused.inferences, before.inferences);
+  EXPECT_EQ(paused.adaptation.replay_size + paused.adaptation.holdout_windows, windows_before);
+  p.SetAdaptationEnabled(true);
+  const PipelineStats after = run(9, 14);
+  p.Stop();
+  const int64_t inferred_after = after.inferences - paused.inferences;
+  ASSERT_GT(inferred_after, 2);
+  // The two windows that waited before the pause never get keyframes from after it.
+  EXPECT_EQ(after.adaptation.replay_size + after.adaptation.holdout_windows,
+            windows_before + inferred_after - 2);
+}
+
 // Runs `frames` through a pipeline with `c` (adaptation off); its outputs in keyframe order.
 std::vector<KeyframeOutput> RunFrames(MappingPipelineConfig c, const std::vector<Frame>& frames,
                                       PipelineStats* stats) {
