@@ -715,6 +715,14 @@ void MappingNodeRos::DiagnosticsTimerCallback(const ros::SteadyTimerEvent&) {
 // Services: failures are answered (success false, message), never thrown at the caller.
 
 bool MappingNodeRos::SaveMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
+  if (pipeline_->stats().map.voxels == 0) {
+    // Right after a start or ~clear_map: an empty map must not replace a map saved earlier.
+    res.success = false;
+    res.message = "the map holds no points yet (nothing fused since the start or the last "
+                  "~clear_map): nothing saved, " + params_.map_path + " left as it was";
+    ROS_WARN_STREAM(ros::this_node::getName() << ": " << res.message);
+    return true;
+  }
   try {
     CreateParentDirectory(params_.map_path);
     pipeline_->SaveMap(params_.map_path);

@@ -5,7 +5,8 @@ The frames of a bag made by `amvs make-bag` are published again with fresh stamp
 frame images, camera_info and tf as a camera driver and a localisation would, with faults mixed
 in: camera_info with zero or mismatched K or size, zero-size and short images, a padded stride,
 NaN and non-unit tf, time going backwards, tf arriving late and out of order, a burst at 10x
-the camera rate, and saving the weights on a full disk (the node runs under a file-size limit).
+the camera rate, saving the map before anything was fused (an earlier map must stay), and saving the weights
+on a full disk (the node runs under a file-size limit).
 Expected every time: no crash, the fault counted on ~adaptation and /diagnostics with a reason,
 and depth still published afterwards."""
 import copy
@@ -40,6 +41,7 @@ class MappingNodeFaultsTest(unittest.TestCase):
         rospy.init_node('mapping_node_faults_check')
         bag = rospy.get_param('~bag')
         cls.weights_path = rospy.get_param('~weights_path')
+        cls.map_path = rospy.get_param('~map_path')
         # What a full disk must not destroy: a complete weights file from an earlier save.
         os.makedirs(os.path.dirname(cls.weights_path), exist_ok=True)
         for name in os.listdir(os.path.dirname(cls.weights_path)):
@@ -138,6 +140,18 @@ class MappingNodeFaultsTest(unittest.TestCase):
                         'no depth published after the fault')
 
     # -- tests (in name order) ----------------------------------------------------------------
+    def test_00_saving_the_map_before_any_keyframe_keeps_the_earlier_map(self):
+        # A map saved by an earlier run of the node; this one has fused nothing yet.
+        earlier = b'ply\nformat binary_little_endian 1.0\nelement vertex 0\nend_header\n'
+        with open(self.map_path, 'wb') as f:
+            f.write(earlier)
+        res = self.save_map()
+        self.assertFalse(res.success, res.message)
+        self.assertIn('no points yet', res.message)
+        self.assertIn(self.map_path, res.message)
+        with open(self.map_path, 'rb') as f:
+            self.assertEqual(f.read(), earlier, 'the earlier map was replaced by an empty one')
+
     def test_01_good_frames_give_depth(self):
         self.send_good(8)
         self.assertTrue(wait_until(lambda: self.depth.count() > 0, 90), 'no depth published')
