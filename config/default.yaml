@@ -74,7 +74,7 @@ adaptation_freeze_bn: true             # BatchNorm keeps its running statistics
 adaptation_budget: keyframes           # keyframes: steps_per_keyframe per keyframe |
                                        # continuous: whenever the adaptation worker is free
 adaptation_max_steps_per_second: 0.0   # continuous: steps per second at most (0 = no limit)
-adaptation_steps_per_keyframe: 2       # steps granted per keyframe
+adaptation_steps_per_keyframe: 4       # steps granted per keyframe
 adaptation_max_pending_steps: 4        # granted steps waiting at most (more are dropped)
 adaptation_replay_size: 16             # windows in the replay buffer
 adaptation_step_windows: 2             # windows per step: 1 = one replayed, B = newest + B-1 replayed

@@ -9,7 +9,7 @@ inference_threads: 1
 adaptation_threads: 1
 depth_upsample_factor: 4
 depth_upsample: bilinear
-adaptation_steps_per_keyframe: 2
+adaptation_steps_per_keyframe: 4
 status_publish_rate: 4.0
 map_publish_rate: 1.0
 save_on_shutdown: false

@@ -23,7 +23,7 @@ struct OnlineAdapterConfig {
   // nice 19 on a CPU that is what inference leaves idle).
   std::string budget = "keyframes";
   double max_steps_per_second = 0;
-  int steps_per_keyframe = 2;  // steps granted per new keyframe
+  int steps_per_keyframe = 4;  // steps granted per new keyframe
   int max_pending_steps = 4;   // granted steps not yet taken; more are dropped (and counted)
   int replay_size = 16;        // windows kept for the steps (oldest replaced first)
   // Windows per step: 1 = one window drawn from the replay buffer; B >= 2 = the newest window
