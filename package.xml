@@ -26,6 +26,7 @@
   <depend>cv_bridge</depend>
   <depend>image_transport</depend>
   <depend>tf2</depend>
+  <depend>tf2_msgs</depend>
   <depend>tf2_ros</depend>
   <depend>tf2_geometry_msgs</depend>
   <depend>rosbag</depend>

@@ -15,7 +15,7 @@ packages=(
   # ROS 1 (Debian's packaging) for the node and the catkin build
   catkin python3-catkin-pkg ros-core-dev ros-message-generation libroscpp-dev
   libsensor-msgs-dev libstd-msgs-dev libgeometry-msgs-dev libcv-bridge-dev
-  libimage-transport-dev libtf2-ros-dev libpcl-conversions-dev librosbag-dev python3-rosbag
+  libimage-transport-dev libtf2-ros-dev libtf2-msgs-dev libpcl-conversions-dev librosbag-dev python3-rosbag
   python3-rostest librostest-dev python3-rospy libstd-srvs-dev python3-std-srvs libnav-msgs-dev
   libdiagnostic-msgs-dev python3-diagnostic-msgs libtf2-geometry-msgs-dev libnodeletlib-dev
   libnodelet-dev libnodeletlib-tools python3-nodelet pluginlib-dev python3-sensor-msgs

@@ -196,15 +196,4 @@ pcl::PointCloud<pcl::PointXYZRGB>::Ptr ToPcl(const PointCloud& cloud) {
   return out;
 }
 
-PointCloud FromPcl(const pcl::PointCloud<pcl::PointXYZRGB>& cloud) {
-  PointCloud out;
-  out.points.reserve(cloud.size());
-  out.colors.reserve(cloud.size());
-  for (const auto& q : cloud) {
-    out.points.emplace_back(q.x, q.y, q.z);
-    out.colors.push_back({q.r, q.g, q.b});
-  }
-  return out;
-}
-
 }  // namespace adaptive_mvs

@@ -107,8 +107,7 @@ class IncrementalMap {
   IncrementalMapStats stats_;
 };
 
-// PCL <-> our cloud. Colour-less clouds become grey.
+// Our cloud as a PCL cloud. Colour-less clouds become grey.
 pcl::PointCloud<pcl::PointXYZRGB>::Ptr ToPcl(const PointCloud& cloud);
-PointCloud FromPcl(const pcl::PointCloud<pcl::PointXYZRGB>& cloud);
 
 }  // namespace adaptive_mvs
