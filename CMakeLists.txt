@@ -171,7 +171,7 @@ if(AMVS_BUILD_TESTS)
     set_tests_properties(${test_name} PROPERTIES
       ENVIRONMENT "AMVS_SHARED_DATA=${PROJECT_SOURCE_DIR}/../shared/data;AMVS_BINARY=$<TARGET_FILE:amvs>")
   endforeach()
-  # The core must not include ROS headers (DESIGN.md section 2).
+  # The core must not include ROS headers (docs/MAPPING_PIPELINE.md).
   add_test(NAME core_is_ros_free
     COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_core_ros_free.sh ${PROJECT_SOURCE_DIR})
 endif()

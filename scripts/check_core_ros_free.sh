@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Fails if any file of the ROS-free core (everything under include/ and src/ outside a ros/
-# folder) includes a ROS header. DESIGN.md section 2.
+# folder) includes a ROS header. docs/MAPPING_PIPELINE.md.
 set -euo pipefail
 root=${1:-$(cd "$(dirname "$0")/.." && pwd)}
 cd "$root"

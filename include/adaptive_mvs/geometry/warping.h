@@ -26,7 +26,7 @@ at::Tensor PlaneSweepWarp(const at::Tensor& src_features, const at::Tensor& K_re
 struct InverseWarpResult {
   at::Tensor warped;    // [B,C,H,W] source image sampled at the reference pixels' projections
   at::Tensor in_image;  // [B,1,H,W] 1 where the projection is in front of the source camera and
-                        // inside the source image, else 0 (C_proj of DESIGN.md)
+                        // inside the source image, else 0 (C_proj of docs/TRAINING.md)
 };
 
 // Inverse warping of a source image into the reference view with a per-pixel reference depth.

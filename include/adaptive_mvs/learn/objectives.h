@@ -29,7 +29,7 @@ torch::Tensor SupervisedLoss(const MvsOutput& output, const TrainingExample& exa
 torch::Tensor SupervisedObjective(AdaptiveMvsNetImpl& model, const TrainingExample& example,
                                   MvsOutput* output = nullptr, bool relative = false);
 
-// L_self of DESIGN.md section 1 (plus the mask regulariser) on a forward pass with views
+// L_self of docs/TRAINING.md (plus the mask regulariser) on a forward pass with views
 // synthesised.
 LossTerms SelfSupervisedObjective(AdaptiveMvsNetImpl& model, const TrainingExample& example,
                                   const SelfSupervisedLossConfig& config,

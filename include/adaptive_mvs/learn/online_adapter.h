@@ -1,4 +1,4 @@
-// Online self-supervised adaptation (DESIGN.md section 2): windows of recent keyframes go into
+// Online self-supervised adaptation (docs/MAPPING_PIPELINE.md): windows of recent keyframes go into
 // a bounded replay buffer; a worker takes L_self steps on a candidate copy of the weights (tau
 // frozen); a guard decides from ground-truth-free evidence (photometric + SSIM error on held-out
 // windows) whether the candidate replaces the serving weights; divergence rolls the candidate

@@ -1,5 +1,5 @@
 // Everything a training run needs to be reproduced: the mode, the optimisation, the losses, the
-// data preparation and the bookkeeping. Defaults are the paper's values (DESIGN.md section 1)
+// data preparation and the bookkeeping. Defaults are the paper's values (docs/TRAINING.md)
 // where it states one. One table of fields drives the YAML file, the command-line flags and the
 // config.yaml a run writes, so every value can be set in either place.
 #pragma once

@@ -1,4 +1,4 @@
-// The elementary losses of DESIGN.md section 1. Every one is a mean over valid pixels (so it
+// The elementary losses of docs/TRAINING.md. Every one is a mean over valid pixels (so it
 // does not grow with resolution) and returns 0 when no pixel is valid.
 #pragma once
 

@@ -1,4 +1,4 @@
-// L_self = L_recon + gamma_smooth * L_smooth (DESIGN.md section 1) over the views that an
+// L_self = L_recon + gamma_smooth * L_smooth (docs/TRAINING.md) over the views that an
 // AdaptiveMvsNet forward pass synthesised (ForwardOptions::synthesize_views). With the
 // refinement (MvsNetConfig::refine), the same terms of the refined depth on its half-resolution
 // grid are added to those of the coarse depth.
@@ -23,7 +23,7 @@ struct SelfSupervisedLossConfig {
   double gamma_mask = 0.5;
   // Use C_tau (when the forward pass produced it) to weight the photometric term.
   bool use_confidence_mask = true;
-  // How the source views combine per pixel: "sum" adds each view's mean error (DESIGN.md);
+  // How the source views combine per pixel: "sum" adds each view's mean error (docs/TRAINING.md);
   // "min" takes, per pixel, the view with the lowest weighted photometric + SSIM error among
   // those that see it, so a pixel occluded in one view is judged by the view that sees it.
   std::string view_reduction = "sum";

@@ -1,4 +1,4 @@
-// Confidence-mask network C_tau (DESIGN.md section 1): from the photometric error of one
+// Confidence-mask network C_tau (docs/TRAINING.md): from the photometric error of one
 // warped neighbour and its out-of-image mask, a per-pixel weight in [0, 1].
 #pragma once
 

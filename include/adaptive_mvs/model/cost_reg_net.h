@@ -1,4 +1,4 @@
-// 3D U-Net that regularises the variance cost volume (DESIGN.md section 1).
+// 3D U-Net that regularises the variance cost volume (docs/TRAINING.md).
 // D, H and W of its input must be divisible by 8 (three stride-2 levels).
 #pragma once
 

@@ -1,4 +1,4 @@
-// 2D feature extractor of MVSNet (DESIGN.md section 1): 32 channels at 1/4 resolution.
+// 2D feature extractor of MVSNet (docs/TRAINING.md): 32 channels at 1/4 resolution.
 #pragma once
 
 #include "adaptive_mvs/model/layers.h"

@@ -1,4 +1,4 @@
-// MVSNet without its refinement branch (DESIGN.md section 1), and AdaptiveMvsNet = MVSNet plus
+// MVSNet without its refinement branch (docs/TRAINING.md), and AdaptiveMvsNet = MVSNet plus
 // the confidence-mask network used by the self-supervised loss. Optionally (MvsNetConfig::
 // refine) a learned refinement on the half-resolution grid follows the cost volume
 // (model/refine_net.h): depth at 1/2 of the input size instead of 1/4.

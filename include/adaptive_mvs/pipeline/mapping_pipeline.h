@@ -1,4 +1,4 @@
-// The whole mapping node minus ROS (DESIGN.md section 2): frames -> keyframe selection ->
+// The whole mapping node minus ROS (docs/MAPPING_PIPELINE.md): frames -> keyframe selection ->
 // windows (reference + N neighbours) -> inference worker (depth, confidence, per-keyframe cloud)
 // -> incremental map; in parallel, adaptation windows -> OnlineAdapter -> new weights swapped
 // into inference between two forward passes. The ROS node and `amvs adapt-bag` both drive this
