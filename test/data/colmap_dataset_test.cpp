@@ -1,6 +1,7 @@
 #include "adaptive_mvs/data/colmap_dataset.h"
 
 #include <gtest/gtest.h>
+#include "scratch_dir.h"
 #include <unistd.h>
 
 #include <filesystem>
@@ -23,9 +24,7 @@ const std::vector<double> kCameraX = {0.0, 0.1, 0.45, 1.0, 2.0};
 class ColmapTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    char tmpl[] = "/tmp/amvs_colmap_test_XXXXXX";
-    ASSERT_NE(mkdtemp(tmpl), nullptr);
-    ws_ = tmpl;
+    ws_ = adaptive_mvs::test::MakeScratchDir("amvs_colmap_test");
     model_ = ws_ + "/sparse";
     fs::create_directories(model_);
     fs::create_directories(ws_ + "/images");

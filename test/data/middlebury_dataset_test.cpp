@@ -1,6 +1,7 @@
 #include "adaptive_mvs/data/middlebury_dataset.h"
 
 #include <gtest/gtest.h>
+#include "scratch_dir.h"
 #include <unistd.h>
 
 #include <cstdlib>
@@ -40,9 +41,7 @@ std::string ParLine(const std::string& name, double angle) {
 class MiddleburyTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    char tmpl[] = "/tmp/amvs_middlebury_test_XXXXXX";
-    ASSERT_NE(mkdtemp(tmpl), nullptr);
-    dir_ = tmpl;
+    dir_ = adaptive_mvs::test::MakeScratchDir("amvs_middlebury_test");
   }
   void TearDown() override { fs::remove_all(dir_); }
   std::string WriteSet(int n, const std::string& extra_line = "") {

@@ -1,6 +1,7 @@
 #include "adaptive_mvs/data/mvsnet_dataset.h"
 
 #include <gtest/gtest.h>
+#include "scratch_dir.h"
 #include <unistd.h>
 
 #include <cstdio>
@@ -63,9 +64,7 @@ std::vector<PairEntry> FullPairs(int n) {
 class MvsnetDatasetTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    char tmpl[] = "/tmp/amvs_mvsnet_dataset_test_XXXXXX";
-    ASSERT_NE(mkdtemp(tmpl), nullptr);
-    root_ = tmpl;
+    root_ = adaptive_mvs::test::MakeScratchDir("amvs_mvsnet_dataset_test");
   }
   void TearDown() override { fs::remove_all(root_); }
 

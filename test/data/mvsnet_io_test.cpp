@@ -1,6 +1,7 @@
 #include "adaptive_mvs/data/mvsnet_io.h"
 
 #include <gtest/gtest.h>
+#include "scratch_dir.h"
 #include <unistd.h>
 
 #include <filesystem>
@@ -31,9 +32,7 @@ const char* kCam29 =
 class MvsnetIoTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    char tmpl[] = "/tmp/amvs_mvsnet_io_test_XXXXXX";
-    ASSERT_NE(mkdtemp(tmpl), nullptr);
-    dir_ = tmpl;
+    dir_ = adaptive_mvs::test::MakeScratchDir("amvs_mvsnet_io_test");
   }
   void TearDown() override { fs::remove_all(dir_); }
   std::string Write(const std::string& name, const std::string& text) const {

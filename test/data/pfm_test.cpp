@@ -1,6 +1,7 @@
 #include "adaptive_mvs/data/pfm.h"
 
 #include <gtest/gtest.h>
+#include "scratch_dir.h"
 #include <unistd.h>
 
 #include <cstring>
@@ -18,9 +19,7 @@ namespace fs = std::filesystem;
 class PfmTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    char tmpl[] = "/tmp/amvs_pfm_test_XXXXXX";
-    ASSERT_NE(mkdtemp(tmpl), nullptr);
-    dir_ = tmpl;
+    dir_ = adaptive_mvs::test::MakeScratchDir("amvs_pfm_test");
   }
   void TearDown() override { fs::remove_all(dir_); }
   std::string Path(const std::string& name) const { return dir_ + "/" + name; }

@@ -1,6 +1,7 @@
 #include "adaptive_mvs/data/rgbd_sequence_dataset.h"
 
 #include <gtest/gtest.h>
+#include "scratch_dir.h"
 #include <unistd.h>
 
 #include <cstdio>
@@ -44,9 +45,7 @@ void WriteSequence(const std::string& dir, int frames, const std::string& color_
 class RgbdSequenceTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    char tmpl[] = "/tmp/amvs_rgbd_test_XXXXXX";
-    ASSERT_NE(mkdtemp(tmpl), nullptr);
-    root_ = tmpl;
+    root_ = adaptive_mvs::test::MakeScratchDir("amvs_rgbd_test");
     seq_ = root_ + "/kitchen";
   }
   void TearDown() override { fs::remove_all(root_); }

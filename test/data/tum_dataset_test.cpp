@@ -1,4 +1,5 @@
 #include <gtest/gtest.h>
+#include "scratch_dir.h"
 #include <unistd.h>
 
 #include <cmath>
@@ -58,9 +59,7 @@ double DepthStamp(int i) { return RgbStamp(i) + 0.004; }  // the depth comes a l
 class TumDatasetTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    char tmpl[] = "/tmp/amvs_tum_test_XXXXXX";
-    ASSERT_NE(mkdtemp(tmpl), nullptr);
-    root_ = tmpl;
+    root_ = adaptive_mvs::test::MakeScratchDir("amvs_tum_test");
     seq_ = root_ + "/synthetic_sequence";
   }
   void TearDown() override { fs::remove_all(root_); }
