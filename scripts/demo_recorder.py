@@ -133,6 +133,10 @@ class DemoRecorder(object):
     def __init__(self):
         self.out = os.path.abspath(os.path.expanduser(rospy.get_param('~out')))
         self.node = rospy.get_param('~node', '/adaptive_mvs').rstrip('/')
+        # With the continuous budget the node steps for as long as it runs: its steps are no
+        # sign of work left (granted steps are, with the keyframes budget).
+        self.continuous = rospy.get_param(self.node + '/adaptation_budget',
+                                          'keyframes') == 'continuous'
         self.label = rospy.get_param('~label', 'run')
         self.quiet_s = float(rospy.get_param('~quiet_seconds', 8.0))
         self.max_wait_s = float(rospy.get_param('~max_wait_seconds', 1800.0))
@@ -195,8 +199,8 @@ class DemoRecorder(object):
 
     def on_status(self, msg):
         with self.lock:
-            if self.status and (msg.steps != self.status[-1][1].steps or
-                                msg.pending_steps != self.status[-1][1].pending_steps):
+            if self.status and ((msg.steps != self.status[-1][1].steps and not self.continuous)
+                                or msg.pending_steps != self.status[-1][1].pending_steps):
                 self.last_change_wall = time.time()
             self.status.append((time.time(), msg))
 
