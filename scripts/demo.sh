@@ -33,14 +33,8 @@ t0=$(date +%s)
 
 bash scripts/build.sh
 amvs="$root/build/amvs"
-# ROS's Python tools (roslaunch, rospy, the demo recorder) need Debian's python3.
-export PATH=/usr/bin:$PATH
-set +u
-# shellcheck disable=SC1091
-source /opt/ros/*/setup.bash 2>/dev/null || true
-source "$root/build/devel/setup.bash"
-set -u
-export ROS_PACKAGE_PATH="$root${ROS_PACKAGE_PATH:+:$ROS_PACKAGE_PATH}"
+# shellcheck source=ros_env.sh
+source "$root/scripts/ros_env.sh"
 
 mkdir -p "$out"
 seq_dir=$out/sequence/${domain}_7

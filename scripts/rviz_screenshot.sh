@@ -25,13 +25,8 @@ for tool in Xvfb import roscore roslaunch; do
   command -v "$tool" >/dev/null || { echo "rviz_screenshot.sh: $tool not found (bash scripts/setup.sh installs it)" >&2; exit 1; }
 done
 
-export PATH=/usr/bin:$PATH
-set +u
-# shellcheck disable=SC1091
-source /opt/ros/*/setup.bash 2>/dev/null || true
-source "$root/build/devel/setup.bash"
-set -u
-export ROS_PACKAGE_PATH="$root${ROS_PACKAGE_PATH:+:$ROS_PACKAGE_PATH}"
+# shellcheck source=ros_env.sh
+source "$root/scripts/ros_env.sh"
 
 work=$(mktemp -d)
 pids=()
