@@ -1,7 +1,7 @@
 // render -> fuse -> evaluate end to end through the `amvs` program, as a user runs it.
 #include <gtest/gtest.h>
 
-#include "tools/amvs_command_test.h"
+#include "amvs_command_test.h"
 
 #include <cstdlib>
 #include <filesystem>
