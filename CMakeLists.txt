@@ -73,6 +73,24 @@ target_compile_definitions(adaptive_mvs_core PUBLIC ${PCL_DEFINITIONS})
 target_link_libraries(adaptive_mvs_core PUBLIC ${TORCH_LIBRARIES} ${OpenCV_LIBS} Eigen3::Eigen
   Threads::Threads ${PCL_LIBRARIES} yaml-cpp nlohmann_json::nlohmann_json)
 target_compile_options(adaptive_mvs_core PRIVATE -Wall -Wextra)
+
+# Distributed training (learn/distributed.h) through c10d's Gloo backend: LibTorch's headers
+# include Gloo's, which Debian ships apart from LibTorch (libgloo-dev).
+option(AMVS_DISTRIBUTED "Multi-process training through c10d Gloo (needs Gloo's headers)" ON)
+if(AMVS_DISTRIBUTED)
+  find_path(AMVS_C10D_INCLUDE torch/csrc/distributed/c10d/ProcessGroupGloo.hpp
+    HINTS ${TORCH_INCLUDE_DIRS})
+  find_path(AMVS_GLOO_INCLUDE gloo/algorithm.h HINTS ${TORCH_INCLUDE_DIRS})
+  if(NOT AMVS_C10D_INCLUDE OR NOT AMVS_GLOO_INCLUDE)
+    message(FATAL_ERROR "Distributed training needs c10d's and Gloo's headers "
+      "(c10d: ${AMVS_C10D_INCLUDE}, gloo: ${AMVS_GLOO_INCLUDE}). On Debian install "
+      "libgloo-dev (scripts/setup.sh does), or configure with -DAMVS_DISTRIBUTED=OFF")
+  endif()
+  set_source_files_properties(${PROJECT_SOURCE_DIR}/src/learn/distributed.cpp PROPERTIES
+    COMPILE_DEFINITIONS "AMVS_HAVE_C10D_GLOO;USE_C10D_GLOO"
+    INCLUDE_DIRECTORIES "${AMVS_GLOO_INCLUDE}")
+  target_compile_definitions(adaptive_mvs_core PUBLIC AMVS_HAVE_DISTRIBUTED=1)
+endif()
 # LibTorch's headers dominate compile time on small machines: precompile the ones the model,
 # loss and learning code share.
 option(AMVS_PRECOMPILED_HEADERS "Precompile the LibTorch headers of the core" ON)

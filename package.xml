@@ -35,6 +35,7 @@
   <depend>eigen</depend>
   <depend>libopencv-dev</depend>
   <depend>libtorch-dev</depend>
+  <build_depend>libgloo-dev</build_depend>
   <depend>libcli11-dev</depend>
   <depend>nlohmann-json3-dev</depend>
   <depend>libpcl-all-dev</depend>

@@ -9,6 +9,8 @@ packages=(
   # core: LibTorch (CPU build), OpenCV, Eigen, CLI11, YAML, JSON, PCL
   libtorch-dev python3-torch libopencv-dev libeigen3-dev libcli11-dev libyaml-cpp-dev
   nlohmann-json3-dev libpcl-dev
+  # Gloo's headers, which LibTorch's c10d headers include (multi-process training)
+  libgloo-dev
   # an optimised BLAS behind libblas.so.3 (Debian's default is the slow reference one;
   # the OpenMP build shares LibTorch's thread pool): docs/PERFORMANCE.md
   libopenblas0-openmp

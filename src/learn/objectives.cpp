@@ -3,6 +3,7 @@
 #include <ATen/ATen.h>
 
 #include <cmath>
+#include <stdexcept>
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/learn/train_config.h"
@@ -98,6 +99,27 @@ double DepthErrorAccumulator::rmse() const { return count_ ? std::sqrt(sum_sq_ /
 double DepthErrorAccumulator::delta_125() const { return count_ ? sum_delta_ / count_ : NAN; }
 double DepthErrorAccumulator::within(size_t i) const {
   return count_ ? sum_within_.at(i) / count_ : NAN;
+}
+
+std::vector<double> DepthErrorAccumulator::Sums() const {
+  std::vector<double> s = {static_cast<double>(count_), sum_abs_rel_, sum_abs_, sum_sq_,
+                           sum_delta_};
+  s.insert(s.end(), sum_within_.begin(), sum_within_.end());
+  return s;
+}
+
+void DepthErrorAccumulator::AddSums(const std::vector<double>& s) {
+  if (s.size() != 5 + sum_within_.size()) {
+    throw std::invalid_argument("DepthErrorAccumulator::AddSums: " + std::to_string(s.size()) +
+                                " sums for " + std::to_string(sum_within_.size()) +
+                                " thresholds");
+  }
+  count_ += static_cast<int64_t>(std::llround(s[0]));
+  sum_abs_rel_ += s[1];
+  sum_abs_ += s[2];
+  sum_sq_ += s[3];
+  sum_delta_ += s[4];
+  for (size_t i = 0; i < sum_within_.size(); ++i) sum_within_[i] += s[5 + i];
 }
 
 bool IsConfidenceParameter(const std::string& name) { return name.rfind("confidence.", 0) == 0; }

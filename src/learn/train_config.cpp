@@ -73,6 +73,7 @@ void TrainConfig::Validate() const {
   Require(lr_decay_every >= 1, "lr_decay_every", "must be >= 1");
   Require(weight_decay >= 0, "weight_decay", "must be >= 0");
   Require(meta_k >= 1 && meta_k <= 100, "meta_k", "must be 1..100 inner steps");
+  Require(meta_batch >= 1 && meta_batch <= 256, "meta_batch", "must be 1..256 tasks");
   Require(meta_alpha >= 0, "meta_alpha", "must be >= 0");
   Require(meta_outer_every >= 2, "meta_outer_every",
           "must be >= 2 (every n-th reference is an outer example, the rest inner examples)");
@@ -107,6 +108,7 @@ void TrainConfig::Validate() const {
                                         std::to_string(height) + ")");
   Require(val_every >= 0 && checkpoint_every >= 0 && log_every >= 1, "val_every/...",
           "val_every and checkpoint_every must be >= 0, log_every >= 1");
+  Require(dist_check_every >= 0, "dist_check_every", "must be >= 0 (0: only at checkpoints)");
   Require(val_samples >= 0, "val_samples", "must be >= 0");
   for (double t : abs_thresholds) Require(t > 0, "abs_thresholds", "thresholds must be > 0");
   Require(threads >= 0 && threads <= 1024, "threads", "must be 0..1024");
@@ -139,6 +141,8 @@ const std::vector<TrainConfigField>& TrainConfigFields() {
     f.push_back(Field("meta_alpha", "meta: inner learning rate alpha", &C::meta_alpha));
     f.push_back(Field("meta_outer_every", "meta: every n-th reference of a scene is an outer "
                                           "(validation) example", &C::meta_outer_every));
+    f.push_back(Field("meta_batch", "meta: tasks per meta-iteration and process (outer "
+                                    "gradients averaged)", &C::meta_batch));
     f.push_back(Field("freeze_confidence", "keep tau (the confidence net) fixed (finetune: always)",
                       &C::freeze_confidence));
     f.push_back(Field("freeze_bn", "BatchNorm uses and keeps its running statistics",
@@ -174,6 +178,8 @@ const std::vector<TrainConfigField>& TrainConfigFields() {
                       &C::abs_thresholds));
     f.push_back(Field("checkpoint_every", "steps between checkpoints", &C::checkpoint_every));
     f.push_back(Field("log_every", "steps between log lines", &C::log_every));
+    f.push_back(Field("dist_check_every", "several processes: steps between weight-equality "
+                                          "checks (0: at checkpoints only)", &C::dist_check_every));
     f.push_back(Field("seed", "random seed (weights, sampling)", &C::seed));
     f.push_back(Field("threads", "intra-op threads (0: one per core)", &C::threads));
     f.push_back(Field("device", "cpu | cuda | cuda:N", &C::device));

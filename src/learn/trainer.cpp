@@ -25,6 +25,7 @@
 
 #include "adaptive_mvs/common/atomic_file.h"
 #include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/learn/distributed.h"
 #include "adaptive_mvs/loss/image_losses.h"
 
 namespace adaptive_mvs {
@@ -136,15 +137,21 @@ std::string FormatValidation(const ValidationResult& v) {
 }
 
 Trainer::Trainer(const TrainConfig& config, AdaptiveMvsNet model, TrainingData* train,
-                 TrainingData* val, const std::string& out_dir, const std::string& description)
+                 TrainingData* val, const std::string& out_dir, const std::string& description,
+                 Distributed* dist)
     : config_(config),
       model_(std::move(model)),
       train_(train),
       val_(val),
+      dist_(dist),
       out_dir_(out_dir),
       description_(description),
       rng_(config.seed) {
   config_.Validate();
+  if (dist_) {
+    world_ = dist_->world_size();
+    rank_ = dist_->rank();
+  }
   if (!train_ || train_->size() == 0) throw InputError("training data", "no training samples");
   const bool needs_gt = config_.mode == TrainMode::kSupervised || config_.mode == TrainMode::kMeta;
   if (needs_gt) {  // one sample per scene: a dataset without depth fails here, not mid-run
@@ -217,20 +224,28 @@ size_t Trainer::Uniform(size_t n) {
   return static_cast<size_t>(rng_() % static_cast<uint64_t>(n));
 }
 
-TrainingExample Trainer::Draw(size_t i) {
-  TrainingExample ex = train_->Get(i);
+Trainer::Pick Trainer::PickSample(size_t n) {
+  Pick p;
+  p.index = Uniform(n);
+  p.seed = rng_();
+  return p;
+}
+
+TrainingExample Trainer::Draw(const Pick& pick) {
+  TrainingExample ex = train_->Get(pick.index);
+  std::mt19937_64 rng(pick.seed);
   if (config_.crop_width > 0) {
     const int64_t H = ex.input.images.size(3), W = ex.input.images.size(4);
     const int cw = static_cast<int>(std::min<int64_t>(config_.crop_width, W));
     const int ch = static_cast<int>(std::min<int64_t>(config_.crop_height, H));
-    const int x = 8 * static_cast<int>(Uniform(static_cast<size_t>((W - cw) / 8 + 1)));
-    const int y = 8 * static_cast<int>(Uniform(static_cast<size_t>((H - ch) / 8 + 1)));
+    const int x = 8 * static_cast<int>(rng() % static_cast<uint64_t>((W - cw) / 8 + 1));
+    const int y = 8 * static_cast<int>(rng() % static_cast<uint64_t>((H - ch) / 8 + 1));
     CropExample(&ex, x, y, cw, ch);
   }
   if (config_.range_jitter > 1) {
     const double log_max = std::log(config_.range_jitter);
     // 53 random bits as a double in [0, 1): the same on every standard library.
-    auto unit = [this] { return static_cast<double>(rng_() >> 11) * 0x1.0p-53; };
+    auto unit = [&rng] { return static_cast<double>(rng() >> 11) * 0x1.0p-53; };
     const double near = std::exp(unit() * log_max), far = std::exp(unit() * log_max);
     const bool outer = config_.per_sample_range;
     WidenDepthRange(&ex, near, far, config_.depth_sampling_enum(), outer ? config_.depth_min : 0,
@@ -283,6 +298,33 @@ StepStats Trainer::Step() {
   return s;
 }
 
+bool Trainer::ReduceStep(bool skipped, const std::vector<torch::Tensor>& params,
+                         std::vector<double>* values) {
+  if (!dist_) return !skipped;
+  // One small collective: the skip flag, the statistics and which gradients exist anywhere
+  // (a gradient that exists on one process only counts as zero on the others, as a pass that
+  // did not use a weight adds nothing in one process).
+  std::vector<double> v = {skipped ? 1.0 : 0.0};
+  v.insert(v.end(), values->begin(), values->end());
+  for (const torch::Tensor& p : params) v.push_back(p.grad().defined() ? 1.0 : 0.0);
+  v = dist_->AllReduceSum(v);
+  std::copy(v.begin() + 1, v.begin() + 1 + values->size(), values->begin());
+  if (v[0] > 0) return false;
+  std::vector<torch::Tensor> grads;
+  for (size_t i = 0; i < params.size(); ++i) {
+    if (v[1 + values->size() + i] == 0) continue;
+    torch::Tensor p = params[i];
+    if (!p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);
+    grads.push_back(p.grad());
+  }
+  if (!grads.empty()) {
+    dist_->AllReduceSum(grads);
+    torch::NoGradGuard no_grad;
+    for (torch::Tensor& g : grads) g.div_(static_cast<double>(world_));
+  }
+  return true;
+}
+
 StepStats Trainer::SupervisedOrSelfStep() {
   StepStats s;
   const SelfSupervisedLossConfig loss_config = SelfLossConfigFor(config_);
@@ -297,16 +339,24 @@ StepStats Trainer::SupervisedOrSelfStep() {
     size_t i = 0;
     for (auto& b : model_->buffers(true)) b.copy_(saved_buffers[i++]);
   };
-  double loss_sum = 0;
+  // The whole step's draws (all processes' passes), of which this process runs its own.
+  std::vector<std::vector<Pick>> passes(static_cast<size_t>(world_ * config_.accumulate));
+  for (auto& pass : passes) {
+    for (int b = 0; b < config_.batch_size; ++b) pass.push_back(PickSample(train_->size()));
+  }
+  double loss_sum = 0, sup_sum = 0;
+  bool skipped = false;
   try {
     for (int a = 0; a < config_.accumulate; ++a) {
       std::vector<TrainingExample> batch;
-      for (int b = 0; b < config_.batch_size; ++b) batch.push_back(Draw(Uniform(train_->size())));
+      for (const Pick& pick : passes[static_cast<size_t>(rank_ * config_.accumulate + a)]) {
+        batch.push_back(Draw(pick));
+      }
       const TrainingExample ex = StackExamples(batch);
       torch::Tensor loss;
       if (config_.mode == TrainMode::kSupervised) {
         loss = SupervisedObjective(*model_, ex, nullptr, config_.relative_sup_loss());
-        s.sup = loss.item<double>();
+        sup_sum += loss.item<double>();
       } else {
         s.self = SelfSupervisedObjective(*model_, ex, loss_config);
         loss = s.self.total;
@@ -315,13 +365,20 @@ StepStats Trainer::SupervisedOrSelfStep() {
       (loss / static_cast<double>(config_.accumulate)).backward();
     }
   } catch (const NonFiniteLossError& e) {
+    skipped = true;
+    s.message = e.what();
+  }
+  std::vector<double> sums = {loss_sum, sup_sum};
+  if (!ReduceStep(skipped, trained_params_, &sums)) {
     optimizer_->zero_grad();
     restore_buffers();
     s.skipped = true;
-    s.message = e.what();
+    if (s.message.empty()) s.message = "a non-finite loss on another process";
     return s;
   }
-  s.loss = loss_sum / config_.accumulate;
+  const double passes_done = static_cast<double>(world_ * config_.accumulate);
+  s.loss = sums[0] / passes_done;
+  if (config_.mode == TrainMode::kSupervised) s.sup = sums[1] / passes_done;
   s.grad_norm = torch::nn::utils::clip_grad_norm_(
       trained_params_, config_.grad_clip > 0 ? config_.grad_clip : INFINITY);
   if (!std::isfinite(s.grad_norm)) {
@@ -341,72 +398,118 @@ StepStats Trainer::SupervisedOrSelfStep() {
 StepStats Trainer::MetaStep() {
   StepStats s;
   const SelfSupervisedLossConfig loss_config = SelfLossConfigFor(config_);
-  const auto& [inner, outer] = tasks_[Uniform(tasks_.size())];
-  std::vector<size_t> inner_ids;
-  for (int i = 0; i < config_.meta_k; ++i) inner_ids.push_back(inner[Uniform(inner.size())]);
-  const size_t outer_id = outer[Uniform(outer.size())];
-
-  CopyState(*model_, *fast_, /*buffers_only=*/false);  // theta'_0 = theta
-  ApplyTrainMode(*fast_);
-  std::vector<torch::Tensor> fast_params, tau_params;
-  for (const auto& p : fast_->named_parameters(true)) {
-    if (!p.value().requires_grad()) continue;
-    fast_params.push_back(p.value());
-    if (IsConfidenceParameter(p.key())) tau_params.push_back(p.value());
+  // The whole meta-batch's draws (all processes' tasks), of which this process adapts its own.
+  struct TaskDraw {
+    size_t task = 0;
+    std::vector<Pick> inner;
+    Pick outer;
+  };
+  std::vector<TaskDraw> draws(static_cast<size_t>(world_ * config_.meta_batch));
+  for (TaskDraw& d : draws) {
+    d.task = Uniform(tasks_.size());
+    const auto& [inner, outer] = tasks_[d.task];
+    for (int i = 0; i < config_.meta_k; ++i) d.inner.push_back(PickSample(inner.size()));
+    d.outer = PickSample(outer.size());
+    for (Pick& p : d.inner) p.index = inner[p.index];
+    d.outer.index = outer[d.outer.index];
   }
+
+  // theta's gradients collect the mean of the tasks' outer gradients; its BatchNorm running
+  // statistics those of each adapted copy in turn (restored if the step is skipped).
+  optimizer_->zero_grad();
+  std::vector<torch::Tensor> saved_buffers;
+  for (const auto& b : model_->buffers(true)) saved_buffers.push_back(b.detach().clone());
+  auto restore_buffers = [&] {
+    torch::NoGradGuard no_grad;
+    size_t i = 0;
+    for (auto& b : model_->buffers(true)) b.copy_(saved_buffers[i++]);
+  };
+  const double task_weight = 1.0 / config_.meta_batch;
+  double sup_sum = 0;
+  bool skipped = false;
   try {
-    for (size_t id : inner_ids) {  // theta'_i = theta'_{i-1} - alpha grad L_self(theta'_{i-1})
+    for (int t = 0; t < config_.meta_batch; ++t) {
+      const TaskDraw& d = draws[static_cast<size_t>(rank_ * config_.meta_batch + t)];
+      CopyState(*model_, *fast_, /*buffers_only=*/false);  // theta'_0 = theta
+      ApplyTrainMode(*fast_);
+      std::vector<torch::Tensor> fast_params, tau_params;
+      for (const auto& p : fast_->named_parameters(true)) {
+        if (!p.value().requires_grad()) continue;
+        fast_params.push_back(p.value());
+        if (IsConfidenceParameter(p.key())) tau_params.push_back(p.value());
+      }
+      for (const Pick& pick : d.inner) {  // theta'_i = theta'_{i-1} - alpha grad L_self
+        fast_->zero_grad();
+        s.self = SelfSupervisedObjective(*fast_, Draw(pick), loss_config);
+        s.self.total.backward();
+        if (config_.grad_clip > 0) {
+          torch::nn::utils::clip_grad_norm_(fast_params, config_.grad_clip);
+        }
+        torch::NoGradGuard no_grad;
+        for (auto& p : fast_params) {
+          if (p.grad().defined()) p.sub_(p.grad(), config_.meta_alpha);
+        }
+      }
       fast_->zero_grad();
-      s.self = SelfSupervisedObjective(*fast_, Draw(id), loss_config);
-      s.self.total.backward();
-      if (config_.grad_clip > 0) torch::nn::utils::clip_grad_norm_(fast_params, config_.grad_clip);
-      torch::NoGradGuard no_grad;
-      for (auto& p : fast_params) {
-        if (p.grad().defined()) p.sub_(p.grad(), config_.meta_alpha);
+      const TrainingExample ex = Draw(d.outer);
+      if (!ex.depth_gt.defined()) {
+        throw InputError(ex.name, "meta-learning's outer example needs ground-truth depth");
       }
-    }
-    fast_->zero_grad();
-    const TrainingExample ex = Draw(outer_id);
-    if (!ex.depth_gt.defined()) {
-      throw InputError(ex.name, "meta-learning's outer example needs ground-truth depth");
-    }
-    if (tau_params.empty()) {
-      const torch::Tensor sup =
-          SupervisedObjective(*fast_, ex, nullptr, config_.relative_sup_loss());
-      s.sup = sup.item<double>();
-      sup.backward();
-    } else {
-      MvsOutput out;
-      const LossTerms self = SelfSupervisedObjective(*fast_, ex, loss_config, &out);
-      const torch::Tensor sup = SupervisedLoss(out, ex, config_.relative_sup_loss());
-      if (!torch::isfinite(sup).item<bool>()) throw NonFiniteLossError(ex.name + ": L_sup non-finite");
-      s.sup = sup.item<double>();
-      // Depth weights from L_sup (tau gets none from it), tau from L_self.
-      const auto tau_grads = torch::autograd::grad({self.total}, tau_params,
-                                                   /*grad_outputs=*/{}, /*retain_graph=*/true);
-      sup.backward();
-      for (size_t i = 0; i < tau_params.size(); ++i) {
-        tau_params[i].mutable_grad() = tau_grads[i].detach().clone();
+      if (tau_params.empty()) {
+        const torch::Tensor sup =
+            SupervisedObjective(*fast_, ex, nullptr, config_.relative_sup_loss());
+        sup_sum += sup.item<double>();
+        sup.backward();
+      } else {
+        MvsOutput out;
+        const LossTerms self = SelfSupervisedObjective(*fast_, ex, loss_config, &out);
+        const torch::Tensor sup = SupervisedLoss(out, ex, config_.relative_sup_loss());
+        if (!torch::isfinite(sup).item<bool>()) {
+          throw NonFiniteLossError(ex.name + ": L_sup non-finite");
+        }
+        sup_sum += sup.item<double>();
+        // Depth weights from L_sup (tau gets none from it), tau from L_self.
+        const auto tau_grads = torch::autograd::grad({self.total}, tau_params,
+                                                     /*grad_outputs=*/{}, /*retain_graph=*/true);
+        sup.backward();
+        for (size_t i = 0; i < tau_params.size(); ++i) {
+          tau_params[i].mutable_grad() = tau_grads[i].detach().clone();
+        }
       }
+      // The first-order meta-gradient of this task, taken at theta'_k, into theta's.
+      {
+        torch::NoGradGuard no_grad;
+        std::map<std::string, torch::Tensor> fast_by_name;
+        for (const auto& p : fast_->named_parameters(true)) fast_by_name[p.key()] = p.value();
+        for (const auto& p : model_->named_parameters(true)) {
+          if (!p.value().requires_grad()) continue;
+          const torch::Tensor& g = fast_by_name.at(p.key()).grad();
+          if (!g.defined()) continue;
+          torch::Tensor& mine = p.value().mutable_grad();
+          if (mine.defined()) {
+            mine.add_(g, task_weight);
+          } else {
+            mine = config_.meta_batch == 1 ? g.detach().clone() : g.detach() * task_weight;
+          }
+        }
+      }
+      CopyState(*fast_, *model_, /*buffers_only=*/true);  // BN running statistics
     }
   } catch (const NonFiniteLossError& e) {
-    fast_->zero_grad();
-    s.skipped = true;
+    skipped = true;
     s.message = e.what();
+  }
+  fast_->zero_grad();
+  std::vector<double> sums = {sup_sum};
+  if (!ReduceStep(skipped, trained_params_, &sums)) {
+    optimizer_->zero_grad();
+    restore_buffers();
+    s.skipped = true;
+    if (s.message.empty()) s.message = "a non-finite loss on another process";
     return s;
   }
+  s.sup = sums[0] / static_cast<double>(world_ * config_.meta_batch);
   s.loss = s.sup;
-  // The first-order meta-gradient, taken at theta'_k, applied to theta.
-  optimizer_->zero_grad();
-  {
-    std::map<std::string, torch::Tensor> fast_by_name;
-    for (const auto& p : fast_->named_parameters(true)) fast_by_name[p.key()] = p.value();
-    for (const auto& p : model_->named_parameters(true)) {
-      if (!p.value().requires_grad()) continue;
-      const torch::Tensor& g = fast_by_name.at(p.key()).grad();
-      if (g.defined()) p.value().mutable_grad() = g.detach().clone();
-    }
-  }
   // The depth weights' gradient comes from L_sup, tau's from L_self: two losses of different
   // scale, so each group is clipped on its own (one joint norm would let the larger one decide
   // how much the other may move).
@@ -424,6 +527,7 @@ StepStats Trainer::MetaStep() {
   }
   if (!std::isfinite(s.grad_norm)) {
     optimizer_->zero_grad();
+    restore_buffers();
     s.skipped = true;
     s.message = "non-finite meta-gradient norm";
     return s;
@@ -431,7 +535,6 @@ StepStats Trainer::MetaStep() {
   s.lr = LearningRate(step_);
   SetLearningRate(s.lr);
   optimizer_->step();
-  CopyState(*fast_, *model_, /*buffers_only=*/true);  // BN running statistics
   ++step_;
   return s;
 }
@@ -449,7 +552,7 @@ ValidationResult Trainer::Validate() {
       config_.val_samples > 0 ? std::min(n, static_cast<size_t>(config_.val_samples)) : n;
   double sup = 0, self = 0;
   int64_t sup_count = 0, self_count = 0;
-  for (size_t k = 0; k < count; ++k) {
+  for (size_t k = static_cast<size_t>(rank_); k < count; k += static_cast<size_t>(world_)) {
     TrainingExample ex = val_->Get(k * n / count);
     if (config_.range_jitter > 1) {  // the median widening of the training draws
       const double f = std::sqrt(config_.range_jitter);
@@ -480,6 +583,25 @@ ValidationResult Trainer::Validate() {
       }
     }
   }
+  if (dist_) {  // each process validated its share: the sums of all
+    const size_t depth_sums = acc.Sums().size();
+    std::vector<double> sums = acc.Sums();
+    const std::vector<double> coarse_sums = coarse.Sums();
+    sums.insert(sums.end(), coarse_sums.begin(), coarse_sums.end());
+    sums.insert(sums.end(), {sup, static_cast<double>(sup_count), self,
+                             static_cast<double>(self_count)});
+    sums = dist_->AllReduceSum(sums);
+    acc = DepthErrorAccumulator(config_.abs_thresholds);
+    coarse = DepthErrorAccumulator();
+    acc.AddSums(std::vector<double>(sums.begin(), sums.begin() + depth_sums));
+    coarse.AddSums(std::vector<double>(sums.begin() + depth_sums,
+                                       sums.begin() + depth_sums + coarse_sums.size()));
+    const double* tail = sums.data() + depth_sums + coarse_sums.size();
+    sup = tail[0];
+    sup_count = static_cast<int64_t>(std::llround(tail[1]));
+    self = tail[2];
+    self_count = static_cast<int64_t>(std::llround(tail[3]));
+  }
   v.samples = static_cast<int64_t>(count);
   v.sup = sup_count ? sup / sup_count : NAN;
   v.self = self_count ? self / self_count : NAN;
@@ -495,7 +617,61 @@ ValidationResult Trainer::Validate() {
   return v;
 }
 
+bool Trainer::is_root() const { return rank_ == 0; }
+
+void Trainer::BroadcastFromRoot() {
+  if (!dist_) return;
+  std::vector<torch::Tensor> all;
+  for (const auto& p : model_->parameters(true)) all.push_back(p);
+  for (const auto& b : model_->buffers(true)) all.push_back(b);
+  dist_->Broadcast(all, 0);
+}
+
+void Trainer::AverageBuffers() {
+  if (!dist_) return;
+  std::vector<torch::Tensor> floating;
+  for (const auto& b : model_->buffers(true)) {
+    if (b.is_floating_point()) floating.push_back(b);
+  }
+  dist_->AllReduceSum(floating);
+  torch::NoGradGuard no_grad;
+  for (auto& b : floating) b.div_(static_cast<double>(world_));
+}
+
+void Trainer::CheckInSync() {
+  if (!dist_) return;
+  // Per tensor its sum and its sum of squares (double), their maximum and minimum over the
+  // processes. The processes apply the same averaged gradient and should hold the same bits;
+  // the tolerance leaves room for optimisers whose reductions run on other thread counts.
+  std::vector<std::string> names;
+  std::vector<double> sums;
+  for (const auto& p : model_->named_parameters(true)) {
+    const torch::Tensor d = p.value().detach().to(torch::kDouble);
+    names.push_back(p.key());
+    sums.push_back(d.sum().item<double>());
+    sums.push_back(d.square().sum().item<double>());
+  }
+  std::vector<double> both = sums;
+  for (double v : sums) both.push_back(-v);
+  const std::vector<double> extremes = dist_->AllReduceMax(both);
+  for (size_t i = 0; i < sums.size(); ++i) {
+    const double hi = extremes[i], lo = -extremes[sums.size() + i];
+    const bool finite = std::isfinite(hi) && std::isfinite(lo);
+    if (!finite || hi - lo > 1e-6 * std::max({1.0, std::abs(hi), std::abs(lo)})) {
+      throw DistributedError(
+          "rank " + std::to_string(rank_) + " of " + std::to_string(world_) +
+          ": the processes' weights differ after step " + std::to_string(step_) + " (" +
+          names[i / 2] + ": " + (i % 2 ? "sum of squares" : "sum") + " from " + Num(lo) +
+          " to " + Num(hi) + " across them). Every process must run the same amvs, config and "
+          "data; restart all of them from the last checkpoint with --resume");
+    }
+  }
+  // Equal within the tolerance: rank 0's bits for all, so that rounding cannot accumulate.
+  BroadcastFromRoot();
+}
+
 void Trainer::SaveModel(const std::string& path) {
+  if (!is_root()) return;
   CheckpointInfo info;
   info.config = model_->config();
   info.step = step_;
@@ -511,6 +687,7 @@ double Trainer::ElapsedSeconds() const {
 }
 
 void Trainer::SaveState() {
+  if (!is_root()) return;
   torch::serialize::OutputArchive archive, weights, optimizer;
   for (const auto& [name, t] : NamedTensors(*model_)) {
     weights.write(ArchiveKey(name), t.detach().to(torch::kCPU).contiguous(), /*is_buffer=*/true);
@@ -561,9 +738,11 @@ void Trainer::Resume() {
     archive.read("optimizer", optimizer);
     optimizer_->load(optimizer);
     step_ = step.toInt();
-    TrimLogAfter((fs::path(out_dir_) / "train.csv").string(), step_);
-    // The run validates again at the step it resumes from.
-    TrimLogAfter((fs::path(out_dir_) / "val.csv").string(), step_ - 1);
+    if (is_root()) {
+      TrimLogAfter((fs::path(out_dir_) / "train.csv").string(), step_);
+      // The run validates again at the step it resumes from.
+      TrimLogAfter((fs::path(out_dir_) / "val.csv").string(), step_ - 1);
+    }
     std::istringstream r(rng.toStringRef());
     r >> rng_;
     best_abs_rel_ = best.toDouble();
@@ -581,12 +760,21 @@ void Trainer::Resume() {
 }
 
 void Trainer::AppendTrainLog(const StepStats& s) const {
+  if (!is_root()) return;
   const std::string path = (fs::path(out_dir_) / "train.csv").string();
   const bool fresh = !fs::exists(path);
+  if (log_comm_column_ < 0) {  // a log begun before the column existed keeps its columns
+    std::string header;
+    if (!fresh) {
+      std::ifstream in(path);
+      std::getline(in, header);
+    }
+    log_comm_column_ = fresh || header.find(",comm_seconds") != std::string::npos;
+  }
   std::ofstream f(path, std::ios::app);
   if (fresh) {
     f << "step,loss,sup,self,photo,ssim,smooth,mask,confidence,valid,grad_norm,lr,seconds,"
-         "skipped\n";
+         "skipped,comm_seconds\n";
   }
   const bool has_self = s.self.total.defined();
   f << step_ << "," << Num(s.loss) << "," << Num(s.sup) << ","
@@ -595,10 +783,13 @@ void Trainer::AppendTrainLog(const StepStats& s) const {
     << "," << (has_self ? Num(s.self.smoothness) : "") << ","
     << (has_self ? Num(s.self.mask) : "") << "," << (has_self ? Num(s.self.mean_confidence) : "")
     << "," << (has_self ? Num(s.self.valid_fraction) : "") << "," << Num(s.grad_norm) << ","
-    << Num(s.lr) << "," << Num(s.seconds) << "," << (s.skipped ? 1 : 0) << "\n";
+    << Num(s.lr) << "," << Num(s.seconds) << "," << (s.skipped ? 1 : 0);
+  if (log_comm_column_) f << "," << Num(s.comm_seconds);
+  f << "\n";
 }
 
 void Trainer::AppendValLog(const ValidationResult& v) const {
+  if (!is_root()) return;
   const std::string path = (fs::path(out_dir_) / "val.csv").string();
   const bool fresh = !fs::exists(path);
   std::ofstream f(path, std::ios::app);
@@ -615,7 +806,9 @@ void Trainer::AppendValLog(const ValidationResult& v) const {
 
 void Trainer::WriteSummary(const ValidationResult& first, const ValidationResult& last,
                            double seconds) const {
+  if (!is_root()) return;
   nlohmann::json j;
+  j["processes"] = world_;
   j["mode"] = TrainModeName(config_.mode);
   j["steps"] = step_;
   j["iterations"] = config_.iterations;
@@ -632,18 +825,50 @@ void Trainer::WriteSummary(const ValidationResult& first, const ValidationResult
 }
 
 ValidationResult Trainer::Run(const std::atomic<bool>* stop) {
-  WriteFileAtomically((fs::path(out_dir_) / "config.yaml").string(), [&](std::ostream& o) {
-    o << "# amvs train: effective configuration (load it with --config)\n"
-      << TrainConfigToYaml(config_);
-  }, false);
+  if (is_root()) {
+    WriteFileAtomically((fs::path(out_dir_) / "config.yaml").string(), [&](std::ostream& o) {
+      o << "# amvs train: effective configuration (load it with --config)\n"
+        << TrainConfigToYaml(config_);
+    }, false);
+  }
+  if (dist_) {
+    // Every process must run the same step on the same data: compare what they start from.
+    const std::vector<double> mine = {static_cast<double>(step_),
+                                      static_cast<double>(train_->size()),
+                                      static_cast<double>(val_ ? val_->size() : 0),
+                                      static_cast<double>(tasks_.size()),
+                                      static_cast<double>(config_.seed)};
+    std::vector<double> both = mine;
+    for (double v : mine) both.push_back(-v);
+    const std::vector<double> extremes = dist_->AllReduceMax(both);
+    const char* what[] = {"resumed at different steps (each reads train_state.pt from its --out: "
+                          "it must be the same folder, shared)",
+                          "see different training data (every process needs the same --train)",
+                          "see different validation data (every process needs the same --val)",
+                          "see different meta-learning tasks (every process needs the same "
+                          "--train)",
+                          "have different seeds (every process needs the same --seed)"};
+    for (size_t i = 0; i < mine.size(); ++i) {
+      if (extremes[i] != -extremes[mine.size() + i]) {
+        throw DistributedError("rank " + std::to_string(rank_) + " of " +
+                               std::to_string(world_) + ": the processes " + what[i] +
+                               " (" + Num(-extremes[mine.size() + i]) + " to " +
+                               Num(extremes[i]) + ")");
+      }
+    }
+    BroadcastFromRoot();
+  }
   const auto start = std::chrono::steady_clock::now();
   segment_start_ = start;
   const int64_t start_step = step_;
-  const std::string tag = "[" + TrainModeName(config_.mode) + "] ";
+  const std::string tag =
+      "[" + TrainModeName(config_.mode) +
+      (dist_ ? " rank " + std::to_string(rank_) + "/" + std::to_string(world_) : "") + "] ";
   auto validate = [&]() {
     const auto t0 = std::chrono::steady_clock::now();
+    AverageBuffers();
     ValidationResult v = Validate();
-    if (v.samples == 0) return v;
+    if (v.samples == 0 || !is_root()) return v;
     AppendValLog(v);
     const bool best = std::isfinite(v.abs_rel) && v.abs_rel < best_abs_rel_;
     if (best) {
@@ -662,19 +887,37 @@ ValidationResult Trainer::Run(const std::atomic<bool>* stop) {
   double step_seconds = 0;
   int64_t timed_steps = 0;
   bool interrupted = false;
+  auto checkpoint = [&] {
+    AverageBuffers();
+    CheckInSync();
+    SaveState();
+  };
   while (step_ < config_.iterations) {
-    if (stop && stop->load()) {
+    const bool stop_here = stop && stop->load();
+    // A stop (Ctrl-C, SIGTERM) on any process stops all of them at this step.
+    if (dist_ ? dist_->Any(stop_here) : stop_here) {
       interrupted = true;
       break;
     }
     StepStats s;
     try {
+      if (dist_) dist_->TakeCommunicationSeconds();
       s = Step();
+      if (dist_) s.comm_seconds = dist_->TakeCommunicationSeconds();
+      if (dist_ && config_.dist_check_every > 0 && step_ % config_.dist_check_every == 0 &&
+          !s.skipped) {
+        CheckInSync();
+      }
     } catch (...) {
       // Whatever stopped the run (a corrupt sample found late, divergence, out of memory): keep
       // the weights of the last completed step, then report.
-      std::cerr << tag << "stopped by an error at step " << step_ << "; saving the state of the "
-                << "last completed step to " << out_dir_ << "/train_state.pt\n";
+      if (is_root()) {
+        std::cerr << tag << "stopped by an error at step " << step_ << "; saving the state of "
+                  << "the last completed step to " << out_dir_ << "/train_state.pt\n";
+      } else {
+        std::cerr << tag << "stopped by an error at step " << step_
+                  << " (rank 0 writes the checkpoints)\n";
+      }
       try {
         SaveState();
       } catch (const std::exception& e) {
@@ -685,11 +928,11 @@ ValidationResult Trainer::Run(const std::atomic<bool>* stop) {
     step_seconds += s.seconds;
     ++timed_steps;
     if (s.skipped) {
-      std::cerr << tag << "step " << step_ + 1 << " skipped: " << s.message << "\n";
+      if (is_root()) std::cerr << tag << "step " << step_ + 1 << " skipped: " << s.message << "\n";
       continue;  // not logged as a step: the step number did not advance
     }
     AppendTrainLog(s);
-    if (step_ % config_.log_every == 0 || step_ == config_.iterations) {
+    if (is_root() && (step_ % config_.log_every == 0 || step_ == config_.iterations)) {
       const double per_step = step_seconds / std::max<int64_t>(1, timed_steps);
       std::ostringstream line;
       line << std::setprecision(4) << tag << step_ << "/" << config_.iterations << " ("
@@ -706,14 +949,16 @@ ValidationResult Trainer::Run(const std::atomic<bool>* stop) {
     if (config_.val_every > 0 && step_ % config_.val_every == 0 && step_ < config_.iterations) {
       last = validate();
     }
-    if (config_.checkpoint_every > 0 && step_ % config_.checkpoint_every == 0) SaveState();
+    if (config_.checkpoint_every > 0 && step_ % config_.checkpoint_every == 0) checkpoint();
   }
   if (!interrupted && (last.step != step_ || last.samples == 0)) last = validate();
-  SaveState();
+  checkpoint();
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   WriteSummary(first, last, ElapsedSeconds());
-  if (interrupted) {
+  if (!is_root()) {
+    std::cerr << tag << (interrupted ? "interrupted" : "done") << " at step " << step_ << "\n";
+  } else if (interrupted) {
     std::cerr << tag << "interrupted at step " << step_ << ": state saved to " << out_dir_
               << "/train_state.pt (continue with --resume)\n";
   } else {

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/learn/distributed.h"
 #include "adaptive_mvs/learn/trainer.h"
 #include "adaptive_mvs/model/checkpoint.h"
 #include "commands.h"
@@ -34,6 +35,10 @@ struct TrainArgs {
   bool resume = false;
   bool print_config = false;
   std::map<std::string, std::string> overrides;  // field name -> text from the command line
+  // Several processes: flags given here win over the environment (RANK, WORLD_SIZE, ...).
+  int dist_rank = -1, dist_world_size = -1, dist_port = -1;
+  std::string dist_addr;
+  double dist_timeout = 300;
 };
 
 std::string FlagName(const std::string& field) {
@@ -55,6 +60,14 @@ Outputs in --out: config.yaml, train.csv (per step), val.csv (per validation), m
 model_best.pt (lowest validation AbsRel), train_state.pt (weights + optimiser + step + RNG, for
 --resume), summary.json. Ctrl-C writes train_state.pt and model_last.pt, then stops; a second
 Ctrl-C stops at once. Plot with: /usr/bin/python3 scripts/plot_training.py RUN_DIR
+
+Several processes (data-parallel; docs/TRAINING.md): each process is started with the same
+command line and RANK, WORLD_SIZE, MASTER_ADDR, MASTER_PORT in its environment (as torchrun sets
+them; under srun SLURM_PROCID and SLURM_NTASKS stand for RANK and WORLD_SIZE) or the --dist-*
+flags. Each takes its share of every step (sup/self/finetune: --accumulate passes, meta:
+--meta-batch tasks) and the gradients are averaged: N processes train as one with N times the
+accumulate (meta_batch). Rank 0 writes the files; --out must be one folder that all can read
+(for --resume). scripts/train_distributed.sh starts N local processes.
 
 Examples:
   amvs render --domain all --scenes 4 --views 16 --width 320 --height 256 --out data/syn
@@ -96,10 +109,32 @@ void Run(TrainArgs& a) {
     throw InputError("--init", "fine-tuning starts from trained weights: give --init "
                                "CHECKPOINT (e.g. models/adaptive_mvs_meta.pt)");
   }
+  DistributedOptions dist_options;
+  try {
+    dist_options = DistributedOptionsFromEnvironment();
+    if (a.dist_world_size >= 0) dist_options.world_size = a.dist_world_size;
+    if (a.dist_rank >= 0) dist_options.rank = a.dist_rank;
+    if (!a.dist_addr.empty()) dist_options.master_addr = a.dist_addr;
+    if (a.dist_port >= 0) dist_options.master_port = a.dist_port;
+    dist_options.timeout_seconds = a.dist_timeout;
+    dist_options.Validate();
+  } catch (const std::invalid_argument& e) {
+    throw InputError("distributed training", std::string(e.what()) +
+                                                 " (set by RANK, WORLD_SIZE, MASTER_ADDR, "
+                                                 "MASTER_PORT or the --dist-* flags)");
+  }
   RuntimeOptions runtime;
   runtime.device = config.device;
   runtime.threads = config.threads;
   const torch::Device device = ApplyRuntimeOptions(runtime);
+  std::unique_ptr<Distributed> dist;
+  if (dist_options.enabled()) {
+    std::cerr << "train: process " << dist_options.rank << " of " << dist_options.world_size
+              << ", joining the rendezvous at " << dist_options.master_addr << ":"
+              << dist_options.master_port << "\n";
+    dist = Distributed::Connect(dist_options);
+  }
+  const bool root = !dist || dist->is_root();
 
   // Fine-tuning or continuing from weights keeps their depth hypotheses and input size unless
   // these are set (in --config or as flags): the network was trained with them.
@@ -162,17 +197,39 @@ void Run(TrainArgs& a) {
   model->to(device);
 
   std::cerr << "train: mode " << TrainModeName(config.mode) << ", device " << device << ", "
-            << at::get_num_threads() << " thread(s), lr " << config.effective_lr() << "\n";
+            << at::get_num_threads() << " thread(s), lr " << config.effective_lr();
+  if (dist) {
+    std::cerr << ", process " << dist->rank() << " of " << dist->world_size() << " (step = "
+              << dist->world_size() << " x "
+              << (config.mode == TrainMode::kMeta ? "meta_batch " + std::to_string(config.meta_batch)
+                                                  : "accumulate " + std::to_string(config.accumulate))
+              << ")";
+  }
+  std::cerr << "\n";
   TrainingData train(a.train, config, device);
-  std::cerr << "training data:\n" << train.Describe() << "\n";
+  if (root) std::cerr << "training data:\n" << train.Describe() << "\n";
   std::unique_ptr<TrainingData> val;
   if (!a.val.empty()) {
     val = std::make_unique<TrainingData>(a.val, config, device);
-    std::cerr << "validation data:\n" << val->Describe() << "\n";
+    if (root) std::cerr << "validation data:\n" << val->Describe() << "\n";
   }
-  Trainer trainer(config, model, &train, val.get(), a.out, description);
+  Trainer trainer(config, model, &train, val.get(), a.out, description, dist.get());
   if (a.resume) {
-    trainer.Resume();
+    bool failed = false;
+    std::string why;
+    try {
+      trainer.Resume();
+    } catch (const std::exception& e) {
+      if (!dist) throw;
+      failed = true;
+      why = e.what();
+    }
+    // Every process resumes, or none: one that cannot must not leave the others waiting.
+    if (dist && dist->Any(failed)) {
+      if (failed) throw InputError("--resume", why);
+      throw InputError("--resume", "another process could not resume (see its output); every "
+                                   "process reads train_state.pt from the same --out");
+    }
     std::cerr << "resumed at step " << trainer.step() << "\n";
   }
   g_stop.store(false);
@@ -181,13 +238,19 @@ void Run(TrainArgs& a) {
   const ValidationResult last = trainer.Run(&g_stop);
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
+  // Stopped before the end: by Ctrl-C or SIGTERM here or, with several processes, on another.
+  const bool stopped = trainer.step() < config.iterations;
+  if (!root) {
+    if (stopped) std::exit(130);
+    return;
+  }
   std::cout << "amvs train summary\n"
             << "  mode: " << TrainModeName(config.mode) << ", steps done: " << trainer.step()
             << " of " << config.iterations << "\n";
   if (last.samples > 0) std::cout << "  last validation: " << FormatValidation(last) << "\n";
   std::cout << "  outputs: " << a.out << "/{model_last.pt, model_best.pt, train.csv, val.csv, "
             << "summary.json}\n";
-  if (g_stop.load()) {
+  if (stopped) {
     std::cout.flush();
     std::exit(130);  // the shell's code for "stopped by Ctrl-C"; everything is saved
   }
@@ -208,6 +271,17 @@ CommandRegistration registration(40, [](CLI::App& parent) {
   cmd->add_option("--description", args->description, "Free text stored in the checkpoints");
   cmd->add_flag("--resume", args->resume, "Continue the run in --out from its train_state.pt");
   cmd->add_flag("--print-config", args->print_config, "Print the effective config and exit");
+  cmd->add_option("--dist-rank", args->dist_rank,
+                  "Several processes: this one's rank, 0..N-1 (default: $RANK or $SLURM_PROCID)");
+  cmd->add_option("--dist-world-size", args->dist_world_size,
+                  "Several processes: how many (default: $WORLD_SIZE or $SLURM_NTASKS, else 1)");
+  cmd->add_option("--dist-addr", args->dist_addr,
+                  "Several processes: rank 0's host (default: $MASTER_ADDR or 127.0.0.1)");
+  cmd->add_option("--dist-port", args->dist_port,
+                  "Several processes: rank 0's rendezvous port (default: $MASTER_PORT or 29500)");
+  cmd->add_option("--dist-timeout", args->dist_timeout,
+                  "Several processes: seconds to wait for the others before failing")
+      ->capture_default_str();
   for (const auto& field : TrainConfigFields()) {
     cmd->add_option_function<std::string>(
         FlagName(field.name),

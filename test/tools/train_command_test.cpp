@@ -102,7 +102,7 @@ TEST_F(TrainCommandTest, InterruptSavesStateAndResumeFinishes) {
   // What a kill after the checkpoint leaves in the logs: a step past it, and a cut-off row.
   {
     std::ofstream(out / "train.csv", std::ios::app)
-        << stopped_at + 1 << ",0.5,0.5,,,,,,,,1,0.001,0.1,0\n" << stopped_at + 2 << ",0.4";
+        << stopped_at + 1 << ",0.5,0.5,,,,,,,,1,0.001,0.1,0,0\n" << stopped_at + 2 << ",0.4";
   }
   ASSERT_EQ(Run(Args("sup", static_cast<int>(stopped_at) + 2, out.string()) + " --resume"), 0)
       << Log();

@@ -49,6 +49,10 @@ class DepthErrorAccumulator {
   // Fraction with |d - g| < abs_thresholds[i].
   double within(size_t i) const;
   const std::vector<double>& thresholds() const { return thresholds_; }
+  // The running sums (count first), and adding another accumulator's: accumulators filled
+  // apart (one per process) combine into the one that saw all the pixels.
+  std::vector<double> Sums() const;
+  void AddSums(const std::vector<double>& sums);
 
  private:
   std::vector<double> thresholds_;

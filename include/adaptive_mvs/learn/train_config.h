@@ -41,6 +41,10 @@ struct TrainConfig {
   // Every n-th reference of a scene is kept for the outer (validation) example of its tasks;
   // the others feed the inner loop.
   int meta_outer_every = 4;
+  // Tasks per meta-iteration (per process): their outer gradients are averaged. With N
+  // processes (docs/TRAINING.md) each takes its own meta_batch tasks: the meta-batch is
+  // N * meta_batch.
+  int meta_batch = 1;
 
   // Fine-tuning.
   bool freeze_confidence = false;  // keep tau fixed in sup/self/meta too (finetune always does)
@@ -96,6 +100,9 @@ struct TrainConfig {
   std::vector<double> abs_thresholds = {0.05, 0.1};  // "within X" metrics (data units)
   int64_t checkpoint_every = 200;
   int64_t log_every = 10;
+  // Several processes: steps between the check that every process holds the same weights
+  // (a per-tensor checksum compared across them; the run stops with an error if they drifted).
+  int64_t dist_check_every = 50;
   uint64_t seed = 1;
   int threads = 0;  // intra-op threads; 0 = hardware concurrency
   std::string device = "cpu";

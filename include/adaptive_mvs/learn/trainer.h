@@ -17,6 +17,19 @@
 // running averages the copy accumulates over the inner and outer passes are carried back to theta
 // after each meta-iteration; they are what inference (eval mode) uses.
 //
+// Several processes (learn/distributed.h, docs/TRAINING.md): every process draws the whole
+// step from the same generator (seeded alike) and runs its own share of it: in sup, self and
+// finetune the passes rank*accumulate .. (rank+1)*accumulate-1 of world*accumulate, in meta its
+// meta_batch tasks of world*meta_batch. The gradients (meta: the outer first-order ones) are
+// averaged over the processes before the optimiser step, so N processes take the step that one
+// process takes with accumulate (meta_batch) N times larger, to float rounding. Every draw has
+// its own seed for its crop and range jitter, so a process need not load the samples it skips.
+// The weights start as rank 0's and are compared every dist_check_every steps. BatchNorm
+// normalises with each forward pass's own statistics, as in one process with accumulation
+// (not synchronised: that would change the arithmetic and cost a collective per layer); the
+// running averages that inference uses are averaged over the processes before every validation
+// and checkpoint. Validation is shared out and summed. Rank 0 alone writes files.
+//
 // Determinism: given the seed, sampling, initialisation and (on CPU with a fixed thread count)
 // the arithmetic repeat exactly; a run resumed from its train_state.pt continues bit-exact.
 #pragma once
@@ -38,6 +51,10 @@ class Optimizer;
 }
 
 namespace adaptive_mvs {
+class Distributed;
+}
+
+namespace adaptive_mvs {
 
 struct StepStats {
   double loss = 0;        // the objective the step minimised (meta: outer L_sup)
@@ -46,6 +63,7 @@ struct StepStats {
   double grad_norm = 0;   // before clipping
   double lr = 0;
   double seconds = 0;
+  double comm_seconds = 0;  // of `seconds`: in collectives with the other processes
   bool skipped = false;   // non-finite loss: no update was applied
   std::string message;    // why it was skipped
 };
@@ -67,23 +85,35 @@ class Trainer {
  public:
   // `model` is trained in place. `val` may be null (no validation). Output files go to out_dir
   // (created): config.yaml, train.csv, val.csv, model_last.pt, model_best.pt, train_state.pt,
-  // summary.json. Not thread-safe: one thread drives a trainer.
+  // summary.json. Not thread-safe: one thread drives a trainer. `dist` (may be null: one
+  // process) joins this trainer to the others of a multi-process run; it outlives the trainer,
+  // and every process builds its trainer with the same config and data.
   Trainer(const TrainConfig& config, AdaptiveMvsNet model, TrainingData* train,
-          TrainingData* val, const std::string& out_dir, const std::string& description);
+          TrainingData* val, const std::string& out_dir, const std::string& description,
+          Distributed* dist = nullptr);
   ~Trainer();
 
   // Loads out_dir/train_state.pt (weights, optimiser, step, RNG, best metric). Throws InputError
   // if it is missing or was written with another mode or model size.
   void Resume();
   // Runs until config.iterations steps are done or *stop becomes true (then a checkpoint is
-  // written). Prints progress to stderr. Returns the last validation.
+  // written). Prints progress to stderr. Returns the last validation. Several processes: each
+  // calls Run; a stop on any of them stops all at the same step.
   ValidationResult Run(const std::atomic<bool>* stop = nullptr);
 
   // One optimiser step of the configured mode.
   StepStats Step();
   ValidationResult Validate();
+  // Write files: on rank 0 only (no-ops on the others).
   void SaveState();
   void SaveModel(const std::string& path);
+  // Several processes (collectives; no-ops in one process): rank 0's weights and buffers to
+  // all; the BatchNorm running averages averaged over all; the weights compared across the
+  // processes (throws DistributedError naming the first tensor that differs).
+  void BroadcastFromRoot();
+  void AverageBuffers();
+  void CheckInSync();
+  bool is_root() const;
 
   int64_t step() const { return step_; }
   AdaptiveMvsNet& model() { return model_; }
@@ -97,8 +127,20 @@ class Trainer {
   void SetLearningRate(double lr);
   void ApplyTrainMode(AdaptiveMvsNetImpl& model) const;
   size_t Uniform(size_t n);
-  // Training example i, its depth range widened at random when range_jitter > 1.
-  TrainingExample Draw(size_t i);
+  // One draw of the global step: a sample and the seed of its crop and range jitter.
+  struct Pick {
+    size_t index = 0;
+    uint64_t seed = 0;
+  };
+  Pick PickSample(size_t n);
+  // Training example pick.index, cropped and its depth range widened at random (from
+  // pick.seed) when crop_width > 0 or range_jitter > 1.
+  TrainingExample Draw(const Pick& pick);
+  // After this process's share of a step: agrees with the others whether it is skipped (a
+  // non-finite loss on any of them) and averages the gradients of `params`. `values` are
+  // summed over the processes. Returns false if the step is skipped.
+  bool ReduceStep(bool skipped, const std::vector<torch::Tensor>& params,
+                  std::vector<double>* values);
   void AppendTrainLog(const StepStats& s) const;
   void AppendValLog(const ValidationResult& v) const;
   void WriteSummary(const ValidationResult& first, const ValidationResult& last,
@@ -109,6 +151,10 @@ class Trainer {
   AdaptiveMvsNet fast_{nullptr};  // meta: the adapted copy theta'
   TrainingData* train_;
   TrainingData* val_;
+  Distributed* dist_ = nullptr;
+  int world_ = 1, rank_ = 0;
+  mutable int log_comm_column_ = -1;  // train.csv has the comm_seconds column (-1: not looked)
+  double comm_seconds_ = 0;          // this step's time in collectives
   std::string out_dir_;
   std::string description_;
   std::vector<torch::Tensor> trained_params_;  // what the outer optimiser updates
