@@ -15,6 +15,7 @@ grad_clip: 1  # max gradient norm (<= 0: off)
 meta_k: 3  # meta: inner SGD steps per task
 meta_alpha: 0.0001  # meta: inner learning rate alpha
 meta_outer_every: 4  # meta: every n-th reference of a scene is an outer (validation) example
+meta_batch: 1  # meta: tasks per meta-iteration and process (outer gradients averaged)
 freeze_confidence: false  # keep tau (the confidence net) fixed (finetune: always)
 freeze_bn: false  # BatchNorm uses and keeps its running statistics
 use_confidence_mask: true  # weight L_self by C_tau (false: no mask)
@@ -41,6 +42,7 @@ val_samples: 32  # validation samples (0: all)
 abs_thresholds: [0.05, 0.1]  # 'within X' depth thresholds, e.g. [0.05, 0.1]
 checkpoint_every: 200  # steps between checkpoints
 log_every: 10  # steps between log lines
+dist_check_every: 50  # several processes: steps between weight-equality checks (0: at checkpoints only)
 seed: 1  # random seed (weights, sampling)
 threads: 0  # intra-op threads (0: one per core)
 device: cpu  # cpu | cuda | cuda:N
