@@ -226,6 +226,29 @@ TEST_F(TrainDistributedTest, AKilledProcessEndsTheOtherWithAClearErrorAndTheChec
   const CheckpointInfo info = ReadCheckpointInfo((out / "model_last.pt").string());
   EXPECT_GE(info.step, 2);
   Weights(out / "model_last.pt");
+
+  // Both start again with --resume and finish from there.
+  const int64_t target = info.step + 2;
+  RunTwo(Args("sup", static_cast<int>(target), out) + " --checkpoint-every 2 --resume");
+  EXPECT_NE(LogOf(0).find("resumed at step " + std::to_string(info.step)), std::string::npos)
+      << LogOf(0);
+  EXPECT_NE(LogOf(1).find("resumed at step " + std::to_string(info.step)), std::string::npos)
+      << LogOf(1);
+  EXPECT_EQ(ReadCheckpointInfo((out / "model_last.pt").string()).step, target);
+}
+
+TEST_F(TrainDistributedTest, AResumeThatOneProcessCannotDoStopsAll) {
+  // Rank 1 is pointed at a folder without a training state: neither may start training.
+  const int port = FreePort();
+  ASSERT_GT(port, 0);
+  ASSERT_EQ(Run(Args("sup", 2, dir_ / "run")), 0) << Log();
+  const pid_t a = Start(Args("sup", 4, dir_ / "run") + " --resume", 0, 2, port);
+  const pid_t b = Start(Args("sup", 4, dir_ / "elsewhere") + " --resume", 1, 2, port);
+  EXPECT_EQ(Wait(b, 120), 2) << LogOf(1);
+  EXPECT_EQ(Wait(a, 120), 2) << LogOf(0);
+  EXPECT_NE(LogOf(1).find("no training state to resume from"), std::string::npos) << LogOf(1);
+  EXPECT_NE(LogOf(0).find("another process could not resume"), std::string::npos) << LogOf(0);
+  EXPECT_EQ(ReadCheckpointInfo((dir_ / "run" / "model_last.pt").string()).step, 2);
 }
 
 TEST_F(TrainDistributedTest, APortInUseOrABadRankIsAClearError) {

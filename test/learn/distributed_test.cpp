@@ -1,0 +1,186 @@
+// learn/distributed.h with two ranks in two threads of this process (c10d Gloo on 127.0.0.1),
+// and the trainer's weight-equality check.
+#include "adaptive_mvs/learn/distributed.h"
+
+#include <ATen/ATen.h>
+#include <ATen/Parallel.h>
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <functional>
+#include <thread>
+
+#include "adaptive_mvs/data/synthetic_export.h"
+#include "adaptive_mvs/learn/trainer.h"
+#include "adaptive_mvs/learn/training_data.h"
+#include "scratch_dir.h"
+
+namespace adaptive_mvs {
+namespace {
+namespace fs = std::filesystem;
+
+int FreePort() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t len = sizeof(a);
+  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a));
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
+  ::close(fd);
+  return ntohs(a.sin_port);
+}
+
+// Runs body(rank, group) for ranks 0 and 1 at once; failures inside are reported by gtest.
+void RunTwoRanks(const std::function<void(int, Distributed&)>& body) {
+  const int port = FreePort();
+  auto rank = [&](int r) {
+    DistributedOptions o;
+    o.rank = r;
+    o.world_size = 2;
+    o.master_port = port;
+    o.timeout_seconds = 30;
+    std::unique_ptr<Distributed> d = Distributed::Connect(o);
+    body(r, *d);
+  };
+  std::thread other([&] { rank(1); });
+  rank(0);
+  other.join();
+}
+
+class DistributedTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+#ifndef AMVS_HAVE_DISTRIBUTED
+    GTEST_SKIP() << "built with -DAMVS_DISTRIBUTED=OFF";
+#endif
+    at::set_num_threads(1);
+  }
+};
+
+TEST_F(DistributedTest, SumMaxAnyAndBroadcastAgreeOnEveryRank) {
+  RunTwoRanks([](int rank, Distributed& d) {
+    EXPECT_EQ(d.rank(), rank);
+    EXPECT_EQ(d.world_size(), 2);
+    // Two tensors packed into one all-reduce, shapes kept.
+    at::Tensor a = at::full({2, 3}, rank + 1.0), b = at::arange(4, at::kFloat) * (rank + 1);
+    d.AllReduceSum({a, b});
+    EXPECT_TRUE(at::allclose(a, at::full({2, 3}, 3.0)));
+    EXPECT_TRUE(at::allclose(b, at::arange(4, at::kFloat) * 3));
+    const std::vector<double> sum = d.AllReduceSum({1.0, rank * 10.0});
+    EXPECT_EQ(sum, (std::vector<double>{2.0, 10.0}));
+    const std::vector<double> max = d.AllReduceMax({-1.0 * rank, 5.0 * rank});
+    EXPECT_EQ(max, (std::vector<double>{0.0, 5.0}));
+    EXPECT_TRUE(d.Any(rank == 1));
+    EXPECT_FALSE(d.Any(false));
+    // Float and integer tensors from rank 0.
+    at::Tensor f = at::full({3}, 7.0 + rank), i = at::full({2}, 40 + rank, at::kLong);
+    d.Broadcast({f, i}, 0);
+    EXPECT_TRUE(at::equal(f, at::full({3}, 7.0)));
+    EXPECT_TRUE(at::equal(i, at::full({2}, 40, at::kLong)));
+    EXPECT_GT(d.TakeCommunicationSeconds(), 0.0);
+    EXPECT_EQ(d.TakeCommunicationSeconds(), 0.0);
+    d.Barrier();
+  });
+}
+
+TEST_F(DistributedTest, ACollectiveWithARankThatLeftFailsWithAClearError) {
+  RunTwoRanks([](int rank, Distributed& d) {
+    d.Barrier();
+    if (rank == 1) return;  // its group is destroyed: its connections close
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    try {
+      d.AllReduceSum(std::vector<double>{1.0});
+      ADD_FAILURE() << "an all-reduce without the other rank succeeded";
+    } catch (const DistributedError& e) {
+      EXPECT_NE(std::string(e.what()).find("rank 0 of 2"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("Another rank has most likely stopped"),
+                std::string::npos)
+          << e.what();
+    }
+  });
+}
+
+TEST_F(DistributedTest, OptionsComeFromTheEnvironmentAndBadOnesAreNamed) {
+  ::setenv("RANK", "1", 1);
+  ::setenv("WORLD_SIZE", "4", 1);
+  ::setenv("MASTER_ADDR", "node0", 1);
+  ::setenv("MASTER_PORT", "29411", 1);
+  DistributedOptions o = DistributedOptionsFromEnvironment();
+  EXPECT_EQ(o.rank, 1);
+  EXPECT_EQ(o.world_size, 4);
+  EXPECT_EQ(o.master_addr, "node0");
+  EXPECT_EQ(o.master_port, 29411);
+  EXPECT_TRUE(o.enabled());
+  ::unsetenv("RANK");
+  ::unsetenv("WORLD_SIZE");
+  ::setenv("SLURM_PROCID", "3", 1);  // srun's, where torchrun's are missing
+  ::setenv("SLURM_NTASKS", "8", 1);
+  o = DistributedOptionsFromEnvironment();
+  EXPECT_EQ(o.rank, 3);
+  EXPECT_EQ(o.world_size, 8);
+  ::unsetenv("SLURM_PROCID");
+  ::unsetenv("SLURM_NTASKS");
+  ::setenv("MASTER_PORT", "80000", 1);
+  try {
+    DistributedOptionsFromEnvironment();
+    ADD_FAILURE() << "port 80000 accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("MASTER_PORT='80000'"), std::string::npos) << e.what();
+  }
+  ::unsetenv("MASTER_ADDR");
+  ::unsetenv("MASTER_PORT");
+  o = DistributedOptionsFromEnvironment();
+  EXPECT_FALSE(o.enabled());
+  o.world_size = 2;
+  o.rank = 2;
+  EXPECT_THROW(o.Validate(), std::invalid_argument);
+}
+
+TEST_F(DistributedTest, TrainersWhoseWeightsDifferAreStoppedUntilRankZerosAreBroadcast) {
+  const std::string root = test::MakeScratchDir("amvs_distributed_test");
+  SyntheticSequenceRequest r;
+  r.domain = "object-turntable";
+  r.seed = 3;
+  r.num_views = 6;
+  r.width = 96;
+  r.height = 64;
+  r.supersampling = 1;
+  SyntheticExportOptions export_options;
+  export_options.num_threads = 1;
+  const std::string scan =
+      ExportMvsnet(BuildSyntheticSequence(r), root + "/data", export_options).directory;
+  TrainConfig c;
+  c.mode = TrainMode::kSupervised;
+  c.width = 96;
+  c.height = 64;
+  c.num_depths = 16;
+  c.threads = 1;
+  TrainingData data({scan}, c, torch::kCPU);
+  RunTwoRanks([&](int rank, Distributed& d) {
+    torch::manual_seed(10 + rank);  // unlike weights, as a process with other data would reach
+    MvsNetConfig net;
+    net.num_depths = c.num_depths;
+    net.input_width = c.width;
+    net.input_height = c.height;
+    Trainer trainer(c, AdaptiveMvsNet(net), &data, nullptr,
+                    root + "/run" + std::to_string(rank), "test", &d);
+    try {
+      trainer.CheckInSync();
+      ADD_FAILURE() << "rank " << rank << ": different weights passed the check";
+    } catch (const DistributedError& e) {
+      EXPECT_NE(std::string(e.what()).find("the processes' weights differ"), std::string::npos)
+          << e.what();
+    }
+    trainer.BroadcastFromRoot();
+    EXPECT_NO_THROW(trainer.CheckInSync());
+  });
+  fs::remove_all(root);
+}
+
+}  // namespace
+}  // namespace adaptive_mvs
