@@ -75,21 +75,27 @@ target_link_libraries(adaptive_mvs_core PUBLIC ${TORCH_LIBRARIES} ${OpenCV_LIBS}
 target_compile_options(adaptive_mvs_core PRIVATE -Wall -Wextra)
 
 # Distributed training (learn/distributed.h) through c10d's Gloo backend: LibTorch's headers
-# include Gloo's, which Debian ships apart from LibTorch (libgloo-dev).
-option(AMVS_DISTRIBUTED "Multi-process training through c10d Gloo (needs Gloo's headers)" ON)
-if(AMVS_DISTRIBUTED)
+# include Gloo's, which Debian ships apart from LibTorch (libgloo-dev). AUTO builds it where
+# the headers are found; ON requires them (scripts/build.sh asks for ON); OFF leaves it out.
+set(AMVS_DISTRIBUTED AUTO CACHE STRING "Multi-process training through c10d Gloo: AUTO, ON, OFF")
+set_property(CACHE AMVS_DISTRIBUTED PROPERTY STRINGS AUTO ON OFF)
+if(NOT AMVS_DISTRIBUTED STREQUAL "OFF")
   find_path(AMVS_C10D_INCLUDE torch/csrc/distributed/c10d/ProcessGroupGloo.hpp
     HINTS ${TORCH_INCLUDE_DIRS})
   find_path(AMVS_GLOO_INCLUDE gloo/algorithm.h HINTS ${TORCH_INCLUDE_DIRS})
-  if(NOT AMVS_C10D_INCLUDE OR NOT AMVS_GLOO_INCLUDE)
+  if(AMVS_C10D_INCLUDE AND AMVS_GLOO_INCLUDE)
+    set_source_files_properties(${PROJECT_SOURCE_DIR}/src/learn/distributed.cpp PROPERTIES
+      COMPILE_DEFINITIONS "AMVS_HAVE_C10D_GLOO;USE_C10D_GLOO"
+      INCLUDE_DIRECTORIES "${AMVS_GLOO_INCLUDE}")
+    target_compile_definitions(adaptive_mvs_core PUBLIC AMVS_HAVE_DISTRIBUTED=1)
+  elseif(AMVS_DISTRIBUTED STREQUAL "ON")
     message(FATAL_ERROR "Distributed training needs c10d's and Gloo's headers "
       "(c10d: ${AMVS_C10D_INCLUDE}, gloo: ${AMVS_GLOO_INCLUDE}). On Debian install "
       "libgloo-dev (scripts/setup.sh does), or configure with -DAMVS_DISTRIBUTED=OFF")
+  else()
+    message(WARNING "No c10d Gloo headers found: amvs train runs as one process only "
+      "(install libgloo-dev, or point Torch_DIR at a LibTorch that ships them)")
   endif()
-  set_source_files_properties(${PROJECT_SOURCE_DIR}/src/learn/distributed.cpp PROPERTIES
-    COMPILE_DEFINITIONS "AMVS_HAVE_C10D_GLOO;USE_C10D_GLOO"
-    INCLUDE_DIRECTORIES "${AMVS_GLOO_INCLUDE}")
-  target_compile_definitions(adaptive_mvs_core PUBLIC AMVS_HAVE_DISTRIBUTED=1)
 endif()
 # LibTorch's headers dominate compile time on small machines: precompile the ones the model,
 # loss and learning code share.

@@ -22,8 +22,6 @@ using adaptive_mvs::InputError;
 
 namespace {
 
-// Pose messages kept for the nearest-in-time lookup: far more than any frame waits.
-constexpr size_t kMaxPoses = 2000;
 // Output stamps remembered: more than the keyframes that can be queued or in flight.
 constexpr size_t kMaxStamps = 512;
 // Retry period of the frames waiting for their pose; small against tf_wait_timeout.
@@ -42,6 +40,14 @@ std::string StampText(const ros::Time& t) {
   std::ostringstream s;
   s << t.sec << "." << std::setw(9) << std::setfill('0') << t.nsec;
   return s.str();
+}
+
+adaptive_mvs::StampNs Ns(const ros::Time& t) { return static_cast<adaptive_mvs::StampNs>(t.toNSec()); }
+
+ros::Time FromNs(adaptive_mvs::StampNs ns) {
+  ros::Time t;
+  t.fromNSec(static_cast<uint64_t>(ns));
+  return t;
 }
 
 void CreateParentDirectory(const std::string& path) {
@@ -75,6 +81,10 @@ uint32_t U32(int64_t v) { return static_cast<uint32_t>(std::clamp<int64_t>(v, 0,
 MappingNodeRos::MappingNodeRos(ros::NodeHandle nh, ros::NodeHandle pnh)
     : nh_(nh), pnh_(pnh), it_(nh), pit_(pnh) {
   params_ = ReadNodeParams(pnh_);
+  pending_ = std::make_unique<adaptive_mvs::PoseWaitQueue<PendingFrame>>(
+      static_cast<size_t>(std::max(1, params_.max_frames_waiting_for_tf)),
+      params_.tf_wait_timeout);
+  poses_ = std::make_unique<adaptive_mvs::PoseHistory>(params_.pose_tolerance);
   adaptive_mvs::MappingPipelineConfig config;
   ReadPipelineConfig(pnh_, &config);
   if (config.queue_policy == "block") {
@@ -236,19 +246,8 @@ void MappingNodeRos::ImageCallback(const sensor_msgs::ImageConstPtr& image,
   }
   const ros::SteadyTime now = ros::SteadyTime::now();
   std::lock_guard<std::mutex> lock(pending_mutex_);
-  pending_.push_back({image, info, frame_id, now});
-  while (static_cast<int>(pending_.size()) > params_.max_frames_waiting_for_tf) {
-    // The queue stays bounded however long the pose is missing: the oldest frame goes first.
-    const PendingFrame& oldest = pending_.front();
-    {
-      std::lock_guard<std::mutex> clock(counters_mutex_);
-      ++counters_.frames_without_pose;
-      last_input_error_ = "more than ~max_frames_waiting_for_tf frames waited for a pose";
-    }
-    AddDroppedName(oldest.frame_id, oldest.image->header.stamp);
-    tf_drop_why_ = "waiting queue full";
-    pending_.pop_front();
-  }
+  // The queue stays bounded however long the pose is missing: the oldest frame goes first.
+  pending_->Push({image, info, frame_id}, Ns(image->header.stamp), now.toSec(), PendingHandlers());
   ProcessPendingLocked(now);
 }
 
@@ -277,106 +276,70 @@ void MappingNodeRos::AddPose(const std_msgs::Header& header, const geometry_msgs
     return;
   }
   std::lock_guard<std::mutex> lock(poses_mutex_);
-  if (!poses_.empty() && header.stamp < poses_.back().first) poses_.clear();  // time jumped back
-  poses_.emplace_back(header.stamp, T);
-  while (poses_.size() > kMaxPoses) poses_.pop_front();
+  poses_->Add(Ns(header.stamp), T);  // a stamp back in time starts the history over
 }
 
-bool MappingNodeRos::LookupPose(const std::string& frame_id, const ros::Time& stamp,
-                                Eigen::Isometry3d* T_world_cam, bool* give_up, std::string* why) {
-  *give_up = false;
+adaptive_mvs::PoseLookup MappingNodeRos::LookupPose(const std::string& frame_id,
+                                                    const ros::Time& stamp) {
+  using adaptive_mvs::PoseLookup;
   if (params_.pose_source == "tf") {
     std::string error;
     if (!tf_buffer_.canTransform(params_.world_frame, frame_id, stamp, &error)) {
-      *why = error;
-      return false;
+      return PoseLookup::Missing(error, false);
     }
     try {
-      *T_world_cam = TransformToIsometry(
-          tf_buffer_.lookupTransform(params_.world_frame, frame_id, stamp).transform);
-      return true;
+      return PoseLookup::Found(TransformToIsometry(
+          tf_buffer_.lookupTransform(params_.world_frame, frame_id, stamp).transform));
     } catch (const tf2::TransformException& e) {
-      *why = e.what();
-    } catch (const InputError& e) {
-      *why = e.what();
-      *give_up = true;
+      return PoseLookup::Missing(e.what(), false);
+    } catch (const InputError& e) {  // a transform that is no rigid motion stays one
+      return PoseLookup::Missing(e.what(), true);
     }
-    return false;
   }
   std::lock_guard<std::mutex> lock(poses_mutex_);
-  if (poses_.empty()) {
-    *why = "no message on " + pose_sub_.getTopic() + " yet";
-    return false;
-  }
-  auto best = poses_.end();
-  double best_dt = 0;
-  for (auto it = poses_.begin(); it != poses_.end(); ++it) {
-    const double dt = std::abs((it->first - stamp).toSec());
-    if (best == poses_.end() || dt < best_dt) {
-      best = it;
-      best_dt = dt;
+  return poses_->Nearest(Ns(stamp), pose_sub_.getTopic());
+}
+
+adaptive_mvs::PoseWaitQueue<MappingNodeRos::PendingFrame>::Handlers
+MappingNodeRos::PendingHandlers() {
+  adaptive_mvs::PoseWaitQueue<PendingFrame>::Handlers h;
+  h.send = [this](const PendingFrame& f, const Eigen::Isometry3d& T) { SendFrame(f, T); };
+  h.out_of_order = [this](const PendingFrame& f) {
+    std::lock_guard<std::mutex> lock(counters_mutex_);
+    ++counters_.frames_out_of_order;
+    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
+                                              << ": dropping frame " << f.frame_id << "@"
+                                              << StampText(f.image->header.stamp)
+                                              << ": not newer than the last frame mapped (its "
+                                                 "pose came after a newer frame's)");
+  };
+  h.dropped = [this](const PendingFrame& f, const std::string& why) {
+    {
+      std::lock_guard<std::mutex> lock(counters_mutex_);
+      ++counters_.frames_without_pose;
+      last_input_error_ = why == "waiting queue full"
+                              ? "more than ~max_frames_waiting_for_tf frames waited for a pose"
+                              : "no pose for " + f.frame_id + ": " + why;
     }
-  }
-  if (best_dt <= params_.pose_tolerance) {
-    *T_world_cam = best->second;
-    return true;
-  }
-  std::ostringstream s;
-  s << "nearest pose on " << pose_sub_.getTopic() << " is " << best_dt
-    << " s away (~pose_tolerance " << params_.pose_tolerance << " s)";
-  *why = s.str();
-  // Poses arrive in time order: once one is past the tolerance window, none closer will come.
-  *give_up = (poses_.back().first - stamp).toSec() > params_.pose_tolerance;
-  return false;
+    AddDroppedName(f.frame_id, f.image->header.stamp);
+    if (!why.empty()) tf_drop_why_ = why;
+  };
+  h.clock_jumped_back = [this](adaptive_mvs::StampNs last, adaptive_mvs::StampNs now) {
+    ROS_WARN_STREAM(pnh_.getNamespace()
+                    << ": ROS time jumped back from " << StampText(FromNs(last)) << " to "
+                    << StampText(FromNs(now))
+                    << " (bag restarted?); mapping on into the same map (~clear_map empties it)");
+  };
+  return h;
 }
 
 void MappingNodeRos::ProcessPendingLocked(ros::SteadyTime now) {
-  std::string last_why;
-  for (auto it = pending_.begin(); it != pending_.end();) {
-    const ros::Time stamp = it->image->header.stamp;
-    Eigen::Isometry3d T_world_cam;
-    bool give_up = false;
-    std::string why;
-    if (LookupPose(it->frame_id, stamp, &T_world_cam, &give_up, &why)) {
-      if (!last_sent_stamp_.isZero() && stamp <= last_sent_stamp_ &&
-          ros::Time::now() < last_sent_stamp_) {
-        // The clock itself went back (a bag restarted or loops): the stream starts over.
-        ROS_WARN_STREAM(pnh_.getNamespace()
-                        << ": ROS time jumped back from " << StampText(last_sent_stamp_) << " to "
-                        << StampText(ros::Time::now())
-                        << " (bag restarted?); mapping on into the same map (~clear_map "
-                           "empties it)");
-        last_sent_stamp_ = ros::Time();
-      }
-      if (!last_sent_stamp_.isZero() && stamp <= last_sent_stamp_) {
-        std::lock_guard<std::mutex> lock(counters_mutex_);
-        ++counters_.frames_out_of_order;
-        ROS_WARN_STREAM_THROTTLE(
-            kWarnPeriod, pnh_.getNamespace()
-                             << ": dropping frame " << it->frame_id << "@" << StampText(stamp)
-                             << ": not newer than the last frame mapped (its pose "
-                                "came after a newer frame's)");
-      } else {
-        SendFrame(*it, T_world_cam);
-        last_sent_stamp_ = stamp;
-      }
-      it = pending_.erase(it);
-      continue;
-    }
-    if (give_up || (now - it->arrival).toSec() >= params_.tf_wait_timeout) {
-      {
-        std::lock_guard<std::mutex> lock(counters_mutex_);
-        ++counters_.frames_without_pose;
-        last_input_error_ = "no pose for " + it->frame_id + ": " + why;
-      }
-      AddDroppedName(it->frame_id, stamp);
-      last_why = why;
-      it = pending_.erase(it);
-      continue;
-    }
-    ++it;
-  }
-  if (!last_why.empty()) tf_drop_why_ = last_why;
+  pending_->Process(
+      now.toSec(), Ns(ros::Time::now()),
+      [this](const PendingFrame& f, adaptive_mvs::StampNs) {
+        return LookupPose(f.frame_id, f.image->header.stamp);
+      },
+      PendingHandlers());
   // Throttled by hand: names collected while a warning is held back go into the next one.
   if (!tf_drop_names_.empty() &&
       (tf_drop_warned_.isZero() || (now - tf_drop_warned_).toSec() >= kWarnPeriod)) {
@@ -430,7 +393,7 @@ void MappingNodeRos::SendFrame(const PendingFrame& pending, const Eigen::Isometr
 void MappingNodeRos::RetryTimerCallback(const ros::SteadyTimerEvent&) {
   if (shutting_down_) return;
   std::lock_guard<std::mutex> lock(pending_mutex_);
-  if (!pending_.empty() || !tf_drop_names_.empty()) ProcessPendingLocked(ros::SteadyTime::now());
+  if (!pending_->empty() || !tf_drop_names_.empty()) ProcessPendingLocked(ros::SteadyTime::now());
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -563,7 +526,7 @@ void MappingNodeRos::DiagnosticsTimerCallback(const ros::SteadyTimerEvent&) {
   size_t waiting = 0;
   {
     std::lock_guard<std::mutex> lock(pending_mutex_);
-    waiting = pending_.size();
+    waiting = pending_->size();
   }
   const std::string name = ros::this_node::getName() == pnh_.getNamespace()
                                ? pnh_.getNamespace()

@@ -25,6 +25,7 @@
 #include <string>
 
 #include "adaptive_mvs/pipeline/mapping_pipeline.h"
+#include "adaptive_mvs/pipeline/pose_matching.h"
 #include "adaptive_mvs/ros/mapping_node_params.h"
 
 namespace adaptive_mvs_ros {
@@ -55,12 +56,11 @@ class MappingNodeRos {
   Counters counters() const;
 
  private:
-  // A frame whose pose is not known yet.
+  // A frame whose pose is not known yet (waiting in pending_).
   struct PendingFrame {
     sensor_msgs::ImageConstPtr image;
     sensor_msgs::CameraInfoConstPtr info;
     std::string frame_id;  // camera frame of the lookup and of the outputs
-    ros::SteadyTime arrival;
   };
 
   void ImageCallback(const sensor_msgs::ImageConstPtr& image,
@@ -71,10 +71,10 @@ class MappingNodeRos {
   // Sends every pending frame whose pose is known, drops those that waited too long.
   // Caller holds pending_mutex_.
   void ProcessPendingLocked(ros::SteadyTime now);
-  // The pose of `frame_id` in world_frame at `stamp`: true when found; `give_up` is set when it
-  // can never be found (pose topic moved past the stamp without a close pose).
-  bool LookupPose(const std::string& frame_id, const ros::Time& stamp,
-                  Eigen::Isometry3d* T_world_cam, bool* give_up, std::string* why);
+  // What happens to pending frames: sent, out of order, dropped (pending_mutex_ held).
+  adaptive_mvs::PoseWaitQueue<PendingFrame>::Handlers PendingHandlers();
+  // The pose of `frame_id` in world_frame at `stamp`, from tf or the pose topic's history.
+  adaptive_mvs::PoseLookup LookupPose(const std::string& frame_id, const ros::Time& stamp);
   void SendFrame(const PendingFrame& pending, const Eigen::Isometry3d& T_world_cam);
   void AddDroppedName(const std::string& frame_id, const ros::Time& stamp);  // pending_mutex_
   void RetryTimerCallback(const ros::SteadyTimerEvent&);
@@ -111,15 +111,14 @@ class MappingNodeRos {
       set_adaptation_srv_;
   ros::SteadyTimer retry_timer_, status_timer_, map_timer_, diagnostics_timer_;
 
-  mutable std::mutex pending_mutex_;  // pending_, last_sent_stamp_, tf_drop_*
-  std::deque<PendingFrame> pending_;
-  ros::Time last_sent_stamp_;
+  mutable std::mutex pending_mutex_;  // pending_, tf_drop_*
+  std::unique_ptr<adaptive_mvs::PoseWaitQueue<PendingFrame>> pending_;
   std::string tf_drop_names_;  // frames dropped since the last warning, for the message
   std::string tf_drop_why_;    // the last reason among them
   ros::SteadyTime tf_drop_warned_;
 
   mutable std::mutex poses_mutex_;
-  std::deque<std::pair<ros::Time, Eigen::Isometry3d>> poses_;  // pose_source pose|odometry
+  std::unique_ptr<adaptive_mvs::PoseHistory> poses_;  // pose_source pose|odometry
 
   // Header stamps of the frames given to the pipeline, by the double it carries, so that the
   // outputs keep the exact ros::Time of their image (a double loses nanoseconds).
