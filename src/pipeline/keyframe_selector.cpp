@@ -40,7 +40,10 @@ KeyframeSelector::KeyframeSelector(Config config) : config_(config) { config_.Va
 
 bool KeyframeSelector::Accept(const Frame& frame) {
   if (has_last_) {
-    if (frame.stamp - last_stamp_ < config_.min_interval) return false;
+    // A stamp before the last keyframe's means time went back (a bag started over or loops):
+    // the interval counts again from there; the motion rule still applies.
+    const bool time_went_back = frame.stamp < last_stamp_;
+    if (!time_went_back && frame.stamp - last_stamp_ < config_.min_interval) return false;
     const Eigen::Isometry3d delta = last_T_world_cam_.inverse() * frame.T_world_cam;
     const double translation = delta.translation().norm();
     const double rotation_deg =

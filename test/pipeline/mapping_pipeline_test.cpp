@@ -52,6 +52,16 @@ TEST(KeyframeSelectorTest, TranslationRotationAndInterval) {
   EXPECT_TRUE(t.Accept(PosedFrame(0, 0, 0.0)));
   EXPECT_FALSE(t.Accept(PosedFrame(1, 0, 0.5)));  // moved, but too soon
   EXPECT_TRUE(t.Accept(PosedFrame(1, 0, 1.2)));
+  // Time goes back (a looped bag): frames keep becoming keyframes as they move, the interval
+  // counted from the new time.
+  EXPECT_TRUE(t.Accept(PosedFrame(0, 0, 0.1)));
+  EXPECT_FALSE(t.Accept(PosedFrame(1, 0, 0.6)));  // too soon after 0.1
+  EXPECT_TRUE(t.Accept(PosedFrame(1, 0, 1.3)));
+  KeyframeSelectorConfig no_interval;
+  KeyframeSelector u(no_interval);
+  EXPECT_TRUE(u.Accept(PosedFrame(0, 0, 50.0)));
+  EXPECT_TRUE(u.Accept(PosedFrame(1, 0, 5.0)));
+  EXPECT_FALSE(u.Accept(PosedFrame(1.01, 0, 5.1)));  // moved too little
   c.min_translation = -1;
   EXPECT_THROW(KeyframeSelector{c}, InputError);
 }

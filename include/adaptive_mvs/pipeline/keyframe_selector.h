@@ -15,7 +15,7 @@ namespace adaptive_mvs {
 
 // One posed camera image as it arrives.
 struct Frame {
-  double stamp = 0;      // seconds, increasing
+  double stamp = 0;      // seconds, increasing (going back once: a bag started over)
   std::string frame_id;  // the camera's frame name; passed through to the outputs
   cv::Mat image;         // CV_32FC3 RGB in [0, 1]
   PinholeCamera camera;  // at image resolution
@@ -29,7 +29,8 @@ struct Frame {
 
 struct KeyframeSelectorConfig {
   // A frame becomes a keyframe when the camera moved at least min_translation (metres) or turned
-  // at least min_rotation_deg since the last keyframe, and at least min_interval seconds passed.
+  // at least min_rotation_deg since the last keyframe, and at least min_interval seconds passed
+  // (a frame stamped before the last keyframe, time having gone back, counts as passed).
   double min_translation = 0.05;
   double min_rotation_deg = 5.0;
   double min_interval = 0.0;
