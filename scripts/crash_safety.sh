@@ -87,13 +87,48 @@ kill_at_random() {
   return 1
 }
 
+# The node target: a master of its own, the node replaying the bag in a loop (sim time), and a
+# client that calls ~save_map and ~save_weights one after the other, as fast as they answer.
+node_setup() {
+  [ -n "${node_ready:-}" ] && return 0
+  [ -x "$root/build/devel/lib/adaptive_mvs/mapping" ] || {
+    echo "crash_safety.sh: the node target needs the catkin build (scripts/build.sh)" >&2; exit 1; }
+  set +u
+  # shellcheck disable=SC1091
+  source "$root/scripts/ros_env.sh"
+  set -u
+  export ROS_MASTER_URI=http://127.0.0.1:11511 ROS_HOSTNAME=127.0.0.1
+  roscore -p 11511 >"$out/roscore.log" 2>&1 &
+  roscore_pid=$!
+  trap 'kill $roscore_pid 2>/dev/null || true' EXIT
+  for _ in $(seq 1 100); do rosparam list >/dev/null 2>&1 && break; sleep 0.2; done
+  rosparam set /use_sim_time true
+  node_ready=1
+}
+node_run() {  # WORK: one run of the node, its saves going to WORK/map.ply and WORK/weights.pt
+  local w=$1
+  rosparam load "$root/config/default.yaml" /adaptive_mvs
+  rosparam set /adaptive_mvs/model_path "$weights"
+  rosparam set /adaptive_mvs/map_path "$w/map.ply"
+  rosparam set /adaptive_mvs/weights_path "$w/weights.pt"
+  rosparam set /adaptive_mvs/save_on_shutdown false
+  rosparam set /adaptive_mvs/max_input_width 160
+  rosparam set /adaptive_mvs/max_input_height 128
+  rosparam set /adaptive_mvs/inference_threads 1
+  rosparam set /adaptive_mvs/adaptation_threads 1
+  rosparam set /adaptive_mvs/keyframe_min_translation 0.03
+  rosbag play --clock --loop -q "$data/sequence.bag" >/dev/null 2>&1 &
+  /usr/bin/python3 "$root/scripts/save_client.py" /adaptive_mvs >"$w/client.log" 2>&1 &
+  exec "$root/build/devel/lib/adaptive_mvs/mapping" __name:=adaptive_mvs image:=/camera/image_raw
+}
+
 failures=0 rows=()
 for target in $targets; do
   log="$out/$target.log"
   : >"$log"
   work="$out/$target"
   rm -rf "$work" && mkdir -p "$work"
-  bad=0 killed=0 ended=0 total_checked=0 total_leftover=0
+  bad=0 killed=0 ended=0 total_checked=0 total_leftover=0 saves=0
   echo "== $(date +%T) $target: $runs kills =="
   for i in $(seq 1 "$runs"); do
     before=()
@@ -118,6 +153,18 @@ for target in $targets; do
         mapfile -t before < <(find "$work" -type f -name '*.bag' ! -name '*.tmp*' | sort)
         if kill_at_random 0 2 "$AMVS" make-bag "$data/rgbd/indoor-room_0" -o "$work/out.bag" \
              --with-depth --force; then killed=$((killed + 1)); else ended=$((ended + 1)); fi
+        ;;
+      node)
+        node_setup
+        # The map and weights saved by the runs before must stay complete through the kill.
+        mapfile -t before < <(find "$work" -type f \( -name map.ply -o -name weights.pt \) | sort)
+        # node_run ends by exec-ing the node: the kill hits the node itself.
+        if kill_at_random 5 20 node_run "$work"; then killed=$((killed + 1)); else ended=$((ended + 1)); fi
+        pkill -f "rosbag play --clock --loop -q $data/sequence.bag" 2>/dev/null || true
+        pkill -f "save_client.py /adaptive_mvs" 2>/dev/null || true
+        sleep 0.5
+        n=$(cat "$work/client.log" 2>/dev/null | grep -c ': saved' || true)
+        saves=$((saves + ${n:-0}))
         ;;
       *) echo "crash_safety.sh: unknown target $target" >&2; exit 2 ;;
     esac
@@ -147,6 +194,7 @@ for target in $targets; do
     fi
   fi
   echo "   $target: $killed killed, $ended ended before the kill, $bad with problems; $total_checked file checks, $total_leftover temporary files left by kills"
+  [ "$target" = node ] && echo "   node: $saves saves answered before the kills"
   rows+=("| $target | $runs | $killed | $total_checked | $total_leftover | $bad |")
   failures=$((failures + bad))
 done
