@@ -1,5 +1,6 @@
 #include "adaptive_mvs/ros/conversions.h"
 
+#include <cv_bridge/cv_bridge.h>
 #include <sensor_msgs/image_encodings.h>
 #include <sensor_msgs/point_cloud2_iterator.h>
 
@@ -46,32 +47,49 @@ cv::Mat WrapImage(const sensor_msgs::Image& msg, int cv_type, const std::string&
 }  // namespace
 
 bool IsSupportedEncoding(const std::string& e) {
-  return e == enc::RGB8 || e == enc::BGR8 || e == enc::RGBA8 || e == enc::BGRA8 ||
-         e == enc::MONO8;
+  // What cv_bridge converts to RGB: colour (8/16 bit, with or without alpha), mono, Bayer
+  // (debayered here), YUV 4:2:2 (UYVY).
+  return enc::isColor(e) || enc::isMono(e) || enc::isBayer(e) || e == enc::YUV422;
+}
+
+std::string SupportedEncodingsText() {
+  return "rgb8/16, bgr8/16, rgba/bgra8/16, mono8/16, bayer_*8/16 or yuv422";
 }
 
 cv::Mat ImageToRgbFloat(const sensor_msgs::Image& msg) {
   const std::string what = "image (frame '" + msg.header.frame_id + "')";
   if (!IsSupportedEncoding(msg.encoding)) {
-    throw InputError(what, "unsupported encoding '" + msg.encoding +
-                               "'; publish rgb8, bgr8, rgba8, bgra8 or mono8 (image_proc "
-                               "debayers raw images)");
+    throw InputError(what, "unsupported encoding '" + msg.encoding + "'; publish a camera "
+                               "image: " + SupportedEncodingsText());
   }
-  cv::Mat rgb8;
-  if (msg.encoding == enc::RGB8) {
-    rgb8 = WrapImage(msg, CV_8UC3, what);
-  } else if (msg.encoding == enc::BGR8) {
-    cv::cvtColor(WrapImage(msg, CV_8UC3, what), rgb8, cv::COLOR_BGR2RGB);
-  } else if (msg.encoding == enc::RGBA8) {
-    cv::cvtColor(WrapImage(msg, CV_8UC4, what), rgb8, cv::COLOR_RGBA2RGB);
-  } else if (msg.encoding == enc::BGRA8) {
-    cv::cvtColor(WrapImage(msg, CV_8UC4, what), rgb8, cv::COLOR_BGRA2RGB);
-  } else {
-    cv::cvtColor(WrapImage(msg, CV_8UC1, what), rgb8, cv::COLOR_GRAY2RGB);
+  // The size, the step and the byte order checked before cv_bridge reads the buffer.
+  const int bits = enc::bitDepth(msg.encoding);
+  const int channels = enc::numChannels(msg.encoding);
+  WrapImage(msg, CV_MAKETYPE(bits == 16 ? CV_16U : CV_8U, channels), what);
+  // 16-bit images keep their 16 bits to the float conversion.
+  const bool sixteen = bits == 16;
+  cv_bridge::CvImagePtr rgb;
+  try {
+    rgb = cv_bridge::toCvCopy(msg, sixteen ? enc::RGB16 : enc::RGB8);
+  } catch (const std::exception& e) {  // cv_bridge::Exception, cv::Exception
+    throw InputError(what, "cannot convert " + msg.encoding + " to RGB: " + e.what());
   }
   cv::Mat out;
-  rgb8.convertTo(out, CV_32FC3, 1.0 / 255.0);  // always copies out of the message buffer
+  rgb->image.convertTo(out, CV_32FC3, sixteen ? 1.0 / 65535.0 : 1.0 / 255.0);
   return out;
+}
+
+adaptive_mvs::Frame MessagesToFrame(const sensor_msgs::Image& image,
+                                    const sensor_msgs::CameraInfo& info,
+                                    const std::string& frame_id, double stamp,
+                                    const Eigen::Isometry3d& T_world_cam) {
+  adaptive_mvs::Frame frame;
+  frame.stamp = stamp;
+  frame.frame_id = frame_id;
+  frame.image = ImageToRgbFloat(image);
+  frame.camera = CameraInfoToPinhole(info, frame.image.cols, frame.image.rows);
+  frame.T_world_cam = T_world_cam;
+  return frame;
 }
 
 sensor_msgs::Image RgbFloatToImageMsg(const cv::Mat& rgb, const std_msgs::Header& header) {

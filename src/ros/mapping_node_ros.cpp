@@ -222,8 +222,7 @@ void MappingNodeRos::ImageCallback(const sensor_msgs::ImageConstPtr& image,
       std::ostringstream message;
       message << pnh_.getNamespace() << ": refusing images with encoding '" << image->encoding
               << "' on " << camera_sub_.getTopic() << " (" << n
-              << " so far); publish rgb8, bgr8, rgba8, bgra8 or mono8 (image_proc debayers raw "
-                 "images)";
+              << " so far); publish a camera image: " << SupportedEncodingsText();
       // The first image of each encoding is always named; repeats are throttled.
       if (n == 1) {
         ROS_WARN_STREAM(message.str());
@@ -366,12 +365,9 @@ void MappingNodeRos::AddDroppedName(const std::string& frame_id, const ros::Time
 
 void MappingNodeRos::SendFrame(const PendingFrame& pending, const Eigen::Isometry3d& T_world_cam) {
   try {
-    adaptive_mvs::Frame frame;
-    frame.stamp = pending.image->header.stamp.toSec();
-    frame.frame_id = pending.frame_id;
-    frame.image = ImageToRgbFloat(*pending.image);
-    frame.camera = CameraInfoToPinhole(*pending.info, frame.image.cols, frame.image.rows);
-    frame.T_world_cam = T_world_cam;
+    const adaptive_mvs::Frame frame =
+        MessagesToFrame(*pending.image, *pending.info, pending.frame_id,
+                        pending.image->header.stamp.toSec(), T_world_cam);
     {
       std::lock_guard<std::mutex> lock(stamps_mutex_);
       stamps_[frame.stamp] = pending.image->header.stamp;

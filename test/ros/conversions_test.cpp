@@ -1,6 +1,8 @@
 #include "adaptive_mvs/ros/conversions.h"
 
 #include <gtest/gtest.h>
+
+#include <algorithm>
 #include <sensor_msgs/image_encodings.h>
 
 #include <cmath>
@@ -57,16 +59,54 @@ TEST(ConversionsTest, RgbFloatRoundTripsThroughRgb8) {
   EXPECT_NEAR(back.at<cv::Vec3f>(2, 4)[1], 0.4f, 1.0f / 255);
 }
 
+TEST(ConversionsTest, SixteenBitBayerAndYuvImagesAreConvertedToo) {
+  // 16-bit colour and mono keep their 16 bits: 1000 of 65535, not 1000 / 256 of 255.
+  sensor_msgs::Image rgb16 = MakeImage("rgb16", 6);
+  for (size_t i = 0; i + 1 < rgb16.data.size(); i += 2) {
+    rgb16.data[i] = 1000 & 0xff;  // little-endian 1000 in every channel
+    rgb16.data[i + 1] = 1000 >> 8;
+  }
+  rgb16.is_bigendian = false;
+  const cv::Mat a = ImageToRgbFloat(rgb16);
+  ASSERT_EQ(a.type(), CV_32FC3);
+  EXPECT_NEAR(a.at<cv::Vec3f>(2, 3)[1], 1000 / 65535.0, 1e-6);
+  sensor_msgs::Image mono16 = rgb16;
+  mono16.encoding = "mono16";
+  mono16.step = mono16.width * 2;
+  mono16.data.resize(mono16.step * mono16.height);
+  EXPECT_NEAR(ImageToRgbFloat(mono16).at<cv::Vec3f>(0, 0)[2], 1000 / 65535.0, 1e-6);
+  // A Bayer pattern is debayered: a uniform grey raw image stays uniform grey.
+  sensor_msgs::Image bayer = MakeImage("bayer_rggb8", 1, 8, 6);
+  std::fill(bayer.data.begin(), bayer.data.end(), 128);
+  const cv::Mat debayered = ImageToRgbFloat(bayer);
+  ASSERT_EQ(debayered.size(), cv::Size(8, 6));
+  EXPECT_NEAR(debayered.at<cv::Vec3f>(3, 4)[0], 128 / 255.0, 1e-6);
+  EXPECT_NEAR(debayered.at<cv::Vec3f>(3, 4)[2], 128 / 255.0, 1e-6);
+  // YUV 4:2:2 (UYVY): U = V = 128 is grey at the luma.
+  sensor_msgs::Image yuv = MakeImage("yuv422", 2, 4, 2);
+  for (size_t i = 0; i < yuv.data.size(); ++i) yuv.data[i] = (i % 2 == 0) ? 128 : 100;
+  const cv::Mat grey = ImageToRgbFloat(yuv);
+  EXPECT_NEAR(grey.at<cv::Vec3f>(1, 2)[0], grey.at<cv::Vec3f>(1, 2)[2], 2 / 255.0);
+  EXPECT_GT(grey.at<cv::Vec3f>(1, 2)[1], 0.2);
+}
+
 TEST(ConversionsTest, RefusesOtherEncodingsNamingThem) {
-  try {
-    ImageToRgbFloat(MakeImage("bayer_rggb8", 1));
-    FAIL() << "bayer accepted";
-  } catch (const adaptive_mvs::InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("bayer_rggb8"), std::string::npos);
+  for (const char* encoding : {"32FC1", "16UC1", "jpeg"}) {
+    try {
+      ImageToRgbFloat(MakeImage(encoding, 4));
+      FAIL() << encoding << " accepted";
+    } catch (const adaptive_mvs::InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(std::string("'") + encoding + "'"), std::string::npos)
+          << e.what();
+      EXPECT_NE(std::string(e.what()).find("bayer"), std::string::npos) << e.what();
+    }
   }
   sensor_msgs::Image truncated = MakeImage("rgb8", 3);
   truncated.data.resize(5);
   EXPECT_THROW(ImageToRgbFloat(truncated), adaptive_mvs::InputError);
+  sensor_msgs::Image swapped = MakeImage("mono16", 2);
+  swapped.is_bigendian = true;  // this machine is little-endian
+  EXPECT_THROW(ImageToRgbFloat(swapped), adaptive_mvs::InputError);
 }
 
 TEST(ConversionsTest, CameraInfoIsRescaledOrRefused) {

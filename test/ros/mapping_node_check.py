@@ -321,7 +321,7 @@ class MappingNodeTest(unittest.TestCase):
         # Pace them like a camera.
         publish('16UC1', 2, self.camera_frame, stamp)
         time.sleep(0.3)  # wall time: /clock stopped with the bag
-        publish('yuv422', 2, self.camera_frame, stamp + rospy.Duration(1))
+        publish('32FC1', 4, self.camera_frame, stamp + rospy.Duration(1))
         time.sleep(0.3)  # wall time: /clock stopped with the bag
         publish('rgb8', 3, 'frame_without_tf', stamp + rospy.Duration(2))
 
@@ -339,7 +339,7 @@ class MappingNodeTest(unittest.TestCase):
                         continue
                     values = {kv.key: kv.value for kv in st.values}
                     if ('16UC1' in values.get('unsupported_encodings', '') and
-                            'yuv422' in values.get('unsupported_encodings', '') and
+                            '32FC1' in values.get('unsupported_encodings', '') and
                             int(values.get('frames_without_pose', 0)) >= 1):
                         return True
             return False

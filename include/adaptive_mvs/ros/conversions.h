@@ -17,14 +17,19 @@
 
 #include "adaptive_mvs/fusion/point_cloud.h"
 #include "adaptive_mvs/geometry/pinhole_camera.h"
+#include "adaptive_mvs/pipeline/keyframe_selector.h"
 
 namespace adaptive_mvs_ros {
 
-// Image encodings the mapping node accepts: rgb8, bgr8, rgba8, bgra8, mono8 (replicated to
-// three channels). Returns CV_32FC3 RGB in [0, 1]. Throws InputError naming the encoding for
-// anything else, and for a message whose data size does not match its step and size.
+// Image encodings the mapping node accepts: every one cv_bridge converts to RGB: colour (rgb,
+// bgr, rgba, bgra; 8 or 16 bit), mono (8 or 16 bit, replicated to three channels), Bayer
+// (debayered) and yuv422. Returns CV_32FC3 RGB in [0, 1] (16-bit images at their 16 bits).
+// Throws InputError naming the encoding for anything else (depth and other numeric images), and
+// for a message whose data size does not match its step and size.
 cv::Mat ImageToRgbFloat(const sensor_msgs::Image& msg);
 bool IsSupportedEncoding(const std::string& encoding);
+// The accepted encodings in a few words, for messages.
+std::string SupportedEncodingsText();
 // CV_32FC3 RGB in [0, 1] -> rgb8 image message.
 sensor_msgs::Image RgbFloatToImageMsg(const cv::Mat& rgb, const std_msgs::Header& header);
 
@@ -35,6 +40,14 @@ adaptive_mvs::PinholeCamera CameraInfoToPinhole(const sensor_msgs::CameraInfo& i
                                                 int image_width, int image_height);
 sensor_msgs::CameraInfo PinholeToCameraInfo(const adaptive_mvs::PinholeCamera& camera,
                                             const std_msgs::Header& header);
+
+// The pipeline's Frame from an image, its camera_info and its pose: the one assembly that the
+// node and `amvs adapt-bag` share. Throws InputError as ImageToRgbFloat and
+// CameraInfoToPinhole do.
+adaptive_mvs::Frame MessagesToFrame(const sensor_msgs::Image& image,
+                                    const sensor_msgs::CameraInfo& info,
+                                    const std::string& frame_id, double stamp,
+                                    const Eigen::Isometry3d& T_world_cam);
 
 Eigen::Isometry3d TransformToIsometry(const geometry_msgs::Transform& t);
 Eigen::Isometry3d PoseToIsometry(const geometry_msgs::Pose& p);

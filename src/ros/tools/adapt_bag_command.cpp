@@ -76,7 +76,7 @@ struct AdaptBagOptions {
 };
 
 const char* kAdaptBagFooter = R"(Reads (topics as `amvs make-bag` writes them by default):
-  --image-topic         sensor_msgs/Image (rgb8, bgr8, rgba8, bgra8, mono8), rectified
+  --image-topic         sensor_msgs/Image (colour, mono, Bayer or yuv422; 8 or 16 bit), rectified
   --camera-info-topic   sensor_msgs/CameraInfo (nearest stamp; no distortion)
   /tf, /tf_static       all of them are loaded first; each image's pose is the lookup
                         --world-frame <- image frame (header.frame_id, or --camera-frame) at
@@ -781,20 +781,18 @@ void RunAdaptBag(AdaptBagOptions& o) {
     const ros::Time stamp = msg->header.stamp.isZero() ? m.getTime() : msg->header.stamp;
     const std::string frame_id = o.camera_frame.empty() ? msg->header.frame_id : o.camera_frame;
     try {
-      Frame frame;
-      frame.stamp = stamp.toSec();
-      frame.frame_id = frame_id;
       if (frame_id.empty()) {
-        throw InputError("image at " + Fixed(frame.stamp, 6),
+        throw InputError("image at " + Fixed(stamp.toSec(), 6),
                          "has an empty header.frame_id; give --camera-frame");
       }
+      Eigen::Isometry3d T_world_cam;
       try {
-        frame.T_world_cam = adaptive_mvs_ros::TransformToIsometry(
+        T_world_cam = adaptive_mvs_ros::TransformToIsometry(
             buffer.lookupTransform(o.world_frame, frame_id, stamp).transform);
       } catch (const tf2::TransformException& e) {
         ++n.without_pose;
         if (n.first_without_pose.empty()) {
-          n.first_without_pose = "image at " + Fixed(frame.stamp, 6) + " s: no transform " +
+          n.first_without_pose = "image at " + Fixed(stamp.toSec(), 6) + " s: no transform " +
                                  o.world_frame + " <- " + frame_id + ": " + e.what() +
                                  " (tf frames in the bag: " + tf_frames + ")";
           if (tf.invalid > 0) {
@@ -805,15 +803,14 @@ void RunAdaptBag(AdaptBagOptions& o) {
         }
         continue;
       }
-      frame.image = adaptive_mvs_ros::ImageToRgbFloat(*msg);
-      auto info = infos.lower_bound(stamp);
+      auto info = infos.lower_bound(stamp);  // the camera_info nearest in time
       if (info == infos.end() ||
           (info != infos.begin() &&
            (stamp - std::prev(info)->first).toSec() < (info->first - stamp).toSec())) {
         info = std::prev(info);
       }
-      frame.camera =
-          adaptive_mvs_ros::CameraInfoToPinhole(*info->second, frame.image.cols, frame.image.rows);
+      Frame frame = adaptive_mvs_ros::MessagesToFrame(*msg, *info->second, frame_id,
+                                                      stamp.toSec(), T_world_cam);
       if (depth) {
         if (const auto d = depth->Match(frame.stamp)) {
           cv::Mat gt = adaptive_mvs_ros::ImageMsgToDepth(*d);
