@@ -158,6 +158,8 @@ for target in $targets; do
         node_setup
         # The map and weights saved by the runs before must stay complete through the kill.
         mapfile -t before < <(find "$work" -type f \( -name map.ply -o -name weights.pt \) | sort)
+        # Temporaries of earlier kills were counted then: count each kill's own.
+        find "$work" -type f -name '*.tmp*' -delete
         # node_run ends by exec-ing the node: the kill hits the node itself.
         if kill_at_random 5 20 node_run "$work"; then killed=$((killed + 1)); else ended=$((ended + 1)); fi
         pkill -f "rosbag play --clock --loop -q $data/sequence.bag" 2>/dev/null || true

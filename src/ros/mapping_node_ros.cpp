@@ -67,13 +67,6 @@ diagnostic_msgs::KeyValue Kv(const std::string& key, const std::string& value) {
   return kv;
 }
 
-template <typename T>
-diagnostic_msgs::KeyValue Kv(const std::string& key, T value) {
-  std::ostringstream s;
-  s << value;
-  return Kv(key, s.str());
-}
-
 uint32_t U32(int64_t v) { return static_cast<uint32_t>(std::clamp<int64_t>(v, 0, UINT32_MAX)); }
 
 }  // namespace
@@ -500,171 +493,48 @@ void MappingNodeRos::MapTimerCallback(const ros::SteadyTimerEvent&) {
 
 void MappingNodeRos::DiagnosticsTimerCallback(const ros::SteadyTimerEvent&) {
   if (shutting_down_) return;
-  using diagnostic_msgs::DiagnosticStatus;
-  const adaptive_mvs::PipelineStats s = pipeline_->stats();
-  Counters c;
-  Counters last;
-  adaptive_mvs::PipelineStats last_stats;
-  std::string encodings, input_error, save_error;
+  adaptive_mvs::HealthInputs in;
+  in.stats = pipeline_->stats();
   {
     std::lock_guard<std::mutex> lock(counters_mutex_);
-    c = counters_;
-    last = diagnostics_last_;
-    last_stats = diagnostics_last_stats_;
-    diagnostics_last_ = c;
-    diagnostics_last_stats_ = s;
+    in.counters = counters_;
+    in.last_counters = diagnostics_last_;
+    in.last_stats = diagnostics_last_stats_;
+    diagnostics_last_ = counters_;
+    diagnostics_last_stats_ = in.stats;
     for (const auto& [encoding, n] : unsupported_encodings_) {
-      encodings += (encodings.empty() ? "" : ", ") + encoding + ": " + std::to_string(n);
+      in.unsupported_encodings +=
+          (in.unsupported_encodings.empty() ? "" : ", ") + encoding + ": " + std::to_string(n);
     }
-    input_error = last_input_error_;
-    save_error = last_save_error_;
+    in.last_input_error = last_input_error_;
+    in.last_save_error = last_save_error_;
   }
-  size_t waiting = 0;
   {
     std::lock_guard<std::mutex> lock(pending_mutex_);
-    waiting = pending_->size();
+    in.frames_waiting_for_pose = static_cast<int64_t>(pending_->size());
   }
+  in.adaptation_enabled = pipeline_->adaptation_enabled();
+  in.image_topic = camera_sub_.getTopic();
+  in.pose_source = params_.pose_source;
+  in.world_frame = params_.world_frame;
+  in.device = pipeline_->device_name();
+  in.input_size =
+      std::to_string(pipeline_->input_width()) + "x" + std::to_string(pipeline_->input_height());
+  in.map_path = params_.map_path;
+  in.weights_path = params_.weights_path;
+
   const std::string name = ros::this_node::getName() == pnh_.getNamespace()
                                ? pnh_.getNamespace()
                                : ros::this_node::getName() + " " + pnh_.getNamespace();
   diagnostic_msgs::DiagnosticArray array;
   array.header.stamp = ros::Time::now();
-
-  {
-    DiagnosticStatus st;
-    st.name = name + ": input";
-    st.hardware_id = camera_sub_.getTopic();
-    const int64_t received = c.frames_received - last.frames_received;
-    const int64_t unsupported = c.frames_unsupported - last.frames_unsupported;
-    const int64_t no_pose = c.frames_without_pose - last.frames_without_pose;
-    const int64_t rejected = c.frames_rejected - last.frames_rejected + c.frames_out_of_order -
-                             last.frames_out_of_order + s.frames_rejected -
-                             last_stats.frames_rejected;
-    std::vector<std::string> problems;
-    if (unsupported > 0) problems.push_back("unsupported encoding (" + encodings + ")");
-    if (no_pose > 0) problems.push_back(std::to_string(no_pose) + " frame(s) without pose");
-    if (rejected > 0) problems.push_back(std::to_string(rejected) + " frame(s) refused");
-    st.level = DiagnosticStatus::OK;
-    st.message = "receiving images";
-    if (received == 0) {
-      st.level = DiagnosticStatus::WARN;
-      st.message = "no images on " + camera_sub_.getTopic();
-    } else if (!problems.empty()) {
-      const bool none_used = unsupported + no_pose + rejected >= received;
-      st.level = none_used ? DiagnosticStatus::ERROR : DiagnosticStatus::WARN;
-      st.message.clear();
-      for (const auto& p : problems) st.message += (st.message.empty() ? "" : "; ") + p;
-    }
-    st.values.push_back(Kv("frames_received", c.frames_received));
-    st.values.push_back(Kv("frames_unsupported", c.frames_unsupported));
-    st.values.push_back(Kv("unsupported_encodings", encodings));
-    st.values.push_back(Kv("frames_without_pose", c.frames_without_pose));
-    st.values.push_back(Kv("frames_waiting_for_pose", waiting));
-    st.values.push_back(Kv("frames_rejected", c.frames_rejected + s.frames_rejected));
-    st.values.push_back(Kv("frames_out_of_order", c.frames_out_of_order));
-    st.values.push_back(Kv("last_input_error", input_error));
-    st.values.push_back(Kv("pose_source", params_.pose_source));
-    st.values.push_back(Kv("world_frame", params_.world_frame));
-    array.status.push_back(st);
-  }
-  {
-    DiagnosticStatus st;
-    st.name = name + ": inference";
-    st.hardware_id = pipeline_->device_name();
-    const int64_t dropped = s.keyframes_dropped - last_stats.keyframes_dropped;
-    st.level = DiagnosticStatus::OK;
-    st.message = std::to_string(s.inferences) + " keyframe(s) inferred";
-    if (s.keyframes_withheld > 0) {
-      st.message += ", " + std::to_string(s.keyframes_withheld) + " withheld (no parallax)";
-    }
-    if (!s.last_error.empty() && s.last_error != last_stats.last_error) {
-      st.level = DiagnosticStatus::ERROR;
-      st.message = "inference failed: " + s.last_error;
-    } else if (dropped > 0) {
-      st.level = DiagnosticStatus::WARN;
-      st.message = std::to_string(dropped) +
-                   " keyframe(s) dropped: inference is slower than the keyframe rate (lower "
-                   "max_input_width/height or num_depths, or raise keyframe_min_translation)";
-    }
-    st.values.push_back(Kv("device", pipeline_->device_name()));
-    st.values.push_back(Kv("input_size", std::to_string(pipeline_->input_width()) + "x" +
-                                             std::to_string(pipeline_->input_height())));
-    st.values.push_back(Kv("keyframes", s.keyframes));
-    st.values.push_back(Kv("keyframes_dropped", s.keyframes_dropped));
-    st.values.push_back(Kv("keyframes_without_neighbours", s.keyframes_without_neighbours));
-    st.values.push_back(Kv("keyframes_withheld", s.keyframes_withheld));
-    st.values.push_back(Kv("last_withheld", s.last_withheld));
-    st.values.push_back(Kv("depth_range", std::to_string(s.last_depth_min) + ".." +
-                                              std::to_string(s.last_depth_max) + " m (" +
-                                              s.last_depth_range_source + ")"));
-    st.values.push_back(Kv("depth_ranges_fitted", s.ranges_fitted));
-    st.values.push_back(Kv("depth_ranges_wide", s.ranges_wide));
-    st.values.push_back(Kv("inferences", s.inferences));
-    st.values.push_back(Kv("queued", s.queued));
-    st.values.push_back(Kv("last_inference_ms", s.last_inference_ms));
-    st.values.push_back(Kv("mean_inference_ms", s.mean_inference_ms));
-    st.values.push_back(Kv("weights_version", s.weights_version));
-    st.values.push_back(Kv("last_error", s.last_error));
-    array.status.push_back(st);
-  }
-  {
-    const auto& a = s.adaptation;
-    DiagnosticStatus st;
-    st.name = name + ": adaptation";
-    st.hardware_id = pipeline_->device_name();
-    const int64_t rollbacks = a.rollbacks - last_stats.adaptation.rollbacks;
-    st.level =
-        (rollbacks > 0 || a.state == "rolled-back") ? DiagnosticStatus::WARN : DiagnosticStatus::OK;
-    st.message = a.state + (a.last_event.empty() ? std::string() : ": " + a.last_event);
-    st.values.push_back(Kv("state", a.state));
-    st.values.push_back(Kv("enabled", pipeline_->adaptation_enabled() ? "true" : "false"));
-    st.values.push_back(Kv("steps", a.steps));
-    st.values.push_back(Kv("accepted_updates", a.accepted_updates));
-    st.values.push_back(Kv("rejected_updates", a.rejected_updates));
-    st.values.push_back(Kv("rollbacks", a.rollbacks));
-    st.values.push_back(Kv("dropped_steps", a.dropped_steps));
-    st.values.push_back(Kv("loss", a.loss));
-    st.values.push_back(Kv("loss_running", a.loss_running));
-    st.values.push_back(Kv("learning_rate", a.lr));
-    st.values.push_back(Kv("replay_size", a.replay_size));
-    st.values.push_back(Kv("mean_step_ms", a.mean_step_ms));
-    st.values.push_back(Kv("weights_version", a.weights_version));
-    array.status.push_back(st);
-  }
-  {
-    DiagnosticStatus st;
-    st.name = name + ": map";
-    st.hardware_id = params_.world_frame;
-    st.level = DiagnosticStatus::OK;
-    st.message = std::to_string(s.map.voxels) + " voxels";
-    st.values.push_back(Kv("voxels", s.map.voxels));
-    st.values.push_back(Kv("keyframes", s.map.keyframes));
-    st.values.push_back(Kv("points_integrated", s.map.points_integrated));
-    st.values.push_back(Kv("evicted_by_count", s.map.evicted_by_count));
-    st.values.push_back(Kv("evicted_by_radius", s.map.evicted_by_radius));
-    array.status.push_back(st);
-  }
-  {
-    // Saving the map and weights: ERROR while the last save failed (a full disk, a path that
-    // cannot be written), so that the operator frees space before the map is needed.
-    DiagnosticStatus st;
-    st.name = name + ": storage";
-    st.hardware_id = params_.map_path;
-    const int64_t failed = c.saves_failed - last.saves_failed;
-    if (failed > 0) {
-      st.level = DiagnosticStatus::ERROR;
-      st.message = save_error;
-    } else if (!save_error.empty()) {
-      st.level = DiagnosticStatus::WARN;
-      st.message = "the last save failed: " + save_error;
-    } else {
-      st.level = DiagnosticStatus::OK;
-      st.message = c.saves_failed > 0 ? "saving works again" : "no failed save";
-    }
-    st.values.push_back(Kv("saves_failed", c.saves_failed));
-    st.values.push_back(Kv("last_save_error", save_error));
-    st.values.push_back(Kv("map_path", params_.map_path));
-    st.values.push_back(Kv("weights_path", params_.weights_path));
+  for (const adaptive_mvs::HealthEntry& e : adaptive_mvs::AssessHealth(in)) {
+    diagnostic_msgs::DiagnosticStatus st;
+    st.name = name + ": " + e.part;
+    st.hardware_id = e.hardware_id;
+    st.level = static_cast<uint8_t>(e.level);  // OK 0, WARN 1, ERROR 2 as in the message
+    st.message = e.message;
+    for (const auto& [key, value] : e.values) st.values.push_back(Kv(key, value));
     array.status.push_back(st);
   }
   diagnostics_pub_.publish(array);

@@ -24,6 +24,7 @@
 #include <mutex>
 #include <string>
 
+#include "adaptive_mvs/pipeline/health.h"
 #include "adaptive_mvs/pipeline/mapping_pipeline.h"
 #include "adaptive_mvs/pipeline/pose_matching.h"
 #include "adaptive_mvs/ros/mapping_node_params.h"
@@ -45,14 +46,7 @@ class MappingNodeRos {
   MappingNodeRos& operator=(const MappingNodeRos&) = delete;
 
   // Counters of the ROS side (the pipeline keeps its own). Thread-safe.
-  struct Counters {
-    int64_t frames_received = 0;
-    int64_t frames_unsupported = 0;
-    int64_t frames_without_pose = 0;
-    int64_t frames_rejected = 0;      // conversion or AddFrame refused the frame
-    int64_t frames_out_of_order = 0;  // pose came after a newer frame was already used
-    int64_t saves_failed = 0;         // ~save_map / ~save_weights / shutdown saves that failed
-  };
+  using Counters = adaptive_mvs::NodeInputCounters;
   Counters counters() const;
 
  private:
