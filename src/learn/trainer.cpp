@@ -120,6 +120,19 @@ void CopyState(AdaptiveMvsNetImpl& from, AdaptiveMvsNetImpl& to, bool buffers_on
   for (const auto& b : to.named_buffers(true)) b.value().copy_(src.at(b.key()));
 }
 
+// The BatchNorm running statistics (and every other buffer), to put back after a skipped step.
+std::vector<torch::Tensor> SnapshotBuffers(AdaptiveMvsNetImpl& model) {
+  std::vector<torch::Tensor> saved;
+  for (const auto& b : model.buffers(true)) saved.push_back(b.detach().clone());
+  return saved;
+}
+
+void RestoreBuffers(const std::vector<torch::Tensor>& saved, AdaptiveMvsNetImpl& model) {
+  torch::NoGradGuard no_grad;
+  size_t i = 0;
+  for (auto& b : model.buffers(true)) b.copy_(saved[i++]);
+}
+
 }  // namespace
 
 std::string FormatValidation(const ValidationResult& v) {
@@ -332,13 +345,8 @@ StepStats Trainer::SupervisedOrSelfStep() {
   optimizer_->zero_grad();
   // A non-finite forward pass in train mode writes NaN into the BatchNorm running statistics;
   // a skipped step must leave them as they were.
-  std::vector<torch::Tensor> saved_buffers;
-  for (const auto& b : model_->buffers(true)) saved_buffers.push_back(b.detach().clone());
-  auto restore_buffers = [&] {
-    torch::NoGradGuard no_grad;
-    size_t i = 0;
-    for (auto& b : model_->buffers(true)) b.copy_(saved_buffers[i++]);
-  };
+  const std::vector<torch::Tensor> saved_buffers = SnapshotBuffers(*model_);
+  auto restore_buffers = [&] { RestoreBuffers(saved_buffers, *model_); };
   // The whole step's draws (all processes' passes), of which this process runs its own.
   std::vector<std::vector<Pick>> passes(static_cast<size_t>(world_ * config_.accumulate));
   for (auto& pass : passes) {
@@ -417,13 +425,8 @@ StepStats Trainer::MetaStep() {
   // theta's gradients collect the mean of the tasks' outer gradients; its BatchNorm running
   // statistics those of each adapted copy in turn (restored if the step is skipped).
   optimizer_->zero_grad();
-  std::vector<torch::Tensor> saved_buffers;
-  for (const auto& b : model_->buffers(true)) saved_buffers.push_back(b.detach().clone());
-  auto restore_buffers = [&] {
-    torch::NoGradGuard no_grad;
-    size_t i = 0;
-    for (auto& b : model_->buffers(true)) b.copy_(saved_buffers[i++]);
-  };
+  const std::vector<torch::Tensor> saved_buffers = SnapshotBuffers(*model_);
+  auto restore_buffers = [&] { RestoreBuffers(saved_buffers, *model_); };
   const double task_weight = 1.0 / config_.meta_batch;
   double sup_sum = 0;
   bool skipped = false;

@@ -17,27 +17,16 @@
 #include "adaptive_mvs/data/synthetic_export.h"
 #include "adaptive_mvs/learn/trainer.h"
 #include "adaptive_mvs/learn/training_data.h"
+#include "free_port.h"
 #include "scratch_dir.h"
 
 namespace adaptive_mvs {
 namespace {
 namespace fs = std::filesystem;
 
-int FreePort() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t len = sizeof(a);
-  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a));
-  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
-  ::close(fd);
-  return ntohs(a.sin_port);
-}
-
 // Runs body(rank, group) for ranks 0 and 1 at once; failures inside are reported by gtest.
 void RunTwoRanks(const std::function<void(int, Distributed&)>& body) {
-  const int port = FreePort();
+  const int port = test::FreePort();
   auto rank = [&](int r) {
     DistributedOptions o;
     o.rank = r;

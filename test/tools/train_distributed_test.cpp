@@ -20,27 +20,11 @@
 #include "adaptive_mvs/data/synthetic_export.h"
 #include "adaptive_mvs/model/checkpoint.h"
 #include "amvs_command_test.h"
+#include "free_port.h"
 
 namespace adaptive_mvs {
 namespace {
 namespace fs = std::filesystem;
-
-// A port nobody listens on now (the kernel's choice for port 0).
-int FreePort() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  a.sin_port = 0;
-  socklen_t len = sizeof(a);
-  if (fd < 0 || ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a)) != 0 ||
-      ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) != 0) {
-    if (fd >= 0) ::close(fd);
-    return 0;
-  }
-  ::close(fd);
-  return ntohs(a.sin_port);
-}
 
 class TrainDistributedTest : public AmvsCommandTest {
  protected:
@@ -115,7 +99,7 @@ class TrainDistributedTest : public AmvsCommandTest {
   }
   // Runs `args` as two processes to the end; both must succeed.
   void RunTwo(const std::string& args) {
-    const int port = FreePort();
+    const int port = test::FreePort();
     ASSERT_GT(port, 0);
     const pid_t a = Start(args, 0, 2, port), b = Start(args, 1, 2, port);
     const int rc_a = Wait(a, 300), rc_b = Wait(b, 300);
@@ -201,7 +185,7 @@ TEST_F(TrainDistributedTest, TwoMetaProcessesReachTheWeightsOfOneWithTheSameMeta
 }
 
 TEST_F(TrainDistributedTest, AKilledProcessEndsTheOtherWithAClearErrorAndTheCheckpointStays) {
-  const int port = FreePort();
+  const int port = test::FreePort();
   ASSERT_GT(port, 0);
   const fs::path out = dir_ / "killed";
   const std::string args = Args("sup", 100000, out) + " --checkpoint-every 2";
@@ -239,7 +223,7 @@ TEST_F(TrainDistributedTest, AKilledProcessEndsTheOtherWithAClearErrorAndTheChec
 
 TEST_F(TrainDistributedTest, AResumeThatOneProcessCannotDoStopsAll) {
   // Rank 1 is pointed at a folder without a training state: neither may start training.
-  const int port = FreePort();
+  const int port = test::FreePort();
   ASSERT_GT(port, 0);
   ASSERT_EQ(Run(Args("sup", 2, dir_ / "run")), 0) << Log();
   const pid_t a = Start(Args("sup", 4, dir_ / "run") + " --resume", 0, 2, port);
