@@ -572,7 +572,9 @@ TEST_F(BagToolsTest, AdaptBagInterruptedInFlightWritesWhatIsDoneAndExits130) {
     double grace;
     bool second_signal;
   };
-  for (const Case& c : {Case{"grace", 0.5, false}, Case{"second_signal", 600, true}}) {
+  // A grace far shorter than a step or a forward pass here, so that the work in flight cannot
+  // finish within it even on a loaded machine.
+  for (const Case& c : {Case{"grace", 0.1, false}, Case{"second_signal", 600, true}}) {
     SCOPED_TRACE(c.name);
     const fs::path out = dir_ / ("interrupted_" + c.name);
     const fs::path log = dir_ / ("interrupted_" + c.name + ".txt");
@@ -591,7 +593,7 @@ TEST_F(BagToolsTest, AdaptBagInterruptedInFlightWritesWhatIsDoneAndExits130) {
       std::ifstream in(log);
       return std::string(std::istreambuf_iterator<char>(in), {});
     };
-    // Interrupted once the first keyframe's files are out: adaptation is under way then.
+    // Interrupted once two keyframes' files are out: inference and adaptation are under way.
     auto written = [&] {
       if (!fs::is_directory(out / "depth")) return 0;
       int n = 0;
@@ -599,10 +601,10 @@ TEST_F(BagToolsTest, AdaptBagInterruptedInFlightWritesWhatIsDoneAndExits130) {
       return n;
     };
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(300);
-    while (written() < 1 && std::chrono::steady_clock::now() < deadline) {
+    while (written() < 2 && std::chrono::steady_clock::now() < deadline) {
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
-    ASSERT_GE(written(), 1) << read_log();
+    ASSERT_GE(written(), 2) << read_log();
     kill(pid, SIGTERM);
     if (c.second_signal) {
       std::this_thread::sleep_for(std::chrono::milliseconds(300));
@@ -615,7 +617,7 @@ TEST_F(BagToolsTest, AdaptBagInterruptedInFlightWritesWhatIsDoneAndExits130) {
     EXPECT_EQ(WEXITSTATUS(status), 130) << text;
     EXPECT_NE(text.find("did not finish " + std::string(c.second_signal
                                                             ? "before the second interrupt"
-                                                            : "within --stop-grace 0.5 s")),
+                                                            : "within --stop-grace 0.1 s")),
               std::string::npos)
         << text;
     // Everything that was done is at its final path, complete and loadable.
