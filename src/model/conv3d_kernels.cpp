@@ -44,9 +44,8 @@ at::Tensor OneDnnForward(const at::Tensor& x, const at::Tensor& weight, const at
 }
 
 // Volumes of at most this many voxels get their weight gradient from 27 matrix products (one
-// per tap); larger ones from oneDNN. On a 2-core AVX-512 machine oneDNN's weight gradient took
-// 161 ms for a 16 -> 16 channel 32x32x40 volume where the products took 21 ms, and 39 ms for
-// the 8 -> 1 output layer at 64x64x80 where they took 115 ms.
+// per tap); larger ones from oneDNN, which is faster there (the measurements behind the
+// threshold: docs/PERFORMANCE.md, "Stride-1 3x3x3 convolutions have their own backward").
 constexpr int64_t kTapProductsMaxVoxels = 65536;
 
 // The weight gradient of a 3x3x3, stride 1, padding 1 convolution:
@@ -76,8 +75,8 @@ at::Tensor WeightGradient(const at::Tensor& x, const at::Tensor& grad_y, const a
 }
 
 // A 3x3x3 convolution with stride 1 and padding 1 through oneDNN, with its own backward:
-// LibTorch 1.13's oneDNN backward took 160 ms for the input gradient of a 16-channel 32x32x40
-// volume that a forward convolution computes in 2 ms. The input gradient of such a
+// LibTorch 1.13's oneDNN backward is many times slower than a forward convolution of the same
+// size (docs/PERFORMANCE.md). The input gradient of such a
 // convolution is the convolution of the output gradient with the weights flipped in space and
 // with input and output channels swapped.
 class StrideOneConv3d : public torch::autograd::Function<StrideOneConv3d> {
