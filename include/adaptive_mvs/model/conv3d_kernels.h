@@ -2,8 +2,8 @@
 //
 // LibTorch 1.13 sends a CPU convolution to oneDNN only when a heuristic says it pays off; for
 // a batch of one 3D volume it requires batch x channels x depth x height > 20480 and otherwise
-// runs its own im2col + BLAS kernel (`slow_conv3d`), 10-50x slower on these layers (a 16-channel
-// 32x32x40 volume, the 8 -> 1 output layer at 160x128). Transposed 3D convolutions never go to
+// runs its own im2col + BLAS kernel (`slow_conv3d`), many times slower on these layers (the
+// timings: docs/PERFORMANCE.md, "The two paths"). Transposed 3D convolutions never go to
 // oneDNN (`slow_conv_transpose3d`). These helpers call oneDNN directly and write a transposed
 // convolution (kernel 3, stride 2, padding 1, output padding 1) as the 8 ordinary convolutions
 // of its output parities, which oneDNN runs. Same arithmetic; the results differ from
@@ -33,7 +33,8 @@ bool OneDnnUsable(const at::Tensor& x);
 // differentiable). Requires OneDnnUsable(x). While gradients are recorded, a 3x3x3 convolution
 // with stride 1 and padding 1 has its own backward: the input gradient as a oneDNN forward
 // convolution with the flipped weights, the weight gradient as 27 matrix products on small
-// volumes (oneDNN's on large ones), where LibTorch 1.13's oneDNN backward is up to 80x slower.
+// volumes (oneDNN's on large ones), where LibTorch 1.13's oneDNN backward is far slower
+// (docs/PERFORMANCE.md).
 at::Tensor OneDnnConv3d(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias,
                         int64_t stride, int64_t padding);
 
