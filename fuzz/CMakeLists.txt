@@ -88,14 +88,16 @@ if(AMVS_FUZZ_ROS)
   find_library(ROS_CPP_COMMON_LIB cpp_common)
   find_library(ROS_SERIALIZATION_LIB roscpp_serialization)
   find_library(ROS_XMLRPC_LIB xmlrpcpp)
-  if(NOT ROS_MSG_INCLUDE OR NOT ROSTIME_LIB)
-    message(FATAL_ERROR "ROS message headers not found: install libsensor-msgs-dev (or "
-                        "configure with -DAMVS_FUZZ_ROS=OFF)")
+  find_library(ROS_CV_BRIDGE_LIB cv_bridge)  # the image conversions go through cv_bridge
+  if(NOT ROS_MSG_INCLUDE OR NOT ROSTIME_LIB OR NOT ROS_CV_BRIDGE_LIB)
+    message(FATAL_ERROR "ROS message headers or cv_bridge not found: install "
+                        "libsensor-msgs-dev and libcv-bridge-dev (or configure with "
+                        "-DAMVS_FUZZ_ROS=OFF)")
   endif()
   add_library(amvs_fuzz_ros STATIC ${AMVS_ROOT}/src/ros/conversions.cpp)
   target_compile_options(amvs_fuzz_ros PRIVATE -fsanitize=fuzzer-no-link)
   target_include_directories(amvs_fuzz_ros SYSTEM PUBLIC ${ROS_MSG_INCLUDE})
-  target_link_libraries(amvs_fuzz_ros PUBLIC amvs_fuzz_parsers ${ROSTIME_LIB}
+  target_link_libraries(amvs_fuzz_ros PUBLIC amvs_fuzz_parsers ${ROS_CV_BRIDGE_LIB} ${ROSTIME_LIB}
     ${ROS_CPP_COMMON_LIB} ${ROS_SERIALIZATION_LIB} ${ROS_XMLRPC_LIB})
   add_fuzzer(fuzz_ros_conversions amvs_fuzz_ros)
 endif()
