@@ -30,6 +30,12 @@ cv::Mat WrapImage(const sensor_msgs::Image& msg, int cv_type, const std::string&
                                std::to_string(static_cast<size_t>(msg.step) * msg.height) +
                                " bytes, message has " + std::to_string(msg.data.size()));
   }
+  const size_t channel_bytes = CV_ELEM_SIZE1(cv_type);
+  if (msg.step % channel_bytes != 0) {
+    throw InputError(what, "image row step " + std::to_string(msg.step) + " is not a multiple "
+                           "of the " + std::to_string(channel_bytes) + "-byte channels of " +
+                           msg.encoding);
+  }
   const bool host_big_endian = [] {
     const uint16_t one = 1;
     uint8_t first;

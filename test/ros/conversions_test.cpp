@@ -104,6 +104,13 @@ TEST(ConversionsTest, RefusesOtherEncodingsNamingThem) {
   sensor_msgs::Image truncated = MakeImage("rgb8", 3);
   truncated.data.resize(5);
   EXPECT_THROW(ImageToRgbFloat(truncated), adaptive_mvs::InputError);
+  sensor_msgs::Image odd_step = MakeImage("mono16", 2);
+  odd_step.step += 1;  // rows of 16-bit values cannot start at an odd byte
+  odd_step.data.resize(odd_step.step * odd_step.height);
+  EXPECT_THROW(ImageToRgbFloat(odd_step), adaptive_mvs::InputError);
+  sensor_msgs::Image odd_depth = odd_step;
+  odd_depth.encoding = "16UC1";
+  EXPECT_THROW(ImageMsgToDepth(odd_depth), adaptive_mvs::InputError);
   sensor_msgs::Image swapped = MakeImage("mono16", 2);
   swapped.is_bigendian = true;  // this machine is little-endian
   EXPECT_THROW(ImageToRgbFloat(swapped), adaptive_mvs::InputError);
