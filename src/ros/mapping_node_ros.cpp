@@ -78,6 +78,10 @@ MappingNodeRos::MappingNodeRos(ros::NodeHandle nh, ros::NodeHandle pnh)
       static_cast<size_t>(std::max(1, params_.max_frames_waiting_for_tf)),
       params_.tf_wait_timeout);
   poses_ = std::make_unique<adaptive_mvs::PoseHistory>(params_.pose_tolerance);
+  pending_handlers_ = PendingHandlers();
+  pending_lookup_ = [this](const PendingFrame& f, adaptive_mvs::StampNs) {
+    return LookupPose(f.frame_id, f.image->header.stamp);
+  };
   adaptive_mvs::MappingPipelineConfig config;
   ReadPipelineConfig(pnh_, &config);
   if (config.queue_policy == "block") {
@@ -239,7 +243,7 @@ void MappingNodeRos::ImageCallback(const sensor_msgs::ImageConstPtr& image,
   const ros::SteadyTime now = ros::SteadyTime::now();
   std::lock_guard<std::mutex> lock(pending_mutex_);
   // The queue stays bounded however long the pose is missing: the oldest frame goes first.
-  pending_->Push({image, info, frame_id}, Ns(image->header.stamp), now.toSec(), PendingHandlers());
+  pending_->Push({image, info, frame_id}, Ns(image->header.stamp), now.toSec(), pending_handlers_);
   ProcessPendingLocked(now);
 }
 
@@ -326,12 +330,7 @@ MappingNodeRos::PendingHandlers() {
 }
 
 void MappingNodeRos::ProcessPendingLocked(ros::SteadyTime now) {
-  pending_->Process(
-      now.toSec(), Ns(ros::Time::now()),
-      [this](const PendingFrame& f, adaptive_mvs::StampNs) {
-        return LookupPose(f.frame_id, f.image->header.stamp);
-      },
-      PendingHandlers());
+  pending_->Process(now.toSec(), Ns(ros::Time::now()), pending_lookup_, pending_handlers_);
   // Throttled by hand: names collected while a warning is held back go into the next one.
   if (!tf_drop_names_.empty() &&
       (tf_drop_warned_.isZero() || (now - tf_drop_warned_).toSec() >= kWarnPeriod)) {

@@ -65,7 +65,8 @@ class MappingNodeRos {
   // Sends every pending frame whose pose is known, drops those that waited too long.
   // Caller holds pending_mutex_.
   void ProcessPendingLocked(ros::SteadyTime now);
-  // What happens to pending frames: sent, out of order, dropped (pending_mutex_ held).
+  // What happens to pending frames: sent, out of order, dropped (pending_mutex_ held). Built
+  // once, in the constructor, into pending_handlers_.
   adaptive_mvs::PoseWaitQueue<PendingFrame>::Handlers PendingHandlers();
   // The pose of `frame_id` in world_frame at `stamp`, from tf or the pose topic's history.
   adaptive_mvs::PoseLookup LookupPose(const std::string& frame_id, const ros::Time& stamp);
@@ -107,6 +108,8 @@ class MappingNodeRos {
 
   mutable std::mutex pending_mutex_;  // pending_, tf_drop_*
   std::unique_ptr<adaptive_mvs::PoseWaitQueue<PendingFrame>> pending_;
+  adaptive_mvs::PoseWaitQueue<PendingFrame>::Handlers pending_handlers_;
+  adaptive_mvs::PoseWaitQueue<PendingFrame>::Lookup pending_lookup_;
   std::string tf_drop_names_;  // frames dropped since the last warning, for the message
   std::string tf_drop_why_;    // the last reason among them
   ros::SteadyTime tf_drop_warned_;
