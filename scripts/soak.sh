@@ -7,17 +7,20 @@
 #   - no non-finite value in any published confidence, nor in depth where confidence > 0.
 # Writes OUT/rss.csv (seconds, rss_mb), OUT/rss.png, OUT/soak.json and the adapt-bag run in
 # OUT/run/. Exit code 1 when a check fails.
-#   scripts/soak.sh [--keyframes 3000] [--max-voxels 20000] [OUT]   (default output/soak)
+#   scripts/soak.sh [--keyframes 3000] [--max-voxels 20000] [--steps-per-keyframe 1] [OUT]
+#   (default output/soak). One adaptation step per keyframe keeps 3,000 keyframes within an
+#   hour on one core; every step still runs the whole adaptation path (replay, guard, swap).
 # env: AMVS (build/amvs), THREADS (1)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 AMVS=${AMVS:-$root/build/amvs}
-keyframes=3000 max_voxels=20000 out=""
+keyframes=3000 max_voxels=20000 steps=1 out=""
 while [ $# -gt 0 ]; do
   case $1 in
     --keyframes) keyframes=$2; shift 2 ;;
     --max-voxels) max_voxels=$2; shift 2 ;;
-    -h|--help) sed -n 2,12p "$0"; exit 0 ;;
+    --steps-per-keyframe) steps=$2; shift 2 ;;
+    -h|--help) sed -n 2,14p "$0"; exit 0 ;;
     -*) echo "soak.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
     *) out=$1; shift ;;
   esac
@@ -43,6 +46,7 @@ rm -rf "$out/run"
 "$AMVS" adapt-bag "$bag" -o "$out/run" --threads "${THREADS:-1}" --device cpu --no-images \
   --set max_input_width=160 --set max_input_height=128 \
   --set keyframe_min_translation=0 --set keyframe_min_rotation_deg=0 \
+  --set adaptation_steps_per_keyframe="$steps" \
   --set map_max_voxels="$max_voxels" >"$out/adapt_bag.log" 2>&1 &
 pid=$!
 t0=$(date +%s.%N)

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <filesystem>
 #include <iomanip>
+#include <iostream>
 #include <sstream>
 #include <utility>
 #include <vector>
@@ -169,6 +170,21 @@ MappingNodeRos::~MappingNodeRos() {
   diagnostics_timer_.stop();
   if (!pipeline_) return;
   pipeline_->Stop();
+  // When roscpp has already shut down (the master's or `rosnode kill`'s shutdown request),
+  // rosconsole prints nothing any more: what happens to the user's map and weights then goes to
+  // stderr, so that a failed save is never silent.
+  const std::string name = pnh_.getNamespace();
+  const auto report = [&name](bool error, const std::string& text) {
+    if (ros::ok()) {
+      if (error) {
+        ROS_ERROR_STREAM(name << ": " << text);
+      } else {
+        ROS_INFO_STREAM(name << ": " << text);
+      }
+    } else {
+      std::cerr << (error ? "[ERROR] " : "[ INFO] ") << name << ": " << text << std::endl;
+    }
+  };
   if (params_.save_on_shutdown) {
     const adaptive_mvs::PipelineStats stats = pipeline_->stats();
     // Nothing to keep from a node that never mapped or adapted: leave earlier files alone.
@@ -176,24 +192,23 @@ MappingNodeRos::~MappingNodeRos() {
       if (stats.map.voxels > 0) {
         CreateParentDirectory(params_.map_path);
         pipeline_->SaveMap(params_.map_path);
-        ROS_INFO_STREAM(pnh_.getNamespace() << ": saved the map (" << stats.map.voxels
-                                            << " voxels) to " << params_.map_path);
+        report(false, "saved the map (" + std::to_string(stats.map.voxels) + " voxels) to " +
+                          params_.map_path);
       }
     } catch (const std::exception& e) {
-      ROS_ERROR_STREAM(pnh_.getNamespace() << ": could not save the map on shutdown: " << e.what());
+      report(true, std::string("could not save the map on shutdown: ") + e.what());
     }
     try {
       // Version 0 = still the weights of model_path (no accepted update, no reset).
       if (stats.adaptation.weights_version > 0) {
         CreateParentDirectory(params_.weights_path);
         pipeline_->SaveWeights(params_.weights_path);
-        ROS_INFO_STREAM(pnh_.getNamespace()
-                        << ": saved the adapted weights (version "
-                        << stats.adaptation.weights_version << ") to " << params_.weights_path);
+        report(false, "saved the adapted weights (version " +
+                          std::to_string(stats.adaptation.weights_version) + ") to " +
+                          params_.weights_path);
       }
     } catch (const std::exception& e) {
-      ROS_ERROR_STREAM(pnh_.getNamespace()
-                       << ": could not save the weights on shutdown: " << e.what());
+      report(true, std::string("could not save the weights on shutdown: ") + e.what());
     }
   }
   pipeline_.reset();
