@@ -12,11 +12,8 @@
 namespace adaptive_mvs {
 
 SelfSupervisedLossConfig SelfLossConfigFor(const TrainConfig& config) {
-  SelfSupervisedLossConfig c;
-  c.gamma_photo = config.gamma_photo;
-  c.gamma_ssim = config.gamma_ssim;
-  c.gamma_smooth = config.gamma_smooth;
-  c.gamma_mask = config.use_confidence_mask ? config.gamma_mask : 0.0;
+  SelfSupervisedLossConfig c = config.loss;
+  if (!config.use_confidence_mask) c.gamma_mask = 0.0;
   c.use_confidence_mask = config.use_confidence_mask;
   return c;
 }

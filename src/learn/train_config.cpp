@@ -77,7 +77,8 @@ void TrainConfig::Validate() const {
   Require(meta_alpha >= 0, "meta_alpha", "must be >= 0");
   Require(meta_outer_every >= 2, "meta_outer_every",
           "must be >= 2 (every n-th reference is an outer example, the rest inner examples)");
-  Require(gamma_photo >= 0 && gamma_ssim >= 0 && gamma_smooth >= 0 && gamma_mask >= 0,
+  Require(loss.gamma_photo >= 0 && loss.gamma_ssim >= 0 && loss.gamma_smooth >= 0 &&
+              loss.gamma_mask >= 0,
           "gamma_*", "loss weights must be >= 0");
   Require(num_sources >= 1 && num_sources <= 16, "num_sources", "must be 1..16");
   Require(num_depths >= 8 && num_depths % 8 == 0 && num_depths <= 1024, "num_depths",
@@ -149,10 +150,15 @@ const std::vector<TrainConfigField>& TrainConfigFields() {
                       &C::freeze_bn));
     f.push_back(Field("use_confidence_mask", "weight L_self by C_tau (false: no mask)",
                       &C::use_confidence_mask));
-    f.push_back(Field("gamma_photo", "L_self: photometric L1 weight", &C::gamma_photo));
-    f.push_back(Field("gamma_ssim", "L_self: SSIM weight", &C::gamma_ssim));
-    f.push_back(Field("gamma_smooth", "L_self: smoothness weight", &C::gamma_smooth));
-    f.push_back(Field("gamma_mask", "L_self: -log(C_tau) regulariser weight", &C::gamma_mask));
+    using L = SelfSupervisedLossConfig;
+    f.push_back(MakeNestedConfigField("gamma_photo", "L_self: photometric L1 weight", &C::loss,
+                                      &L::gamma_photo));
+    f.push_back(MakeNestedConfigField("gamma_ssim", "L_self: SSIM weight", &C::loss,
+                                      &L::gamma_ssim));
+    f.push_back(MakeNestedConfigField("gamma_smooth", "L_self: smoothness weight", &C::loss,
+                                      &L::gamma_smooth));
+    f.push_back(MakeNestedConfigField("gamma_mask", "L_self: -log(C_tau) regulariser weight",
+                                      &C::loss, &L::gamma_mask));
     f.push_back(Field("sup_loss", "supervised loss: l1 (depth units) | relative_l1 "
                                   "(|D - D_gt| / D_gt)", &C::sup_loss));
     f.push_back(Field("refine", "half-resolution depth refinement (added to --init weights "

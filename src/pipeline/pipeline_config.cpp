@@ -147,13 +147,7 @@ namespace {
 template <typename Sub, typename T>
 ConfigField<MappingPipelineConfig> Nested(const std::string& name, const std::string& help,
                                           Sub MappingPipelineConfig::*sub, T Sub::*member) {
-  const ConfigField<Sub> inner = MakeConfigField(name, help, member);
-  ConfigField<MappingPipelineConfig> f;
-  f.name = name;
-  f.help = help;
-  f.set = [inner, sub](MappingPipelineConfig& c, const std::string& v) { inner.set(c.*sub, v); };
-  f.get = [inner, sub](const MappingPipelineConfig& c) { return inner.get(c.*sub); };
-  return f;
+  return MakeNestedConfigField(name, help, sub, member);
 }
 
 }  // namespace
@@ -315,36 +309,24 @@ const std::vector<ConfigField<MappingPipelineConfig>>& MappingPipelineConfigFiel
                        &C::adaptation, &A::nice));
     f.push_back(Nested("adaptation_seed", "seed of the replay sampling", &C::adaptation,
                        &A::seed));
-    auto loss_field = [&](const std::string& name, const std::string& help,
-                          double SelfSupervisedLossConfig::*member) {
-      ConfigField<C> g;
-      g.name = name;
-      g.help = help;
-      g.set = [name, member](C& c, const std::string& v) {
-        c.adaptation.loss.*member = ParseDoubleValue(v, name);
-      };
-      g.get = [member](const C& c) { return FormatDoubleValue(c.adaptation.loss.*member); };
-      f.push_back(g);
+    // Two levels down: MappingPipelineConfig::adaptation.loss.
+    auto loss_field = [&](const std::string& name, const std::string& help, auto member) {
+      f.push_back(NestConfigField(MakeNestedConfigField(name, help, &A::loss, member),
+                                  &C::adaptation));
     };
-    loss_field("adaptation_gamma_photo", "L_self: photometric weight", &SelfSupervisedLossConfig::gamma_photo);
+    loss_field("adaptation_gamma_photo", "L_self: photometric weight",
+               &SelfSupervisedLossConfig::gamma_photo);
     loss_field("adaptation_gamma_ssim", "L_self: SSIM weight", &SelfSupervisedLossConfig::gamma_ssim);
-    loss_field("adaptation_gamma_smooth", "L_self: smoothness weight", &SelfSupervisedLossConfig::gamma_smooth);
-    loss_field("adaptation_gamma_mask", "L_self: -log C_tau weight", &SelfSupervisedLossConfig::gamma_mask);
-    auto loss_option = [&](const std::string& name, const std::string& help, auto member) {
-      ConfigField<C> g;
-      g.name = name;
-      g.help = help;
-      const ConfigField<SelfSupervisedLossConfig> inner = MakeConfigField(name, help, member);
-      g.set = [inner](C& c, const std::string& v) { inner.set(c.adaptation.loss, v); };
-      g.get = [inner](const C& c) { return inner.get(c.adaptation.loss); };
-      f.push_back(g);
-    };
-    loss_option("adaptation_view_reduction", "L_self: sum over the sources | min per pixel "
-                                             "(the view that sees it best)",
-                &SelfSupervisedLossConfig::view_reduction);
-    loss_option("adaptation_normalize_exposure", "L_self: warped sources scaled to the "
-                                                 "reference's mean colour first",
-                &SelfSupervisedLossConfig::normalize_exposure);
+    loss_field("adaptation_gamma_smooth", "L_self: smoothness weight",
+               &SelfSupervisedLossConfig::gamma_smooth);
+    loss_field("adaptation_gamma_mask", "L_self: -log C_tau weight",
+               &SelfSupervisedLossConfig::gamma_mask);
+    loss_field("adaptation_view_reduction", "L_self: sum over the sources | min per pixel "
+                                            "(the view that sees it best)",
+               &SelfSupervisedLossConfig::view_reduction);
+    loss_field("adaptation_normalize_exposure", "L_self: warped sources scaled to the "
+                                                "reference's mean colour first",
+               &SelfSupervisedLossConfig::normalize_exposure);
     f.push_back(Nested("map_voxel_size", "voxel edge of the global map (m)", &C::map,
                        &IncrementalMapConfig::voxel_size));
     f.push_back(Nested("map_max_voxels", "voxels kept at most (0 = unbounded)", &C::map,
@@ -353,14 +335,10 @@ const std::vector<ConfigField<MappingPipelineConfig>>& MappingPipelineConfigFiel
                                          "off)", &C::map, &IncrementalMapConfig::max_radius));
     f.push_back(Nested("map_min_observations", "voxels seen fewer times are not shown", &C::map,
                        &IncrementalMapConfig::min_observations));
+    // Two levels down: MappingPipelineConfig::map.consistency.
     auto consistency_field = [&](const std::string& name, const std::string& help, auto member) {
-      ConfigField<C> g;
-      g.name = name;
-      g.help = help;
-      const ConfigField<ConsistencyConfig> inner = MakeConfigField(name, help, member);
-      g.set = [inner](C& c, const std::string& v) { inner.set(c.map.consistency, v); };
-      g.get = [inner](const C& c) { return inner.get(c.map.consistency); };
-      f.push_back(g);
+      f.push_back(NestConfigField(
+          MakeNestedConfigField(name, help, &IncrementalMapConfig::consistency, member), &C::map));
     };
     consistency_field("map_min_confidence", "map: keep pixels with confidence above this",
                       &ConsistencyConfig::min_confidence);

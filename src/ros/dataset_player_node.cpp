@@ -10,9 +10,11 @@
 #include <string>
 #include <vector>
 
+#include "adaptive_mvs/common/config_fields.h"
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/data/dataset.h"
 #include "adaptive_mvs/ros/conversions.h"
+#include "adaptive_mvs/ros/mapping_node_params.h"
 
 namespace adaptive_mvs_ros {
 namespace {
@@ -23,37 +25,58 @@ struct PlayerParams {
   bool loop = false, publish_depth = true;
   int frame_stride = 1, max_frames = 0;
   std::vector<double> color_intrinsics;
+
+  // Throws InputError naming the parameter.
+  void Validate() const {
+    using adaptive_mvs::InputError;
+    if (dataset.empty()) {
+      throw InputError("~dataset", "parameter is required: the dataset folder to play");
+    }
+    if (!(rate > 0)) throw InputError("~rate", "must be > 0 (frames per second)");
+    if (frame_stride < 1) throw InputError("~frame_stride", "must be >= 1");
+    if (max_frames < 0) throw InputError("~max_frames", "must be >= 0 (0 = all)");
+    if (!color_intrinsics.empty() && color_intrinsics.size() != 4) {
+      throw InputError("~color_intrinsics", "needs 4 values: fx fy cx cy");
+    }
+    if (world_frame.empty() || camera_frame.empty() || world_frame == camera_frame) {
+      throw InputError("~world_frame/~camera_frame", "must be two different frames");
+    }
+  }
 };
 
-PlayerParams ReadParams(const ros::NodeHandle& pnh) {
+// The player's parameters, read through the same field table mechanism as the mapping node's.
+const std::vector<adaptive_mvs::ConfigField<PlayerParams>>& PlayerParamsFields() {
+  static const std::vector<adaptive_mvs::ConfigField<PlayerParams>> fields = [] {
+    using adaptive_mvs::MakeConfigField;
+    using P = PlayerParams;
+    return std::vector<adaptive_mvs::ConfigField<P>>{
+        MakeConfigField("dataset", "dataset folder to play", &P::dataset),
+        MakeConfigField("format", "auto | a reader's format name", &P::format),
+        MakeConfigField("rate", "frames per second", &P::rate),
+        MakeConfigField("loop", "start over at the end", &P::loop),
+        MakeConfigField("publish_depth", "publish the ground-truth depth on ~depth",
+                        &P::publish_depth),
+        MakeConfigField("world_frame", "fixed frame of the poses", &P::world_frame),
+        MakeConfigField("camera_frame", "frame of the images", &P::camera_frame),
+        MakeConfigField("frame_stride", "every n-th frame", &P::frame_stride),
+        MakeConfigField("max_frames", "frames at most (0 = all)", &P::max_frames),
+        MakeConfigField("color_intrinsics", "fx fy cx cy of the colour camera (RGB-D)",
+                        &P::color_intrinsics),
+    };
+  }();
+  return fields;
+}
+
+PlayerParams ReadPlayerParams(const ros::NodeHandle& pnh) {
   PlayerParams p;
-  if (!pnh.getParam("dataset", p.dataset) || p.dataset.empty()) {
-    throw adaptive_mvs::InputError("~dataset", "parameter is required: the dataset folder to play");
-  }
-  pnh.param("format", p.format, p.format);
-  pnh.param("rate", p.rate, p.rate);
-  pnh.param("loop", p.loop, p.loop);
-  pnh.param("publish_depth", p.publish_depth, p.publish_depth);
-  pnh.param("world_frame", p.world_frame, p.world_frame);
-  pnh.param("camera_frame", p.camera_frame, p.camera_frame);
-  pnh.param("frame_stride", p.frame_stride, p.frame_stride);
-  pnh.param("max_frames", p.max_frames, p.max_frames);
-  pnh.param("color_intrinsics", p.color_intrinsics, p.color_intrinsics);
-  if (!(p.rate > 0)) throw adaptive_mvs::InputError("~rate", "must be > 0 (frames per second)");
-  if (p.frame_stride < 1) throw adaptive_mvs::InputError("~frame_stride", "must be >= 1");
-  if (p.max_frames < 0) throw adaptive_mvs::InputError("~max_frames", "must be >= 0 (0 = all)");
-  if (!p.color_intrinsics.empty() && p.color_intrinsics.size() != 4) {
-    throw adaptive_mvs::InputError("~color_intrinsics", "needs 4 values: fx fy cx cy");
-  }
-  if (p.world_frame.empty() || p.camera_frame.empty() || p.world_frame == p.camera_frame) {
-    throw adaptive_mvs::InputError("~world_frame/~camera_frame", "must be two different frames");
-  }
+  ReadParams(pnh, PlayerParamsFields(), &p);
+  p.Validate();
   return p;
 }
 
 int Run() {
   ros::NodeHandle nh, pnh("~");
-  const PlayerParams p = ReadParams(pnh);
+  const PlayerParams p = ReadPlayerParams(pnh);
   adaptive_mvs::DatasetConfig config;
   config.num_sources = 1;  // every view is played as a "reference"; its neighbour is unused
   config.rgbd.frame_stride = p.frame_stride;

@@ -16,18 +16,6 @@ void Require(bool ok, const std::string& name, const std::string& what) {
   if (!ok) throw InputError("~" + name, what);
 }
 
-// One parameter as text (the same parsers as YAML and the command line), or false when absent.
-bool GetParamText(const ros::NodeHandle& pnh, const std::string& name, std::string* text) {
-  XmlRpc::XmlRpcValue value;
-  if (!pnh.getParam(name, value)) return false;
-  try {
-    *text = XmlRpcValueToText(value);
-  } catch (const InputError& e) {
-    throw InputError(pnh.resolveName(name), e.what());
-  }
-  return true;
-}
-
 }  // namespace
 
 void MappingNodeParams::Validate() const {
@@ -59,63 +47,60 @@ void MappingNodeParams::Validate() const {
   Require(!image_transport.empty(), "image_transport", "must name a transport (e.g. raw)");
 }
 
+const std::vector<adaptive_mvs::ConfigField<MappingNodeParams>>& MappingNodeParamsFields() {
+  static const std::vector<adaptive_mvs::ConfigField<MappingNodeParams>> fields = [] {
+    using adaptive_mvs::MakeConfigField;
+    using P = MappingNodeParams;
+    return std::vector<adaptive_mvs::ConfigField<P>>{
+        MakeConfigField("world_frame", "fixed frame of the poses and of ~map", &P::world_frame),
+        MakeConfigField("camera_frame", "optical frame of the camera (empty = the image's)",
+                        &P::camera_frame),
+        MakeConfigField("pose_source", "tf | pose | odometry", &P::pose_source),
+        MakeConfigField("pose_topic", "topic of the camera pose (pose_source pose|odometry)",
+                        &P::pose_topic),
+        MakeConfigField("pose_tolerance", "s: nearest pose message at most this far in time",
+                        &P::pose_tolerance),
+        MakeConfigField("tf_wait_timeout", "s a frame waits for its pose", &P::tf_wait_timeout),
+        MakeConfigField("max_frames_waiting_for_tf", "frames waiting for their pose at most",
+                        &P::max_frames_waiting_for_tf),
+        MakeConfigField("map_publish_rate", "Hz of ~map (0 = never)", &P::map_publish_rate),
+        MakeConfigField("status_publish_rate", "Hz of ~adaptation besides one per keyframe",
+                        &P::status_publish_rate),
+        MakeConfigField("diagnostics_rate", "Hz of /diagnostics (0 = none)",
+                        &P::diagnostics_rate),
+        MakeConfigField("map_path", "PLY that ~save_map and shutdown write", &P::map_path),
+        MakeConfigField("weights_path", "checkpoint that ~save_weights and shutdown write",
+                        &P::weights_path),
+        MakeConfigField("save_on_shutdown", "save map and changed weights when stopping",
+                        &P::save_on_shutdown),
+        MakeConfigField("image_queue_size", "subscriber queue of image + camera_info",
+                        &P::image_queue_size),
+        MakeConfigField("image_transport", "raw | compressed | ...", &P::image_transport),
+    };
+  }();
+  return fields;
+}
+
 const std::vector<std::string>& NodeParameterNames() {
-  static const std::vector<std::string> names = {"world_frame",
-                                                 "camera_frame",
-                                                 "pose_source",
-                                                 "pose_topic",
-                                                 "pose_tolerance",
-                                                 "tf_wait_timeout",
-                                                 "max_frames_waiting_for_tf",
-                                                 "map_publish_rate",
-                                                 "status_publish_rate",
-                                                 "diagnostics_rate",
-                                                 "map_path",
-                                                 "weights_path",
-                                                 "save_on_shutdown",
-                                                 "image_queue_size",
-                                                 "image_transport"};
+  static const std::vector<std::string> names =
+      adaptive_mvs::ConfigFieldNames(MappingNodeParamsFields());
   return names;
+}
+
+bool ReadParamText(const ros::NodeHandle& pnh, const std::string& name, std::string* text) {
+  XmlRpc::XmlRpcValue value;
+  if (!pnh.getParam(name, value)) return false;
+  try {
+    *text = XmlRpcValueToText(value);
+  } catch (const InputError& e) {
+    throw InputError("parameter " + pnh.resolveName(name), e.what());
+  }
+  return true;
 }
 
 MappingNodeParams ReadNodeParams(const ros::NodeHandle& pnh) {
   MappingNodeParams p;
-  // Through the same text parsers as the pipeline's fields, so that e.g. "0.5" given as a
-  // string or 1 given as an int for a double are read the same everywhere.
-  auto text = [&](const std::string& name, std::string* out) {
-    std::string t;
-    if (GetParamText(pnh, name, &t)) *out = adaptive_mvs::TrimSpaces(t);
-  };
-  auto real = [&](const std::string& name, double* out) {
-    std::string t;
-    if (GetParamText(pnh, name, &t)) *out = adaptive_mvs::ParseDoubleValue(t, "~" + name);
-  };
-  auto integer = [&](const std::string& name, int* out) {
-    std::string t;
-    if (!GetParamText(pnh, name, &t)) return;
-    const int64_t v = adaptive_mvs::ParseIntValue(t, "~" + name);
-    Require(v >= -(1LL << 31) && v < (1LL << 31), name, "is out of range: " + t);
-    *out = static_cast<int>(v);
-  };
-  auto boolean = [&](const std::string& name, bool* out) {
-    std::string t;
-    if (GetParamText(pnh, name, &t)) *out = adaptive_mvs::ParseBoolValue(t, "~" + name);
-  };
-  text("world_frame", &p.world_frame);
-  text("camera_frame", &p.camera_frame);
-  text("pose_source", &p.pose_source);
-  text("pose_topic", &p.pose_topic);
-  real("pose_tolerance", &p.pose_tolerance);
-  real("tf_wait_timeout", &p.tf_wait_timeout);
-  integer("max_frames_waiting_for_tf", &p.max_frames_waiting_for_tf);
-  real("map_publish_rate", &p.map_publish_rate);
-  real("status_publish_rate", &p.status_publish_rate);
-  real("diagnostics_rate", &p.diagnostics_rate);
-  text("map_path", &p.map_path);
-  text("weights_path", &p.weights_path);
-  boolean("save_on_shutdown", &p.save_on_shutdown);
-  integer("image_queue_size", &p.image_queue_size);
-  text("image_transport", &p.image_transport);
+  ReadParams(pnh, MappingNodeParamsFields(), &p);
   p.map_path = ExpandUserPath(p.map_path);
   p.weights_path = ExpandUserPath(p.weights_path);
   try {
@@ -127,15 +112,7 @@ MappingNodeParams ReadNodeParams(const ros::NodeHandle& pnh) {
 }
 
 void ReadPipelineConfig(const ros::NodeHandle& pnh, adaptive_mvs::MappingPipelineConfig* config) {
-  for (const auto& field : adaptive_mvs::MappingPipelineConfigFields()) {
-    std::string text;
-    if (!GetParamText(pnh, field.name, &text)) continue;
-    try {
-      field.set(*config, text);
-    } catch (const InputError& e) {
-      throw InputError("parameter " + pnh.resolveName(field.name), e.what());
-    }
-  }
+  ReadParams(pnh, adaptive_mvs::MappingPipelineConfigFields(), config);
   config->model_path = ExpandUserPath(config->model_path);
   config->adaptation.snapshot_path = ExpandUserPath(config->adaptation.snapshot_path);
   try {

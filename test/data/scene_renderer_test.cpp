@@ -428,7 +428,9 @@ TEST(SceneRendererTest, ReprojectedColourMatchesForLambertianSurfaces) {
   EXPECT_LT(c.median_colour_error, 0.004);
 }
 
-TEST(SceneRendererTest, RendersAVgaViewOfTwentyPrimitivesQuickly) {
+// The time is printed, not asserted: speed belongs to measurements (`amvs render` prints each
+// view's time), and a shared or sanitizer-instrumented machine must not fail the suite.
+TEST(SceneRendererTest, RendersAVgaViewOfTwentyPrimitives) {
   SyntheticSequenceRequest r;
   r.domain = "indoor-room";
   r.num_views = 1;
@@ -443,9 +445,8 @@ TEST(SceneRendererTest, RendersAVgaViewOfTwentyPrimitivesQuickly) {
       "%.3f s\n",
       s.scene.primitives.size(), seconds);
   EXPECT_EQ(view.image.cols, 640);
+  EXPECT_EQ(view.image.rows, 480);
   EXPECT_GE(s.scene.primitives.size(), 12u);
-  // Generous: the machine may be shared; the design target is well under a second.
-  EXPECT_LT(seconds, 3.0);
 }
 
 }  // namespace

@@ -273,7 +273,12 @@ TEST(NodeParamsTest, DefaultYamlHasEveryParameterWithItsDefault) {
   for (const auto& [key, value] : values) {
     const auto* field = adaptive_mvs::FindConfigField(fields, key);
     if (!field) {
-      EXPECT_TRUE(node.count(key)) << key << " in " << path << " is no parameter";
+      // A node parameter: its value in the file is the node's default too.
+      const auto* node_field = adaptive_mvs::FindConfigField(MappingNodeParamsFields(), key);
+      ASSERT_NE(node_field, nullptr) << key << " in " << path << " is no parameter";
+      MappingNodeParams p;
+      node_field->set(p, value);
+      EXPECT_EQ(node_field->get(p), node_field->get(MappingNodeParams())) << key << " in " << path;
       continue;
     }
     adaptive_mvs::MappingPipelineConfig c;

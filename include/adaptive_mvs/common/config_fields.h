@@ -73,6 +73,34 @@ ConfigField<Config> MakeConfigField(const std::string& name, const std::string& 
   return f;
 }
 
+// `inner`, a field of Sub, as a field of Config that holds its Sub at `sub`: the same name, help
+// and parsing. Nests to any depth (a field of a struct inside a struct inside Config).
+template <typename Config, typename Sub>
+ConfigField<Config> NestConfigField(ConfigField<Sub> inner, Sub Config::*sub) {
+  ConfigField<Config> f;
+  f.name = inner.name;
+  f.help = inner.help;
+  f.set = [set = inner.set, sub](Config& c, const std::string& v) { set(c.*sub, v); };
+  f.get = [get = inner.get, sub](const Config& c) { return get(c.*sub); };
+  return f;
+}
+
+// A field bound to `member` of the Sub that Config holds at `sub`.
+template <typename Config, typename Sub, typename T>
+ConfigField<Config> MakeNestedConfigField(const std::string& name, const std::string& help,
+                                          Sub Config::*sub, T Sub::*member) {
+  return NestConfigField(MakeConfigField(name, help, member), sub);
+}
+
+// The names of a table's fields, in table order.
+template <typename Config>
+std::vector<std::string> ConfigFieldNames(const std::vector<ConfigField<Config>>& fields) {
+  std::vector<std::string> names;
+  names.reserve(fields.size());
+  for (const auto& f : fields) names.push_back(f.name);
+  return names;
+}
+
 // The top-level mapping of a YAML file as (key, value text) pairs in file order; a list value
 // becomes "[a,b]". Throws InputError(path, ...) for a missing or malformed file, or a value that
 // is itself a mapping. An empty file gives no pairs.

@@ -10,6 +10,7 @@
 
 #include "adaptive_mvs/common/config_fields.h"
 #include "adaptive_mvs/geometry/depth_hypotheses.h"
+#include "adaptive_mvs/loss/self_supervised_loss_config.h"
 
 namespace adaptive_mvs {
 
@@ -52,10 +53,9 @@ struct TrainConfig {
 
   // Self-supervised loss.
   bool use_confidence_mask = true;  // false: C_tau is neither used nor trained
-  double gamma_photo = 5.0;
-  double gamma_ssim = 1.0;
-  double gamma_smooth = 0.01;
-  double gamma_mask = 0.5;  // -log(C_tau) regulariser, keeps the mask from collapsing to 0
+  // Its weights (fields gamma_photo, gamma_ssim, gamma_smooth, gamma_mask), defined once with the
+  // loss; view_reduction and normalize_exposure keep the loss's defaults in training.
+  SelfSupervisedLossConfig loss;
 
   // Supervised loss: l1 (MVSNet's, in depth units: far scenes weigh the most) | relative_l1
   // (|D - D_gt| / D_gt, scale-free like AbsRel: for data whose depth spans 0.3 m to tens of

@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "adaptive_mvs/common/config_fields.h"
+#include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/pipeline/mapping_pipeline.h"
 
 namespace adaptive_mvs_ros {
@@ -39,8 +41,32 @@ struct MappingNodeParams {
   void Validate() const;
 };
 
-// The node's own parameter names (not pipeline fields), in config/default.yaml order.
+// The node's own parameters (not pipeline fields), in config/default.yaml order: the same
+// field table mechanism as the pipeline's and the tools' configs.
+const std::vector<adaptive_mvs::ConfigField<MappingNodeParams>>& MappingNodeParamsFields();
+// Their names.
 const std::vector<std::string>& NodeParameterNames();
+
+// One parameter of `pnh` as text (the parsers of YAML and the command line then read it, so that
+// "0.5" given as a string or 1 given as an int for a double are read alike), or false when it
+// is not set. Throws InputError naming the parameter for a value of no usable type.
+bool ReadParamText(const ros::NodeHandle& pnh, const std::string& name, std::string* text);
+
+// Sets every field of `config` whose parameter `pnh` has (the others keep their values).
+// Throws InputError naming the parameter ("parameter /ns/name: ...").
+template <typename Config>
+void ReadParams(const ros::NodeHandle& pnh,
+                const std::vector<adaptive_mvs::ConfigField<Config>>& fields, Config* config) {
+  for (const auto& field : fields) {
+    std::string text;
+    if (!ReadParamText(pnh, field.name, &text)) continue;
+    try {
+      field.set(*config, text);
+    } catch (const adaptive_mvs::InputError& e) {
+      throw adaptive_mvs::InputError("parameter " + pnh.resolveName(field.name), e.what());
+    }
+  }
+}
 
 // Reads every node parameter present in `pnh` (others keep their defaults) and validates.
 // Throws InputError naming the parameter and what it should be.
