@@ -5,6 +5,10 @@
 #   scripts/fuzz.sh --no-build ...                          use the harnesses as built
 #   scripts/fuzz.sh --replay [FUZZER...]                     run the seed corpora and the fixed
 #                                                            crash files once (CI: fast)
+#   scripts/fuzz.sh --core-tests [ARGS]                      the core tests and a short adaptation
+#                                                            run under ASan + UBSan instead
+#                                                            (scripts/sanitize.sh ARGS; not in CI:
+#                                                            about 40 min on 2 cores)
 # A harness fails on a sanitizer report, a crash, a hang (-timeout), an allocation beyond
 # -malloc_limit_mb, or an exception other than adaptive_mvs::InputError. Working corpora and
 # crash files go to OUT (default output/fuzz): OUT/<fuzzer>/corpus grows between runs,
@@ -16,13 +20,17 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 build=$(realpath -m "${BUILD_DIR:-$root/build-fuzz}")
 out=$(realpath -m "${OUT:-$root/output/fuzz}")
 seconds=600 jobs=1 replay=0 build_first=1 wanted=()
+if [ "${1:-}" = "--core-tests" ]; then
+  shift
+  exec bash "$root/scripts/sanitize.sh" "$@"
+fi
 while [ $# -gt 0 ]; do
   case $1 in
     --seconds) seconds=$2; shift 2 ;;
     --jobs) jobs=$2; shift 2 ;;
     --replay) replay=1; shift ;;
     --no-build) build_first=0; shift ;;
-    -h|--help) sed -n 2,12p "$0"; exit 0 ;;
+    -h|--help) sed -n 2,16p "$0"; exit 0 ;;
     -*) echo "fuzz.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
     *) wanted+=("$1"); shift ;;
   esac

@@ -10,6 +10,8 @@
 #   scripts/soak.sh [--keyframes 3000] [--max-voxels 20000] [--steps-per-keyframe 1] [OUT]
 #   (default output/soak). One adaptation step per keyframe keeps 3,000 keyframes within an
 #   hour on one core; every step still runs the whole adaptation path (replay, guard, swap).
+#   The adaptation thread runs at nice 0 here: offline, every keyframe waits for its steps, and
+#   at the node's nice 19 anything else busy on the machine (a build) would starve the run.
 # env: AMVS (build/amvs), THREADS (1)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -46,7 +48,7 @@ rm -rf "$out/run"
 "$AMVS" adapt-bag "$bag" -o "$out/run" --threads "${THREADS:-1}" --device cpu --no-images \
   --set max_input_width=160 --set max_input_height=128 \
   --set keyframe_min_translation=0 --set keyframe_min_rotation_deg=0 \
-  --set adaptation_steps_per_keyframe="$steps" \
+  --set adaptation_steps_per_keyframe="$steps" --set adaptation_nice=0 \
   --set map_max_voxels="$max_voxels" >"$out/adapt_bag.log" 2>&1 &
 pid=$!
 t0=$(date +%s.%N)
