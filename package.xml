@@ -42,6 +42,8 @@
   <depend>yaml-cpp</depend>
   <test_depend>gtest</test_depend>
   <test_depend>rostest</test_depend>
+  <test_depend>rospy</test_depend>
+  <test_depend>rosnode</test_depend>
   <exec_depend>rviz</exec_depend>
 
   <export>

@@ -13,7 +13,9 @@ the node exists until after it has gone:
   - the nodelet: loaded into a manager, called the same way, unloaded while the calls go on:
     the manager survives (it serves a second load) and the saved files are complete;
   - SIGTERM and a shutdown request from the master (`rosnode kill`) end the node as SIGINT
-    does: exit code 0, map and weights saved, and the saves reported on its console.
+    does: exit code 0, map and weights saved, and the saves reported on its console;
+  - a full disk (a file-size limit) when saving the map and the weights, by service and on
+    shutdown: each failure answered or reported, the files of an earlier run left as they were.
 
 Runs with Debian's /usr/bin/python3 (rospy, rosbag); waits use wall-clock time.
 """
@@ -145,10 +147,11 @@ class MappingNodeServicesTest(unittest.TestCase):
                 p.wait()
 
     # -- helpers ----------------------------------------------------------------------------
-    def start(self, args, log_name):
+    def start(self, args, log_name, raw=False):
+        """Starts PACKAGE EXECUTABLE ARGS... (or, with raw, the command line as given)."""
         log = open(os.path.join(self.out, log_name), 'w')
-        p = subprocess.Popen(executable(args[0], args[1]) + args[2:], stdout=log,
-                             stderr=subprocess.STDOUT)
+        command = args if raw else executable(args[0], args[1]) + args[2:]
+        p = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
         type(self).processes.append(p)
         return p
 
@@ -352,6 +355,52 @@ class MappingNodeServicesTest(unittest.TestCase):
     def test_03_shutdown_request_from_the_master_saves(self):
         # `rosnode kill`: roscpp shuts down by itself; the saves are still made and reported.
         self.stop_node_and_check('svc_kill', lambda p: rosnode.kill_nodes(['/svc_kill']))
+
+    def test_04_full_disk_when_saving_the_map_and_weights(self):
+        # A "disk" that holds 50 kB per file (prlimit --fsize): the map and the weights do not
+        # fit. Files of an earlier run at both paths must stay as they were, through ~save_map,
+        # ~save_weights and the saves on shutdown, each failure answered or reported.
+        name, node = 'svc_full', '/svc_full'
+        d = self.fresh_dir(name)
+        self.set_params(node, d)
+        earlier_map = b'ply\nformat binary_little_endian 1.0\nelement vertex 0\nend_header\n'
+        earlier_weights = b'not read: only compared'
+        with open(os.path.join(d, 'map.ply'), 'wb') as f:
+            f.write(earlier_map)
+        with open(os.path.join(d, 'weights.pt'), 'wb') as f:
+            f.write(earlier_weights)
+        log = name + '.log'
+        p = self.start(['prlimit', '--fsize=50000'] + executable(PKG, 'mapping') +
+                       ['__name:=' + name, 'image:=/camera/image_raw'], log, raw=True)
+        rospy.wait_for_service(node + '/save_map', timeout=120)
+        save_map = rospy.ServiceProxy(node + '/save_map', Trigger)
+        end, res = time.time() + 180, None
+        while time.time() < end:
+            self.send_frames(4)
+            res = save_map()
+            if 'no points yet' not in res.message:
+                break
+        self.assertIsNotNone(res)
+        self.assertFalse(res.success, res.message)
+        self.assertIn('could not save the map', res.message)
+        self.assertIn(os.path.join(d, 'map.ply'), res.message)
+        res = rospy.ServiceProxy(node + '/save_weights', Trigger)()
+        self.assertFalse(res.success, res.message)
+        self.assertIn('could not save the weights', res.message)
+        rospy.ServiceProxy(node + '/reset_adaptation', Trigger)()  # weights changed: saved on exit
+        p.send_signal(signal.SIGINT)
+        self.assertTrue(wait_until(lambda: p.poll() is not None, 90), 'the node did not stop')
+        self.assertEqual(p.returncode, 0, 'exit code %s (%s)' % (p.returncode, log))
+        self.assert_no_crash_in_log(log)
+        with open(os.path.join(d, 'map.ply'), 'rb') as f:
+            self.assertEqual(f.read(), earlier_map, 'the earlier map was replaced')
+        with open(os.path.join(d, 'weights.pt'), 'rb') as f:
+            self.assertEqual(f.read(), earlier_weights, 'the earlier weights were replaced')
+        self.assertEqual([n for n in os.listdir(d) if '.tmp' in n], [], 'temporary files left')
+        with open(os.path.join(self.out, log)) as f:
+            text = f.read()
+        self.assertIn('could not save the map on shutdown', text)
+        self.assertIn('could not save the weights on shutdown', text)
 
 
 if __name__ == '__main__':
