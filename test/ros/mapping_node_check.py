@@ -65,6 +65,27 @@ def wait_until(predicate, timeout, period=0.1):
     return predicate()
 
 
+def load_frames(bag):
+    """The bag's posed frames as [image, camera_info, transform world -> camera] and its static
+    transforms."""
+    frames, transforms, infos, static = [], {}, [], []
+    with rosbag.Bag(bag) as b:
+        for topic, msg, _ in b.read_messages(topics=['/tf', '/tf_static', '/camera/camera_info',
+                                                      '/camera/image_raw']):
+            if topic == '/tf':
+                for t in msg.transforms:
+                    transforms[t.header.stamp.to_nsec()] = t
+            elif topic == '/tf_static':
+                static.extend(msg.transforms)
+            elif topic == '/camera/camera_info':
+                infos.append(msg)
+            else:
+                frames.append([msg, None, transforms.get(msg.header.stamp.to_nsec())])
+    for f in frames:
+        f[1] = min(infos, key=lambda i: abs((i.header.stamp - f[0].header.stamp).to_sec()))
+    return [f for f in frames if f[2] is not None], static
+
+
 class Recorder(object):
     """Keeps every message of a topic (thread-safe)."""
 

@@ -17,7 +17,6 @@ import sys
 import time
 import unittest
 
-import rosbag
 import rospy
 import rostest
 from adaptive_mvs.msg import AdaptationStatus
@@ -29,7 +28,7 @@ from tf2_msgs.msg import TFMessage
 
 # The topic recorder and the wait of the mapping node's main test (same folder).
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from mapping_node_check import Recorder, wait_until  # noqa: E402
+from mapping_node_check import Recorder, load_frames, wait_until  # noqa: E402
 
 PKG = 'adaptive_mvs'
 NODE = '/adaptive_mvs'
@@ -47,24 +46,8 @@ class MappingNodeFaultsTest(unittest.TestCase):
         for name in os.listdir(os.path.dirname(cls.weights_path)):
             os.remove(os.path.join(os.path.dirname(cls.weights_path), name))
         shutil.copyfile(rospy.get_param('~default_model'), cls.weights_path)
-        cls.frames = []  # (image, camera_info, transform world -> camera_link)
-        transforms, infos, static = {}, [], []
-        with rosbag.Bag(bag) as b:
-            for topic, msg, _ in b.read_messages(topics=['/tf', '/tf_static',
-                                                          '/camera/camera_info',
-                                                          '/camera/image_raw']):
-                if topic == '/tf':
-                    for t in msg.transforms:
-                        transforms[t.header.stamp.to_nsec()] = t
-                elif topic == '/tf_static':
-                    static.extend(msg.transforms)
-                elif topic == '/camera/camera_info':
-                    infos.append(msg)
-                else:
-                    cls.frames.append([msg, None, transforms.get(msg.header.stamp.to_nsec())])
-        for f in cls.frames:
-            f[1] = min(infos, key=lambda i: abs((i.header.stamp - f[0].header.stamp).to_sec()))
-        cls.frames = [f for f in cls.frames if f[2] is not None]
+        # [image, camera_info, transform world -> camera_link] per posed frame.
+        cls.frames, static = load_frames(bag)
         assert len(cls.frames) >= 12, 'the bag has too few posed frames'
         cls.image_pub = rospy.Publisher('/camera/image_raw', Image, queue_size=50)
         cls.info_pub = rospy.Publisher('/camera/camera_info', CameraInfo, queue_size=50)

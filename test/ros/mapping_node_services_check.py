@@ -20,7 +20,6 @@ the node exists until after it has gone:
 Runs with Debian's /usr/bin/python3 (rospy, rosbag); waits use wall-clock time.
 """
 import copy
-import glob
 import os
 import shutil
 import signal
@@ -30,7 +29,6 @@ import threading
 import time
 import unittest
 
-import rosbag
 import rosnode
 import roslib.packages
 import rospy
@@ -40,32 +38,11 @@ from std_srvs.srv import SetBool, Trigger
 from tf2_msgs.msg import TFMessage
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from mapping_node_check import Recorder, wait_until  # noqa: E402
+from mapping_node_check import load_frames, wait_until  # noqa: E402
 
 PKG = 'adaptive_mvs'
 SERVICES = {'save_map': Trigger, 'save_weights': Trigger, 'clear_map': Trigger,
             'reset_adaptation': Trigger, 'set_adaptation': SetBool}
-
-
-def load_frames(bag):
-    """The bag's posed frames as [image, camera_info, transform world -> camera] and its static
-    transforms."""
-    frames, transforms, infos, static = [], {}, [], []
-    with rosbag.Bag(bag) as b:
-        for topic, msg, _ in b.read_messages(topics=['/tf', '/tf_static', '/camera/camera_info',
-                                                      '/camera/image_raw']):
-            if topic == '/tf':
-                for t in msg.transforms:
-                    transforms[t.header.stamp.to_nsec()] = t
-            elif topic == '/tf_static':
-                static.extend(msg.transforms)
-            elif topic == '/camera/camera_info':
-                infos.append(msg)
-            else:
-                frames.append([msg, None, transforms.get(msg.header.stamp.to_nsec())])
-    for f in frames:
-        f[1] = min(infos, key=lambda i: abs((i.header.stamp - f[0].header.stamp).to_sec()))
-    return [f for f in frames if f[2] is not None], static
 
 
 def executable(package, name):
