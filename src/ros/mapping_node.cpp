@@ -15,6 +15,10 @@ namespace {
 
 std::atomic<bool> g_stop_requested{false};
 
+// Until the node runs (waiting for the master, loading the model) a signal ends it as roscpp's
+// own handler would: nothing is mapped yet, so there is nothing to save.
+void OnSignalDuringStartup(int) { ros::requestShutdown(); }
+
 void OnStopSignal(int) { g_stop_requested = true; }
 
 }  // namespace
@@ -26,8 +30,8 @@ int main(int argc, char** argv) {
   // (roscpp's shutdown silences rosconsole). A shutdown request from the master (rosnode kill)
   // ends it the same way.
   ros::init(argc, argv, "mapping_node", ros::init_options::NoSigintHandler);
-  std::signal(SIGINT, OnStopSignal);
-  std::signal(SIGTERM, OnStopSignal);
+  std::signal(SIGINT, OnSignalDuringStartup);
+  std::signal(SIGTERM, OnSignalDuringStartup);
   // A file-size limit (ulimit -f, a quota) makes a save fail with EFBIG, answered and counted
   // on /diagnostics like a full disk, instead of ending the node with SIGXFSZ.
   std::signal(SIGXFSZ, SIG_IGN);
@@ -43,6 +47,8 @@ int main(int argc, char** argv) {
   // the image callback never waits for inference (the pipeline's own threads do that).
   ros::AsyncSpinner spinner(2);
   spinner.start();
+  std::signal(SIGINT, OnStopSignal);
+  std::signal(SIGTERM, OnStopSignal);
   while (!g_stop_requested && ros::ok()) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
