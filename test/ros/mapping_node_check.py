@@ -11,7 +11,6 @@ Runs with Debian's /usr/bin/python3 (rospy, rosbag, numpy); scripts/test.sh puts
 on PATH. Waits use wall-clock time: with use_sim_time the ROS clock stops with the bag.
 """
 import hashlib
-import math
 import os
 import subprocess
 import sys
@@ -26,6 +25,7 @@ import rostest
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_srvs.srv import SetBool, Trigger
+from tf2_msgs.msg import TFMessage
 
 from adaptive_mvs.msg import AdaptationStatus
 
@@ -84,6 +84,17 @@ def load_frames(bag):
     for f in frames:
         f[1] = min(infos, key=lambda i: abs((i.header.stamp - f[0].header.stamp).to_sec()))
     return [f for f in frames if f[2] is not None], static
+
+
+def camera_publishers(static):
+    """Publishers of a camera driver and a localisation (image, camera_info, tf) on the topics
+    of `amvs make-bag`'s bags, with the static transforms latched on /tf_static."""
+    image_pub = rospy.Publisher('/camera/image_raw', Image, queue_size=50)
+    info_pub = rospy.Publisher('/camera/camera_info', CameraInfo, queue_size=50)
+    tf_pub = rospy.Publisher('/tf', TFMessage, queue_size=200)
+    tf_static_pub = rospy.Publisher('/tf_static', TFMessage, queue_size=1, latch=True)
+    tf_static_pub.publish(TFMessage(transforms=static))
+    return image_pub, info_pub, tf_pub, tf_static_pub
 
 
 class Recorder(object):

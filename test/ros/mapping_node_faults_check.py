@@ -10,7 +10,6 @@ on a full disk (the node runs under a file-size limit).
 Expected every time: no crash, the fault counted on ~adaptation and /diagnostics with a reason,
 and depth still published afterwards."""
 import copy
-import math
 import os
 import shutil
 import sys
@@ -21,14 +20,13 @@ import rospy
 import rostest
 from adaptive_mvs.msg import AdaptationStatus
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import TransformStamped
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
 
 # The topic recorder and the wait of the mapping node's main test (same folder).
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from mapping_node_check import Recorder, load_frames, wait_until  # noqa: E402
+from mapping_node_check import Recorder, camera_publishers, load_frames, wait_until  # noqa: E402
 
 PKG = 'adaptive_mvs'
 NODE = '/adaptive_mvs'
@@ -49,11 +47,7 @@ class MappingNodeFaultsTest(unittest.TestCase):
         # [image, camera_info, transform world -> camera_link] per posed frame.
         cls.frames, static = load_frames(bag)
         assert len(cls.frames) >= 12, 'the bag has too few posed frames'
-        cls.image_pub = rospy.Publisher('/camera/image_raw', Image, queue_size=50)
-        cls.info_pub = rospy.Publisher('/camera/camera_info', CameraInfo, queue_size=50)
-        cls.tf_pub = rospy.Publisher('/tf', TFMessage, queue_size=200)
-        cls.tf_static_pub = rospy.Publisher('/tf_static', TFMessage, queue_size=1, latch=True)
-        cls.tf_static_pub.publish(TFMessage(transforms=static))
+        cls.image_pub, cls.info_pub, cls.tf_pub, cls.tf_static_pub = camera_publishers(static)
         cls.status = Recorder(NODE + '/adaptation', AdaptationStatus)
         cls.depth = Recorder(NODE + '/depth', Image)
         cls.diagnostics = Recorder('/diagnostics', DiagnosticArray)

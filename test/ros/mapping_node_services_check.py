@@ -33,12 +33,11 @@ import rosnode
 import roslib.packages
 import rospy
 import rostest
-from sensor_msgs.msg import CameraInfo, Image
 from std_srvs.srv import SetBool, Trigger
 from tf2_msgs.msg import TFMessage
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from mapping_node_check import load_frames, wait_until  # noqa: E402
+from mapping_node_check import camera_publishers, load_frames, wait_until  # noqa: E402
 
 PKG = 'adaptive_mvs'
 SERVICES = {'save_map': Trigger, 'save_weights': Trigger, 'clear_map': Trigger,
@@ -107,11 +106,7 @@ class MappingNodeServicesTest(unittest.TestCase):
         os.makedirs(cls.out, exist_ok=True)
         cls.frames, static = load_frames(rospy.get_param('~bag'))
         assert len(cls.frames) >= 12, 'the bag has too few posed frames'
-        cls.image_pub = rospy.Publisher('/camera/image_raw', Image, queue_size=50)
-        cls.info_pub = rospy.Publisher('/camera/camera_info', CameraInfo, queue_size=50)
-        cls.tf_pub = rospy.Publisher('/tf', TFMessage, queue_size=200)
-        cls.tf_static_pub = rospy.Publisher('/tf_static', TFMessage, queue_size=1, latch=True)
-        cls.tf_static_pub.publish(TFMessage(transforms=static))
+        cls.image_pub, cls.info_pub, cls.tf_pub, cls.tf_static_pub = camera_publishers(static)
         cls.next = 0
         cls.stamp = rospy.Time.now()
         cls.processes = []
