@@ -194,6 +194,17 @@ class MappingNodeServicesTest(unittest.TestCase):
                      'pure virtual'):
             self.assertNotIn(word, text, '%s in %s' % (word, log))
 
+    def assert_saved_after(self, d, t, when):
+        """Both files in d were written after wall time t (saved on the way out)."""
+        for name in ('map.ply', 'weights.pt'):
+            self.assertGreater(os.path.getmtime(os.path.join(d, name)), t,
+                               '%s not saved %s' % (name, when))
+
+    def stop_callers(self, callers, names):
+        for c in callers:
+            if c.name in names:
+                c.stop()
+
     def assert_saves_reported(self, log):
         # What the node did with the user's files on the way out is on its console.
         with open(os.path.join(self.out, log)) as f:
@@ -222,9 +233,7 @@ class MappingNodeServicesTest(unittest.TestCase):
         self.assertEqual(p.returncode, 0, '%s exited with %s (%s)' % (name, p.returncode, log))
         self.assert_no_crash_in_log(log)
         self.check_files(d, log)
-        for f in ('map.ply', 'weights.pt'):
-            self.assertGreater(os.path.getmtime(os.path.join(d, f)), t_stop,
-                               '%s not saved on shutdown' % f)
+        self.assert_saved_after(d, t_stop, 'on shutdown')
         self.assert_saves_reported(log)
 
     # -- tests (in name order) -------------------------------------------------------------
@@ -243,9 +252,8 @@ class MappingNodeServicesTest(unittest.TestCase):
         self.send_frames(8)
         self.assertTrue(all(c.snapshot()[2] > 0 for c in callers),
                         'the calls did not start before the services existed')
-        for c in callers:
-            if c.name in ('clear_map', 'reset_adaptation'):
-                c.stop()  # the map must grow, and the weights change, for the shutdown part
+        # The map must grow, and the weights change, for the shutdown part.
+        self.stop_callers(callers, ('clear_map', 'reset_adaptation'))
         self.check_answers(callers)
         self.map_until_saved(node)
         # Shutdown while ~save_map, ~save_weights and ~set_adaptation keep being called.
@@ -255,17 +263,14 @@ class MappingNodeServicesTest(unittest.TestCase):
         self.assertTrue(wait_until(lambda: p.poll() is not None, 90),
                         'the node did not stop within 90 s of SIGINT')
         time.sleep(1.0)
-        for c in callers:
-            c.stop()
+        self.stop_callers(callers, SERVICES)
         self.assertEqual(p.returncode, 0, 'the node exited with %s (node.log)' % p.returncode)
         self.assert_no_crash_in_log('node.log')
         self.check_answers(callers, until=t_signal)
         self.check_files(d, 'node.log')
         # save_on_shutdown: both files were written again on the way out (the weights have
         # changed: ~reset_adaptation gives a new version).
-        for name in ('map.ply', 'weights.pt'):
-            self.assertGreater(os.path.getmtime(os.path.join(d, name)), t_signal,
-                               '%s not saved on shutdown' % name)
+        self.assert_saved_after(d, t_signal, 'on shutdown')
         self.assert_saves_reported('node.log')
         # Calls after the signal either were answered (success) or found the service gone.
         for c in callers:
@@ -286,9 +291,7 @@ class MappingNodeServicesTest(unittest.TestCase):
         self.assertTrue(wait_until(lambda: all(c.snapshot()[0] for c in callers), 120),
                         'the nodelet\'s services never answered')
         self.send_frames(8)
-        for c in callers:
-            if c.name in ('clear_map', 'reset_adaptation'):
-                c.stop()
+        self.stop_callers(callers, ('clear_map', 'reset_adaptation'))
         self.map_until_saved(node)
         time.sleep(1.0)
         # Unload (the loader unloads its nodelet when it is interrupted) during the calls.
@@ -301,9 +304,7 @@ class MappingNodeServicesTest(unittest.TestCase):
                           '(rc %s, manager.log)' % manager.returncode)
         self.check_answers(callers, until=t_signal)
         self.check_files(d, 'manager.log')
-        for name in ('map.ply', 'weights.pt'):
-            self.assertGreater(os.path.getmtime(os.path.join(d, name)), t_signal,
-                               '%s not saved when the nodelet was unloaded' % name)
+        self.assert_saved_after(d, t_signal, 'when the nodelet was unloaded')
         # The manager is healthy: a second load serves again.
         second = self.start(load_args, 'nodelet_load2.log')
         save_weights = [c for c in callers if c.name == 'save_weights'][0]
@@ -311,8 +312,7 @@ class MappingNodeServicesTest(unittest.TestCase):
         self.assertTrue(wait_until(lambda: any(a[1] and a[0] > t_second
                                                for a in save_weights.snapshot()[0]), 120),
                         'the second load of the nodelet does not answer')
-        for c in callers:
-            c.stop()
+        self.stop_callers(callers, SERVICES)
         second.send_signal(signal.SIGINT)
         self.assertTrue(wait_until(lambda: second.poll() is not None, 90), 'second unload hangs')
         manager.send_signal(signal.SIGINT)
