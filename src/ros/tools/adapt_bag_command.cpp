@@ -1,14 +1,7 @@
 // `amvs adapt-bag`: runs the mapping pipeline (inference, online self-supervised adaptation,
 // incremental map) over a recorded bag, read directly with the rosbag API (no ROS master), and
 // writes the adapted weights, the map, per-keyframe depth and a log a person can plot.
-#include <rosbag/bag.h>
-#include <rosbag/exceptions.h>
-#include <rosbag/view.h>
-#include <sensor_msgs/CameraInfo.h>
-#include <sensor_msgs/Image.h>
-#include <tf2/buffer_core.h>
-#include <tf2/exceptions.h>
-#include <tf2_msgs/TFMessage.h>
+#include <ros/time.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
@@ -16,20 +9,14 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
-#include <condition_variable>
 #include <cstdio>
 #include <cstdlib>
-#include <deque>
 #include <filesystem>
 #include <fstream>
 #include <functional>
 #include <iostream>
-#include <map>
 #include <memory>
-#include <mutex>
 #include <nlohmann/json.hpp>
-#include <opencv2/imgproc.hpp>
-#include <set>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -37,14 +24,13 @@
 
 #include "adaptive_mvs/common/atomic_file.h"
 #include "adaptive_mvs/common/error.h"
-#include "adaptive_mvs/common/visualization.h"
-#include "adaptive_mvs/data/pfm.h"
 #include "adaptive_mvs/eval/depth_metrics.h"
 #include "adaptive_mvs/pipeline/mapping_pipeline.h"
-#include "adaptive_mvs/ros/conversions.h"
 #include "adaptive_mvs/ros/mapping_node_params.h"
+#include "bag_frames.h"
 #include "bag_tool_common.h"
 #include "commands.h"
+#include "keyframe_writer.h"
 #include "runtime_options.h"
 
 namespace adaptive_mvs::tools {
@@ -117,12 +103,6 @@ Examples:
       --set adaptation_lr=1e-5 --threads 2
   amvs adapt-bag run.bag -o out --realtime-factor 1 --image-topic /cam/color/image_rect)";
 
-std::string Id(int64_t id) {
-  char buffer[32];
-  std::snprintf(buffer, sizeof(buffer), "%06lld", static_cast<long long>(id));
-  return buffer;
-}
-
 // config/default.yaml beside the folders the default weights are looked for in (the source
 // tree's, then the installed share folder's); empty when there is none.
 std::string DefaultConfigPath(std::string* looked) {
@@ -147,328 +127,6 @@ void ApplySets(const std::vector<std::string>& sets, MappingPipelineConfig* conf
                       "--set " + s, config);
   }
 }
-
-struct TopicInfo {
-  std::string type;
-  uint32_t messages = 0;
-};
-
-std::map<std::string, TopicInfo> BagTopics(const rosbag::Bag& bag) {
-  std::map<std::string, TopicInfo> topics;
-  rosbag::View all(bag);
-  for (const rosbag::ConnectionInfo* c : all.getConnections()) topics[c->topic].type = c->datatype;
-  for (auto& [topic, info] : topics) {
-    info.messages = rosbag::View(bag, rosbag::TopicQuery(topic)).size();
-  }
-  return topics;
-}
-
-std::string TopicsOfType(const std::map<std::string, TopicInfo>& topics, const std::string& type) {
-  std::string list;
-  for (const auto& [topic, info] : topics) {
-    if (info.type == type) list += (list.empty() ? "" : ", ") + topic;
-  }
-  return list.empty() ? "none" : list;
-}
-
-void RequireTopic(const std::map<std::string, TopicInfo>& topics, const std::string& bag,
-                  const std::string& topic, const std::string& type, const std::string& flag) {
-  const auto it = topics.find(topic);
-  if (it == topics.end() || it->second.messages == 0) {
-    throw InputError(bag, "has no messages on " + topic + " (" + flag + "); its " + type +
-                              " topics: " + TopicsOfType(topics, type) + ". Give " + flag +
-                              " TOPIC");
-  }
-  if (it->second.type != type) {
-    throw InputError(bag,
-                     topic + " holds " + it->second.type + ", not " + type + " (" + flag + ")");
-  }
-}
-
-struct TfSummary {
-  size_t dynamic = 0, statics = 0;
-  std::set<std::string> frames;
-  size_t invalid = 0;         // NaN / Inf values or a non-unit quaternion: left out
-  std::string first_invalid;  // which, and why
-};
-
-// Why a transform cannot be a pose (empty if it can).
-std::string InvalidTransformReason(const geometry_msgs::TransformStamped& t) {
-  const auto& p = t.transform.translation;
-  const auto& q = t.transform.rotation;
-  if (!(std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z))) {
-    return "translation is not finite";
-  }
-  if (!(std::isfinite(q.x) && std::isfinite(q.y) && std::isfinite(q.z) && std::isfinite(q.w))) {
-    return "rotation quaternion is not finite";
-  }
-  const double norm = std::sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w);
-  if (std::abs(norm - 1) > 1e-3) {
-    return "rotation quaternion has norm " + Fixed(norm, 4) + ", not 1";
-  }
-  return "";
-}
-
-// Every transform of the bag, so that an image's pose can be interpolated from transforms
-// recorded after it as well.
-TfSummary LoadTransforms(const rosbag::Bag& bag, tf2::BufferCore* buffer) {
-  TfSummary s;
-  rosbag::View view(bag, rosbag::TopicQuery(std::vector<std::string>{"/tf", "/tf_static"}));
-  for (const rosbag::MessageInstance& m : view) {
-    const auto tf = m.instantiate<tf2_msgs::TFMessage>();
-    if (!tf) continue;
-    const bool is_static = m.getTopic() == "/tf_static";
-    for (const auto& t : tf->transforms) {
-      const std::string why = InvalidTransformReason(t);
-      if (!why.empty()) {
-        if (s.invalid++ == 0) {
-          s.first_invalid = t.header.frame_id + " <- " + t.child_frame_id + " at " +
-                            Fixed(t.header.stamp.toSec(), 6) + " s on " + m.getTopic() + ": " +
-                            why;
-        }
-        continue;
-      }
-      // setTransform prints (through console_bridge) and refuses bad ones; we only count.
-      if (buffer->setTransform(t, "bag", is_static)) {
-        ++(is_static ? s.statics : s.dynamic);
-        s.frames.insert(t.header.frame_id);
-        s.frames.insert(t.child_frame_id);
-      }
-    }
-  }
-  return s;
-}
-
-// One keyframe that has ground truth, scored with the weights it was inferred with: the
-// pipeline adds a keyframe's windows to the adapter only after its inference, so no keyframe is
-// scored by weights adapted on it (prequential scoring).
-struct ScoredKeyframe {
-  int64_t keyframe = 0;
-  double stamp = 0;
-  int64_t weights_version = 0;
-  DepthMetricsAccumulator sums;  // this keyframe's pixels, pooled into halves at the end
-  DepthMetrics metrics;
-};
-
-// Keyframes pass from the inference worker's callback to this thread, which writes their files
-// and log rows: the callback returns at once, and pipeline.stats() is read off the worker.
-class KeyframeWriter {
- public:
-  KeyframeWriter(const fs::path& out, bool write_images, const MappingPipeline* pipeline)
-      : out_(out), write_images_(write_images), pipeline_(pipeline) {
-    thread_ = std::thread([this] { Loop(); });
-  }
-  ~KeyframeWriter() { Finish(); }
-
-  void Push(const KeyframeOutput& k) {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      queue_.push_back(k);
-    }
-    cv_.notify_all();
-  }
-  // Writes what is queued, then ends the thread.
-  void Finish() {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      done_ = true;
-    }
-    cv_.notify_all();
-    if (thread_.joinable()) thread_.join();
-  }
-
-  std::vector<std::string> rows() const {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return rows_;
-  }
-  DepthMetrics metrics() const {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return all_.Result();
-  }
-  std::vector<ScoredKeyframe> scored() const {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return scored_;
-  }
-  int64_t keyframes_with_gt() const {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return with_gt_;
-  }
-  int64_t written() const {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return written_;
-  }
-  std::string error() const {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return error_;
-  }
-
-  static std::string Header() {
-    return "keyframe,stamp,frame_id,neighbours,inference_ms,weights_version,adaptation_steps,"
-           "loss,loss_running,accepted,rejected,rollbacks,holdout_error_serving,"
-           "holdout_error_candidate,map_kept_pixels,map_voxels,gt_pixels,coverage,abs_rel,mae,"
-           "rmse,delta_125,depth_min,depth_max,depth_range,parallax_deg,scene_depth,withheld";
-  }
-
- private:
-  void Loop() {
-    while (true) {
-      KeyframeOutput k;
-      {
-        std::unique_lock<std::mutex> lock(mutex_);
-        cv_.wait(lock, [&] { return done_ || !queue_.empty(); });
-        if (queue_.empty()) return;
-        k = std::move(queue_.front());
-        queue_.pop_front();
-      }
-      try {
-        Write(k);
-      } catch (const std::exception& e) {
-        // One unwritable keyframe must not end the run; the summary reports the first error.
-        std::lock_guard<std::mutex> lock(mutex_);
-        if (error_.empty()) error_ = e.what();
-      }
-    }
-  }
-
-  void Write(const KeyframeOutput& k) {
-    const std::string id = Id(k.keyframe_id);
-    WritePfm((out_ / "depth" / (id + ".pfm")).string(), k.depth);
-    WritePfm((out_ / "confidence" / (id + ".pfm")).string(), k.confidence);
-    WriteImageAtomically((out_ / "depth_vis" / (id + ".png")).string(),
-                         ColorizeDepth(k.depth, k.depth_min, k.depth_max));
-    WriteImageAtomically((out_ / "confidence_vis" / (id + ".png")).string(),
-                         ColorizeConfidence(k.confidence));
-    if (write_images_) {
-      WriteImageAtomically((out_ / "images" / (id + ".png")).string(), RgbFloatToBgr8(k.image));
-    }
-    const PipelineStats stats = pipeline_->stats();
-    const AdaptationStats& a = stats.adaptation;
-    std::ostringstream row;
-    row.precision(10);
-    row << k.keyframe_id << "," << Fixed(k.stamp, 6) << "," << k.frame_id << ","
-        << k.neighbour_ids.size() << "," << Fixed(k.inference_ms, 2) << "," << k.weights_version
-        << "," << a.steps << "," << a.loss << "," << a.loss_running << "," << a.accepted_updates
-        << "," << a.rejected_updates << "," << a.rollbacks << "," << a.holdout_error_serving << ","
-        << a.holdout_error_candidate << "," << k.map_update.kept_pixels << "," << stats.map.voxels;
-    const bool has_gt = !k.depth_gt.empty() && k.depth_gt.size() == k.depth.size();
-    DepthMetrics m;
-    if (has_gt) m = ComputeDepthMetrics(k.depth, k.depth_gt);
-    if (has_gt && m.gt_pixels > 0 && m.pixels > 0) {
-      row << "," << m.gt_pixels << "," << m.coverage << "," << m.abs_rel << "," << m.mae << ","
-          << m.rmse << "," << m.delta_125;
-    } else if (has_gt && m.gt_pixels > 0) {  // nothing published (withheld): no error to score
-      row << "," << m.gt_pixels << ",0,,,,";
-    } else {
-      row << ",,,,,,";
-    }
-    // The window's hypotheses, how they were chosen, and its parallax (text fields quoted: the
-    // reasons hold commas).
-    auto quoted = [](std::string t) {
-      for (size_t i = 0; (i = t.find('"', i)) != std::string::npos; i += 2) t.insert(i, "\"");
-      return "\"" + t + "\"";
-    };
-    row << "," << k.depth_min << "," << k.depth_max << "," << quoted(k.depth_range_source) << ","
-        << Fixed(k.parallax_deg, 3) << "," << Fixed(k.scene_depth, 3) << ","
-        << quoted(k.withheld);
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (has_gt && m.gt_pixels > 0) {
-      all_.Add(k.depth, k.depth_gt, cv::Mat(), "keyframe " + id);
-      ScoredKeyframe scored;
-      scored.keyframe = k.keyframe_id;
-      scored.stamp = k.stamp;
-      scored.weights_version = k.weights_version;
-      scored.metrics = m;
-      scored.sums.Add(k.depth, k.depth_gt, cv::Mat(), "keyframe " + id);
-      scored_.push_back(std::move(scored));
-      ++with_gt_;
-    }
-    rows_.push_back(row.str());
-    ++written_;
-  }
-
-  const fs::path out_;
-  const bool write_images_;
-  const MappingPipeline* pipeline_;
-  mutable std::mutex mutex_;
-  std::condition_variable cv_;
-  std::deque<KeyframeOutput> queue_;
-  bool done_ = false;
-  std::vector<std::string> rows_;
-  DepthMetricsAccumulator all_;
-  std::vector<ScoredKeyframe> scored_;
-  int64_t with_gt_ = 0;
-  int64_t written_ = 0;
-  std::string error_;
-  std::thread thread_;
-};
-
-// Ground-truth depth messages in stamp order, matched to images as they come: the bag is read
-// once, and only the depth maps near the current image are held.
-class DepthMatcher {
- public:
-  DepthMatcher(const rosbag::Bag& bag, const std::string& topic, double max_dt)
-      : view_(bag, rosbag::TopicQuery(topic)), it_(view_.begin()), max_dt_(max_dt) {}
-
-  sensor_msgs::Image::ConstPtr Match(double stamp) {
-    while (it_ != view_.end() && (pending_.empty() || Stamp(pending_.back()) <= stamp + max_dt_)) {
-      if (auto m = it_->instantiate<sensor_msgs::Image>()) pending_.push_back(m);
-      ++it_;
-    }
-    while (!pending_.empty() && Stamp(pending_.front()) < stamp - max_dt_) pending_.pop_front();
-    sensor_msgs::Image::ConstPtr best;
-    double best_dt = max_dt_;
-    for (const auto& m : pending_) {
-      const double dt = std::abs(Stamp(m) - stamp);
-      if (dt <= best_dt) {
-        best = m;
-        best_dt = dt;
-      }
-    }
-    return best;
-  }
-
- private:
-  static double Stamp(const sensor_msgs::Image::ConstPtr& m) { return m->header.stamp.toSec(); }
-  rosbag::View view_;
-  rosbag::View::iterator it_;
-  double max_dt_;
-  std::deque<sensor_msgs::Image::ConstPtr> pending_;
-};
-
-// Runs `on_interrupt` once, on its own thread, when Ctrl-C arrives while it exists.
-class InterruptWatcher {
- public:
-  explicit InterruptWatcher(std::function<void()> on_interrupt)
-      : thread_([this, f = std::move(on_interrupt)] {
-          while (!done_) {
-            if (Interrupted()) {
-              f();
-              return;
-            }
-            std::this_thread::sleep_for(std::chrono::milliseconds(50));
-          }
-        }) {}
-  ~InterruptWatcher() {
-    done_ = true;
-    thread_.join();
-  }
-
- private:
-  std::atomic<bool> done_{false};
-  std::thread thread_;
-};
-
-struct FeedCounts {
-  int64_t images = 0;  // in the bag (up to --limit)
-  int64_t read = 0;
-  int64_t fed = 0;
-  int64_t keyframes = 0;
-  int64_t without_pose = 0;
-  int64_t rejected = 0;  // bad image / camera_info / depth, or refused by the pipeline
-  int64_t with_gt = 0;
-  int64_t gt_unmatched = 0;
-  std::string first_without_pose, first_rejected;
-};
 
 // Errors over no pixel (every window withheld) are no score: null, not a perfect 0.
 json MetricsJson(const DepthMetrics& m, int64_t keyframes) {
@@ -598,35 +256,22 @@ void PrepareOutput(const AdaptBagOptions& o) {
   }
 }
 
-void RunAdaptBag(AdaptBagOptions& o) {
-  // Stamps are only compared here, but parts of tf2 read the clock: wall time, no master.
-  ros::Time::init();
-  if (!(o.realtime_factor >= 0) || !std::isfinite(o.realtime_factor)) {
-    throw InputError("--realtime-factor",
-                     "must be > 0 (1 = the bag's own timing), or 0 = as "
-                     "fast as possible");
-  }
-  if (!(o.depth_max_dt >= 0) || !std::isfinite(o.depth_max_dt)) {
-    throw InputError("--depth-max-dt", "must be >= 0 seconds");
-  }
-  if (o.world_frame.empty()) throw InputError("--world-frame", "must not be empty");
-
-  // The configuration first: a typo in --set should not wait for a large bag to be indexed.
+// The pipeline's configuration from the built-in defaults, --config (or config/default.yaml),
+// every --set, then the flags; validated. *path is the file read (empty: none), *note what the
+// log says of it.
+MappingPipelineConfig LoadConfig(const AdaptBagOptions& o, std::string* path, std::string* note) {
   MappingPipelineConfig config;
-  std::string config_path = o.config;
-  std::string config_note;
-  if (config_path.empty()) {
+  *path = o.config;
+  if (path->empty()) {
     std::string looked;
-    config_path = DefaultConfigPath(&looked);
-    if (config_path.empty()) {
-      config_note = "built-in defaults (no config/default.yaml at:" + looked + ")";
-    }
-  } else if (!fs::is_regular_file(config_path)) {
-    throw InputError(config_path, "--config file does not exist");
+    *path = DefaultConfigPath(&looked);
+    if (path->empty()) *note = "built-in defaults (no config/default.yaml at:" + looked + ")";
+  } else if (!fs::is_regular_file(*path)) {
+    throw InputError(*path, "--config file does not exist");
   }
-  if (!config_path.empty()) {
-    LoadMappingPipelineConfigYaml(config_path, &config, adaptive_mvs_ros::NodeParameterNames());
-    config_note = config_path;
+  if (!path->empty()) {
+    LoadMappingPipelineConfigYaml(*path, &config, adaptive_mvs_ros::NodeParameterNames());
+    *note = *path;
   }
   for (const std::string& set : o.sets) {
     if (set.rfind("queue_policy", 0) == 0) {
@@ -656,108 +301,16 @@ void RunAdaptBag(AdaptBagOptions& o) {
   }
   config.Validate();  // as given: a bad queue_policy in the config file is named too
   config.queue_policy = o.realtime_factor > 0 ? "drop_oldest" : "block";
-  // The guard's decisions are audited against the bag's depth when results do not depend on
-  // timing (every frame): two extra forward passes per held-out window and check.
-  bool audit_guard = false;
+  return config;
+}
 
-  // The bag.
-  if (!fs::is_regular_file(o.bag)) {
-    throw InputError(o.bag, "bag file does not exist");
-  }
-  rosbag::Bag bag;
-  try {
-    bag.open(o.bag, rosbag::bagmode::Read);
-  } catch (const rosbag::BagException& e) {
-    throw InputError(o.bag, std::string("is not a readable ROS bag (") + e.what() +
-                                "); `rosbag reindex` repairs one whose recording was cut off");
-  }
-  const auto topics = BagTopics(bag);
-  RequireTopic(topics, o.bag, o.image_topic, "sensor_msgs/Image", "--image-topic");
-  RequireTopic(topics, o.bag, o.camera_info_topic, "sensor_msgs/CameraInfo", "--camera-info-topic");
-  const bool has_depth = !o.depth_topic.empty() && topics.count(o.depth_topic) &&
-                         topics.at(o.depth_topic).type == "sensor_msgs/Image" &&
-                         topics.at(o.depth_topic).messages > 0;
-
-  rosbag::View whole(bag);
-  const double bag_seconds = (whole.getEndTime() - whole.getBeginTime()).toSec();
-  // Keep every transform: lookups go back to the first image, long after later ones arrived.
-  tf2::BufferCore buffer(ros::Duration(bag_seconds + 60.0));
-  const TfSummary tf = LoadTransforms(bag, &buffer);
-  if (tf.invalid > 0) {
-    std::cerr << "adapt-bag: " << tf.invalid << " transform(s) of the bag left out as invalid; "
-              << "first: " << tf.first_invalid << "\n";
-  }
-  if (tf.dynamic + tf.statics == 0) {
-    if (tf.invalid > 0) {
-      throw InputError(o.bag, "every transform on /tf and /tf_static is invalid (" +
-                                  std::to_string(tf.invalid) + "; first: " + tf.first_invalid +
-                                  "): fix the poses the bag was recorded with");
-    }
-    throw InputError(o.bag,
-                     "has no transforms on /tf or /tf_static: adapt-bag takes each "
-                     "image's pose from tf (record /tf and /tf_static with the images, or "
-                     "write the bag with `amvs make-bag`)");
-  }
-  std::string tf_frames;
-  for (const std::string& f : tf.frames) tf_frames += (tf_frames.empty() ? "" : ", ") + f;
-  for (const auto& [frame, flag] : {std::make_pair(o.world_frame, "--world-frame"),
-                                    std::make_pair(o.camera_frame, "--camera-frame")}) {
-    if (!frame.empty() && !tf.frames.count(frame)) {
-      throw InputError(
-          flag, "'" + frame + "' is not a frame of the bag's tf (its frames: " + tf_frames + ")");
-    }
-  }
-  std::map<ros::Time, sensor_msgs::CameraInfo::ConstPtr> infos;
-  for (const rosbag::MessageInstance& m :
-       rosbag::View(bag, rosbag::TopicQuery(o.camera_info_topic))) {
-    if (auto info = m.instantiate<sensor_msgs::CameraInfo>()) infos[info->header.stamp] = info;
-  }
-  std::cerr << "adapt-bag: " << o.bag << ": " << Fixed(bag_seconds, 1) << " s, "
-            << topics.at(o.image_topic).messages << " images on " << o.image_topic << ", "
-            << infos.size() << " camera_info, " << tf.dynamic << " + " << tf.statics
-            << " static transforms (" << tf.frames.size()
-            << " frames), ground truth: " << (has_depth ? o.depth_topic : std::string("none"))
-            << "\n"
-            << "  config: " << config_note << "\n";
-  if (!o.depth_topic.empty() && !has_depth && o.depth_topic != kDefaultDepthTopic) {
-    std::cerr << "  note: no sensor_msgs/Image on --depth-topic " << o.depth_topic
-              << ": no depth metrics (depth topics here: "
-              << TopicsOfType(topics, "sensor_msgs/Image") << ")\n";
-  }
-
-  if (has_depth && o.realtime_factor <= 0 && config.adaptation.enabled &&
-      config.adaptation.guard) {
-    config.adaptation.audit = audit_guard = true;
-  }
-  PrepareOutput(o);
-  const fs::path out(o.out);
-  MappingPipeline pipeline(config);
-  std::cerr << "  checkpoint " << config.model_path << ", device " << pipeline.device_name()
-            << ", adaptation " << (config.adaptation.enabled ? "on" : "off") << ", "
-            << (o.realtime_factor > 0
-                    ? "real time x" + Fixed(o.realtime_factor, 2) + " (drop_oldest)"
-                    : std::string("every frame (block)"))
-            << "\n";
-  auto writer = std::make_unique<KeyframeWriter>(out, !o.no_images, &pipeline);
-  pipeline.SetOutputCallback([w = writer.get()](const KeyframeOutput& k) { w->Push(k); });
-  // Destroyed before the writer: whatever way this function ends, no callback can reach a
-  // writer that is gone.
-  struct StopGuard {
-    MappingPipeline& pipeline;
-    ~StopGuard() { pipeline.Stop(); }
-  } stop_guard{pipeline};
-  InstallInterruptHandler();
-  // Ctrl-C must not wait for granted adaptation steps or queued keyframes (seconds each on a
-  // CPU): the stop request releases a feeder blocked in AddFrame and a Flush alike, and pauses
-  // the adapter, which keeps the serving weights the guard last accepted.
-  InterruptWatcher watcher([&pipeline] { pipeline.RequestStop(); });
-  pipeline.Start();
-
-  FeedCounts n;
-  rosbag::View images(bag, rosbag::TopicQuery(o.image_topic));
-  n.images = o.limit > 0 ? std::min<int64_t>(o.limit, images.size()) : images.size();
-  std::unique_ptr<DepthMatcher> depth;
-  if (has_depth) depth = std::make_unique<DepthMatcher>(bag, o.depth_topic, o.depth_max_dt);
+// Feeds every frame of the bag to the pipeline (at the bag's timing scaled by
+// --realtime-factor, or as fast as the pipeline takes them), with a progress line, until the
+// bag ends or Ctrl-C; then, unless interrupted, waits for the queued work and the guard's last
+// check. Returns the wall time of the feed.
+double FeedBag(const AdaptBagOptions& o, BagFrames& frames, MappingPipeline& pipeline,
+               FeedCounts* n) {
+  n->images = frames.images();
   ProgressLine progress;
   const auto t0 = std::chrono::steady_clock::now();
   double first_stamp = -1;
@@ -767,172 +320,146 @@ void RunAdaptBag(AdaptBagOptions& o) {
   auto progress_text = [&] {
     const PipelineStats s = pipeline.stats();
     const double t = elapsed();
-    const double rate = n.read / std::max(t, 1e-9);
-    return "adapt-bag: frame " + std::to_string(n.read) + "/" + std::to_string(n.images) +
+    const double rate = n->read / std::max(t, 1e-9);
+    return "adapt-bag: frame " + std::to_string(n->read) + "/" + std::to_string(n->images) +
            ", keyframes " + std::to_string(s.keyframes) + " (" + std::to_string(s.inferences) +
            " inferred), steps " + std::to_string(s.adaptation.steps) + ", " + Fixed(rate, 2) +
-           " frames/s, ETA " + HumanSeconds((n.images - n.read) / std::max(rate, 1e-9));
+           " frames/s, ETA " + HumanSeconds((n->images - n->read) / std::max(rate, 1e-9));
   };
-  for (const rosbag::MessageInstance& m : images) {
-    if (Interrupted() || (o.limit > 0 && n.read >= static_cast<int64_t>(o.limit))) break;
-    const auto msg = m.instantiate<sensor_msgs::Image>();
-    if (!msg) continue;
-    ++n.read;
-    const ros::Time stamp = msg->header.stamp.isZero() ? m.getTime() : msg->header.stamp;
-    const std::string frame_id = o.camera_frame.empty() ? msg->header.frame_id : o.camera_frame;
+  Frame frame;
+  while (!Interrupted() && frames.Next(&frame, n)) {
+    if (o.realtime_factor > 0) {
+      // Frames arrive as they were recorded (scaled), whether or not the network keeps up.
+      if (first_stamp < 0) first_stamp = frame.stamp;
+      const double due = (frame.stamp - first_stamp) / o.realtime_factor;
+      while (!Interrupted() && elapsed() < due) {
+        std::this_thread::sleep_for(
+            std::chrono::duration<double>(std::min(0.05, std::max(0.0, due - elapsed()))));
+      }
+    }
     try {
-      if (frame_id.empty()) {
-        throw InputError("image at " + Fixed(stamp.toSec(), 6),
-                         "has an empty header.frame_id; give --camera-frame");
-      }
-      Eigen::Isometry3d T_world_cam;
-      try {
-        T_world_cam = adaptive_mvs_ros::TransformToIsometry(
-            buffer.lookupTransform(o.world_frame, frame_id, stamp).transform);
-      } catch (const tf2::TransformException& e) {
-        ++n.without_pose;
-        if (n.first_without_pose.empty()) {
-          n.first_without_pose = "image at " + Fixed(stamp.toSec(), 6) + " s: no transform " +
-                                 o.world_frame + " <- " + frame_id + ": " + e.what() +
-                                 " (tf frames in the bag: " + tf_frames + ")";
-          if (tf.invalid > 0) {
-            n.first_without_pose += "; " + std::to_string(tf.invalid) +
-                                    " invalid transform(s) were left out, first: " +
-                                    tf.first_invalid;
-          }
-        }
-        continue;
-      }
-      auto info = infos.lower_bound(stamp);  // the camera_info nearest in time
-      if (info == infos.end() ||
-          (info != infos.begin() &&
-           (stamp - std::prev(info)->first).toSec() < (info->first - stamp).toSec())) {
-        info = std::prev(info);
-      }
-      Frame frame = adaptive_mvs_ros::MessagesToFrame(*msg, *info->second, frame_id,
-                                                      stamp.toSec(), T_world_cam);
-      if (depth) {
-        if (const auto d = depth->Match(frame.stamp)) {
-          cv::Mat gt = adaptive_mvs_ros::ImageMsgToDepth(*d);
-          if (gt.size() != frame.image.size()) gt = ResampleDepthNearest(gt, frame.image.size());
-          frame.depth_gt = gt;
-          ++n.with_gt;
-        } else {
-          ++n.gt_unmatched;
-        }
-      }
-      if (o.realtime_factor > 0) {
-        // Frames arrive as they were recorded (scaled), whether or not the network keeps up.
-        if (first_stamp < 0) first_stamp = frame.stamp;
-        const double due = (frame.stamp - first_stamp) / o.realtime_factor;
-        while (!Interrupted() && elapsed() < due) {
-          std::this_thread::sleep_for(
-              std::chrono::duration<double>(std::min(0.05, std::max(0.0, due - elapsed()))));
-        }
-      }
-      if (pipeline.AddFrame(frame)) ++n.keyframes;
-      ++n.fed;
+      if (pipeline.AddFrame(frame)) ++n->keyframes;
+      ++n->fed;
     } catch (const InputError& e) {
-      ++n.rejected;
-      if (n.first_rejected.empty()) n.first_rejected = e.what();
+      n->Reject(e.what());
     }
     progress.Update(progress_text());
   }
-  if (Interrupted()) {
-    progress.Update(progress_text(), true);
-    progress.Finish();
-  } else {
+  if (!Interrupted()) {
     progress.Update(progress_text() + ", finishing the queued work", true);
     pipeline.Flush();
     // The last steps since the guard's previous check are judged too, so they can reach
     // adapted.pt.
     pipeline.CheckAdaptationNow();
-    progress.Update(progress_text(), true);
-    progress.Finish();
   }
-  const bool interrupted = Interrupted();
-  if (interrupted) {
-    std::cerr << "adapt-bag: interrupted: adaptation paused, writing the weights, map and logs "
-                 "so far\n";
-  }
-  const double wall_s = elapsed();
+  progress.Update(progress_text(), true);
+  progress.Finish();
+  return elapsed();
+}
 
-  // Stopped first: the keyframe in flight is finished, fused into the map and logged, so the
-  // files and the figures below describe the same state. After an interrupt it gets
-  // --stop-grace seconds (a window at the largest sizes takes minutes on a CPU): past them, or
-  // at a second interrupt, what is done is written without it and the process ends without
-  // joining the workers.
-  bool abandoned = false;
+// Stops the pipeline: the keyframe in flight is finished, fused into the map and logged, so
+// the files and the figures written next describe the same state. After an interrupt it gets
+// --stop-grace seconds (a window at the largest sizes takes minutes on a CPU): past them, or at
+// a second interrupt, the workers are left running (the process then ends without joining
+// them) and true is returned: what is done is written without it.
+bool StopPipeline(const AdaptBagOptions& o, MappingPipeline& pipeline, bool interrupted) {
   if (!interrupted) {
     pipeline.Stop();
-  } else {
-    auto stopped = std::make_shared<std::atomic<bool>>(false);
-    std::thread stopper([&pipeline, stopped] {
-      pipeline.Stop();
-      *stopped = true;
-    });
-    const auto deadline = std::chrono::steady_clock::now() +
-                          std::chrono::duration<double>(std::max(0.0, o.stop_grace));
-    while (!*stopped && InterruptCount() < 2 && std::chrono::steady_clock::now() < deadline) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    if (*stopped) {
-      stopper.join();
-    } else {
-      abandoned = true;
-      stopper.detach();
-      std::cerr << "adapt-bag: the work in flight did not finish "
-                << (InterruptCount() >= 2 ? std::string("before the second interrupt")
-                                          : "within --stop-grace " + Fixed(o.stop_grace, 1) +
-                                                " s")
-                << "; writing what is done without it\n";
-    }
+    return false;
   }
-  writer->Finish();
-  const std::string weights_path = (out / "adapted.pt").string();
-  const std::string map_path = (out / "map.ply").string();
-  // Each output is tried even when an earlier one fails (a full disk): what fits is kept, and
-  // the error at the end names what was not written.
-  std::vector<std::string> failed, written;
-  auto attempt = [&](const std::string& path, const std::function<void()>& write) {
-    try {
-      write();
-      written.push_back(path);
-    } catch (const std::exception& e) {
-      failed.push_back(path + " (" + e.what() + ")");
-      std::cerr << "adapt-bag: could not write " << path << ": " << e.what() << "\n";
-    }
-  };
-  const std::string csv_path = (out / "keyframes.csv").string();
-  const std::vector<std::string> rows = writer->rows();
-  attempt(csv_path, [&] {
+  auto stopped = std::make_shared<std::atomic<bool>>(false);
+  std::thread stopper([&pipeline, stopped] {
+    pipeline.Stop();
+    *stopped = true;
+  });
+  const auto deadline =
+      std::chrono::steady_clock::now() + std::chrono::duration<double>(std::max(0.0, o.stop_grace));
+  while (!*stopped && InterruptCount() < 2 && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  if (*stopped) {
+    stopper.join();
+    return false;
+  }
+  stopper.detach();
+  std::cerr << "adapt-bag: the work in flight did not finish "
+            << (InterruptCount() >= 2 ? std::string("before the second interrupt")
+                                      : "within --stop-grace " + Fixed(o.stop_grace, 1) + " s")
+            << "; writing what is done without it\n";
+  return true;
+}
+
+// What a run did, for summary.json and the printed summary.
+struct RunRecord {
+  std::string config_path;
+  MappingPipelineConfig config;
+  bool audit_guard = false;
+  bool interrupted = false;
+  bool abandoned = false;  // work in flight left out after the grace
+  double wall_s = 0;
+  FeedCounts n;
+  TfSummary tf;
+  bool has_depth = false;
+  PipelineStats stats;
+  // The files: each tried even when an earlier one fails (a full disk).
+  std::string weights_path, map_path, csv_path, summary_path;
+  std::vector<std::string> written, failed;
+  int64_t map_points = 0;
+};
+
+// Tries to write one output, recording it as written or failed.
+void Attempt(RunRecord* r, const std::string& path, const std::function<void()>& write) {
+  try {
+    write();
+    r->written.push_back(path);
+  } catch (const std::exception& e) {
+    r->failed.push_back(path + " (" + e.what() + ")");
+    std::cerr << "adapt-bag: could not write " << path << ": " << e.what() << "\n";
+  }
+}
+
+// keyframes.csv, map.ply and adapted.pt; what fits is kept.
+void WriteOutputs(const AdaptBagOptions& o, MappingPipeline& pipeline, const KeyframeWriter& writer,
+                  RunRecord* r) {
+  const fs::path out(o.out);
+  r->weights_path = (out / "adapted.pt").string();
+  r->map_path = (out / "map.ply").string();
+  r->csv_path = (out / "keyframes.csv").string();
+  r->summary_path = (out / "summary.json").string();
+  const std::vector<std::string> rows = writer.rows();
+  Attempt(r, r->csv_path, [&] {
     WriteFileAtomically(
-        csv_path,
+        r->csv_path,
         [&](std::ostream& s) {
           s << KeyframeWriter::Header() << "\n";
-          for (const std::string& r : rows) s << r << "\n";
+          for (const std::string& row : rows) s << row << "\n";
         },
         false);
   });
-  attempt(map_path, [&] { pipeline.SaveMap(map_path); });
-  attempt(weights_path, [&] { pipeline.SaveWeights(weights_path); });
-  const PipelineStats stats = pipeline.stats();
+  Attempt(r, r->map_path, [&] { pipeline.SaveMap(r->map_path); });
+  Attempt(r, r->weights_path, [&] { pipeline.SaveWeights(r->weights_path); });
+  r->stats = pipeline.stats();
+  r->map_points = PlyVertexCount(r->map_path);
+}
 
+json SummaryJson(const AdaptBagOptions& o, const MappingPipeline& pipeline,
+                 const KeyframeWriter& writer, const RunRecord& r) {
+  const fs::path out(o.out);
+  const PipelineStats& stats = r.stats;
   const AdaptationStats& a = stats.adaptation;
-  const DepthMetrics metrics = writer->metrics();
-  const int64_t gt_keyframes = writer->keyframes_with_gt();
-  const int64_t map_points = PlyVertexCount(map_path);
+  const FeedCounts& n = r.n;
+  const int64_t gt_keyframes = writer.keyframes_with_gt();
   json summary = {
       {"bag", o.bag},
-      {"config", config_path},
-      {"checkpoint", config.model_path},
+      {"config", r.config_path},
+      {"checkpoint", r.config.model_path},
       {"device", pipeline.device_name()},
       {"input_size", {pipeline.input_width(), pipeline.input_height()}},
-      {"queue_policy", config.queue_policy},
+      {"queue_policy", r.config.queue_policy},
       {"realtime_factor", o.realtime_factor},
-      {"interrupted", interrupted},
-      {"in_flight_abandoned", abandoned},
-      {"wall_seconds", wall_s},
+      {"interrupted", r.interrupted},
+      {"in_flight_abandoned", r.abandoned},
+      {"wall_seconds", r.wall_s},
       {"frames",
        {{"images", n.images},
         {"read", n.read},
@@ -940,7 +467,7 @@ void RunAdaptBag(AdaptBagOptions& o) {
         {"without_pose", n.without_pose},
         {"rejected", n.rejected},
         {"with_gt", n.with_gt},
-        {"frames_per_second", n.read / std::max(wall_s, 1e-9)}}},
+        {"frames_per_second", n.read / std::max(r.wall_s, 1e-9)}}},
       {"keyframes",
        {{"selected", stats.keyframes},
         {"inferred", stats.inferences},
@@ -950,16 +477,16 @@ void RunAdaptBag(AdaptBagOptions& o) {
         {"last_withheld", stats.last_withheld},
         {"ranges_fitted", stats.ranges_fitted},
         {"ranges_wide", stats.ranges_wide},
-        {"written", writer->written()},
-        {"per_second", stats.inferences / std::max(wall_s, 1e-9)},
+        {"written", writer.written()},
+        {"per_second", stats.inferences / std::max(r.wall_s, 1e-9)},
         {"mean_inference_ms", stats.mean_inference_ms}}},
       {"adaptation",
-       {{"enabled", config.adaptation.enabled},
+       {{"enabled", r.config.adaptation.enabled},
         {"state", a.state},
-        {"budget", config.adaptation.budget},
+        {"budget", r.config.adaptation.budget},
         {"window_size", {a.window_width, a.window_height}},
         {"steps", a.steps},
-        {"steps_per_second", a.steps / std::max(wall_s, 1e-9)},
+        {"steps_per_second", a.steps / std::max(r.wall_s, 1e-9)},
         {"accepted_updates", a.accepted_updates},
         {"rejected_updates", a.rejected_updates},
         {"rollbacks", a.rollbacks},
@@ -972,39 +499,47 @@ void RunAdaptBag(AdaptBagOptions& o) {
         {"weights_version", a.weights_version},
         {"skipped_windows", a.skipped_windows},
         {"last_event", a.last_event}}},
-      {"depth_metrics", gt_keyframes > 0 ? MetricsJson(metrics, gt_keyframes) : json(nullptr)},
-      {"prequential", gt_keyframes > 0 ? PrequentialJson(writer->scored()) : json(nullptr)},
+      {"depth_metrics",
+       gt_keyframes > 0 ? MetricsJson(writer.metrics(), gt_keyframes) : json(nullptr)},
+      {"prequential", gt_keyframes > 0 ? PrequentialJson(writer.scored()) : json(nullptr)},
       {"map",
-       {{"points", map_points},
+       {{"points", r.map_points},
         {"voxels", stats.map.voxels},
         {"keyframes", stats.map.keyframes},
         {"points_integrated", stats.map.points_integrated}}},
       {"outputs",
-       {{"weights", weights_path},
-        {"map", map_path},
-        {"keyframes_csv", csv_path},
-        {"summary", (out / "summary.json").string()},
+       {{"weights", r.weights_path},
+        {"map", r.map_path},
+        {"keyframes_csv", r.csv_path},
+        {"summary", r.summary_path},
         {"depth", (out / "depth").string()},
         {"confidence", (out / "confidence").string()},
         {"depth_vis", (out / "depth_vis").string()},
         {"confidence_vis", (out / "confidence_vis").string()},
         {"images", o.no_images ? json(nullptr) : json((out / "images").string())}}}};
-  if (audit_guard) summary["guard_audit"] = GuardAuditJson(pipeline.guard_decisions());
+  if (r.audit_guard) summary["guard_audit"] = GuardAuditJson(pipeline.guard_decisions());
   if (!n.first_without_pose.empty()) summary["frames"]["first_without_pose"] = n.first_without_pose;
-  if (tf.invalid > 0) {
-    summary["frames"]["invalid_transforms"] = tf.invalid;
-    summary["frames"]["first_invalid_transform"] = tf.first_invalid;
+  if (r.tf.invalid > 0) {
+    summary["frames"]["invalid_transforms"] = r.tf.invalid;
+    summary["frames"]["first_invalid_transform"] = r.tf.first_invalid;
   }
   if (!n.first_rejected.empty()) summary["frames"]["first_rejected"] = n.first_rejected;
-  if (!writer->error().empty()) summary["write_error"] = writer->error();
+  if (!writer.error().empty()) summary["write_error"] = writer.error();
   if (!stats.last_error.empty()) summary["keyframes"]["last_error"] = stats.last_error;
-  if (!failed.empty()) summary["not_written"] = failed;
-  attempt((out / "summary.json").string(), [&] {
-    WriteFileAtomically((out / "summary.json").string(),
-                        [&](std::ostream& s) { s << summary.dump(2) << "\n"; }, false);
-  });
+  if (!r.failed.empty()) summary["not_written"] = r.failed;
+  return summary;
+}
 
-  std::cout << "amvs adapt-bag summary" << (interrupted ? " (interrupted)" : "") << "\n"
+// The summary on stdout: what was read, inferred, adapted and scored, and what was written.
+void PrintSummary(const AdaptBagOptions& o, const MappingPipeline& pipeline,
+                  const KeyframeWriter& writer, const RunRecord& r, const json& summary) {
+  const PipelineStats& stats = r.stats;
+  const AdaptationStats& a = stats.adaptation;
+  const FeedCounts& n = r.n;
+  const double wall_s = r.wall_s;
+  const DepthMetrics metrics = writer.metrics();
+  const int64_t gt_keyframes = writer.keyframes_with_gt();
+  std::cout << "amvs adapt-bag summary" << (r.interrupted ? " (interrupted)" : "") << "\n"
             << "  frames: " << n.read << " of " << n.images << " read, " << n.fed << " fed";
   if (n.without_pose > 0) std::cout << ", " << n.without_pose << " skipped without a pose";
   if (n.rejected > 0) std::cout << ", " << n.rejected << " rejected";
@@ -1012,7 +547,7 @@ void RunAdaptBag(AdaptBagOptions& o) {
             << " frames/s)\n";
   if (!n.first_without_pose.empty()) {
     std::cout << "    first without a pose: " << n.first_without_pose << "\n"
-              << (tf.invalid > 0
+              << (r.tf.invalid > 0
                       ? "    (the bag's tf holds invalid transforms: NaN values or non-unit "
                         "quaternions; fix the poses it was recorded with)\n"
                       : "    (check --world-frame and the image frame_id, or that /tf covers "
@@ -1023,24 +558,24 @@ void RunAdaptBag(AdaptBagOptions& o) {
             << " inferred (" << Fixed(stats.inferences / std::max(wall_s, 1e-9), 2)
             << " per second), " << stats.keyframes_without_neighbours << " without neighbours, "
             << stats.keyframes_withheld << " withheld (no parallax), " << stats.keyframes_dropped
-            << " dropped; mean inference "
-            << Fixed(stats.mean_inference_ms, 1) << " ms at " << pipeline.input_width() << "x"
-            << pipeline.input_height() << " on " << pipeline.device_name() << "\n"
+            << " dropped; mean inference " << Fixed(stats.mean_inference_ms, 1) << " ms at "
+            << pipeline.input_width() << "x" << pipeline.input_height() << " on "
+            << pipeline.device_name() << "\n"
             << "  depth hypotheses: "
-            << (config.depth_min > 0 && config.depth_max > 0 ? "fixed"
-                                                              : config.depth_range.mode);
+            << (r.config.depth_min > 0 && r.config.depth_max > 0 ? "fixed"
+                                                                 : r.config.depth_range.mode);
   if (stats.ranges_fitted + stats.ranges_wide > 0) {
     std::cout << ", " << stats.ranges_fitted << " windows fitted to the scene, "
               << stats.ranges_wide << " over the checkpoint's range";
   }
   if (!stats.last_withheld.empty()) std::cout << "; last withheld: " << stats.last_withheld;
   std::cout << "\n"
-            << "  adaptation: " << (config.adaptation.enabled ? a.state : std::string("off"))
+            << "  adaptation: " << (r.config.adaptation.enabled ? a.state : std::string("off"))
             << ", " << a.steps << " steps (" << Fixed(a.mean_step_ms, 0) << " ms each), "
             << a.accepted_updates << " accepted, " << a.rejected_updates << " rejected, "
             << a.rollbacks << " rollbacks, loss " << a.loss << " (running " << a.loss_running
             << "), weights version " << a.weights_version << "\n";
-  if (audit_guard) {
+  if (r.audit_guard) {
     const json& g = summary["guard_audit"];
     std::cout << "  guard audit (held-out windows vs ground truth): " << g["decisions"].get<int64_t>()
               << " decisions; accepted " << g["accepted_better"].get<int64_t>() << " better + "
@@ -1066,42 +601,112 @@ void RunAdaptBag(AdaptBagOptions& o) {
               << abs_rel(p["first_half"]) << " over the first " << p["first_half"]["keyframes"]
               << " keyframes, " << abs_rel(p["second_half"]) << " over the last "
               << p["second_half"]["keyframes"] << "\n";
-  } else if (has_depth && n.with_gt == 0) {
+  } else if (r.has_depth && n.with_gt == 0) {
     std::cout << "  depth vs ground truth: no frame had matching ground truth (" << n.gt_unmatched
               << " frames without a depth message within --depth-max-dt " << o.depth_max_dt
               << " s)\n";
-  } else if (has_depth) {
+  } else if (r.has_depth) {
     std::cout << "  depth vs ground truth: none scored (" << n.with_gt
               << " frames had ground truth, but no keyframe with it was inferred)\n";
   }
-  std::cout << "  map: " << map_points << " points (" << stats.map.voxels << " voxels)\n"
-            << "  wrote " << weights_path << ", " << map_path << ", " << csv_path << ", "
-            << (out / "summary.json").string() << " and " << writer->written()
-            << " keyframe(s) under " << o.out << "/{depth,confidence,depth_vis,confidence_vis"
-            << (o.no_images ? "" : ",images") << "}/\n";
-  if (!writer->error().empty()) {
-    std::cout << "  warning: some keyframe files could not be written: " << writer->error() << "\n";
+  std::cout << "  map: " << r.map_points << " points (" << stats.map.voxels << " voxels)\n"
+            << "  wrote " << r.weights_path << ", " << r.map_path << ", " << r.csv_path << ", "
+            << r.summary_path << " and " << writer.written() << " keyframe(s) under " << o.out
+            << "/{depth,confidence,depth_vis,confidence_vis" << (o.no_images ? "" : ",images")
+            << "}/\n";
+  if (!writer.error().empty()) {
+    std::cout << "  warning: some keyframe files could not be written: " << writer.error() << "\n";
   }
-  if (!failed.empty()) {
+}
+
+void RunAdaptBag(AdaptBagOptions& o) {
+  // Stamps are only compared here, but parts of tf2 read the clock: wall time, no master.
+  ros::Time::init();
+  if (!(o.realtime_factor >= 0) || !std::isfinite(o.realtime_factor)) {
+    throw InputError("--realtime-factor",
+                     "must be > 0 (1 = the bag's own timing), or 0 = as "
+                     "fast as possible");
+  }
+  if (!(o.depth_max_dt >= 0) || !std::isfinite(o.depth_max_dt)) {
+    throw InputError("--depth-max-dt", "must be >= 0 seconds");
+  }
+  if (o.world_frame.empty()) throw InputError("--world-frame", "must not be empty");
+
+  RunRecord r;
+  // The configuration first: a typo in --set should not wait for a large bag to be indexed.
+  std::string config_note;
+  r.config = LoadConfig(o, &r.config_path, &config_note);
+  BagFrames frames({o.bag, o.image_topic, o.camera_info_topic, o.depth_topic, o.world_frame,
+                    o.camera_frame, o.depth_max_dt, o.limit});
+  r.tf = frames.tf();
+  r.has_depth = frames.has_depth();
+  std::cerr << "adapt-bag: " << frames.Describe() << "\n"
+            << "  config: " << config_note << "\n";
+  // The guard's decisions are audited against the bag's depth when results do not depend on
+  // timing (every frame): two extra forward passes per held-out window and check.
+  if (r.has_depth && o.realtime_factor <= 0 && r.config.adaptation.enabled &&
+      r.config.adaptation.guard) {
+    r.config.adaptation.audit = r.audit_guard = true;
+  }
+  PrepareOutput(o);
+  MappingPipeline pipeline(r.config);
+  std::cerr << "  checkpoint " << r.config.model_path << ", device " << pipeline.device_name()
+            << ", adaptation " << (r.config.adaptation.enabled ? "on" : "off") << ", "
+            << (o.realtime_factor > 0
+                    ? "real time x" + Fixed(o.realtime_factor, 2) + " (drop_oldest)"
+                    : std::string("every frame (block)"))
+            << "\n";
+  auto writer = std::make_unique<KeyframeWriter>(fs::path(o.out), !o.no_images, &pipeline);
+  pipeline.SetOutputCallback([w = writer.get()](const KeyframeOutput& k) { w->Push(k); });
+  // Destroyed before the writer: whatever way this function ends, no callback can reach a
+  // writer that is gone.
+  struct StopGuard {
+    MappingPipeline& pipeline;
+    ~StopGuard() { pipeline.Stop(); }
+  } stop_guard{pipeline};
+  InstallInterruptHandler();
+  // Ctrl-C must not wait for granted adaptation steps or queued keyframes (seconds each on a
+  // CPU): the stop request releases a feeder blocked in AddFrame and a Flush alike, and pauses
+  // the adapter, which keeps the serving weights the guard last accepted.
+  InterruptWatcher watcher([&pipeline] { pipeline.RequestStop(); });
+  pipeline.Start();
+
+  r.wall_s = FeedBag(o, frames, pipeline, &r.n);
+  r.interrupted = Interrupted();
+  if (r.interrupted) {
+    std::cerr << "adapt-bag: interrupted: adaptation paused, writing the weights, map and logs "
+                 "so far\n";
+  }
+  r.abandoned = StopPipeline(o, pipeline, r.interrupted);
+  writer->Finish();
+  WriteOutputs(o, pipeline, *writer, &r);
+  const json summary = SummaryJson(o, pipeline, *writer, r);
+  Attempt(&r, r.summary_path, [&] {
+    WriteFileAtomically(
+        r.summary_path, [&](std::ostream& s) { s << summary.dump(2) << "\n"; }, false);
+  });
+  PrintSummary(o, pipeline, *writer, r, summary);
+
+  if (!r.failed.empty()) {
     std::string what, kept;
-    for (const auto& f : failed) what += (what.empty() ? "" : "; ") + f;
-    for (const auto& w : written) kept += (kept.empty() ? "" : ", ") + w;
+    for (const auto& f : r.failed) what += (what.empty() ? "" : "; ") + f;
+    for (const auto& w : r.written) kept += (kept.empty() ? "" : ", ") + w;
     throw InputError(o.out, "could not write " + what + (kept.empty() ? "" : "; written: " + kept) +
                                 ". Free space (or choose another -o) and rerun with --force");
   }
-  if (!stats.last_error.empty()) {
-    std::cout << "  warning: a keyframe failed in the pipeline: " << stats.last_error << "\n";
+  if (!r.stats.last_error.empty()) {
+    std::cout << "  warning: a keyframe failed in the pipeline: " << r.stats.last_error << "\n";
   }
-  if (n.fed == 0 && !interrupted) {
-    throw InputError(o.bag, "no image could be used (" + std::to_string(n.without_pose) +
-                                " without a pose, " + std::to_string(n.rejected) +
+  if (r.n.fed == 0 && !r.interrupted) {
+    throw InputError(o.bag, "no image could be used (" + std::to_string(r.n.without_pose) +
+                                " without a pose, " + std::to_string(r.n.rejected) +
                                 " rejected); see the messages above");
   }
-  if (interrupted) {
+  if (r.interrupted) {
     std::cout.flush();
     std::cerr.flush();
     // Everything is written. A worker still in flight is not joined: the process ends here.
-    if (abandoned) std::_Exit(130);
+    if (r.abandoned) std::_Exit(130);
     std::exit(130);  // the shell's code for "stopped by Ctrl-C", as amvs train
   }
 }

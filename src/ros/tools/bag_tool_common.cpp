@@ -25,6 +25,22 @@ void OnInterrupt(int signal_number) {
 
 }  // namespace
 
+InterruptWatcher::InterruptWatcher(std::function<void()> on_interrupt)
+    : thread_([this, f = std::move(on_interrupt)] {
+        while (!done_) {
+          if (Interrupted()) {
+            f();
+            return;
+          }
+          std::this_thread::sleep_for(std::chrono::milliseconds(50));
+        }
+      }) {}
+
+InterruptWatcher::~InterruptWatcher() {
+  done_ = true;
+  thread_.join();
+}
+
 Eigen::Isometry3d OpticalInBodyFrame() {
   Eigen::Matrix3d R;
   // Columns: the optical x (right), y (down), z (forward) axes in body coordinates.

@@ -3,9 +3,12 @@
 #pragma once
 
 #include <Eigen/Geometry>
+#include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <functional>
 #include <string>
+#include <thread>
 
 namespace adaptive_mvs::tools {
 
@@ -32,6 +35,18 @@ std::string CameraInfoTopicFor(const std::string& image_topic);
 void InstallInterruptHandler();
 bool Interrupted();
 int InterruptCount();
+
+// Runs `on_interrupt` once, on its own thread, when Ctrl-C arrives while it exists (it polls
+// Interrupted() every 50 ms).
+class InterruptWatcher {
+ public:
+  explicit InterruptWatcher(std::function<void()> on_interrupt);
+  ~InterruptWatcher();
+
+ private:
+  std::atomic<bool> done_{false};
+  std::thread thread_;
+};
 
 std::string Fixed(double value, int digits);
 std::string HumanBytes(uintmax_t bytes);
