@@ -119,6 +119,12 @@ InverseWarpResult InverseWarp(const at::Tensor& src_image, const at::Tensor& dep
   return result;
 }
 
+at::Tensor ScaledIntrinsics(const at::Tensor& K, double factor) {
+  at::Tensor scaled = K.clone();
+  scaled.narrow(-2, 0, 2).mul_(factor);
+  return scaled;
+}
+
 at::Tensor IntrinsicsTensor(const PinholeCamera& camera, at::ScalarType dtype) {
   const Eigen::Matrix3d K = camera.K();
   at::Tensor t = at::empty({1, 3, 3}, at::TensorOptions().dtype(at::kDouble));

@@ -3,31 +3,18 @@
 #include <ATen/ATen.h>
 #include <ATen/Config.h>
 #include <c10/core/GradMode.h>
-
 #include <torch/csrc/autograd/custom_function.h>
 
 #include <array>
-#include <atomic>
 
 namespace adaptive_mvs {
-namespace {
-
-std::atomic<TrainingConvKernels> g_training_kernels{TrainingConvKernels::kOneDnn};
-
-}  // namespace
-
-void SetTrainingConvKernels(TrainingConvKernels kernels) { g_training_kernels = kernels; }
-
-TrainingConvKernels GetTrainingConvKernels() { return g_training_kernels; }
-
 bool OneDnnUsable(const at::Tensor& x) {
   return at::hasMKLDNN() && at::globalContext().userEnabledMkldnn() && x.device().is_cpu() &&
          x.scalar_type() == at::kFloat && x.layout() == at::kStrided;
 }
 
 bool UseOneDnnForTraining(const at::Tensor& x) {
-  return at::GradMode::is_enabled() && g_training_kernels == TrainingConvKernels::kOneDnn &&
-         OneDnnUsable(x);
+  return at::GradMode::is_enabled() && OneDnnUsable(x);
 }
 
 namespace {

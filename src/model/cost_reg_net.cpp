@@ -21,8 +21,8 @@ torch::nn::Sequential UpBlock(int64_t in, int64_t out) {
 
 // An up-sampling block; while gradients are recorded, its transposed convolution runs as the
 // 8 parity convolutions through oneDNN (model/conv3d_kernels.h), on the same parameters.
-torch::Tensor Up(torch::nn::Sequential& block, const torch::Tensor& x) {
-  if (!UseOneDnnForTraining(x)) return block->forward(x);
+torch::Tensor Up(torch::nn::Sequential& block, const torch::Tensor& x, bool onednn) {
+  if (!(onednn && UseOneDnnForTraining(x))) return block->forward(x);
   auto* conv = block->ptr(0)->as<torch::nn::ConvTranspose3dImpl>();
   auto* bn = block->ptr(1)->as<torch::nn::BatchNorm3dImpl>();
   TORCH_CHECK(conv != nullptr && bn != nullptr, "unexpected up-sampling block layout");
@@ -48,21 +48,21 @@ CostRegNetImpl::CostRegNetImpl() {
                          torch::nn::Conv3d(torch::nn::Conv3dOptions(8, 1, 3).padding(1)));
 }
 
-torch::Tensor CostRegNetImpl::forward(const torch::Tensor& cost) {
+torch::Tensor CostRegNetImpl::forward(const torch::Tensor& cost, bool onednn) {
   TORCH_CHECK(cost.dim() == 5 && cost.size(1) == 32, "CostRegNet expects [B,32,D,H,W], got ",
               cost.sizes());
   TORCH_CHECK(cost.size(2) % 8 == 0 && cost.size(3) % 8 == 0 && cost.size(4) % 8 == 0,
               "CostRegNet needs D, H/4 and W/4 divisible by 8, got volume ", cost.sizes(),
               ": use a depth count that is a multiple of 8 and image sizes that are multiples "
               "of 32");
-  const torch::Tensor c0 = conv0->forward(cost);
-  const torch::Tensor c2 = conv2->forward(conv1->forward(c0));
-  const torch::Tensor c4 = conv4->forward(conv3->forward(c2));
-  torch::Tensor x = conv6->forward(conv5->forward(c4));
-  x = c4 + Up(conv7, x);
-  x = c2 + Up(conv9, x);
-  x = c0 + Up(conv11, x);
-  if (UseOneDnnForTraining(x)) return OneDnnConv3d(x, prob->weight, prob->bias, 1, 1);
+  const torch::Tensor c0 = conv0->forward(cost, onednn);
+  const torch::Tensor c2 = conv2->forward(conv1->forward(c0, onednn), onednn);
+  const torch::Tensor c4 = conv4->forward(conv3->forward(c2, onednn), onednn);
+  torch::Tensor x = conv6->forward(conv5->forward(c4, onednn), onednn);
+  x = c4 + Up(conv7, x, onednn);
+  x = c2 + Up(conv9, x, onednn);
+  x = c0 + Up(conv11, x, onednn);
+  if (onednn && UseOneDnnForTraining(x)) return OneDnnConv3d(x, prob->weight, prob->bias, 1, 1);
   return prob->forward(x);
 }
 

@@ -30,8 +30,9 @@ ConvBnRelu3dImpl::ConvBnRelu3dImpl(int64_t in, int64_t out, int64_t kernel, int6
   bn = register_module("bn", torch::nn::BatchNorm3d(out));
 }
 
-torch::Tensor ConvBnRelu3dImpl::forward(const torch::Tensor& x) {
-  if (UseOneDnnForTraining(x)) {  // model/conv3d_kernels.h: LibTorch would pick slow_conv3d
+torch::Tensor ConvBnRelu3dImpl::forward(const torch::Tensor& x, bool onednn) {
+  if (onednn &&
+      UseOneDnnForTraining(x)) {  // model/conv3d_kernels.h: LibTorch would pick slow_conv3d
     const auto& o = conv->options;
 #if TORCH_VERSION_MAJOR > 2 || (TORCH_VERSION_MAJOR == 2 && TORCH_VERSION_MINOR >= 1)
     const int64_t padding = std::get<torch::ExpandingArray<3>>(o.padding())->at(0);  // std::variant

@@ -4,21 +4,9 @@
 #include <c10/core/GradMode.h>
 
 #include "adaptive_mvs/geometry/warping.h"
-#include "adaptive_mvs/model/folded_mvs_net.h"
+#include "adaptive_mvs/model/cost_volume.h"
 
 namespace adaptive_mvs {
-namespace {
-
-using GradMode = c10::GradMode;
-
-// K at the stride-4 feature grid: feature j sits on input pixel 4j.
-torch::Tensor ScaleIntrinsics(const torch::Tensor& K, double factor) {
-  torch::Tensor Ks = K.clone();
-  Ks.narrow(-2, 0, 2).mul_(factor);
-  return Ks;
-}
-
-}  // namespace
 
 MvsInput CostVolumeInput(const MvsInput& input) {
   const int64_t n = input.cost_volume_views;
@@ -74,44 +62,6 @@ MvsNetImpl::MvsNetImpl(const MvsNetConfig& config) : config_(config) {
   if (config_.refine) refine = register_module("refine", RefineNet());
 }
 
-torch::Tensor VarianceCostVolume(const MvsInput& in, const FeatureFunction& features) {
-  const int64_t V = in.images.size(1);
-  const int64_t h = in.images.size(3) / FeatureNetImpl::kStride;
-  const int64_t w = in.images.size(4) / FeatureNetImpl::kStride;
-  const torch::Tensor K_small = ScaleIntrinsics(in.intrinsics, 1.0 / FeatureNetImpl::kStride);
-
-  const torch::Tensor ref_feature = features(in.images.select(1, 0));  // [B,32,h,w]
-  const torch::Tensor ref_volume = ref_feature.unsqueeze(2);           // [B,32,1,h,w]
-  torch::Tensor volume_sum, volume_sq_sum;  // [B,32,D,h,w]
-  for (int64_t v = 1; v < V; ++v) {
-    const torch::Tensor src_feature = features(in.images.select(1, v));
-    const torch::Tensor T_src_ref =
-        at::matmul(at::inverse(in.T_world_cam.select(1, v)), in.T_world_cam.select(1, 0));
-    torch::Tensor warped = PlaneSweepWarp(src_feature, K_small.select(1, 0), K_small.select(1, v),
-                                          T_src_ref, in.depth_values, h, w);
-    // Squares as products: the backward of pow(x, 2) evaluates pow(x, 1) element by element,
-    // several times slower than the backward of x * x on these volumes.
-    if (!volume_sum.defined()) {
-      volume_sum = warped + ref_volume;
-      volume_sq_sum = warped * warped + ref_volume * ref_volume;
-    } else if (GradMode::is_enabled()) {
-      volume_sum = volume_sum + warped;
-      volume_sq_sum = at::addcmul(volume_sq_sum, warped, warped);
-    } else {
-      volume_sum.add_(warped);
-      volume_sq_sum.addcmul_(warped, warped);
-    }
-  }
-  const double inv_views = 1.0 / static_cast<double>(V);
-  // Variance over views: E[x^2] - E[x]^2.
-  if (GradMode::is_enabled()) {
-    const torch::Tensor mean = volume_sum * inv_views;
-    return at::addcmul(volume_sq_sum * inv_views, mean, mean, -1.0);
-  }
-  volume_sum.mul_(inv_views);
-  return volume_sq_sum.mul_(inv_views).sub_(volume_sum.mul_(volume_sum));
-}
-
 void RegressDepth(const torch::Tensor& cost, const torch::Tensor& depth_values_bd,
                   bool keep_prob_volume, MvsOutput* out) {
   const torch::Tensor prob = at::softmax(cost, 1);  // [B,D,h,w]
@@ -139,8 +89,8 @@ MvsOutput MvsNetImpl::forward(const MvsInput& all_views, const ForwardOptions& o
               "images are ", in.images.scalar_type(), " but the network weights are ",
               feature->feature->weight.scalar_type(), ": convert both (half precision: "
               "model->to(torch::kHalf) and images.to(torch::kHalf), on CUDA)");
-  // Training on CPU: the fused volume with its own backward (model/folded_mvs_net.h).
-  const bool fused = GradMode::is_enabled() && FusedTrainingCostVolume() &&
+  // Training on CPU: the fused volume with its own backward (model/cost_volume.h).
+  const bool fused = c10::GradMode::is_enabled() && options.training_kernels.fused_cost_volume &&
                      in.images.device().is_cpu() && in.images.scalar_type() == at::kFloat;
   // The refinement's guide: the reference's half-resolution features, kept from the pass that
   // the cost volume makes anyway.
@@ -152,7 +102,9 @@ MvsOutput MvsNetImpl::forward(const MvsInput& all_views, const ForwardOptions& o
   };
   const torch::Tensor variance =
       (fused ? FusedVarianceCostVolume : VarianceCostVolume)(in, features);
-  const torch::Tensor cost = cost_regularization->forward(variance).squeeze(1);  // [B,D,h,w]
+  const torch::Tensor cost =
+      cost_regularization->forward(variance, options.training_kernels.onednn_3d)
+          .squeeze(1);  // [B,D,h,w]
   MvsOutput out;
   RegressDepth(cost, in.depth_values, options.return_prob_volume || refine, &out);
   if (refine) {
@@ -178,7 +130,7 @@ std::vector<ViewSynthesis> SynthesizeViews(const MvsInput& in, const torch::Tens
   // With loss views only they are warped: the cost volume's sources are fitted by the depth.
   const int64_t first = in.cost_volume_views > 0 && in.cost_volume_views < V
                             ? in.cost_volume_views : 1;
-  const torch::Tensor K_small = ScaleIntrinsics(in.intrinsics, 1.0 / static_cast<double>(stride));
+  const torch::Tensor K_small = ScaledIntrinsics(in.intrinsics, 1.0 / static_cast<double>(stride));
   *reference_small = DownsampleToGrid(in.images.select(1, 0), stride);
   std::vector<ViewSynthesis> views;
   for (int64_t v = first; v < V; ++v) {

@@ -21,7 +21,7 @@
 #include "adaptive_mvs/learn/online_adapter.h"
 #include "adaptive_mvs/learn/worker_thread.h"
 #include "adaptive_mvs/model/checkpoint.h"
-#include "adaptive_mvs/model/folded_mvs_net.h"
+#include "adaptive_mvs/model/fused_mvs_net.h"
 #include "adaptive_mvs/model/sample_tensors.h"
 #include "adaptive_mvs/pipeline/depth_upsampling.h"
 
@@ -256,7 +256,7 @@ class MappingPipeline::Impl {
   torch::Device device_{torch::kCPU};
   CheckpointInfo info_;
   AdaptiveMvsNet model_{nullptr};
-  std::unique_ptr<FoldedMvsNet> folded_;  // fast_inference: the serving weights, folded
+  std::unique_ptr<FusedMvsNet> fast_net_;  // fast_inference: the serving weights on the fast path
   std::vector<double> hypotheses_;  // fixed / checkpoint range; the outer limit of scene ranges
   std::string range_mode_;          // scene | checkpoint | fixed (depth_min/depth_max set)
   int num_depths_ = 0;
@@ -466,8 +466,19 @@ class MappingPipeline::Impl {
     if (cb) cb(o);
   }
 
-  void Process(const Job& job) {
+  // The parallax of the reference against its first `count` neighbours at `scene_depth`.
+  static WindowParallax ParallaxOf(const Job& job, int count, double scene_depth) {
+    std::vector<PosedCamera> sources;
+    for (int i = 0; i < count; ++i) {
+      sources.push_back({job.neighbours[i]->camera, job.neighbours[i]->T_world_cam});
+    }
     const KeyframeEntry& ref = *job.reference;
+    return MeasureWindowParallax({ref.camera, ref.T_world_cam}, sources, scene_depth);
+  }
+
+  // One keyframe on the inference worker: hypotheses and parallax test, then inference, the
+  // map, the published output and the adaptation window.
+  void Process(const Job& job) {
     const int num_inference =
         std::min(static_cast<int>(job.neighbours.size()), config_.windows.inference_neighbours);
     const WindowRange range = ChooseRange(job);
@@ -478,52 +489,71 @@ class MappingPipeline::Impl {
       std::lock_guard<std::mutex> lock(mutex_);
       scene_depth = scene_depth_;
     }
-    std::vector<PosedCamera> sources;
-    for (int i = 0; i < num_inference; ++i) {
-      sources.push_back({job.neighbours[i]->camera, job.neighbours[i]->T_world_cam});
-    }
-    const WindowParallax wp =
-        MeasureWindowParallax({ref.camera, ref.T_world_cam}, sources, scene_depth);
-    const double parallax = wp.median_deg;
-    if (config_.windows.min_parallax_deg > 0 && parallax < config_.windows.min_parallax_deg) {
+    const WindowParallax wp = ParallaxOf(job, num_inference, scene_depth);
+    if (config_.windows.min_parallax_deg > 0 && wp.median_deg < config_.windows.min_parallax_deg) {
       Withhold(job, range, wp, scene_depth);
       return;
     }
+    SwapInServingWeights();
+    KeyframeOutput o;
+    const InferredDepth inferred = Infer(job, num_inference, range, &o.inference_ms);
+    o.map_update = StoreAndIntegrate(job, range, inferred);
+    Publish(job, range, wp.median_deg, scene_depth, inferred, &o);
+    QueueAdaptationWindow(job, range, scene_depth);
+  }
 
-    // New serving weights are swapped in here, between two forward passes: the adapter
-    // publishes immutable copies, so a forward pass never sees half an update.
+  // New serving weights are swapped in between two forward passes: the adapter publishes
+  // immutable copies, so a forward pass never sees half an update.
+  void SwapInServingWeights() {
     const std::shared_ptr<const WeightSet> serving = adapter_->serving();
-    if (serving->version != weights_version_ || (config_.fast_inference && !folded_)) {
-      LoadWeights(*serving, *model_);
-      // CUDA: the copy is done before the adapter may free or reuse the published tensors.
-      SynchronizeCurrentStream(device_);
-      weights_version_ = serving->version;
-      if (config_.fast_inference) folded_ = std::make_unique<FoldedMvsNet>(*model_);
-    }
+    if (serving->version == weights_version_ && (!config_.fast_inference || fast_net_)) return;
+    LoadWeights(*serving, *model_);
+    // CUDA: the copy is done before the adapter may free or reuse the published tensors.
+    SynchronizeCurrentStream(device_);
+    weights_version_ = serving->version;
+    if (config_.fast_inference) fast_net_ = std::make_unique<FusedMvsNet>(*model_);
+  }
+
+  // The network's finest depth of one window and its confidence, on the network's grid.
+  struct InferredDepth {
+    cv::Mat depth, confidence;  // CV_32FC1
+    int stride = 4;             // of their grid: 2 with the refinement, else 4
+    torch::Tensor reference;    // [3,H,W] the reference image as the network saw it
+  };
+
+  InferredDepth Infer(const Job& job, int num_inference, const WindowRange& range,
+                      double* inference_ms) {
     const auto t0 = std::chrono::steady_clock::now();
     const MultiViewSample sample = WindowSample(job, num_inference, range.hypotheses);
     const MvsInput input = SampleToInput(sample, -1, device_);
     MvsOutput out;
-    if (folded_) {
-      out = folded_->forward(input);
+    if (fast_net_) {
+      out = fast_net_->forward(input);
     } else {
       c10::InferenceMode guard;
       out = model_->forward(input);
     }
-    KeyframeOutput o;
+    InferredDepth d;
     // The finest depth: the refinement's (stride 2) when the weights have one, else stride 4.
-    const int net_stride = out.finest_stride();
-    const cv::Mat depth_low = MapTensorToMat(out.finest_depth()[0]);
-    const cv::Mat conf_low = MapTensorToMat(out.finest_confidence()[0]);
-    o.inference_ms = Ms(t0);
+    d.stride = out.finest_stride();
+    d.depth = MapTensorToMat(out.finest_depth()[0]);
+    d.confidence = MapTensorToMat(out.finest_confidence()[0]);
+    d.reference = input.images.select(1, 0)[0];
+    *inference_ms = Ms(t0);
+    return d;
+  }
 
-    // The keyframe on the depth grid, for the map and for its neighbours' consistency tests.
+  // Keeps the keyframe's depth (for its later neighbours' consistency tests and the scene
+  // depth) and fuses it into the map against its already inferred neighbours.
+  IntegrationResult StoreAndIntegrate(const Job& job, const WindowRange& range,
+                                      const InferredDepth& d) {
+    const KeyframeEntry& ref = *job.reference;
     auto view = std::make_shared<DepthView>();
     view->id = static_cast<int>(ref.id);
-    view->depth = depth_low;
-    view->confidence = conf_low;
-    view->colors = TensorToRgb8(DownsampleToGrid(input.images.select(1, 0), net_stride)[0]);
-    view->camera = ref.camera.ScaledForStride(net_stride);
+    view->depth = d.depth;
+    view->confidence = d.confidence;
+    view->colors = TensorToRgb8(DownsampleToGrid(d.reference.unsqueeze(0), d.stride)[0]);
+    view->camera = ref.camera.ScaledForStride(d.stride);
     view->T_world_cam = ref.T_world_cam;
     view->image_width = ref.image.cols;
     view->image_height = ref.image.rows;
@@ -536,36 +566,41 @@ class MappingPipeline::Impl {
       for (const auto& n : job.neighbours) {
         if (n->depth) neighbour_depths.push_back(n->depth);
       }
-      const double median = MedianValid(depth_low);
+      const double median = MedianValid(d.depth);
       if (median > 0) scene_depth_ = median;
     }
-    if (config_.integrate_map && !neighbour_depths.empty()) {
-      std::vector<const DepthView*> ptrs;
-      for (const auto& n : neighbour_depths) ptrs.push_back(n.get());
-      o.map_update = map_->Integrate(*view, ptrs);
-    }
+    if (!config_.integrate_map || neighbour_depths.empty()) return {};
+    std::vector<const DepthView*> ptrs;
+    for (const auto& n : neighbour_depths) ptrs.push_back(n.get());
+    return map_->Integrate(*view, ptrs);
+  }
 
-    // What is published: at the output resolution, low-confidence depth invalid.
+  // What is published: at the output resolution, low-confidence depth invalid, the cloud of
+  // the confident pixels; then the counters and the output callback.
+  void Publish(const Job& job, const WindowRange& range, double parallax, double scene_depth,
+               const InferredDepth& d, KeyframeOutput* out) {
+    KeyframeOutput& o = *out;
+    const KeyframeEntry& ref = *job.reference;
     const PipelineOutputConfig& oc = config_.output;
-    const int stride = OutputStride(oc.upsample_factor, net_stride);  // of what is published
-    const int f = net_stride / stride;  // the upsampling of the network's map
+    const int stride = OutputStride(oc.upsample_factor, d.stride);  // of what is published
+    const int f = d.stride / stride;  // the upsampling of the network's map
     SetKeyframeFields(job, stride, &o);
-    o.depth = f == 1 ? depth_low.clone()
-              : oc.upsample == "guided" ? UpsampleGuided(depth_low, ref.image, f)
-                                        : UpsampleBilinear(depth_low, f);
-    o.confidence = UpsampleBilinear(conf_low, f);
+    o.depth = f == 1                    ? d.depth.clone()
+              : oc.upsample == "guided" ? UpsampleGuided(d.depth, ref.image, f)
+                                        : UpsampleBilinear(d.depth, f);
+    o.confidence = UpsampleBilinear(d.confidence, f);
     SetRangeFields(range, parallax, scene_depth, &o);
     const cv::Mat colors = SampleOnGrid(ref.image, 4 / stride);
     for (int y = 0; y < o.depth.rows; ++y) {
       for (int x = 0; x < o.depth.cols; ++x) {
-        float& d = o.depth.at<float>(y, x);
+        float& depth = o.depth.at<float>(y, x);
         const float c = o.confidence.at<float>(y, x);
-        if (!(d > 0) || c < oc.depth_min_confidence) {
-          d = 0;
+        if (!(depth > 0) || c < oc.depth_min_confidence) {
+          depth = 0;
           continue;
         }
         if (c <= oc.cloud_min_confidence) continue;
-        o.cloud.points.push_back(o.camera.Backproject(x, y, d).cast<float>());
+        o.cloud.points.push_back(o.camera.Backproject(x, y, depth).cast<float>());
         const cv::Vec3f rgb = colors.at<cv::Vec3f>(y, x);
         o.cloud.colors.push_back({static_cast<uint8_t>(std::lround(std::clamp(rgb[0], 0.f, 1.f) * 255)),
                                   static_cast<uint8_t>(std::lround(std::clamp(rgb[1], 0.f, 1.f) * 255)),
@@ -585,46 +620,42 @@ class MappingPipeline::Impl {
       cb = output_cb_;
     }
     if (cb) cb(o);
+  }
 
-    // The adaptation window: the reference with its best adaptation_neighbours neighbours.
-    // Windows still waiting for their loss views are dropped while adaptation is off: once it
-    // is on again, keyframes from after the pause must not become loss views of older windows.
+  // The adaptation window: the reference with its best adaptation_neighbours neighbours.
+  // Windows still waiting for their loss views are dropped while adaptation is off: once it
+  // is on again, keyframes from after the pause must not become loss views of older windows.
+  void QueueAdaptationWindow(const Job& job, const WindowRange& range, double scene_depth) {
     if (!adapter_->enabled()) pending_windows_.clear();
-    if (job.adaptation_neighbours > 0 && adapter_->enabled()) {
-      const OnlineAdapterConfig& ac = config_.adaptation;
-      if (ac.min_parallax_deg > 0) {
-        // The adaptation neighbours' own parallax (they may be fewer than inference's).
-        std::vector<PosedCamera> asources;
-        for (int i = 0; i < job.adaptation_neighbours; ++i) {
-          asources.push_back({job.neighbours[i]->camera, job.neighbours[i]->T_world_cam});
-        }
-        const double ap =
-            MeasureWindowParallax({ref.camera, ref.T_world_cam}, asources, scene_depth).median_deg;
-        if (!(ap >= ac.min_parallax_deg)) {
-          std::ostringstream why;
-          why << std::fixed;
-          why.precision(2);
-          why << "keyframe " << ref.id << " not adapted on: its window triangulates under " << ap
-              << " deg (adaptation_min_parallax_deg " << ac.min_parallax_deg << ")";
-          adapter_->SkipWindow(why.str());
-          return;
-        }
-      }
-      if (ac.loss_views == 0) {
-        AddAdaptationWindow(job, range.hypotheses, {});
+    if (job.adaptation_neighbours <= 0 || !adapter_->enabled()) return;
+    const OnlineAdapterConfig& ac = config_.adaptation;
+    if (ac.min_parallax_deg > 0) {
+      // The adaptation neighbours' own parallax (they may be fewer than inference's).
+      const double ap = ParallaxOf(job, job.adaptation_neighbours, scene_depth).median_deg;
+      if (!(ap >= ac.min_parallax_deg)) {
+        std::ostringstream why;
+        why << std::fixed;
+        why.precision(2);
+        why << "keyframe " << job.reference->id << " not adapted on: its window triangulates under "
+            << ap << " deg (adaptation_min_parallax_deg " << ac.min_parallax_deg << ")";
+        adapter_->SkipWindow(why.str());
         return;
       }
-      // Loss views: a window waits for the next loss_views keyframes that pass this test; they
-      // are warped for its loss only. The network never matched them, and their pose errors
-      // are not those of the reference's earlier neighbours that its depth fits.
-      pending_windows_.push_back({job, range.hypotheses});
-      while (static_cast<int>(pending_windows_.size()) > ac.loss_views) {
-        const PendingWindow p = std::move(pending_windows_.front());
-        pending_windows_.pop_front();
-        std::vector<std::shared_ptr<KeyframeEntry>> later;
-        for (const PendingWindow& q : pending_windows_) later.push_back(q.job.reference);
-        AddAdaptationWindow(p.job, p.hypotheses, later);
-      }
+    }
+    if (ac.loss_views == 0) {
+      AddAdaptationWindow(job, range.hypotheses, {});
+      return;
+    }
+    // Loss views: a window waits for the next loss_views keyframes that pass this test; they
+    // are warped for its loss only. The network never matched them, and their pose errors
+    // are not those of the reference's earlier neighbours that its depth fits.
+    pending_windows_.push_back({job, range.hypotheses});
+    while (static_cast<int>(pending_windows_.size()) > ac.loss_views) {
+      const PendingWindow p = std::move(pending_windows_.front());
+      pending_windows_.pop_front();
+      std::vector<std::shared_ptr<KeyframeEntry>> later;
+      for (const PendingWindow& q : pending_windows_) later.push_back(q.job.reference);
+      AddAdaptationWindow(p.job, p.hypotheses, later);
     }
   }
 

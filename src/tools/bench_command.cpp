@@ -1,20 +1,20 @@
 // `amvs bench`: latency, throughput, peak memory and achieved GFLOP/s of the network, forward
 // only and forward + backward of L_self (one online adaptation step), for the sizes given.
-#include <CLI/CLI.hpp>
-#include <algorithm>
-#include <map>
-#include <chrono>
-#include <cstdio>
-#include <fstream>
-#include <iostream>
-#include <nlohmann/json.hpp>
-#include <filesystem>
-#include <regex>
-#include <tuple>
+#include <torch/csrc/autograd/profiler_legacy.h>
 #include <torch/cuda.h>
 #include <torch/nn/module.h>
 
-#include <torch/csrc/autograd/profiler_legacy.h>
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <regex>
+#include <tuple>
 
 #include "adaptive_mvs/common/atomic_file.h"
 #include "adaptive_mvs/common/error.h"
@@ -22,9 +22,8 @@
 #include "adaptive_mvs/geometry/warping.h"
 #include "adaptive_mvs/loss/self_supervised_loss.h"
 #include "adaptive_mvs/model/checkpoint.h"
-#include "adaptive_mvs/model/conv3d_kernels.h"
-#include "adaptive_mvs/model/folded_mvs_net.h"
 #include "adaptive_mvs/model/flops.h"
+#include "adaptive_mvs/model/fused_mvs_net.h"
 #include "commands.h"
 #include "runtime_options.h"
 
@@ -119,7 +118,7 @@ const char* const kRegularizationLayerNames[] = {"conv0", "conv1", "conv2", "con
 
 // Multiply-adds x 2 of each 3D layer at the 1/4-resolution volume of `c`, counting a
 // transposed convolution's real taps only (27 per input voxel and channel pair).
-std::vector<double> RegularizationLayerFlops(const FoldedMvsNet& net, const BenchConfig& c) {
+std::vector<double> RegularizationLayerFlops(const FusedMvsNet& net, const BenchConfig& c) {
   std::vector<double> flops;
   double voxels = static_cast<double>(c.depths) * (c.height / 4) * (c.width / 4);
   for (const FoldedConv& l : net.regularization_layers()) {
@@ -190,6 +189,279 @@ std::vector<double> Time(int warmup, int repeats, const torch::Device& device, F
   return seconds;
 }
 
+// The forward-pass figures of one configuration: the reference path, the fast path (profile,
+// per-layer seconds, each technique turned off in turn) and the refinement's cost.
+struct InferenceFigures {
+  std::vector<double> forward_s;  // the reference path's runs (none with --fast-only)
+  double forward_median = 0, forward_peak_mib = 0, rss_before_mib = 0;
+  double fast_median = 0, max_diff = 0;
+  // The fast path with the reference cost volume (BatchNorm folded alone) and its warping.
+  double folded_only_median = 0, folded_only_volume_s = 0;
+  FusedMvsNetProfile profile;  // averaged over the repeats
+  std::vector<double> layer_flops;
+  std::map<std::string, double> without_option;  // fast path median with one option off
+  double coarse_only_median = 0, refine_median = 0, refine_stage_s = 0, refine_max_diff = 0;
+};
+
+InferenceFigures BenchInference(const BenchOptions& o, const BenchConfig& c, AdaptiveMvsNet& model,
+                                AdaptiveMvsNet& refined, const MvsInput& input,
+                                const torch::Device& device) {
+  InferenceFigures f;
+  model->eval();
+  ResetPeakRss();
+  f.rss_before_mib = PeakRssMiB();
+  if (!o.fast_only) {
+    f.forward_s = Time(o.warmup, o.repeats, device, [&] {
+      c10::InferenceMode guard;
+      (void)model->forward(input);
+    });
+  }
+  f.forward_peak_mib = PeakRssMiB();
+  f.forward_median = Median(f.forward_s);
+  if (o.runtime.half) return f;  // the fast path is CPU fp32 / CUDA fp32 only
+  if (!o.fast_only) {
+    FusedMvsNetVariant unfused;
+    unfused.fused_cost_volume = false;
+    const FusedMvsNet folded_only(*model, unfused);
+    FusedMvsNetProfile profile;
+    f.folded_only_median =
+        Median(Time(o.warmup, o.repeats, device, [&] { (void)folded_only.forward(input); }));
+    (void)folded_only.forward(input, &profile);
+    f.folded_only_volume_s = profile.cost_volume_s - profile.features_s;
+  }
+  const FusedMvsNet fast_net(*model);
+  f.fast_median = Median(Time(o.warmup, o.repeats, device, [&] { (void)fast_net.forward(input); }));
+  // The profile: per-stage and per-layer seconds, averaged over `repeats` passes.
+  FusedMvsNetProfile& profile = f.profile;
+  for (int i = 0; i < o.repeats; ++i) {
+    FusedMvsNetProfile p;
+    (void)fast_net.forward(input, &p);
+    profile.cost_volume_s += p.cost_volume_s / o.repeats;
+    profile.features_s += p.features_s / o.repeats;
+    profile.regularization_s += p.regularization_s / o.repeats;
+    profile.regression_s += p.regression_s / o.repeats;
+    profile.refinement_s += p.refinement_s / o.repeats;
+    profile.regularization_layer_s.resize(p.regularization_layer_s.size(), 0.0);
+    for (size_t l = 0; l < p.regularization_layer_s.size(); ++l) {
+      profile.regularization_layer_s[l] += p.regularization_layer_s[l] / o.repeats;
+    }
+  }
+  f.layer_flops = RegularizationLayerFlops(fast_net, c);
+  if (!o.fast_only) {
+    // What each technique of the fast path gives: the fast path with one of them off.
+    for (const char* option : {"depth_chunk", "onednn_3d", "split_transposed"}) {
+      FusedMvsNetVariant without;
+      if (std::string(option) == "depth_chunk") without.depth_chunk = 0;
+      if (std::string(option) == "onednn_3d") without.onednn_3d = false;
+      if (std::string(option) == "split_transposed") without.split_transposed = false;
+      const FusedMvsNet variant(*model, without);
+      f.without_option[option] =
+          Median(Time(o.warmup, o.repeats, device, [&] { (void)variant.forward(input); }));
+    }
+    f.without_option["fused_cost_volume"] = f.folded_only_median;
+    c10::InferenceMode guard;
+    const torch::Tensor ref_depth = model->forward(input).finest_depth();
+    const torch::Tensor fast_depth = fast_net.forward(input).finest_depth();
+    f.max_diff = (fast_depth - ref_depth).abs().max().item<double>() / in_range(input);
+  }
+  // The half-resolution refinement: the fast path of the same weights without and with it.
+  FusedMvsNetVariant coarse_only;
+  coarse_only.refine = false;
+  const FusedMvsNet without_refine(*refined, coarse_only), with_refine(*refined);
+  std::tie(f.coarse_only_median, f.refine_median) = TimePair(
+      o.warmup, o.repeats, device, [&] { (void)without_refine.forward(input); },
+      [&] { (void)with_refine.forward(input); });
+  FusedMvsNetProfile p;
+  const MvsOutput fast_refined = with_refine.forward(input, &p);
+  f.refine_stage_s = p.refinement_s;
+  if (!o.fast_only) {
+    c10::InferenceMode guard;
+    const torch::Tensor ref_refined = refined->forward(input).depth_refined;
+    f.refine_max_diff =
+        (fast_refined.depth_refined - ref_refined).abs().max().item<double>() / in_range(input);
+  }
+  return f;
+}
+
+// One adaptation step (forward + backward of L_self) with this project's training kernels,
+// then, for the comparison, with the reference cost volume and with LibTorch's kernels too.
+struct AdaptationFigures {
+  std::vector<double> step_s;
+  double median = 0, peak_mib = 0;
+  double reference_volume_median = 0, libtorch_median = 0;  // 0: not measured
+};
+
+AdaptationFigures BenchAdaptation(const BenchOptions& o, const BenchConfig& c,
+                                  AdaptiveMvsNet& model, const MvsInput& input,
+                                  const torch::Device& device) {
+  AdaptationFigures f;
+  model->train();
+  ResetPeakRss();
+  ForwardOptions options;
+  options.synthesize_views = true;
+  const auto step = [&] {
+    model->zero_grad();
+    const MvsOutput out = model->forward(input, options);
+    SelfSupervisedLoss(out).total.backward();
+  };
+  f.step_s = Time(o.warmup, o.repeats, device, step);
+  f.median = Median(f.step_s);
+  f.peak_mib = PeakRssMiB();
+  if (!o.trace.empty()) {
+    // One more step under LibTorch's profiler: every operator, forward and backward.
+    std::string file = o.trace;
+    if (o.configs.size() > 1) {
+      std::string name = c.Name();
+      for (char& ch : name) ch = ch == '/' || ch == '=' ? '_' : ch;
+      file += "." + name + ".json";
+    }
+    {
+      torch::autograd::profiler::RecordProfile profile(file);
+      step();
+    }
+    std::printf(
+        "%-22s trace of one adaptation step: %s (scripts/trace_summary.py sums it "
+        "by operator)\n",
+        "", file.c_str());
+  }
+  if (!o.fast_only && device.is_cpu() && !o.runtime.half) {
+    // Without the fused cost volume's own backward (autograd through grid_sampler and the
+    // reference volume), then also with LibTorch's own choice of 3D convolution kernels:
+    // the baseline.
+    options.training_kernels.fused_cost_volume = false;
+    f.reference_volume_median = Median(Time(o.warmup, o.repeats, device, step));
+    options.training_kernels.onednn_3d = false;
+    f.libtorch_median = Median(Time(o.warmup, o.repeats, device, step));
+  }
+  return f;
+}
+
+nlohmann::json FiguresJson(const BenchConfig& c, const MvsNetFlops& flops,
+                           const InferenceFigures& i, const AdaptationFigures* a,
+                           const std::string& blas) {
+  const double fwd = i.forward_median, fast = i.fast_median;
+  nlohmann::json r = {{"config", c.Name()},
+                      {"width", c.width},
+                      {"height", c.height},
+                      {"depths", c.depths},
+                      {"sources", c.sources},
+                      {"forward_seconds", i.forward_s},
+                      {"forward_median_s", fwd},
+                      {"views_per_s", fwd > 0 ? 1.0 / fwd : 0.0},
+                      {"gflop", flops.total() / 1e9},
+                      {"gflop_feature", flops.feature / 1e9},
+                      {"gflop_cost_volume", flops.cost_volume / 1e9},
+                      {"gflop_regularization", flops.regularization / 1e9},
+                      {"gflops_per_s", fwd > 0 ? flops.total() / 1e9 / fwd : 0.0},
+                      {"forward_peak_rss_mib", i.forward_peak_mib},
+                      {"rss_before_mib", i.rss_before_mib},
+                      {"fast_forward_median_s", fast},
+                      {"fast_speedup", fast > 0 ? fwd / fast : 0.0},
+                      {"fast_gflops_per_s", fast > 0 ? flops.total() / 1e9 / fast : 0.0},
+                      {"fast_max_depth_difference_of_range", i.max_diff},
+                      {"folded_only_forward_median_s", i.folded_only_median},
+                      {"folded_only_warping_variance_s", i.folded_only_volume_s},
+                      {"fast_profile_s",
+                       {{"cost_volume", i.profile.cost_volume_s},
+                        {"features", i.profile.features_s},
+                        {"regularization", i.profile.regularization_s},
+                        {"regression", i.profile.regression_s},
+                        {"refinement", i.profile.refinement_s},
+                        {"regularization_layers", i.profile.regularization_layer_s},
+                        {"regularization_layer_gflop", i.layer_flops}}},
+                      {"fast_without_option_median_s", i.without_option},
+                      {"fast_coarse_only_median_s", i.coarse_only_median},
+                      {"fast_refined_median_s", i.refine_median},
+                      {"fast_refine_ratio",
+                       i.coarse_only_median > 0 ? i.refine_median / i.coarse_only_median : 0.0},
+                      {"fast_refine_stage_s", i.refine_stage_s},
+                      {"gflop_refinement", RefinementFlops(c) / 1e9},
+                      {"fast_refined_max_depth_difference_of_range", i.refine_max_diff},
+                      {"blas", blas}};
+  if (a) {
+    r["adapt_step_seconds"] = a->step_s;
+    r["adapt_step_median_s"] = a->median;
+    r["adapt_peak_rss_mib"] = a->peak_mib;
+    if (a->libtorch_median > 0) {
+      r["adapt_step_reference_volume_median_s"] = a->reference_volume_median;
+      r["adapt_step_libtorch_kernels_median_s"] = a->libtorch_median;
+    }
+  }
+  return r;
+}
+
+// The table row of one configuration and its detail lines.
+void PrintFigures(const BenchOptions& o, const BenchConfig& c, const MvsNetFlops& flops,
+                  const InferenceFigures& i, const AdaptationFigures* a, bool has_refinement) {
+  const double fwd = i.forward_median, fast = i.fast_median;
+  // With --fast-only, the forward columns show the fast path.
+  const double shown = o.fast_only ? fast : fwd;
+  std::printf("%-22s %10.3f %9.2f %10.1f %9.1f %12.0f %10s %10s %9.3f %8.2f %10.2g\n",
+              c.Name().c_str(), shown, shown > 0 ? 1.0 / shown : 0.0, flops.total() / 1e9,
+              shown > 0 ? flops.total() / 1e9 / shown : 0.0, i.forward_peak_mib,
+              a ? std::to_string(a->median).substr(0, 6).c_str() : "-",
+              a ? std::to_string(static_cast<int>(a->peak_mib)).c_str() : "-", fast,
+              fast > 0 ? fwd / fast : 0.0, i.max_diff);
+  if (fast > 0) {
+    const FusedMvsNetProfile& profile = i.profile;
+    std::printf(
+        "%-22s fast path profile: cost volume %.3f s (2D features %.3f s at %.1f GFLOP/s, "
+        "warping + variance %.3f s), 3D regularisation %.3f s (%.1f GFLOP/s), depth "
+        "regression %.3f s",
+        "", profile.cost_volume_s, profile.features_s,
+        flops.feature / 1e9 / std::max(profile.features_s, 1e-9),
+        profile.cost_volume_s - profile.features_s, profile.regularization_s,
+        flops.regularization / 1e9 / std::max(profile.regularization_s, 1e-9),
+        profile.regression_s);
+    if (!o.fast_only) {
+      std::printf(
+          "; BatchNorm folded alone (reference cost volume): %.3f s, its warping + "
+          "variance %.3f s",
+          i.folded_only_median, i.folded_only_volume_s);
+    }
+    std::printf("\n");
+    std::string layers;
+    for (size_t l = 0; l < profile.regularization_layer_s.size(); ++l) {
+      char item[96];
+      std::snprintf(item, sizeof(item), "%s%s %.3f s %.0f GF/s", l ? ", " : "",
+                    kRegularizationLayerNames[std::min<size_t>(l, 10)],
+                    profile.regularization_layer_s[l],
+                    l < i.layer_flops.size()
+                        ? i.layer_flops[l] / 1e9 / std::max(profile.regularization_layer_s[l], 1e-9)
+                        : 0.0);
+      layers += item;
+    }
+    std::printf("%-22s 3D layers: %s\n", "", layers.c_str());
+    if (!o.fast_only) {
+      const auto& w = i.without_option;
+      std::printf(
+          "%-22s fast path with one option off: depth slices %.3f s, oneDNN 3D "
+          "convolutions %.3f s, split transposed %.3f s, fused cost volume %.3f s\n",
+          "", w.at("depth_chunk"), w.at("onednn_3d"), w.at("split_transposed"),
+          w.at("fused_cost_volume"));
+    }
+  }
+  if (i.refine_median > 0) {
+    std::printf(
+        "%-22s half-resolution refinement: fast path %.3f s without, %.3f s with "
+        "(x%.3f; the refinement stage %.3f s, %.2f GFLOP)%s",
+        "", i.coarse_only_median, i.refine_median, i.refine_median / i.coarse_only_median,
+        i.refine_stage_s, RefinementFlops(c) / 1e9,
+        has_refinement ? "" : ", a fresh refinement on these weights");
+    if (!o.fast_only) std::printf("; max dd/rng of the refined depth %.2g", i.refine_max_diff);
+    std::printf("\n");
+  }
+  if (a && a->libtorch_median > 0) {
+    std::printf(
+        "%-22s adaptation step %.3f s with the fused cost volume's backward and oneDNN 3D "
+        "kernels; %.3f s with the reference volume; %.3f s with that and LibTorch's "
+        "kernels, the baseline (%.2fx)\n",
+        "", a->median, a->reference_volume_median, a->libtorch_median,
+        a->libtorch_median / a->median);
+  }
+  std::fflush(stdout);
+}
+
 void Run(BenchOptions& o) {
   if (o.repeats < 1 || o.warmup < 0) throw InputError("--repeats", "need >= 1 repeat, >= 0 warm-up");
   std::vector<BenchConfig> configs;
@@ -223,246 +495,22 @@ void Run(BenchOptions& o) {
     MvsInput input = MakeInput(c, device);
     if (o.runtime.half) input.images = input.images.to(torch::kHalf);
     const MvsNetFlops flops = CountMvsNetFlops(c.width, c.height, c.depths, c.sources);
-    model->eval();
-    ResetPeakRss();
-    const double rss_before = PeakRssMiB();
-    std::vector<double> fwd;
-    if (!o.fast_only) {
-      fwd = Time(o.warmup, o.repeats, device, [&] {
-        c10::InferenceMode guard;
-        (void)model->forward(input);
-      });
-    }
-    const double fwd_peak = PeakRssMiB();
-    const double fwd_median = Median(fwd);
-    // The fast path (BatchNorm folded, in-place skips) on the same input, and its largest depth
-    // difference from the reference relative to the depth range.
-    double fast_median = 0, max_diff = 0, folded_only_median = 0, folded_only_volume_s = 0;
-    double coarse_only_median = 0, refine_median = 0, refine_stage_s = 0, refine_max_diff = 0;
-    FoldedProfile profile;
-    std::vector<double> layer_flops;
-    std::map<std::string, double> without_option;  // fast path median with one option off
-    if (!o.runtime.half) {
-      FoldedInferenceOptions unfused;
-      unfused.fused_cost_volume = false;
-      const FoldedMvsNet folded_only(*model, unfused);
-      FoldedProfile folded_profile;
-      if (!o.fast_only) {
-        folded_only_median = Median(
-            Time(o.warmup, o.repeats, device, [&] { (void)folded_only.forward(input); }));
-        (void)folded_only.forward(input, &folded_profile);
-        folded_only_volume_s = folded_profile.cost_volume_s - folded_profile.features_s;
-      }
-      const FoldedMvsNet folded(*model);
-      const auto fast = Time(o.warmup, o.repeats, device, [&] { (void)folded.forward(input); });
-      fast_median = Median(fast);
-      // The profile: per-stage and per-layer seconds, averaged over `repeats` passes.
-      for (int i = 0; i < o.repeats; ++i) {
-        FoldedProfile p;
-        (void)folded.forward(input, &p);
-        profile.cost_volume_s += p.cost_volume_s / o.repeats;
-        profile.features_s += p.features_s / o.repeats;
-        profile.regularization_s += p.regularization_s / o.repeats;
-        profile.regression_s += p.regression_s / o.repeats;
-        profile.refinement_s += p.refinement_s / o.repeats;
-        profile.regularization_layer_s.resize(p.regularization_layer_s.size(), 0.0);
-        for (size_t l = 0; l < p.regularization_layer_s.size(); ++l) {
-          profile.regularization_layer_s[l] += p.regularization_layer_s[l] / o.repeats;
-        }
-      }
-      layer_flops = RegularizationLayerFlops(folded, c);
-      // What each option of the fast path gives: the fast path with one option off.
-      for (const char* option : {"depth_chunk", "onednn_3d", "split_transposed", "channels_last"}) {
-        if (o.fast_only) break;
-        FoldedInferenceOptions without;
-        if (std::string(option) == "depth_chunk") without.depth_chunk = 0;
-        if (std::string(option) == "onednn_3d") without.onednn_3d = false;
-        if (std::string(option) == "split_transposed") without.split_transposed = false;
-        if (std::string(option) == "channels_last") without.channels_last = false;
-        const FoldedMvsNet variant(*model, without);
-        without_option[option] = Median(
-            Time(o.warmup, o.repeats, device, [&] { (void)variant.forward(input); }));
-      }
-      if (!o.fast_only) without_option["fused_cost_volume"] = folded_only_median;
-      if (!o.fast_only) {
-        c10::InferenceMode guard;
-        const torch::Tensor ref_depth = model->forward(input).finest_depth();
-        const torch::Tensor fast_depth = folded.forward(input).finest_depth();
-        const double range = in_range(input);
-        max_diff = (fast_depth - ref_depth).abs().max().item<double>() / range;
-      }
-      // The half-resolution refinement: the fast path of the same weights without and with it.
-      FoldedInferenceOptions coarse_only;
-      coarse_only.refine = false;
-      const FoldedMvsNet without_refine(*refined, coarse_only), with_refine(*refined);
-      std::tie(coarse_only_median, refine_median) = TimePair(
-          o.warmup, o.repeats, device, [&] { (void)without_refine.forward(input); },
-          [&] { (void)with_refine.forward(input); });
-      FoldedProfile p;
-      const MvsOutput fast_refined = with_refine.forward(input, &p);
-      refine_stage_s = p.refinement_s;
-      if (!o.fast_only) {
-        c10::InferenceMode guard;
-        const torch::Tensor ref_refined = refined->forward(input).depth_refined;
-        refine_max_diff = (fast_refined.depth_refined - ref_refined).abs().max().item<double>() /
-                          in_range(input);
-      }
-    }
-    nlohmann::json r = {{"config", c.Name()},
-                        {"width", c.width},
-                        {"height", c.height},
-                        {"depths", c.depths},
-                        {"sources", c.sources},
-                        {"forward_seconds", fwd},
-                        {"forward_median_s", fwd_median},
-                        {"views_per_s", fwd_median > 0 ? 1.0 / fwd_median : 0.0},
-                        {"gflop", flops.total() / 1e9},
-                        {"gflop_feature", flops.feature / 1e9},
-                        {"gflop_cost_volume", flops.cost_volume / 1e9},
-                        {"gflop_regularization", flops.regularization / 1e9},
-                        {"gflops_per_s", fwd_median > 0 ? flops.total() / 1e9 / fwd_median : 0.0},
-                        {"forward_peak_rss_mib", fwd_peak},
-                        {"rss_before_mib", rss_before},
-                        {"fast_forward_median_s", fast_median},
-                        {"fast_speedup", fast_median > 0 ? fwd_median / fast_median : 0.0},
-                        {"fast_gflops_per_s", fast_median > 0 ? flops.total() / 1e9 / fast_median : 0.0},
-                        {"fast_max_depth_difference_of_range", max_diff},
-                        {"folded_only_forward_median_s", folded_only_median},
-                        {"folded_only_warping_variance_s", folded_only_volume_s},
-                        {"fast_profile_s",
-                         {{"cost_volume", profile.cost_volume_s},
-                          {"features", profile.features_s},
-                          {"regularization", profile.regularization_s},
-                          {"regression", profile.regression_s},
-                          {"refinement", profile.refinement_s},
-                          {"regularization_layers", profile.regularization_layer_s},
-                          {"regularization_layer_gflop", layer_flops}}},
-                        {"fast_without_option_median_s", without_option},
-                        {"fast_coarse_only_median_s", coarse_only_median},
-                        {"fast_refined_median_s", refine_median},
-                        {"fast_refine_ratio",
-                         coarse_only_median > 0 ? refine_median / coarse_only_median : 0.0},
-                        {"fast_refine_stage_s", refine_stage_s},
-                        {"gflop_refinement", RefinementFlops(c) / 1e9},
-                        {"fast_refined_max_depth_difference_of_range", refine_max_diff},
-                        {"blas", blas}};
-    double adapt_median = 0, adapt_peak = 0, adapt_libtorch_median = 0;
-    double adapt_reference_volume_median = 0;
-    if (o.backward) {
-      model->train();
-      ResetPeakRss();
-      ForwardOptions options;
-      options.synthesize_views = true;
-      const auto step = [&] {
-        model->zero_grad();
-        const MvsOutput out = model->forward(input, options);
-        SelfSupervisedLoss(out).total.backward();
-      };
-      const TrainingConvKernels chosen = GetTrainingConvKernels();
-      const auto adapt = Time(o.warmup, o.repeats, device, step);
-      adapt_median = Median(adapt);
-      adapt_peak = PeakRssMiB();
-      r["adapt_step_seconds"] = adapt;
-      r["adapt_step_median_s"] = adapt_median;
-      r["adapt_peak_rss_mib"] = adapt_peak;
-      if (!o.trace.empty()) {
-        // One more step under LibTorch's profiler: every operator, forward and backward.
-        std::string file = o.trace;
-        if (o.configs.size() > 1) {
-          std::string name = c.Name();
-          for (char& ch : name) ch = ch == '/' || ch == '=' ? '_' : ch;
-          file += "." + name + ".json";
-        }
-        {
-          torch::autograd::profiler::RecordProfile profile(file);
-          step();
-        }
-        std::printf("%-22s trace of one adaptation step: %s (scripts/trace_summary.py sums it "
-                    "by operator)\n", "", file.c_str());
-      }
-      if (!o.fast_only && device.is_cpu() && !o.runtime.half) {
-        // Without the fused cost volume's own backward (autograd through grid_sampler and the
-        // reference volume), then also with LibTorch's own choice of 3D convolution kernels:
-        // the baseline.
-        const bool fused_volume = FusedTrainingCostVolume();
-        SetFusedTrainingCostVolume(false);
-        adapt_reference_volume_median = Median(Time(o.warmup, o.repeats, device, step));
-        SetTrainingConvKernels(TrainingConvKernels::kLibTorch);
-        adapt_libtorch_median = Median(Time(o.warmup, o.repeats, device, step));
-        SetTrainingConvKernels(chosen);
-        SetFusedTrainingCostVolume(fused_volume);
-        r["adapt_step_reference_volume_median_s"] = adapt_reference_volume_median;
-        r["adapt_step_libtorch_kernels_median_s"] = adapt_libtorch_median;
-      }
-    }
-    // With --fast-only, the forward columns show the fast path.
-    const double shown = o.fast_only ? fast_median : fwd_median;
-    std::printf("%-22s %10.3f %9.2f %10.1f %9.1f %12.0f %10s %10s %9.3f %8.2f %10.2g\n",
-                c.Name().c_str(), shown, shown > 0 ? 1.0 / shown : 0.0, flops.total() / 1e9,
-                shown > 0 ? flops.total() / 1e9 / shown : 0.0, fwd_peak,
-                o.backward ? std::to_string(adapt_median).substr(0, 6).c_str() : "-",
-                o.backward ? std::to_string(static_cast<int>(adapt_peak)).c_str() : "-",
-                fast_median, fast_median > 0 ? fwd_median / fast_median : 0.0, max_diff);
-    if (fast_median > 0) {
-      std::printf("%-22s fast path profile: cost volume %.3f s (2D features %.3f s at %.1f GFLOP/s, "
-                  "warping + variance %.3f s), 3D regularisation %.3f s (%.1f GFLOP/s), depth "
-                  "regression %.3f s", "",
-                  profile.cost_volume_s, profile.features_s,
-                  flops.feature / 1e9 / std::max(profile.features_s, 1e-9),
-                  profile.cost_volume_s - profile.features_s, profile.regularization_s,
-                  flops.regularization / 1e9 / std::max(profile.regularization_s, 1e-9),
-                  profile.regression_s);
-      if (!o.fast_only) {
-        std::printf("; BatchNorm folded alone (reference cost volume): %.3f s, its warping + "
-                    "variance %.3f s", folded_only_median, folded_only_volume_s);
-      }
-      std::printf("\n");
-      std::string layers;
-      for (size_t l = 0; l < profile.regularization_layer_s.size(); ++l) {
-        char item[96];
-        std::snprintf(item, sizeof(item), "%s%s %.3f s %.0f GF/s", l ? ", " : "",
-                      kRegularizationLayerNames[std::min<size_t>(l, 10)],
-                      profile.regularization_layer_s[l],
-                      l < layer_flops.size()
-                          ? layer_flops[l] / 1e9 / std::max(profile.regularization_layer_s[l], 1e-9)
-                          : 0.0);
-        layers += item;
-      }
-      std::printf("%-22s 3D layers: %s\n", "", layers.c_str());
-      if (!o.fast_only) {
-        std::printf("%-22s fast path with one option off: depth slices %.3f s, oneDNN 3D "
-                    "convolutions %.3f s, split transposed %.3f s, channels last %.3f s, fused "
-                    "cost volume %.3f s\n", "", without_option["depth_chunk"],
-                    without_option["onednn_3d"], without_option["split_transposed"],
-                    without_option["channels_last"], without_option["fused_cost_volume"]);
-      }
-    }
-    if (refine_median > 0) {
-      std::printf("%-22s half-resolution refinement: fast path %.3f s without, %.3f s with "
-                  "(x%.3f; the refinement stage %.3f s, %.2f GFLOP)%s",
-                  "", coarse_only_median, refine_median, refine_median / coarse_only_median,
-                  refine_stage_s, RefinementFlops(c) / 1e9,
-                  model->refine ? "" : ", a fresh refinement on these weights");
-      if (!o.fast_only) std::printf("; max dd/rng of the refined depth %.2g", refine_max_diff);
-      std::printf("\n");
-    }
-    if (adapt_libtorch_median > 0) {
-      std::printf("%-22s adaptation step %.3f s with the fused cost volume's backward and oneDNN 3D "
-                  "kernels; %.3f s with the reference volume; %.3f s with that and LibTorch's "
-                  "kernels, the baseline (%.2fx)\n", "", adapt_median,
-                  adapt_reference_volume_median, adapt_libtorch_median,
-                  adapt_libtorch_median / adapt_median);
-    }
-    std::fflush(stdout);
-    results.push_back(r);
+    const InferenceFigures inference = BenchInference(o, c, model, refined, input, device);
+    AdaptationFigures adaptation;
+    if (o.backward) adaptation = BenchAdaptation(o, c, model, input, device);
+    const AdaptationFigures* a = o.backward ? &adaptation : nullptr;
+    PrintFigures(o, c, flops, inference, a, static_cast<bool>(model->refine));
+    results.push_back(FiguresJson(c, flops, inference, a, blas));
   }
-  std::printf("peak MiB: resident set of the whole process (CPU); GFLOP counts the forward pass; "
-              "fast = BatchNorm folded (model/folded_mvs_net.h), speed-up = fwd s / fast s, max "
-              "dd/rng = largest |depth difference| between the paths / depth range; "
-              "refinement: the fast path of the same weights without and with the "
-              "half-resolution refinement, timed alternately%s\n",
-              o.fast_only ? "; --fast-only: fwd s, views/s and GFLOP/s are the fast path's, "
-                            "no reference run" : "");
+  std::printf(
+      "peak MiB: resident set of the whole process (CPU); GFLOP counts the forward pass; "
+      "fast = the fast path (model/fused_mvs_net.h), speed-up = fwd s / fast s, max "
+      "dd/rng = largest |depth difference| between the paths / depth range; "
+      "refinement: the fast path of the same weights without and with the "
+      "half-resolution refinement, timed alternately%s\n",
+      o.fast_only ? "; --fast-only: fwd s, views/s and GFLOP/s are the fast path's, "
+                    "no reference run"
+                  : "");
   if (!o.json.empty()) {
     nlohmann::json doc = {{"device", device.str()},
                           {"threads", at::get_num_threads()},

@@ -1,5 +1,7 @@
 // `amvs infer`: run a checkpoint over a dataset and write depth and confidence per reference
 // view in the layout MVSNet-style fusion and evaluation tools read.
+#include <torch/nn/module.h>
+
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
@@ -8,17 +10,16 @@
 #include <iostream>
 #include <map>
 #include <memory>
-#include <torch/nn/module.h>
 
 #include "adaptive_mvs/common/atomic_file.h"
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/common/visualization.h"
 #include "adaptive_mvs/data/mvsnet_io.h"
 #include "adaptive_mvs/data/pfm.h"
-#include "adaptive_mvs/model/folded_mvs_net.h"
 #include "adaptive_mvs/data/sample_transforms.h"
 #include "adaptive_mvs/geometry/plane_sweep_stereo.h"
 #include "adaptive_mvs/model/checkpoint.h"
+#include "adaptive_mvs/model/fused_mvs_net.h"
 #include "adaptive_mvs/model/sample_tensors.h"
 #include "adaptive_mvs/pipeline/depth_range.h"
 #include "adaptive_mvs/pipeline/depth_upsampling.h"
@@ -97,8 +98,9 @@ void Run(InferOptions& o) {
     model->eval();
     if (o.runtime.half) model->to(torch::kHalf);
   }
-  std::unique_ptr<FoldedMvsNet> folded;
-  if (network && o.path == "fast" && !o.runtime.half) folded = std::make_unique<FoldedMvsNet>(*model);
+  std::unique_ptr<FusedMvsNet> fast_net;
+  if (network && o.path == "fast" && !o.runtime.half)
+    fast_net = std::make_unique<FusedMvsNet>(*model);
   // checkpoint / scene: the readers give the checkpoint's hypotheses (or those over
   // --depth-min..--depth-max), so that none needs the ground truth for a range; scene then
   // fits a second pass to what the first predicted.
@@ -154,8 +156,8 @@ void Run(InferOptions& o) {
       MvsInput input = SampleToInput(sample, o.dataset.config.num_sources, device);
       if (o.runtime.half) input.images = input.images.to(torch::kHalf);
       MvsOutput out;
-      if (folded) {
-        out = folded->forward(input);
+      if (fast_net) {
+        out = fast_net->forward(input);
       } else {
         c10::InferenceMode guard;
         out = model->forward(input);
@@ -321,7 +323,7 @@ void AddInferCommand(CLI::App& parent) {
   cmd->add_option("--limit", opts->limit, "Only the first K reference views");
   cmd->add_flag("--no-images", opts->no_images, "Do not write the images/ folder");
   cmd->add_option("--path", opts->path,
-                  "fast (BatchNorm folded into the convolutions) | reference (the plain forward "
+                  "fast (fused cost volume, oneDNN 3D kernels) | reference (the plain forward "
                   "pass); the same depth within 1e-4 of the depth range")
       ->check(CLI::IsMember({"fast", "reference"}))
       ->capture_default_str();

@@ -1,7 +1,6 @@
 // The oneDNN 3D convolution kernels (model/conv3d_kernels.h) against LibTorch's own: the same
 // outputs and gradients, per layer and for a whole training step of the network.
 #include "adaptive_mvs/model/conv3d_kernels.h"
-#include "adaptive_mvs/model/folded_mvs_net.h"
 
 #include <ATen/ATen.h>
 #include <gtest/gtest.h>
@@ -115,20 +114,18 @@ MvsInput SmallInput() {
 // (oneDNN and the fused cost volume with its own backward) or LibTorch's (its convolutions,
 // grid_sampler and autograd through the reference volume).
 std::pair<double, std::vector<at::Tensor>> TrainingStep(AdaptiveMvsNet& net, const MvsInput& in,
-                                                        TrainingConvKernels kernels) {
-  SetTrainingConvKernels(kernels);
-  SetFusedTrainingCostVolume(kernels == TrainingConvKernels::kOneDnn);
+                                                        bool ours) {
   net->zero_grad();
   ForwardOptions options;
   options.synthesize_views = true;
+  options.training_kernels.onednn_3d = ours;
+  options.training_kernels.fused_cost_volume = ours;
   const at::Tensor loss = SelfSupervisedLoss(net->forward(in, options)).total;
   loss.backward();
   std::vector<at::Tensor> grads;
   for (const auto& p : net->parameters()) {
     grads.push_back(p.grad().defined() ? p.grad().clone() : at::zeros_like(p));
   }
-  SetTrainingConvKernels(TrainingConvKernels::kOneDnn);
-  SetFusedTrainingCostVolume(true);
   return {loss.item<double>(), grads};
 }
 
@@ -149,10 +146,10 @@ TEST(Conv3dKernelsTest, ATrainingStepWithOneDnnKernelsEqualsLibTorchs) {
     for (auto& t : net->buffers()) t.copy_(b[i++]);
   };
   const auto initial = buffers();
-  const auto lib = TrainingStep(net, in, TrainingConvKernels::kLibTorch);
+  const auto lib = TrainingStep(net, in, /*ours=*/false);
   const auto lib_buffers = buffers();
   restore(initial);
-  const auto dnn = TrainingStep(net, in, TrainingConvKernels::kOneDnn);
+  const auto dnn = TrainingStep(net, in, /*ours=*/true);
   EXPECT_NEAR(dnn.first, lib.first, 1e-4 * std::abs(lib.first));
   ASSERT_EQ(dnn.second.size(), lib.second.size());
   double largest = 0;
@@ -172,10 +169,10 @@ TEST(Conv3dKernelsTest, ATrainingStepWithOneDnnKernelsEqualsLibTorchs) {
     if (t.is_floating_point()) EXPECT_LE(MaxDiff(t, lib_buffers[i]), 1e-4) << "buffer " << i;
     ++i;
   }
-  std::printf("training step: L_self %.6f (oneDNN) vs %.6f (LibTorch), largest gradient "
-              "difference %.3g of its parameter's gradient scale\n",
-              dnn.first, lib.first, worst);
-  EXPECT_EQ(GetTrainingConvKernels(), TrainingConvKernels::kOneDnn);
+  std::printf(
+      "training step: L_self %.6f (oneDNN) vs %.6f (LibTorch), largest gradient "
+      "difference %.3g of its parameter's gradient scale\n",
+      dnn.first, lib.first, worst);
 }
 
 }  // namespace

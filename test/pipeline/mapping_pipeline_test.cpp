@@ -12,7 +12,7 @@
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/geometry/depth_hypotheses.h"
 #include "adaptive_mvs/model/checkpoint.h"
-#include "adaptive_mvs/model/folded_mvs_net.h"
+#include "adaptive_mvs/model/fused_mvs_net.h"
 #include "adaptive_mvs/model/sample_tensors.h"
 #include "adaptive_mvs/pipeline/depth_range.h"
 #include "adaptive_mvs/pipeline/depth_upsampling.h"
@@ -987,12 +987,12 @@ TEST_F(PipelineRunTest, AWindowWithoutParallaxIsWithheldAndCounted) {
 }
 
 TEST_F(PipelineRunTest, TheFastPathTakesEachWindowsOwnHypotheses) {
-  // The folded network reads depth_values per call and per batch row: two windows with two
+  // The fast network reads depth_values per call and per batch row: two windows with two
   // ranges, alone and stacked, give the reference network's depth for each.
   CheckpointInfo info;
   AdaptiveMvsNet net = LoadCheckpoint(test::DefaultModelFile(), torch::kCPU, &info);
   net->eval();
-  const FoldedMvsNet folded(*net);
+  const FusedMvsNet folded(*net);
   std::vector<MvsInput> inputs;
   for (const auto& [lo, hi] : {std::pair<double, double>{0.3, 20}, {0.8, 3.5}}) {
     MultiViewSample s;

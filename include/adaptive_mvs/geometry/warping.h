@@ -37,6 +37,10 @@ InverseWarpResult InverseWarp(const at::Tensor& src_image, const at::Tensor& dep
                               const at::Tensor& K_ref, const at::Tensor& K_src,
                               const at::Tensor& T_src_ref);
 
+// Intrinsics [...,3,3] for a grid `factor` times the size of theirs (1/4: the stride-4 feature
+// grid, whose pixel j sits on input pixel 4j): fx, fy, cx and cy scaled, a new tensor.
+at::Tensor ScaledIntrinsics(const at::Tensor& K, double factor);
+
 // Conversions to batch-of-one tensors ([1,3,3], [1,4,4]) in the given dtype, on the CPU; move
 // them with .to(device).
 at::Tensor IntrinsicsTensor(const PinholeCamera& camera, at::ScalarType dtype);

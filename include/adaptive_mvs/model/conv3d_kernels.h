@@ -16,14 +16,11 @@
 
 namespace adaptive_mvs {
 
-// The kernels of the network while gradients are recorded (online adaptation, `amvs train`):
-// kOneDnn (default) or kLibTorch (LibTorch's own choice, as the modules' forward). The eval
-// forward without gradients (the reference inference path) always uses LibTorch's choice; the
-// fast inference path (model/folded_mvs_net.h) has its own option. Process-wide.
-enum class TrainingConvKernels { kOneDnn, kLibTorch };
-void SetTrainingConvKernels(TrainingConvKernels kernels);
-TrainingConvKernels GetTrainingConvKernels();
-// True when the network being run records gradients and kOneDnn is chosen and usable for x.
+// Whether a training forward pass can send a 3D convolution of x to oneDNN: gradients are
+// being recorded and oneDNN can run x. The reference network's modules do so when their
+// caller asks (TrainingKernels::onednn_3d, model/mvs_net.h); its eval forward without gradients
+// keeps LibTorch's choice, and the fast inference network (model/fused_mvs_net.h) calls oneDNN
+// itself.
 bool UseOneDnnForTraining(const at::Tensor& x);
 
 // oneDNN can run a convolution on x: a CPU fp32 dense tensor and a LibTorch built with it.

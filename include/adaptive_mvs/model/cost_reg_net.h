@@ -11,8 +11,10 @@ namespace adaptive_mvs {
 class CostRegNetImpl : public torch::nn::Module {
  public:
   CostRegNetImpl();
-  // [B,32,D,H,W] -> [B,1,D,H,W] (unnormalised score per depth)
-  torch::Tensor forward(const torch::Tensor& cost);
+  // [B,32,D,H,W] -> [B,1,D,H,W] (unnormalised score per depth). `onednn`: while gradients are
+  // recorded, every 3D convolution through oneDNN and the transposed ones as 8 parity
+  // convolutions (model/conv3d_kernels.h); false: LibTorch's kernels.
+  torch::Tensor forward(const torch::Tensor& cost, bool onednn = true);
 
   ConvBnRelu3d conv0{nullptr}, conv1{nullptr}, conv2{nullptr}, conv3{nullptr}, conv4{nullptr},
       conv5{nullptr}, conv6{nullptr};

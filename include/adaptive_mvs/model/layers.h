@@ -27,8 +27,10 @@ class ConvBnRelu3dImpl : public torch::nn::Module {
  public:
   ConvBnRelu3dImpl(int64_t in, int64_t out, int64_t kernel = 3, int64_t stride = 1,
                    int64_t padding = 1);
-  // [B,in,D,H,W] -> [B,out,D/stride,H/stride,W/stride]
-  torch::Tensor forward(const torch::Tensor& x);
+  // [B,in,D,H,W] -> [B,out,D/stride,H/stride,W/stride]. While gradients are recorded and with
+  // `onednn`, the convolution runs through oneDNN directly (model/conv3d_kernels.h), on the
+  // same parameters.
+  torch::Tensor forward(const torch::Tensor& x, bool onednn = true);
 
   torch::nn::Conv3d conv{nullptr};
   torch::nn::BatchNorm3d bn{nullptr};

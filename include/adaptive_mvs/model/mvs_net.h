@@ -8,7 +8,6 @@
 // confidence net lives under "confidence.", the refinement under "refine.".
 #pragma once
 
-#include <functional>
 #include <vector>
 
 #include "adaptive_mvs/geometry/depth_hypotheses.h"
@@ -84,9 +83,23 @@ struct MvsOutput {
   int finest_stride() const { return refined() ? 2 : 4; }
 };
 
+// The kernels of a forward pass while gradients are recorded (training, online adaptation) on
+// CPU fp32. The defaults are the fast ones; `amvs bench` and the equality tests turn them off to
+// measure and check them against LibTorch's. Without gradients (the reference inference path)
+// the forward always uses LibTorch's kernels and the reference cost volume.
+struct TrainingKernels {
+  // 3D convolutions through oneDNN directly, the transposed ones as the 8 convolutions of their
+  // output parities (model/conv3d_kernels.h); false: LibTorch's own choice of kernel.
+  bool onednn_3d = true;
+  // FusedVarianceCostVolume with its own backward (model/cost_volume.h); false: autograd through
+  // VarianceCostVolume.
+  bool fused_cost_volume = true;
+};
+
 struct ForwardOptions {
   bool return_prob_volume = false;
   bool synthesize_views = false;  // warp the sources with the predicted depth (for L_self)
+  TrainingKernels training_kernels;
 };
 
 // Images pooled to the depth-map grid: a 5x5 box centred on every 4th pixel, which is where
@@ -131,13 +144,8 @@ class AdaptiveMvsNetImpl : public MvsNetImpl {
 };
 TORCH_MODULE(AdaptiveMvsNet);
 
-// The pieces of MvsNet's forward pass that the reference network and the folded inference
-// network (model/folded_mvs_net.h) share:
-// the variance cost volume [B,32,D,h,w] over all views, with the features of each view from
-// `features` ([B,3,H,W] -> [B,32,H/4,W/4]), accumulated one source at a time (in place without
-// gradients: never N warped volumes at once);
-using FeatureFunction = std::function<torch::Tensor(const torch::Tensor&)>;
-torch::Tensor VarianceCostVolume(const MvsInput& input, const FeatureFunction& features);
+// The pieces of MvsNet's forward pass that the reference network and the fast inference
+// network (model/fused_mvs_net.h) share, besides the cost volume (model/cost_volume.h):
 // soft-argmin depth and the photometric confidence (4-bin probability mass) of a regularised
 // cost [B,D,h,w] over depth_values [B,D]; keeps the probability volume when asked.
 void RegressDepth(const torch::Tensor& cost, const torch::Tensor& depth_values,

@@ -61,8 +61,9 @@ struct MappingPipelineConfig {
   int inference_queue_size = 2;
   std::string queue_policy = "drop_oldest";
   bool integrate_map = true;
-  // Inference through the folded network (model/folded_mvs_net.h: BatchNorm folded into the
-  // convolutions, refolded when the serving weights change); false = the reference forward.
+  // Inference through the fast network (model/fused_mvs_net.h: fused, depth-sliced cost volume
+  // and oneDNN 3D kernels, rebuilt when the serving weights change); false = the reference
+  // forward.
   bool fast_inference = true;
   KeyframeSelectorConfig keyframes;
   WindowConfig windows;

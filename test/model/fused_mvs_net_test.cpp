@@ -1,6 +1,7 @@
-// The fast inference path (BatchNorm folded into the convolutions) against the reference
-// network in eval mode: same depth within 1e-4 of the depth range, same confidence.
-#include "adaptive_mvs/model/folded_mvs_net.h"
+// The fast inference path (fused cost volume, oneDNN 3D kernels, BatchNorm fast_net) against the
+// reference network in eval mode: same depth within 1e-4 of the depth range, same confidence;
+// and the two cost volumes (model/cost_volume.h) against each other, forward and gradient.
+#include "adaptive_mvs/model/fused_mvs_net.h"
 
 #include <ATen/ATen.h>
 #include <gtest/gtest.h>
@@ -12,6 +13,7 @@
 #include "adaptive_mvs/geometry/pose.h"
 #include "adaptive_mvs/geometry/warping.h"
 #include "adaptive_mvs/model/checkpoint.h"
+#include "adaptive_mvs/model/cost_volume.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -57,35 +59,37 @@ struct Difference {
   double depth = 0, confidence = 0;
 };
 
-Difference Compare(AdaptiveMvsNet& net, const MvsInput& in, FoldedInferenceOptions options = {}) {
+Difference Compare(AdaptiveMvsNet& net, const MvsInput& in, FusedMvsNetVariant variant = {}) {
   net->eval();
   MvsOutput ref;
   {
     c10::InferenceMode guard;
     ref = net->forward(in);
   }
-  const FoldedMvsNet folded(*net, options);
-  const MvsOutput fast = folded.forward(in);
+  const FusedMvsNet fast_net(*net, variant);
+  const MvsOutput fast = fast_net.forward(in);
   EXPECT_EQ(fast.depth.sizes(), ref.depth.sizes());
   Difference d;
   d.depth = (fast.depth - ref.depth).abs().max().item<double>();
-  d.confidence = (fast.photometric_confidence - ref.photometric_confidence).abs().max().item<double>();
+  d.confidence =
+      (fast.photometric_confidence - ref.photometric_confidence).abs().max().item<double>();
   return d;
 }
 
-TEST(FoldedMvsNetTest, MatchesTheReferenceWithRandomBatchNorm) {
+TEST(FusedMvsNetTest, MatchesTheReferenceWithRandomBatchNorm) {
   at::manual_seed(3);
   AdaptiveMvsNet net;
   RandomizeBatchNorm(*net);
   const double d0 = 0.5, d1 = 10.0;
   const Difference d = Compare(net, RandomInput(3, 128, 160, 48, d0, d1));
-  std::printf("random weights: max |depth difference| %.3g m (%.3g of the range), confidence %.3g\n",
-              d.depth, d.depth / (d1 - d0), d.confidence);
+  std::printf(
+      "random weights: max |depth difference| %.3g m (%.3g of the range), confidence %.3g\n",
+      d.depth, d.depth / (d1 - d0), d.confidence);
   EXPECT_LE(d.depth, 1e-4 * (d1 - d0));
   EXPECT_LE(d.confidence, 1e-3);
 }
 
-TEST(FoldedMvsNetTest, MatchesTheReferenceWithTheDefaultWeightsAndChannelsLast) {
+TEST(FusedMvsNetTest, MatchesTheReferenceWithTheDefaultWeights) {
   const std::filesystem::path model =
       std::filesystem::path(AMVS_SOURCE_DIR) / "models" / "adaptive_mvs_default.pt";
   ASSERT_TRUE(std::filesystem::exists(model)) << model;
@@ -93,35 +97,34 @@ TEST(FoldedMvsNetTest, MatchesTheReferenceWithTheDefaultWeightsAndChannelsLast) 
   at::manual_seed(4);
   const double d0 = 0.3, d1 = 20.0;
   const MvsInput in = RandomInput(5, 128, 160, 64, d0, d1);
-  for (const bool channels_last : {false, true}) {
-    for (const bool split : {false, true}) {
-      FoldedInferenceOptions options;
-      options.channels_last = channels_last;
-      options.split_transposed = split;
-      options.onednn_3d = split;  // both off, both on
-      const Difference d = Compare(net, in, options);
-      std::printf("default weights, channels_last %d, split transposed + oneDNN %d: max |depth "
-                  "difference| %.3g m (%.3g of the range), confidence %.3g\n",
-                  channels_last, split, d.depth, d.depth / (d1 - d0), d.confidence);
-      EXPECT_LE(d.depth, 1e-4 * (d1 - d0));
-      EXPECT_LE(d.confidence, 1e-3);
-    }
+  for (const bool split : {false, true}) {
+    FusedMvsNetVariant variant;
+    variant.split_transposed = split;
+    variant.onednn_3d = split;  // both off, both on
+    const Difference d = Compare(net, in, variant);
+    std::printf(
+        "default weights, split transposed + oneDNN %d: max |depth difference| %.3g m "
+        "(%.3g of the range), confidence %.3g\n",
+        split, d.depth, d.depth / (d1 - d0), d.confidence);
+    EXPECT_LE(d.depth, 1e-4 * (d1 - d0));
+    EXPECT_LE(d.confidence, 1e-3);
   }
   // The cost volume and first layer in slices of hypotheses: none, automatic (the default), a
   // ragged last slice (64 = 12 x 5 + 4), and single hypotheses.
   for (const int64_t chunk : {0, -1, 5, 1}) {
-    FoldedInferenceOptions options;
-    options.depth_chunk = chunk;
-    const Difference d = Compare(net, in, options);
-    std::printf("default weights, depth chunk %ld: max |depth difference| %.3g m (%.3g of the "
-                "range), confidence %.3g\n",
-                static_cast<long>(chunk), d.depth, d.depth / (d1 - d0), d.confidence);
+    FusedMvsNetVariant variant;
+    variant.depth_chunk = chunk;
+    const Difference d = Compare(net, in, variant);
+    std::printf(
+        "default weights, depth chunk %ld: max |depth difference| %.3g m (%.3g of the "
+        "range), confidence %.3g\n",
+        static_cast<long>(chunk), d.depth, d.depth / (d1 - d0), d.confidence);
     EXPECT_LE(d.depth, 1e-4 * (d1 - d0));
     EXPECT_LE(d.confidence, 1e-3);
   }
 }
 
-TEST(FoldedMvsNetTest, RefinementMatchesTheReference) {
+TEST(FusedMvsNetTest, RefinementMatchesTheReference) {
   at::manual_seed(9);
   MvsNetConfig config;
   config.refine = true;
@@ -147,13 +150,13 @@ TEST(FoldedMvsNetTest, RefinementMatchesTheReference) {
   // each path's own feature pass.
   for (const int64_t chunk : {-1, 0}) {
     for (const bool fused : {true, false}) {
-      FoldedInferenceOptions options;
-      options.depth_chunk = chunk;
-      options.fused_cost_volume = fused;
-      const FoldedMvsNet folded(*net, options);
-      ASSERT_TRUE(folded.refines());
-      FoldedProfile profile;
-      const MvsOutput fast = folded.forward(in, &profile);
+      FusedMvsNetVariant variant;
+      variant.depth_chunk = chunk;
+      variant.fused_cost_volume = fused;
+      const FusedMvsNet fast_net(*net, variant);
+      ASSERT_TRUE(fast_net.refines());
+      FusedMvsNetProfile profile;
+      const MvsOutput fast = fast_net.forward(in, &profile);
       ASSERT_TRUE(fast.refined());
       ASSERT_EQ(fast.depth_refined.sizes(), ref.depth_refined.sizes());
       const double dd = (fast.depth_refined - ref.depth_refined).abs().max().item<double>();
@@ -165,10 +168,10 @@ TEST(FoldedMvsNetTest, RefinementMatchesTheReference) {
                                    .to(at::kFloat)
                                    .mean()
                                    .item<double>();
-      std::printf("refined, depth chunk %ld, fused %d: max |refined depth difference| %.3g of "
-                  "the range, confidence %.3g (%.4f within 1e-3), refinement %.4f s\n",
-                  static_cast<long>(chunk), fused, dd / (d1 - d0), dc, same_conf,
-                  profile.refinement_s);
+      std::printf(
+          "refined, depth chunk %ld, fused %d: max |refined depth difference| %.3g of "
+          "the range, confidence %.3g (%.4f within 1e-3), refinement %.4f s\n",
+          static_cast<long>(chunk), fused, dd / (d1 - d0), dc, same_conf, profile.refinement_s);
       EXPECT_LE(dd, 1e-4 * (d1 - d0));
       EXPECT_GE(same_conf, 0.999);
       EXPECT_LE((fast.depth - ref.depth).abs().max().item<double>(), 1e-4 * (d1 - d0));
@@ -176,16 +179,16 @@ TEST(FoldedMvsNetTest, RefinementMatchesTheReference) {
     }
   }
   // Without it on request: the coarse depth only, as a model without the refinement.
-  FoldedInferenceOptions coarse_only;
+  FusedMvsNetVariant coarse_only;
   coarse_only.refine = false;
-  const FoldedMvsNet folded(*net, coarse_only);
-  EXPECT_FALSE(folded.refines());
-  const MvsOutput fast = folded.forward(in);
+  const FusedMvsNet fast_net(*net, coarse_only);
+  EXPECT_FALSE(fast_net.refines());
+  const MvsOutput fast = fast_net.forward(in);
   EXPECT_FALSE(fast.refined());
   EXPECT_LE((fast.depth - ref.depth).abs().max().item<double>(), 1e-4 * (d1 - d0));
 }
 
-TEST(FoldedMvsNetTest, SplitTransposedEqualsTheTransposedConvolution) {
+TEST(FusedMvsNetTest, SplitTransposedEqualsTheTransposedConvolution) {
   at::manual_seed(5);
   // Odd and unequal sizes, so that a parity or axis mix-up cannot cancel out.
   const at::Tensor x = at::randn({2, 6, 3, 5, 4});
@@ -223,18 +226,18 @@ TEST(FoldedMvsNetTest, SplitTransposedEqualsTheTransposedConvolution) {
   EXPECT_THROW(SplitTransposed(plain), c10::Error);
 }
 
-TEST(FoldedMvsNetTest, IsASnapshotThatFoldsAgainAfterTheWeightsChange) {
+TEST(FusedMvsNetTest, IsASnapshotThatFoldsAgainAfterTheWeightsChange) {
   at::manual_seed(5);
   AdaptiveMvsNet net;
   RandomizeBatchNorm(*net);
   net->eval();
   const MvsInput in = RandomInput(3, 64, 96, 16, 1.0, 4.0);
-  const FoldedMvsNet before(*net);
+  const FusedMvsNet before(*net);
   {
     at::NoGradGuard no_grad;
     for (auto& p : net->cost_regularization->parameters()) p.add_(at::randn_like(p) * 0.05);
   }
-  const FoldedMvsNet after(*net);
+  const FusedMvsNet after(*net);
   MvsOutput ref;
   {
     c10::InferenceMode guard;
@@ -246,7 +249,7 @@ TEST(FoldedMvsNetTest, IsASnapshotThatFoldsAgainAfterTheWeightsChange) {
   EXPECT_LE(fresh, 1e-4 * 3.0);
 }
 
-TEST(FoldedMvsNetTest, FusedCostVolumeEqualsTheReferenceVolume) {
+TEST(FusedMvsNetTest, FusedCostVolumeEqualsTheReferenceVolume) {
   at::manual_seed(6);
   AdaptiveMvsNet net;
   net->eval();
@@ -269,7 +272,7 @@ TEST(FoldedMvsNetTest, FusedCostVolumeEqualsTheReferenceVolume) {
   EXPECT_LE(diff, 1e-4 * scale);
 }
 
-TEST(FoldedMvsNetTest, FusedCostVolumeGradientEqualsTheReferenceGradient) {
+TEST(FusedMvsNetTest, FusedCostVolumeGradientEqualsTheReferenceGradient) {
   // The fused volume's own backward against autograd through grid_sampler and the reference
   // volume: the gradients of a random linear function of the volume with respect to the
   // feature weights and to every view's image, with a source partly behind and outside; with
@@ -278,7 +281,8 @@ TEST(FoldedMvsNetTest, FusedCostVolumeGradientEqualsTheReferenceGradient) {
     at::manual_seed(8);
     MvsInput in = RandomInput(3, 64, 96, 16, 0.5, 6.0);
     Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-    T.linear() = Eigen::AngleAxisd(60.0 * M_PI / 180.0, Eigen::Vector3d::UnitY()).toRotationMatrix();
+    T.linear() =
+        Eigen::AngleAxisd(60.0 * M_PI / 180.0, Eigen::Vector3d::UnitY()).toRotationMatrix();
     T.translation() = Eigen::Vector3d(0.3, 0.0, 1.2);
     in.T_world_cam.select(1, 2).copy_(PoseTensor(T, at::kFloat).squeeze(0));
     in.images.requires_grad_(true);
@@ -304,8 +308,8 @@ TEST(FoldedMvsNetTest, FusedCostVolumeGradientEqualsTheReferenceGradient) {
       std::printf("%lld channels, gradient %zu: max |difference| %.3g of scale %.3g\n",
                   static_cast<long long>(channels), i, diff, scale);
       EXPECT_GT(scale, 0.0);
-      EXPECT_LE(diff, 1e-3 * scale) << (i == 0 ? "feature weights" : "images") << ", "
-                                    << channels << " channels";
+      EXPECT_LE(diff, 1e-3 * scale)
+          << (i == 0 ? "feature weights" : "images") << ", " << channels << " channels";
     }
     // Every view got gradient, the source partly out of view too.
     for (int64_t v = 0; v < 3; ++v) {

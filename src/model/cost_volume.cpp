@@ -1,76 +1,61 @@
-#include "adaptive_mvs/model/folded_mvs_net.h"
-
-#include "adaptive_mvs/model/conv3d_kernels.h"
+// The two implementations of the variance cost volume: the reference (plane-sweep warping with
+// grid_sampler, autograd's backward) and the fused CPU kernel (one pass per hypothesis and
+// pixel, its own backward). See model/cost_volume.h.
+#include "adaptive_mvs/model/cost_volume.h"
 
 #include <ATen/ATen.h>
-#include <c10/core/GradMode.h>
-#include <torch/nn/modules/batchnorm.h>
-#include <torch/nn/modules/conv.h>
-
 #include <ATen/Parallel.h>
+#include <c10/core/GradMode.h>
 #include <torch/csrc/autograd/custom_function.h>
 
 #include <algorithm>
-#include <atomic>
-
-#include <chrono>
 #include <cmath>
+#include <vector>
+
+#include "adaptive_mvs/geometry/warping.h"
+#include "adaptive_mvs/model/feature_net.h"
 
 namespace adaptive_mvs {
-namespace {
 
-using Clock = std::chrono::steady_clock;
+torch::Tensor VarianceCostVolume(const MvsInput& in, const FeatureFunction& features) {
+  const int64_t V = in.images.size(1);
+  const int64_t h = in.images.size(3) / FeatureNetImpl::kStride;
+  const int64_t w = in.images.size(4) / FeatureNetImpl::kStride;
+  const torch::Tensor K_small = ScaledIntrinsics(in.intrinsics, 1.0 / FeatureNetImpl::kStride);
 
-double Since(Clock::time_point t0) {
-  return std::chrono::duration<double>(Clock::now() - t0).count();
-}
-
-// y = gamma (x - mean) / sqrt(var + eps) + beta after a convolution without bias.
-template <typename BatchNorm>
-FoldedConv Fold(const torch::Tensor& weight, const torch::Tensor& bias, const BatchNorm* bn,
-                int64_t stride, bool transposed, bool relu, int dims) {
-  FoldedConv c;
-  c.stride = stride;
-  c.padding = weight.size(2) / 2;
-  c.transposed = transposed;
-  c.relu = relu;
-  c.dims = dims;
-  const torch::Tensor w = weight.detach();
-  const int64_t out_channels = transposed ? w.size(1) : w.size(0);
-  if (bn == nullptr) {
-    c.weight = w.clone();
-    c.bias = bias.defined() ? bias.detach().clone() : at::zeros({out_channels}, w.options());
-    return c;
+  const torch::Tensor ref_feature = features(in.images.select(1, 0));  // [B,32,h,w]
+  const torch::Tensor ref_volume = ref_feature.unsqueeze(2);           // [B,32,1,h,w]
+  torch::Tensor volume_sum, volume_sq_sum;                             // [B,32,D,h,w]
+  for (int64_t v = 1; v < V; ++v) {
+    const torch::Tensor src_feature = features(in.images.select(1, v));
+    const torch::Tensor T_src_ref =
+        at::matmul(at::inverse(in.T_world_cam.select(1, v)), in.T_world_cam.select(1, 0));
+    torch::Tensor warped = PlaneSweepWarp(src_feature, K_small.select(1, 0), K_small.select(1, v),
+                                          T_src_ref, in.depth_values, h, w);
+    // Squares as products: the backward of pow(x, 2) evaluates pow(x, 1) element by element,
+    // several times slower than the backward of x * x on these volumes.
+    if (!volume_sum.defined()) {
+      volume_sum = warped + ref_volume;
+      volume_sq_sum = warped * warped + ref_volume * ref_volume;
+    } else if (c10::GradMode::is_enabled()) {
+      volume_sum = volume_sum + warped;
+      volume_sq_sum = at::addcmul(volume_sq_sum, warped, warped);
+    } else {
+      volume_sum.add_(warped);
+      volume_sq_sum.addcmul_(warped, warped);
+    }
   }
-  const double eps = bn->options.eps();
-  const torch::Tensor scale = bn->weight.detach() / (bn->running_var.detach() + eps).sqrt();
-  torch::Tensor shift = bn->bias.detach() - bn->running_mean.detach() * scale;
-  if (bias.defined()) shift = shift + bias.detach() * scale;
-  std::vector<int64_t> shape(w.dim(), 1);
-  shape[transposed ? 1 : 0] = out_channels;
-  c.weight = (w * scale.view(shape)).contiguous();
-  c.bias = shift.contiguous();
-  return c;
+  const double inv_views = 1.0 / static_cast<double>(V);
+  // Variance over views: E[x^2] - E[x]^2.
+  if (c10::GradMode::is_enabled()) {
+    const torch::Tensor mean = volume_sum * inv_views;
+    return at::addcmul(volume_sq_sum * inv_views, mean, mean, -1.0);
+  }
+  volume_sum.mul_(inv_views);
+  return volume_sq_sum.mul_(inv_views).sub_(volume_sum.mul_(volume_sum));
 }
 
-template <typename Block>
-FoldedConv FoldBlock(Block& block, int dims) {
-  const int64_t stride = (*block.conv->options.stride())[0];
-  FoldedConv c = Fold(block.conv->weight, torch::Tensor(), block.bn.get(), stride, false, true,
-                      dims);
-  c.dilation = (*block.conv->options.dilation())[0];
-  c.padding *= c.dilation;  // "same" padding of a dilated odd kernel
-  return c;
-}
-
-FoldedConv FoldUp(torch::nn::Sequential& up) {
-  auto* conv = up->ptr(0)->as<torch::nn::ConvTranspose3dImpl>();
-  auto* bn = up->ptr(1)->as<torch::nn::BatchNorm3dImpl>();
-  TORCH_CHECK(conv != nullptr && bn != nullptr, "unexpected up-sampling block layout");
-  return Fold(conv->weight, conv->options.bias() ? conv->bias : torch::Tensor(), bn, 2, true,
-              true, 3);
-}
-
+namespace {
 
 // Bilinear taps of one source sample: the point d * (A [x y 1]^T) + b (A = K_src R K_ref^-1,
 // b = K_src t, at the feature grid), sampled with zero padding as grid_sampler(align_corners=
@@ -103,10 +88,10 @@ int SourceTaps(const double* A, const double* b, double depth, int64_t x, int64_
 
 // The geometry and the views of one batch element of the fused cost volume.
 struct FusedViews {
-  const float* feats;     // [V, H, W, C]: view 0 is the reference; channels last
-  const double* A;        // [V, 9]; row 0 unused
-  const double* b;        // [V, 3]; row 0 unused
-  const float* depths;    // [D]
+  const float* feats;   // [V, H, W, C]: view 0 is the reference; channels last
+  const double* A;      // [V, 9]; row 0 unused
+  const double* b;      // [V, 3]; row 0 unused
+  const float* depths;  // [D]
   int64_t V, D, H, W, C;
 };
 
@@ -150,7 +135,12 @@ inline __attribute__((always_inline)) void SampleViews(const FusedViews& f, int6
 // Scratch space of one thread: every view's samples of one pixel and their taps.
 struct SampleScratch {
   explicit SampleScratch(const FusedViews& f)
-      : vals(f.V * f.C), weights(4 * f.V), mean(f.C), coeff(f.C), g(f.C), offsets(4 * f.V),
+      : vals(f.V * f.C),
+        weights(4 * f.V),
+        mean(f.C),
+        coeff(f.C),
+        g(f.C),
+        offsets(4 * f.V),
         taps(f.V) {}
   std::vector<float> vals, weights, mean, coeff, g;
   std::vector<int64_t> offsets;
@@ -161,8 +151,7 @@ struct SampleScratch {
 template <int64_t kC>
 inline __attribute__((always_inline)) void ForwardRows(const FusedViews& f, int64_t begin,
                                                        int64_t end, float* out,
-                                                       const VolumeStrides& so,
-                                                       SampleScratch& w) {
+                                                       const VolumeStrides& so, SampleScratch& w) {
   const int64_t C = kC > 0 ? kC : f.C;
   const float inv_views = 1.0f / static_cast<float>(f.V);
   float* vals = w.vals.data();
@@ -185,7 +174,8 @@ inline __attribute__((always_inline)) void ForwardRows(const FusedViews& f, int6
       }
       float* o = out + so(0, d, y, x);
       if (so.c == 1) {  // channels last: one contiguous store
-        for (int64_t c = 0; c < C; ++c) o[c] = q[c] * inv_views - (s[c] * inv_views) * (s[c] * inv_views);
+        for (int64_t c = 0; c < C; ++c)
+          o[c] = q[c] * inv_views - (s[c] * inv_views) * (s[c] * inv_views);
       } else {
         for (int64_t c = 0; c < C; ++c) {
           o[c * so.c] = q[c] * inv_views - (s[c] * inv_views) * (s[c] * inv_views);
@@ -258,8 +248,8 @@ void ForwardRowsAny(const FusedViews& f, int64_t begin, int64_t end, float* out,
   ForwardRows<0>(f, begin, end, out, so, w);
 }
 AMVS_VECTOR_CLONES void BackwardRows32(const FusedViews& f, int64_t begin, int64_t end,
-                                       const float* grad, const VolumeStrides& sg,
-                                       float* g_feats, SampleScratch& w) {
+                                       const float* grad, const VolumeStrides& sg, float* g_feats,
+                                       SampleScratch& w) {
   BackwardRows<32>(f, begin, end, grad, sg, g_feats, w);
 }
 void BackwardRowsAny(const FusedViews& f, int64_t begin, int64_t end, const float* grad,
@@ -301,9 +291,15 @@ void VarianceBackward(const FusedViews& f, const float* grad /*[C,D,H,W], stride
 
 FusedViews ViewsOf(const torch::Tensor& feats, const torch::Tensor& A, const torch::Tensor& b,
                    const torch::Tensor& depths, int64_t i) {
-  return {feats[i].data_ptr<float>(), A[i].data_ptr<double>(), b[i].data_ptr<double>(),
-          depths[i].data_ptr<float>(), feats.size(1), depths.size(1), feats.size(2),
-          feats.size(3), feats.size(4)};
+  return {feats[i].data_ptr<float>(),
+          A[i].data_ptr<double>(),
+          b[i].data_ptr<double>(),
+          depths[i].data_ptr<float>(),
+          feats.size(1),
+          depths.size(1),
+          feats.size(2),
+          feats.size(3),
+          feats.size(4)};
 }
 
 // feats [B,V,H,W,C] fp32, A [B,V,9] and b [B,V,3] fp64, depths [B,D] fp32, all contiguous;
@@ -352,12 +348,7 @@ class FusedVarianceFunction : public torch::autograd::Function<FusedVarianceFunc
   }
 };
 
-std::atomic<bool> g_fused_training_cost_volume{true};
-
 }  // namespace
-
-void SetFusedTrainingCostVolume(bool on) { g_fused_training_cost_volume = on; }
-bool FusedTrainingCostVolume() { return g_fused_training_cost_volume; }
 
 torch::Tensor FusedVarianceCostVolume(const MvsInput& in, const FeatureFunction& features) {
   const bool cpu_float = in.images.device().is_cpu() && in.images.scalar_type() == at::kFloat;
@@ -365,8 +356,8 @@ torch::Tensor FusedVarianceCostVolume(const MvsInput& in, const FeatureFunction&
   const int64_t B = in.images.size(0), V = in.images.size(1);
   const int64_t H = in.images.size(3) / FeatureNetImpl::kStride;
   const int64_t W = in.images.size(4) / FeatureNetImpl::kStride;
-  torch::Tensor K = in.intrinsics.to(at::kDouble).clone();
-  K.narrow(-2, 0, 2).mul_(1.0 / FeatureNetImpl::kStride);
+  const torch::Tensor K =
+      ScaledIntrinsics(in.intrinsics.to(at::kDouble), 1.0 / FeatureNetImpl::kStride);
   const torch::Tensor T = in.T_world_cam.to(at::kDouble);
   const torch::Tensor depths = in.depth_values.to(at::kFloat).contiguous();
   torch::Tensor A = at::zeros({B, V, 9}, K.options()), b = at::zeros({B, V, 3}, K.options());
@@ -390,216 +381,4 @@ torch::Tensor FusedVarianceCostVolume(const MvsInput& in, const FeatureFunction&
              ? FusedVarianceFunction::apply(feats, A, b, depths)
              : RunVarianceForward(feats, A, b, depths, /*channels_last=*/true);
 }
-
-void SplitTransposed(FoldedConv& conv) {
-  TORCH_CHECK(conv.transposed && conv.dims == 3 && conv.stride == 2 && conv.padding == 1,
-              "SplitTransposed: expected a 3x3x3 transposed convolution with stride 2");
-  conv.parity_weights = ParityWeights(conv.weight);
-}
-
-torch::Tensor FoldedConv::operator()(const torch::Tensor& x) const {
-  torch::Tensor y;
-  if (dims == 2) {
-    y = at::conv2d(x, weight, bias, {stride, stride}, {padding, padding}, {dilation, dilation});
-  } else if (!transposed) {
-    y = onednn && OneDnnUsable(x)
-            ? OneDnnConv3d(x, weight, bias, stride, padding)
-            : at::conv3d(x, weight, bias, {stride, stride, stride}, {padding, padding, padding});
-  } else if (!parity_weights.empty()) {
-    y = ParityTransposedConv3d(x, parity_weights, bias, onednn);
-  } else {
-    y = at::conv_transpose3d(x, weight, bias, {stride, stride, stride},
-                             {padding, padding, padding}, {1, 1, 1});
-  }
-  return relu ? y.relu_() : y;
-}
-
-FoldedMvsNet::FoldedMvsNet(MvsNetImpl& model, FoldedInferenceOptions options)
-    : options_(options) {
-  at::NoGradGuard no_grad;
-  FeatureNetImpl& f = *model.feature;
-  for (ConvBnRelu2d* block : {&f.conv0, &f.conv1, &f.conv2, &f.conv3, &f.conv4, &f.conv5,
-                              &f.conv6}) {
-    feature_.push_back(FoldBlock(**block, 2));
-  }
-  feature_.push_back(Fold<torch::nn::BatchNorm2dImpl>(f.feature->weight, f.feature->bias,
-                                                      nullptr, 1, false, false, 2));
-  CostRegNetImpl& r = *model.cost_regularization;
-  for (ConvBnRelu3d* block : {&r.conv0, &r.conv1, &r.conv2, &r.conv3, &r.conv4, &r.conv5,
-                              &r.conv6}) {
-    cost_.push_back(FoldBlock(**block, 3));
-  }
-  for (torch::nn::Sequential* up : {&r.conv7, &r.conv9, &r.conv11}) cost_.push_back(FoldUp(*up));
-  cost_.push_back(
-      Fold<torch::nn::BatchNorm3dImpl>(r.prob->weight, r.prob->bias, nullptr, 1, false, false, 3));
-  if (options_.channels_last) {
-    for (FoldedConv& c : cost_) c.weight = c.weight.contiguous(at::MemoryFormat::ChannelsLast3d);
-  }
-  for (FoldedConv& c : cost_) {
-    c.onednn = options_.onednn_3d;
-    if (c.transposed && options_.split_transposed) SplitTransposed(c);
-  }
-  if (model.refine && options_.refine) {
-    RefineNetImpl& g = *model.refine;
-    for (ConvBnRelu2d* block : {&g.conv0, &g.conv1, &g.conv2}) {
-      refine_.push_back(FoldBlock(**block, 2));
-    }
-    refine_.push_back(Fold<torch::nn::BatchNorm2dImpl>(g.residual->weight, g.residual->bias,
-                                                       nullptr, 1, false, false, 2));
-  }
-}
-
-torch::Tensor FoldedMvsNet::Features(const torch::Tensor& images, torch::Tensor* half) const {
-  // conv4, the last layer at half resolution (FeatureNetImpl::kHalfChannels).
-  constexpr size_t kHalfLayer = 4;
-  torch::Tensor x = images;
-  for (size_t i = 0; i < feature_.size(); ++i) {
-    x = feature_[i](x);
-    if (half && i == kHalfLayer) *half = x;
-  }
-  return x;
-}
-
-torch::Tensor FoldedMvsNet::Layer(size_t i, const torch::Tensor& x, FoldedProfile* profile) const {
-  if (!profile) return cost_[i](x);
-  const auto t0 = Clock::now();
-  torch::Tensor y = cost_[i](x);
-  profile->regularization_layer_s[i] += Since(t0);
-  return y;
-}
-
-torch::Tensor FoldedMvsNet::Regularize(const torch::Tensor& variance,
-                                       FoldedProfile* profile) const {
-  torch::Tensor v = variance;
-  v = options_.channels_last ? v.contiguous(at::MemoryFormat::ChannelsLast3d) : v.contiguous();
-  return RegularizeFrom(Layer(0, v, profile), profile);
-}
-
-torch::Tensor FoldedMvsNet::RegularizeFrom(const torch::Tensor& c0, FoldedProfile* profile) const {
-  const torch::Tensor c2 = Layer(2, Layer(1, c0, profile), profile);
-  const torch::Tensor c4 = Layer(4, Layer(3, c2, profile), profile);
-  torch::Tensor x = Layer(6, Layer(5, c4, profile), profile);
-  x = Layer(7, x, profile).add_(c4);
-  x = Layer(8, x, profile).add_(c2);
-  x = Layer(9, x, profile).add_(c0);
-  return Layer(10, x, profile).squeeze(1).contiguous();
-}
-
-torch::Tensor FoldedMvsNet::ChunkedFirstLayer(const MvsInput& in, FoldedProfile* profile,
-                                              torch::Tensor* guide) const {
-  const int64_t V = in.images.size(1), D = in.depth_values.size(1);
-  // The 2D features of every view, once; the slices' cost volumes look them up by view.
-  const auto f0 = Clock::now();
-  std::vector<torch::Tensor> views, feats;
-  for (int64_t v = 0; v < V; ++v) {
-    views.push_back(in.images.select(1, v));
-    feats.push_back(Features(views.back(), v == 0 ? guide : nullptr));
-  }
-  if (profile) profile->features_s = Since(f0);
-  const FeatureFunction cached = [&](const torch::Tensor& x) {
-    for (size_t v = 0; v < views.size(); ++v) {
-      if (x.data_ptr() == views[v].data_ptr()) return feats[v];
-    }
-    return Features(x);
-  };
-  const FoldedConv& first = cost_[0];
-  TORCH_CHECK(!first.transposed && first.stride == 1 && first.padding == 1 &&
-                  first.weight.size(2) == 3,
-              "the first 3D layer is expected to be a 3x3x3 convolution with stride 1");
-  torch::Tensor c0;
-  const int64_t grid = in.images.size(3) / FeatureNetImpl::kStride * (in.images.size(4) / FeatureNetImpl::kStride);
-  const int64_t chunk = options_.depth_chunk > 0
-                            ? options_.depth_chunk
-                            : std::max<int64_t>(1, 8 * 80 * 64 / std::max<int64_t>(1, grid));
-  for (int64_t lo = 0; lo < D; lo += chunk) {
-    const int64_t hi = std::min(D, lo + chunk);
-    const int64_t a = std::max<int64_t>(0, lo - 1), b = std::min(D, hi + 1);  // with the halo
-    MvsInput part = in;
-    part.depth_values = in.depth_values.slice(1, a, b);
-    torch::Tensor v = FusedVarianceCostVolume(part, cached);  // [B,C,b-a,H,W], channels last
-    v = options_.channels_last ? v.contiguous(at::MemoryFormat::ChannelsLast3d) : v.contiguous();
-    // Zero hypotheses beyond the ends of the volume, as the whole-volume convolution's padding.
-    if (a == lo || b == hi) v = at::constant_pad_nd(v, {0, 0, 0, 0, a == lo ? 1 : 0, b == hi ? 1 : 0});
-    const auto t0 = Clock::now();
-    torch::Tensor y =
-        first.onednn && OneDnnUsable(v)
-            ? at::mkldnn_convolution(v, first.weight, first.bias, {0, 1, 1}, {1, 1, 1}, {1, 1, 1}, 1)
-            : at::conv3d(v, first.weight, first.bias, {1, 1, 1}, {0, 1, 1});
-    y.relu_();
-    if (!c0.defined()) {
-      c0 = at::empty({y.size(0), y.size(1), D, y.size(3), y.size(4)}, y.options(),
-                     y.suggest_memory_format());
-    }
-    c0.slice(2, lo, hi).copy_(y);
-    if (profile) profile->regularization_layer_s[0] += Since(t0);
-  }
-  return c0;
-}
-
-MvsOutput FoldedMvsNet::forward(const MvsInput& all_views, FoldedProfile* profile) const {
-  const MvsInput in = CostVolumeInput(all_views);  // no view synthesis here: loss views unused
-  CheckMvsInput(in);
-  TORCH_CHECK(in.images.scalar_type() == feature_.front().weight.scalar_type(), "images are ",
-              in.images.scalar_type(), " but the folded weights are ",
-              feature_.front().weight.scalar_type());
-  c10::InferenceMode guard;
-  if (profile) {
-    *profile = FoldedProfile();
-    profile->regularization_layer_s.assign(cost_.size(), 0.0);
-  }
-  auto t0 = Clock::now();
-  torch::Tensor cost;
-  torch::Tensor guide;  // the refinement's: the reference's half-resolution features
-  torch::Tensor* const want_guide = refines() ? &guide : nullptr;
-  const bool fused = options_.fused_cost_volume && in.images.device().is_cpu() &&
-                     in.images.scalar_type() == at::kFloat;
-  if (fused && options_.depth_chunk != 0) {
-    const torch::Tensor c0 = ChunkedFirstLayer(in, profile, want_guide);
-    if (profile) {
-      // The slices' first layer counts as regularisation, the rest as cost volume.
-      profile->cost_volume_s = Since(t0) - profile->regularization_layer_s[0];
-    }
-    t0 = Clock::now();
-    cost = RegularizeFrom(c0, profile);
-    if (profile) profile->regularization_s = Since(t0) + profile->regularization_layer_s[0];
-  } else {
-    double features_s = 0;
-    const auto volume = options_.fused_cost_volume ? FusedVarianceCostVolume : VarianceCostVolume;
-    const torch::Tensor reference = in.images.select(1, 0);
-    const torch::Tensor variance = volume(in, [&](const torch::Tensor& x) {
-      const auto f0 = Clock::now();
-      torch::Tensor f =
-          Features(x, x.data_ptr() == reference.data_ptr() ? want_guide : nullptr);
-      features_s += Since(f0);
-      return f;
-    });
-    if (profile) {
-      profile->cost_volume_s = Since(t0);
-      profile->features_s = features_s;
-    }
-    t0 = Clock::now();
-    cost = Regularize(variance, profile);
-    if (profile) profile->regularization_s = Since(t0);
-  }
-  t0 = Clock::now();
-  MvsOutput out;
-  RegressDepth(cost, in.depth_values, refines(), &out);
-  if (profile) profile->regression_s = Since(t0);
-  if (refines()) {
-    t0 = Clock::now();
-    TORCH_CHECK(guide.defined(), "the refinement's guide features were not computed");
-    const RefineInputs r =
-        PrepareRefineInputs(out.depth, out.photometric_confidence, in.depth_values,
-                            DownsampleToGrid(in.images.select(1, 0), 2), guide);
-    torch::Tensor x = r.features;
-    for (const FoldedConv& c : refine_) x = c(x);
-    out.depth_refined = ApplyRefineResidual(r.depth_up, x, in.depth_values);
-    out.confidence_refined = RefinedConfidence(out.prob_volume, in.depth_values,
-                                               out.depth_refined);
-    out.prob_volume = torch::Tensor();
-    if (profile) profile->refinement_s = Since(t0);
-  }
-  return out;
-}
-
 }  // namespace adaptive_mvs

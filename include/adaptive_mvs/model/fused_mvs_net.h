@@ -1,12 +1,20 @@
-// The fast inference path: an inference-only copy of an AdaptiveMvsNet's depth network with
-// every BatchNorm folded into the convolution before it (running statistics, as in eval mode),
-// so that each layer is one convolution with bias plus an in-place ReLU, and the skip
-// connections of the cost regularisation are added in place. Same cost volume, depth
-// regression and refinement code as the reference path (MvsNetImpl::forward in eval mode),
-// which stays the reference: tests hold the two to the same depth (coarse and refined) within
-// 1e-4 of the depth range.
+// The fast inference path: an inference-only copy of an AdaptiveMvsNet's depth network that
+// computes the same depth and confidence several times faster on CPU (docs/PERFORMANCE.md, "The
+// two paths"). What makes it fast:
+//   - the cost volume is fused: one CPU kernel samples every source straight into the variance
+//     (FusedVarianceCostVolume, model/cost_volume.h), and the volume and the first 3D layer are
+//     computed together in slices of a few hypotheses, so that the 32-channel volume is never
+//     held whole;
+//   - every 3D convolution runs through oneDNN directly, the transposed ones as the 8 ordinary
+//     convolutions of their output parities (model/conv3d_kernels.h), where LibTorch would pick
+//     its slow im2col kernels.
+// Each BatchNorm is folded into the convolution before it (running statistics, as in eval mode),
+// so that each layer is one convolution with bias plus an in-place ReLU; the skip connections
+// of the regularisation are added in place. Same depth regression and refinement code as the
+// reference path (MvsNetImpl::forward in eval mode), which stays the reference: tests hold the
+// two to the same depth (coarse and refined) within 1e-4 of the depth range.
 //
-// A FoldedMvsNet is a snapshot: after the model's weights change (online adaptation), fold
+// A FusedMvsNet is a snapshot: after the model's weights change (online adaptation), build it
 // again (cheap: a pass over about 0.3 M weights).
 #pragma once
 
@@ -18,7 +26,7 @@
 namespace adaptive_mvs {
 
 struct FoldedConv {
-  torch::Tensor weight, bias;  // BatchNorm folded in
+  torch::Tensor weight, bias;                     // BatchNorm folded in
   int64_t stride = 1, padding = 1, dilation = 1;  // dilation: 2D only
   bool transposed = false;  // ConvTranspose3d (kernel 3, stride 2, padding 1, output padding 1)
   bool relu = true;
@@ -37,11 +45,12 @@ struct FoldedConv {
 // `conv.parity_weights`.
 void SplitTransposed(FoldedConv& conv);
 
-struct FoldedInferenceOptions {
-  // Run the 3D regularisation on channels-last (NDHWC) volumes; oneDNN's preferred layout.
-  bool channels_last = true;
+// The fast path with one of its techniques turned off, for `amvs bench` (what each one gives)
+// and the equality tests; everything else uses the defaults, the fast path whole.
+struct FusedMvsNetVariant {
   // Build the variance cost volume with FusedVarianceCostVolume (CPU fp32; other devices and
-  // types use the reference VarianceCostVolume).
+  // types use the reference VarianceCostVolume); false: the reference volume, BatchNorm folded
+  // alone.
   bool fused_cost_volume = true;
   // Run the transposed convolutions of the 3D regularisation as 8 ordinary convolutions each
   // (SplitTransposed).
@@ -61,63 +70,46 @@ struct FoldedInferenceOptions {
   bool refine = true;
 };
 
-// The variance cost volume of VarianceCostVolume (model/mvs_net.h) without a warped volume per
-// source: one CPU kernel samples every source feature bilinearly per hypothesis and pixel and
-// adds it straight into the running sum and sum of squares (zero padding, align-corners
-// sampling, points behind the source camera skipped: the reference's semantics). CPU fp32
-// only (the result has channels-last strides); anything else falls back to VarianceCostVolume.
-// While gradients are recorded it is an autograd node with its own backward: the gradient of
-// the variance scattered straight into the features through the same bilinear taps, so that
-// training holds neither a warped volume per source nor the products of their backward. It is
-// first-order only (its backward is not differentiable again).
-torch::Tensor FusedVarianceCostVolume(const MvsInput& input, const FeatureFunction& features);
-
-// Whether MvsNetImpl::forward builds its cost volume with FusedVarianceCostVolume while
-// gradients are recorded (training, adaptation, on CPU fp32). On by default; off, training uses
-// the reference VarianceCostVolume. Inference without gradients (the reference path of eval
-// mode) always uses VarianceCostVolume. Process-wide.
-void SetFusedTrainingCostVolume(bool on);
-bool FusedTrainingCostVolume();
-
 // Seconds spent per stage of the last forward pass (CPU; for `amvs bench`'s profile).
-struct FoldedProfile {
+struct FusedMvsNetProfile {
   double cost_volume_s = 0;  // features of all views + warping + variance
   double features_s = 0;     // of which the 2D feature network (all views)
   double regularization_s = 0;
   double regression_s = 0;
   double refinement_s = 0;  // the half-resolution refinement and its confidence (0 without)
-  std::vector<double> regularization_layer_s;  // per layer: conv0..conv6, conv7, conv9, conv11, prob
+  // Per layer: conv0..conv6, conv7, conv9, conv11, prob.
+  std::vector<double> regularization_layer_s;
 };
 
-class FoldedMvsNet {
+class FusedMvsNet {
  public:
   // Folds `model`'s current weights (not modified; its train/eval mode does not matter).
-  explicit FoldedMvsNet(MvsNetImpl& model, FoldedInferenceOptions options = {});
+  explicit FusedMvsNet(MvsNetImpl& model, const FusedMvsNetVariant& variant = {});
   // Depth and photometric confidence, and with the refinement depth_refined and
   // confidence_refined (no prob volume, no view synthesis). Runs without gradients; inputs as
   // MvsNetImpl::forward.
-  MvsOutput forward(const MvsInput& input, FoldedProfile* profile = nullptr) const;
-  // Whether forward refines (the model has a refinement and options.refine).
+  MvsOutput forward(const MvsInput& input, FusedMvsNetProfile* profile = nullptr) const;
+  // Whether forward refines (the model has a refinement and variant.refine).
   bool refines() const { return !refine_.empty(); }
-  // The 3D regularisation's layers, in FoldedProfile::regularization_layer_s's order.
+  // The 3D regularisation's layers, in FusedMvsNetProfile::regularization_layer_s's order.
   const std::vector<FoldedConv>& regularization_layers() const { return cost_; }
 
  private:
   // With `half`, also the half-resolution features (conv4) the refinement takes as guide.
   torch::Tensor Features(const torch::Tensor& images, torch::Tensor* half = nullptr) const;
-  torch::Tensor Regularize(const torch::Tensor& variance, FoldedProfile* profile) const;
+  torch::Tensor Regularize(const torch::Tensor& variance, FusedMvsNetProfile* profile) const;
   // Layers 1.. of the regularisation from the first layer's output.
-  torch::Tensor RegularizeFrom(const torch::Tensor& c0, FoldedProfile* profile) const;
-  torch::Tensor Layer(size_t i, const torch::Tensor& x, FoldedProfile* profile) const;
-  // The fused cost volume and the first 3D layer, slice by slice (depth_chunk); sets *guide to
-  // the reference's half-resolution features when refining.
-  torch::Tensor ChunkedFirstLayer(const MvsInput& input, FoldedProfile* profile,
+  torch::Tensor RegularizeFrom(const torch::Tensor& c0, FusedMvsNetProfile* profile) const;
+  torch::Tensor Layer(size_t i, const torch::Tensor& x, FusedMvsNetProfile* profile) const;
+  // The fused cost volume and the first 3D layer, slice by slice (FusedMvsNetVariant::depth_chunk);
+  // sets *guide to the reference's half-resolution features when refining.
+  torch::Tensor ChunkedFirstLayer(const MvsInput& input, FusedMvsNetProfile* profile,
                                   torch::Tensor* guide) const;
 
   std::vector<FoldedConv> feature_;  // conv0..conv6, then the final conv (bias, no ReLU)
   std::vector<FoldedConv> cost_;     // conv0..conv6, conv7, conv9, conv11, prob
   std::vector<FoldedConv> refine_;   // conv0..conv2, residual (no ReLU); empty: no refinement
-  FoldedInferenceOptions options_;
+  FusedMvsNetVariant variant_;
 };
 
 }  // namespace adaptive_mvs
