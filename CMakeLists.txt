@@ -66,6 +66,17 @@ endif()
 file(GLOB_RECURSE AMVS_CORE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
 list(FILTER AMVS_CORE_SOURCES EXCLUDE REGEX "/src/(ros|tools)/")
 add_library(adaptive_mvs_core ${AMVS_CORE_SOURCES})
+# The modules are layers (docs/MAPPING_PIPELINE.md, "Where the code is"): a header or source of
+# one may include only the modules below it. Checked before the core compiles, so that a
+# wrong-way include fails the build with the file, line and the order to keep.
+if(NOT PYTHON_EXECUTABLE)
+  find_program(PYTHON_EXECUTABLE NAMES python3 REQUIRED)
+endif()
+add_custom_target(adaptive_mvs_layers
+  COMMAND ${PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_layers.py ${PROJECT_SOURCE_DIR}
+  COMMENT "Checking that every module includes only the modules below it"
+  VERBATIM)
+add_dependencies(adaptive_mvs_core adaptive_mvs_layers)
 target_include_directories(adaptive_mvs_core PUBLIC
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
 target_include_directories(adaptive_mvs_core SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
@@ -198,4 +209,7 @@ if(AMVS_BUILD_TESTS)
   # The core must not include ROS headers (docs/MAPPING_PIPELINE.md).
   add_test(NAME core_is_ros_free
     COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_core_ros_free.sh ${PROJECT_SOURCE_DIR})
+  # Every include goes down the layers (scripts/check_layers.py; the build runs it too).
+  add_test(NAME layers_test
+    COMMAND ${PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_layers.py ${PROJECT_SOURCE_DIR})
 endif()

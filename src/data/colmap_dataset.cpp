@@ -341,22 +341,13 @@ ColmapDataset::ColmapDataset(const std::string& path, const DatasetConfig& confi
       scores[s] = TriangulationScore(c_ref, images_[s].T_world_cam.translation(), shared[s],
                                      config_.view_selection);
     }
-    const auto top = SelectTopViews(scores, config_.num_sources, static_cast<int>(r));
-    if (static_cast<int>(top.size()) < config_.num_sources) {
-      Skip(label + " (" + ref.name + "): only " + std::to_string(top.size()) +
-           " image(s) share 3D points with it at a useful angle, need " +
-           std::to_string(config_.num_sources));
-      continue;
-    }
-    sample.views.push_back(static_cast<int>(r));
-    for (const auto& [idx, score] : top) sample.views.push_back(idx);
+    sample.views = PickViewsOrSkip(scores, static_cast<int>(r), config_.num_sources,
+                                   label + " (" + ref.name + ")",
+                                   "image(s) share 3D points with it at a useful angle");
+    if (sample.views.empty()) continue;
     samples_.push_back(std::move(sample));
   }
-  if (samples_.empty()) {
-    throw InputError(model_dir_, "no usable reference (" + std::to_string(skipped().size()) +
-                                     " skipped). First problem: " +
-                                     (skipped().empty() ? "none" : skipped().front()));
-  }
+  RequireSamples(samples_.size(), model_dir_, "reference");
 }
 
 std::string ColmapDataset::SampleName(size_t i) const {
@@ -372,29 +363,20 @@ MultiViewSample ColmapDataset::Load(size_t i) const {
   out.name = SampleName(i);
   for (int v : s.views) {
     const ColmapImage& img = images_[v];
-    ViewData view;
-    view.id = img.id;
-    view.image_path = (fs::path(images_dir_) / img.name).string();
-    view.image = ReadRgbImage(view.image_path);
+    const std::string path = (fs::path(images_dir_) / img.name).string();
     const PinholeCamera& cam = cameras_.at(img.camera_id).camera;
-    if (view.image.cols == cam.width() && view.image.rows == cam.height()) {
-      view.camera = cam;
-    } else if (std::abs(static_cast<double>(view.image.cols) * cam.height() -
-                        static_cast<double>(view.image.rows) * cam.width()) <
-               0.01 * cam.width() * cam.height()) {
-      view.camera = cam.Resized(view.image.cols, view.image.rows);  // a downscaled copy
-    } else {
-      throw InputError(view.image_path, "image is " + std::to_string(view.image.cols) + "x" +
-                                            std::to_string(view.image.rows) + " but camera " +
-                                            std::to_string(img.camera_id) + " is " +
-                                            cam.ToString());
-    }
-    view.T_world_cam = img.T_world_cam;
-    out.views.push_back(std::move(view));
+    out.views.push_back(LoadView(img.id, path, img.T_world_cam, [&](int width, int height) {
+      if (width == cam.width() && height == cam.height()) return cam;
+      if (std::abs(static_cast<double>(width) * cam.height() -
+                   static_cast<double>(height) * cam.width()) < 0.01 * cam.width() * cam.height()) {
+        return cam.Resized(width, height);  // a downscaled copy
+      }
+      throw InputError(path, "image is " + std::to_string(width) + "x" + std::to_string(height) +
+                                 " but camera " + std::to_string(img.camera_id) + " is " +
+                                 cam.ToString());
+    }));
   }
-  out.depth_hypotheses = ConfiguredDepthHypotheses(config_, s.depth_min, s.depth_max);
-  out.depth_min = out.depth_hypotheses.front();
-  out.depth_max = out.depth_hypotheses.back();
+  SetSampleDepths(config_, s.depth_min, s.depth_max, &out);
   return out;
 }
 

@@ -80,6 +80,48 @@ void MultiViewDataset::CheckIndex(size_t i) const {
   }
 }
 
+std::vector<int> MultiViewDataset::PickViewsOrSkip(const std::vector<double>& scores,
+                                                   int reference, int num_sources,
+                                                   const std::string& label,
+                                                   const std::string& found,
+                                                   const std::string& hint) {
+  const auto top = SelectTopViews(scores, num_sources, reference);
+  if (static_cast<int>(top.size()) < num_sources) {
+    Skip(label + ": only " + std::to_string(top.size()) + " " + found + ", need " +
+         std::to_string(num_sources) + hint);
+    return {};
+  }
+  std::vector<int> views = {reference};
+  for (const auto& [index, score] : top) views.push_back(index);
+  return views;
+}
+
+void MultiViewDataset::RequireSamples(size_t samples, const std::string& path,
+                                      const std::string& what) const {
+  if (samples > 0) return;
+  throw InputError(path, "no usable " + what + " (" + std::to_string(skipped_.size()) +
+                             " skipped). First problem: " +
+                             (skipped_.empty() ? "none" : skipped_.front()));
+}
+
+ViewData LoadView(int id, const std::string& image_path, const Eigen::Isometry3d& T_world_cam,
+                  const std::function<PinholeCamera(int width, int height)>& camera_for) {
+  ViewData view;
+  view.id = id;
+  view.image_path = image_path;
+  view.image = ReadRgbImage(image_path);
+  view.camera = camera_for(view.image.cols, view.image.rows);
+  view.T_world_cam = T_world_cam;
+  return view;
+}
+
+void SetSampleDepths(const DatasetConfig& config, double depth_min, double depth_max,
+                     MultiViewSample* sample) {
+  sample->depth_hypotheses = ConfiguredDepthHypotheses(config, depth_min, depth_max);
+  sample->depth_min = sample->depth_hypotheses.front();
+  sample->depth_max = sample->depth_hypotheses.back();
+}
+
 std::vector<std::string> SortedSubdirectories(const std::string& dir) {
   std::vector<std::string> dirs;
   std::error_code ec;

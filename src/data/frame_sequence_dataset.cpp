@@ -145,24 +145,15 @@ void FrameSequenceDataset::SelectReferences() {
       scores[s] = PoseScore(color_camera_, ref.T_world_cam, color_camera_, frames_[s].T_world_cam,
                             scene_depth, config_.view_selection);
     }
-    const auto top = SelectTopViews(scores, config_.num_sources, static_cast<int>(r));
-    if (static_cast<int>(top.size()) < config_.num_sources) {
-      std::ostringstream s;
-      s << label << ": only " << top.size() << " neighbour(s) with a positive view score within "
-        << opt.min_frame_gap << ".." << opt.max_frame_gap << " frames, need " << config_.num_sources
-        << " (raise max_frame_gap?)";
-      Skip(s.str());
-      continue;
-    }
-    sample.frames.push_back(static_cast<int>(r));
-    for (const auto& [idx, score] : top) sample.frames.push_back(idx);
+    sample.frames = PickViewsOrSkip(
+        scores, static_cast<int>(r), config_.num_sources, label,
+        "neighbour(s) with a positive view score within " + std::to_string(opt.min_frame_gap) +
+            ".." + std::to_string(opt.max_frame_gap) + " frames",
+        " (raise max_frame_gap?)");
+    if (sample.frames.empty()) continue;
     samples_.push_back(std::move(sample));
   }
-  if (samples_.empty()) {
-    throw InputError(
-        dir_, "no usable reference (" + std::to_string(skipped().size()) +
-                  " skipped). First problem: " + (skipped().empty() ? "none" : skipped().front()));
-  }
+  RequireSamples(samples_.size(), dir_, "reference");
 }
 
 std::string FrameSequenceDataset::DescribeSelection() const {
@@ -211,23 +202,18 @@ MultiViewSample FrameSequenceDataset::Load(size_t i) const {
   out.name = SampleName(i);
   for (int f : s.frames) {
     const Frame& frame = frames_[f];
-    ViewData view;
-    view.id = frame.id;
-    view.image_path = frame.color_path;
-    view.image = ReadRgbImage(frame.color_path);
-    if (view.image.cols != color_camera_.width() || view.image.rows != color_camera_.height()) {
-      throw InputError(frame.color_path, "image is " + std::to_string(view.image.cols) + "x" +
-                                             std::to_string(view.image.rows) +
-                                             " but the sequence's colour camera is " +
-                                             color_camera_.ToString());
-    }
-    view.camera = color_camera_;
-    view.T_world_cam = frame.T_world_cam;
-    out.views.push_back(std::move(view));
+    out.views.push_back(
+        LoadView(frame.id, frame.color_path, frame.T_world_cam, [&](int width, int height) {
+          if (width != color_camera_.width() || height != color_camera_.height()) {
+            throw InputError(frame.color_path, "image is " + std::to_string(width) + "x" +
+                                                   std::to_string(height) +
+                                                   " but the sequence's colour camera is " +
+                                                   color_camera_.ToString());
+          }
+          return color_camera_;
+        }));
   }
-  out.depth_hypotheses = ConfiguredDepthHypotheses(config_, s.depth_min, s.depth_max);
-  out.depth_min = out.depth_hypotheses.front();
-  out.depth_max = out.depth_hypotheses.back();
+  SetSampleDepths(config_, s.depth_min, s.depth_max, &out);
   if (config_.load_depth_gt) {
     const Frame& ref = frames_[s.frames[0]];
     std::error_code ec;

@@ -226,21 +226,12 @@ MiddleburyDataset::MiddleburyDataset(const std::string& path, const DatasetConfi
       scores[s] = PoseScore(cams[r], views_[r].T_world_cam, cams[s], views_[s].T_world_cam,
                             scene_depth, config_.view_selection);
     }
-    const auto top = SelectTopViews(scores, config_.num_sources, static_cast<int>(r));
-    if (static_cast<int>(top.size()) < config_.num_sources) {
-      Skip(label + ": only " + std::to_string(top.size()) +
-           " view(s) with a positive view score, need " + std::to_string(config_.num_sources));
-      continue;
-    }
-    sample.views.push_back(static_cast<int>(r));
-    for (const auto& [idx, score] : top) sample.views.push_back(idx);
+    sample.views = PickViewsOrSkip(scores, static_cast<int>(r), config_.num_sources, label,
+                                   "view(s) with a positive view score");
+    if (sample.views.empty()) continue;
     samples_.push_back(std::move(sample));
   }
-  if (samples_.empty()) {
-    throw InputError(par_path_, "no usable reference (" + std::to_string(skipped().size()) +
-                                    " skipped). First problem: " +
-                                    (skipped().empty() ? "none" : skipped().front()));
-  }
+  RequireSamples(samples_.size(), par_path_, "reference");
 }
 
 std::string MiddleburyDataset::SampleName(size_t i) const {
@@ -255,17 +246,13 @@ MultiViewSample MiddleburyDataset::Load(size_t i) const {
   out.scene = name_;
   out.name = SampleName(i);
   for (int v : s.views) {
-    ViewData view;
-    view.id = v;
-    view.image_path = (fs::path(dir_) / views_[v].name).string();
-    view.image = ReadRgbImage(view.image_path);
-    view.camera = PinholeCamera::FromK(views_[v].K, view.image.cols, view.image.rows, par_path_);
-    view.T_world_cam = views_[v].T_world_cam;
-    out.views.push_back(std::move(view));
+    out.views.push_back(LoadView(v, (fs::path(dir_) / views_[v].name).string(),
+                                 views_[v].T_world_cam, [&](int width, int height) {
+                                   return PinholeCamera::FromK(views_[v].K, width, height,
+                                                               par_path_);
+                                 }));
   }
-  out.depth_hypotheses = ConfiguredDepthHypotheses(config_, s.depth_min, s.depth_max);
-  out.depth_min = out.depth_hypotheses.front();
-  out.depth_max = out.depth_hypotheses.back();
+  SetSampleDepths(config_, s.depth_min, s.depth_max, &out);
   return out;
 }
 

@@ -17,7 +17,7 @@
 #include "adaptive_mvs/data/mvsnet_io.h"
 #include "adaptive_mvs/data/pfm.h"
 #include "adaptive_mvs/data/sample_transforms.h"
-#include "adaptive_mvs/geometry/plane_sweep_stereo.h"
+#include "adaptive_mvs/eval/plane_sweep_stereo.h"
 #include "adaptive_mvs/model/checkpoint.h"
 #include "adaptive_mvs/model/fused_mvs_net.h"
 #include "adaptive_mvs/model/sample_tensors.h"

@@ -17,8 +17,8 @@
 #include <vector>
 
 #include "adaptive_mvs/common/error.h"
-#include "adaptive_mvs/data/synthetic_domains.h"
-#include "adaptive_mvs/data/synthetic_export.h"
+#include "adaptive_mvs/synthetic/synthetic_domains.h"
+#include "adaptive_mvs/synthetic/synthetic_export.h"
 #include "adaptive_mvs/fusion/ply_io.h"
 #include "commands.h"
 

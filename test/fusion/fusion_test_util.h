@@ -8,8 +8,8 @@
 #include <filesystem>
 #include <string>
 
-#include "adaptive_mvs/data/synthetic_domains.h"
-#include "adaptive_mvs/data/synthetic_export.h"
+#include "adaptive_mvs/synthetic/synthetic_domains.h"
+#include "adaptive_mvs/synthetic/synthetic_export.h"
 
 namespace adaptive_mvs::testing_util {
 

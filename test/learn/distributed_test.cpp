@@ -14,7 +14,7 @@
 #include <functional>
 #include <thread>
 
-#include "adaptive_mvs/data/synthetic_export.h"
+#include "adaptive_mvs/synthetic/synthetic_export.h"
 #include "adaptive_mvs/learn/trainer.h"
 #include "adaptive_mvs/learn/training_data.h"
 #include "free_port.h"

@@ -10,7 +10,7 @@
 #include <fstream>
 
 #include "adaptive_mvs/common/error.h"
-#include "adaptive_mvs/data/synthetic_export.h"
+#include "adaptive_mvs/synthetic/synthetic_export.h"
 #include "adaptive_mvs/learn/train_config.h"
 #include "adaptive_mvs/learn/training_data.h"
 #include "adaptive_mvs/loss/image_losses.h"

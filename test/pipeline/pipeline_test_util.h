@@ -6,8 +6,8 @@
 #include <vector>
 
 #include "adaptive_mvs/data/dataset.h"
-#include "adaptive_mvs/data/synthetic_domains.h"
-#include "adaptive_mvs/data/synthetic_export.h"
+#include "adaptive_mvs/synthetic/synthetic_domains.h"
+#include "adaptive_mvs/synthetic/synthetic_export.h"
 #include "adaptive_mvs/pipeline/keyframe_selector.h"
 
 namespace adaptive_mvs::test {

@@ -10,8 +10,8 @@
 
 #include "adaptive_mvs/data/mvsnet_io.h"
 #include "adaptive_mvs/data/pfm.h"
-#include "adaptive_mvs/data/synthetic_domains.h"
-#include "adaptive_mvs/data/synthetic_export.h"
+#include "adaptive_mvs/synthetic/synthetic_domains.h"
+#include "adaptive_mvs/synthetic/synthetic_export.h"
 #include "adaptive_mvs/model/checkpoint.h"
 #include "amvs_command_test.h"
 

@@ -14,8 +14,8 @@
 #include <fstream>
 #include <thread>
 
-#include "adaptive_mvs/data/synthetic_domains.h"
-#include "adaptive_mvs/data/synthetic_export.h"
+#include "adaptive_mvs/synthetic/synthetic_domains.h"
+#include "adaptive_mvs/synthetic/synthetic_export.h"
 #include "adaptive_mvs/model/checkpoint.h"
 #include "amvs_command_test.h"
 

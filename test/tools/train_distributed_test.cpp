@@ -16,8 +16,8 @@
 #include <thread>
 #include <vector>
 
-#include "adaptive_mvs/data/synthetic_domains.h"
-#include "adaptive_mvs/data/synthetic_export.h"
+#include "adaptive_mvs/synthetic/synthetic_domains.h"
+#include "adaptive_mvs/synthetic/synthetic_export.h"
 #include "adaptive_mvs/model/checkpoint.h"
 #include "amvs_command_test.h"
 #include "free_port.h"

@@ -6,6 +6,8 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <functional>
 #include <memory>
 #include <opencv2/core/mat.hpp>
 #include <string>
@@ -135,6 +137,16 @@ class MultiViewDataset {
  protected:
   void Skip(const std::string& line) { skipped_.push_back(line); }
   void CheckIndex(size_t i) const;
+  // The views of one sample while indexing: `reference` followed by its `num_sources` best views
+  // by `scores` (SelectTopViews: the highest positive scores, the reference's own excluded).
+  // When fewer score above 0, the reference is skipped with "<label>: only N <found>, need
+  // <num_sources><hint>" and the result is empty.
+  std::vector<int> PickViewsOrSkip(const std::vector<double>& scores, int reference,
+                                   int num_sources, const std::string& label,
+                                   const std::string& found, const std::string& hint = "");
+  // After indexing: throws InputError(path, "no usable <what> (N skipped). First problem: ...")
+  // when there is no sample.
+  void RequireSamples(size_t samples, const std::string& path, const std::string& what) const;
 
  private:
   std::vector<std::string> skipped_;
@@ -161,6 +173,15 @@ std::unique_ptr<MultiViewDataset> OpenDataset(const std::string& format, const s
 std::vector<std::string> SortedSubdirectories(const std::string& dir);
 // 8- or 16-bit colour or grey image -> CV_32FC3 RGB in [0, 1]. Throws InputError naming the file.
 cv::Mat ReadRgbImage(const std::string& path);
+// One view of a sample: the image at `image_path` read as RGB (ReadRgbImage), the camera that
+// `camera_for(width, height)` gives for its size (it throws InputError naming the file when the
+// image does not fit the camera), and its pose.
+ViewData LoadView(int id, const std::string& image_path, const Eigen::Isometry3d& T_world_cam,
+                  const std::function<PinholeCamera(int width, int height)>& camera_for);
+// The sample's hypotheses (ConfiguredDepthHypotheses over depth_min..depth_max) and the range
+// they span.
+void SetSampleDepths(const DatasetConfig& config, double depth_min, double depth_max,
+                     MultiViewSample* sample);
 // 255 where depth is finite and > 0; sets every other depth to 0 (the "invalid" value).
 cv::Mat MakeDepthMask(cv::Mat& depth);
 // Robust range of the valid (> 0, finite) values of a CV_32FC1 depth map: the given percentiles

@@ -1,11 +1,11 @@
-#include "adaptive_mvs/data/camera_paths.h"
+#include "adaptive_mvs/synthetic/camera_paths.h"
 
 #include <algorithm>
 #include <cmath>
 #include <string>
 
 #include "adaptive_mvs/common/error.h"
-#include "adaptive_mvs/data/scene.h"
+#include "adaptive_mvs/synthetic/scene.h"
 #include "adaptive_mvs/geometry/pose.h"
 
 namespace adaptive_mvs {

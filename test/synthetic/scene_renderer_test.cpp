@@ -1,4 +1,4 @@
-#include "adaptive_mvs/data/scene_renderer.h"
+#include "adaptive_mvs/synthetic/scene_renderer.h"
 
 #include <gtest/gtest.h>
 
@@ -9,8 +9,8 @@
 #include <vector>
 
 #include "adaptive_mvs/common/error.h"
-#include "adaptive_mvs/data/scene.h"
-#include "adaptive_mvs/data/synthetic_domains.h"
+#include "adaptive_mvs/synthetic/scene.h"
+#include "adaptive_mvs/synthetic/synthetic_domains.h"
 #include "adaptive_mvs/geometry/pose.h"
 
 namespace adaptive_mvs {

@@ -1,12 +1,12 @@
-#include "adaptive_mvs/data/synthetic_domains.h"
+#include "adaptive_mvs/synthetic/synthetic_domains.h"
 
 #include <algorithm>
 #include <cmath>
 #include <functional>
 
 #include "adaptive_mvs/common/error.h"
-#include "adaptive_mvs/data/camera_paths.h"
-#include "adaptive_mvs/data/photo_textures.h"
+#include "adaptive_mvs/synthetic/camera_paths.h"
+#include "adaptive_mvs/synthetic/photo_textures.h"
 #include "adaptive_mvs/geometry/pose.h"
 
 namespace adaptive_mvs {

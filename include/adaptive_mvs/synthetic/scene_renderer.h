@@ -7,7 +7,7 @@
 #include <opencv2/core/mat.hpp>
 #include <optional>
 
-#include "adaptive_mvs/data/scene.h"
+#include "adaptive_mvs/synthetic/scene.h"
 #include "adaptive_mvs/geometry/pinhole_camera.h"
 
 namespace adaptive_mvs {

@@ -9,8 +9,8 @@
 #include <string>
 #include <vector>
 
-#include "adaptive_mvs/data/scene.h"
-#include "adaptive_mvs/data/scene_renderer.h"
+#include "adaptive_mvs/synthetic/scene.h"
+#include "adaptive_mvs/synthetic/scene_renderer.h"
 #include "adaptive_mvs/geometry/pinhole_camera.h"
 
 namespace adaptive_mvs {

@@ -1,4 +1,4 @@
-#include "adaptive_mvs/data/photo_textures.h"
+#include "adaptive_mvs/synthetic/photo_textures.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "adaptive_mvs/geometry/plane_sweep_stereo.h"
+#include "adaptive_mvs/eval/plane_sweep_stereo.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,10 +1,10 @@
-#include "adaptive_mvs/data/scene.h"
+#include "adaptive_mvs/synthetic/scene.h"
 
 #include <algorithm>
 #include <cmath>
 
 #include "adaptive_mvs/common/error.h"
-#include "adaptive_mvs/data/photo_textures.h"
+#include "adaptive_mvs/synthetic/photo_textures.h"
 
 namespace adaptive_mvs {
 namespace {

@@ -1,4 +1,4 @@
-#include "adaptive_mvs/data/synthetic_export.h"
+#include "adaptive_mvs/synthetic/synthetic_export.h"
 
 #include <algorithm>
 #include <chrono>

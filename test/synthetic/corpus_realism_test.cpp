@@ -11,10 +11,10 @@
 #include <set>
 
 #include "adaptive_mvs/common/error.h"
-#include "adaptive_mvs/data/camera_paths.h"
-#include "adaptive_mvs/data/photo_textures.h"
-#include "adaptive_mvs/data/scene_renderer.h"
-#include "adaptive_mvs/data/synthetic_domains.h"
+#include "adaptive_mvs/synthetic/camera_paths.h"
+#include "adaptive_mvs/synthetic/photo_textures.h"
+#include "adaptive_mvs/synthetic/scene_renderer.h"
+#include "adaptive_mvs/synthetic/synthetic_domains.h"
 #include "adaptive_mvs/geometry/pose.h"
 
 namespace adaptive_mvs {

@@ -1,4 +1,4 @@
-#include "adaptive_mvs/data/scene_renderer.h"
+#include "adaptive_mvs/synthetic/scene_renderer.h"
 
 #include <algorithm>
 #include <atomic>

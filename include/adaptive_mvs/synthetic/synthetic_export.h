@@ -20,7 +20,7 @@
 #include <map>
 #include <string>
 
-#include "adaptive_mvs/data/synthetic_domains.h"
+#include "adaptive_mvs/synthetic/synthetic_domains.h"
 
 namespace adaptive_mvs {
 
