@@ -212,4 +212,6 @@ if(AMVS_BUILD_TESTS)
   # Every include goes down the layers (scripts/check_layers.py; the build runs it too).
   add_test(NAME layers_test
     COMMAND ${PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_layers.py ${PROJECT_SOURCE_DIR})
+  # Every C++ file is formatted with the repository's .clang-format (scripts/check_format.sh).
+  add_test(NAME format_test COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_format.sh ${PROJECT_SOURCE_DIR})
 endif()

@@ -12,8 +12,8 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   FuzzedDataProvider in(data, size);
-  static const char* kEncodings[] = {"rgb8",  "bgr8",   "rgba8",  "bgra8",  "mono8",
-                                     "mono16", "16UC1", "32FC1", "bayer_rggb8", "yuv422", ""};
+  static const char* kEncodings[] = {"rgb8",  "bgr8",  "rgba8",       "bgra8",  "mono8", "mono16",
+                                     "16UC1", "32FC1", "bayer_rggb8", "yuv422", ""};
   if (in.ConsumeBool()) {
     sensor_msgs::Image msg;
     msg.encoding = in.ConsumeBool() ? kEncodings[in.ConsumeIntegralInRange<size_t>(0, 10)]
@@ -48,8 +48,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     const int h = in.ConsumeIntegralInRange<int>(-1, 4096);
     amvs_fuzz::ExpectCleanResult([&] {
       const adaptive_mvs::PinholeCamera cam = adaptive_mvs_ros::CameraInfoToPinhole(info, w, h);
-      if (!std::isfinite(cam.fx()) || !std::isfinite(cam.fy()) || !(cam.fx() > 0) || !(cam.fy() > 0) ||
-          !std::isfinite(cam.cx()) || !std::isfinite(cam.cy())) {
+      if (!std::isfinite(cam.fx()) || !std::isfinite(cam.fy()) || !(cam.fx() > 0) ||
+          !(cam.fy() > 0) || !std::isfinite(cam.cx()) || !std::isfinite(cam.cy())) {
         std::fprintf(stderr, "CameraInfoToPinhole accepted fx=%g fy=%g cx=%g cy=%g\n", cam.fx(),
                      cam.fy(), cam.cx(), cam.cy());
         std::abort();

@@ -25,8 +25,8 @@ packages=(
   python3-rosnode python3-rosservice python3-rosgraph-msgs
   # rviz (headless under xvfb for screenshots with imagemagick)
   rviz xvfb imagemagick
-  # tests and tools
-  libgtest-dev libbenchmark-dev python3-matplotlib python3-numpy
+  # tests and tools (clang-format: the format test, scripts/check_format.sh)
+  libgtest-dev libbenchmark-dev python3-matplotlib python3-numpy clang-format
   # fuzzing and sanitizers (scripts/fuzz.sh): clang with its libFuzzer and sanitizer runtimes
   clang libclang-rt-14-dev
   # photographs the renderer paints on surfaces of the training corpus (read where they are

@@ -47,8 +47,8 @@ void RenameOver(const std::string& tmp, const std::string& path) {
 
 }  // namespace
 
-void WriteFileAtomically(const std::string& path,
-                         const std::function<void(std::ostream&)>& writer, bool binary) {
+void WriteFileAtomically(const std::string& path, const std::function<void(std::ostream&)>& writer,
+                         bool binary) {
   CheckParentExists(path);
   const std::string tmp = TemporaryPathFor(path);
   {
@@ -102,7 +102,8 @@ void CreateDirectories(const std::string& path) {
   std::error_code ec;
   fs::create_directories(path, ec);
   if (ec || !fs::is_directory(path)) {
-    throw InputError(path, "cannot create directory (" + (ec ? ec.message() : "a file is in the way") +
+    throw InputError(path, "cannot create directory (" +
+                               (ec ? ec.message() : "a file is in the way") +
                                "); choose a writable output folder");
   }
 }

@@ -322,8 +322,10 @@ ColmapDataset::ColmapDataset(const std::string& path, const DatasetConfig& confi
           std::count_if(depths.begin(), depths.end(), [](double z) { return !(z > 0); }));
       if (behind > 0) {
         Skip(label + " (" + ref.name + "): " + std::to_string(behind) + " of its " +
-             std::to_string(depths.size()) + " observed 3D points lie behind the camera (z <= "
-             "0), " + std::to_string(depths.size() - behind) + " in front, need " +
+             std::to_string(depths.size()) +
+             " observed 3D points lie behind the camera (z <= "
+             "0), " +
+             std::to_string(depths.size() - behind) + " in front, need " +
              std::to_string(config_.colmap.min_points) +
              ": its pose or the points are wrong (an inverted pose, or images.txt and "
              "points3D.txt from different models?)");

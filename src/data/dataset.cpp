@@ -1,8 +1,8 @@
 #include "adaptive_mvs/data/dataset.h"
 
 #include <algorithm>
-#include <cmath>
 #include <cctype>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
@@ -12,9 +12,9 @@
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/data/colmap_dataset.h"
-#include "adaptive_mvs/data/mvsnet_io.h"
 #include "adaptive_mvs/data/middlebury_dataset.h"
 #include "adaptive_mvs/data/mvsnet_dataset.h"
+#include "adaptive_mvs/data/mvsnet_io.h"
 #include "adaptive_mvs/data/rgbd_sequence_dataset.h"
 #include "adaptive_mvs/data/tum_rgbd_dataset.h"
 
@@ -80,9 +80,8 @@ void MultiViewDataset::CheckIndex(size_t i) const {
   }
 }
 
-std::vector<int> MultiViewDataset::PickViewsOrSkip(const std::vector<double>& scores,
-                                                   int reference, int num_sources,
-                                                   const std::string& label,
+std::vector<int> MultiViewDataset::PickViewsOrSkip(const std::vector<double>& scores, int reference,
+                                                   int num_sources, const std::string& label,
                                                    const std::string& found,
                                                    const std::string& hint) {
   const auto top = SelectTopViews(scores, num_sources, reference);
@@ -99,9 +98,9 @@ std::vector<int> MultiViewDataset::PickViewsOrSkip(const std::vector<double>& sc
 void MultiViewDataset::RequireSamples(size_t samples, const std::string& path,
                                       const std::string& what) const {
   if (samples > 0) return;
-  throw InputError(path, "no usable " + what + " (" + std::to_string(skipped_.size()) +
-                             " skipped). First problem: " +
-                             (skipped_.empty() ? "none" : skipped_.front()));
+  throw InputError(
+      path, "no usable " + what + " (" + std::to_string(skipped_.size()) +
+                " skipped). First problem: " + (skipped_.empty() ? "none" : skipped_.front()));
 }
 
 ViewData LoadView(int id, const std::string& image_path, const Eigen::Isometry3d& T_world_cam,
@@ -273,7 +272,8 @@ namespace {
 // end-of-image marker (FF D9; a few padding bytes after it are allowed).
 void CheckJpegComplete(const std::string& path) {
   std::string ext = fs::path(path).extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return std::tolower(c); });
   if (ext != ".jpg" && ext != ".jpeg") return;
   std::ifstream in(path, std::ios::binary | std::ios::ate);
   const std::streamoff size = in.tellg();
@@ -282,8 +282,9 @@ void CheckJpegComplete(const std::string& path) {
   in.seekg(size - tail);
   in.read(&bytes[0], tail);
   if (bytes.find("\xFF\xD9") == std::string::npos) {
-    throw InputError(path, "truncated JPEG: it has no end-of-image marker (an interrupted copy "
-                           "or download?); copy the file again");
+    throw InputError(path,
+                     "truncated JPEG: it has no end-of-image marker (an interrupted copy "
+                     "or download?); copy the file again");
   }
 }
 

@@ -145,11 +145,11 @@ void FrameSequenceDataset::SelectReferences() {
       scores[s] = PoseScore(color_camera_, ref.T_world_cam, color_camera_, frames_[s].T_world_cam,
                             scene_depth, config_.view_selection);
     }
-    sample.frames = PickViewsOrSkip(
-        scores, static_cast<int>(r), config_.num_sources, label,
-        "neighbour(s) with a positive view score within " + std::to_string(opt.min_frame_gap) +
-            ".." + std::to_string(opt.max_frame_gap) + " frames",
-        " (raise max_frame_gap?)");
+    sample.frames = PickViewsOrSkip(scores, static_cast<int>(r), config_.num_sources, label,
+                                    "neighbour(s) with a positive view score within " +
+                                        std::to_string(opt.min_frame_gap) + ".." +
+                                        std::to_string(opt.max_frame_gap) + " frames",
+                                    " (raise max_frame_gap?)");
     if (sample.frames.empty()) continue;
     samples_.push_back(std::move(sample));
   }

@@ -1,7 +1,7 @@
 #include "adaptive_mvs/data/mvsnet_dataset.h"
 
-#include <cmath>
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <map>
@@ -318,10 +318,11 @@ MultiViewSample MvsnetDataset::Load(size_t i) const {
     const double off_y = std::abs(view.camera.cy() / view.image.rows - 0.5);
     if (off_x > 0.2 && off_y > 0.2) {
       throw InputError(cam_path, "principal point (" + std::to_string(view.camera.cx()) + ", " +
-                                     std::to_string(view.camera.cy()) + ") is far from the centre "
-                                     "of the " + std::to_string(view.image.cols) + "x" +
-                                     std::to_string(view.image.rows) + " image " +
-                                     view.image_path +
+                                     std::to_string(view.camera.cy()) +
+                                     ") is far from the centre "
+                                     "of the " +
+                                     std::to_string(view.image.cols) + "x" +
+                                     std::to_string(view.image.rows) + " image " + view.image_path +
                                      " on both axes: the cam file was written for images of "
                                      "another size (were the images resized?); scale K with "
                                      "them");

@@ -2,8 +2,8 @@
 
 #include <cmath>
 #include <fstream>
-#include <map>
 #include <iomanip>
+#include <map>
 #include <sstream>
 
 #include "adaptive_mvs/common/atomic_file.h"
@@ -72,8 +72,7 @@ MvsnetCam ReadMvsnetCam(const std::string& path) {
       gb << std::setprecision(3) << n * 5.2e6 / 1e9;
       throw InputError(path, "DEPTH_NUM " + tokens[29] + " is more than " +
                                  std::to_string(kMaxDepthNum) +
-                                 " hypotheses: the cost volume alone would need about " +
-                                 gb.str() +
+                                 " hypotheses: the cost volume alone would need about " + gb.str() +
                                  " GB for a 320x256 view (32 channels x D x 80 x 64 floats and "
                                  "the regularisation's activations); fix the file");
     }
@@ -162,9 +161,11 @@ std::vector<PairEntry> ReadPairFile(const std::string& path) {
     pairs[i].ref = whole_number(ref_toks[0], "the view id on " + where);
     const auto [seen, fresh] = ref_line.emplace(pairs[i].ref, ref_number);
     if (!fresh) {
-      throw InputError(path, where + ": view " + ref_toks[0] + " is listed as a reference "
-                                     "again (first on line " + std::to_string(seen->second) +
-                                     "); each view may be a reference once");
+      throw InputError(path, where + ": view " + ref_toks[0] +
+                                 " is listed as a reference "
+                                 "again (first on line " +
+                                 std::to_string(seen->second) +
+                                 "); each view may be a reference once");
     }
     const auto& [src_number, src_text] = lines[2 + 2 * i];
     const std::string where2 = "line " + std::to_string(src_number);

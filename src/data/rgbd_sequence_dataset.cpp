@@ -74,9 +74,10 @@ RgbdSequenceDataset::RgbdSequenceDataset(const std::string& dir, const DatasetCo
     std::smatch m;
     if (!std::regex_match(name, m, pose_re)) continue;
     if (m[1].length() > 9) {
-      throw InputError((fs::path(dir) / name).string(), "frame number " + m[1].str() +
-                                                  " has more than 9 digits; 7-Scenes frames are "
-                                                  "numbered frame-000000 to frame-999999999");
+      throw InputError((fs::path(dir) / name).string(),
+                       "frame number " + m[1].str() +
+                           " has more than 9 digits; 7-Scenes frames are "
+                           "numbered frame-000000 to frame-999999999");
     }
     const int id = std::stoi(m[1].str());
     if (!FrameSelected(id)) continue;

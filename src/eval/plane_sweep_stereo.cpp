@@ -51,11 +51,15 @@ PlaneSweepResult PlaneSweepStereo(const MultiViewSample& sample, const PlaneSwee
   // A source counts only where its whole window is inside the image: a window as large as
   // the image leaves no pixel to match, and every depth would be 0.
   if (w > std::min(size.width, size.height) / 2) {
-    throw InputError(sample.name, "plane-sweep window " + std::to_string(w) + " is too large for "
-                                  "the " + std::to_string(size.width) + "x" +
-                                  std::to_string(size.height) + " image (at most half its "
-                                  "smaller side, " + std::to_string(std::min(size.width,
-                                  size.height) / 2) + "; 5 to 11 is usual)");
+    throw InputError(sample.name, "plane-sweep window " + std::to_string(w) +
+                                      " is too large for "
+                                      "the " +
+                                      std::to_string(size.width) + "x" +
+                                      std::to_string(size.height) +
+                                      " image (at most half its "
+                                      "smaller side, " +
+                                      std::to_string(std::min(size.width, size.height) / 2) +
+                                      "; 5 to 11 is usual)");
   }
   const bool zncc = config.cost == MatchingCost::kZncc;
 

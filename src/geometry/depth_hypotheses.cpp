@@ -10,8 +10,8 @@ namespace adaptive_mvs {
 std::vector<double> SampleDepthHypotheses(double depth_min, double depth_max, int num,
                                           DepthSampling sampling) {
   const bool inverse = sampling == DepthSampling::kUniformInverseDepth;
-  if (num < 2 || !std::isfinite(depth_min) || !std::isfinite(depth_max) ||
-      depth_max <= depth_min || depth_min < 0 || (inverse && depth_min <= 0)) {
+  if (num < 2 || !std::isfinite(depth_min) || !std::isfinite(depth_max) || depth_max <= depth_min ||
+      depth_min < 0 || (inverse && depth_min <= 0)) {
     std::ostringstream s;
     s << "invalid depth range [" << depth_min << ", " << depth_max << "] with " << num
       << " hypotheses: need " << (inverse ? "0 < " : "0 <= ")
@@ -50,8 +50,7 @@ DepthSampling ParseDepthSampling(const std::string& name) {
   if (name == "inverse_depth" || name == "uniform_inverse_depth") {
     return DepthSampling::kUniformInverseDepth;
   }
-  throw InputError("", "unknown depth sampling '" + name +
-                           "' (use 'depth' or 'inverse_depth')");
+  throw InputError("", "unknown depth sampling '" + name + "' (use 'depth' or 'inverse_depth')");
 }
 
 std::string ToString(DepthSampling sampling) {

@@ -9,24 +9,24 @@ namespace adaptive_mvs {
 
 PinholeCamera::PinholeCamera(double fx, double fy, double cx, double cy, int width, int height)
     : fx_(fx), fy_(fy), cx_(cx), cy_(cy), width_(width), height_(height) {
-  if (!(fx > 0) || !(fy > 0) || !std::isfinite(fx) || !std::isfinite(fy) ||
-      !std::isfinite(cx) || !std::isfinite(cy)) {
+  if (!(fx > 0) || !(fy > 0) || !std::isfinite(fx) || !std::isfinite(fy) || !std::isfinite(cx) ||
+      !std::isfinite(cy)) {
     std::ostringstream s;
     s << "invalid intrinsics fx=" << fx << " fy=" << fy << " cx=" << cx << " cy=" << cy
       << " (focal lengths must be positive and finite)";
     throw InputError("", s.str());
   }
   if (width <= 0 || height <= 0) {
-    throw InputError("", "invalid image size " + std::to_string(width) + "x" +
-                             std::to_string(height));
+    throw InputError("",
+                     "invalid image size " + std::to_string(width) + "x" + std::to_string(height));
   }
 }
 
 PinholeCamera PinholeCamera::FromK(const Eigen::Matrix3d& K, int width, int height,
                                    const std::string& source) {
   const double scale = std::max(std::abs(K(0, 0)), 1.0);
-  if (std::abs(K(1, 0)) > 1e-9 * scale || std::abs(K(2, 0)) > 1e-9 ||
-      std::abs(K(2, 1)) > 1e-9 || std::abs(K(2, 2) - 1.0) > 1e-6) {
+  if (std::abs(K(1, 0)) > 1e-9 * scale || std::abs(K(2, 0)) > 1e-9 || std::abs(K(2, 1)) > 1e-9 ||
+      std::abs(K(2, 2) - 1.0) > 1e-6) {
     throw InputError(source, "intrinsic matrix is not of the form [fx s cx; 0 fy cy; 0 0 1]");
   }
   if (std::abs(K(0, 1)) > 1e-6 * scale) {
@@ -90,8 +90,7 @@ bool PinholeCamera::Contains(double u, double v) const {
 
 std::string PinholeCamera::ToString() const {
   std::ostringstream s;
-  s << width_ << "x" << height_ << " fx=" << fx_ << " fy=" << fy_ << " cx=" << cx_
-    << " cy=" << cy_;
+  s << width_ << "x" << height_ << " fx=" << fx_ << " fy=" << fy_ << " cx=" << cx_ << " cy=" << cy_;
   return s.str();
 }
 

@@ -63,8 +63,7 @@ ViewOverlap PoseOverlap(const PinholeCamera& cam_ref, const Eigen::Isometry3d& T
 double PoseScore(const PinholeCamera& cam_ref, const Eigen::Isometry3d& T_world_ref,
                  const PinholeCamera& cam_src, const Eigen::Isometry3d& T_world_src,
                  double scene_depth, const ViewSelectionConfig& config) {
-  const double cos_view =
-      T_world_ref.linear().col(2).dot(T_world_src.linear().col(2));
+  const double cos_view = T_world_ref.linear().col(2).dot(T_world_src.linear().col(2));
   const double view_deg = std::acos(std::clamp(cos_view, -1.0, 1.0)) * kRadToDeg;
   if (view_deg > config.max_viewing_angle_deg || !(scene_depth > 0)) return 0.0;
   const ViewOverlap o =

@@ -15,12 +15,12 @@ at::Tensor PixelGrid(int64_t height, int64_t width, const at::TensorOptions& opt
 
 void CheckCameras(const at::Tensor& K_ref, const at::Tensor& K_src, const at::Tensor& T,
                   int64_t batch) {
-  TORCH_CHECK(K_ref.dim() == 3 && K_ref.size(0) == batch && K_ref.size(1) == 3 &&
-                  K_ref.size(2) == 3,
-              "K_ref must be [B,3,3] with B=", batch, ", got ", K_ref.sizes());
-  TORCH_CHECK(K_src.dim() == 3 && K_src.size(0) == batch && K_src.size(1) == 3 &&
-                  K_src.size(2) == 3,
-              "K_src must be [B,3,3] with B=", batch, ", got ", K_src.sizes());
+  TORCH_CHECK(
+      K_ref.dim() == 3 && K_ref.size(0) == batch && K_ref.size(1) == 3 && K_ref.size(2) == 3,
+      "K_ref must be [B,3,3] with B=", batch, ", got ", K_ref.sizes());
+  TORCH_CHECK(
+      K_src.dim() == 3 && K_src.size(0) == batch && K_src.size(1) == 3 && K_src.size(2) == 3,
+      "K_src must be [B,3,3] with B=", batch, ", got ", K_src.sizes());
   TORCH_CHECK(T.dim() == 3 && T.size(0) == batch && T.size(1) == 4 && T.size(2) == 4,
               "T_src_ref must be [B,4,4] with B=", batch, ", got ", T.sizes());
 }
@@ -41,8 +41,8 @@ std::pair<at::Tensor, at::Tensor> ToSamplingGrid(const at::Tensor& p_src, int64_
   const double half_h = std::max<double>(src_height - 1, 1) / 2.0;
   at::Tensor gx = u / half_w - 1.0;
   at::Tensor gy = v / half_h - 1.0;
-  const at::Tensor inside = in_front & (u >= 0) & (u <= src_width - 1) & (v >= 0) &
-                            (v <= src_height - 1);
+  const at::Tensor inside =
+      in_front & (u >= 0) & (u <= src_width - 1) & (v >= 0) & (v <= src_height - 1);
   const at::Tensor far = at::full_like(gx, -4.0);
   gx = at::where(in_front, gx, far);
   gy = at::where(in_front, gy, far);
@@ -64,18 +64,18 @@ at::Tensor PlaneSweepWarp(const at::Tensor& src_features, const at::Tensor& K_re
   const int64_t D = depths.size(1);
   const int64_t H = ref_height, W = ref_width;
   if (depths.dim() == 4) {
-    TORCH_CHECK(depths.size(2) == H && depths.size(3) == W, "per-pixel depths must be [B,D,",
-                H, ",", W, "], got ", depths.sizes());
+    TORCH_CHECK(depths.size(2) == H && depths.size(3) == W, "per-pixel depths must be [B,D,", H,
+                ",", W, "], got ", depths.sizes());
   }
   // Geometry in the cameras' precision (fp32 even when the features are fp16).
   const auto options = K_ref.options();
   // x_src ~ K_src (R K_ref^-1 p d + t) = d * (A p) + b with A = K_src R K_ref^-1, b = K_src t:
   // the rotated rays are computed once and only scaled per plane.
   const at::Tensor R = T_src_ref.slice(1, 0, 3).slice(2, 0, 3);
-  const at::Tensor t = T_src_ref.slice(1, 0, 3).slice(2, 3, 4);                // [B,3,1]
-  const at::Tensor A = at::matmul(at::matmul(K_src, R), at::inverse(K_ref));    // [B,3,3]
-  const at::Tensor b = at::matmul(K_src, t);                                    // [B,3,1]
-  const at::Tensor rays = at::matmul(A, PixelGrid(H, W, options).unsqueeze(0)); // [B,3,HW]
+  const at::Tensor t = T_src_ref.slice(1, 0, 3).slice(2, 3, 4);                  // [B,3,1]
+  const at::Tensor A = at::matmul(at::matmul(K_src, R), at::inverse(K_ref));     // [B,3,3]
+  const at::Tensor b = at::matmul(K_src, t);                                     // [B,3,1]
+  const at::Tensor rays = at::matmul(A, PixelGrid(H, W, options).unsqueeze(0));  // [B,3,HW]
   at::Tensor depth_view;
   if (depths.dim() == 2) {
     depth_view = depths.view({B, 1, D, 1});
@@ -85,8 +85,7 @@ at::Tensor PlaneSweepWarp(const at::Tensor& src_features, const at::Tensor& K_re
   const at::Tensor p_src =
       (rays.unsqueeze(2) * depth_view + b.unsqueeze(3)).view({B, 3, D * H * W});  // [B,3,DHW]
   const auto grid_inside = ToSamplingGrid(p_src, Hs, Ws);
-  const at::Tensor grid =
-      grid_inside.first.view({B, D * H, W, 2}).to(src_features.scalar_type());
+  const at::Tensor grid = grid_inside.first.view({B, D * H, W, 2}).to(src_features.scalar_type());
   // grid_sampler(input, grid, interpolation=bilinear(0), padding=zeros(0), align_corners)
   const at::Tensor warped = at::grid_sampler(src_features, grid, 0, 0, true);  // [B,C,DH,W]
   return warped.view({B, C, D, H, W});
@@ -96,9 +95,9 @@ InverseWarpResult InverseWarp(const at::Tensor& src_image, const at::Tensor& dep
                               const at::Tensor& K_ref, const at::Tensor& K_src,
                               const at::Tensor& T_src_ref) {
   TORCH_CHECK(src_image.dim() == 4, "src_image must be [B,C,H,W], got ", src_image.sizes());
-  TORCH_CHECK(depth_ref.dim() == 4 && depth_ref.size(1) == 1 &&
-                  depth_ref.size(0) == src_image.size(0),
-              "depth_ref must be [B,1,H,W] with the batch of src_image, got ", depth_ref.sizes());
+  TORCH_CHECK(
+      depth_ref.dim() == 4 && depth_ref.size(1) == 1 && depth_ref.size(0) == src_image.size(0),
+      "depth_ref must be [B,1,H,W] with the batch of src_image, got ", depth_ref.sizes());
   const int64_t B = src_image.size(0);
   const int64_t Hs = src_image.size(2), Ws = src_image.size(3);
   const int64_t H = depth_ref.size(2), W = depth_ref.size(3);
@@ -146,8 +145,8 @@ at::Tensor PoseTensor(const Eigen::Isometry3d& T, at::ScalarType dtype) {
 }
 
 at::Tensor DepthsTensor(const std::vector<double>& depths, at::ScalarType dtype) {
-  at::Tensor t = at::empty({1, static_cast<int64_t>(depths.size())},
-                           at::TensorOptions().dtype(at::kDouble));
+  at::Tensor t =
+      at::empty({1, static_cast<int64_t>(depths.size())}, at::TensorOptions().dtype(at::kDouble));
   auto a = t.accessor<double, 2>();
   for (size_t i = 0; i < depths.size(); ++i) a[0][i] = depths[i];
   return t.to(dtype);

@@ -47,8 +47,7 @@ bool IsLoopback(const std::string& host) {
 
 void DistributedOptions::Validate() const {
   if (world_size < 1 || world_size > 65536) {
-    throw std::invalid_argument("world size " + std::to_string(world_size) +
-                                " must be 1..65536");
+    throw std::invalid_argument("world size " + std::to_string(world_size) + " must be 1..65536");
   }
   if (rank < 0 || rank >= world_size) {
     throw std::invalid_argument("rank " + std::to_string(rank) + " must be 0.." +
@@ -56,8 +55,7 @@ void DistributedOptions::Validate() const {
                                 std::to_string(world_size) + ")");
   }
   if (master_port < 1 || master_port > 65535) {
-    throw std::invalid_argument("master port " + std::to_string(master_port) +
-                                " must be 1..65535");
+    throw std::invalid_argument("master port " + std::to_string(master_port) + " must be 1..65535");
   }
   if (master_addr.empty()) throw std::invalid_argument("master address is empty");
   if (!(timeout_seconds > 0) || timeout_seconds > 86400) {
@@ -99,12 +97,11 @@ Distributed::~Distributed() = default;
 std::unique_ptr<Distributed> Distributed::Connect(const DistributedOptions& options) {
   options.Validate();
   std::unique_ptr<Distributed> d(new Distributed(options));
-  const std::string where =
-      options.master_addr + ":" + std::to_string(options.master_port);
-  const std::string who = "rank " + std::to_string(options.rank) + " of " +
-                          std::to_string(options.world_size);
-  const auto timeout = std::chrono::milliseconds(
-      static_cast<int64_t>(options.timeout_seconds * 1000.0));
+  const std::string where = options.master_addr + ":" + std::to_string(options.master_port);
+  const std::string who =
+      "rank " + std::to_string(options.rank) + " of " + std::to_string(options.world_size);
+  const auto timeout =
+      std::chrono::milliseconds(static_cast<int64_t>(options.timeout_seconds * 1000.0));
 
   // A program other than rank 0 that accepts connections on the port can keep a client's
   // handshake waiting past every timeout of the store: a watchdog ends the process then, with
@@ -115,8 +112,7 @@ std::unique_ptr<Distributed> Distributed::Connect(const DistributedOptions& opti
   std::thread watchdog([&] {
     std::unique_lock<std::mutex> lock(mutex);
     // The store's wait and the group's connection may each take up to the timeout.
-    if (joined_cv.wait_for(lock, 2 * timeout + std::chrono::seconds(10),
-                           [&] { return joined; })) {
+    if (joined_cv.wait_for(lock, 2 * timeout + std::chrono::seconds(10), [&] { return joined; })) {
       return;
     }
     std::cerr << "error: distributed training, " << who << ": could not join the rendezvous at "
@@ -156,25 +152,25 @@ std::unique_ptr<Distributed> Distributed::Connect(const DistributedOptions& opti
         throw DistributedError(who + ": cannot serve the rendezvous at " + where + " (" + m +
                                "); check MASTER_ADDR and MASTER_PORT");
       }
-      throw DistributedError(who + ": could not reach rank 0's rendezvous at " + where +
-                             " within " + std::to_string(static_cast<int64_t>(options.timeout_seconds)) + " s (" +
-                             m + "). Is rank 0 running with the same MASTER_ADDR and "
-                             "MASTER_PORT, and is the port reachable from here?");
+      throw DistributedError(
+          who + ": could not reach rank 0's rendezvous at " + where + " within " +
+          std::to_string(static_cast<int64_t>(options.timeout_seconds)) + " s (" + m +
+          "). Is rank 0 running with the same MASTER_ADDR and "
+          "MASTER_PORT, and is the port reachable from here?");
     }
     auto pg_options = c10d::ProcessGroupGloo::Options::create(timeout);
     if (!options.interface.empty()) {
       pg_options->devices.push_back(
           c10d::ProcessGroupGloo::createDeviceForInterface(options.interface));
     } else if (IsLoopback(options.master_addr)) {
-      pg_options->devices.push_back(
-          c10d::ProcessGroupGloo::createDeviceForHostname("127.0.0.1"));
+      pg_options->devices.push_back(c10d::ProcessGroupGloo::createDeviceForHostname("127.0.0.1"));
     } else {
       pg_options->devices.push_back(c10d::ProcessGroupGloo::createDefaultDevice());
     }
     pg_options->threads = 2;
     try {
-      d->group_->pg = c10::make_intrusive<c10d::ProcessGroupGloo>(
-          d->group_->store, options.rank, options.world_size, pg_options);
+      d->group_->pg = c10::make_intrusive<c10d::ProcessGroupGloo>(d->group_->store, options.rank,
+                                                                  options.world_size, pg_options);
     } catch (const std::exception& e) {
       throw DistributedError(who + ": the ranks met at " + where +
                              " but could not connect to each other (" + e.what() +
@@ -202,7 +198,8 @@ void Distributed::Collective(const char* what, F&& f) {
         " with the other ranks failed (" + e.what() +
         "). Another rank has most likely stopped (crashed, killed or ended by an error: see "
         "its output) or the network between them failed, or a rank waited longer than the "
-        "timeout of " + std::to_string(static_cast<int64_t>(options_.timeout_seconds)) + " s");
+        "timeout of " +
+        std::to_string(static_cast<int64_t>(options_.timeout_seconds)) + " s");
   }
   communication_seconds_ +=
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

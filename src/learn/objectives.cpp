@@ -18,17 +18,16 @@ SelfSupervisedLossConfig SelfLossConfigFor(const TrainConfig& config) {
   return c;
 }
 
-torch::Tensor SupervisedLoss(const MvsOutput& out, const TrainingExample& example,
-                             bool relative) {
+torch::Tensor SupervisedLoss(const MvsOutput& out, const TrainingExample& example, bool relative) {
   TORCH_CHECK(example.depth_gt.defined(), "SupervisedLoss: the example has no ground truth");
   torch::Tensor loss = SupervisedL1(out.depth, example.depth_gt, example.mask_gt, relative);
   if (out.refined()) {
     if (example.depth_gt_fine.defined()) {
-      loss = loss + SupervisedL1(out.depth_refined, example.depth_gt_fine, example.mask_gt_fine,
-                                 relative);
+      loss = loss +
+             SupervisedL1(out.depth_refined, example.depth_gt_fine, example.mask_gt_fine, relative);
     } else {
-      const torch::Tensor on_coarse = out.depth_refined.slice(1, 0, c10::nullopt, 2)
-                                          .slice(2, 0, c10::nullopt, 2);  // [B,h,w]
+      const torch::Tensor on_coarse =
+          out.depth_refined.slice(1, 0, c10::nullopt, 2).slice(2, 0, c10::nullopt, 2);  // [B,h,w]
       loss = loss + SupervisedL1(on_coarse, example.depth_gt, example.mask_gt, relative);
     }
   }
@@ -38,14 +37,16 @@ torch::Tensor SupervisedLoss(const MvsOutput& out, const TrainingExample& exampl
 torch::Tensor SupervisedObjective(AdaptiveMvsNetImpl& model, const TrainingExample& example,
                                   MvsOutput* output, bool relative) {
   if (!example.depth_gt.defined()) {
-    throw InputError(example.name, "supervised training needs ground-truth depth, and this "
-                                   "sample has none (use mode self, or data with depth)");
+    throw InputError(example.name,
+                     "supervised training needs ground-truth depth, and this "
+                     "sample has none (use mode self, or data with depth)");
   }
   MvsOutput out = model.forward(example.input);
   const torch::Tensor loss = SupervisedLoss(out, example, relative);
   if (!torch::isfinite(loss).item<bool>()) {
-    throw NonFiniteLossError(example.name + ": supervised loss is NaN or Inf (check the depth "
-                                            "range and ground truth, or lower the rate)");
+    throw NonFiniteLossError(example.name +
+                             ": supervised loss is NaN or Inf (check the depth "
+                             "range and ground truth, or lower the rate)");
   }
   if (output) *output = std::move(out);
   return loss;
@@ -73,8 +74,8 @@ void DepthErrorAccumulator::Add(const torch::Tensor& depth, const torch::Tensor&
                                 const torch::Tensor& mask) {
   const torch::Tensor d = depth.detach().to(torch::kCPU, torch::kDouble);
   const torch::Tensor g = depth_gt.detach().to(torch::kCPU, torch::kDouble);
-  torch::Tensor valid = mask.to(torch::kCPU).to(torch::kBool) & (g > 0) & torch::isfinite(g) &
-                        torch::isfinite(d);
+  torch::Tensor valid =
+      mask.to(torch::kCPU).to(torch::kBool) & (g > 0) & torch::isfinite(g) & torch::isfinite(d);
   const torch::Tensor dv = d.masked_select(valid), gv = g.masked_select(valid);
   const int64_t n = dv.numel();
   if (n == 0) return;
@@ -108,8 +109,7 @@ std::vector<double> DepthErrorAccumulator::Sums() const {
 void DepthErrorAccumulator::AddSums(const std::vector<double>& s) {
   if (s.size() != 5 + sum_within_.size()) {
     throw std::invalid_argument("DepthErrorAccumulator::AddSums: " + std::to_string(s.size()) +
-                                " sums for " + std::to_string(sum_within_.size()) +
-                                " thresholds");
+                                " sums for " + std::to_string(sum_within_.size()) + " thresholds");
   }
   count_ += static_cast<int64_t>(std::llround(s[0]));
   sum_abs_rel_ += s[1];

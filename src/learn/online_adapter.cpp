@@ -1,5 +1,4 @@
 #include "adaptive_mvs/learn/online_adapter.h"
-#include "adaptive_mvs/learn/worker_thread.h"
 
 #include <ATen/Parallel.h>
 #include <torch/nn/utils/clip_grad.h>
@@ -12,14 +11,14 @@
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/learn/objectives.h"
 #include "adaptive_mvs/learn/pose_refinement.h"
+#include "adaptive_mvs/learn/worker_thread.h"
 #include "adaptive_mvs/loss/self_supervised_loss.h"
 
 namespace adaptive_mvs {
 namespace {
 
 double NowSeconds() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch())
-      .count();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
 }  // namespace
@@ -50,8 +49,8 @@ void LoadWeights(const WeightSet& weights, AdaptiveMvsNetImpl& model) {
   }
 }
 
-OnlineAdapter::OnlineAdapter(Config config, AdaptiveMvsNetImpl& initial,
-                             const CheckpointInfo& info, const torch::Device& device)
+OnlineAdapter::OnlineAdapter(Config config, AdaptiveMvsNetImpl& initial, const CheckpointInfo& info,
+                             const torch::Device& device)
     : config_(std::move(config)), info_(info), device_(device), rng_(config_.seed) {
   config_.Validate();
   enabled_ = config_.enabled;
@@ -89,8 +88,8 @@ void OnlineAdapter::RestartCandidate() {
     optimizer_ = std::make_unique<torch::optim::Adam>(trained_params_,
                                                       torch::optim::AdamOptions(config_.lr));
   } else {
-    optimizer_ = std::make_unique<torch::optim::SGD>(trained_params_,
-                                                     torch::optim::SGDOptions(config_.lr));
+    optimizer_ =
+        std::make_unique<torch::optim::SGD>(trained_params_, torch::optim::SGDOptions(config_.lr));
   }
 }
 
@@ -144,8 +143,8 @@ void OnlineAdapter::WorkerLoop() {
   const std::string nice_error = NiceCallingThread(config_.nice);
   if (!nice_error.empty()) {
     std::lock_guard<std::mutex> lock(mutex_);
-    stats_.last_event = "adaptation_nice " + std::to_string(config_.nice) +
-                        " not applied (" + nice_error + "); the worker runs at normal priority";
+    stats_.last_event = "adaptation_nice " + std::to_string(config_.nice) + " not applied (" +
+                        nice_error + "); the worker runs at normal priority";
   }
   while (true) {
     {
@@ -207,7 +206,8 @@ void OnlineAdapter::Grant(int steps, bool block) {
 void OnlineAdapter::WaitIdle() {
   std::unique_lock<std::mutex> lock(mutex_);
   cv_.wait(lock, [&] {
-    return stop_ || !worker_.joinable() || !enabled_ || (!busy_ && (pending_ == 0 || replay_.empty()));
+    return stop_ || !worker_.joinable() || !enabled_ ||
+           (!busy_ && (pending_ == 0 || replay_.empty()));
   });
 }
 
@@ -623,9 +623,8 @@ void OnlineAdapter::SaveWeights(const std::string& path, const std::string& desc
   // an interrupted replay) never waits for an adaptation step in progress, which holds
   // model_mutex_ for seconds on a CPU.
   CheckpointInfo info = info_;
-  info.description = description.empty()
-                         ? "adapted online from: " + info_.description
-                         : description;
+  info.description =
+      description.empty() ? "adapted online from: " + info_.description : description;
   std::shared_ptr<const WeightSet> serving;
   {
     std::lock_guard<std::mutex> lock(mutex_);

@@ -13,11 +13,12 @@ torch::Tensor TwistExp(const torch::Tensor& xi) {
   const int64_t n = xi.size(0);
   const torch::Tensor w = xi.narrow(1, 0, 3), t = xi.narrow(1, 3, 3);
   const torch::Tensor zero = torch::zeros({n}, xi.options());
-  const torch::Tensor wx = torch::stack(
-      {zero, -w.select(1, 2), w.select(1, 1), w.select(1, 2), zero, -w.select(1, 0),
-       -w.select(1, 1), w.select(1, 0), zero},
-      1).view({n, 3, 3});
-  const torch::Tensor top = torch::cat({wx, t.unsqueeze(2)}, 2);           // [N,3,4]
+  const torch::Tensor wx =
+      torch::stack({zero, -w.select(1, 2), w.select(1, 1), w.select(1, 2), zero, -w.select(1, 0),
+                    -w.select(1, 1), w.select(1, 0), zero},
+                   1)
+          .view({n, 3, 3});
+  const torch::Tensor top = torch::cat({wx, t.unsqueeze(2)}, 2);  // [N,3,4]
   const torch::Tensor twist = torch::cat({top, torch::zeros({n, 1, 4}, xi.options())}, 1);
   return at::matrix_exp(twist);
 }
@@ -43,7 +44,8 @@ PoseRefinementResult RefineSourcePoses(const MvsInput& input, const torch::Tenso
   const torch::Tensor depth = depth_in.detach();
   const int64_t sources = input.images.size(1) - 1;
   PoseRefinementResult r;
-  torch::Tensor xi = torch::zeros({sources, 6}, input.T_world_cam.options()).set_requires_grad(true);
+  torch::Tensor xi =
+      torch::zeros({sources, 6}, input.T_world_cam.options()).set_requires_grad(true);
   torch::optim::Adam opt({xi}, torch::optim::AdamOptions(config.lr));
   const torch::Tensor T = input.T_world_cam.detach();
   auto with_poses = [&](const torch::Tensor& x) {

@@ -25,10 +25,14 @@ void Require(bool ok, const std::string& name, const std::string& what) {
 
 std::string TrainModeName(TrainMode mode) {
   switch (mode) {
-    case TrainMode::kSupervised: return "sup";
-    case TrainMode::kSelfSupervised: return "self";
-    case TrainMode::kMeta: return "meta";
-    case TrainMode::kFinetune: return "finetune";
+    case TrainMode::kSupervised:
+      return "sup";
+    case TrainMode::kSelfSupervised:
+      return "self";
+    case TrainMode::kMeta:
+      return "meta";
+    case TrainMode::kFinetune:
+      return "finetune";
   }
   return "?";
 }
@@ -55,9 +59,12 @@ DepthSampling TrainConfig::depth_sampling_enum() const {
 double TrainConfig::effective_lr() const {
   if (lr > 0) return lr;
   switch (mode) {
-    case TrainMode::kMeta: return 1e-4;
-    case TrainMode::kFinetune: return 1e-7;
-    default: return 1e-3;
+    case TrainMode::kMeta:
+      return 1e-4;
+    case TrainMode::kFinetune:
+      return 1e-7;
+    default:
+      return 1e-3;
   }
 }
 
@@ -84,7 +91,8 @@ void TrainConfig::Validate() const {
   Require(num_depths >= 8 && num_depths % 8 == 0 && num_depths <= 1024, "num_depths",
           "must be a multiple of 8 (the cost-regularisation U-Net halves D three times) up to "
           "1024 (about 5 MB of cost volume per plane at 320x256, several times that to train), "
-          "got " + std::to_string(num_depths));
+          "got " +
+              std::to_string(num_depths));
   depth_sampling_enum();
   Require(depth_min >= 0 && depth_max >= 0, "depth_min/depth_max", "must be >= 0");
   Require((depth_min == 0 && depth_max == 0) || (depth_min > 0 && depth_max > depth_min),
@@ -99,14 +107,16 @@ void TrainConfig::Validate() const {
   Require((width == 0) == (height == 0), "width/height", "give both or neither");
   Require(width % 32 == 0 && height % 32 == 0 && width >= 0 && height >= 0, "width/height",
           "must be multiples of 32 (the depth grid is 1/4 size and its sides must divide by 8), "
-          "got " + std::to_string(width) + "x" + std::to_string(height));
+          "got " +
+              std::to_string(width) + "x" + std::to_string(height));
   Require((crop_width == 0) == (crop_height == 0), "crop_width/crop_height",
           "give both or neither");
   Require(crop_width % 32 == 0 && crop_height % 32 == 0 && crop_width >= 0 && crop_height >= 0,
           "crop_width/crop_height", "must be multiples of 32");
-  Require(crop_width == 0 || width == 0 || (crop_width <= width && crop_height <= height),
-          "crop_width/crop_height", "must fit in width x height (" + std::to_string(width) + "x" +
-                                        std::to_string(height) + ")");
+  Require(
+      crop_width == 0 || width == 0 || (crop_width <= width && crop_height <= height),
+      "crop_width/crop_height",
+      "must fit in width x height (" + std::to_string(width) + "x" + std::to_string(height) + ")");
   Require(val_every >= 0 && checkpoint_every >= 0 && log_every >= 1, "val_every/...",
           "val_every and checkpoint_every must be >= 0, log_every >= 1");
   Require(dist_check_every >= 0, "dist_check_every", "must be >= 0 (0: only at checkpoints)");
@@ -128,10 +138,12 @@ const std::vector<TrainConfigField>& TrainConfigFields() {
     f.push_back(mode);
     f.push_back(Field("iterations", "optimiser steps (meta: meta-iterations)", &C::iterations));
     f.push_back(Field("batch_size", "samples per forward pass", &C::batch_size));
-    f.push_back(Field("accumulate", "forward passes whose gradients are summed per step",
-                      &C::accumulate));
-    f.push_back(Field("lr", "(outer) learning rate; 0 = mode default (sup/self 1e-3, meta 1e-4, "
-                            "finetune 1e-7)", &C::lr));
+    f.push_back(
+        Field("accumulate", "forward passes whose gradients are summed per step", &C::accumulate));
+    f.push_back(Field("lr",
+                      "(outer) learning rate; 0 = mode default (sup/self 1e-3, meta 1e-4, "
+                      "finetune 1e-7)",
+                      &C::lr));
     f.push_back(Field("optimizer", "adam | sgd", &C::optimizer));
     f.push_back(Field("weight_decay", "L2 weight decay", &C::weight_decay));
     f.push_back(Field("lr_schedule", "constant | step | cosine", &C::lr_schedule));
@@ -140,42 +152,56 @@ const std::vector<TrainConfigField>& TrainConfigFields() {
     f.push_back(Field("grad_clip", "max gradient norm (<= 0: off)", &C::grad_clip));
     f.push_back(Field("meta_k", "meta: inner SGD steps per task", &C::meta_k));
     f.push_back(Field("meta_alpha", "meta: inner learning rate alpha", &C::meta_alpha));
-    f.push_back(Field("meta_outer_every", "meta: every n-th reference of a scene is an outer "
-                                          "(validation) example", &C::meta_outer_every));
-    f.push_back(Field("meta_batch", "meta: tasks per meta-iteration and process (outer "
-                                    "gradients averaged)", &C::meta_batch));
+    f.push_back(Field("meta_outer_every",
+                      "meta: every n-th reference of a scene is an outer "
+                      "(validation) example",
+                      &C::meta_outer_every));
+    f.push_back(Field("meta_batch",
+                      "meta: tasks per meta-iteration and process (outer "
+                      "gradients averaged)",
+                      &C::meta_batch));
     f.push_back(Field("freeze_confidence", "keep tau (the confidence net) fixed (finetune: always)",
                       &C::freeze_confidence));
-    f.push_back(Field("freeze_bn", "BatchNorm uses and keeps its running statistics",
-                      &C::freeze_bn));
+    f.push_back(
+        Field("freeze_bn", "BatchNorm uses and keeps its running statistics", &C::freeze_bn));
     f.push_back(Field("use_confidence_mask", "weight L_self by C_tau (false: no mask)",
                       &C::use_confidence_mask));
     using L = SelfSupervisedLossConfig;
     f.push_back(MakeNestedConfigField("gamma_photo", "L_self: photometric L1 weight", &C::loss,
                                       &L::gamma_photo));
-    f.push_back(MakeNestedConfigField("gamma_ssim", "L_self: SSIM weight", &C::loss,
-                                      &L::gamma_ssim));
+    f.push_back(
+        MakeNestedConfigField("gamma_ssim", "L_self: SSIM weight", &C::loss, &L::gamma_ssim));
     f.push_back(MakeNestedConfigField("gamma_smooth", "L_self: smoothness weight", &C::loss,
                                       &L::gamma_smooth));
     f.push_back(MakeNestedConfigField("gamma_mask", "L_self: -log(C_tau) regulariser weight",
                                       &C::loss, &L::gamma_mask));
-    f.push_back(Field("sup_loss", "supervised loss: l1 (depth units) | relative_l1 "
-                                  "(|D - D_gt| / D_gt)", &C::sup_loss));
-    f.push_back(Field("refine", "half-resolution depth refinement (added to --init weights "
-                                "without one; kept in weights that have one)", &C::refine));
+    f.push_back(Field("sup_loss",
+                      "supervised loss: l1 (depth units) | relative_l1 "
+                      "(|D - D_gt| / D_gt)",
+                      &C::sup_loss));
+    f.push_back(Field("refine",
+                      "half-resolution depth refinement (added to --init weights "
+                      "without one; kept in weights that have one)",
+                      &C::refine));
     f.push_back(Field("num_sources", "source views per sample (N)", &C::num_sources));
     f.push_back(Field("num_depths", "depth hypotheses (D, multiple of 8)", &C::num_depths));
     f.push_back(Field("depth_sampling", "uniform_depth | inverse_depth", &C::depth_sampling));
     f.push_back(Field("depth_min", "fixed depth range start (0: the data's)", &C::depth_min));
     f.push_back(Field("depth_max", "fixed depth range end (0: the data's)", &C::depth_max));
-    f.push_back(Field("per_sample_range", "each sample's own range inside depth_min..depth_max "
-                                          "(recorded as the outer range)", &C::per_sample_range));
-    f.push_back(Field("range_jitter", "widen each end of a training sample's range by a random "
-                                      "factor in 1..this (1: off)", &C::range_jitter));
+    f.push_back(Field("per_sample_range",
+                      "each sample's own range inside depth_min..depth_max "
+                      "(recorded as the outer range)",
+                      &C::per_sample_range));
+    f.push_back(Field("range_jitter",
+                      "widen each end of a training sample's range by a random "
+                      "factor in 1..this (1: off)",
+                      &C::range_jitter));
     f.push_back(Field("width", "training image width (multiple of 32; 0: data's)", &C::width));
     f.push_back(Field("height", "training image height (multiple of 32; 0: data's)", &C::height));
-    f.push_back(Field("crop_width", "training examples: random crop width (multiple of 32; 0: "
-                                    "whole image)", &C::crop_width));
+    f.push_back(Field("crop_width",
+                      "training examples: random crop width (multiple of 32; 0: "
+                      "whole image)",
+                      &C::crop_width));
     f.push_back(Field("crop_height", "training examples: random crop height", &C::crop_height));
     f.push_back(Field("cache_samples", "keep prepared samples in memory", &C::cache_samples));
     f.push_back(Field("val_every", "steps between validations", &C::val_every));
@@ -184,8 +210,10 @@ const std::vector<TrainConfigField>& TrainConfigFields() {
                       &C::abs_thresholds));
     f.push_back(Field("checkpoint_every", "steps between checkpoints", &C::checkpoint_every));
     f.push_back(Field("log_every", "steps between log lines", &C::log_every));
-    f.push_back(Field("dist_check_every", "several processes: steps between weight-equality "
-                                          "checks (0: at checkpoints only)", &C::dist_check_every));
+    f.push_back(Field("dist_check_every",
+                      "several processes: steps between weight-equality "
+                      "checks (0: at checkpoints only)",
+                      &C::dist_check_every));
     f.push_back(Field("seed", "random seed (weights, sampling)", &C::seed));
     f.push_back(Field("threads", "intra-op threads (0: one per core)", &C::threads));
     f.push_back(Field("device", "cpu | cuda | cuda:N", &C::device));

@@ -76,10 +76,13 @@ void TrimLogAfter(const std::string& path, int64_t step) {
   }
   in.close();
   if (!changed) return;
-  WriteFileAtomically(path, [&](std::ostream& out) {
-    out << header << "\n";
-    for (const std::string& l : kept) out << l << "\n";
-  }, false);
+  WriteFileAtomically(
+      path,
+      [&](std::ostream& out) {
+        out << header << "\n";
+        for (const std::string& l : kept) out << l << "\n";
+      },
+      false);
 }
 
 std::string Num(double v) {
@@ -91,7 +94,9 @@ std::string Num(double v) {
 
 nlohmann::json ValidationJson(const ValidationResult& v) {
   nlohmann::json j;
-  auto put = [&](const char* k, double x) { j[k] = std::isfinite(x) ? nlohmann::json(x) : nullptr; };
+  auto put = [&](const char* k, double x) {
+    j[k] = std::isfinite(x) ? nlohmann::json(x) : nullptr;
+  };
   j["step"] = v.step;
   j["samples"] = v.samples;
   put("sup", v.sup);
@@ -214,8 +219,8 @@ Trainer::Trainer(const TrainConfig& config, AdaptiveMvsNet model, TrainingData* 
         if (light != std::string::npos) reference.resize(light);
         const size_t number =
             reference_number.emplace(reference, reference_number.size()).first->second;
-        const bool is_outer = number % config_.meta_outer_every ==
-                              static_cast<size_t>(config_.meta_outer_every - 1);
+        const bool is_outer =
+            number % config_.meta_outer_every == static_cast<size_t>(config_.meta_outer_every - 1);
         (is_outer ? outer : inner).push_back(index);
       }
       if (!inner.empty() && !outer.empty()) tasks_.emplace_back(inner, outer);
@@ -591,8 +596,8 @@ ValidationResult Trainer::Validate() {
     std::vector<double> sums = acc.Sums();
     const std::vector<double> coarse_sums = coarse.Sums();
     sums.insert(sums.end(), coarse_sums.begin(), coarse_sums.end());
-    sums.insert(sums.end(), {sup, static_cast<double>(sup_count), self,
-                             static_cast<double>(self_count)});
+    sums.insert(sums.end(),
+                {sup, static_cast<double>(sup_count), self, static_cast<double>(self_count)});
     sums = dist_->AllReduceSum(sums);
     acc = DepthErrorAccumulator(config_.abs_thresholds);
     coarse = DepthErrorAccumulator();
@@ -661,12 +666,12 @@ void Trainer::CheckInSync() {
     const double hi = extremes[i], lo = -extremes[sums.size() + i];
     const bool finite = std::isfinite(hi) && std::isfinite(lo);
     if (!finite || hi - lo > 1e-6 * std::max({1.0, std::abs(hi), std::abs(lo)})) {
-      throw DistributedError(
-          "rank " + std::to_string(rank_) + " of " + std::to_string(world_) +
-          ": the processes' weights differ after step " + std::to_string(step_) + " (" +
-          names[i / 2] + ": " + (i % 2 ? "sum of squares" : "sum") + " from " + Num(lo) +
-          " to " + Num(hi) + " across them). Every process must run the same amvs, config and "
-          "data; restart all of them from the last checkpoint with --resume");
+      throw DistributedError("rank " + std::to_string(rank_) + " of " + std::to_string(world_) +
+                             ": the processes' weights differ after step " + std::to_string(step_) +
+                             " (" + names[i / 2] + ": " + (i % 2 ? "sum of squares" : "sum") +
+                             " from " + Num(lo) + " to " + Num(hi) +
+                             " across them). Every process must run the same amvs, config and "
+                             "data; restart all of them from the last checkpoint with --resume");
     }
   }
   // Equal within the tolerance: rank 0's bits for all, so that rounding cannot accumulate.
@@ -715,8 +720,9 @@ void Trainer::SaveState() {
 void Trainer::Resume() {
   const std::string path = (fs::path(out_dir_) / "train_state.pt").string();
   if (!fs::exists(path)) {
-    throw InputError(path, "no training state to resume from (a run writes it at every "
-                           "checkpoint and on Ctrl-C); start without --resume");
+    throw InputError(path,
+                     "no training state to resume from (a run writes it at every "
+                     "checkpoint and on Ctrl-C); start without --resume");
   }
   torch::serialize::InputArchive archive, weights, optimizer;
   try {
@@ -782,11 +788,11 @@ void Trainer::AppendTrainLog(const StepStats& s) const {
   const bool has_self = s.self.total.defined();
   f << step_ << "," << Num(s.loss) << "," << Num(s.sup) << ","
     << (has_self ? Num(s.self.total.item<double>()) : "") << ","
-    << (has_self ? Num(s.self.photometric) : "") << "," << (has_self ? Num(s.self.ssim) : "")
-    << "," << (has_self ? Num(s.self.smoothness) : "") << ","
-    << (has_self ? Num(s.self.mask) : "") << "," << (has_self ? Num(s.self.mean_confidence) : "")
-    << "," << (has_self ? Num(s.self.valid_fraction) : "") << "," << Num(s.grad_norm) << ","
-    << Num(s.lr) << "," << Num(s.seconds) << "," << (s.skipped ? 1 : 0);
+    << (has_self ? Num(s.self.photometric) : "") << "," << (has_self ? Num(s.self.ssim) : "") << ","
+    << (has_self ? Num(s.self.smoothness) : "") << "," << (has_self ? Num(s.self.mask) : "") << ","
+    << (has_self ? Num(s.self.mean_confidence) : "") << ","
+    << (has_self ? Num(s.self.valid_fraction) : "") << "," << Num(s.grad_norm) << "," << Num(s.lr)
+    << "," << Num(s.seconds) << "," << (s.skipped ? 1 : 0);
   if (log_comm_column_) f << "," << Num(s.comm_seconds);
   f << "\n";
 }
@@ -829,34 +835,35 @@ void Trainer::WriteSummary(const ValidationResult& first, const ValidationResult
 
 ValidationResult Trainer::Run(const std::atomic<bool>* stop) {
   if (is_root()) {
-    WriteFileAtomically((fs::path(out_dir_) / "config.yaml").string(), [&](std::ostream& o) {
-      o << "# amvs train: effective configuration (load it with --config)\n"
-        << TrainConfigToYaml(config_);
-    }, false);
+    WriteFileAtomically((fs::path(out_dir_) / "config.yaml").string(),
+                        [&](std::ostream& o) {
+                          o << "# amvs train: effective configuration (load it with --config)\n"
+                            << TrainConfigToYaml(config_);
+                        },
+                        false);
   }
   if (dist_) {
     // Every process must run the same step on the same data: compare what they start from.
-    const std::vector<double> mine = {static_cast<double>(step_),
-                                      static_cast<double>(train_->size()),
-                                      static_cast<double>(val_ ? val_->size() : 0),
-                                      static_cast<double>(tasks_.size()),
-                                      static_cast<double>(config_.seed)};
+    const std::vector<double> mine = {
+        static_cast<double>(step_), static_cast<double>(train_->size()),
+        static_cast<double>(val_ ? val_->size() : 0), static_cast<double>(tasks_.size()),
+        static_cast<double>(config_.seed)};
     std::vector<double> both = mine;
     for (double v : mine) both.push_back(-v);
     const std::vector<double> extremes = dist_->AllReduceMax(both);
-    const char* what[] = {"resumed at different steps (each reads train_state.pt from its --out: "
-                          "it must be the same folder, shared)",
-                          "see different training data (every process needs the same --train)",
-                          "see different validation data (every process needs the same --val)",
-                          "see different meta-learning tasks (every process needs the same "
-                          "--train)",
-                          "have different seeds (every process needs the same --seed)"};
+    const char* what[] = {
+        "resumed at different steps (each reads train_state.pt from its --out: "
+        "it must be the same folder, shared)",
+        "see different training data (every process needs the same --train)",
+        "see different validation data (every process needs the same --val)",
+        "see different meta-learning tasks (every process needs the same "
+        "--train)",
+        "have different seeds (every process needs the same --seed)"};
     for (size_t i = 0; i < mine.size(); ++i) {
       if (extremes[i] != -extremes[mine.size() + i]) {
-        throw DistributedError("rank " + std::to_string(rank_) + " of " +
-                               std::to_string(world_) + ": the processes " + what[i] +
-                               " (" + Num(-extremes[mine.size() + i]) + " to " +
-                               Num(extremes[i]) + ")");
+        throw DistributedError("rank " + std::to_string(rank_) + " of " + std::to_string(world_) +
+                               ": the processes " + what[i] + " (" +
+                               Num(-extremes[mine.size() + i]) + " to " + Num(extremes[i]) + ")");
       }
     }
     BroadcastFromRoot();
@@ -939,8 +946,8 @@ ValidationResult Trainer::Run(const std::atomic<bool>* stop) {
       const double per_step = step_seconds / std::max<int64_t>(1, timed_steps);
       std::ostringstream line;
       line << std::setprecision(4) << tag << step_ << "/" << config_.iterations << " ("
-           << std::fixed << std::setprecision(1) << 100.0 * step_ / config_.iterations
-           << "%) " << std::defaultfloat << std::setprecision(4) << "loss " << s.loss;
+           << std::fixed << std::setprecision(1) << 100.0 * step_ / config_.iterations << "%) "
+           << std::defaultfloat << std::setprecision(4) << "loss " << s.loss;
       if (std::isfinite(s.sup)) line << " sup " << s.sup;
       if (s.self.total.defined()) {
         line << " self " << s.self.total.item<double>() << " conf " << s.self.mean_confidence;
@@ -966,7 +973,8 @@ ValidationResult Trainer::Run(const std::atomic<bool>* stop) {
               << "/train_state.pt (continue with --resume)\n";
   } else {
     std::cerr << tag << "done: " << (step_ - start_step) << " steps in " << Duration(seconds)
-              << "; weights in " << out_dir_ << "/model_last.pt" << (std::isfinite(best_abs_rel_) ? " (best: model_best.pt)" : "") << "\n";
+              << "; weights in " << out_dir_ << "/model_last.pt"
+              << (std::isfinite(best_abs_rel_) ? " (best: model_best.pt)" : "") << "\n";
   }
   return last;
 }

@@ -50,8 +50,8 @@ void WidenDepthRange(TrainingExample* example, double near_factor, double far_fa
 void CropExample(TrainingExample* example, int x, int y, int width, int height) {
   MvsInput& in = example->input;
   const int64_t H = in.images.size(3), W = in.images.size(4);
-  if (x < 0 || y < 0 || x % 8 || y % 8 || width <= 0 || height <= 0 || width % 8 ||
-      height % 8 || x + width > W || y + height > H) {
+  if (x < 0 || y < 0 || x % 8 || y % 8 || width <= 0 || height <= 0 || width % 8 || height % 8 ||
+      x + width > W || y + height > H) {
     throw std::invalid_argument("CropExample: window " + std::to_string(width) + "x" +
                                 std::to_string(height) + " at " + std::to_string(x) + "," +
                                 std::to_string(y) + " does not fit " + std::to_string(W) + "x" +

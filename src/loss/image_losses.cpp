@@ -46,8 +46,8 @@ at::Tensor EdgeAwareSmoothness(const at::Tensor& depth_in, const at::Tensor& ima
   return (d_dx * at::exp(-i_dx)).mean() + (d_dy * at::exp(-i_dy)).mean();
 }
 
-at::Tensor SupervisedL1(const at::Tensor& depth, const at::Tensor& depth_gt,
-                        const at::Tensor& mask, bool relative) {
+at::Tensor SupervisedL1(const at::Tensor& depth, const at::Tensor& depth_gt, const at::Tensor& mask,
+                        bool relative) {
   TORCH_CHECK(depth.sizes() == depth_gt.sizes() && depth.sizes() == mask.sizes(),
               "depth, ground truth and mask must have the same size, got ", depth.sizes(), ", ",
               depth_gt.sizes(), ", ", mask.sizes());

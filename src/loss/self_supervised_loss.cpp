@@ -14,8 +14,9 @@ namespace {
 
 void CheckFinite(const at::Tensor& t, const std::string& what) {
   if (!at::isfinite(t).all().item<bool>()) {
-    throw NonFiniteLossError(what + " contains NaN or Inf: the step is skipped (check the "
-                                    "input images, poses and depth range, or lower the rate)");
+    throw NonFiniteLossError(what +
+                             " contains NaN or Inf: the step is skipped (check the "
+                             "input images, poses and depth range, or lower the rate)");
   }
 }
 
@@ -24,7 +25,8 @@ void CheckFinite(const at::Tensor& t, const std::string& what) {
 std::string LossTerms::ToString() const {
   std::ostringstream s;
   s << "L_self " << (total.defined() ? total.item<double>() : 0.0) << " (photo " << photometric
-    << ", ssim " << ssim << ", smooth " << smoothness << ", mask " << mask << ", valid " << valid_fraction << ")";
+    << ", ssim " << ssim << ", smooth " << smoothness << ", mask " << mask << ", valid "
+    << valid_fraction << ")";
   return s.str();
 }
 
@@ -104,8 +106,8 @@ LossTerms SelfSupervisedLoss(const MvsOutput& out, const SelfSupervisedLossConfi
   if (!out.views_refined.empty()) {
     TORCH_CHECK(out.reference_half.defined() && out.depth_refined.defined(),
                 "refined views without the refined depth and reference");
-    const ScaleTerms f = TermsAt(out.depth_refined, out.reference_half, out.views_refined,
-                                 config, "refined depth");
+    const ScaleTerms f =
+        TermsAt(out.depth_refined, out.reference_half, out.views_refined, config, "refined depth");
     t.photo = t.photo + f.photo;
     t.ssim = t.ssim + f.ssim;
     t.mask = t.mask + f.mask;

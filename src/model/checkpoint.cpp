@@ -59,9 +59,10 @@ void OpenArchive(const std::string& path, torch::serialize::InputArchive& archiv
   try {
     archive.load_from(path);
   } catch (const c10::Error& e) {
-    throw InputError(path, "not a readable adaptive_mvs checkpoint (corrupt, truncated or of "
-                           "another format; convert MVSNet_pytorch .ckpt files with "
-                           "scripts/import_mvsnet_pytorch.py)");
+    throw InputError(path,
+                     "not a readable adaptive_mvs checkpoint (corrupt, truncated or of "
+                     "another format; convert MVSNet_pytorch .ckpt files with "
+                     "scripts/import_mvsnet_pytorch.py)");
   }
 }
 
@@ -129,12 +130,12 @@ CheckpointInfo ReadInfo(torch::serialize::InputArchive& a, const std::string& pa
         " is not in 1..1024");
   }
   c10::IValue refine;  // absent in checkpoints written before the refinement existed
-  info.config.refine = a.try_read(std::string(kMetaPrefix) + "refine", refine) &&
-                       refine.isInt() && refine.toInt() != 0;
+  info.config.refine = a.try_read(std::string(kMetaPrefix) + "refine", refine) && refine.isInt() &&
+                       refine.toInt() != 0;
   c10::IValue per_sample;  // absent in checkpoints trained at one fixed range
-  info.config.per_sample_range = a.try_read(std::string(kMetaPrefix) + "per_sample_range",
-                                            per_sample) &&
-                                 per_sample.isInt() && per_sample.toInt() != 0;
+  info.config.per_sample_range =
+      a.try_read(std::string(kMetaPrefix) + "per_sample_range", per_sample) && per_sample.isInt() &&
+      per_sample.toInt() != 0;
   c10::IValue d;
   if (a.try_read(std::string(kMetaPrefix) + "description", d) && d.isString()) {
     info.description = d.toStringRef();
@@ -209,9 +210,10 @@ void LoadNamedTensors(const std::map<std::string, torch::Tensor>& tensors,
       s << name << " (file " << it->second.sizes() << ", model " << t.sizes() << ")";
       misshaped.push_back(s.str());
     } else if (it->second.is_floating_point() && !at::isfinite(it->second).all().item<bool>()) {
-      throw InputError(source, "tensor '" + name + "' holds NaN or Inf values (weights that "
-                               "diverged, or a corrupt file): the network would give NaN "
-                               "depth; use other weights");
+      throw InputError(source, "tensor '" + name +
+                                   "' holds NaN or Inf values (weights that "
+                                   "diverged, or a corrupt file): the network would give NaN "
+                                   "depth; use other weights");
     }
   }
   for (const auto& [name, t] : tensors) {
@@ -266,16 +268,18 @@ std::map<std::string, torch::Tensor> ReadPythonStateDict(const std::string& path
   try {
     value = torch::pickle_load(bytes);
   } catch (const c10::Error& e) {
-    const bool zip = bytes.size() >= 4 && bytes[0] == 'P' && bytes[1] == 'K' && bytes[2] == 3 &&
-                     bytes[3] == 4;
+    const bool zip =
+        bytes.size() >= 4 && bytes[0] == 'P' && bytes[1] == 'K' && bytes[2] == 3 && bytes[3] == 4;
     if (zip) {  // torch.save's zip format, holding something LibTorch cannot unpickle
-      throw InputError(path, "a zip-format torch.save file, but its content cannot be read as a "
-                             "state dict (a saved model object or custom classes?): save "
-                             "torch.save(model.state_dict(), path) and import that (" +
-                                 std::string(e.what_without_backtrace()).substr(0, 200) + ")");
+      throw InputError(path,
+                       "a zip-format torch.save file, but its content cannot be read as a "
+                       "state dict (a saved model object or custom classes?): save "
+                       "torch.save(model.state_dict(), path) and import that (" +
+                           std::string(e.what_without_backtrace()).substr(0, 200) + ")");
     }
-    throw InputError(path, "not a state dict saved by torch.save in zip format (old-format "
-                           "files: run scripts/import_mvsnet_pytorch.py, which converts them)");
+    throw InputError(path,
+                     "not a state dict saved by torch.save in zip format (old-format "
+                     "files: run scripts/import_mvsnet_pytorch.py, which converts them)");
   }
   if (!value.isGenericDict()) throw InputError(path, "file does not hold a dict of tensors");
   std::map<std::string, torch::Tensor> tensors;

@@ -23,11 +23,11 @@ at::Tensor OneDnnForward(const at::Tensor& x, const at::Tensor& weight, const at
                          int64_t stride, int64_t padding) {
   // oneDNN wants input and weight in the same layout.
   const at::MemoryFormat format = x.suggest_memory_format();
-  const at::Tensor w = weight.suggest_memory_format() == format ? weight : weight.contiguous(format);
-  return at::mkldnn_convolution(x.contiguous(format), w,
-                                bias.defined() ? c10::optional<at::Tensor>(bias) : c10::nullopt,
-                                {padding, padding, padding}, {stride, stride, stride}, {1, 1, 1},
-                                1);
+  const at::Tensor w =
+      weight.suggest_memory_format() == format ? weight : weight.contiguous(format);
+  return at::mkldnn_convolution(
+      x.contiguous(format), w, bias.defined() ? c10::optional<at::Tensor>(bias) : c10::nullopt,
+      {padding, padding, padding}, {stride, stride, stride}, {1, 1, 1}, 1);
 }
 
 // Volumes of at most this many voxels get their weight gradient from 27 matrix products (one
@@ -51,8 +51,10 @@ at::Tensor WeightGradient(const at::Tensor& x, const at::Tensor& grad_y, const a
   for (int64_t a = 0; a < 3; ++a) {
     for (int64_t b = 0; b < 3; ++b) {
       for (int64_t c = 0; c < 3; ++c) {
-        const at::Tensor shifted =
-            padded.slice(2, a, a + D).slice(3, b, b + H).slice(4, c, c + W).reshape({B, in, voxels});
+        const at::Tensor shifted = padded.slice(2, a, a + D)
+                                       .slice(3, b, b + H)
+                                       .slice(4, c, c + W)
+                                       .reshape({B, in, voxels});
         grad_w.select(4, c).select(3, b).select(2, a).copy_(
             at::matmul(dy, shifted.transpose(1, 2)).sum(0));
       }
@@ -102,8 +104,8 @@ at::Tensor OneDnnConv3d(const at::Tensor& x, const at::Tensor& weight, const at:
       weight.size(3) == 3 && weight.size(4) == 3 &&
       (x.requires_grad() || weight.requires_grad() || (bias.defined() && bias.requires_grad()))) {
     // An absent bias as nullopt: autograd cannot record an undefined tensor as an input.
-    return StrideOneConv3d::apply(
-        x, weight, bias.defined() ? c10::optional<at::Tensor>(bias) : c10::nullopt);
+    return StrideOneConv3d::apply(x, weight,
+                                  bias.defined() ? c10::optional<at::Tensor>(bias) : c10::nullopt);
   }
   return OneDnnForward(x, weight, bias, stride, padding);
 }
@@ -128,7 +130,8 @@ std::vector<at::Tensor> ParityWeights(const at::Tensor& transposed_weight) {
   return parts;
 }
 
-at::Tensor ParityTransposedConv3d(const at::Tensor& x, const std::vector<at::Tensor>& parity_weights,
+at::Tensor ParityTransposedConv3d(const at::Tensor& x,
+                                  const std::vector<at::Tensor>& parity_weights,
                                   const at::Tensor& bias, bool use_onednn) {
   TORCH_CHECK(x.dim() == 5 && parity_weights.size() == 8,
               "ParityTransposedConv3d expects [B,C,D,H,W] and 8 parity weights");
@@ -137,8 +140,8 @@ at::Tensor ParityTransposedConv3d(const at::Tensor& x, const std::vector<at::Ten
   // An odd output's second tap reads input m + 1: pad one zero at the end of each axis.
   const at::Tensor padded = at::constant_pad_nd(x, {0, 1, 0, 1, 0, 1});
   // Each parity is written into its interleaved positions (differentiable: copy into views).
-  at::Tensor y = at::empty({x.size(0), parity_weights[0].size(0), 2 * D, 2 * H, 2 * W},
-                           x.options(), x.suggest_memory_format());
+  at::Tensor y = at::empty({x.size(0), parity_weights[0].size(0), 2 * D, 2 * H, 2 * W}, x.options(),
+                           x.suggest_memory_format());
   int index = 0;
   for (int64_t pd = 0; pd < 2; ++pd) {
     for (int64_t ph = 0; ph < 2; ++ph) {

@@ -44,8 +44,7 @@ CostRegNetImpl::CostRegNetImpl() {
   conv7 = register_module("conv7", UpBlock(64, 32));
   conv9 = register_module("conv9", UpBlock(32, 16));
   conv11 = register_module("conv11", UpBlock(16, 8));
-  prob = register_module("prob",
-                         torch::nn::Conv3d(torch::nn::Conv3dOptions(8, 1, 3).padding(1)));
+  prob = register_module("prob", torch::nn::Conv3d(torch::nn::Conv3dOptions(8, 1, 3).padding(1)));
 }
 
 torch::Tensor CostRegNetImpl::forward(const torch::Tensor& cost, bool onednn) {

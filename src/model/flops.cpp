@@ -24,12 +24,11 @@ MvsNetFlops CountMvsNetFlops(int64_t width, int64_t height, int64_t num_depths,
   // then mean, square and subtraction per channel once (4).
   f.cost_volume = 32 * n0 * (num_sources * 11.0 + 4.0);
   const double n1 = n0 / 8, n2 = n0 / 64, n3 = n0 / 512;
-  f.regularization = Conv(32, 8, 27, n0) + Conv(8, 16, 27, n1) + Conv(16, 16, 27, n1) +
-                     Conv(16, 32, 27, n2) + Conv(32, 32, 27, n2) + Conv(32, 64, 27, n3) +
-                     Conv(64, 64, 27, n3) +
-                     // transposed convolutions: every input element scatters Cout x 27 products
-                     Conv(64, 32, 27, n3) + Conv(32, 16, 27, n2) + Conv(16, 8, 27, n1) +
-                     Conv(8, 1, 27, n0);
+  f.regularization =
+      Conv(32, 8, 27, n0) + Conv(8, 16, 27, n1) + Conv(16, 16, 27, n1) + Conv(16, 32, 27, n2) +
+      Conv(32, 32, 27, n2) + Conv(32, 64, 27, n3) + Conv(64, 64, 27, n3) +
+      // transposed convolutions: every input element scatters Cout x 27 products
+      Conv(64, 32, 27, n3) + Conv(32, 16, 27, n2) + Conv(16, 8, 27, n1) + Conv(8, 1, 27, n0);
   return f;
 }
 

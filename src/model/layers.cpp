@@ -24,9 +24,9 @@ torch::Tensor ConvBnRelu2dImpl::forward(const torch::Tensor& x) {
 ConvBnRelu3dImpl::ConvBnRelu3dImpl(int64_t in, int64_t out, int64_t kernel, int64_t stride,
                                    int64_t padding) {
   conv = register_module(
-      "conv", torch::nn::Conv3d(
-                  torch::nn::Conv3dOptions(in, out, kernel).stride(stride).padding(padding).bias(
-                      false)));
+      "conv",
+      torch::nn::Conv3d(
+          torch::nn::Conv3dOptions(in, out, kernel).stride(stride).padding(padding).bias(false)));
   bn = register_module("bn", torch::nn::BatchNorm3d(out));
 }
 

@@ -36,9 +36,9 @@ void CheckMvsInput(const MvsInput& in) {
               "intrinsics must be [B,V,3,3] = [", B, ",", V, ",3,3]");
   TORCH_CHECK(in.T_world_cam.defined() && in.T_world_cam.sizes() == at::IntArrayRef({B, V, 4, 4}),
               "T_world_cam must be [B,V,4,4] = [", B, ",", V, ",4,4]");
-  TORCH_CHECK(in.depth_values.defined() && in.depth_values.dim() == 2 &&
-                  in.depth_values.size(0) == B,
-              "depth_values must be [B,D]");
+  TORCH_CHECK(
+      in.depth_values.defined() && in.depth_values.dim() == 2 && in.depth_values.size(0) == B,
+      "depth_values must be [B,D]");
   TORCH_CHECK(in.depth_values.size(1) % 8 == 0 && in.depth_values.size(1) >= 8,
               "the number of depth hypotheses D=", in.depth_values.size(1),
               " must be a positive multiple of 8 (the 3D U-Net halves D three times)");
@@ -85,9 +85,10 @@ void RegressDepth(const torch::Tensor& cost, const torch::Tensor& depth_values_b
 MvsOutput MvsNetImpl::forward(const MvsInput& all_views, const ForwardOptions& options) {
   const MvsInput in = CostVolumeInput(all_views);  // the loss views only go to SynthesizeViews
   CheckMvsInput(in);
-  TORCH_CHECK(in.images.scalar_type() == feature->feature->weight.scalar_type(),
-              "images are ", in.images.scalar_type(), " but the network weights are ",
-              feature->feature->weight.scalar_type(), ": convert both (half precision: "
+  TORCH_CHECK(in.images.scalar_type() == feature->feature->weight.scalar_type(), "images are ",
+              in.images.scalar_type(), " but the network weights are ",
+              feature->feature->weight.scalar_type(),
+              ": convert both (half precision: "
               "model->to(torch::kHalf) and images.to(torch::kHalf), on CUDA)");
   // Training on CPU: the fused volume with its own backward (model/cost_volume.h).
   const bool fused = c10::GradMode::is_enabled() && options.training_kernels.fused_cost_volume &&
@@ -111,8 +112,7 @@ MvsOutput MvsNetImpl::forward(const MvsInput& all_views, const ForwardOptions& o
     TORCH_CHECK(guide.defined(), "the refinement's guide features were not computed");
     out.depth_refined = refine->forward(out.depth, out.photometric_confidence, in.depth_values,
                                         DownsampleToGrid(reference, 2), guide);  // [B,2h,2w]
-    out.confidence_refined = RefinedConfidence(out.prob_volume, in.depth_values,
-                                               out.depth_refined);
+    out.confidence_refined = RefinedConfidence(out.prob_volume, in.depth_values, out.depth_refined);
     if (!options.return_prob_volume) out.prob_volume = torch::Tensor();
   }
   if (options.synthesize_views) {
@@ -128,8 +128,8 @@ std::vector<ViewSynthesis> SynthesizeViews(const MvsInput& in, const torch::Tens
                                            torch::Tensor* reference_small, int64_t stride) {
   const int64_t V = in.images.size(1);
   // With loss views only they are warped: the cost volume's sources are fitted by the depth.
-  const int64_t first = in.cost_volume_views > 0 && in.cost_volume_views < V
-                            ? in.cost_volume_views : 1;
+  const int64_t first =
+      in.cost_volume_views > 0 && in.cost_volume_views < V ? in.cost_volume_views : 1;
   const torch::Tensor K_small = ScaledIntrinsics(in.intrinsics, 1.0 / static_cast<double>(stride));
   *reference_small = DownsampleToGrid(in.images.select(1, 0), stride);
   std::vector<ViewSynthesis> views;

@@ -39,8 +39,9 @@ MvsInput SampleToInput(const MultiViewSample& sample, int num_sources,
   for (int v = 0; v <= n; ++v) {
     const ViewData& view = sample.views[v];
     if (view.image.size() != size) {
-      throw InputError(view.image_path, "view size differs from the reference's; resize the "
-                                        "sample (sample_transforms.h) first");
+      throw InputError(view.image_path,
+                       "view size differs from the reference's; resize the "
+                       "sample (sample_transforms.h) first");
     }
     images.push_back(ImageToTensor(view.image));
     Ks.push_back(IntrinsicsTensor(view.camera, torch::kFloat).squeeze(0));

@@ -26,7 +26,8 @@ HealthEntry Input(const HealthInputs& in) {
                            last.frames_out_of_order + s.frames_rejected -
                            in.last_stats.frames_rejected;
   std::vector<std::string> problems;
-  if (unsupported > 0) problems.push_back("unsupported encoding (" + in.unsupported_encodings + ")");
+  if (unsupported > 0)
+    problems.push_back("unsupported encoding (" + in.unsupported_encodings + ")");
   if (no_pose > 0) problems.push_back(std::to_string(no_pose) + " frame(s) without pose");
   if (rejected > 0) problems.push_back(std::to_string(rejected) + " frame(s) refused");
   e.message = "receiving images";
@@ -72,24 +73,24 @@ HealthEntry Inference(const HealthInputs& in) {
                 " keyframe(s) dropped: inference is slower than the keyframe rate (lower "
                 "max_input_width/height or num_depths, or raise keyframe_min_translation)";
   }
-  e.values = {Kv("device", in.device),
-              Kv("input_size", in.input_size),
-              Kv("keyframes", s.keyframes),
-              Kv("keyframes_dropped", s.keyframes_dropped),
-              Kv("keyframes_without_neighbours", s.keyframes_without_neighbours),
-              Kv("keyframes_withheld", s.keyframes_withheld),
-              Kv("last_withheld", s.last_withheld),
-              Kv("depth_range", std::to_string(s.last_depth_min) + ".." +
-                                    std::to_string(s.last_depth_max) + " m (" +
-                                    s.last_depth_range_source + ")"),
-              Kv("depth_ranges_fitted", s.ranges_fitted),
-              Kv("depth_ranges_wide", s.ranges_wide),
-              Kv("inferences", s.inferences),
-              Kv("queued", s.queued),
-              Kv("last_inference_ms", s.last_inference_ms),
-              Kv("mean_inference_ms", s.mean_inference_ms),
-              Kv("weights_version", s.weights_version),
-              Kv("last_error", s.last_error)};
+  e.values = {
+      Kv("device", in.device),
+      Kv("input_size", in.input_size),
+      Kv("keyframes", s.keyframes),
+      Kv("keyframes_dropped", s.keyframes_dropped),
+      Kv("keyframes_without_neighbours", s.keyframes_without_neighbours),
+      Kv("keyframes_withheld", s.keyframes_withheld),
+      Kv("last_withheld", s.last_withheld),
+      Kv("depth_range", std::to_string(s.last_depth_min) + ".." + std::to_string(s.last_depth_max) +
+                            " m (" + s.last_depth_range_source + ")"),
+      Kv("depth_ranges_fitted", s.ranges_fitted),
+      Kv("depth_ranges_wide", s.ranges_wide),
+      Kv("inferences", s.inferences),
+      Kv("queued", s.queued),
+      Kv("last_inference_ms", s.last_inference_ms),
+      Kv("mean_inference_ms", s.mean_inference_ms),
+      Kv("weights_version", s.weights_version),
+      Kv("last_error", s.last_error)};
   return e;
 }
 
@@ -123,8 +124,7 @@ HealthEntry Map(const HealthInputs& in) {
   e.part = "map";
   e.hardware_id = in.world_frame;
   e.message = std::to_string(m.voxels) + " voxels";
-  e.values = {Kv("voxels", m.voxels),
-              Kv("keyframes", m.keyframes),
+  e.values = {Kv("voxels", m.voxels), Kv("keyframes", m.keyframes),
               Kv("points_integrated", m.points_integrated),
               Kv("evicted_by_count", m.evicted_by_count),
               Kv("evicted_by_radius", m.evicted_by_radius)};
@@ -148,8 +148,7 @@ HealthEntry Storage(const HealthInputs& in) {
     e.message = in.counters.saves_failed > 0 ? "saving works again" : "no failed save";
   }
   e.values = {Kv("saves_failed", in.counters.saves_failed),
-              Kv("last_save_error", in.last_save_error),
-              Kv("map_path", in.map_path),
+              Kv("last_save_error", in.last_save_error), Kv("map_path", in.map_path),
               Kv("weights_path", in.weights_path)};
   return e;
 }

@@ -35,7 +35,6 @@ void Frame::Check(const std::string& source) const {
   }
 }
 
-
 KeyframeSelector::KeyframeSelector(Config config) : config_(config) { config_.Validate(); }
 
 bool KeyframeSelector::Accept(const Frame& frame) {

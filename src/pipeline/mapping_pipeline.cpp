@@ -39,17 +39,19 @@ torch::Device ResolveDevice(const std::string& name) {
     throw InputError("device", "unknown device '" + name + "' (use auto, cpu, cuda or cuda:N)");
   }
   if (device.is_cuda() && !torch::cuda::is_available()) {
-    throw InputError("device", "'" + name + "' asked for, but this LibTorch build or machine has "
-                               "no CUDA device; use device: cpu or auto");
+    throw InputError("device", "'" + name +
+                                   "' asked for, but this LibTorch build or machine has "
+                                   "no CUDA device; use device: cpu or auto");
   }
   return device;
 }
 
 cv::Mat TensorToRgb8(const torch::Tensor& chw) {  // [3,h,w] in [0,1] -> CV_8UC3 RGB
-  const torch::Tensor c =
-      (chw.to(torch::kCPU, torch::kFloat).clamp(0, 1) * 255.0).round().to(torch::kUInt8)
-          .permute({1, 2, 0})
-          .contiguous();
+  const torch::Tensor c = (chw.to(torch::kCPU, torch::kFloat).clamp(0, 1) * 255.0)
+                              .round()
+                              .to(torch::kUInt8)
+                              .permute({1, 2, 0})
+                              .contiguous();
   return cv::Mat(static_cast<int>(c.size(0)), static_cast<int>(c.size(1)), CV_8UC3,
                  c.data_ptr<uint8_t>())
       .clone();
@@ -104,8 +106,9 @@ class MappingPipeline::Impl {
     config_.Validate();
     device_ = ResolveDevice(config_.device);
     if (!std::filesystem::exists(config_.model_path)) {
-      throw InputError(config_.model_path, "model file not found (model_path); the default "
-                                           "weights are models/adaptive_mvs_default.pt");
+      throw InputError(config_.model_path,
+                       "model file not found (model_path); the default "
+                       "weights are models/adaptive_mvs_default.pt");
     }
     model_ = LoadCheckpoint(config_.model_path, device_, &info_);
     model_->eval();
@@ -127,8 +130,9 @@ class MappingPipeline::Impl {
       dmax = mc.depth_max;
     }
     if (!(dmin > 0 && dmax > dmin)) {
-      throw InputError(config_.model_path, "the checkpoint has no depth range; set depth_min and "
-                                           "depth_max");
+      throw InputError(config_.model_path,
+                       "the checkpoint has no depth range; set depth_min and "
+                       "depth_max");
     }
     num_depths_ = d;
     sampling_ = sampling;
@@ -203,10 +207,10 @@ class MappingPipeline::Impl {
     while (static_cast<int>(keyframes_.size()) > config_.windows.max_keyframes) {
       keyframes_.pop_front();
     }
-    const int n = std::max(config_.windows.inference_neighbours,
-                           config_.windows.adaptation_neighbours);
-    const auto chosen = SelectNeighbours({entry->id, entry->camera, entry->T_world_cam},
-                                         candidates, n, scene_depth_, config_.windows);
+    const int n =
+        std::max(config_.windows.inference_neighbours, config_.windows.adaptation_neighbours);
+    const auto chosen = SelectNeighbours({entry->id, entry->camera, entry->T_world_cam}, candidates,
+                                         n, scene_depth_, config_.windows);
     if (chosen.empty()) {
       ++stats_.keyframes_without_neighbours;
       return true;
@@ -392,8 +396,8 @@ class MappingPipeline::Impl {
         Process(job);
       } catch (const std::exception& e) {
         std::lock_guard<std::mutex> lock(mutex_);
-        stats_.last_error = std::string("keyframe ") + std::to_string(job.reference->id) + ": " +
-                      e.what();
+        stats_.last_error =
+            std::string("keyframe ") + std::to_string(job.reference->id) + ": " + e.what();
       }
       {
         std::lock_guard<std::mutex> lock(mutex_);
@@ -602,9 +606,10 @@ class MappingPipeline::Impl {
         if (c <= oc.cloud_min_confidence) continue;
         o.cloud.points.push_back(o.camera.Backproject(x, y, depth).cast<float>());
         const cv::Vec3f rgb = colors.at<cv::Vec3f>(y, x);
-        o.cloud.colors.push_back({static_cast<uint8_t>(std::lround(std::clamp(rgb[0], 0.f, 1.f) * 255)),
-                                  static_cast<uint8_t>(std::lround(std::clamp(rgb[1], 0.f, 1.f) * 255)),
-                                  static_cast<uint8_t>(std::lround(std::clamp(rgb[2], 0.f, 1.f) * 255))});
+        o.cloud.colors.push_back(
+            {static_cast<uint8_t>(std::lround(std::clamp(rgb[0], 0.f, 1.f) * 255)),
+             static_cast<uint8_t>(std::lround(std::clamp(rgb[1], 0.f, 1.f) * 255)),
+             static_cast<uint8_t>(std::lround(std::clamp(rgb[2], 0.f, 1.f) * 255))});
         o.cloud.confidence.push_back(c);
       }
     }
@@ -718,7 +723,8 @@ class MappingPipeline::Impl {
   std::thread worker_;
 };
 
-MappingPipeline::MappingPipeline(Config config) : impl_(std::make_unique<Impl>(std::move(config))) {}
+MappingPipeline::MappingPipeline(Config config)
+    : impl_(std::make_unique<Impl>(std::move(config))) {}
 MappingPipeline::~MappingPipeline() = default;
 
 void MappingPipeline::SetOutputCallback(OutputCallback cb) { impl_->output_cb_ = std::move(cb); }

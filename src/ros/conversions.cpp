@@ -32,9 +32,10 @@ cv::Mat WrapImage(const sensor_msgs::Image& msg, int cv_type, const std::string&
   }
   const size_t channel_bytes = CV_ELEM_SIZE1(cv_type);
   if (msg.step % channel_bytes != 0) {
-    throw InputError(what, "image row step " + std::to_string(msg.step) + " is not a multiple "
-                           "of the " + std::to_string(channel_bytes) + "-byte channels of " +
-                           msg.encoding);
+    throw InputError(what, "image row step " + std::to_string(msg.step) +
+                               " is not a multiple "
+                               "of the " +
+                               std::to_string(channel_bytes) + "-byte channels of " + msg.encoding);
   }
   const bool host_big_endian = [] {
     const uint16_t one = 1;
@@ -43,8 +44,9 @@ cv::Mat WrapImage(const sensor_msgs::Image& msg, int cv_type, const std::string&
     return first == 0;
   }();
   if (elem / CV_MAT_CN(cv_type) > 1 && static_cast<bool>(msg.is_bigendian) != host_big_endian) {
-    throw InputError(what, "image byte order differs from this machine's; republish it in "
-                           "native byte order");
+    throw InputError(what,
+                     "image byte order differs from this machine's; republish it in "
+                     "native byte order");
   }
   return cv::Mat(static_cast<int>(msg.height), static_cast<int>(msg.width), cv_type,
                  const_cast<uint8_t*>(msg.data.data()), msg.step);
@@ -65,8 +67,10 @@ std::string SupportedEncodingsText() {
 cv::Mat ImageToRgbFloat(const sensor_msgs::Image& msg) {
   const std::string what = "image (frame '" + msg.header.frame_id + "')";
   if (!IsSupportedEncoding(msg.encoding)) {
-    throw InputError(what, "unsupported encoding '" + msg.encoding + "'; publish a camera "
-                               "image: " + SupportedEncodingsText());
+    throw InputError(what, "unsupported encoding '" + msg.encoding +
+                               "'; publish a camera "
+                               "image: " +
+                               SupportedEncodingsText());
   }
   // The size, the step and the byte order checked before cv_bridge reads the buffer.
   const int bits = enc::bitDepth(msg.encoding);
@@ -120,13 +124,15 @@ PinholeCamera CameraInfoToPinhole(const sensor_msgs::CameraInfo& info, int image
                                   int image_height) {
   const std::string what = "camera_info (frame '" + info.header.frame_id + "')";
   if (info.K[0] <= 0 || info.K[4] <= 0) {
-    throw InputError(what, "K is empty or has non-positive focal lengths (is the camera "
-                           "calibrated?)");
+    throw InputError(what,
+                     "K is empty or has non-positive focal lengths (is the camera "
+                     "calibrated?)");
   }
   for (double d : info.D) {
     if (std::abs(d) > 1e-9) {
-      throw InputError(what, "non-zero distortion coefficients: feed rectified images "
-                             "(image_proc's image_rect_color) with their camera_info");
+      throw InputError(what,
+                       "non-zero distortion coefficients: feed rectified images "
+                       "(image_proc's image_rect_color) with their camera_info");
     }
   }
   Eigen::Matrix3d K;
@@ -257,11 +263,10 @@ sensor_msgs::PointCloud2 PointCloudToMsg(const adaptive_mvs::PointCloud& cloud,
   sensor_msgs::PointCloud2 msg;
   msg.header = header;
   sensor_msgs::PointCloud2Modifier modifier(msg);
-  modifier.setPointCloud2Fields(5, "x", 1, sensor_msgs::PointField::FLOAT32, "y", 1,
-                                sensor_msgs::PointField::FLOAT32, "z", 1,
-                                sensor_msgs::PointField::FLOAT32, "rgb", 1,
-                                sensor_msgs::PointField::FLOAT32, "confidence", 1,
-                                sensor_msgs::PointField::FLOAT32);
+  modifier.setPointCloud2Fields(
+      5, "x", 1, sensor_msgs::PointField::FLOAT32, "y", 1, sensor_msgs::PointField::FLOAT32, "z", 1,
+      sensor_msgs::PointField::FLOAT32, "rgb", 1, sensor_msgs::PointField::FLOAT32, "confidence", 1,
+      sensor_msgs::PointField::FLOAT32);
   modifier.resize(cloud.size());  // height 1, width n
   msg.is_dense = true;
   for (const auto& p : cloud.points) {
@@ -319,8 +324,8 @@ adaptive_mvs::PointCloud MsgToPointCloud(const sensor_msgs::PointCloud2& msg) {
     for (size_t i = 0; i < n; ++i, ++rgb) {
       uint32_t packed;
       std::memcpy(&packed, &*rgb, sizeof(packed));
-      cloud.colors.push_back({static_cast<uint8_t>(packed >> 16),
-                              static_cast<uint8_t>(packed >> 8), static_cast<uint8_t>(packed)});
+      cloud.colors.push_back({static_cast<uint8_t>(packed >> 16), static_cast<uint8_t>(packed >> 8),
+                              static_cast<uint8_t>(packed)});
     }
   }
   if (has_confidence) {
@@ -353,11 +358,13 @@ std::string XmlRpcValueToText(const XmlRpc::XmlRpcValue& value) {
       return text + "]";
     }
     case V::TypeStruct:
-      throw InputError("", "value is a mapping; expected a single value (bool, number, string "
-                           "or list of numbers)");
+      throw InputError("",
+                       "value is a mapping; expected a single value (bool, number, string "
+                       "or list of numbers)");
     default:
-      throw InputError("", "value has an unsupported type (binary, date or invalid); expected "
-                           "bool, number, string or list of numbers");
+      throw InputError("",
+                       "value has an unsupported type (binary, date or invalid); expected "
+                       "bool, number, string or list of numbers");
   }
 }
 

@@ -88,8 +88,8 @@ int Run() {
     config.rgbd.color_cy = p.color_intrinsics[3];
   }
   const auto dataset = adaptive_mvs::OpenDataset(p.format, p.dataset, config);
-  const size_t count = p.max_frames > 0 ? std::min<size_t>(p.max_frames, dataset->size())
-                                        : dataset->size();
+  const size_t count =
+      p.max_frames > 0 ? std::min<size_t>(p.max_frames, dataset->size()) : dataset->size();
   ROS_INFO_STREAM("dataset_player: " << dataset->Describe() << "; playing " << count
                                      << " frame(s) at " << p.rate << " Hz");
   image_transport::ImageTransport it(pnh);
@@ -114,8 +114,7 @@ int Run() {
       tf.sendTransform(pose);  // before the image, so a subscriber's lookup at its stamp succeeds
       const sensor_msgs::CameraInfo info = PinholeToCameraInfo(view.camera, header);
       image_pub.publish(RgbFloatToImageMsg(view.image, header), info);
-      if (p.publish_depth && sample.has_depth_gt() &&
-          sample.depth_gt.size() == view.image.size()) {
+      if (p.publish_depth && sample.has_depth_gt() && sample.depth_gt.size() == view.image.size()) {
         depth_pub.publish(DepthToImageMsg(sample.depth_gt, header), info);
       }
       ros::spinOnce();

@@ -43,7 +43,9 @@ std::string StampText(const ros::Time& t) {
   return s.str();
 }
 
-adaptive_mvs::StampNs Ns(const ros::Time& t) { return static_cast<adaptive_mvs::StampNs>(t.toNSec()); }
+adaptive_mvs::StampNs Ns(const ros::Time& t) {
+  return static_cast<adaptive_mvs::StampNs>(t.toNSec());
+}
 
 ros::Time FromNs(adaptive_mvs::StampNs ns) {
   ros::Time t;
@@ -76,8 +78,7 @@ MappingNodeRos::MappingNodeRos(ros::NodeHandle nh, ros::NodeHandle pnh)
     : nh_(nh), pnh_(pnh), it_(nh), pit_(pnh) {
   params_ = ReadNodeParams(pnh_);
   pending_ = std::make_unique<adaptive_mvs::PoseWaitQueue<PendingFrame>>(
-      static_cast<size_t>(std::max(1, params_.max_frames_waiting_for_tf)),
-      params_.tf_wait_timeout);
+      static_cast<size_t>(std::max(1, params_.max_frames_waiting_for_tf)), params_.tf_wait_timeout);
   poses_ = std::make_unique<adaptive_mvs::PoseHistory>(params_.pose_tolerance);
   pending_handlers_ = PendingHandlers();
   pending_lookup_ = [this](const PendingFrame& f, adaptive_mvs::StampNs) {
@@ -561,8 +562,10 @@ bool MappingNodeRos::SaveMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Res
   if (pipeline_->stats().map.voxels == 0) {
     // Right after a start or ~clear_map: an empty map must not replace a map saved earlier.
     res.success = false;
-    res.message = "the map holds no points yet (nothing fused since the start or the last "
-                  "~clear_map): nothing saved, " + params_.map_path + " left as it was";
+    res.message =
+        "the map holds no points yet (nothing fused since the start or the last "
+        "~clear_map): nothing saved, " +
+        params_.map_path + " left as it was";
     ROS_WARN_STREAM(ros::this_node::getName() << ": " << res.message);
     return true;
   }

@@ -5,8 +5,8 @@
 #include <string>
 
 #include "adaptive_mvs/common/error.h"
-#include "adaptive_mvs/synthetic/scene.h"
 #include "adaptive_mvs/geometry/pose.h"
+#include "adaptive_mvs/synthetic/scene.h"
 
 namespace adaptive_mvs {
 namespace {

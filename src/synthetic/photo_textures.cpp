@@ -18,7 +18,8 @@ namespace {
 
 bool IsImageFile(const fs::path& p) {
   std::string ext = p.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return std::tolower(c); });
   return ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".webp";
 }
 
@@ -120,8 +121,8 @@ PhotoLibrary::PhotoLibrary(Config config) : config_(std::move(config)) {
   for (const std::string& dir : config_.dirs) {
     std::error_code ec;
     if (!fs::is_directory(dir, ec)) continue;
-    for (fs::recursive_directory_iterator it(dir, fs::directory_options::skip_permission_denied,
-                                             ec),
+    for (fs::recursive_directory_iterator
+             it(dir, fs::directory_options::skip_permission_denied, ec),
          end;
          it != end; it.increment(ec)) {
       if (ec) break;
@@ -150,8 +151,9 @@ std::shared_ptr<const PhotoImage> PhotoLibrary::Load(size_t i) const {
   const std::string& file = paths_.at(i);
   cv::Mat bgr = cv::imread(file, cv::IMREAD_COLOR);
   if (bgr.empty()) {
-    throw InputError(file, "cannot decode this photograph; reinstall its package or set "
-                           "AMVS_PHOTO_DIRS to folders that hold readable images");
+    throw InputError(file,
+                     "cannot decode this photograph; reinstall its package or set "
+                     "AMVS_PHOTO_DIRS to folders that hold readable images");
   }
   if (std::min(bgr.cols, bgr.rows) < config_.min_side) {
     throw InputError(file, "photograph is only " + std::to_string(bgr.cols) + "x" +
@@ -168,7 +170,8 @@ std::shared_ptr<const PhotoImage> PhotoLibrary::Load(size_t i) const {
   for (int y = 0; y + 1 < small.rows; ++y) {
     for (int x = 0; x + 1 < small.cols; ++x) {
       const float v = small.at<float>(y, x);
-      differences += std::abs(small.at<float>(y, x + 1) - v) + std::abs(small.at<float>(y + 1, x) - v);
+      differences +=
+          std::abs(small.at<float>(y, x + 1) - v) + std::abs(small.at<float>(y + 1, x) - v);
     }
   }
   const float detail =

@@ -362,8 +362,8 @@ RenderedView SceneRenderer::Render(const PinholeCamera& camera,
   std::vector<Eigen::Vector3d> sample_origin;
   if (options.motion_blur) {
     for (int k = 0; k < num_samples; ++k) {
-      const Eigen::Isometry3d T = InterpolatePose(options.shutter_open, options.shutter_close,
-                                                  (k + 0.5) / num_samples);
+      const Eigen::Isometry3d T =
+          InterpolatePose(options.shutter_open, options.shutter_close, (k + 0.5) / num_samples);
       sample_R.push_back(T.linear());
       sample_origin.push_back(T.translation());
     }

@@ -5,9 +5,9 @@
 #include <functional>
 
 #include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/geometry/pose.h"
 #include "adaptive_mvs/synthetic/camera_paths.h"
 #include "adaptive_mvs/synthetic/photo_textures.h"
-#include "adaptive_mvs/geometry/pose.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -121,7 +121,8 @@ void KeepEveryKth(const std::vector<Eigen::Isometry3d>& poses, int k, SyntheticS
     const Eigen::Isometry3d& next = i + 1 < poses.size() ? poses[i + 1] : poses[i];
     const Eigen::Isometry3d& prev = i > 0 ? poses[i - 1] : poses[i];
     s->T_world_cam_prev.push_back(i > 0 ? prev : poses[i] * next.inverse() * poses[i]);
-    s->T_world_cam_next.push_back(i + 1 < poses.size() ? next : poses[i] * prev.inverse() * poses[i]);
+    s->T_world_cam_next.push_back(i + 1 < poses.size() ? next
+                                                       : poses[i] * prev.inverse() * poses[i]);
   }
 }
 
@@ -613,8 +614,8 @@ Texture CardboardTexture(Rng& rng) {
                     rng.Uniform(0.03, 0.08), rng);
     t.octaves = 4;
   } else {  // printed boxes: bands of a brand colour
-    t = MakeTexture(TextureKind::kStripes, Hsv(hue, 0.45, v),
-                    Hsv(rng.Uniform(0, 360), 0.7, 0.5), rng.Uniform(0.06, 0.15), rng);
+    t = MakeTexture(TextureKind::kStripes, Hsv(hue, 0.45, v), Hsv(rng.Uniform(0, 360), 0.7, 0.5),
+                    rng.Uniform(0.06, 0.15), rng);
     t.axis = rng.Bernoulli(0.5) ? Eigen::Vector3d(0, 0, 1) : Eigen::Vector3d(1, 0, 0);
   }
   t.detail = 0.25;
@@ -668,9 +669,9 @@ void BuildWarehouseAisle(const SyntheticSequenceRequest& r, Rng& rng, SyntheticS
   for (int k = 0, n = rng.UniformInt(1, 3); k < n; ++k) {
     const double x = (rng.Bernoulli(0.5) ? 1 : -1) * (hx - rng.Uniform(0.4, 0.8));
     const double h = rng.Uniform(0.3, 0.8);
-    scene.primitives.push_back(MakeBox(Pose({x, rng.Uniform(-0.8, 0.8), h / 2}, rng.Uniform(-0.3, 0.3)),
-                                       {0.35, 0.4, h / 2}, CardboardTexture(rng),
-                                       "pallet" + std::to_string(k)));
+    scene.primitives.push_back(
+        MakeBox(Pose({x, rng.Uniform(-0.8, 0.8), h / 2}, rng.Uniform(-0.3, 0.3)),
+                {0.35, 0.4, h / 2}, CardboardTexture(rng), "pallet" + std::to_string(k)));
   }
   for (int k = 0, n = rng.UniformInt(2, 3); k < n; ++k) {
     PointLight lamp;
@@ -681,8 +682,8 @@ void BuildWarehouseAisle(const SyntheticSequenceRequest& r, Rng& rng, SyntheticS
   scene.ambient = Eigen::Vector3f(0.2f, 0.2f, 0.21f);
   scene.background = Eigen::Vector3f::Zero();
 
-  s->camera = PinholeCamera(0.7 * r.width, 0.7 * r.width, (r.width - 1) / 2.0,
-                            (r.height - 1) / 2.0, r.width, r.height);
+  s->camera = PinholeCamera(0.7 * r.width, 0.7 * r.width, (r.width - 1) / 2.0, (r.height - 1) / 2.0,
+                            r.width, r.height);
   // A shelf-scanning robot: it drives down the aisle and back, weaving a little, with its
   // camera turned sideways to the shelves on its left (lateral motion, shelves at 1-3 m).
   RobotPathConfig path;
@@ -718,8 +719,8 @@ void BuildWarehouseAisle(const SyntheticSequenceRequest& r, Rng& rng, SyntheticS
 // a cable, plain painted walls and a tiled backsplash. Depths from about 0.3 m to 5 m.
 Texture PaintTexture(Rng& rng) {
   // Nearly untextured paint: large surfaces on which stereo has little to match.
-  Texture t = MakeTexture(TextureKind::kValueNoise, Hsv(rng.Uniform(0, 360), rng.Uniform(0, 0.25),
-                                                        rng.Uniform(0.45, 0.8)),
+  Texture t = MakeTexture(TextureKind::kValueNoise,
+                          Hsv(rng.Uniform(0, 360), rng.Uniform(0, 0.25), rng.Uniform(0.45, 0.8)),
                           Hsv(rng.Uniform(0, 360), 0.1, 0.55), rng.Uniform(0.3, 0.8), rng);
   t.octaves = 3;
   t.detail = 0.03;
@@ -727,8 +728,8 @@ Texture PaintTexture(Rng& rng) {
   return t;
 }
 
-void AddClutter(Rng& rng, const Eigen::Vector2d& lo, const Eigen::Vector2d& hi, double z,
-                int count, Scene* scene) {
+void AddClutter(Rng& rng, const Eigen::Vector2d& lo, const Eigen::Vector2d& hi, double z, int count,
+                Scene* scene) {
   std::vector<Footprint> taken;
   for (int attempt = 0, added = 0; attempt < count * 20 && added < count; ++attempt) {
     const Eigen::Vector2d c(rng.Uniform(lo.x(), hi.x()), rng.Uniform(lo.y(), hi.y()));
@@ -773,8 +774,7 @@ void AddChair(const Eigen::Vector2d& at, double yaw, const Texture& tex, Scene* 
   for (int k = 0; k < 4; ++k) {
     const Eigen::Vector3d leg((k & 1 ? 1 : -1) * (half - 0.02), (k & 2 ? 1 : -1) * (half - 0.02),
                               seat / 2);
-    scene->primitives.push_back(
-        MakeCylinder(base * Pose(leg), leg_r, seat / 2, tex, "chair_leg"));
+    scene->primitives.push_back(MakeCylinder(base * Pose(leg), leg_r, seat / 2, tex, "chair_leg"));
   }
   scene->primitives.push_back(
       MakeBox(base * Pose({0, 0, seat + 0.015}), {half, half, 0.015}, tex, "chair_seat"));
@@ -822,9 +822,10 @@ void BuildKitchenClutter(const SyntheticSequenceRequest& r, Rng& rng, SyntheticS
   Texture tiles = MakeTexture(TextureKind::kBricks, Hsv(rng.Uniform(0, 360), 0.2, 0.85),
                               Hsv(0, 0, 0.6), rng.Uniform(0.1, 0.2), rng);
   tiles.mortar = 0.06;
-  Primitive splash = MakeQuad(Pose({(x0 + x1) / 2, -hy + 0.005, counter_h + 0.3}) *
-                                  Eigen::Isometry3d(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitX())),
-                              (x1 - x0) / 2, 0.3, tiles, "backsplash");
+  Primitive splash =
+      MakeQuad(Pose({(x0 + x1) / 2, -hy + 0.005, counter_h + 0.3}) *
+                   Eigen::Isometry3d(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitX())),
+               (x1 - x0) / 2, 0.3, tiles, "backsplash");
   splash.specular = 0.4f;
   scene.primitives.push_back(splash);
   AddClutter(rng, {x0 + 0.1, -hy + 0.08}, {x1 - 0.1, -hy + depth - 0.1}, counter_h,
@@ -833,8 +834,8 @@ void BuildKitchenClutter(const SyntheticSequenceRequest& r, Rng& rng, SyntheticS
   for (double x = x0; x < x1 - 0.3;) {
     const double w = std::min(rng.Uniform(0.4, 0.9), x1 - x);
     if (rng.Bernoulli(0.3)) {  // an open shelf with jars
-      scene.primitives.push_back(MakeBox(Pose({x + w / 2, -hy + 0.14, 1.55}), {w / 2, 0.14, 0.012},
-                                         cabinet, "shelf"));
+      scene.primitives.push_back(
+          MakeBox(Pose({x + w / 2, -hy + 0.14, 1.55}), {w / 2, 0.14, 0.012}, cabinet, "shelf"));
       AddClutter(rng, {x + 0.06, -hy + 0.05}, {x + w - 0.06, -hy + 0.22}, 1.562,
                  rng.UniformInt(1, 4), &scene);
     } else {
@@ -844,8 +845,8 @@ void BuildKitchenClutter(const SyntheticSequenceRequest& r, Rng& rng, SyntheticS
     x += w;
   }
   // Fridge in the corner: tall, smooth and shiny.
-  Primitive fridge = MakeBox(Pose({hx - 0.4, -hy + 0.36, 0.9}), {0.36, 0.34, 0.9},
-                             PaintTexture(rng), "fridge");
+  Primitive fridge =
+      MakeBox(Pose({hx - 0.4, -hy + 0.36, 0.9}), {0.36, 0.34, 0.9}, PaintTexture(rng), "fridge");
   fridge.specular = 0.6f;
   fridge.shininess = 90;
   fridge.reflectivity = static_cast<float>(rng.Uniform(0.1, 0.35));
@@ -895,8 +896,8 @@ void BuildKitchenClutter(const SyntheticSequenceRequest& r, Rng& rng, SyntheticS
   }
   // A coat stand in a free corner: a thin pole with a few pegs.
   const Eigen::Vector2d corner(-hx + 0.3, hy - 0.3);
-  scene.primitives.push_back(MakeCylinder(Pose({corner.x(), corner.y(), 0.9}), 0.015, 0.9, wood,
-                                          "coat_stand"));
+  scene.primitives.push_back(
+      MakeCylinder(Pose({corner.x(), corner.y(), 0.9}), 0.015, 0.9, wood, "coat_stand"));
   for (int k = 0; k < 3; ++k) {
     Eigen::Isometry3d peg = Pose({corner.x(), corner.y(), 1.6 + 0.1 * k}, k * 2.1);
     peg.rotate(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitY()));
@@ -909,7 +910,8 @@ void BuildKitchenClutter(const SyntheticSequenceRequest& r, Rng& rng, SyntheticS
   scene.point_lights.push_back(lamp);
   PointLight ceiling;
   ceiling.position = {rng.Uniform(-0.5, 0.5), -hy + 1.0, height - 0.1};
-  ceiling.intensity = Eigen::Vector3f(0.95f, 0.95f, 1.0f) * static_cast<float>(rng.Uniform(0.8, 1.5));
+  ceiling.intensity =
+      Eigen::Vector3f(0.95f, 0.95f, 1.0f) * static_cast<float>(rng.Uniform(0.8, 1.5));
   scene.point_lights.push_back(ceiling);
   DirectionalLight window;
   window.direction_to_light = {rng.Normal(), 1.0, 0.7};

@@ -54,21 +54,22 @@ BenchConfig ParseConfig(const std::string& s) {
   static const std::regex re(R"((\d+)x(\d+)x(\d+)x(\d+))");
   std::smatch m;
   if (!std::regex_match(s, m, re)) {
-    throw InputError("--config", "'" + s + "' is not WIDTHxHEIGHTxDEPTHSxSOURCES (e.g. 320x256x64x4)");
+    throw InputError("--config",
+                     "'" + s + "' is not WIDTHxHEIGHTxDEPTHSxSOURCES (e.g. 320x256x64x4)");
   }
   BenchConfig c{std::stol(m[1]), std::stol(m[2]), std::stol(m[3]), std::stol(m[4])};
   if (c.width % 32 || c.height % 32 || c.depths % 8 || c.depths == 0 || c.sources < 1) {
-    throw InputError("--config", "'" + s + "': width and height must be multiples of 32, D a "
-                                 "multiple of 8, and at least one source");
+    throw InputError("--config", "'" + s +
+                                     "': width and height must be multiples of 32, D a "
+                                     "multiple of 8, and at least one source");
   }
   return c;
 }
 
 // A plausible input: sources translated sideways, random texture, depth 0.5..10 m.
 MvsInput MakeInput(const BenchConfig& c, const torch::Device& device) {
-  const PinholeCamera cam(0.8 * c.width, 0.8 * c.width, (c.width - 1) / 2.0,
-                          (c.height - 1) / 2.0, static_cast<int>(c.width),
-                          static_cast<int>(c.height));
+  const PinholeCamera cam(0.8 * c.width, 0.8 * c.width, (c.width - 1) / 2.0, (c.height - 1) / 2.0,
+                          static_cast<int>(c.width), static_cast<int>(c.height));
   std::vector<torch::Tensor> Ks, Ts;
   for (int64_t v = 0; v <= c.sources; ++v) {
     Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
@@ -112,8 +113,8 @@ std::string LoadedBlas() {
   return openblas.empty() ? "none loaded" : openblas;
 }
 
-const char* const kRegularizationLayerNames[] = {"conv0", "conv1", "conv2", "conv3",
-                                                 "conv4", "conv5", "conv6", "conv7^T",
+const char* const kRegularizationLayerNames[] = {"conv0",   "conv1",    "conv2", "conv3",
+                                                 "conv4",   "conv5",    "conv6", "conv7^T",
                                                  "conv9^T", "conv11^T", "prob"};
 
 // Multiply-adds x 2 of each 3D layer at the 1/4-resolution volume of `c`, counting a
@@ -183,8 +184,7 @@ std::vector<double> Time(int warmup, int repeats, const torch::Device& device, F
     const auto t0 = std::chrono::steady_clock::now();
     f();
     Synchronize(device);
-    seconds.push_back(
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    seconds.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   }
   return seconds;
 }
@@ -463,11 +463,13 @@ void PrintFigures(const BenchOptions& o, const BenchConfig& c, const MvsNetFlops
 }
 
 void Run(BenchOptions& o) {
-  if (o.repeats < 1 || o.warmup < 0) throw InputError("--repeats", "need >= 1 repeat, >= 0 warm-up");
+  if (o.repeats < 1 || o.warmup < 0)
+    throw InputError("--repeats", "need >= 1 repeat, >= 0 warm-up");
   std::vector<BenchConfig> configs;
   for (const auto& s : o.configs) configs.push_back(ParseConfig(s));
   const torch::Device device = ApplyRuntimeOptions(o.runtime);
-  AdaptiveMvsNet model = o.checkpoint.empty() ? AdaptiveMvsNet() : LoadCheckpoint(o.checkpoint, device);
+  AdaptiveMvsNet model =
+      o.checkpoint.empty() ? AdaptiveMvsNet() : LoadCheckpoint(o.checkpoint, device);
   model->to(device);
   if (o.runtime.half) model->to(torch::kHalf);
   // The refinement's cost is timed in every run: weights without one get a fresh one here (its
@@ -487,9 +489,9 @@ void Run(BenchOptions& o) {
               o.repeats, o.warmup, o.checkpoint.empty() ? "random" : o.checkpoint.c_str());
   const std::string blas = LoadedBlas();
   std::printf("BLAS: %s\n", blas.c_str());
-  std::printf("%-22s %10s %9s %10s %9s %12s %10s %10s %9s %8s %10s\n", "config", "fwd s",
-              "views/s", "GFLOP", "GFLOP/s", "fwd peak MiB", "adapt s", "adapt MiB", "fast s",
-              "speed-up", "max dd/rng");
+  std::printf("%-22s %10s %9s %10s %9s %12s %10s %10s %9s %8s %10s\n", "config", "fwd s", "views/s",
+              "GFLOP", "GFLOP/s", "fwd peak MiB", "adapt s", "adapt MiB", "fast s", "speed-up",
+              "max dd/rng");
   nlohmann::json results = nlohmann::json::array();
   for (const BenchConfig& c : configs) {
     MvsInput input = MakeInput(c, device);
@@ -517,7 +519,8 @@ void Run(BenchOptions& o) {
                           {"repeats", o.repeats},
                           {"warmup", o.warmup},
                           {"results", results}};
-    WriteFileAtomically(o.json, [&](std::ostream& out) { out << doc.dump(2) << "\n"; }, false);
+    WriteFileAtomically(
+        o.json, [&](std::ostream& out) { out << doc.dump(2) << "\n"; }, false);
     std::printf("wrote %s\n", o.json.c_str());
   }
 }
@@ -526,9 +529,10 @@ void AddBenchCommand(CLI::App& parent) {
   auto opts = std::make_shared<BenchOptions>();
   CLI::App* cmd = parent.add_subcommand(
       "bench", "Measure network latency, memory and GFLOP/s (forward and adaptation step)");
-  cmd->footer("Configurations are WIDTHxHEIGHTxDEPTHSxSOURCES; the defaults are 160x128x48x2, "
-              "320x256x64x4 and the paper's 640x512x256x4. Timings are medians of --repeats "
-              "runs after --warmup runs.");
+  cmd->footer(
+      "Configurations are WIDTHxHEIGHTxDEPTHSxSOURCES; the defaults are 160x128x48x2, "
+      "320x256x64x4 and the paper's 640x512x256x4. Timings are medians of --repeats "
+      "runs after --warmup runs.");
   AddRuntimeOptions(cmd, opts->runtime);
   cmd->add_option("--config", opts->configs, "Sizes to measure")->capture_default_str();
   cmd->add_option("-c,--checkpoint", opts->checkpoint, "Weights (default: random)");

@@ -124,16 +124,18 @@ std::string Check(const std::string& path) {
     if (m.empty()) throw InputError(path, "not a readable image");
     return "image " + std::to_string(m.cols) + "x" + std::to_string(m.rows);
   }
-  throw InputError(path, "no check for '" + ext + "' files (checks: .pt, .ply, .pfm, .json, "
-                         ".csv, .yaml, .png, .jpg)");
+  throw InputError(path, "no check for '" + ext +
+                             "' files (checks: .pt, .ply, .pfm, .json, "
+                             ".csv, .yaml, .png, .jpg)");
 }
 
 void AddCheckCommand(CLI::App& parent) {
   auto files = std::make_shared<std::vector<std::string>>();
   auto quiet = std::make_shared<bool>(false);
   CLI::App* cmd = parent.add_subcommand(
-      "check", "Check that saved files are complete and readable (checkpoints, training "
-               "states, maps, depth maps, logs, configs)");
+      "check",
+      "Check that saved files are complete and readable (checkpoints, training "
+      "states, maps, depth maps, logs, configs)");
   cmd->footer(
       "Each file is read whole as its extension says: .pt (a checkpoint loaded into its "
       "network;\ntrain_state*.pt read record by record), .ply, .pfm, .json, .csv (every row as "

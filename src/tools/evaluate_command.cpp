@@ -118,8 +118,8 @@ void PrintCloud(const PointCloudMetrics& m, const PointCloudMetricsConfig& c, do
             << m.est_below_cap << " below cap), ground truth " << m.gt_points << " (" << m.gt_used
             << " used, " << m.gt_below_cap << " below cap)\n"
             << "  " << std::left << std::setw(14) << "accuracy"
-            << MeanOrNa(m.accuracy, m.est_below_cap) << "   (median "
-            << Fixed(m.accuracy_median, 6) << ")\n"
+            << MeanOrNa(m.accuracy, m.est_below_cap) << "   (median " << Fixed(m.accuracy_median, 6)
+            << ")\n"
             << "  " << std::setw(14) << "completeness" << MeanOrNa(m.completeness, m.gt_below_cap)
             << "   (median " << Fixed(m.completeness_median, 6) << ")\n"
             << "  " << std::setw(14) << "overall"
@@ -169,8 +169,8 @@ nlohmann::json EvaluateClouds(const EvaluateOptions& o) {
   PointCloudMetricsConfig cloud_config = o.cloud_config;
   cloud_config.estimate_name = o.cloud;
   cloud_config.ground_truth_name = o.gt_cloud;
-  const PointCloudMetrics m = EvaluatePointClouds(est.points, gt.points, cloud_config,
-                                                  o.dtu_mask.empty() ? nullptr : &obs);
+  const PointCloudMetrics m =
+      EvaluatePointClouds(est.points, gt.points, cloud_config, o.dtu_mask.empty() ? nullptr : &obs);
   const double seconds = std::chrono::duration<double>(Clock::now() - t1).count();
   std::cout << "Estimate " << o.cloud << "\nGround truth " << o.gt_cloud << "\n"
             << "  read both in " << Fixed(read_seconds, 2) << " s"

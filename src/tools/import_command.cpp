@@ -1,9 +1,10 @@
 // `amvs import-weights`: turn a state dict saved by PyTorch (names as MVSNet's reference
 // implementation) into an adaptive_mvs checkpoint. scripts/import_mvsnet_pytorch.py wraps it
 // for the .ckpt files that project's train.py writes.
+#include <torch/utils.h>
+
 #include <CLI/CLI.hpp>
 #include <iostream>
-#include <torch/utils.h>
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/model/checkpoint.h"
@@ -43,9 +44,10 @@ void Run(ImportOptions& o) {
 
 void AddImportCommand(CLI::App& parent) {
   auto opts = std::make_shared<ImportOptions>();
-  CLI::App* cmd = parent.add_subcommand(
-      "import-weights", "Convert a PyTorch MVSNet state dict (zip-format torch.save) into a "
-                        "checkpoint");
+  CLI::App* cmd =
+      parent.add_subcommand("import-weights",
+                            "Convert a PyTorch MVSNet state dict (zip-format torch.save) into a "
+                            "checkpoint");
   cmd->footer(
       "For .ckpt files written by MVSNet_pytorch's train.py use\n"
       "  /usr/bin/python3 scripts/import_mvsnet_pytorch.py model.ckpt model.pt\n"
@@ -79,8 +81,9 @@ struct InitOptions {
 void AddInitCommand(CLI::App& parent) {
   auto opts = std::make_shared<InitOptions>();
   CLI::App* cmd = parent.add_subcommand(
-      "init-weights", "Write a freshly initialised checkpoint (training from scratch, pipeline "
-                      "checks)");
+      "init-weights",
+      "Write a freshly initialised checkpoint (training from scratch, pipeline "
+      "checks)");
   cmd->add_option("output", opts->output, "Checkpoint to write")->required();
   cmd->add_option("--num-depths", opts->config.num_depths, "D")->capture_default_str();
   cmd->add_option("--depth-sampling", opts->depth_sampling, "depth | inverse_depth")

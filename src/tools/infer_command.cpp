@@ -43,9 +43,9 @@ struct InferOptions {
   std::string path = "fast";
   std::string method = "network";  // network | zncc | sad
   int window = 7;
-  std::string depth_range = "auto";  // auto | scene | dataset | checkpoint
+  std::string depth_range = "auto";         // auto | scene | dataset | checkpoint
   std::string depth_range_planes = "auto";  // auto | all | spacing (the scene pass's planes)
-  bool depth_sampling_given = false;  // --depth-sampling on the command line
+  bool depth_sampling_given = false;        // --depth-sampling on the command line
 };
 
 // Readers whose automatic depth range is taken from the ground-truth depth of the reference:
@@ -57,13 +57,16 @@ std::string ResolveDepthRange(const InferOptions& o, bool network) {
   const bool user_range = o.dataset.config.has_depth_range();
   if (o.depth_range != "auto") {
     if (o.depth_range != "dataset" && !network) {
-      throw InputError("--depth-range", o.depth_range + " needs the network's range: use "
-                                        "--depth-range dataset with --method " + o.method);
+      throw InputError("--depth-range", o.depth_range +
+                                            " needs the network's range: use "
+                                            "--depth-range dataset with --method " +
+                                            o.method);
     }
     if (o.depth_range == "checkpoint" && user_range) {
-      throw InputError("--depth-range", "checkpoint, but --depth-min/--depth-max are given; drop "
-                                        "them, or use --depth-range dataset (or scene: fitted "
-                                        "inside them)");
+      throw InputError("--depth-range",
+                       "checkpoint, but --depth-min/--depth-max are given; drop "
+                       "them, or use --depth-range dataset (or scene: fitted "
+                       "inside them)");
     }
     return o.depth_range;
   }
@@ -146,8 +149,8 @@ void Run(InferOptions& o) {
                                         "(set --num-depth)");
     }
     const fs::path scene_dir = fs::path(o.out) / sample.scene;
-    for (const char* sub : {"depth_est", "confidence", "depth_vis", "confidence_vis", "cams",
-                            "images"}) {
+    for (const char* sub :
+         {"depth_est", "confidence", "depth_vis", "confidence_vis", "cams", "images"}) {
       CreateDirectories((scene_dir / sub).string());
     }
     const auto t0 = std::chrono::steady_clock::now();
@@ -180,8 +183,8 @@ void Run(InferOptions& o) {
             }
           }
         }
-        const DepthRangeFit fit = FitDepthRange(confident, range_config, sample.depth_min,
-                                                sample.depth_max);
+        const DepthRangeFit fit =
+            FitDepthRange(confident, range_config, sample.depth_min, sample.depth_max);
         if (fit.fitted) {
           sample.depth_hypotheses =
               FittedHypotheses(fit.depth_min, fit.depth_max, sample.depth_hypotheses,
@@ -239,11 +242,11 @@ void Run(InferOptions& o) {
     }
     PairEntry pair;
     pair.ref = ref.id;
-    for (size_t v = 1; v < sample.views.size(); ++v) pair.sources.push_back({sample.views[v].id, 1.0});
+    for (size_t v = 1; v < sample.views.size(); ++v)
+      pair.sources.push_back({sample.views[v].id, 1.0});
     pairs[sample.scene].push_back(pair);
-    std::cerr << "\r  [" << i + 1 << "/" << count << "] " << sample.name << " "
-              << ref.image.cols << "x" << ref.image.rows << " D=" << D << " " << elapsed
-              << " ms   " << std::flush;
+    std::cerr << "\r  [" << i + 1 << "/" << count << "] " << sample.name << " " << ref.image.cols
+              << "x" << ref.image.rows << " D=" << D << " " << elapsed << " ms   " << std::flush;
   }
   std::cerr << "\n";
   for (const auto& [scene, entries] : pairs) {
@@ -270,8 +273,7 @@ void Run(InferOptions& o) {
       std::cout << " (two passes: the first over " << o.dataset.config.depth_min << ".."
                 << o.dataset.config.depth_max << " m, the second fitted to its confident depth; "
                 << fitted_min.size() << " view(s) fitted, median range " << median(fitted_min)
-                << ".." << median(fitted_max) << " m over " << median(fitted_planes)
-                << " planes";
+                << ".." << median(fitted_max) << " m over " << median(fitted_planes) << " planes";
       if (unfitted > 0) {
         std::cout << "; " << unfitted << " kept the first pass, e.g. " << first_unfitted;
       }
@@ -288,8 +290,7 @@ void Run(InferOptions& o) {
     std::cout << "  method: plane-sweep stereo, " << o.method << " cost, " << o.window << "x"
               << o.window << " window, winner-take-all\n";
   }
-  std::cout
-            << "  reference views: " << ms.size() << " in " << pairs.size() << " scene(s)\n"
+  std::cout << "  reference views: " << ms.size() << " in " << pairs.size() << " scene(s)\n"
             << "  ms per view: median " << (sorted.empty() ? 0 : sorted[sorted.size() / 2])
             << ", mean " << (ms.empty() ? 0 : total / ms.size()) << " (first includes warm-up)\n"
             << "  peak memory: " << PeakRssMiB() << " MiB resident\n"

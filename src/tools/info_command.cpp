@@ -96,8 +96,8 @@ void AddInfoCommand(CLI::App& parent) {
                                         "Inspect a dataset (DTU, BlendedMVS, RGB-D "
                                         "sequence, Middlebury, COLMAP, rendered)");
   cmd->footer(std::string("Print what a dataset reader finds in PATH: the detected format, scenes, "
-                     "samples, skipped samples and a summary of one sample.\n\n") +
-             kDatasetFormatsHelp);
+                          "samples, skipped samples and a summary of one sample.\n\n") +
+              kDatasetFormatsHelp);
   AddDatasetOptions(cmd, opts->dataset);
   cmd->add_option("--sample", opts->sample, "Which sample to summarise")->capture_default_str();
   cmd->add_option("--max-skipped", opts->max_skipped, "How many skipped samples to list")

@@ -17,9 +17,9 @@
 #include <vector>
 
 #include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/fusion/ply_io.h"
 #include "adaptive_mvs/synthetic/synthetic_domains.h"
 #include "adaptive_mvs/synthetic/synthetic_export.h"
-#include "adaptive_mvs/fusion/ply_io.h"
 #include "commands.h"
 
 namespace adaptive_mvs::tools {
@@ -335,15 +335,15 @@ void AddRenderCommand(CLI::App& parent) {
                   "n x n colour samples per pixel against aliasing (1..8)")
       ->capture_default_str();
   cmd->add_flag("--realism", args->realism,
-               "Training-corpus realism: photographs on surfaces, untextured and glossy or "
-               "mirror-like surfaces, exposure drift, sensor noise, motion blur, pauses and "
-               "pure rotations (docs/DATASETS.md)");
+                "Training-corpus realism: photographs on surfaces, untextured and glossy or "
+                "mirror-like surfaces, exposure drift, sensor noise, motion blur, pauses and "
+                "pure rotations (docs/DATASETS.md)");
   cmd->add_option("--photo-share", args->photo_share,
                   "Share of surfaces painted with installed photographs (wallpaper packages or "
                   "AMVS_PHOTO_DIRS); < 0 = 0.55 with --realism, else 0")
       ->capture_default_str();
   cmd->add_flag("--resume", args->resume,
-               "Skip scenes whose folder is complete (holds .complete) from an earlier run");
+                "Skip scenes whose folder is complete (holds .complete) from an earlier run");
   cmd->add_option("--threads", args->threads, "Render threads (0 = all cores)")
       ->capture_default_str();
   cmd->add_flag("--gt-points", args->gt_points,

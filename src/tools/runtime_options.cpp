@@ -1,15 +1,14 @@
 #include "runtime_options.h"
 
+#include <ATen/Parallel.h>
+#include <torch/cuda.h>
+
+#include <CLI/CLI.hpp>
 #include <cstdlib>
 #include <filesystem>
-#include <sstream>
-
-#include <ATen/Parallel.h>
-#include <CLI/CLI.hpp>
 #include <fstream>
 #include <sstream>
 #include <thread>
-#include <torch/cuda.h>
 
 #include "adaptive_mvs/common/error.h"
 
@@ -24,8 +23,9 @@ void AddRuntimeOptions(CLI::App* cmd, RuntimeOptions& o) {
 
 torch::Device ApplyRuntimeOptions(const RuntimeOptions& o) {
   if (o.threads < 0) throw InputError("--threads", "must be >= 0");
-  const int threads =
-      o.threads > 0 ? o.threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const int threads = o.threads > 0
+                          ? o.threads
+                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
   at::set_num_threads(threads);
   torch::Device device(torch::kCPU);
   if (o.device == "auto") {
@@ -38,8 +38,9 @@ torch::Device ApplyRuntimeOptions(const RuntimeOptions& o) {
     }
   }
   if (device.is_cuda() && !torch::cuda::is_available()) {
-    throw InputError("--device", "CUDA requested but this LibTorch build or machine has no CUDA "
-                                 "device; use --device cpu or build against a CUDA LibTorch");
+    throw InputError("--device",
+                     "CUDA requested but this LibTorch build or machine has no CUDA "
+                     "device; use --device cpu or build against a CUDA LibTorch");
   }
   if (o.half && !device.is_cuda()) {
     throw InputError("--half", "half precision runs on CUDA only; drop --half on the CPU");
@@ -62,8 +63,10 @@ std::string DefaultModelPath() {
     if (std::filesystem::is_regular_file(path)) return path;
     looked += "\n  " + path;
   }
-  throw InputError("--checkpoint", "no checkpoint given and no default weights found; looked "
-                                   "at:" + looked + "\ngive --checkpoint FILE or set AMVS_MODEL");
+  throw InputError("--checkpoint",
+                   "no checkpoint given and no default weights found; looked "
+                   "at:" +
+                       looked + "\ngive --checkpoint FILE or set AMVS_MODEL");
 }
 
 double PeakRssMiB() {

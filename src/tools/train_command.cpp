@@ -1,11 +1,11 @@
 // `amvs train`: supervised, self-supervised, meta (first-order MAML) and fine-tuning runs.
-#include <CLI/CLI.hpp>
 #include <torch/utils.h>
 
+#include <CLI/CLI.hpp>
 #include <atomic>
 #include <csignal>
-#include <filesystem>
 #include <cstdlib>
+#include <filesystem>
 #include <iostream>
 #include <map>
 #include <memory>
@@ -47,7 +47,8 @@ std::string FlagName(const std::string& field) {
   return "--" + s;
 }
 
-const char* kFooter = R"(Data: --train / --val take dataset folders, optionally prefixed with their format
+const char* kFooter =
+    R"(Data: --train / --val take dataset folders, optionally prefixed with their format
 (dtu-train:/data/dtu, blendedmvs:/data/bmvs, rgbd:/data/7scenes/redkitchen, colmap:..., or a
 folder of rendered scans from `amvs render`); give --train several times to mix domains. In
 meta mode each scene is a task: every --meta-outer-every-th reference of a scene is the outer
@@ -83,7 +84,8 @@ void Run(TrainArgs& a) {
   namespace fs = std::filesystem;
   // A resumed run continues with the settings it was started with, unless overridden again.
   const std::string run_config = (fs::path(a.out) / "config.yaml").string();
-  if (a.resume && !a.out.empty() && fs::exists(run_config)) LoadTrainConfigYaml(run_config, &config);
+  if (a.resume && !a.out.empty() && fs::exists(run_config))
+    LoadTrainConfigYaml(run_config, &config);
   if (!a.config_file.empty()) LoadTrainConfigYaml(a.config_file, &config);
   for (const auto& field : TrainConfigFields()) {
     auto it = a.overrides.find(field.name);
@@ -102,12 +104,14 @@ void Run(TrainArgs& a) {
   if (a.train.empty()) throw InputError("--train", "no training data given (see --help)");
   if (a.out.empty()) throw InputError("--out", "no output folder given (see --help)");
   if (!a.resume && fs::exists(fs::path(a.out) / "train_state.pt")) {
-    throw InputError(a.out, "holds a training run already (train_state.pt); continue it with "
-                            "--resume, or choose another --out (its logs would be mixed)");
+    throw InputError(a.out,
+                     "holds a training run already (train_state.pt); continue it with "
+                     "--resume, or choose another --out (its logs would be mixed)");
   }
   if (config.mode == TrainMode::kFinetune && a.init.empty() && !a.resume) {
-    throw InputError("--init", "fine-tuning starts from trained weights: give --init "
-                               "CHECKPOINT (e.g. models/adaptive_mvs_meta.pt)");
+    throw InputError("--init",
+                     "fine-tuning starts from trained weights: give --init "
+                     "CHECKPOINT (e.g. models/adaptive_mvs_meta.pt)");
   }
   DistributedOptions dist_options;
   try {
@@ -184,9 +188,9 @@ void Run(TrainArgs& a) {
     CheckpointInfo info;
     AdaptiveMvsNet start = LoadCheckpoint(a.init, torch::kCPU, &info);
     // Weights without the refinement get the fresh (zero-initialised) one of `model`.
-    LoadNamedTensors(NamedTensors(*start), *model, a.init,
-                     info.config.refine ? std::vector<std::string>{}
-                                        : std::vector<std::string>{"refine."});
+    LoadNamedTensors(
+        NamedTensors(*start), *model, a.init,
+        info.config.refine ? std::vector<std::string>{} : std::vector<std::string>{"refine."});
     if (description.empty()) description = "from " + a.init + " (" + info.description + ")";
     if (net.refine && !info.config.refine) {
       description += " + a new half-resolution refinement";
@@ -199,10 +203,11 @@ void Run(TrainArgs& a) {
   std::cerr << "train: mode " << TrainModeName(config.mode) << ", device " << device << ", "
             << at::get_num_threads() << " thread(s), lr " << config.effective_lr();
   if (dist) {
-    std::cerr << ", process " << dist->rank() << " of " << dist->world_size() << " (step = "
-              << dist->world_size() << " x "
-              << (config.mode == TrainMode::kMeta ? "meta_batch " + std::to_string(config.meta_batch)
-                                                  : "accumulate " + std::to_string(config.accumulate))
+    std::cerr << ", process " << dist->rank() << " of " << dist->world_size()
+              << " (step = " << dist->world_size() << " x "
+              << (config.mode == TrainMode::kMeta
+                      ? "meta_batch " + std::to_string(config.meta_batch)
+                      : "accumulate " + std::to_string(config.accumulate))
               << ")";
   }
   std::cerr << "\n";
@@ -227,8 +232,9 @@ void Run(TrainArgs& a) {
     // Every process resumes, or none: one that cannot must not leave the others waiting.
     if (dist && dist->Any(failed)) {
       if (failed) throw InputError("--resume", why);
-      throw InputError("--resume", "another process could not resume (see its output); every "
-                                   "process reads train_state.pt from the same --out");
+      throw InputError("--resume",
+                       "another process could not resume (see its output); every "
+                       "process reads train_state.pt from the same --out");
     }
     std::cerr << "resumed at step " << trainer.step() << "\n";
   }
@@ -259,8 +265,9 @@ void Run(TrainArgs& a) {
 CommandRegistration registration(40, [](CLI::App& parent) {
   auto args = std::make_shared<TrainArgs>();
   CLI::App* cmd = parent.add_subcommand(
-      "train", "Train the network: supervised, self-supervised, meta-learning (FOMAML) or "
-               "fine-tuning");
+      "train",
+      "Train the network: supervised, self-supervised, meta-learning (FOMAML) or "
+      "fine-tuning");
   cmd->footer(kFooter);
   cmd->add_option("--train", args->train, "Training dataset folder(s), [FORMAT:]PATH");
   cmd->add_option("--val", args->val, "Validation dataset folder(s) with ground truth");
@@ -284,9 +291,9 @@ CommandRegistration registration(40, [](CLI::App& parent) {
       ->capture_default_str();
   for (const auto& field : TrainConfigFields()) {
     cmd->add_option_function<std::string>(
-        FlagName(field.name),
-        [args, name = field.name](const std::string& v) { args->overrides[name] = v; },
-        field.help)
+           FlagName(field.name),
+           [args, name = field.name](const std::string& v) { args->overrides[name] = v; },
+           field.help)
         ->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);  // the last one given wins
   }
   cmd->callback([args] { Run(*args); });

@@ -1,7 +1,6 @@
 #include "adaptive_mvs/data/colmap_dataset.h"
 
 #include <gtest/gtest.h>
-#include "scratch_dir.h"
 #include <unistd.h>
 
 #include <filesystem>
@@ -13,6 +12,7 @@
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/data/dataset.h"
+#include "scratch_dir.h"
 
 namespace adaptive_mvs {
 namespace {

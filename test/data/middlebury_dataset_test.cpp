@@ -1,7 +1,6 @@
 #include "adaptive_mvs/data/middlebury_dataset.h"
 
 #include <gtest/gtest.h>
-#include "scratch_dir.h"
 #include <unistd.h>
 
 #include <cstdlib>
@@ -17,6 +16,7 @@
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/data/dataset.h"
 #include "adaptive_mvs/geometry/pose.h"
+#include "scratch_dir.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -40,9 +40,7 @@ std::string ParLine(const std::string& name, double angle) {
 
 class MiddleburyTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = adaptive_mvs::test::MakeScratchDir("amvs_middlebury_test");
-  }
+  void SetUp() override { dir_ = adaptive_mvs::test::MakeScratchDir("amvs_middlebury_test"); }
   void TearDown() override { fs::remove_all(dir_); }
   std::string WriteSet(int n, const std::string& extra_line = "") {
     std::ostringstream par;

@@ -1,7 +1,6 @@
 #include "adaptive_mvs/data/mvsnet_dataset.h"
 
 #include <gtest/gtest.h>
-#include "scratch_dir.h"
 #include <unistd.h>
 
 #include <cstdio>
@@ -16,6 +15,7 @@
 #include "adaptive_mvs/data/dataset.h"
 #include "adaptive_mvs/data/mvsnet_io.h"
 #include "adaptive_mvs/data/pfm.h"
+#include "scratch_dir.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -63,9 +63,7 @@ std::vector<PairEntry> FullPairs(int n) {
 
 class MvsnetDatasetTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    root_ = adaptive_mvs::test::MakeScratchDir("amvs_mvsnet_dataset_test");
-  }
+  void SetUp() override { root_ = adaptive_mvs::test::MakeScratchDir("amvs_mvsnet_dataset_test"); }
   void TearDown() override { fs::remove_all(root_); }
 
   // DTU-test layout scene (what the renderer writes), with GT depth.
@@ -112,12 +110,12 @@ TEST(ReadRgbImageTest, TruncatedJpegAndImpossibleHeaderAreNamed) {
   bmp[0] = 'B';
   bmp[1] = 'M';
   put32(2, 54);
-  put32(10, 54);   // pixel data offset
-  put32(14, 40);   // BITMAPINFOHEADER
+  put32(10, 54);  // pixel data offset
+  put32(14, 40);  // BITMAPINFOHEADER
   put32(18, 100000);
   put32(22, 100000);
-  bmp[26] = 1;     // planes
-  bmp[28] = 24;    // bits per pixel
+  bmp[26] = 1;   // planes
+  bmp[28] = 24;  // bits per pixel
   const std::string huge = (dir / "huge.bmp").string();
   std::ofstream(huge, std::ios::binary) << bmp;
   EXPECT_THROW(ReadRgbImage(huge), InputError);
@@ -128,8 +126,7 @@ TEST(ReadRgbImageTest, TruncatedJpegAndImpossibleHeaderAreNamed) {
 TEST_F(MvsnetDatasetTest, ImagesAtAnotherSizeThanTheirCamsAreRefused) {
   const std::string scene = WriteScene("resized", 3);
   for (int v = 0; v < 3; ++v) {  // 2x larger images, the cams still for 64x48
-    cv::imwrite((fs::path(scene) / "images" / Fmt("%08d.jpg", v)).string(),
-                TestImage(128, 96, v));
+    cv::imwrite((fs::path(scene) / "images" / Fmt("%08d.jpg", v)).string(), TestImage(128, 96, v));
   }
   DatasetConfig config;
   config.num_sources = 2;

@@ -1,7 +1,6 @@
 #include "adaptive_mvs/data/mvsnet_io.h"
 
 #include <gtest/gtest.h>
-#include "scratch_dir.h"
 #include <unistd.h>
 
 #include <filesystem>
@@ -10,6 +9,7 @@
 #include <string>
 
 #include "adaptive_mvs/common/error.h"
+#include "scratch_dir.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -31,9 +31,7 @@ const char* kCam29 =
 
 class MvsnetIoTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = adaptive_mvs::test::MakeScratchDir("amvs_mvsnet_io_test");
-  }
+  void SetUp() override { dir_ = adaptive_mvs::test::MakeScratchDir("amvs_mvsnet_io_test"); }
   void TearDown() override { fs::remove_all(dir_); }
   std::string Write(const std::string& name, const std::string& text) const {
     const std::string path = dir_ + "/" + name;

@@ -1,7 +1,6 @@
 #include "adaptive_mvs/data/pfm.h"
 
 #include <gtest/gtest.h>
-#include "scratch_dir.h"
 #include <unistd.h>
 
 #include <cstring>
@@ -11,6 +10,7 @@
 #include <string>
 
 #include "adaptive_mvs/common/error.h"
+#include "scratch_dir.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -18,9 +18,7 @@ namespace fs = std::filesystem;
 
 class PfmTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = adaptive_mvs::test::MakeScratchDir("amvs_pfm_test");
-  }
+  void SetUp() override { dir_ = adaptive_mvs::test::MakeScratchDir("amvs_pfm_test"); }
   void TearDown() override { fs::remove_all(dir_); }
   std::string Path(const std::string& name) const { return dir_ + "/" + name; }
   void WriteRaw(const std::string& name, const std::string& bytes) const {

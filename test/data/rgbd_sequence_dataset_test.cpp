@@ -1,7 +1,6 @@
 #include "adaptive_mvs/data/rgbd_sequence_dataset.h"
 
 #include <gtest/gtest.h>
-#include "scratch_dir.h"
 #include <unistd.h>
 
 #include <cstdio>
@@ -14,6 +13,7 @@
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/data/dataset.h"
+#include "scratch_dir.h"
 
 namespace adaptive_mvs {
 namespace {

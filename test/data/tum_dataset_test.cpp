@@ -1,5 +1,4 @@
 #include <gtest/gtest.h>
-#include "scratch_dir.h"
 #include <unistd.h>
 
 #include <cmath>
@@ -19,6 +18,7 @@
 #include "adaptive_mvs/data/dataset.h"
 #include "adaptive_mvs/data/tum_rgbd_dataset.h"
 #include "adaptive_mvs/geometry/pose.h"
+#include "scratch_dir.h"
 
 namespace adaptive_mvs {
 namespace {

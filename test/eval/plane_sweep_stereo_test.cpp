@@ -44,7 +44,8 @@ TEST(PlaneSweepStereoTest, ZnccAndSadRecoverRenderedDepthFarBetterThanAConstant)
   ASSERT_FALSE(gt.empty());
   // A constant guess at the true median depth: what "no stereo at all" scores.
   std::vector<float> g;
-  for (auto it = gt.begin<float>(); it != gt.end<float>(); ++it) if (*it > 0) g.push_back(*it);
+  for (auto it = gt.begin<float>(); it != gt.end<float>(); ++it)
+    if (*it > 0) g.push_back(*it);
   std::nth_element(g.begin(), g.begin() + g.size() / 2, g.end());
   const cv::Mat constant(gt.size(), CV_32FC1, cv::Scalar(g[g.size() / 2]));
   const double floor = AbsRel(constant, gt).first;

@@ -154,7 +154,7 @@ TEST_F(DepthFusionTest, AbsurdDepthValuesAreNeverFused) {
   PointCloud cloud;
   fusion.FuseAll(&cloud);
   for (const auto& [path, depth] : originals) WritePfm(path, depth);  // for the other tests
-  EXPECT_GT(cloud.size(), 0u);  // the real half still fuses
+  EXPECT_GT(cloud.size(), 0u);                                        // the real half still fuses
   for (const auto& p : cloud.points) {
     ASSERT_LT(p.cwiseAbs().maxCoeff(), 1e6f) << p.transpose();
   }

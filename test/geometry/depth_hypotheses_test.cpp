@@ -35,8 +35,7 @@ TEST(DepthHypothesesTest, MvsnetConvention) {
 
 TEST(DepthHypothesesTest, RejectsInvalidRanges) {
   EXPECT_THROW(SampleDepthHypotheses(2.0, 1.0, 8, DepthSampling::kUniformDepth), InputError);
-  EXPECT_THROW(SampleDepthHypotheses(0.0, 1.0, 8, DepthSampling::kUniformInverseDepth),
-               InputError);
+  EXPECT_THROW(SampleDepthHypotheses(0.0, 1.0, 8, DepthSampling::kUniformInverseDepth), InputError);
   EXPECT_THROW(SampleDepthHypotheses(1.0, 2.0, 1, DepthSampling::kUniformDepth), InputError);
   EXPECT_EQ(ParseDepthSampling("inverse_depth"), DepthSampling::kUniformInverseDepth);
   EXPECT_EQ(ParseDepthSampling("depth"), DepthSampling::kUniformDepth);

@@ -24,8 +24,8 @@ TEST(ViewSelectionTest, TriangulationScorePrefersFiveDegrees) {
     return TriangulationScore({-b / 2, 0, 0}, {b / 2, 0, 0}, point);
   };
   EXPECT_NEAR(score_at(5), 1.0, 1e-6);
-  EXPECT_LT(score_at(2), 0.02);    // narrow side falls off fast (sigma 1 deg)
-  EXPECT_GT(score_at(12), 0.7);    // wide side slowly (sigma 10 deg)
+  EXPECT_LT(score_at(2), 0.02);  // narrow side falls off fast (sigma 1 deg)
+  EXPECT_GT(score_at(12), 0.7);  // wide side slowly (sigma 10 deg)
   EXPECT_LT(score_at(40), 0.05);
   // More shared points, more score.
   const std::vector<Eigen::Vector3d> points = {{0, 0, 2}, {0.1, 0, 2}, {0, 0.1, 2}};
@@ -35,7 +35,7 @@ TEST(ViewSelectionTest, TriangulationScorePrefersFiveDegrees) {
 
 TEST(ViewSelectionTest, PoseScoreRanksBaselinesAndRejectsOppositeViews) {
   const Eigen::Isometry3d ref = CameraAt(0);
-  EXPECT_LT(PoseScore(kCam, ref, kCam, ref, 2.0), 1e-4);  // no baseline, no depth
+  EXPECT_LT(PoseScore(kCam, ref, kCam, ref, 2.0), 1e-4);                // no baseline, no depth
   const double good = PoseScore(kCam, ref, kCam, CameraAt(0.18), 2.0);  // ~5 degrees
   const double tiny = PoseScore(kCam, ref, kCam, CameraAt(0.02), 2.0);
   const double far = PoseScore(kCam, ref, kCam, CameraAt(2.5), 2.0);

@@ -64,8 +64,8 @@ TEST(PlaneSweepWarpTest, TrueDepthOfFrontoParallelPlaneGivesNearZeroError) {
   const std::vector<double> depths = {1.0, 1.2, 1.35, 1.5, 1.65, 1.8, 2.2, 3.0};
   // A fourth channel of ones tells where the whole bilinear footprint lies inside the source.
   const at::Tensor src4 = at::cat({src, at::ones({1, 1, kH, kW}, at::kDouble)}, 1);
-  const at::Tensor warped4 = PlaneSweepWarp(src4, s.K(), s.K(), s.T(),
-                                            DepthsTensor(depths, at::kDouble), kH, kW);
+  const at::Tensor warped4 =
+      PlaneSweepWarp(src4, s.K(), s.K(), s.T(), DepthsTensor(depths, at::kDouble), kH, kW);
   ASSERT_EQ(warped4.sizes(), (at::IntArrayRef{1, 4, 8, kH, kW}));
   const at::Tensor warped = warped4.slice(1, 0, 3);
   // Compare only where the source sees the reference pixel at every hypothesis.
@@ -95,8 +95,8 @@ TEST(PlaneSweepWarpTest, AgreesWithExplicitPerPixelProjection) {
   const at::Tensor v = at::arange(kH, at::kDouble).view({kH, 1}).expand({kH, kW});
   const at::Tensor coords = at::stack({u, v}, 0).unsqueeze(0);  // [1,2,H,W]
   const std::vector<double> depths = {0.8, 2.0, 5.0};
-  const at::Tensor warped = PlaneSweepWarp(coords, s.K(), s.K(), s.T(),
-                                           DepthsTensor(depths, at::kDouble), kH, kW);
+  const at::Tensor warped =
+      PlaneSweepWarp(coords, s.K(), s.K(), s.T(), DepthsTensor(depths, at::kDouble), kH, kW);
   auto w = warped.accessor<double, 5>();
   double max_err = 0;
   int checked = 0;
@@ -106,8 +106,8 @@ TEST(PlaneSweepWarpTest, AgreesWithExplicitPerPixelProjection) {
         const Eigen::Vector3d p_src = s.T_src_ref * s.cam.Backproject(x, y, depths[d]);
         const Eigen::Vector2d uv = s.cam.Project(p_src);
         if (uv.x() < 1 || uv.y() < 1 || uv.x() > kW - 2 || uv.y() > kH - 2) continue;
-        max_err = std::max({max_err, std::abs(w[0][0][d][y][x] - uv.x()),
-                            std::abs(w[0][1][d][y][x] - uv.y())});
+        max_err = std::max(
+            {max_err, std::abs(w[0][0][d][y][x] - uv.x()), std::abs(w[0][1][d][y][x] - uv.y())});
         ++checked;
       }
     }
@@ -124,18 +124,17 @@ TEST(PlaneSweepWarpTest, PerPixelDepthsMatchSharedDepths) {
   const at::Tensor depths = at::tensor({1.0, 1.7, 2.4}, at::kDouble).view({1, 3}).repeat({2, 1});
   const at::Tensor K = s.K().repeat({2, 1, 1}), T = s.T().repeat({2, 1, 1});
   const at::Tensor a = PlaneSweepWarp(src, K, K, T, depths, kH, kW);
-  const at::Tensor b = PlaneSweepWarp(src, K, K, T,
-                                      depths.view({2, 3, 1, 1}).expand({2, 3, kH, kW}), kH, kW);
+  const at::Tensor b =
+      PlaneSweepWarp(src, K, K, T, depths.view({2, 3, 1, 1}).expand({2, 3, kH, kW}), kH, kW);
   EXPECT_TRUE(at::allclose(a, b, 1e-12, 1e-12));
 }
 
 TEST(PlaneSweepWarpTest, GradientFlowsToSourceFeatures) {
   const TwoViews s;
   const at::Tensor src = at::rand({1, 2, kH, kW}, at::kFloat).requires_grad_(true);
-  const at::Tensor out =
-      PlaneSweepWarp(src, IntrinsicsTensor(s.cam, at::kFloat), IntrinsicsTensor(s.cam, at::kFloat),
-                     PoseTensor(s.T_src_ref, at::kFloat),
-                     DepthsTensor({1.0, 2.0}, at::kFloat), kH, kW);
+  const at::Tensor out = PlaneSweepWarp(
+      src, IntrinsicsTensor(s.cam, at::kFloat), IntrinsicsTensor(s.cam, at::kFloat),
+      PoseTensor(s.T_src_ref, at::kFloat), DepthsTensor({1.0, 2.0}, at::kFloat), kH, kW);
   out.sum().backward();
   ASSERT_TRUE(src.grad().defined());
   EXPECT_GT(src.grad().abs().sum().item<double>(), 0.0);
@@ -206,8 +205,8 @@ TEST(InverseWarpTest, GradientWithRespectToDepthMatchesFiniteDifferences) {
       if (std::abs(fd - g[0][0][y][x]) <= 1e-4 * std::max(1.0, std::abs(fd))) ++agree;
     }
   }
-  std::printf("inverse-warp depth gradient: %d of %d pixels agree with finite differences\n",
-              agree, checked);
+  std::printf("inverse-warp depth gradient: %d of %d pixels agree with finite differences\n", agree,
+              checked);
   EXPECT_GE(checked, 40);
   EXPECT_GE(agree, checked * 9 / 10);  // a few may sit on a bilinear kink or the image border
   EXPECT_GT(grad.abs().sum().item<double>(), 0.0);

@@ -14,9 +14,9 @@
 #include <functional>
 #include <thread>
 
-#include "adaptive_mvs/synthetic/synthetic_export.h"
 #include "adaptive_mvs/learn/trainer.h"
 #include "adaptive_mvs/learn/training_data.h"
+#include "adaptive_mvs/synthetic/synthetic_export.h"
 #include "free_port.h"
 #include "scratch_dir.h"
 
@@ -156,8 +156,8 @@ TEST_F(DistributedTest, TrainersWhoseWeightsDifferAreStoppedUntilRankZerosAreBro
     net.num_depths = c.num_depths;
     net.input_width = c.width;
     net.input_height = c.height;
-    Trainer trainer(c, AdaptiveMvsNet(net), &data, nullptr,
-                    root + "/run" + std::to_string(rank), "test", &d);
+    Trainer trainer(c, AdaptiveMvsNet(net), &data, nullptr, root + "/run" + std::to_string(rank),
+                    "test", &d);
     try {
       trainer.CheckInSync();
       ADD_FAILURE() << "rank " << rank << ": different weights passed the check";

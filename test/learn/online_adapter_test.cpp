@@ -29,9 +29,9 @@ class OnlineAdapterTest : public ::testing::Test {
     at::set_num_threads(2);
     const std::vector<Frame> frames = test::RenderFrames("indoor-room", 10, 160, 128);
     model_ = new AdaptiveMvsNet(LoadCheckpoint(test::DefaultModelFile(), torch::kCPU, &info_));
-    const std::vector<double> hyps = SampleDepthHypotheses(
-        info_.config.depth_min, info_.config.depth_max, info_.config.num_depths,
-        info_.config.depth_sampling);
+    const std::vector<double> hyps =
+        SampleDepthHypotheses(info_.config.depth_min, info_.config.depth_max,
+                              info_.config.num_depths, info_.config.depth_sampling);
     windows_ = new std::vector<TrainingExample>();
     for (size_t r = 2; r + 2 < frames.size(); ++r) {  // reference r, neighbours r-2 and r+2
       MultiViewSample s;
@@ -149,7 +149,8 @@ TEST_F(OnlineAdapterTest, TauStaysFrozenAndWeightsSave) {
   OnlineAdapter a(c, **model_, info_, torch::kCPU);
   for (int i = 0; i < 4; ++i) a.AddWindow(windows_->at(i));
   for (int i = 0; i < 3; ++i) ASSERT_TRUE(a.StepOnce());
-  const fs::path path = fs::temp_directory_path() / ("amvs_online_" + std::to_string(::getpid()) + ".pt");
+  const fs::path path =
+      fs::temp_directory_path() / ("amvs_online_" + std::to_string(::getpid()) + ".pt");
   a.SaveWeights(path.string());
   AdaptiveMvsNet saved = LoadCheckpoint(path.string(), torch::kCPU);
   const auto before = NamedTensors(**model_);
@@ -183,8 +184,8 @@ TEST_F(OnlineAdapterTest, GuardRejectsACandidateThatReconstructsWorse) {
   for (int i = 0; i < 2; ++i) a.StepOnce();
   const AdaptationStats s = a.stats();
   if (s.rollbacks == 0) {
-    EXPECT_EQ(s.rejected_updates, 1) << "serving " << s.holdout_error_serving << " candidate "
-                                     << s.holdout_error_candidate;
+    EXPECT_EQ(s.rejected_updates, 1)
+        << "serving " << s.holdout_error_serving << " candidate " << s.holdout_error_candidate;
     EXPECT_GT(s.holdout_error_candidate, s.holdout_error_serving);
   }
   EXPECT_EQ(s.accepted_updates, 0);
@@ -201,7 +202,8 @@ TEST_F(OnlineAdapterTest, AStepAveragesTheNewestWindowWithAReplayedOne) {
     m.eval();  // = the candidate's mode: BatchNorm frozen, tau frozen, nothing else differs
     torch::NoGradGuard no_grad;
     for (int i = 0; i < 2; ++i) {
-      single.push_back(SelfSupervisedObjective(m, windows_->at(i), Config().loss).total.item<double>());
+      single.push_back(
+          SelfSupervisedObjective(m, windows_->at(i), Config().loss).total.item<double>());
     }
   }
   ASSERT_GT(std::fabs(single[0] - single[1]), 1e-3 * single[0]) << "the windows must differ";

@@ -10,10 +10,10 @@
 #include <fstream>
 
 #include "adaptive_mvs/common/error.h"
-#include "adaptive_mvs/synthetic/synthetic_export.h"
 #include "adaptive_mvs/learn/train_config.h"
 #include "adaptive_mvs/learn/training_data.h"
 #include "adaptive_mvs/loss/image_losses.h"
+#include "adaptive_mvs/synthetic/synthetic_export.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -37,8 +37,8 @@ class TrainerTest : public ::testing::Test {
     r.supersampling = 1;
     SyntheticExportOptions options;
     options.num_threads = 1;
-    scan_ = new std::string(ExportMvsnet(BuildSyntheticSequence(r), root_->string(), options)
-                                .directory);
+    scan_ = new std::string(
+        ExportMvsnet(BuildSyntheticSequence(r), root_->string(), options).directory);
   }
   static void TearDownTestSuite() {
     fs::remove_all(*root_);
@@ -98,8 +98,8 @@ TEST_F(TrainerTest, FewSupervisedStepsReduceDepthErrorMarkedly) {
               before.abs_rel, after.abs_rel, before.mae, after.mae);
   EXPECT_LT(after.abs_rel, 0.6 * before.abs_rel);
   EXPECT_LT(after.mae, 0.6 * before.mae);
-  for (const char* f : {"train.csv", "val.csv", "model_last.pt", "model_best.pt",
-                        "train_state.pt", "summary.json", "config.yaml"}) {
+  for (const char* f : {"train.csv", "val.csv", "model_last.pt", "model_best.pt", "train_state.pt",
+                        "summary.json", "config.yaml"}) {
     EXPECT_TRUE(fs::exists(fs::path(RunDir()) / f)) << f;
   }
 }
@@ -115,11 +115,12 @@ TEST_F(TrainerTest, CropExampleKeepsImagesIntrinsicsAndGroundTruthAligned) {
   CropExample(&crop, 16, 8, 64, 32);
   ASSERT_EQ(crop.input.images.size(3), 32);
   ASSERT_EQ(crop.input.images.size(4), 64);
-  EXPECT_TRUE(torch::equal(crop.input.images,
-                           full.input.images.slice(3, 8, 40).slice(4, 16, 80)));
+  EXPECT_TRUE(torch::equal(crop.input.images, full.input.images.slice(3, 8, 40).slice(4, 16, 80)));
   const torch::Tensor dk = full.input.intrinsics - crop.input.intrinsics;  // [1,V,3,3]
-  EXPECT_TRUE(torch::allclose(dk.select(-1, 2).select(-1, 0), torch::full_like(dk.select(-1, 2).select(-1, 0), 16.0)));
-  EXPECT_TRUE(torch::allclose(dk.select(-1, 2).select(-1, 1), torch::full_like(dk.select(-1, 2).select(-1, 1), 8.0)));
+  EXPECT_TRUE(torch::allclose(dk.select(-1, 2).select(-1, 0),
+                              torch::full_like(dk.select(-1, 2).select(-1, 0), 16.0)));
+  EXPECT_TRUE(torch::allclose(dk.select(-1, 2).select(-1, 1),
+                              torch::full_like(dk.select(-1, 2).select(-1, 1), 8.0)));
   EXPECT_EQ(dk.select(-1, 0).abs().max().item<double>(), 0.0);
   // The cached example is untouched.
   EXPECT_TRUE(torch::equal(data.Get(0).input.intrinsics, full.input.intrinsics));
@@ -146,7 +147,7 @@ TEST_F(TrainerTest, WidenDepthRangeWidensBothEndsInsideTheOuterRange) {
   EXPECT_NEAR(ex.input.depth_values[0][d - 1].item<double>(), hi * 1.5, 1e-5);
   const torch::Tensor steps = ex.input.depth_values.diff(1, 1);
   EXPECT_GT(steps.min().item<double>(), 0);
-  EXPECT_NEAR(steps.max().item<double>(), steps.min().item<double>(), 1e-4);  // still uniform
+  EXPECT_NEAR(steps.max().item<double>(), steps.min().item<double>(), 1e-4);   // still uniform
   EXPECT_NEAR(data.Get(1).input.depth_values[0][0].item<double>(), lo, 1e-6);  // cache intact
   TrainingExample clipped = data.Get(1);
   WidenDepthRange(&clipped, 10.0, 10.0, DepthSampling::kUniformInverseDepth, 0.8 * lo, 1.1 * hi);
@@ -222,8 +223,10 @@ TEST_F(TrainerTest, SupervisedStepsTrainTheRefinement) {
   Trainer trainer(c, AdaptiveMvsNet(net), &data, &data, RunDir(), "test");
   const ValidationResult before = trainer.Validate();
   const ValidationResult after = trainer.Run();
-  std::printf("supervised with refinement, 30 steps: refined MAE %.4f -> %.4f, coarse MAE %.4f -> "
-              "%.4f\n", before.mae, after.mae, before.coarse_mae, after.coarse_mae);
+  std::printf(
+      "supervised with refinement, 30 steps: refined MAE %.4f -> %.4f, coarse MAE %.4f -> "
+      "%.4f\n",
+      before.mae, after.mae, before.coarse_mae, after.coarse_mae);
   ASSERT_TRUE(std::isfinite(before.coarse_mae) && std::isfinite(after.coarse_mae));
   EXPECT_LT(after.mae, 0.7 * before.mae);
   EXPECT_LT(after.coarse_mae, before.coarse_mae);

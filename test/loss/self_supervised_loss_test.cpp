@@ -178,7 +178,9 @@ TEST(PoseRefinementTest, RecoversASmallSourcePoseError) {
   const PoseRefinementResult r = RefineSourcePoses(in, depth, c);
   EXPECT_LT(r.final_loss, 0.6 * r.initial_loss) << r.initial_loss << " -> " << r.final_loss;
   const auto err = [&](const at::Tensor& T) {
-    return (at::matmul(at::inverse(truth.T_world_cam[0][1]), T[0][1]) - at::eye(4)).abs().max()
+    return (at::matmul(at::inverse(truth.T_world_cam[0][1]), T[0][1]) - at::eye(4))
+        .abs()
+        .max()
         .item<double>();
   };
   EXPECT_LT(err(r.input.T_world_cam), 0.5 * err(in.T_world_cam));
@@ -209,8 +211,8 @@ TEST(ImageLossesTest, MaskedLossesNormaliseByValidPixels) {
 TEST(ImageLossesTest, SmoothnessIsEdgeAwareAndScaleFree) {
   const at::Tensor ramp = at::linspace(1.0, 2.0, 16).view({1, 1, 1, 16}).expand({1, 1, 8, 16});
   const at::Tensor flat_image = at::full({1, 3, 8, 16}, 0.5);
-  const at::Tensor edge_image = (at::arange(16).view({1, 1, 1, 16}) % 2).to(at::kFloat)
-                                    .expand({1, 3, 8, 16});
+  const at::Tensor edge_image =
+      (at::arange(16).view({1, 1, 1, 16}) % 2).to(at::kFloat).expand({1, 3, 8, 16});
   const double flat = EdgeAwareSmoothness(ramp, flat_image).item<double>();
   const double edges = EdgeAwareSmoothness(ramp, edge_image).item<double>();
   EXPECT_GT(flat, 0.0);

@@ -2,7 +2,6 @@
 
 #include <ATen/ATen.h>
 #include <gtest/gtest.h>
-
 #include <sys/resource.h>
 
 #include <csignal>
@@ -20,8 +19,8 @@ class CheckpointTest : public ::testing::Test {
  protected:
   void SetUp() override {
     dir_ = fs::temp_directory_path() /
-           ("amvs_ckpt_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
-            "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name());
+           ("amvs_ckpt_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
     fs::create_directories(dir_);
   }
   void TearDown() override { fs::remove_all(dir_); }
@@ -156,8 +155,8 @@ TEST_F(CheckpointTest, MissingOrMisshapedTensorsAreNamed) {
   }
   AdaptiveMvsNet other;
   LoadNamedTensors(mvsnet_only, *other, "weights.pt", {"confidence."});
-  EXPECT_TRUE(at::equal(NamedTensors(*other).at("feature.conv0.conv.weight"),
-                        at::ones({8, 3, 3, 3})));
+  EXPECT_TRUE(
+      at::equal(NamedTensors(*other).at("feature.conv0.conv.weight"), at::ones({8, 3, 3, 3})));
 }
 
 TEST_F(CheckpointTest, CorruptAndMissingFilesGiveClearErrors) {

@@ -26,14 +26,16 @@ TEST(Conv3dKernelsTest, OneDnnConvolutionEqualsLibTorchsWhereLibTorchWouldNotUse
   // 16 x 8 x 12 x 10: below LibTorch's threshold for oneDNN (batch * C * D * H = 1536).
   for (const bool channels_last : {false, true}) {
     for (const int64_t stride : {1, 2}) {
-      const auto format = channels_last ? at::MemoryFormat::ChannelsLast3d : at::MemoryFormat::Contiguous;
+      const auto format =
+          channels_last ? at::MemoryFormat::ChannelsLast3d : at::MemoryFormat::Contiguous;
       const at::Tensor x = at::randn({1, 16, 8, 12, 10}).contiguous(format).requires_grad_();
       const at::Tensor w = at::randn({8, 16, 3, 3, 3}).contiguous(format).requires_grad_();
       const at::Tensor b = at::randn({8}).requires_grad_();
       const at::Tensor expected = at::conv3d(x, w, b, {stride, stride, stride}, {1, 1, 1});
       const at::Tensor got = OneDnnConv3d(x, w, b, stride, 1);
       ASSERT_EQ(got.sizes(), expected.sizes());
-      EXPECT_LE(MaxDiff(got, expected), 1e-4) << "channels_last " << channels_last << " stride " << stride;
+      EXPECT_LE(MaxDiff(got, expected), 1e-4)
+          << "channels_last " << channels_last << " stride " << stride;
       const at::Tensor g = at::randn_like(expected);
       const auto ge = torch::autograd::grad({expected}, {x, w, b}, {g});
       const auto gg = torch::autograd::grad({got}, {x, w, b}, {g});
@@ -50,7 +52,8 @@ TEST(Conv3dKernelsTest, StrideOneBackwardEqualsLibTorchsOnBatchesAndLargeVolumes
   at::manual_seed(2);
   // A batch of two (weight gradient from the per-tap products) and a volume above their size
   // limit (from oneDNN); gradients asked for one input at a time as well.
-  for (const auto& shape : {std::vector<int64_t>{2, 4, 6, 8, 10}, std::vector<int64_t>{1, 2, 48, 40, 40}}) {
+  for (const auto& shape :
+       {std::vector<int64_t>{2, 4, 6, 8, 10}, std::vector<int64_t>{1, 2, 48, 40, 40}}) {
     const at::Tensor x = at::randn(shape).requires_grad_();
     const at::Tensor w = at::randn({3, shape[1], 3, 3, 3}).requires_grad_();
     const at::Tensor b = at::randn({3}).requires_grad_();
@@ -87,7 +90,8 @@ TEST(Conv3dKernelsTest, ParityConvolutionsEqualTheTransposedConvolutionAndItsGra
   const auto ge = torch::autograd::grad({expected}, {x, w, b}, {g});
   const auto gg = torch::autograd::grad({got}, {x, w, b}, {g});
   for (size_t i = 0; i < 3; ++i) {
-    EXPECT_LE(MaxDiff(gg[i], ge[i]), 1e-3 * (1 + ge[i].abs().max().item<double>())) << "gradient " << i;
+    EXPECT_LE(MaxDiff(gg[i], ge[i]), 1e-3 * (1 + ge[i].abs().max().item<double>()))
+        << "gradient " << i;
   }
   EXPECT_THROW(ParityWeights(at::randn({6, 7, 2, 2, 2})), c10::Error);
 }

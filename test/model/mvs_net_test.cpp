@@ -1,9 +1,10 @@
 #include "adaptive_mvs/model/mvs_net.h"
 
 #include <ATen/ATen.h>
-#include <cmath>
 #include <gtest/gtest.h>
 #include <torch/nn/module.h>
+
+#include <cmath>
 
 #include "adaptive_mvs/geometry/pose.h"
 #include "adaptive_mvs/geometry/warping.h"
@@ -36,7 +37,9 @@ TEST(MvsNetTest, OutputShapesForSeveralSizesAndViewCounts) {
   at::manual_seed(0);
   AdaptiveMvsNet net;
   net->eval();
-  struct Case { int64_t B, V, H, W, D; };
+  struct Case {
+    int64_t B, V, H, W, D;
+  };
   for (const Case c : {Case{1, 2, 64, 64, 8}, Case{2, 3, 96, 128, 16}, Case{1, 5, 64, 96, 8}}) {
     c10::InferenceMode guard;
     ForwardOptions options;
@@ -88,8 +91,8 @@ TEST(MvsNetTest, LeanInferencePathMatchesAutogradPath) {
     lean = net->forward(in);
   }
   EXPECT_TRUE(at::allclose(with_grad.depth.detach(), lean.depth, 1e-5, 1e-5));
-  EXPECT_TRUE(at::allclose(with_grad.photometric_confidence, lean.photometric_confidence, 1e-5,
-                           1e-5));
+  EXPECT_TRUE(
+      at::allclose(with_grad.photometric_confidence, lean.photometric_confidence, 1e-5, 1e-5));
 }
 
 TEST(MvsNetTest, HalfPrecisionOnCudaMatchesFp32) {

@@ -119,8 +119,8 @@ TEST(RefineNetTest, RefinedConfidenceWithinTheRelativeBandDoesNotDependOnThePlan
   auto confidence = [&](double near, double far, double band) {
     const at::Tensor inv = at::linspace(1.0 / far, 1.0 / near, D, at::kDouble);
     const at::Tensor values = inv.reciprocal().flip(0).to(at::kFloat).unsqueeze(0);  // near first
-    const at::Tensor p = at::exp(-0.5 * at::pow((values.reciprocal().to(at::kDouble) -
-                                                 1.0 / depth) / sigma, 2));
+    const at::Tensor p =
+        at::exp(-0.5 * at::pow((values.reciprocal().to(at::kDouble) - 1.0 / depth) / sigma, 2));
     const at::Tensor prob = (p / p.sum()).to(at::kFloat).view({1, D, 1, 1}).expand({1, D, 1, 1});
     const at::Tensor refined = at::full({1, 2, 2}, static_cast<float>(depth));
     return RefinedConfidence(prob.contiguous(), values, refined, band)[0][0][0].item<double>();
@@ -130,7 +130,7 @@ TEST(RefineNetTest, RefinedConfidenceWithinTheRelativeBandDoesNotDependOnThePlan
   EXPECT_GT(wide4, 0.9);    // 4 bins over 0.25..80 m: +-25 % at 2 m
   EXPECT_LT(narrow4, 0.6);  // 4 bins over 1..4.5 m: +-6 %
   EXPECT_GT(wide, 0.9);
-  EXPECT_GT(narrow, 0.85);  // +-10 %: 1.7 sigma each side
+  EXPECT_GT(narrow, 0.85);         // +-10 %: 1.7 sigma each side
   EXPECT_NEAR(wide, wide4, 1e-6);  // the wide bins already span more than the band
   EXPECT_THROW(confidence(1.0, 4.5, -0.1), c10::Error);
 }

@@ -37,7 +37,8 @@ HealthInputs Healthy() {
 TEST(HealthTest, AllPartsReportedAndOkWhenFramesFlow) {
   const auto parts = ByPart(Healthy());
   ASSERT_EQ(parts.size(), 5u);
-  for (const auto& [part, e] : parts) EXPECT_EQ(e.level, HealthLevel::kOk) << part << ": " << e.message;
+  for (const auto& [part, e] : parts)
+    EXPECT_EQ(e.level, HealthLevel::kOk) << part << ": " << e.message;
   EXPECT_EQ(parts.at("input").message, "receiving images");
   EXPECT_EQ(parts.at("inference").message, "5 keyframe(s) inferred");
   EXPECT_EQ(parts.at("map").message, "1234 voxels");

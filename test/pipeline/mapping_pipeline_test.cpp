@@ -126,7 +126,8 @@ TEST(DepthUpsamplingTest, BilinearOnTheStrideGridAndGuidedEdges) {
     for (int x = 0; x < 8; ++x) step.at<float>(y, x) = x < 4 ? 1.0f : 3.0f;
   for (int y = 0; y < 32; ++y)
     for (int x = 0; x < 32; ++x)
-      guide.at<cv::Vec3f>(y, x) = x < 14 ? cv::Vec3f(0.1f, 0.1f, 0.1f) : cv::Vec3f(0.9f, 0.9f, 0.9f);
+      guide.at<cv::Vec3f>(y, x) =
+          x < 14 ? cv::Vec3f(0.1f, 0.1f, 0.1f) : cv::Vec3f(0.9f, 0.9f, 0.9f);
   const cv::Mat guided = UpsampleGuided(step, guide, 4);
   const cv::Mat plain = UpsampleBilinear(step, 4);
   // Output pixel 13 (input pixel 13, dark side) lies between low pixels 3 and 4.
@@ -284,8 +285,7 @@ TEST(DepthRangeTest, ParallaxOfAWindow) {
   const PinholeCamera cam(100, 100, 63.5, 47.5, 128, 96);
   const PosedCamera ref{cam, Eigen::Isometry3d::Identity()};
   PosedCamera turned = ref;  // pure rotation: no parallax at any depth
-  turned.T_world_cam.linear() =
-      Eigen::AngleAxisd(0.1, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  turned.T_world_cam.linear() = Eigen::AngleAxisd(0.1, Eigen::Vector3d::UnitY()).toRotationMatrix();
   WindowParallax w = MeasureWindowParallax(ref, {turned}, 2.0);
   EXPECT_NEAR(w.median_deg, 0.0, 1e-6);
   EXPECT_GT(w.seen_fraction, 0.8);
@@ -299,8 +299,7 @@ TEST(DepthRangeTest, ParallaxOfAWindow) {
   EXPECT_LT(MeasureWindowParallax(ref, {side}, 4.0).median_deg, 0.6 * w.median_deg);  // farther
   // A source with a baseline that sees less than half of the view: most pixels get nothing.
   PosedCamera away = side;
-  away.T_world_cam.linear() =
-      Eigen::AngleAxisd(0.6, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  away.T_world_cam.linear() = Eigen::AngleAxisd(0.6, Eigen::Vector3d::UnitY()).toRotationMatrix();
   w = MeasureWindowParallax(ref, {away}, 2.0);
   EXPECT_LT(w.seen_fraction, 0.5);
   EXPECT_EQ(w.median_deg, 0.0);
@@ -403,7 +402,8 @@ TEST(MappingPipelineTest, MissingAndCorruptModelsAreNamed) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("/nonexistent/weights.pt"), std::string::npos);
   }
-  const fs::path corrupt = fs::temp_directory_path() / ("amvs_corrupt_" + std::to_string(::getpid()) + ".pt");
+  const fs::path corrupt =
+      fs::temp_directory_path() / ("amvs_corrupt_" + std::to_string(::getpid()) + ".pt");
   std::ofstream(corrupt) << "not a checkpoint";
   c.model_path = corrupt.string();
   try {
@@ -441,7 +441,7 @@ class PipelineRunTest : public ::testing::Test {
     c.device = "cpu";
     c.inference_threads = 2;
     c.adaptation.threads = 1;
-    c.adaptation.min_parallax_deg = 0;    // the tests below set what they test
+    c.adaptation.min_parallax_deg = 0;  // the tests below set what they test
     c.adaptation.min_improvement = 0;
     c.adaptation.steps_per_keyframe = 1;
     c.adaptation.step_windows = 1;
@@ -486,7 +486,7 @@ TEST_F(PipelineRunTest, InfersPublishesAndGrowsTheMap) {
   double abs_rel = 0;
   int64_t n = 0;
   for (const auto& o : outputs) {
-    EXPECT_EQ(o.depth.cols, 80);  // 160 / 4 * 2
+    EXPECT_EQ(o.depth.cols, 80);        // 160 / 4 * 2
     if (!o.withheld.empty()) continue;  // no depth, no cloud (DepthRange tests below)
     EXPECT_EQ(o.depth.rows, 64);
     EXPECT_EQ(o.depth.type(), CV_32FC1);
@@ -508,7 +508,8 @@ TEST_F(PipelineRunTest, InfersPublishesAndGrowsTheMap) {
   std::cout << "pipeline AbsRel over " << outputs.size() << " keyframes: " << abs_rel << "\n";
   EXPECT_LT(abs_rel, 0.3);
   EXPECT_GT(s.map.voxels, 100u);
-  const fs::path ply = fs::temp_directory_path() / ("amvs_map_" + std::to_string(::getpid()) + ".ply");
+  const fs::path ply =
+      fs::temp_directory_path() / ("amvs_map_" + std::to_string(::getpid()) + ".ply");
   p.SaveMap(ply.string());
   EXPECT_GT(fs::file_size(ply), 1000u);
   fs::remove(ply);
@@ -595,9 +596,9 @@ TEST_F(PipelineRunTest, BurstIsBoundedAndCountedWhenDropping) {
   EXPECT_LE(max_queued, 1);
   EXPECT_EQ(s.keyframes, 2 * static_cast<int64_t>(frames_->size()));
   EXPECT_GT(s.keyframes_dropped, 0);
-  EXPECT_EQ(s.inferences + s.keyframes_withheld + s.keyframes_dropped +
-                s.keyframes_without_neighbours,
-            s.keyframes);
+  EXPECT_EQ(
+      s.inferences + s.keyframes_withheld + s.keyframes_dropped + s.keyframes_without_neighbours,
+      s.keyframes);
 }
 
 TEST_F(PipelineRunTest, AdaptationChangesTheServedWeightsAndSavesThem) {
@@ -633,7 +634,8 @@ TEST_F(PipelineRunTest, AdaptationChangesTheServedWeightsAndSavesThem) {
   EXPECT_EQ(s.adaptation.window_width % 32, 0);
   EXPECT_EQ(s.adaptation.window_height % 32, 0);
   EXPECT_LT(s.adaptation.window_width, p.input_width()) << "inference keeps its own size";
-  const fs::path out = fs::temp_directory_path() / ("amvs_adapted_" + std::to_string(::getpid()) + ".pt");
+  const fs::path out =
+      fs::temp_directory_path() / ("amvs_adapted_" + std::to_string(::getpid()) + ".pt");
   p.SaveWeights(out.string());
   EXPECT_TRUE(fs::exists(out));
   p.SetAdaptationEnabled(false);
@@ -805,7 +807,7 @@ TEST_F(PipelineRunTest, SceneRangeFitsTheRoomAndWidensAfterAJump) {
   const size_t planes = static_cast<size_t>(net.num_depths);
   MappingPipelineConfig c = Config();
   c.depth_range.planes = "spacing";
-  c.depth_range.margin = 0.25;  // a tight margin: the fit itself is what is tested
+  c.depth_range.margin = 0.25;     // a tight margin: the fit itself is what is tested
   c.windows.min_parallax_deg = 0;  // the range alone
   c.integrate_map = false;
   // The room at 0.6 of its size (0.9..2.7 m), then the same frames 10 m away (as after a
@@ -1014,8 +1016,8 @@ TEST_F(PipelineRunTest, TheFastPathTakesEachWindowsOwnHypotheses) {
       ref = net->forward(inputs[b]);
     }
     const MvsOutput alone = folded.forward(inputs[b]);
-    const double range = inputs[b].depth_values.max().item<double>() -
-                         inputs[b].depth_values.min().item<double>();
+    const double range =
+        inputs[b].depth_values.max().item<double>() - inputs[b].depth_values.min().item<double>();
     EXPECT_LT((alone.depth - ref.depth).abs().max().item<double>(), 1e-4 * range);
     EXPECT_LT((both.depth[b] - ref.depth[0]).abs().max().item<double>(), 1e-4 * range);
     const double lo = inputs[b].depth_values.min().item<double>();

@@ -6,9 +6,9 @@
 #include <vector>
 
 #include "adaptive_mvs/data/dataset.h"
+#include "adaptive_mvs/pipeline/keyframe_selector.h"
 #include "adaptive_mvs/synthetic/synthetic_domains.h"
 #include "adaptive_mvs/synthetic/synthetic_export.h"
-#include "adaptive_mvs/pipeline/keyframe_selector.h"
 
 namespace adaptive_mvs::test {
 
@@ -29,11 +29,11 @@ inline std::vector<Frame> RenderFrames(const std::string& domain, int views, int
   r.frame_stride = stride;
   r.supersampling = 1;
   const SyntheticSequence seq = BuildSyntheticSequence(r);
-  const std::string root = (std::filesystem::temp_directory_path() /
-                            ("amvs_pipeline_test_" + std::to_string(::getpid()) + "_" + domain +
-                             "_" + std::to_string(views) + "_" + std::to_string(w) + "_" +
-                             std::to_string(stride)))
-                               .string();
+  const std::string root =
+      (std::filesystem::temp_directory_path() /
+       ("amvs_pipeline_test_" + std::to_string(::getpid()) + "_" + domain + "_" +
+        std::to_string(views) + "_" + std::to_string(w) + "_" + std::to_string(stride)))
+          .string();
   const SyntheticExportSummary summary = ExportRgbd(seq, root);
   DatasetConfig config;
   config.num_sources = 1;

@@ -25,7 +25,7 @@ TEST(PoseHistoryTest, NearestWithinTheToleranceAndWhenItCanNeverCome) {
   EXPECT_EQ(p.why, "no message on /pose yet");
 
   h.Add(10 * kSecond, At(1));
-  h.Add(10 * kSecond + kSecond / 10, At(2));  // 10.1 s
+  h.Add(10 * kSecond + kSecond / 10, At(2));             // 10.1 s
   p = h.Nearest(10 * kSecond + kSecond / 100, "/pose");  // 10.01 s: 0.01 s from the first
   ASSERT_EQ(p.status, PoseLookup::Status::kFound);
   EXPECT_DOUBLE_EQ(p.T_world_cam.translation().x(), 1);
@@ -127,9 +127,10 @@ TEST(PoseWaitQueueTest, FramesThatWaitTooLongOrOverflowTheQueueAreDropped) {
   EXPECT_EQ(r.events[1], "drop b (no transform)");
   EXPECT_EQ(q.size(), 1u);
   // A lookup that says "never" drops at once, whatever the wait.
-  q.Process(0.62, 3 * kSecond, [](const std::string&, StampNs) {
-    return PoseLookup::Missing("not a rigid motion", true);
-  }, r.Handlers());
+  q.Process(
+      0.62, 3 * kSecond,
+      [](const std::string&, StampNs) { return PoseLookup::Missing("not a rigid motion", true); },
+      r.Handlers());
   ASSERT_EQ(r.events.size(), 3u);
   EXPECT_EQ(r.events[2], "drop c (not a rigid motion)");
 }

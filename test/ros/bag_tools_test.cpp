@@ -11,8 +11,8 @@
 #include <unistd.h>
 
 #include <chrono>
-#include <csignal>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -394,8 +394,10 @@ TEST_F(BagToolsTest, AdaptBagNamesInvalidTransforms) {
       if (m.getTopic() == "/tf" && tf_seen < 3) {
         tf2_msgs::TFMessage tf = *m.instantiate<tf2_msgs::TFMessage>();
         for (auto& t : tf.transforms) {
-          if (tf_seen == 0) t.transform.rotation.w = NAN;
-          else t.transform.rotation.w += 1.0;  // norm far from 1
+          if (tf_seen == 0)
+            t.transform.rotation.w = NAN;
+          else
+            t.transform.rotation.w += 1.0;  // norm far from 1
         }
         ++tf_seen;
         out.write(m.getTopic(), m.getTime(), tf);
@@ -597,7 +599,8 @@ TEST_F(BagToolsTest, AdaptBagInterruptedInFlightWritesWhatIsDoneAndExits130) {
     auto written = [&] {
       if (!fs::is_directory(out / "depth")) return 0;
       int n = 0;
-      for (const auto& e : fs::directory_iterator(out / "depth")) n += e.path().extension() == ".pfm";
+      for (const auto& e : fs::directory_iterator(out / "depth"))
+        n += e.path().extension() == ".pfm";
       return n;
     };
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(300);
@@ -615,10 +618,10 @@ TEST_F(BagToolsTest, AdaptBagInterruptedInFlightWritesWhatIsDoneAndExits130) {
     const std::string text = read_log();
     ASSERT_TRUE(WIFEXITED(status)) << text;
     EXPECT_EQ(WEXITSTATUS(status), 130) << text;
-    EXPECT_NE(text.find("did not finish " + std::string(c.second_signal
-                                                            ? "before the second interrupt"
-                                                            : "within --stop-grace 0.1 s")),
-              std::string::npos)
+    EXPECT_NE(
+        text.find("did not finish " + std::string(c.second_signal ? "before the second interrupt"
+                                                                  : "within --stop-grace 0.1 s")),
+        std::string::npos)
         << text;
     // Everything that was done is at its final path, complete and loadable.
     const nlohmann::json s = ReadJson(out / "summary.json");
@@ -649,9 +652,8 @@ TEST_F(BagToolsTest, AdaptBagForceReplacesTheEarlierRunAndAFullDiskKeepsWhatFits
       << Log();
   std::ofstream(out / "depth" / "stale_99999.pfm") << "from an earlier run";
   std::ofstream(out / "notes.txt") << "the user's own file";
-  ASSERT_EQ(Run("adapt-bag " + bag_.string() + " -o " + out.string() + flags +
-                " --limit 4 --force"),
-            0)
+  ASSERT_EQ(
+      Run("adapt-bag " + bag_.string() + " -o " + out.string() + flags + " --limit 4 --force"), 0)
       << Log();
   const nlohmann::json s = ReadJson(out / "summary.json");
   int depth_files = 0;

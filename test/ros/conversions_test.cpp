@@ -1,10 +1,9 @@
 #include "adaptive_mvs/ros/conversions.h"
 
 #include <gtest/gtest.h>
-
-#include <algorithm>
 #include <sensor_msgs/image_encodings.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <set>
@@ -227,8 +226,7 @@ TEST(ConversionsTest, ParameterValuesBecomeConfigText) {
   EXPECT_EQ(XmlRpcValueToText(XmlRpc::XmlRpcValue(42)), "42");
   EXPECT_EQ(XmlRpcValueToText(XmlRpc::XmlRpcValue(0.25)), "0.25");
   EXPECT_EQ(XmlRpcValueToText(XmlRpc::XmlRpcValue(1e-5)), "1e-05");
-  EXPECT_EQ(XmlRpcValueToText(XmlRpc::XmlRpcValue(std::string("inverse_depth"))),
-            "inverse_depth");
+  EXPECT_EQ(XmlRpcValueToText(XmlRpc::XmlRpcValue(std::string("inverse_depth"))), "inverse_depth");
   XmlRpc::XmlRpcValue list;
   list[0] = 1;
   list[1] = 2.5;

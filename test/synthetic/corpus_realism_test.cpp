@@ -11,11 +11,11 @@
 #include <set>
 
 #include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/geometry/pose.h"
 #include "adaptive_mvs/synthetic/camera_paths.h"
 #include "adaptive_mvs/synthetic/photo_textures.h"
 #include "adaptive_mvs/synthetic/scene_renderer.h"
 #include "adaptive_mvs/synthetic/synthetic_domains.h"
-#include "adaptive_mvs/geometry/pose.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -272,7 +272,8 @@ TEST(CameraPathRealismTest, RobotsTurnOnTheSpotAtWaypoints) {
   int spinning = 0;
   for (size_t i = 1; i < poses.size(); ++i) {
     const double step = (poses[i].translation() - poses[i - 1].translation()).norm();
-    spinning += step < 1e-9 && RotationAngle(RelativePose(poses[i - 1], poses[i])) > 0.5 * M_PI / 180;
+    spinning +=
+        step < 1e-9 && RotationAngle(RelativePose(poses[i - 1], poses[i])) > 0.5 * M_PI / 180;
   }
   EXPECT_GT(spinning, 30) << "at least one turn of 60+ degrees at 30 deg/s";
 }
@@ -320,8 +321,8 @@ TEST(SyntheticRealismTest, RealismKeepsTheLayoutAndAddsBlurExposureAndGloss) {
   const SyntheticSequence real = BuildSyntheticSequence(r);
   ASSERT_EQ(plain.scene.primitives.size(), real.scene.primitives.size());
   for (size_t i = 0; i < plain.scene.primitives.size(); ++i) {
-    EXPECT_TRUE(plain.scene.primitives[i].T_world_object.isApprox(
-        real.scene.primitives[i].T_world_object));
+    EXPECT_TRUE(
+        plain.scene.primitives[i].T_world_object.isApprox(real.scene.primitives[i].T_world_object));
   }
   int glossy = 0, blurred = 0;
   for (const Primitive& p : real.scene.primitives) glossy += p.specular > 0 || p.reflectivity > 0;
@@ -335,7 +336,8 @@ TEST(SyntheticRealismTest, RealismKeepsTheLayoutAndAddsBlurExposureAndGloss) {
   // Blur is drawn per sequence: some seed of a few has it.
   for (uint64_t seed = 8; blurred == 0 && seed < 14; ++seed) {
     r.seed = seed;
-    for (const RenderOptions& o : BuildSyntheticSequence(r).render_options) blurred += o.motion_blur;
+    for (const RenderOptions& o : BuildSyntheticSequence(r).render_options)
+      blurred += o.motion_blur;
   }
   EXPECT_GT(blurred, 0);
   // Without photographs, asking for them says what to do.

@@ -9,9 +9,9 @@
 #include <vector>
 
 #include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/geometry/pose.h"
 #include "adaptive_mvs/synthetic/scene.h"
 #include "adaptive_mvs/synthetic/synthetic_domains.h"
-#include "adaptive_mvs/geometry/pose.h"
 
 namespace adaptive_mvs {
 namespace {

@@ -8,9 +8,9 @@
 #include <set>
 
 #include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/geometry/pose.h"
 #include "adaptive_mvs/synthetic/camera_paths.h"
 #include "adaptive_mvs/synthetic/scene_renderer.h"
-#include "adaptive_mvs/geometry/pose.h"
 
 namespace adaptive_mvs {
 namespace {

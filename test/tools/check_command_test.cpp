@@ -54,8 +54,7 @@ TEST_F(CheckCommandTest, CompleteFilesPassAndCutOffOnesAreNamed) {
   EXPECT_EQ(Run("check " + good + " " + cut), 2) << Log();
   const std::string log = Log();
   for (const char* name : {"cut.pt", "cut.ply", "cut.csv", "cut.json"}) {
-    EXPECT_NE(log.find("BAD  " + (dir_ / name).string()), std::string::npos) << name << "\n"
-                                                                           << log;
+    EXPECT_NE(log.find("BAD  " + (dir_ / name).string()), std::string::npos) << name << "\n" << log;
   }
   EXPECT_NE(log.find("line 3 has 1 columns, the header 2"), std::string::npos) << log;
   EXPECT_NE(log.find("4 of 9 file(s) failed"), std::string::npos) << log;

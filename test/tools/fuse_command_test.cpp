@@ -1,8 +1,6 @@
 // render -> fuse -> evaluate end to end through the `amvs` program, as a user runs it.
 #include <gtest/gtest.h>
 
-#include "amvs_command_test.h"
-
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -11,6 +9,7 @@
 
 #include "adaptive_mvs/data/pfm.h"
 #include "adaptive_mvs/fusion/ply_io.h"
+#include "amvs_command_test.h"
 #include "fusion/fusion_test_util.h"
 
 namespace adaptive_mvs {
@@ -86,10 +85,10 @@ TEST_F(FuseCommandTest, RenderFuseEvaluate) {
   PointCloud moved = ReadPly((scene / "gt_points.ply").string());
   for (auto& p : moved.points) p.x() += 1000;
   WritePly((dir_ / "moved.ply").string(), moved);
-  ASSERT_EQ(Run("evaluate --cloud " + fused.string() + " --gt-cloud " +
-                (dir_ / "moved.ply").string() + " --cap 0.05 --thresholds 0.01 --json " +
-                json.string()),
-            0)
+  ASSERT_EQ(
+      Run("evaluate --cloud " + fused.string() + " --gt-cloud " + (dir_ / "moved.ply").string() +
+          " --cap 0.05 --thresholds 0.01 --json " + json.string()),
+      0)
       << Log();
   EXPECT_NE(Log().find("n/a (no distance under the cap)"), std::string::npos) << Log();
   EXPECT_NE(Log().find("the clouds do not overlap"), std::string::npos) << Log();

@@ -10,9 +10,9 @@
 
 #include "adaptive_mvs/data/mvsnet_io.h"
 #include "adaptive_mvs/data/pfm.h"
+#include "adaptive_mvs/model/checkpoint.h"
 #include "adaptive_mvs/synthetic/synthetic_domains.h"
 #include "adaptive_mvs/synthetic/synthetic_export.h"
-#include "adaptive_mvs/model/checkpoint.h"
 #include "amvs_command_test.h"
 
 namespace adaptive_mvs {
@@ -53,7 +53,8 @@ TEST_F(InferCommandTest, WritesDepthConfidenceAndLayoutForFusion) {
     EXPECT_EQ(depth.cols, 40);
     EXPECT_EQ(depth.rows, 24);
     EXPECT_EQ(conf.size(), depth.size());
-    const MvsnetCam cam = ReadMvsnetCam((scene / "cams" / (std::string(name) + "_cam.txt")).string());
+    const MvsnetCam cam =
+        ReadMvsnetCam((scene / "cams" / (std::string(name) + "_cam.txt")).string());
     double lo, hi;
     cv::minMaxLoc(depth, &lo, &hi);
     EXPECT_GE(lo, cam.depth_min - 1e-4);
@@ -117,8 +118,7 @@ TEST_F(InferCommandTest, ARefinedCheckpointWritesHalfResolutionDepth) {
     depth[path] = ReadPfm((scene / "depth_est" / "00000000.pfm").string());
     EXPECT_EQ(depth[path].cols, 64);  // 1/2 of 128x96
     EXPECT_EQ(depth[path].rows, 48);
-    EXPECT_EQ(ReadPfm((scene / "confidence" / "00000000.pfm").string()).size(),
-              depth[path].size());
+    EXPECT_EQ(ReadPfm((scene / "confidence" / "00000000.pfm").string()).size(), depth[path].size());
     EXPECT_EQ(cv::imread((scene / "depth_vis" / "00000000.png").string()).cols, 64);
   }
   const MvsnetCam cam =
@@ -156,8 +156,7 @@ TEST_F(InferCommandTest, SceneRangeNarrowsTheHypothesesInASecondPass) {
     }
     return ReadMvsnetCam((scene / "cams" / (id + "_cam.txt")).string());
   };
-  ASSERT_EQ(Run(common + (dir_ / "checkpoint").string() + " --depth-range checkpoint"), 0)
-      << Log();
+  ASSERT_EQ(Run(common + (dir_ / "checkpoint").string() + " --depth-range checkpoint"), 0) << Log();
   EXPECT_NE(Log().find("depth range: checkpoint"), std::string::npos) << Log();
   const MvsnetCam wide = cam_of(dir_ / "checkpoint", "00000000");
   EXPECT_NEAR(wide.depth_min, lo, 1e-4);

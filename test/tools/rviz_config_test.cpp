@@ -23,10 +23,9 @@ std::vector<unsigned char> FromHex(const std::string& hex) {
 // A QString in a QDataStream: its length in bytes (32-bit big-endian), then UTF-16BE.
 std::vector<unsigned char> QtString(const std::string& ascii) {
   const uint32_t n = static_cast<uint32_t>(2 * ascii.size());
-  std::vector<unsigned char> out = {static_cast<unsigned char>(n >> 24),
-                                    static_cast<unsigned char>(n >> 16),
-                                    static_cast<unsigned char>(n >> 8),
-                                    static_cast<unsigned char>(n)};
+  std::vector<unsigned char> out = {
+      static_cast<unsigned char>(n >> 24), static_cast<unsigned char>(n >> 16),
+      static_cast<unsigned char>(n >> 8), static_cast<unsigned char>(n)};
   for (char c : ascii) {
     out.push_back(0);
     out.push_back(static_cast<unsigned char>(c));
@@ -34,13 +33,15 @@ std::vector<unsigned char> QtString(const std::string& ascii) {
   return out;
 }
 
-bool Contains(const std::vector<unsigned char>& haystack, const std::vector<unsigned char>& needle) {
+bool Contains(const std::vector<unsigned char>& haystack,
+              const std::vector<unsigned char>& needle) {
   return std::search(haystack.begin(), haystack.end(), needle.begin(), needle.end()) !=
          haystack.end();
 }
 
 TEST(RvizConfigTest, EveryDockIsInTheSavedWindowLayout) {
-  const YAML::Node config = YAML::LoadFile(std::string(AMVS_SOURCE_DIR) + "/config/adaptive_mvs.rviz");
+  const YAML::Node config =
+      YAML::LoadFile(std::string(AMVS_SOURCE_DIR) + "/config/adaptive_mvs.rviz");
   const YAML::Node geometry = config["Window Geometry"];
   ASSERT_TRUE(geometry && geometry["QMainWindow State"]) << "no saved window layout";
   const std::vector<unsigned char> state = FromHex(geometry["QMainWindow State"].as<std::string>());

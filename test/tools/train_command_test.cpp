@@ -1,22 +1,20 @@
 // `amvs train` run as a user runs it: outputs, Ctrl-C, --resume, and errors for bad input.
 #include <gtest/gtest.h>
-
-#include <fstream>
-#include <nlohmann/json.hpp>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
-#include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <thread>
 
+#include "adaptive_mvs/model/checkpoint.h"
 #include "adaptive_mvs/synthetic/synthetic_domains.h"
 #include "adaptive_mvs/synthetic/synthetic_export.h"
-#include "adaptive_mvs/model/checkpoint.h"
 #include "amvs_command_test.h"
 
 namespace adaptive_mvs {
@@ -37,8 +35,8 @@ class TrainCommandTest : public AmvsCommandTest {
     request.supersampling = 1;
     SyntheticExportOptions options;
     options.num_threads = 1;
-    scan_ = ExportMvsnet(BuildSyntheticSequence(request), (dir_ / "data").string(), options)
-                .directory;
+    scan_ =
+        ExportMvsnet(BuildSyntheticSequence(request), (dir_ / "data").string(), options).directory;
   }
   std::string Args(const std::string& mode, int iterations, const std::string& out) const {
     return "train --mode " + mode + " --train " + scan_ + " --val " + scan_ +
@@ -102,7 +100,8 @@ TEST_F(TrainCommandTest, InterruptSavesStateAndResumeFinishes) {
   // What a kill after the checkpoint leaves in the logs: a step past it, and a cut-off row.
   {
     std::ofstream(out / "train.csv", std::ios::app)
-        << stopped_at + 1 << ",0.5,0.5,,,,,,,,1,0.001,0.1,0,0\n" << stopped_at + 2 << ",0.4";
+        << stopped_at + 1 << ",0.5,0.5,,,,,,,,1,0.001,0.1,0,0\n"
+        << stopped_at + 2 << ",0.4";
   }
   ASSERT_EQ(Run(Args("sup", static_cast<int>(stopped_at) + 2, out.string()) + " --resume"), 0)
       << Log();
@@ -146,10 +145,10 @@ TEST_F(TrainCommandTest, ResumeKeepsTheRunsSettingsAndFreshRunsDoNotMix) {
   EXPECT_NE(text.find("iterations: 2"), std::string::npos) << text;
   // Fine-tuning from these weights keeps their D and depth sampling.
   const fs::path ft = dir_ / "ft";
-  ASSERT_EQ(Run("train --mode finetune --train " + scan_ + " --init " +
-                (out / "model_last.pt").string() + " --iterations 1 --threads 1 --out " +
-                ft.string()),
-            0)
+  ASSERT_EQ(
+      Run("train --mode finetune --train " + scan_ + " --init " + (out / "model_last.pt").string() +
+          " --iterations 1 --threads 1 --out " + ft.string()),
+      0)
       << Log();
   const CheckpointInfo info = ReadCheckpointInfo((ft / "model_last.pt").string());
   EXPECT_EQ(info.config.num_depths, 16);
@@ -193,8 +192,7 @@ TEST_F(TrainCommandTest, BadInputGetsClearErrors) {
             2);
   EXPECT_NE(Log().find("bad.pt"), std::string::npos) << Log();
   std::ofstream(dir_ / "c.yaml") << "learning_rate: 0.1\n";
-  EXPECT_EQ(Run(Args("sup", 1, (dir_ / "e").string()) + " --config " +
-                (dir_ / "c.yaml").string()),
+  EXPECT_EQ(Run(Args("sup", 1, (dir_ / "e").string()) + " --config " + (dir_ / "c.yaml").string()),
             2);
   EXPECT_NE(Log().find("unknown key 'learning_rate'"), std::string::npos) << Log();
   EXPECT_EQ(Run("train --mode sup --train " + (dir_ / "missing").string() + " --out " +

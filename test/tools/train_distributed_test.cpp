@@ -16,9 +16,9 @@
 #include <thread>
 #include <vector>
 
+#include "adaptive_mvs/model/checkpoint.h"
 #include "adaptive_mvs/synthetic/synthetic_domains.h"
 #include "adaptive_mvs/synthetic/synthetic_export.h"
-#include "adaptive_mvs/model/checkpoint.h"
 #include "amvs_command_test.h"
 #include "free_port.h"
 

@@ -15,8 +15,8 @@ std::string TemporaryPathFor(const std::string& path);
 // Writes through `writer` into a temporary file, flushes it, then renames it over `path`.
 // Throws InputError naming `path` if the directory is missing or the write fails; the old
 // file is left untouched in that case. Thread-safe for distinct paths.
-void WriteFileAtomically(const std::string& path,
-                         const std::function<void(std::ostream&)>& writer, bool binary = true);
+void WriteFileAtomically(const std::string& path, const std::function<void(std::ostream&)>& writer,
+                         bool binary = true);
 
 // For writers that insist on a file name (OpenCV, LibTorch): `writer` must create the file at
 // the temporary path it is given and return true on success. Thread-safe for distinct paths.

@@ -137,8 +137,7 @@ void ApplyConfigValues(const std::vector<std::pair<std::string, std::string>>& v
 
 // Every field as "name: value  # help" lines.
 template <typename Config>
-std::string ConfigToYamlText(const std::vector<ConfigField<Config>>& fields,
-                             const Config& config) {
+std::string ConfigToYamlText(const std::vector<ConfigField<Config>>& fields, const Config& config) {
   std::ostringstream s;
   for (const auto& f : fields) s << f.name << ": " << f.get(config) << "  # " << f.help << "\n";
   return s.str();

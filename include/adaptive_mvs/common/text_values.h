@@ -11,7 +11,8 @@ namespace adaptive_mvs {
 std::string TrimSpaces(const std::string& s);
 double ParseDoubleValue(const std::string& text, const std::string& name);  // finite only
 int64_t ParseIntValue(const std::string& text, const std::string& name);
-bool ParseBoolValue(const std::string& text, const std::string& name);  // true/false/1/0/yes/no/on/off
+bool ParseBoolValue(const std::string& text,
+                    const std::string& name);  // true/false/1/0/yes/no/on/off
 // "[1, 2.5]" or "1,2.5".
 std::vector<double> ParseDoubleListValue(const std::string& text, const std::string& name);
 // Shortest text that reads back to the same double.

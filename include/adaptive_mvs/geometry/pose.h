@@ -34,7 +34,6 @@ Eigen::Isometry3d LookAt(const Eigen::Vector3d& eye, const Eigen::Vector3d& targ
                          const Eigen::Vector3d& up);
 
 // Geodesic interpolation: translation linear, rotation slerp; t in [0, 1].
-Eigen::Isometry3d InterpolatePose(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b,
-                                  double t);
+Eigen::Isometry3d InterpolatePose(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b, double t);
 
 }  // namespace adaptive_mvs

@@ -73,7 +73,7 @@ class OnlineAdapter {
   void CheckNow();
 
   std::shared_ptr<const WeightSet> serving() const;  // thread-safe
-  void SetPublishCallback(PublishCallback cb);      // called on the worker thread
+  void SetPublishCallback(PublishCallback cb);       // called on the worker thread
   void SetEnabled(bool enabled);
   bool enabled() const;
   // Back to the initial weights (published as a new version), buffers emptied, counters zeroed.

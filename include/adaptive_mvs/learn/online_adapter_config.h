@@ -15,8 +15,8 @@ struct OnlineAdapterConfig {
   // keyframes.
   std::string optimizer = "adam";  // adam | sgd
   double lr = 1e-5;
-  double grad_clip = 1.0;   // max gradient norm; <= 0 = off
-  bool freeze_bn = true;    // BatchNorm keeps its running statistics (batch of one window)
+  double grad_clip = 1.0;  // max gradient norm; <= 0 = off
+  bool freeze_bn = true;   // BatchNorm keeps its running statistics (batch of one window)
   // When steps run: "keyframes" grants steps_per_keyframe steps per new keyframe (at most
   // max_pending_steps waiting); "continuous" steps whenever the worker is free and the replay
   // buffer holds a window, at most max_steps_per_second (0 = as fast as the worker goes; at
@@ -83,11 +83,11 @@ struct OnlineAdapterConfig {
 
 struct AdaptationStats {
   std::string state = "idle";  // idle | running | paused | rolled-back | disabled
-  int64_t steps = 0;            // steps taken since start or reset
+  int64_t steps = 0;           // steps taken since start or reset
   int64_t accepted_updates = 0;
   int64_t rejected_updates = 0;
   int64_t rollbacks = 0;
-  int64_t dropped_steps = 0;  // granted steps dropped because max_pending_steps was reached
+  int64_t dropped_steps = 0;    // granted steps dropped because max_pending_steps was reached
   int64_t skipped_windows = 0;  // windows not added: no parallax (min_parallax_deg)
   int64_t pending_steps = 0;
   double loss = 0;          // L_self of the last step
@@ -100,7 +100,7 @@ struct AdaptationStats {
   int holdout_windows = 0;
   double last_step_ms = 0;
   double mean_step_ms = 0;
-  int window_width = 0;   // network input of the last step's window (pixels)
+  int window_width = 0;  // network input of the last step's window (pixels)
   int window_height = 0;
   int64_t weights_version = 0;  // of the serving weights; +1 per accepted update / reset
   int64_t snapshots_written = 0;
@@ -108,12 +108,12 @@ struct AdaptationStats {
   int64_t audited_decisions = 0;
   int64_t accepted_worse = 0;   // accepted, but the candidate's AbsRel was higher
   int64_t rejected_better = 0;  // rejected, but the candidate's AbsRel was lower
-  std::string last_event;  // the last rollback / rejection / snapshot error, for people
+  std::string last_event;       // the last rollback / rejection / snapshot error, for people
 };
 
 // One guard check with its ground-truth audit (OnlineAdapterConfig::audit).
 struct GuardDecision {
-  int64_t step = 0;      // steps taken when it was made
+  int64_t step = 0;  // steps taken when it was made
   bool accepted = false;
   double photometric_serving = 0, photometric_candidate = 0;  // what the guard judged
   double abs_rel_serving = 0, abs_rel_candidate = 0;          // ground truth, same windows
@@ -128,7 +128,7 @@ struct GuardDecision {
   // error is a mean over them, so a depth that sends hard pixels out of view scores lower.
   double valid_serving = 0, valid_ground_truth = 0;
   double coarse_serving_refined_poses = 0, coarse_ground_truth_refined_poses = 0;
-  int windows = 0;       // held-out windows with ground truth
+  int windows = 0;  // held-out windows with ground truth
 };
 
 }  // namespace adaptive_mvs

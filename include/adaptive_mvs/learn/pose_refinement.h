@@ -15,14 +15,14 @@ namespace adaptive_mvs {
 
 struct PoseRefinementConfig {
   int iterations = 40;
-  double lr = 1e-3;  // Adam, on rotation (rad) and translation (m) alike
+  double lr = 1e-3;               // Adam, on rotation (rad) and translation (m) alike
   SelfSupervisedLossConfig loss;  // what is minimised (C_tau is not used)
 };
 
 struct PoseRefinementResult {
-  MvsInput input;            // the window with the refined source poses (detached)
-  double initial_loss = 0;   // with the recorded poses
-  double final_loss = 0;     // with the refined ones
+  MvsInput input;           // the window with the refined source poses (detached)
+  double initial_loss = 0;  // with the recorded poses
+  double final_loss = 0;    // with the refined ones
   double max_rotation_deg = 0, max_translation = 0;  // the largest correction applied
 };
 

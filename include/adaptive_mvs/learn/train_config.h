@@ -49,7 +49,7 @@ struct TrainConfig {
 
   // Fine-tuning.
   bool freeze_confidence = false;  // keep tau fixed in sup/self/meta too (finetune always does)
-  bool freeze_bn = false;         // BatchNorm uses and keeps its running statistics
+  bool freeze_bn = false;          // BatchNorm uses and keeps its running statistics
 
   // Self-supervised loss.
   bool use_confidence_mask = true;  // false: C_tau is neither used nor trained
@@ -69,8 +69,8 @@ struct TrainConfig {
   bool refine = false;
 
   // Data preparation.
-  int num_sources = 2;   // N (paper: 2 for training)
-  int num_depths = 64;   // D
+  int num_sources = 2;                           // N (paper: 2 for training)
+  int num_depths = 64;                           // D
   std::string depth_sampling = "inverse_depth";  // uniform_depth | inverse_depth
   double depth_min = 0;  // both > 0: this range for every sample; else the data's own
   double depth_max = 0;

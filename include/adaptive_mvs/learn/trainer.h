@@ -57,15 +57,15 @@ class Distributed;
 namespace adaptive_mvs {
 
 struct StepStats {
-  double loss = 0;        // the objective the step minimised (meta: outer L_sup)
-  double sup = NAN;       // L_sup where computed
-  LossTerms self;         // L_self terms where computed (meta: last inner step)
-  double grad_norm = 0;   // before clipping
+  double loss = 0;       // the objective the step minimised (meta: outer L_sup)
+  double sup = NAN;      // L_sup where computed
+  LossTerms self;        // L_self terms where computed (meta: last inner step)
+  double grad_norm = 0;  // before clipping
   double lr = 0;
   double seconds = 0;
   double comm_seconds = 0;  // of `seconds`: in collectives with the other processes
-  bool skipped = false;   // non-finite loss: no update was applied
-  std::string message;    // why it was skipped
+  bool skipped = false;     // non-finite loss: no update was applied
+  std::string message;      // why it was skipped
 };
 
 struct ValidationResult {
@@ -88,9 +88,8 @@ class Trainer {
   // summary.json. Not thread-safe: one thread drives a trainer. `dist` (may be null: one
   // process) joins this trainer to the others of a multi-process run; it outlives the trainer,
   // and every process builds its trainer with the same config and data.
-  Trainer(const TrainConfig& config, AdaptiveMvsNet model, TrainingData* train,
-          TrainingData* val, const std::string& out_dir, const std::string& description,
-          Distributed* dist = nullptr);
+  Trainer(const TrainConfig& config, AdaptiveMvsNet model, TrainingData* train, TrainingData* val,
+          const std::string& out_dir, const std::string& description, Distributed* dist = nullptr);
   ~Trainer();
 
   // Loads out_dir/train_state.pt (weights, optimiser, step, RNG, best metric). Throws InputError
@@ -154,7 +153,7 @@ class Trainer {
   Distributed* dist_ = nullptr;
   int world_ = 1, rank_ = 0;
   mutable int log_comm_column_ = -1;  // train.csv has the comm_seconds column (-1: not looked)
-  double comm_seconds_ = 0;          // this step's time in collectives
+  double comm_seconds_ = 0;           // this step's time in collectives
   std::string out_dir_;
   std::string description_;
   std::vector<torch::Tensor> trained_params_;  // what the outer optimiser updates

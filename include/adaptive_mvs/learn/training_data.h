@@ -35,15 +35,14 @@ TrainingExample StackExamples(const std::vector<TrainingExample>& examples);
 class TrainingData {
  public:
   // Opens every "FORMAT:PATH[,key=value...]" or "PATH" (format detected) in `sources` with the
-  // data settings of `config` (see ApplySourceOptions). Throws InputError when a dataset cannot be opened or none has samples.
+  // data settings of `config` (see ApplySourceOptions). Throws InputError when a dataset cannot be
+  // opened or none has samples.
   TrainingData(const std::vector<std::string>& sources, const TrainConfig& config,
                const torch::Device& device);
 
   size_t size() const { return entries_.size(); }
   // Scene keys ("<source index>:<scene>") with their sample indices, in a fixed order.
-  const std::vector<std::pair<std::string, std::vector<size_t>>>& scenes() const {
-    return scenes_;
-  }
+  const std::vector<std::pair<std::string, std::vector<size_t>>>& scenes() const { return scenes_; }
   const std::string& name(size_t i) const { return entries_.at(i).name; }
   bool has_ground_truth(size_t i);
   // Loads (or returns the cached) example i. Thread-safe.

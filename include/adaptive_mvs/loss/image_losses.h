@@ -22,7 +22,7 @@ at::Tensor EdgeAwareSmoothness(const at::Tensor& depth, const at::Tensor& image)
 // Supervised L1 over valid ground truth: depth, depth_gt [B,H,W]; mask [B,H,W] (bool or 0/1).
 // relative: |D - D_gt| / D_gt (scale-free: a street and a kitchen weigh alike, as in AbsRel);
 // masked pixels must then have D_gt > 0.
-at::Tensor SupervisedL1(const at::Tensor& depth, const at::Tensor& depth_gt,
-                        const at::Tensor& mask, bool relative = false);
+at::Tensor SupervisedL1(const at::Tensor& depth, const at::Tensor& depth_gt, const at::Tensor& mask,
+                        bool relative = false);
 
 }  // namespace adaptive_mvs

@@ -14,12 +14,11 @@ namespace adaptive_mvs {
 
 struct MvsOutput;
 
-
 struct LossTerms {
   at::Tensor total;  // differentiable scalar
   // Components for logging (already weighted, summed over views).
   double photometric = 0, ssim = 0, smoothness = 0, mask = 0;
-  double valid_fraction = 0;  // mean C_proj over views
+  double valid_fraction = 0;   // mean C_proj over views
   double mean_confidence = 0;  // mean C_tau over in-image pixels (1 when there is no mask)
   std::string ToString() const;
 };

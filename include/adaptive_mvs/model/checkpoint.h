@@ -30,8 +30,7 @@ struct CheckpointInfo {
 };
 
 // Writes model weights and info atomically (temporary file, then rename).
-void SaveCheckpoint(const std::string& path, AdaptiveMvsNetImpl& model,
-                    const CheckpointInfo& info);
+void SaveCheckpoint(const std::string& path, AdaptiveMvsNetImpl& model, const CheckpointInfo& info);
 
 // Reads only the info (cheap: no model is built).
 CheckpointInfo ReadCheckpointInfo(const std::string& path);

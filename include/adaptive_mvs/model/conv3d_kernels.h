@@ -44,7 +44,8 @@ std::vector<at::Tensor> ParityWeights(const at::Tensor& transposed_weight);
 // The transposed convolution (kernel 3, stride 2, padding 1, output padding 1) from its parity
 // weights: [B,in,D,H,W] -> [B,out,2D,2H,2W]. oneDNN when usable and `use_onednn`, LibTorch's
 // conv3d otherwise. Differentiable in x, the weights and the bias.
-at::Tensor ParityTransposedConv3d(const at::Tensor& x, const std::vector<at::Tensor>& parity_weights,
+at::Tensor ParityTransposedConv3d(const at::Tensor& x,
+                                  const std::vector<at::Tensor>& parity_weights,
                                   const at::Tensor& bias, bool use_onednn = true);
 
 }  // namespace adaptive_mvs

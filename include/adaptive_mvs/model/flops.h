@@ -7,9 +7,9 @@
 namespace adaptive_mvs {
 
 struct MvsNetFlops {
-  double feature = 0;        // FeatureNet over all views
-  double cost_volume = 0;    // bilinear warping + variance aggregation
-  double regularization = 0; // CostRegNet
+  double feature = 0;         // FeatureNet over all views
+  double cost_volume = 0;     // bilinear warping + variance aggregation
+  double regularization = 0;  // CostRegNet
   double total() const { return feature + cost_volume + regularization; }
 };
 

@@ -11,8 +11,7 @@ namespace adaptive_mvs {
 // [1,V,...] tensors of the reference and its first `num_sources` sources (all when < 0) on
 // `device`. Throws InputError if the sample has fewer sources, no depth hypotheses, or views
 // of different sizes.
-MvsInput SampleToInput(const MultiViewSample& sample, int num_sources,
-                       const torch::Device& device);
+MvsInput SampleToInput(const MultiViewSample& sample, int num_sources, const torch::Device& device);
 
 // Concatenates inputs of equal shape along the batch dimension.
 MvsInput StackInputs(const std::vector<MvsInput>& inputs);

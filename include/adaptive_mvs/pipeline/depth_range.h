@@ -56,7 +56,7 @@ struct DepthRangeConfig {
   // fixed range; what weights trained on each sample's own range expect). auto: all for those
   // weights (MvsNetConfig::per_sample_range), spacing for the others (ResolvePlanes).
   std::string planes = "auto";  // auto | spacing | all
-  int min_planes = 16;  // the U-Net halves D three times: 16 keeps 2 planes at its coarsest
+  int min_planes = 16;          // the U-Net halves D three times: 16 keeps 2 planes at its coarsest
 
   void Validate() const;  // throws InputError naming the field
 };

@@ -42,9 +42,9 @@ struct PipelineOutputConfig {
 };
 
 struct MappingPipelineConfig {
-  std::string model_path;        // checkpoint; empty = must be set by the caller
-  std::string device = "auto";   // auto | cpu | cuda | cuda:N
-  int inference_threads = 0;     // intra-op threads of the inference worker (CPU); 0 = all cores
+  std::string model_path;       // checkpoint; empty = must be set by the caller
+  std::string device = "auto";  // auto | cpu | cuda | cuda:N
+  int inference_threads = 0;    // intra-op threads of the inference worker (CPU); 0 = all cores
   // Frames are scaled down (never up) to fit max_input_width x max_input_height, then cropped
   // to multiples of 32: the network's input size.
   int max_input_width = 320;
@@ -86,13 +86,13 @@ struct KeyframeOutput {
   int64_t keyframe_id = -1;
   double stamp = 0;
   std::string frame_id;
-  cv::Mat depth;          // CV_32FC1 metres, 0 = invalid, at the output resolution
-  cv::Mat confidence;     // CV_32FC1 in [0, 1], same size
-  PinholeCamera camera;   // of the depth map
-  cv::Mat image;          // CV_32FC3 RGB reference at the network's input size
-  cv::Mat depth_gt;       // the frame's ground truth at the output resolution (nearest), if any
+  cv::Mat depth;         // CV_32FC1 metres, 0 = invalid, at the output resolution
+  cv::Mat confidence;    // CV_32FC1 in [0, 1], same size
+  PinholeCamera camera;  // of the depth map
+  cv::Mat image;         // CV_32FC3 RGB reference at the network's input size
+  cv::Mat depth_gt;      // the frame's ground truth at the output resolution (nearest), if any
   Eigen::Isometry3d T_world_cam = Eigen::Isometry3d::Identity();
-  PointCloud cloud;       // camera frame, points with confidence > cloud_min_confidence
+  PointCloud cloud;  // camera frame, points with confidence > cloud_min_confidence
   std::vector<int64_t> neighbour_ids;
   // This window's hypotheses (increasing); depth_min / depth_max = front / back.
   std::vector<double> depth_hypotheses;
@@ -112,12 +112,12 @@ struct KeyframeOutput {
 
 struct PipelineStats {
   int64_t frames_received = 0;
-  int64_t frames_rejected = 0;   // bad input (AddFrame threw)
+  int64_t frames_rejected = 0;  // bad input (AddFrame threw)
   int64_t keyframes = 0;
-  int64_t keyframes_dropped = 0;  // inference queue full (drop_oldest)
+  int64_t keyframes_dropped = 0;             // inference queue full (drop_oldest)
   int64_t keyframes_without_neighbours = 0;  // no usable neighbour yet: not inferred
-  int64_t keyframes_withheld = 0;  // windows without enough parallax: no depth published
-  std::string last_withheld;       // why the last one was withheld
+  int64_t keyframes_withheld = 0;            // windows without enough parallax: no depth published
+  std::string last_withheld;                 // why the last one was withheld
   // Windows whose hypotheses were fitted to the scene, and those that fell back to the
   // checkpoint's range in the scene mode (no history yet, or the view moved away from it).
   int64_t ranges_fitted = 0;
@@ -176,7 +176,7 @@ class MappingPipeline {
   PipelineStats stats() const;
   const Config& config() const;
   std::string device_name() const;
-  int input_width() const;   // network input size (known after the first keyframe; 0 before)
+  int input_width() const;  // network input size (known after the first keyframe; 0 before)
   int input_height() const;
 
  private:

@@ -13,7 +13,6 @@
 #pragma once
 
 #include <Eigen/Geometry>
-
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>

@@ -7,8 +7,8 @@
 #include <opencv2/core/mat.hpp>
 #include <optional>
 
-#include "adaptive_mvs/synthetic/scene.h"
 #include "adaptive_mvs/geometry/pinhole_camera.h"
+#include "adaptive_mvs/synthetic/scene.h"
 
 namespace adaptive_mvs {
 

@@ -9,9 +9,9 @@
 #include <string>
 #include <vector>
 
+#include "adaptive_mvs/geometry/pinhole_camera.h"
 #include "adaptive_mvs/synthetic/scene.h"
 #include "adaptive_mvs/synthetic/scene_renderer.h"
-#include "adaptive_mvs/geometry/pinhole_camera.h"
 
 namespace adaptive_mvs {
 

@@ -131,11 +131,11 @@ void ApplySets(const std::vector<std::string>& sets, MappingPipelineConfig* conf
 // Errors over no pixel (every window withheld) are no score: null, not a perfect 0.
 json MetricsJson(const DepthMetrics& m, int64_t keyframes) {
   auto v = [&](double x) { return m.pixels > 0 ? json(x) : json(nullptr); };
-  return {{"keyframes", keyframes},      {"gt_pixels", m.gt_pixels},  {"pixels", m.pixels},
-          {"coverage", m.coverage},      {"abs_rel", v(m.abs_rel)},   {"mae", v(m.mae)},
-          {"rmse", v(m.rmse)},           {"sq_rel", v(m.sq_rel)},     {"log_rmse", v(m.log_rmse)},
-          {"delta_105", v(m.delta_105)}, {"delta_110", v(m.delta_110)},
-          {"delta_125", v(m.delta_125)}};
+  return {
+      {"keyframes", keyframes},      {"gt_pixels", m.gt_pixels},    {"pixels", m.pixels},
+      {"coverage", m.coverage},      {"abs_rel", v(m.abs_rel)},     {"mae", v(m.mae)},
+      {"rmse", v(m.rmse)},           {"sq_rel", v(m.sq_rel)},       {"log_rmse", v(m.log_rmse)},
+      {"delta_105", v(m.delta_105)}, {"delta_110", v(m.delta_110)}, {"delta_125", v(m.delta_125)}};
 }
 
 // The guard's audited decisions: counts by outcome and every decision (summary.json).
@@ -162,7 +162,8 @@ json GuardAuditJson(const std::vector<GuardDecision>& decisions) {
   }
   // How often the guard's error is lower at the ground truth than at the served depth.
   int64_t gt_lower = 0;
-  for (const GuardDecision& d : decisions) gt_lower += d.photometric_ground_truth < d.photometric_serving;
+  for (const GuardDecision& d : decisions)
+    gt_lower += d.photometric_ground_truth < d.photometric_serving;
   return {{"decisions", static_cast<int64_t>(decisions.size())},
           {"accepted_better", counts[1][1]},
           {"accepted_worse", counts[1][0]},
@@ -577,13 +578,14 @@ void PrintSummary(const AdaptBagOptions& o, const MappingPipeline& pipeline,
             << "), weights version " << a.weights_version << "\n";
   if (r.audit_guard) {
     const json& g = summary["guard_audit"];
-    std::cout << "  guard audit (held-out windows vs ground truth): " << g["decisions"].get<int64_t>()
-              << " decisions; accepted " << g["accepted_better"].get<int64_t>() << " better + "
+    std::cout << "  guard audit (held-out windows vs ground truth): "
+              << g["decisions"].get<int64_t>() << " decisions; accepted "
+              << g["accepted_better"].get<int64_t>() << " better + "
               << g["accepted_worse"].get<int64_t>() << " worse, rejected "
               << g["rejected_worse"].get<int64_t>() << " worse + "
               << g["rejected_better"].get<int64_t>() << " better; the ground truth's error "
-              << "is lower than the served depth's at " << g["ground_truth_scores_lower"].get<int64_t>()
-              << " of them\n";
+              << "is lower than the served depth's at "
+              << g["ground_truth_scores_lower"].get<int64_t>() << " of them\n";
   }
   if (gt_keyframes > 0 && metrics.pixels == 0) {
     std::cout << "  depth vs ground truth (" << gt_keyframes << " keyframes): no pixel "
