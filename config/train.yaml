@@ -18,6 +18,7 @@ meta_outer_every: 4  # meta: every n-th reference of a scene is an outer (valida
 meta_batch: 1  # meta: tasks per meta-iteration and process (outer gradients averaged)
 freeze_confidence: false  # keep tau (the confidence net) fixed (finetune: always)
 freeze_bn: false  # BatchNorm uses and keeps its running statistics
+confidence_only: false  # self: train tau alone, every other weight (and BatchNorm) fixed
 use_confidence_mask: true  # weight L_self by C_tau (false: no mask)
 gamma_photo: 5  # L_self: photometric L1 weight
 gamma_ssim: 1  # L_self: SSIM weight

@@ -14,8 +14,9 @@
 #   scripts/train_default_weights.sh [OUT_DIR]     (default: output/default_weights)
 # env: AMVS (build/amvs), THREADS (0 = one per core), CORPUS (an already rendered corpus),
 #      STAGES ("sup meta"; add sup_long for the supervised-only baseline: stage 1 continued
-#      with supervised steps for the passes of the meta stage), SUP_STEPS (24000),
-#      META_STEPS (600)
+#      with supervised steps for the passes of the meta stage; add ctau for the mask-only
+#      control: stage 1 with C_tau alone trained on L_self for the meta stage's passes, the
+#      depth network fixed), SUP_STEPS (24000), META_STEPS (600)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 out=$(realpath -m "${1:-$root/output/default_weights}")
@@ -73,4 +74,11 @@ if [[ "$stages" == *" sup_long "* ]]; then
     --init "$out/sup/model_last.pt" --val-every 1000 --checkpoint-every 200 --log-every 20 \
     --description "supervised-only baseline v2: stage 1 then supervised steps for the meta passes"
   echo "supervised-only baseline weights: $out/sup_long/model_last.pt"
+fi
+if [[ "$stages" == *" ctau "* ]]; then
+  # As many steps as sup_long, all on tau.
+  run_stage ctau --mode self --confidence-only true --iterations $((meta_steps * 5)) --lr 1e-4 \
+    --init "$out/sup/model_last.pt" --val-every 600 --checkpoint-every 200 --log-every 20 \
+    --description "mask-only control v2: stage 1, then C_tau alone trained on L_self"
+  echo "mask-only control weights: $out/ctau/model_last.pt"
 fi

@@ -124,6 +124,11 @@ void TrainConfig::Validate() const {
   for (double t : abs_thresholds) Require(t > 0, "abs_thresholds", "thresholds must be > 0");
   Require(threads >= 0 && threads <= 1024, "threads", "must be 0..1024");
   Require(!device.empty(), "device", "must be cpu, cuda or cuda:N");
+  Require(!confidence_only ||
+              (mode == TrainMode::kSelfSupervised && use_confidence_mask && !freeze_confidence),
+          "confidence_only",
+          "trains tau on L_self: it needs mode self, use_confidence_mask true and "
+          "freeze_confidence false");
 }
 
 const std::vector<TrainConfigField>& TrainConfigFields() {
@@ -164,6 +169,9 @@ const std::vector<TrainConfigField>& TrainConfigFields() {
                       &C::freeze_confidence));
     f.push_back(
         Field("freeze_bn", "BatchNorm uses and keeps its running statistics", &C::freeze_bn));
+    f.push_back(Field("confidence_only",
+                      "self: train tau alone, every other weight (and BatchNorm) fixed",
+                      &C::confidence_only));
     f.push_back(Field("use_confidence_mask", "weight L_self by C_tau (false: no mask)",
                       &C::use_confidence_mask));
     using L = SelfSupervisedLossConfig;

@@ -189,7 +189,8 @@ Trainer::Trainer(const TrainConfig& config, AdaptiveMvsNet model, TrainingData* 
                (config_.mode == TrainMode::kSelfSupervised || config_.mode == TrainMode::kMeta);
   const bool train_tau = train_tau_;
   for (auto& p : model_->named_parameters(true)) {
-    const bool trained = train_tau || !IsConfidenceParameter(p.key());
+    const bool tau = IsConfidenceParameter(p.key());
+    const bool trained = config_.confidence_only ? tau : (train_tau || !tau);
     p.value().set_requires_grad(trained);
     if (trained) trained_params_.push_back(p.value());
   }
@@ -290,7 +291,11 @@ void Trainer::SetLearningRate(double lr) {
 
 void Trainer::ApplyTrainMode(AdaptiveMvsNetImpl& model) const {
   model.train(true);
-  // A frozen tau is frozen entirely: its BatchNorm statistics stay as they are too.
+  // A frozen part is frozen entirely: its BatchNorm statistics stay as they are too.
+  if (config_.confidence_only) {
+    model.eval();
+    model.confidence->train(true);
+  }
   if (!train_tau_) model.confidence->eval();
   if (!config_.freeze_bn) return;
   for (const auto& m : model.modules(/*include_self=*/false)) {

@@ -332,6 +332,51 @@ TEST_F(TrainerTest, FinetuneKeepsTauFrozenAndMovesDepthWeights) {
   EXPECT_GT(moved, 10);
 }
 
+TEST_F(TrainerTest, ConfidenceOnlyMovesTauAloneAndKeepsTheDepthBatchNormStatistics) {
+  TrainConfig c = SmallConfig(TrainMode::kSelfSupervised);
+  c.confidence_only = true;
+  c.iterations = 3;
+  c.lr = 1e-3;
+  TrainingData data({*scan_}, c, torch::kCPU);
+  Trainer trainer(c, FreshModel(c), &data, nullptr, RunDir(), "test");
+  const auto before = Snapshot(*trainer.model());
+  std::map<std::string, torch::Tensor> buffers_before;
+  for (const auto& b : trainer.model()->named_buffers(true)) {
+    buffers_before[b.key()] = b.value().clone();
+  }
+  trainer.Run();
+  int tau_moved = 0, depth_params = 0;
+  for (const auto& [name, t] : Snapshot(*trainer.model())) {
+    if (IsConfidenceParameter(name)) {
+      tau_moved += !torch::equal(t, before.at(name));
+    } else {
+      ++depth_params;
+      EXPECT_TRUE(torch::equal(t, before.at(name))) << name << " changed with confidence_only";
+    }
+  }
+  EXPECT_GT(tau_moved, 2);
+  EXPECT_GT(depth_params, 10);
+  int tau_stats_moved = 0;
+  for (const auto& b : trainer.model()->named_buffers(true)) {
+    if (b.key().rfind("confidence.", 0) == 0) {
+      tau_stats_moved += !torch::equal(b.value(), buffers_before.at(b.key()));
+    } else {
+      EXPECT_TRUE(torch::equal(b.value(), buffers_before.at(b.key())))
+          << b.key() << " (a depth-network statistic) changed with confidence_only";
+    }
+  }
+  EXPECT_GT(tau_stats_moved, 0) << "tau's own BatchNorm should still train";
+
+  TrainConfig bad = SmallConfig(TrainMode::kSupervised);
+  bad.confidence_only = true;
+  try {
+    bad.Validate();
+    FAIL() << "confidence_only accepted in mode sup";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("mode self"), std::string::npos) << e.what();
+  }
+}
+
 TEST_F(TrainerTest, ResumeContinuesBitExact) {
   TrainConfig c = SmallConfig(TrainMode::kSelfSupervised);
   c.iterations = 4;

@@ -50,6 +50,10 @@ struct TrainConfig {
   // Fine-tuning.
   bool freeze_confidence = false;  // keep tau fixed in sup/self/meta too (finetune always does)
   bool freeze_bn = false;          // BatchNorm uses and keeps its running statistics
+  // Train tau alone (mode self): every other weight and its BatchNorm statistics stay as they
+  // are. The control that separates what the meta stage gives C_tau from what it gives the depth
+  // network (docs/ABLATION.md).
+  bool confidence_only = false;
 
   // Self-supervised loss.
   bool use_confidence_mask = true;  // false: C_tau is neither used nor trained
