@@ -65,7 +65,8 @@ add_fuzzer(fuzz_ply amvs_fuzz_parsers)
 # The pipeline's field table reads the config types of the map, range and adapter modules.
 find_package(PCL 1.10 QUIET COMPONENTS common)
 add_library(amvs_fuzz_config STATIC ${AMVS_ROOT}/src/pipeline/pipeline_config.cpp
-  ${AMVS_ROOT}/src/pipeline/depth_range.cpp ${AMVS_ROOT}/src/fusion/incremental_map.cpp
+  ${AMVS_ROOT}/src/pipeline/depth_range.cpp ${AMVS_ROOT}/src/pipeline/keyframe_selector.cpp
+  ${AMVS_ROOT}/src/learn/online_adapter_config.cpp ${AMVS_ROOT}/src/fusion/incremental_map.cpp
   ${AMVS_ROOT}/src/fusion/depth_consistency.cpp ${AMVS_ROOT}/src/fusion/depth_fusion.cpp)
 target_compile_options(amvs_fuzz_config PRIVATE -fsanitize=fuzzer-no-link)
 target_include_directories(amvs_fuzz_config SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})

@@ -6,6 +6,7 @@
 #include <iomanip>
 #include <limits>
 #include <sstream>
+#include <stdexcept>
 
 #include "adaptive_mvs/common/config_fields.h"
 #include "adaptive_mvs/common/error.h"
@@ -105,6 +106,23 @@ std::vector<std::pair<std::string, std::string>> ReadYamlKeyValues(const std::st
     out.emplace_back(key, value);
   }
   return out;
+}
+
+ConfigFieldNamer& ConfigFieldNamer::AddAddress(const void* member, const std::string& name) {
+  for (const auto& [address, known] : names_) {
+    if (address == member) return *this;  // the first name given wins
+  }
+  names_.emplace_back(member, name);
+  return *this;
+}
+
+const std::string& ConfigFieldNamer::Find(const void* member) const {
+  for (const auto& [address, name] : names_) {
+    if (address == member) return name;
+  }
+  throw std::logic_error(
+      "ConfigFieldNamer: no field of the config's tables is bound to this "
+      "member (add it to the table or name it with AddName)");
 }
 
 }  // namespace adaptive_mvs

@@ -65,25 +65,39 @@ void DepthView::Check(const std::string& source) const {
   }
 }
 
-void ConsistencyConfig::Validate() const {
-  const std::string src = "fusion config";
-  if (!(max_reprojection_px > 0) || !std::isfinite(max_reprojection_px)) {
-    throw InputError(src, "reprojection threshold (--reproj-px) must be > 0 pixels, got " +
-                              std::to_string(max_reprojection_px));
-  }
-  if (!(max_relative_depth > 0) || !std::isfinite(max_relative_depth)) {
-    throw InputError(src, "relative depth threshold (--rel-depth) must be > 0, got " +
-                              std::to_string(max_relative_depth));
-  }
-  if (min_consistent_views < 0) {
-    throw InputError(src, "minimum agreeing views (--min-views) must be >= 0, got " +
-                              std::to_string(min_consistent_views));
-  }
-  if (!(min_confidence >= 0 && min_confidence <= 1)) {
-    throw InputError(src, "confidence threshold (--conf) must be in [0, 1], got " +
-                              std::to_string(min_confidence));
-  }
-  if (num_threads < 0) throw InputError(src, "num_threads must be >= 0 (0 = all cores)");
+const std::vector<ConfigField<ConsistencyConfig>>& ConsistencyConfigFields() {
+  static const std::vector<ConfigField<ConsistencyConfig>> fields = [] {
+    using C = ConsistencyConfig;
+    return std::vector<ConfigField<C>>{
+        MakeConfigField("max_reprojection_px", "reprojection error at most (reference pixels)",
+                        &C::max_reprojection_px),
+        MakeConfigField("max_relative_depth", "relative depth difference at most",
+                        &C::max_relative_depth),
+        MakeConfigField("min_consistent_views", "agreeing neighbours needed (0 = no test)",
+                        &C::min_consistent_views),
+        MakeConfigField("min_confidence", "keep pixels with confidence above this",
+                        &C::min_confidence),
+        MakeConfigField("num_threads", "threads (0 = all cores)", &C::num_threads),
+    };
+  }();
+  return fields;
+}
+
+void ConsistencyConfig::Validate(const ConfigFieldNamer& names) const {
+  const ConfigFieldNamer name = ConfigFieldNamer(names).Add(ConsistencyConfigFields(), *this);
+  RequireField(max_reprojection_px > 0 && std::isfinite(max_reprojection_px),
+               name(max_reprojection_px),
+               "must be > 0 pixels (the reprojection threshold), got " +
+                   std::to_string(max_reprojection_px));
+  RequireField(
+      max_relative_depth > 0 && std::isfinite(max_relative_depth), name(max_relative_depth),
+      "must be > 0 (the relative depth threshold), got " + std::to_string(max_relative_depth));
+  RequireField(min_consistent_views >= 0, name(min_consistent_views),
+               "must be >= 0 agreeing views, got " + std::to_string(min_consistent_views));
+  RequireField(
+      min_confidence >= 0 && min_confidence <= 1, name(min_confidence),
+      "must be in [0, 1] (the confidence threshold), got " + std::to_string(min_confidence));
+  RequireField(num_threads >= 0, name(num_threads), "must be >= 0 (0 = all cores)");
 }
 
 ConsistencyResult CheckConsistency(const DepthView& ref,

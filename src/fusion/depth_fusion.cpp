@@ -77,20 +77,35 @@ MvsnetFusionLayout MvsnetFusionLayout::Resolved() const {
   return r;
 }
 
-void DepthFusionConfig::Validate() const {
-  consistency.Validate();
-  if (max_neighbours < 0) {
-    throw InputError("fusion config",
-                     "--num-neighbors must be >= 0, got " + std::to_string(max_neighbours));
-  }
-  if (consistency.min_consistent_views > max_neighbours) {
-    throw InputError("fusion config", "--min-views " +
-                                          std::to_string(consistency.min_consistent_views) +
-                                          " can never be reached with --num-neighbors " +
-                                          std::to_string(max_neighbours) + "; lower --min-views");
-  }
-  if (cache_views < 1) throw InputError("fusion config", "--cache must be >= 1 view");
-  if (image_scale < 0) throw InputError("fusion config", "--cam-scale must be >= 0");
+const std::vector<ConfigField<DepthFusionConfig>>& DepthFusionConfigFields() {
+  static const std::vector<ConfigField<DepthFusionConfig>> fields = [] {
+    using C = DepthFusionConfig;
+    std::vector<ConfigField<C>> f;
+    AppendNestedConfigFields(ConsistencyConfigFields(), &C::consistency, &f);
+    f.push_back(
+        MakeConfigField("max_neighbours", "the first N sources of pair.txt", &C::max_neighbours));
+    f.push_back(MakeConfigField("cache_views", "depth maps kept in memory", &C::cache_views));
+    f.push_back(MakeConfigField("image_scale",
+                                "image size / depth size for views without an image (0 = need "
+                                "images)",
+                                &C::image_scale));
+    return f;
+  }();
+  return fields;
+}
+
+void DepthFusionConfig::Validate(const ConfigFieldNamer& names) const {
+  const ConfigFieldNamer name = ConfigFieldNamer(names).Add(DepthFusionConfigFields(), *this);
+  consistency.Validate(name);
+  RequireField(max_neighbours >= 0, name(max_neighbours),
+               "must be >= 0, got " + std::to_string(max_neighbours));
+  RequireField(consistency.min_consistent_views <= max_neighbours,
+               name(consistency.min_consistent_views),
+               std::to_string(consistency.min_consistent_views) + " can never be reached with " +
+                   name(max_neighbours) + " " + std::to_string(max_neighbours) + "; lower " +
+                   name(consistency.min_consistent_views));
+  RequireField(cache_views >= 1, name(cache_views), "must be >= 1 view");
+  RequireField(image_scale >= 0, name(image_scale), "must be >= 0");
 }
 
 MvsnetDepthFusion::MvsnetDepthFusion(const MvsnetFusionLayout& layout,

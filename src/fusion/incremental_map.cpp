@@ -15,27 +15,48 @@ constexpr int64_t kKeyMask = (int64_t{1} << kKeyBits) - 1;
 
 }  // namespace
 
+const std::vector<ConfigField<IncrementalMapConfig>>& IncrementalMapConfigFields() {
+  static const std::vector<ConfigField<IncrementalMapConfig>> fields = [] {
+    using M = IncrementalMapConfig;
+    std::vector<ConfigField<IncrementalMapConfig>> f;
+    f.push_back(
+        MakeConfigField("map_voxel_size", "voxel edge of the global map (m)", &M::voxel_size));
+    f.push_back(
+        MakeConfigField("map_max_voxels", "voxels kept at most (0 = unbounded)", &M::max_voxels));
+    f.push_back(MakeConfigField("map_max_radius",
+                                "voxels further from the camera are dropped (m, 0 = "
+                                "off)",
+                                &M::max_radius));
+    f.push_back(MakeConfigField("map_min_observations", "voxels seen fewer times are not shown",
+                                &M::min_observations));
+    auto consistency_field = [&](const std::string& name, const std::string& help, auto member) {
+      f.push_back(MakeNestedConfigField(name, help, &M::consistency, member));
+    };
+    consistency_field("map_min_confidence", "map: keep pixels with confidence above this",
+                      &ConsistencyConfig::min_confidence);
+    consistency_field("map_min_consistent_views", "map: agreeing neighbour depth maps needed",
+                      &ConsistencyConfig::min_consistent_views);
+    consistency_field("map_max_reprojection_px", "map: consistency, reprojection error (px)",
+                      &ConsistencyConfig::max_reprojection_px);
+    consistency_field("map_max_relative_depth", "map: consistency, relative depth difference",
+                      &ConsistencyConfig::max_relative_depth);
+    return f;
+  }();
+  return fields;
+}
+
 void IncrementalMapConfig::Validate() const {
-  const std::string src = "incremental map config";
-  if (!(voxel_size > 0) || !std::isfinite(voxel_size)) {
-    throw InputError(src, "voxel_size must be > 0, got " + std::to_string(voxel_size));
-  }
-  if (!(max_radius >= 0) || !std::isfinite(max_radius)) {
-    throw InputError(src,
-                     "max_radius must be >= 0 (0 = unbounded), got " + std::to_string(max_radius));
-  }
-  if (!(eviction_target > 0 && eviction_target <= 1)) {
-    throw InputError(src,
-                     "eviction_target must be in (0, 1], got " + std::to_string(eviction_target));
-  }
-  if (min_observations < 1) {
-    throw InputError(src, "min_observations must be >= 1, got " + std::to_string(min_observations));
-  }
-  try {
-    consistency.Validate();
-  } catch (const InputError& e) {
-    throw InputError(src, e.what());
-  }
+  ConfigFieldNamer name(IncrementalMapConfigFields(), *this);
+  name.AddName(eviction_target, "eviction_target");  // set in code only, not a map_* field
+  RequireField(voxel_size > 0 && std::isfinite(voxel_size), name(voxel_size),
+               "must be > 0, got " + std::to_string(voxel_size));
+  RequireField(max_radius >= 0 && std::isfinite(max_radius), name(max_radius),
+               "must be >= 0 (0 = unbounded), got " + std::to_string(max_radius));
+  RequireField(eviction_target > 0 && eviction_target <= 1, name(eviction_target),
+               "must be in (0, 1], got " + std::to_string(eviction_target));
+  RequireField(min_observations >= 1, name(min_observations),
+               "must be >= 1, got " + std::to_string(min_observations));
+  consistency.Validate(name);
 }
 
 IncrementalMap::IncrementalMap(Config config) : config_(std::move(config)) { config_.Validate(); }

@@ -17,10 +17,6 @@ TrainConfigField Field(const std::string& name, const std::string& help, T Train
   return MakeConfigField(name, help, member);
 }
 
-void Require(bool ok, const std::string& name, const std::string& what) {
-  if (!ok) throw InputError(name, what);
-}
-
 }  // namespace
 
 std::string TrainModeName(TrainMode mode) {
@@ -69,66 +65,77 @@ double TrainConfig::effective_lr() const {
 }
 
 void TrainConfig::Validate() const {
-  Require(iterations >= 0, "iterations", "must be >= 0");
-  Require(batch_size >= 1 && batch_size <= 64, "batch_size", "must be 1..64");
-  Require(accumulate >= 1 && accumulate <= 1024, "accumulate", "must be 1..1024");
-  Require(optimizer == "adam" || optimizer == "sgd", "optimizer",
-          "unknown optimiser '" + optimizer + "'; use adam or sgd");
-  Require(lr_schedule == "constant" || lr_schedule == "step" || lr_schedule == "cosine",
-          "lr_schedule", "unknown schedule '" + lr_schedule + "'; use constant, step or cosine");
-  Require(lr_decay > 0 && lr_decay <= 1, "lr_decay", "must be in (0, 1]");
-  Require(lr_decay_every >= 1, "lr_decay_every", "must be >= 1");
-  Require(weight_decay >= 0, "weight_decay", "must be >= 0");
-  Require(meta_k >= 1 && meta_k <= 100, "meta_k", "must be 1..100 inner steps");
-  Require(meta_batch >= 1 && meta_batch <= 256, "meta_batch", "must be 1..256 tasks");
-  Require(meta_alpha >= 0, "meta_alpha", "must be >= 0");
-  Require(meta_outer_every >= 2, "meta_outer_every",
-          "must be >= 2 (every n-th reference is an outer example, the rest inner examples)");
-  Require(loss.gamma_photo >= 0 && loss.gamma_ssim >= 0 && loss.gamma_smooth >= 0 &&
-              loss.gamma_mask >= 0,
-          "gamma_*", "loss weights must be >= 0");
-  Require(num_sources >= 1 && num_sources <= 16, "num_sources", "must be 1..16");
-  Require(num_depths >= 8 && num_depths % 8 == 0 && num_depths <= 1024, "num_depths",
-          "must be a multiple of 8 (the cost-regularisation U-Net halves D three times) up to "
-          "1024 (about 5 MB of cost volume per plane at 320x256, several times that to train), "
-          "got " +
-              std::to_string(num_depths));
+  const ConfigFieldNamer name(TrainConfigFields(), *this);
+  RequireField(iterations >= 0, name(iterations), "must be >= 0");
+  RequireField(batch_size >= 1 && batch_size <= 64, name(batch_size), "must be 1..64");
+  RequireField(accumulate >= 1 && accumulate <= 1024, name(accumulate), "must be 1..1024");
+  RequireField(optimizer == "adam" || optimizer == "sgd", name(optimizer),
+               "unknown optimiser '" + optimizer + "'; use adam or sgd");
+  RequireField(lr_schedule == "constant" || lr_schedule == "step" || lr_schedule == "cosine",
+               name(lr_schedule),
+               "unknown schedule '" + lr_schedule + "'; use constant, step or cosine");
+  RequireField(lr_decay > 0 && lr_decay <= 1, name(lr_decay), "must be in (0, 1]");
+  RequireField(lr_decay_every >= 1, name(lr_decay_every), "must be >= 1");
+  RequireField(weight_decay >= 0, name(weight_decay), "must be >= 0");
+  RequireField(meta_k >= 1 && meta_k <= 100, name(meta_k), "must be 1..100 inner steps");
+  RequireField(meta_batch >= 1 && meta_batch <= 256, name(meta_batch), "must be 1..256 tasks");
+  RequireField(meta_alpha >= 0, name(meta_alpha), "must be >= 0");
+  RequireField(meta_outer_every >= 2, name(meta_outer_every),
+               "must be >= 2 (every n-th reference is an outer example, the rest inner examples)");
+  for (const double* g :
+       {&loss.gamma_photo, &loss.gamma_ssim, &loss.gamma_smooth, &loss.gamma_mask}) {
+    RequireField(*g >= 0, name(*g), "loss weights must be >= 0");
+  }
+  RequireField(num_sources >= 1 && num_sources <= 16, name(num_sources), "must be 1..16");
+  RequireField(
+      num_depths >= 8 && num_depths % 8 == 0 && num_depths <= 1024, name(num_depths),
+      "must be a multiple of 8 (the cost-regularisation U-Net halves D three times) up to "
+      "1024 (about 5 MB of cost volume per plane at 320x256, several times that to train), "
+      "got " +
+          std::to_string(num_depths));
   depth_sampling_enum();
-  Require(depth_min >= 0 && depth_max >= 0, "depth_min/depth_max", "must be >= 0");
-  Require((depth_min == 0 && depth_max == 0) || (depth_min > 0 && depth_max > depth_min),
-          "depth_min/depth_max",
-          "give both with 0 < depth_min < depth_max, or neither (the data's own ranges)");
-  Require(sup_loss == "l1" || sup_loss == "relative_l1", "sup_loss",
-          "must be l1 or relative_l1, not '" + sup_loss + "'");
-  Require(!per_sample_range || depth_min > 0, "per_sample_range",
-          "needs depth_min/depth_max: the outer range the checkpoint records");
-  Require(std::isfinite(range_jitter) && range_jitter >= 1 && range_jitter <= 100, "range_jitter",
-          "must be 1..100 (a factor; 1 = off)");
-  Require((width == 0) == (height == 0), "width/height", "give both or neither");
-  Require(width % 32 == 0 && height % 32 == 0 && width >= 0 && height >= 0, "width/height",
-          "must be multiples of 32 (the depth grid is 1/4 size and its sides must divide by 8), "
-          "got " +
-              std::to_string(width) + "x" + std::to_string(height));
-  Require((crop_width == 0) == (crop_height == 0), "crop_width/crop_height",
-          "give both or neither");
-  Require(crop_width % 32 == 0 && crop_height % 32 == 0 && crop_width >= 0 && crop_height >= 0,
-          "crop_width/crop_height", "must be multiples of 32");
-  Require(
+  RequireField(depth_min >= 0 && depth_max >= 0, name(depth_min) + "/" + name(depth_max),
+               "must be >= 0");
+  RequireField((depth_min == 0 && depth_max == 0) || (depth_min > 0 && depth_max > depth_min),
+               name(depth_min) + "/" + name(depth_max),
+               "give both with 0 < depth_min < depth_max, or neither (the data's own ranges)");
+  RequireField(sup_loss == "l1" || sup_loss == "relative_l1", name(sup_loss),
+               "must be l1 or relative_l1, not '" + sup_loss + "'");
+  RequireField(!per_sample_range || depth_min > 0, name(per_sample_range),
+               "needs depth_min/depth_max: the outer range the checkpoint records");
+  RequireField(std::isfinite(range_jitter) && range_jitter >= 1 && range_jitter <= 100,
+               name(range_jitter), "must be 1..100 (a factor; 1 = off)");
+  RequireField((width == 0) == (height == 0), name(width) + "/" + name(height),
+               "give both or neither");
+  RequireField(
+      width % 32 == 0 && height % 32 == 0 && width >= 0 && height >= 0,
+      name(width) + "/" + name(height),
+      "must be multiples of 32 (the depth grid is 1/4 size and its sides must divide by 8), "
+      "got " +
+          std::to_string(width) + "x" + std::to_string(height));
+  RequireField((crop_width == 0) == (crop_height == 0), name(crop_width) + "/" + name(crop_height),
+               "give both or neither");
+  RequireField(crop_width % 32 == 0 && crop_height % 32 == 0 && crop_width >= 0 && crop_height >= 0,
+               name(crop_width) + "/" + name(crop_height), "must be multiples of 32");
+  RequireField(
       crop_width == 0 || width == 0 || (crop_width <= width && crop_height <= height),
-      "crop_width/crop_height",
+      name(crop_width) + "/" + name(crop_height),
       "must fit in width x height (" + std::to_string(width) + "x" + std::to_string(height) + ")");
-  Require(val_every >= 0 && checkpoint_every >= 0 && log_every >= 1, "val_every/...",
-          "val_every and checkpoint_every must be >= 0, log_every >= 1");
-  Require(dist_check_every >= 0, "dist_check_every", "must be >= 0 (0: only at checkpoints)");
-  Require(val_samples >= 0, "val_samples", "must be >= 0");
-  for (double t : abs_thresholds) Require(t > 0, "abs_thresholds", "thresholds must be > 0");
-  Require(threads >= 0 && threads <= 1024, "threads", "must be 0..1024");
-  Require(!device.empty(), "device", "must be cpu, cuda or cuda:N");
-  Require(!confidence_only ||
-              (mode == TrainMode::kSelfSupervised && use_confidence_mask && !freeze_confidence),
-          "confidence_only",
-          "trains tau on L_self: it needs mode self, use_confidence_mask true and "
-          "freeze_confidence false");
+  RequireField(val_every >= 0, name(val_every), "must be >= 0 (0: no validation)");
+  RequireField(checkpoint_every >= 0, name(checkpoint_every), "must be >= 0 (0: at the end only)");
+  RequireField(log_every >= 1, name(log_every), "must be >= 1");
+  RequireField(dist_check_every >= 0, name(dist_check_every),
+               "must be >= 0 (0: only at checkpoints)");
+  RequireField(val_samples >= 0, name(val_samples), "must be >= 0");
+  for (double t : abs_thresholds)
+    RequireField(t > 0, name(abs_thresholds), "thresholds must be > 0");
+  RequireField(threads >= 0 && threads <= 1024, name(threads), "must be 0..1024");
+  RequireField(!device.empty(), name(device), "must be cpu, cuda or cuda:N");
+  RequireField(!confidence_only || (mode == TrainMode::kSelfSupervised && use_confidence_mask &&
+                                    !freeze_confidence),
+               name(confidence_only),
+               "trains tau on L_self: it needs mode self, use_confidence_mask true and "
+               "freeze_confidence false");
 }
 
 const std::vector<TrainConfigField>& TrainConfigFields() {
@@ -140,6 +147,7 @@ const std::vector<TrainConfigField>& TrainConfigFields() {
     mode.help = "sup | self | meta | finetune";
     mode.set = [](C& c, const std::string& v) { c.mode = ParseTrainMode(v, "mode"); };
     mode.get = [](const C& c) { return TrainModeName(c.mode); };
+    mode.address = [](const C& c) -> const void* { return &c.mode; };
     f.push_back(mode);
     f.push_back(Field("iterations", "optimiser steps (meta: meta-iterations)", &C::iterations));
     f.push_back(Field("batch_size", "samples per forward pass", &C::batch_size));

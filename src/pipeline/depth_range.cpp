@@ -10,10 +10,6 @@
 namespace adaptive_mvs {
 namespace {
 
-void Require(bool ok, const std::string& name, const std::string& what) {
-  if (!ok) throw InputError(name, what);
-}
-
 double Quantile(std::vector<float>& v, double q) {  // v non-empty; partially reorders it
   const size_t k = std::min(v.size() - 1, static_cast<size_t>(std::lround(q * (v.size() - 1))));
   std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
@@ -28,27 +24,79 @@ std::string Percent(double f) {
 
 }  // namespace
 
+const std::vector<ConfigField<DepthRangeConfig>>& DepthRangeConfigFields() {
+  static const std::vector<ConfigField<DepthRangeConfig>> fields = [] {
+    using R = DepthRangeConfig;
+    std::vector<ConfigField<DepthRangeConfig>> f;
+    f.push_back(MakeConfigField("depth_range",
+                                "scene (fitted per window) | checkpoint | fixed "
+                                "(depth_min..depth_max)",
+                                &R::mode));
+    f.push_back(MakeConfigField("depth_range_percentile_low",
+                                "scene range: low quantile of the "
+                                "history's depth",
+                                &R::percentile_low));
+    f.push_back(MakeConfigField("depth_range_percentile_high", "scene range: high quantile",
+                                &R::percentile_high));
+    f.push_back(MakeConfigField("depth_range_margin",
+                                "scene range: relative widening of the quantiles", &R::margin));
+    f.push_back(MakeConfigField("depth_range_min_ratio",
+                                "scene range: depth_max / depth_min at least", &R::min_ratio));
+    f.push_back(MakeConfigField("depth_range_min_confidence",
+                                "scene range: history pixels below this "
+                                "confidence are not used",
+                                &R::min_confidence));
+    f.push_back(MakeConfigField("depth_range_history", "scene range: inferred keyframes read",
+                                &R::history_keyframes));
+    f.push_back(MakeConfigField("depth_range_max_distance",
+                                "scene range: history keyframes within this "
+                                "distance (m)",
+                                &R::max_distance));
+    f.push_back(MakeConfigField("depth_range_min_coverage",
+                                "scene range: fraction of the view the "
+                                "history must cover (else the checkpoint's)",
+                                &R::min_coverage));
+    f.push_back(MakeConfigField("depth_range_saturated_fraction",
+                                "scene range: history at an end of its "
+                                "planes beyond this opens that end",
+                                &R::saturated_fraction));
+    f.push_back(MakeConfigField("depth_range_planes",
+                                "scene range: auto (all for weights trained "
+                                "per sample, else spacing) | spacing (the "
+                                "checkpoint's plane spacing, fewer planes) | all "
+                                "(D planes over it)",
+                                &R::planes));
+    f.push_back(MakeConfigField("depth_range_min_planes",
+                                "scene range, spacing: planes at least "
+                                "(multiple of 8)",
+                                &R::min_planes));
+    return f;
+  }();
+  return fields;
+}
+
 void DepthRangeConfig::Validate() const {
-  Require(mode == "scene" || mode == "checkpoint" || mode == "fixed", "depth_range",
-          "must be scene, checkpoint or fixed, not '" + mode + "'");
-  Require(percentile_low >= 0 && percentile_high <= 1 && percentile_low < percentile_high,
-          "depth_range_percentile_low/high", "need 0 <= low < high <= 1");
-  Require(std::isfinite(margin) && margin >= 0 && margin <= 10, "depth_range_margin",
-          "must be in [0, 10] (relative)");
-  Require(std::isfinite(min_ratio) && min_ratio > 1, "depth_range_min_ratio",
-          "must be > 1 (depth_max / depth_min)");
-  Require(min_confidence >= 0 && min_confidence <= 1, "depth_range_min_confidence",
-          "must be in [0, 1]");
-  Require(history_keyframes >= 1, "depth_range_history", "must be >= 1 keyframe");
-  Require(std::isfinite(max_distance) && max_distance > 0, "depth_range_max_distance",
-          "must be > 0 metres");
-  Require(min_coverage >= 0 && min_coverage <= 1, "depth_range_min_coverage", "must be in [0, 1]");
-  Require(saturated_fraction > 0 && saturated_fraction <= 1, "depth_range_saturated_fraction",
-          "must be in (0, 1]");
-  Require(planes == "auto" || planes == "spacing" || planes == "all", "depth_range_planes",
-          "must be auto, spacing or all, not '" + planes + "'");
-  Require(min_planes >= 8 && min_planes % 8 == 0, "depth_range_min_planes",
-          "must be a multiple of 8 (the network needs D divisible by 8), >= 8");
+  const ConfigFieldNamer name(DepthRangeConfigFields(), *this);
+  RequireField(mode == "scene" || mode == "checkpoint" || mode == "fixed", name(mode),
+               "must be scene, checkpoint or fixed, not '" + mode + "'");
+  RequireField(percentile_low >= 0 && percentile_high <= 1 && percentile_low < percentile_high,
+               name(percentile_low) + "/" + name(percentile_high), "need 0 <= low < high <= 1");
+  RequireField(std::isfinite(margin) && margin >= 0 && margin <= 10, name(margin),
+               "must be in [0, 10] (relative)");
+  RequireField(std::isfinite(min_ratio) && min_ratio > 1, name(min_ratio),
+               "must be > 1 (depth_max / depth_min)");
+  RequireField(min_confidence >= 0 && min_confidence <= 1, name(min_confidence),
+               "must be in [0, 1]");
+  RequireField(history_keyframes >= 1, name(history_keyframes), "must be >= 1 keyframe");
+  RequireField(std::isfinite(max_distance) && max_distance > 0, name(max_distance),
+               "must be > 0 metres");
+  RequireField(min_coverage >= 0 && min_coverage <= 1, name(min_coverage), "must be in [0, 1]");
+  RequireField(saturated_fraction > 0 && saturated_fraction <= 1, name(saturated_fraction),
+               "must be in (0, 1]");
+  RequireField(planes == "auto" || planes == "spacing" || planes == "all", name(planes),
+               "must be auto, spacing or all, not '" + planes + "'");
+  RequireField(min_planes >= 8 && min_planes % 8 == 0, name(min_planes),
+               "must be a multiple of 8 (the network needs D divisible by 8), >= 8");
 }
 
 std::string ResolvePlanes(const std::string& planes, bool per_sample_range) {

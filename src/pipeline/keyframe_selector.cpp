@@ -4,9 +4,82 @@
 #include <cmath>
 #include <opencv2/core.hpp>
 
+#include "adaptive_mvs/common/config_fields.h"
 #include "adaptive_mvs/common/error.h"
 
 namespace adaptive_mvs {
+
+const std::vector<ConfigField<KeyframeSelectorConfig>>& KeyframeSelectorConfigFields() {
+  static const std::vector<ConfigField<KeyframeSelectorConfig>> fields = [] {
+    using K = KeyframeSelectorConfig;
+    std::vector<ConfigField<KeyframeSelectorConfig>> f;
+    f.push_back(MakeConfigField("keyframe_min_translation",
+                                "new keyframe after this much motion (m)", &K::min_translation));
+    f.push_back(MakeConfigField("keyframe_min_rotation_deg", "... or this much rotation (degrees)",
+                                &K::min_rotation_deg));
+    f.push_back(MakeConfigField("keyframe_min_interval", "seconds between keyframes at least",
+                                &K::min_interval));
+    return f;
+  }();
+  return fields;
+}
+
+const std::vector<ConfigField<WindowConfig>>& WindowConfigFields() {
+  static const std::vector<ConfigField<WindowConfig>> fields = [] {
+    using W = WindowConfig;
+    std::vector<ConfigField<WindowConfig>> f;
+    f.push_back(MakeConfigField("inference_neighbours",
+                                "N neighbours per inference window (paper: 4)",
+                                &W::inference_neighbours));
+    f.push_back(MakeConfigField("adaptation_neighbours",
+                                "N neighbours per adaptation window (paper: 2)",
+                                &W::adaptation_neighbours));
+    f.push_back(MakeConfigField("min_baseline", "neighbours closer than this are skipped (m)",
+                                &W::min_baseline));
+    f.push_back(MakeConfigField("max_baseline", "neighbours further than this are skipped (m)",
+                                &W::max_baseline));
+    f.push_back(MakeConfigField(
+        "scene_depth", "depth for the overlap score before any prediction (m)", &W::scene_depth));
+    f.push_back(MakeConfigField("max_keyframes", "keyframes kept as neighbour candidates",
+                                &W::max_keyframes));
+    f.push_back(MakeConfigField("min_parallax_deg",
+                                "windows triangulating the scene under this angle "
+                                "publish no depth (degrees, 0 = off)",
+                                &W::min_parallax_deg));
+    return f;
+  }();
+  return fields;
+}
+
+void KeyframeSelectorConfig::Validate() const {
+  const ConfigFieldNamer name(KeyframeSelectorConfigFields(), *this);
+  RequireField(std::isfinite(min_translation) && min_translation >= 0, name(min_translation),
+               "must be >= 0 metres");
+  RequireField(std::isfinite(min_rotation_deg) && min_rotation_deg >= 0, name(min_rotation_deg),
+               "must be >= 0 degrees");
+  RequireField(std::isfinite(min_interval) && min_interval >= 0, name(min_interval),
+               "must be >= 0 seconds");
+}
+
+void WindowConfig::Validate() const {
+  const ConfigFieldNamer name(WindowConfigFields(), *this);
+  RequireField(inference_neighbours >= 1 && inference_neighbours <= 16, name(inference_neighbours),
+               "must be 1..16 (the paper uses 4 at test time)");
+  RequireField(adaptation_neighbours >= 1 && adaptation_neighbours <= 16,
+               name(adaptation_neighbours), "must be 1..16 (the paper uses 2 for training)");
+  RequireField(std::isfinite(min_baseline) && min_baseline >= 0, name(min_baseline),
+               "must be >= 0 metres");
+  RequireField(std::isfinite(max_baseline) && max_baseline > min_baseline, name(max_baseline),
+               "must be > min_baseline");
+  RequireField(std::isfinite(scene_depth) && scene_depth > 0, name(scene_depth),
+               "must be > 0 metres");
+  RequireField(max_keyframes >= 2, name(max_keyframes),
+               "must be >= 2 (a reference and a neighbour)");
+  RequireField(max_keyframes > std::max(inference_neighbours, adaptation_neighbours),
+               name(max_keyframes), "must exceed the number of neighbours of a window");
+  RequireField(std::isfinite(min_parallax_deg) && min_parallax_deg >= 0 && min_parallax_deg < 90,
+               name(min_parallax_deg), "must be in [0, 90) degrees (0 = off)");
+}
 
 void Frame::Check(const std::string& source) const {
   if (image.empty() || image.type() != CV_32FC3) {

@@ -27,21 +27,7 @@ struct PlayerParams {
   std::vector<double> color_intrinsics;
 
   // Throws InputError naming the parameter.
-  void Validate() const {
-    using adaptive_mvs::InputError;
-    if (dataset.empty()) {
-      throw InputError("~dataset", "parameter is required: the dataset folder to play");
-    }
-    if (!(rate > 0)) throw InputError("~rate", "must be > 0 (frames per second)");
-    if (frame_stride < 1) throw InputError("~frame_stride", "must be >= 1");
-    if (max_frames < 0) throw InputError("~max_frames", "must be >= 0 (0 = all)");
-    if (!color_intrinsics.empty() && color_intrinsics.size() != 4) {
-      throw InputError("~color_intrinsics", "needs 4 values: fx fy cx cy");
-    }
-    if (world_frame.empty() || camera_frame.empty() || world_frame == camera_frame) {
-      throw InputError("~world_frame/~camera_frame", "must be two different frames");
-    }
-  }
+  void Validate() const;
 };
 
 // The player's parameters, read through the same field table mechanism as the mapping node's.
@@ -65,6 +51,22 @@ const std::vector<adaptive_mvs::ConfigField<PlayerParams>>& PlayerParamsFields()
     };
   }();
   return fields;
+}
+
+void PlayerParams::Validate() const {
+  const adaptive_mvs::ConfigFieldNamer name(PlayerParamsFields(), *this);
+  auto require = [&name](bool ok, const auto& member, const std::string& what) {
+    adaptive_mvs::RequireField(ok, "~" + name(member), what);
+  };
+  require(!dataset.empty(), dataset, "parameter is required: the dataset folder to play");
+  require(rate > 0, rate, "must be > 0 (frames per second)");
+  require(frame_stride >= 1, frame_stride, "must be >= 1");
+  require(max_frames >= 0, max_frames, "must be >= 0 (0 = all)");
+  require(color_intrinsics.empty() || color_intrinsics.size() == 4, color_intrinsics,
+          "needs 4 values: fx fy cx cy");
+  adaptive_mvs::RequireField(
+      !world_frame.empty() && !camera_frame.empty() && world_frame != camera_frame,
+      "~" + name(world_frame) + "/~" + name(camera_frame), "must be two different frames");
 }
 
 PlayerParams ReadPlayerParams(const ros::NodeHandle& pnh) {

@@ -12,39 +12,42 @@ using adaptive_mvs::InputError;
 
 namespace {
 
+// One check of a node parameter: the error names it as ROS does, "~name".
 void Require(bool ok, const std::string& name, const std::string& what) {
-  if (!ok) throw InputError("~" + name, what);
+  adaptive_mvs::RequireField(ok, "~" + name, what);
 }
 
 }  // namespace
 
 void MappingNodeParams::Validate() const {
-  Require(!world_frame.empty(), "world_frame", "must not be empty (e.g. world, map, odom)");
-  Require(camera_frame != world_frame, "camera_frame", "must differ from world_frame");
-  Require(pose_source == "tf" || pose_source == "pose" || pose_source == "odometry", "pose_source",
+  const adaptive_mvs::ConfigFieldNamer name(MappingNodeParamsFields(), *this);
+  Require(!world_frame.empty(), name(world_frame), "must not be empty (e.g. world, map, odom)");
+  Require(camera_frame != world_frame, name(camera_frame), "must differ from world_frame");
+  Require(pose_source == "tf" || pose_source == "pose" || pose_source == "odometry",
+          name(pose_source),
           "must be tf, pose (geometry_msgs/PoseStamped) or odometry "
           "(nav_msgs/Odometry), not '" +
               pose_source + "'");
-  Require(pose_source == "tf" || !pose_topic.empty(), "pose_topic",
+  Require(pose_source == "tf" || !pose_topic.empty(), name(pose_topic),
           "must name the pose topic when pose_source is " + pose_source);
-  Require(std::isfinite(pose_tolerance) && pose_tolerance >= 0, "pose_tolerance",
+  Require(std::isfinite(pose_tolerance) && pose_tolerance >= 0, name(pose_tolerance),
           "must be >= 0 seconds");
   Require(std::isfinite(tf_wait_timeout) && tf_wait_timeout >= 0 && tf_wait_timeout <= 60,
-          "tf_wait_timeout", "must be 0..60 seconds");
+          name(tf_wait_timeout), "must be 0..60 seconds");
   Require(max_frames_waiting_for_tf >= 1 && max_frames_waiting_for_tf <= 1000,
-          "max_frames_waiting_for_tf", "must be 1..1000 frames");
+          name(max_frames_waiting_for_tf), "must be 1..1000 frames");
   Require(std::isfinite(map_publish_rate) && map_publish_rate >= 0 && map_publish_rate <= 100,
-          "map_publish_rate", "must be 0..100 Hz (0 = never)");
+          name(map_publish_rate), "must be 0..100 Hz (0 = never)");
   Require(
       std::isfinite(status_publish_rate) && status_publish_rate >= 0 && status_publish_rate <= 100,
-      "status_publish_rate", "must be 0..100 Hz (0 = one message per keyframe only)");
+      name(status_publish_rate), "must be 0..100 Hz (0 = one message per keyframe only)");
   Require(std::isfinite(diagnostics_rate) && diagnostics_rate >= 0 && diagnostics_rate <= 100,
-          "diagnostics_rate", "must be 0..100 Hz (0 = none)");
-  Require(!map_path.empty(), "map_path", "must name the PLY file ~save_map writes");
-  Require(!weights_path.empty(), "weights_path", "must name the .pt file ~save_weights writes");
-  Require(image_queue_size >= 1 && image_queue_size <= 100, "image_queue_size",
+          name(diagnostics_rate), "must be 0..100 Hz (0 = none)");
+  Require(!map_path.empty(), name(map_path), "must name the PLY file ~save_map writes");
+  Require(!weights_path.empty(), name(weights_path), "must name the .pt file ~save_weights writes");
+  Require(image_queue_size >= 1 && image_queue_size <= 100, name(image_queue_size),
           "must be 1..100 messages");
-  Require(!image_transport.empty(), "image_transport", "must name a transport (e.g. raw)");
+  Require(!image_transport.empty(), name(image_transport), "must name a transport (e.g. raw)");
 }
 
 const std::vector<adaptive_mvs::ConfigField<MappingNodeParams>>& MappingNodeParamsFields() {

@@ -24,6 +24,7 @@ struct FuseOptions {
   std::string out;
   MvsnetFusionLayout layout;
   DepthFusionConfig config;
+  ConfigFieldNamer flags;  // the flags bound to config's fields, for its Validate's messages
   std::string camera_scaling = "auto";
   int limit = 0;
 };
@@ -86,7 +87,7 @@ std::vector<fs::path> FindScenes(const FuseOptions& o) {
 
 void RunFuse(FuseOptions& o) {
   o.config.camera_scaling = ParseCameraScaling(o.camera_scaling, "--cam-scaling");
-  o.config.Validate();
+  o.config.Validate(o.flags);
   if (o.limit < 0) throw InputError("--limit", "must be >= 0");
   const std::vector<fs::path> scenes = FindScenes(o);
   const bool many =
@@ -199,31 +200,35 @@ void AddFuseCommand(CLI::App& parent) {
   cmd->add_option("--cams-dir", o->layout.cams_dir, "Camera folder")->capture_default_str();
   cmd->add_option("--images-dir", o->layout.images_dir, "Image folder")->capture_default_str();
   cmd->add_option("--pair", o->layout.pair_file, "Pair file")->capture_default_str();
-  cmd->add_option("--reproj-px", o->config.consistency.max_reprojection_px,
-                  "Max reprojection error, pixels of the reference depth map")
+  // A flag bound to a field of the fusion config, named in its Validate's messages.
+  const auto config_flag = [&](const std::string& flag, auto& member, const std::string& help) {
+    o->flags.AddName(member, flag);
+    return cmd->add_option(flag, member, help);
+  };
+  config_flag("--reproj-px", o->config.consistency.max_reprojection_px,
+              "Max reprojection error, pixels of the reference depth map")
       ->capture_default_str();
-  cmd->add_option("--rel-depth", o->config.consistency.max_relative_depth,
-                  "Max relative depth difference")
+  config_flag("--rel-depth", o->config.consistency.max_relative_depth,
+              "Max relative depth difference")
       ->capture_default_str();
-  cmd->add_option("--min-views", o->config.consistency.min_consistent_views,
-                  "Min agreeing neighbour views (0 = keep every confident pixel)")
+  config_flag("--min-views", o->config.consistency.min_consistent_views,
+              "Min agreeing neighbour views (0 = keep every confident pixel)")
       ->capture_default_str();
-  cmd->add_option("--conf", o->config.consistency.min_confidence,
-                  "Keep pixels with confidence > this")
+  config_flag("--conf", o->config.consistency.min_confidence, "Keep pixels with confidence > this")
       ->capture_default_str();
-  cmd->add_option("--num-neighbors", o->config.max_neighbours,
-                  "Sources per reference, the first of pair.txt")
+  config_flag("--num-neighbors", o->config.max_neighbours,
+              "Sources per reference, the first of pair.txt")
       ->capture_default_str();
-  cmd->add_option("--cache", o->config.cache_views,
-                  "Depth maps kept in memory (at least --num-neighbors + 1)")
+  config_flag("--cache", o->config.cache_views,
+              "Depth maps kept in memory (at least --num-neighbors + 1)")
       ->capture_default_str();
   cmd->add_option("--cam-scaling", o->camera_scaling,
                   "auto, stride or resize: how cams/ at image size map to smaller depth maps")
       ->capture_default_str();
-  cmd->add_option("--cam-scale", o->config.image_scale,
-                  "Image size / depth size for views without an image (0 = need images)")
+  config_flag("--cam-scale", o->config.image_scale,
+              "Image size / depth size for views without an image (0 = need images)")
       ->capture_default_str();
-  cmd->add_option("--threads", o->config.consistency.num_threads, "Threads (0 = all cores)")
+  config_flag("--threads", o->config.consistency.num_threads, "Threads (0 = all cores)")
       ->capture_default_str();
   cmd->add_option("--limit", o->limit, "Only the first K reference views (0 = all)");
   cmd->callback([o]() { RunFuse(*o); });

@@ -145,6 +145,22 @@ TEST(IncrementalMapTest, ConfigValidation) {
   c.consistency.max_relative_depth = 0;
   EXPECT_THROW(c.Validate(), InputError);
   EXPECT_NO_THROW(IncrementalMapConfig{}.Validate());
+  // Each error names the field as the pipeline's table (config/default.yaml) calls it.
+  const auto message = [](const IncrementalMapConfig& config) -> std::string {
+    try {
+      config.Validate();
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "no error";
+  };
+  EXPECT_EQ(message(c).rfind("map_max_relative_depth: must be > 0", 0), 0) << message(c);
+  c = {};
+  c.voxel_size = -1;
+  EXPECT_EQ(message(c).rfind("map_voxel_size: must be > 0", 0), 0) << message(c);
+  c = {};
+  c.consistency.num_threads = -1;  // not a map_* field: its own table's name
+  EXPECT_EQ(message(c).rfind("num_threads: must be >= 0", 0), 0) << message(c);
 }
 
 }  // namespace

@@ -14,6 +14,7 @@
 #include "adaptive_mvs/learn/training_data.h"
 #include "adaptive_mvs/loss/image_losses.h"
 #include "adaptive_mvs/synthetic/synthetic_export.h"
+#include "config_names.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -431,6 +432,10 @@ TEST(SupervisedL1Test, RelativeWeighsNearAndFarAlike) {
   EXPECT_TRUE(c.relative_sup_loss());
   c.sup_loss = "l2";
   EXPECT_THROW(c.Validate(), InputError);
+}
+
+TEST(TrainConfigTest, EveryValidateErrorNamesAFieldOfTheTable) {
+  EXPECT_GT(test::ExpectValidateNamesTableFields(TrainConfigFields(), TrainConfig()), 30);
 }
 
 TEST(TrainConfigTest, YamlRoundTripAndErrors) {

@@ -16,6 +16,7 @@
 #include "adaptive_mvs/model/sample_tensors.h"
 #include "adaptive_mvs/pipeline/depth_range.h"
 #include "adaptive_mvs/pipeline/depth_upsampling.h"
+#include "config_names.h"
 #include "pipeline/pipeline_test_util.h"
 
 namespace adaptive_mvs {
@@ -304,6 +305,54 @@ TEST(DepthRangeTest, ParallaxOfAWindow) {
   EXPECT_LT(w.seen_fraction, 0.5);
   EXPECT_EQ(w.median_deg, 0.0);
   EXPECT_EQ(MeasureWindowParallax(ref, {}, 2.0).median_deg, 0.0);
+}
+
+// Validate's errors name the key the user wrote, for the parts nested in the pipeline's config
+// too (the map's consistency thresholds once named a flag of amvs fuse).
+TEST(MappingPipelineConfigTest, EveryValidateErrorNamesAFieldOfTheTable) {
+  MappingPipelineConfig c;
+  c.model_path = "x.pt";
+  EXPECT_GT(test::ExpectValidateNamesTableFields(MappingPipelineConfigFields(), c), 60);
+  auto message = [](const MappingPipelineConfig& bad) -> std::string {
+    try {
+      bad.Validate();
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "no error";
+  };
+  MappingPipelineConfig b = c;
+  b.map.consistency.max_reprojection_px = -1;
+  EXPECT_EQ(message(b).rfind("map_max_reprojection_px: must be > 0 pixels", 0), 0) << message(b);
+  b = c;
+  b.adaptation.loss.gamma_ssim = -1;
+  EXPECT_EQ(message(b).rfind("adaptation_gamma_ssim: ", 0), 0) << message(b);
+  b = c;
+  b.adaptation.max_input_height = 8;
+  EXPECT_EQ(message(b).rfind("adaptation_max_input_height: ", 0), 0) << message(b);
+  b = c;
+  b.depth_range.percentile_low = 0.9;
+  b.depth_range.percentile_high = 0.1;
+  EXPECT_EQ(message(b).rfind("depth_range_percentile_low/depth_range_percentile_high: ", 0), 0)
+      << message(b);
+}
+
+TEST(ConfigFieldNamerTest, NamesNestedMembersAndTheFirstNameGivenWins) {
+  MappingPipelineConfig c;
+  const ConfigFieldNamer name(MappingPipelineConfigFields(), c);
+  EXPECT_EQ(name(c.adaptation.loss.gamma_mask), "adaptation_gamma_mask");
+  EXPECT_EQ(name(c.map.consistency.min_confidence), "map_min_confidence");
+  EXPECT_EQ(name(c.model_path), "model_path");
+  // A caller's names override a struct's own, which fill in the rest.
+  ConsistencyConfig consistency;
+  ConfigFieldNamer flags;
+  flags.AddName(consistency.max_relative_depth, "--rel-depth");
+  flags.Add(ConsistencyConfigFields(), consistency);
+  EXPECT_EQ(flags(consistency.max_relative_depth), "--rel-depth");
+  EXPECT_EQ(flags(consistency.num_threads), "num_threads");
+  // A member no table names is a defect of the tables, not an input error.
+  EXPECT_THROW(name(c.map.eviction_target), std::logic_error);
+  EXPECT_THROW(name(consistency.num_threads), std::logic_error);  // another object
 }
 
 TEST(MappingPipelineConfigTest, ValidationAndYaml) {

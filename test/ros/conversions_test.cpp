@@ -12,6 +12,7 @@
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/pipeline/mapping_pipeline.h"
 #include "adaptive_mvs/ros/mapping_node_params.h"
+#include "config_names.h"
 
 namespace adaptive_mvs_ros {
 namespace {
@@ -288,6 +289,12 @@ TEST(NodeParamsTest, DefaultYamlHasEveryParameterWithItsDefault) {
   EXPECT_NO_THROW(adaptive_mvs::LoadMappingPipelineConfigYaml(path, &loaded, NodeParameterNames()));
   MappingNodeParams params;
   EXPECT_NO_THROW(params.Validate());
+}
+
+TEST(NodeParamsTest, EveryValidateErrorNamesAParameter) {
+  EXPECT_GT(adaptive_mvs::test::ExpectValidateNamesTableFields(MappingNodeParamsFields(),
+                                                               MappingNodeParams(), "~"),
+            15);
 }
 
 TEST(NodeParamsTest, NodeParametersAreValidated) {

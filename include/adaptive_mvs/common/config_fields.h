@@ -22,6 +22,9 @@ struct ConfigField {
   std::string help;
   std::function<void(Config&, const std::string&)> set;  // throws InputError naming the field
   std::function<std::string(const Config&)> get;
+  // The member the field reads and writes, inside a given config: lets Validate name a member
+  // after its field (ConfigFieldNames below).
+  std::function<const void*(const Config&)> address;
 };
 
 // A field bound to a member of type bool, int, int64_t, uint64_t, size_t, double, std::string
@@ -70,6 +73,7 @@ ConfigField<Config> MakeConfigField(const std::string& name, const std::string& 
       return std::to_string(c.*member);
     }
   };
+  f.address = [member](const Config& c) -> const void* { return &(c.*member); };
   return f;
 }
 
@@ -82,7 +86,15 @@ ConfigField<Config> NestConfigField(ConfigField<Sub> inner, Sub Config::*sub) {
   f.help = inner.help;
   f.set = [set = inner.set, sub](Config& c, const std::string& v) { set(c.*sub, v); };
   f.get = [get = inner.get, sub](const Config& c) { return get(c.*sub); };
+  f.address = [address = inner.address, sub](const Config& c) { return address(c.*sub); };
   return f;
+}
+
+// Every field of `inner` as a field of Config, in order (NestConfigField each).
+template <typename Config, typename Sub>
+void AppendNestedConfigFields(const std::vector<ConfigField<Sub>>& inner, Sub Config::*sub,
+                              std::vector<ConfigField<Config>>* fields) {
+  for (const auto& f : inner) fields->push_back(NestConfigField(f, sub));
 }
 
 // A field bound to `member` of the Sub that Config holds at `sub`.
@@ -90,6 +102,50 @@ template <typename Config, typename Sub, typename T>
 ConfigField<Config> MakeNestedConfigField(const std::string& name, const std::string& help,
                                           Sub Config::*sub, T Sub::*member) {
   return NestConfigField(MakeConfigField(name, help, member), sub);
+}
+
+// The names that one config object's members have in the tables it was read through, so that
+// Validate says "adaptation_lr: must be in (0, 1)" with the name the user wrote, whichever
+// front end (YAML and flags through a table, a tool's own flags) the value came through:
+//   const ConfigFieldNamer name(MyConfigFields(), *this);
+//   if (!(lr > 0)) throw InputError(name(lr), "must be > 0");
+// Names added first win, so a caller's names (a tool's flags, an outer config's prefixed
+// fields) override a struct's own. Members are leaves (a number, a string, a list): a nested
+// struct shares its first member's address.
+class ConfigFieldNamer {
+ public:
+  ConfigFieldNamer() = default;
+  template <typename Config>
+  ConfigFieldNamer(const std::vector<ConfigField<Config>>& fields, const Config& config) {
+    Add(fields, config);
+  }
+  template <typename Config>
+  ConfigFieldNamer& Add(const std::vector<ConfigField<Config>>& fields, const Config& config) {
+    for (const auto& f : fields) AddAddress(f.address(config), f.name);
+    return *this;
+  }
+  // One name given by hand, e.g. the command-line flag bound to `member`.
+  template <typename T>
+  ConfigFieldNamer& AddName(const T& member, const std::string& name) {
+    return AddAddress(static_cast<const void*>(&member), name);
+  }
+
+  // The name of the field bound to `member`. A member that nothing names is a defect of the
+  // tables, not of the input: std::logic_error.
+  template <typename T>
+  const std::string& operator()(const T& member) const {
+    return Find(static_cast<const void*>(&member));
+  }
+
+ private:
+  ConfigFieldNamer& AddAddress(const void* member, const std::string& name);
+  const std::string& Find(const void* member) const;
+  std::vector<std::pair<const void*, std::string>> names_;
+};
+
+// The check of one field in a Validate: InputError(name, what) unless ok.
+inline void RequireField(bool ok, const std::string& name, const std::string& what) {
+  if (!ok) throw InputError(name, what);
 }
 
 // The names of a table's fields, in table order.

@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "adaptive_mvs/common/config_fields.h"
 #include "adaptive_mvs/fusion/point_cloud.h"
 #include "adaptive_mvs/geometry/pinhole_camera.h"
 
@@ -41,9 +42,13 @@ struct ConsistencyConfig {
   double min_confidence = 0.8;       // --conf: keep confidence > this (strictly)
   int num_threads = 0;               // 0 = hardware concurrency
 
-  // Throws InputError("fusion config", ...) naming the bad field.
-  void Validate() const;
+  // Throws InputError naming the bad field: as `names` call it where they do (a tool's flags,
+  // an outer config's fields), else as ConsistencyConfigFields() does.
+  void Validate(const ConfigFieldNamer& names = {}) const;
 };
+
+// The fields of ConsistencyConfig under its members' names.
+const std::vector<ConfigField<ConsistencyConfig>>& ConsistencyConfigFields();
 
 struct ConsistencyResult {
   cv::Mat fused_depth;         // CV_32FC1, 0 where the pixel was rejected

@@ -44,9 +44,13 @@ struct DepthFusionConfig {
   CameraScaling camera_scaling = CameraScaling::kAuto;
   // Image size / depth size when a view has no image to tell (0 = an image is required).
   int image_scale = 0;
-  // Throws InputError("fusion config", ...) naming the bad field.
-  void Validate() const;
+  // Throws InputError naming the bad field: as `names` call it where they do (amvs fuse: its
+  // flags), else as DepthFusionConfigFields() does.
+  void Validate(const ConfigFieldNamer& names = {}) const;
 };
+
+// The fields of DepthFusionConfig under its members' names (consistency's without a prefix).
+const std::vector<ConfigField<DepthFusionConfig>>& DepthFusionConfigFields();
 
 struct ViewFusionStats {
   int id = -1;

@@ -23,6 +23,7 @@
 #include <unordered_map>
 #include <vector>
 
+#include "adaptive_mvs/common/config_fields.h"
 #include "adaptive_mvs/fusion/depth_consistency.h"
 #include "adaptive_mvs/fusion/point_cloud.h"
 
@@ -43,9 +44,13 @@ struct IncrementalMapConfig {
     return c;
   }();
 
-  // Throws InputError("incremental map config", ...) naming the bad field.
+  // Throws InputError naming the bad field (map_* as in the pipeline's table).
   void Validate() const;
 };
+
+// The fields of IncrementalMapConfig (map_*, as the mapping pipeline reads them): YAML keys, flags,
+// ROS parameters, and the names its Validate gives.
+const std::vector<ConfigField<IncrementalMapConfig>>& IncrementalMapConfigFields();
 
 struct IncrementalMapStats {
   size_t voxels = 0;

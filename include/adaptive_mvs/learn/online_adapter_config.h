@@ -4,7 +4,9 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
+#include "adaptive_mvs/common/config_fields.h"
 #include "adaptive_mvs/loss/self_supervised_loss.h"
 
 namespace adaptive_mvs {
@@ -80,6 +82,10 @@ struct OnlineAdapterConfig {
 
   void Validate() const;  // throws InputError naming the field
 };
+
+// The fields of OnlineAdapterConfig (adaptation_*): YAML keys, flags, ROS parameters, and the names
+// its Validate gives.
+const std::vector<ConfigField<OnlineAdapterConfig>>& OnlineAdapterConfigFields();
 
 struct AdaptationStats {
   std::string state = "idle";  // idle | running | paused | rolled-back | disabled

@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "adaptive_mvs/common/config_fields.h"
 #include "adaptive_mvs/fusion/depth_consistency.h"
 #include "adaptive_mvs/geometry/depth_hypotheses.h"
 #include "adaptive_mvs/geometry/pinhole_camera.h"
@@ -60,6 +61,10 @@ struct DepthRangeConfig {
 
   void Validate() const;  // throws InputError naming the field
 };
+
+// The fields of DepthRangeConfig (depth_range*): YAML keys, flags, ROS parameters, and the names
+// its Validate gives.
+const std::vector<ConfigField<DepthRangeConfig>>& DepthRangeConfigFields();
 
 // `planes` with auto replaced by what the checkpoint was trained for: all when it was trained
 // on each sample's own range, spacing otherwise.

@@ -8,6 +8,7 @@
 #include <utility>
 #include <vector>
 
+#include "adaptive_mvs/common/config_fields.h"
 #include "adaptive_mvs/geometry/pinhole_camera.h"
 #include "adaptive_mvs/geometry/view_selection.h"
 
@@ -36,6 +37,10 @@ struct KeyframeSelectorConfig {
   double min_interval = 0.0;
   void Validate() const;  // throws InputError naming the field
 };
+
+// The fields of KeyframeSelectorConfig (keyframe_*): YAML keys, flags, ROS parameters, and the
+// names its Validate gives.
+const std::vector<ConfigField<KeyframeSelectorConfig>>& KeyframeSelectorConfigFields();
 
 // Not thread-safe (the pipeline calls it under its own lock).
 class KeyframeSelector {
@@ -73,6 +78,10 @@ struct WindowConfig {
   ViewSelectionConfig view_selection;
   void Validate() const;
 };
+
+// The fields of WindowConfig (inference_neighbours, min_baseline, ...): YAML keys, flags, ROS
+// parameters, and the names its Validate gives.
+const std::vector<ConfigField<WindowConfig>>& WindowConfigFields();
 
 // A candidate neighbour: its pose and camera.
 struct PosedView {

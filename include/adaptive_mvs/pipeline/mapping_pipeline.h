@@ -41,6 +41,10 @@ struct PipelineOutputConfig {
   void Validate() const;
 };
 
+// The fields of PipelineOutputConfig (depth_upsample*, *_min_confidence): YAML keys, flags, ROS
+// parameters, and the names its Validate gives.
+const std::vector<ConfigField<PipelineOutputConfig>>& PipelineOutputConfigFields();
+
 struct MappingPipelineConfig {
   std::string model_path;       // checkpoint; empty = must be set by the caller
   std::string device = "auto";  // auto | cpu | cuda | cuda:N

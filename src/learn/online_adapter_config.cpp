@@ -1,0 +1,179 @@
+// The online adapter's settings: their field table and Validate.
+#include "adaptive_mvs/learn/online_adapter_config.h"
+
+#include <cmath>
+#include <utility>
+
+#include "adaptive_mvs/common/config_fields.h"
+#include "adaptive_mvs/common/error.h"
+
+namespace adaptive_mvs {
+
+const std::vector<ConfigField<OnlineAdapterConfig>>& OnlineAdapterConfigFields() {
+  static const std::vector<ConfigField<OnlineAdapterConfig>> fields = [] {
+    using A = OnlineAdapterConfig;
+    std::vector<ConfigField<OnlineAdapterConfig>> f;
+    f.push_back(MakeConfigField("adaptation_enabled", "adapt the network online", &A::enabled));
+    f.push_back(MakeConfigField("adaptation_optimizer", "adam | sgd", &A::optimizer));
+    f.push_back(
+        MakeConfigField("adaptation_lr", "learning rate of the self-supervised steps", &A::lr));
+    f.push_back(
+        MakeConfigField("adaptation_grad_clip", "max gradient norm (<= 0: off)", &A::grad_clip));
+    f.push_back(MakeConfigField("adaptation_freeze_bn", "BatchNorm keeps its running statistics",
+                                &A::freeze_bn));
+    f.push_back(MakeConfigField("adaptation_budget",
+                                "keyframes (steps_per_keyframe per keyframe) | "
+                                "continuous (whenever the worker is free)",
+                                &A::budget));
+    f.push_back(MakeConfigField("adaptation_max_steps_per_second",
+                                "continuous budget: steps per second "
+                                "at most (0 = no limit)",
+                                &A::max_steps_per_second));
+    f.push_back(MakeConfigField("adaptation_steps_per_keyframe", "steps granted per keyframe",
+                                &A::steps_per_keyframe));
+    f.push_back(MakeConfigField("adaptation_max_pending_steps", "granted steps waiting at most",
+                                &A::max_pending_steps));
+    f.push_back(
+        MakeConfigField("adaptation_replay_size", "windows in the replay buffer", &A::replay_size));
+    f.push_back(MakeConfigField("adaptation_step_windows",
+                                "windows per step: 1 = one from the replay "
+                                "buffer, B = the newest + B-1 replayed",
+                                &A::step_windows));
+    f.push_back(MakeConfigField("adaptation_min_parallax_deg",
+                                "windows under this parallax are not "
+                                "adapted on (degrees, 0 = off)",
+                                &A::min_parallax_deg));
+    f.push_back(MakeConfigField("adaptation_loss_views",
+                                "later keyframes warped for a window's loss "
+                                "in place of its own sources (0 = off)",
+                                &A::loss_views));
+    f.push_back(MakeConfigField("adaptation_max_input_width",
+                                "adaptation windows scaled down to fit "
+                                "(pixels, 0 = the inference window's)",
+                                &A::max_input_width));
+    f.push_back(MakeConfigField("adaptation_max_input_height",
+                                "adaptation window height limit (pixels, "
+                                "0 = the inference window's)",
+                                &A::max_input_height));
+    f.push_back(MakeConfigField("adaptation_guard",
+                                "accept adapted weights only when the held-out "
+                                "photometric error improves",
+                                &A::guard));
+    f.push_back(MakeConfigField("adaptation_holdout_every", "every n-th window is held out",
+                                &A::holdout_every));
+    f.push_back(
+        MakeConfigField("adaptation_holdout_size", "held-out windows kept", &A::holdout_size));
+    f.push_back(MakeConfigField("adaptation_validate_every", "steps between guard checks",
+                                &A::validate_every));
+    f.push_back(MakeConfigField("adaptation_min_improvement",
+                                "relative held-out gain needed to accept", &A::min_improvement));
+    f.push_back(MakeConfigField("adaptation_reset_after_rejections",
+                                "restart the candidate after this "
+                                "many rejections in a row",
+                                &A::reset_after_rejections));
+    f.push_back(MakeConfigField("adaptation_divergence_factor",
+                                "loss above this x its running mean = "
+                                "divergence",
+                                &A::divergence_factor));
+    f.push_back(MakeConfigField("adaptation_divergence_warmup",
+                                "steps before the running-mean test", &A::divergence_warmup));
+    f.push_back(MakeConfigField("adaptation_loss_running_decay", "decay of the loss's running mean",
+                                &A::loss_running_decay));
+    f.push_back(MakeConfigField("adaptation_snapshot_every_s",
+                                "seconds between weight snapshots (0 = "
+                                "none)",
+                                &A::snapshot_every_s));
+    f.push_back(
+        MakeConfigField("adaptation_snapshot_path", "where snapshots go (.pt)", &A::snapshot_path));
+    f.push_back(MakeConfigField("adaptation_audit",
+                                "score each guard decision against ground truth "
+                                "(scored replays; never decides)",
+                                &A::audit));
+    f.push_back(MakeConfigField("adaptation_threads", "intra-op threads of adaptation (0 = all)",
+                                &A::threads));
+    f.push_back(MakeConfigField("adaptation_nice",
+                                "added to the adaptation thread's nice value (0..19; "
+                                "19 = runs on the cycles inference leaves)",
+                                &A::nice));
+    f.push_back(MakeConfigField("adaptation_seed", "seed of the replay sampling", &A::seed));
+    auto loss_field = [&](const std::string& name, const std::string& help, auto member) {
+      f.push_back(MakeNestedConfigField(name, help, &A::loss, member));
+    };
+    loss_field("adaptation_gamma_photo", "L_self: photometric weight",
+               &SelfSupervisedLossConfig::gamma_photo);
+    loss_field("adaptation_gamma_ssim", "L_self: SSIM weight",
+               &SelfSupervisedLossConfig::gamma_ssim);
+    loss_field("adaptation_gamma_smooth", "L_self: smoothness weight",
+               &SelfSupervisedLossConfig::gamma_smooth);
+    loss_field("adaptation_gamma_mask", "L_self: -log C_tau weight",
+               &SelfSupervisedLossConfig::gamma_mask);
+    loss_field("adaptation_view_reduction",
+               "L_self: sum over the sources | min per pixel "
+               "(the view that sees it best)",
+               &SelfSupervisedLossConfig::view_reduction);
+    loss_field("adaptation_normalize_exposure",
+               "L_self: warped sources scaled to the "
+               "reference's mean colour first",
+               &SelfSupervisedLossConfig::normalize_exposure);
+    return f;
+  }();
+  return fields;
+}
+
+void OnlineAdapterConfig::Validate() const {
+  const ConfigFieldNamer name(OnlineAdapterConfigFields(), *this);
+  RequireField(optimizer == "adam" || optimizer == "sgd", name(optimizer),
+               "must be adam or sgd, not '" + optimizer + "'");
+  RequireField(std::isfinite(lr) && lr > 0 && lr < 1, name(lr), "must be in (0, 1)");
+  RequireField(std::isfinite(grad_clip), name(grad_clip), "must be a number (<= 0: off)");
+  RequireField(budget == "keyframes" || budget == "continuous", name(budget),
+               "must be keyframes (" + name(steps_per_keyframe) +
+                   " per keyframe) or continuous (whenever the worker is free), not '" + budget +
+                   "'");
+  RequireField(std::isfinite(max_steps_per_second) && max_steps_per_second >= 0,
+               name(max_steps_per_second), "must be >= 0 (0 = no limit)");
+  RequireField(steps_per_keyframe >= 0 && steps_per_keyframe <= 100, name(steps_per_keyframe),
+               "must be 0..100");
+  for (const int* size : {&max_input_width, &max_input_height}) {
+    RequireField(*size == 0 || (*size >= 32 && *size <= 4096), name(*size),
+                 "must be 0 (the inference window's size) or 32..4096 pixels");
+  }
+  RequireField(max_pending_steps >= 1, name(max_pending_steps), "must be >= 1");
+  RequireField(replay_size >= 1, name(replay_size), "must be >= 1 window");
+  RequireField(step_windows >= 1 && step_windows <= replay_size, name(step_windows),
+               "must be 1.." + name(replay_size) + " (" + std::to_string(replay_size) +
+                   ") windows per step");
+  RequireField(std::isfinite(min_parallax_deg) && min_parallax_deg >= 0 && min_parallax_deg < 90,
+               name(min_parallax_deg), "must be in [0, 90) degrees (0 = every window)");
+  RequireField(loss_views >= 0 && loss_views <= 14, name(loss_views),
+               "must be 0..14 views (0 = the loss warps the cost volume's sources)");
+  RequireField(holdout_every >= 2, name(holdout_every),
+               "must be >= 2 (every n-th window is held out, the others are trained on)");
+  RequireField(holdout_size >= 1, name(holdout_size), "must be >= 1 window");
+  RequireField(validate_every >= 1, name(validate_every), "must be >= 1 step");
+  RequireField(std::isfinite(min_improvement) && min_improvement > -1 && min_improvement < 1,
+               name(min_improvement), "must be in (-1, 1) (relative)");
+  RequireField(reset_after_rejections >= 1, name(reset_after_rejections), "must be >= 1");
+  RequireField(std::isfinite(divergence_factor) && divergence_factor > 1, name(divergence_factor),
+               "must be > 1");
+  RequireField(divergence_warmup >= 0, name(divergence_warmup), "must be >= 0 steps");
+  RequireField(loss_running_decay >= 0 && loss_running_decay < 1, name(loss_running_decay),
+               "must be in [0, 1)");
+  RequireField(std::isfinite(snapshot_every_s) && snapshot_every_s >= 0, name(snapshot_every_s),
+               "must be >= 0 seconds (0 = no snapshots)");
+  RequireField(threads >= 0, name(threads), "must be >= 0 (0 = all cores)");
+  RequireField(
+      nice >= 0 && nice <= 19, name(nice),
+      "must be in 0..19 (added to the adaptation thread's nice value; 19 = lowest priority)");
+  RequireField(loss.view_reduction == "sum" || loss.view_reduction == "min",
+               name(loss.view_reduction),
+               "must be sum (each source's error added) or min (per pixel the source that sees it "
+               "best), not '" +
+                   loss.view_reduction + "'");
+  for (const double* g :
+       {&loss.gamma_photo, &loss.gamma_ssim, &loss.gamma_smooth, &loss.gamma_mask}) {
+    RequireField(std::isfinite(*g) && *g >= 0, name(*g), "loss weights must be >= 0");
+  }
+}
+
+}  // namespace adaptive_mvs
