@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <condition_variable>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <iostream>
@@ -96,6 +97,9 @@ Distributed::~Distributed() = default;
 
 std::unique_ptr<Distributed> Distributed::Connect(const DistributedOptions& options) {
   options.Validate();
+  // Gloo writes to its peers' sockets: when a peer has died, the write must fail (EPIPE, then a
+  // DistributedError naming the cause) instead of ending this process by SIGPIPE without a word.
+  std::signal(SIGPIPE, SIG_IGN);
   std::unique_ptr<Distributed> d(new Distributed(options));
   const std::string where = options.master_addr + ":" + std::to_string(options.master_port);
   const std::string who =

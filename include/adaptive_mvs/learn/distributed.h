@@ -51,7 +51,9 @@ class Distributed {
  public:
   // Joins the rendezvous and builds the process group. Throws DistributedError if it does not
   // complete within the timeout (rank 0 not running, a wrong address, the port used by another
-  // program) or the port cannot be bound (rank 0).
+  // program) or the port cannot be bound (rank 0). Sets SIGPIPE to be ignored for the process:
+  // a write to a rank that died then fails with an error the collectives report (with the
+  // default action the process would end silently, killed by the signal).
   static std::unique_ptr<Distributed> Connect(const DistributedOptions& options);
   ~Distributed();
 
