@@ -2,7 +2,6 @@
 #include "adaptive_mvs/learn/online_adapter_config.h"
 
 #include <cmath>
-#include <utility>
 
 #include "adaptive_mvs/common/config_fields.h"
 #include "adaptive_mvs/common/error.h"

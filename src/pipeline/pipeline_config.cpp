@@ -92,7 +92,6 @@ void MappingPipelineConfig::Validate() const {
 const std::vector<ConfigField<MappingPipelineConfig>>& MappingPipelineConfigFields() {
   static const std::vector<ConfigField<MappingPipelineConfig>> fields = [] {
     using C = MappingPipelineConfig;
-    using A = OnlineAdapterConfig;
     std::vector<ConfigField<C>> f;
     f.push_back(MakeConfigField("model_path", "checkpoint (.pt) to start from", &C::model_path));
     f.push_back(MakeConfigField("device", "auto | cpu | cuda | cuda:N", &C::device));
