@@ -10,6 +10,7 @@
 #include <tf2_msgs/TFMessage.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <csignal>
@@ -22,12 +23,14 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "adaptive_mvs/data/pfm.h"
 #include "adaptive_mvs/data/rgbd_sequence_dataset.h"
+#include "adaptive_mvs/eval/depth_metrics.h"
 #include "adaptive_mvs/fusion/ply_io.h"
 #include "adaptive_mvs/model/checkpoint.h"
 #include "adaptive_mvs/ros/conversions.h"
@@ -535,12 +538,21 @@ TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
   // The finest depth the weights give: half the input size with a refinement, else a quarter.
   const int stride = ReadCheckpointInfo(StartWeights()).config.refine ? 2 : 4;
   int pfms = 0;
+  // The ground truth each keyframe was scored against, on the depth's grid: scoring the two
+  // files again gives the keyframe's row in keyframes.csv.
+  EXPECT_EQ(s["outputs"]["depth_gt"], (out / "depth_gt").string());
+  std::map<int64_t, double> file_abs_rel;
   for (const auto& e : fs::directory_iterator(out / "depth")) {
     const cv::Mat depth = ReadPfm(e.path().string());
     const cv::Mat conf = ReadPfm((out / "confidence" / e.path().filename()).string());
     EXPECT_EQ(depth.cols, kWidth / stride);
     EXPECT_EQ(depth.rows, kHeight / stride);
     EXPECT_EQ(conf.size(), depth.size());
+    const cv::Mat gt = ReadPfm((out / "depth_gt" / e.path().filename()).string());
+    ASSERT_EQ(gt.size(), depth.size()) << e.path();
+    EXPECT_GT(cv::countNonZero(gt > 0), gt.total() / 2) << e.path();
+    const DepthMetrics m = ComputeDepthMetrics(depth, gt);
+    if (m.pixels > 0) file_abs_rel[std::stoll(e.path().stem().string())] = m.abs_rel;
     const std::string png = e.path().stem().string() + ".png";
     EXPECT_TRUE(fs::exists(out / "depth_vis" / png)) << png;
     EXPECT_TRUE(fs::exists(out / "confidence_vis" / png)) << png;
@@ -554,9 +566,29 @@ TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
   std::getline(csv, header);
   EXPECT_EQ(header.rfind("keyframe,stamp,", 0), 0u) << header;
   EXPECT_NE(header.find("abs_rel"), std::string::npos);
-  int rows = 0;
-  while (std::getline(csv, line)) rows += !line.empty();
+  std::vector<std::string> columns;
+  {
+    std::stringstream h(header);
+    for (std::string c; std::getline(h, c, ',');) columns.push_back(c);
+  }
+  const size_t abs_rel_column =
+      std::find(columns.begin(), columns.end(), "abs_rel") - columns.begin();
+  int rows = 0, compared = 0;
+  while (std::getline(csv, line)) {
+    if (line.empty()) continue;
+    ++rows;
+    std::stringstream fields(line);
+    std::vector<std::string> f;
+    for (std::string v; std::getline(fields, v, ',');) f.push_back(v);
+    ASSERT_GT(f.size(), abs_rel_column) << line;
+    const auto it = file_abs_rel.find(std::stoll(f[0]));
+    if (it == file_abs_rel.end() || f[abs_rel_column].empty()) continue;
+    EXPECT_NEAR(std::stod(f[abs_rel_column]), it->second, 1e-5) << line;
+    ++compared;
+  }
   EXPECT_EQ(rows, delivered);
+  EXPECT_EQ(compared, static_cast<int>(file_abs_rel.size()));
+  EXPECT_GE(compared, 3);
 
   // The same folder again is refused (results would mix) unless --force.
   EXPECT_NE(Run("adapt-bag " + bag_.string() + " -o " + out.string() + SmallRunFlags()), 0);

@@ -82,6 +82,8 @@ Writes under OUTDIR:
   map.ply                     the incremental map (binary PLY, x y z rgb confidence views)
   depth/<keyframe>.pfm        depth, metres, 0 = invalid, at the output resolution
   confidence/<keyframe>.pfm   photometric confidence in [0, 1]
+  depth_gt/<keyframe>.pfm     the ground truth each keyframe was scored against, on the
+                              depth's grid (bags with --depth-topic only; 0 = none there)
   depth_vis/, confidence_vis/ colour-mapped PNGs of both
   images/<keyframe>.png       the reference image at the network's input size
   keyframes.csv               one row per keyframe: stamp, inference ms, weights version,
@@ -244,7 +246,8 @@ void PrepareOutput(const AdaptBagOptions& o) {
   for (const char* file : {"summary.json", "adapted.pt", "map.ply", "keyframes.csv"}) {
     fs::remove(out / file, ec);
   }
-  for (const char* sub : {"depth", "confidence", "depth_vis", "confidence_vis", "images"}) {
+  for (const char* sub :
+       {"depth", "confidence", "depth_gt", "depth_vis", "confidence_vis", "images"}) {
     if (fs::is_directory(out / sub, ec)) {
       for (const auto& e : fs::directory_iterator(out / sub, ec)) {
         if (e.is_regular_file(ec)) fs::remove(e.path(), ec);
@@ -515,6 +518,7 @@ json SummaryJson(const AdaptBagOptions& o, const MappingPipeline& pipeline,
         {"summary", r.summary_path},
         {"depth", (out / "depth").string()},
         {"confidence", (out / "confidence").string()},
+        {"depth_gt", gt_keyframes > 0 ? json((out / "depth_gt").string()) : json(nullptr)},
         {"depth_vis", (out / "depth_vis").string()},
         {"confidence_vis", (out / "confidence_vis").string()},
         {"images", o.no_images ? json(nullptr) : json((out / "images").string())}}}};

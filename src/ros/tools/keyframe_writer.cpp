@@ -72,6 +72,12 @@ void KeyframeWriter::Write(const KeyframeOutput& k) {
   if (write_images_) {
     WriteImageAtomically((out_ / "images" / (id + ".png")).string(), RgbFloatToBgr8(k.image));
   }
+  const bool has_gt = !k.depth_gt.empty() && k.depth_gt.size() == k.depth.size();
+  if (has_gt) {  // what the row's metrics compare against, for per-pixel analysis
+    std::error_code ec;
+    std::filesystem::create_directories(out_ / "depth_gt", ec);
+    WritePfm((out_ / "depth_gt" / (id + ".pfm")).string(), k.depth_gt);
+  }
   const PipelineStats stats = pipeline_->stats();
   const AdaptationStats& a = stats.adaptation;
   std::ostringstream row;
@@ -81,7 +87,6 @@ void KeyframeWriter::Write(const KeyframeOutput& k) {
       << "," << a.steps << "," << a.loss << "," << a.loss_running << "," << a.accepted_updates
       << "," << a.rejected_updates << "," << a.rollbacks << "," << a.holdout_error_serving << ","
       << a.holdout_error_candidate << "," << k.map_update.kept_pixels << "," << stats.map.voxels;
-  const bool has_gt = !k.depth_gt.empty() && k.depth_gt.size() == k.depth.size();
   DepthMetrics m;
   if (has_gt) m = ComputeDepthMetrics(k.depth, k.depth_gt);
   if (has_gt && m.gt_pixels > 0 && m.pixels > 0) {
