@@ -198,7 +198,7 @@ def plot(path, runs, labels, kf_ids):
         fig.colorbar(im, ax=axes[i, 2], fraction=0.04)
         signed = np.where(valid, (d - g) / np.where(g > 0, g, 1), np.nan)
         im = axes[i, 3].imshow(signed, vmin=-0.5, vmax=0.5, cmap="bwr")
-        axes[i, 3].set_title("(depth - truth) / truth: blue = too near")
+        axes[i, 3].set_title("relative error (blue: too near)")
         fig.colorbar(im, ax=axes[i, 3], fraction=0.04)
         for a in axes[i]:
             a.set_xticks([])
