@@ -214,4 +214,9 @@ if(AMVS_BUILD_TESTS)
     COMMAND ${PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_layers.py ${PROJECT_SOURCE_DIR})
   # Every C++ file is formatted with the repository's .clang-format (scripts/check_format.sh).
   add_test(NAME format_test COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_format.sh ${PROJECT_SOURCE_DIR})
+  # scripts/error_breakdown.py scores a run folder as keyframes.csv does (exit 77: no numpy or
+  # matplotlib in this Python, skipped).
+  add_test(NAME error_breakdown_test
+    COMMAND ${PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/test/scripts/error_breakdown_test.py)
+  set_tests_properties(error_breakdown_test PROPERTIES SKIP_RETURN_CODE 77)
 endif()

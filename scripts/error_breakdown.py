@@ -6,9 +6,9 @@ truth it was scored against, on the same grid; bags with a depth topic) and imag
 (the reference image; runs without --no-images). Every pixel with both depths > 0 is scored, as
 keyframes.csv scores them (pixels pooled over the keyframes, or over one half with --half).
 
-Texture is the largest grey-level step (0..255, central differences at the image's resolution)
-within a depth pixel and its neighbours (5x5 depth pixels): where it is small, no photometric
-loss can tell one depth from another.
+Texture is the largest grey-level step (0..255) between neighbouring pixels of the image, within
+a depth pixel and the depth pixels around it (5x5): where it is small, no photometric loss can
+tell one depth from another.
 
   /usr/bin/python3 scripts/error_breakdown.py RUN [RUN ...] [--labels A B ...] [--half second]
       [--plot OUT.png] [--keyframes 5,15,25]
@@ -52,11 +52,11 @@ def read_grey(path):
 
 
 def texture_on_grid(grey, shape):
-    """Largest central-difference step of `grey` inside each cell of the depth grid and its
-    4 neighbours in every direction (5x5 cells)."""
+    """Largest step between neighbouring pixels of `grey` inside each cell of the depth grid
+    and the 2 cells around it in every direction (5x5 cells)."""
     step = np.zeros_like(grey)
-    step[:, 1:-1] = np.abs(grey[:, 2:] - grey[:, :-2]) / 2
-    step[1:-1, :] = np.maximum(step[1:-1, :], np.abs(grey[2:, :] - grey[:-2, :]) / 2)
+    step[:, :-1] = np.abs(np.diff(grey, axis=1))
+    step[:-1, :] = np.maximum(step[:-1, :], np.abs(np.diff(grey, axis=0)))
     h, w = shape
     ys = np.linspace(0, grey.shape[0], h + 1).astype(int)
     xs = np.linspace(0, grey.shape[1], w + 1).astype(int)
@@ -73,7 +73,9 @@ def keyframes(run, half):
     path = os.path.join(run, "keyframes.csv")
     try:
         with open(path, newline="") as f:
-            rows = [r for r in csv.DictReader(f) if r.get("abs_rel")]
+            # Scored keyframes as summary.json's prequential halves count them: every keyframe
+            # with ground truth, also those withheld for lack of parallax (no depth to score).
+            rows = [r for r in csv.DictReader(f) if r.get("gt_pixels")]
     except OSError as e:
         sys.exit(f"error_breakdown: cannot read {path}: {e}")
     ids = [int(r["keyframe"]) for r in rows]
@@ -115,7 +117,11 @@ def load_run(run, half):
         tex.append(t[valid])
         gtd.append(g[valid])
         per_kf[k] = (d, g, e, valid)
-    return np.concatenate(err), np.concatenate(tex), np.concatenate(gtd), per_kf
+    err = np.concatenate(err)
+    if err.size == 0:
+        sys.exit(f"error_breakdown: no keyframe of {run} ({half}) has depth where its ground "
+                 f"truth is (all withheld?)")
+    return err, np.concatenate(tex), np.concatenate(gtd), per_kf
 
 
 def bands(values, edges, err):
