@@ -3,15 +3,16 @@
 
 Reads a run folder's depth/<keyframe>.pfm (served depth), depth_gt/<keyframe>.pfm (the ground
 truth it was scored against, on the same grid; bags with a depth topic) and images/<keyframe>.png
-(the reference image; runs without --no-images). Every pixel with both depths > 0 is scored, as
-keyframes.csv scores them (pixels pooled over the keyframes, or over one half with --half).
+(the reference image; runs without --no-images, or --images of another run over the same bag).
+Every pixel with both depths > 0 is scored, as keyframes.csv scores them (pixels pooled over the
+keyframes, or over one half with --half).
 
 Texture is the largest grey-level step (0..255) between neighbouring pixels of the image, within
 a depth pixel and the depth pixels around it (5x5): where it is small, no photometric loss can
 tell one depth from another.
 
   /usr/bin/python3 scripts/error_breakdown.py RUN [RUN ...] [--labels A B ...] [--half second]
-      [--plot OUT.png] [--keyframes 5,15,25]
+      [--plot OUT.png] [--keyframes 5,15,25] [--images OTHER_RUN/images]
 
 With several runs, the bands of each are printed side by side with the change against the first
 (e.g. no adaptation, then adapted). --plot draws the bands of every run and, for the keyframes
@@ -89,15 +90,18 @@ def keyframes(run, half):
     return ids
 
 
-def load_run(run, half):
+def load_run(run, half, images=None):
     gt_dir = os.path.join(run, "depth_gt")
-    img_dir = os.path.join(run, "images")
+    img_dir = images or os.path.join(run, "images")
     if not os.path.isdir(gt_dir):
         sys.exit(f"error_breakdown: {run} has no depth_gt/ (runs of amvs adapt-bag on a bag with "
                  f"a depth topic write it; rerun with this version)")
     if not os.path.isdir(img_dir):
-        sys.exit(f"error_breakdown: {run} has no images/ (rerun amvs adapt-bag without "
-                 f"--no-images)")
+        sys.exit(f"error_breakdown: {img_dir} is not a folder (rerun amvs adapt-bag without "
+                 f"--no-images, or pass --images RUN/images of another run over the same bag)"
+                 if images else f"error_breakdown: {run} has no images/ (rerun amvs adapt-bag "
+                 f"without --no-images, or pass --images RUN/images of another run over the "
+                 f"same bag)")
     err, tex, gtd, per_kf = [], [], [], {}
     for k in keyframes(run, half):
         name = f"{k:06d}"
@@ -189,12 +193,12 @@ def plot(path, runs, labels, kf_ids):
                            rotation=30, fontsize=7)
         ax.set_title(f"{labels[0]}: pixels and error by band")
         ax.legend(fontsize=7)
-    run0 = first[4]
+    run0 = first[4]  # the images folder of the first run
     for i, k in enumerate(ids, start=1):
         d, g, e, valid = first[3][k]
         import matplotlib.image as mpimg
 
-        axes[i, 0].imshow(mpimg.imread(os.path.join(run0, "images", f"{k:06d}.png")))
+        axes[i, 0].imshow(mpimg.imread(os.path.join(run0, f"{k:06d}.png")))
         axes[i, 0].set_title(f"keyframe {k}")
         hi = np.percentile(g[g > 0], 98) if (g > 0).any() else 1
         axes[i, 1].imshow(np.where(d > 0, d, np.nan), vmin=0, vmax=hi, cmap="turbo")
@@ -224,11 +228,14 @@ def main():
                     help="score all keyframes or one half of them (prequential halves)")
     ap.add_argument("--plot", help="write a PNG of the bands and of some keyframes")
     ap.add_argument("--keyframes", help="keyframe ids to draw, comma-separated")
+    ap.add_argument("--images", help="reference images for every run (default: each run's "
+                    "images/); runs over the same bag share them")
     a = ap.parse_args()
     labels = a.labels or [os.path.basename(os.path.normpath(r)) for r in a.runs]
     if len(labels) != len(a.runs):
         sys.exit(f"error_breakdown: {len(a.runs)} runs but {len(labels)} labels")
-    runs = [load_run(r, a.half) + (r,) for r in a.runs]
+    runs = [load_run(r, a.half, a.images) + (a.images or os.path.join(r, "images"),)
+            for r in a.runs]
     for r, label in zip(runs, labels):
         print(f"{label}: AbsRel {r[0].mean():.4f} over {r[0].size} pixels of {len(r[3])} "
               f"keyframes ({a.half})")

@@ -99,6 +99,20 @@ class ErrorBreakdownTest(unittest.TestCase):
             self.assertIn("(-66.7 %)", flat)  # 0.12 -> 0.04
             self.assertTrue(os.path.getsize(os.path.join(tmp, "p.png")) > 1000)
 
+    def test_a_run_without_images_takes_those_of_another_run_over_the_same_bag(self):
+        with tempfile.TemporaryDirectory() as tmp:
+            a, b = os.path.join(tmp, "a"), os.path.join(tmp, "b")
+            make_run(a, [1, 2])
+            make_run(b, [1, 2], error_columns=1)
+            os.rename(os.path.join(b, "images"), os.path.join(tmp, "b_images"))
+            r = run(a, b)
+            self.assertNotEqual(r.returncode, 0)
+            self.assertIn("has no images/", r.stderr)
+            self.assertIn("--images", r.stderr)
+            r = run(a, b, "--images", os.path.join(a, "images"), "--labels", "A", "B")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertIn("B: AbsRel 0.0125 over 256 pixels of 2 keyframes", r.stdout)
+
     def test_a_run_without_ground_truth_files_is_refused_with_the_reason(self):
         with tempfile.TemporaryDirectory() as tmp:
             a = os.path.join(tmp, "a")
