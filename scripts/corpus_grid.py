@@ -22,18 +22,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-
-def read_pfm(path):
-    with open(path, "rb") as f:
-        header = f.readline().decode().strip()
-        if header not in ("Pf", "PF"):
-            raise ValueError(f"{path}: not a PFM file")
-        w, h = map(int, f.readline().decode().split())
-        scale = float(f.readline().decode().strip())
-        data = np.frombuffer(f.read(), dtype="<f4" if scale < 0 else ">f4")
-        channels = 3 if header == "PF" else 1
-        data = data.reshape(h, w, channels)[::-1]
-        return data[..., 0] if channels == 1 else data
+from pfm_io import read_pfm  # noqa: E402
 
 
 def corpus_rows(root, per_row, rng):

@@ -26,21 +26,10 @@ import sys
 
 import numpy as np
 
+from pfm_io import read_pfm
+
 TEXTURE_BANDS = [0, 4, 8, 16, 32, 64, 1e9]  # grey levels
 DEPTH_BANDS = [0, 1, 1.5, 2, 3, 5, 1e9]  # metres
-
-
-def read_pfm(path):
-    with open(path, "rb") as f:
-        kind = f.readline().strip()
-        if kind != b"Pf":
-            raise ValueError(f"{path}: not a one-channel PFM ({kind!r})")
-        width, height = (int(v) for v in f.readline().split())
-        scale = float(f.readline())
-        data = np.frombuffer(f.read(width * height * 4), dtype="<f4" if scale < 0 else ">f4")
-    if data.size != width * height:
-        raise ValueError(f"{path}: truncated ({data.size} of {width * height} values)")
-    return np.flipud(data.reshape(height, width)).astype(np.float64)
 
 
 def read_grey(path):
@@ -106,8 +95,8 @@ def load_run(run, half, images=None):
     for k in keyframes(run, half):
         name = f"{k:06d}"
         try:
-            d = read_pfm(os.path.join(run, "depth", name + ".pfm"))
-            g = read_pfm(os.path.join(gt_dir, name + ".pfm"))
+            d = read_pfm(os.path.join(run, "depth", name + ".pfm")).astype(np.float64)
+            g = read_pfm(os.path.join(gt_dir, name + ".pfm")).astype(np.float64)
             grey = read_grey(os.path.join(img_dir, name + ".png"))
         except (OSError, ValueError) as e:
             sys.exit(f"error_breakdown: keyframe {name} of {run}: {e}")

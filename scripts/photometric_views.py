@@ -24,6 +24,8 @@ import sys
 import numpy as np
 from PIL import Image
 
+from pfm_io import read_pfm
+
 K_TUM = np.array([[535.4, 0, 320.1], [0, 539.2, 247.6], [0, 0, 1]])
 
 
@@ -51,16 +53,6 @@ def load_tum(root):
     if not frames:
         sys.exit(f"photometric_views: no usable frame in {root}/associated.txt")
     return frames
-
-
-def read_pfm(path):
-    with open(path, "rb") as f:
-        if f.readline().strip() != b"Pf":
-            sys.exit(f"photometric_views: {path} is not a one-channel PFM")
-        w, h = map(int, f.readline().split())
-        scale = float(f.readline())
-        d = np.frombuffer(f.read(), dtype="<f4" if scale < 0 else ">f4").reshape(h, w)
-    return np.flipud(d).astype(np.float64)
 
 
 def grey(path):
@@ -124,7 +116,10 @@ def main():
         for run in a.runs:
             p = os.path.join(run, "depth", "%06d.pfm" % int(key))
             if os.path.exists(p):
-                depths.append(read_pfm(p))
+                try:
+                    depths.append(read_pfm(p).astype(np.float64))
+                except (OSError, ValueError) as e:
+                    sys.exit(f"photometric_views: {e}")
         i = int(round((float(row["stamp"]) - 1e9) * 30))
         if len(depths) != len(a.runs) or not all(0 <= i + g < len(frames) for g in gaps):
             continue
