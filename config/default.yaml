@@ -88,6 +88,7 @@ adaptation_holdout_size: 4             # held-out windows kept
 adaptation_validate_every: 8           # steps between guard checks
 adaptation_min_improvement: 0.0        # relative held-out gain needed to accept
 adaptation_reset_after_rejections: 3   # restart the candidate after this many rejections
+adaptation_revert_to_initial: true     # back to the initial weights when they beat the adapted ones
 adaptation_divergence_factor: 5.0      # loss above this x its running mean = divergence
 adaptation_divergence_warmup: 5        # steps before the running-mean test
 adaptation_loss_running_decay: 0.9     # decay of the loss's running mean

@@ -7,6 +7,7 @@ uint32 steps                  # self-supervised steps taken since start or reset
 uint32 accepted_updates       # adapted weights that passed the ground-truth-free check
 uint32 rejected_updates       # adapted weights that did not and were discarded
 uint32 rollbacks              # divergences rolled back to the last good weights
+uint32 reverts                # guard checks that went back to the initial weights (they scored better)
 uint32 dropped_steps          # granted steps dropped because too many were pending
 uint32 pending_steps          # granted steps not taken yet
 float32 loss                  # L_self of the last step
@@ -16,7 +17,7 @@ float32 holdout_error_candidate  # the same for the candidate weights
 float32 learning_rate         # of the adaptation steps
 uint32 replay_size            # windows in the replay buffer
 uint32 holdout_windows        # windows in the held-out set
-uint32 weights_version        # of the serving weights: +1 per accepted update or reset
+uint32 weights_version        # of the serving weights: +1 per accepted update, revert or reset
 float32 adaptation_ms         # duration of the last step
 float32 mean_adaptation_ms    # mean duration of a step
 string last_event             # the last rollback / rejection / snapshot error, for people

@@ -6,7 +6,9 @@ held-out photometric error of the candidate and of the serving weights (what the
 and their AbsRel on the same windows (what it should have judged), and the guard's error with
 the ground-truth depth in place of the served one. Top: per decision, the candidate's relative
 change of photometric error (x) against its relative change of AbsRel (y); a good guard accepts
-(filled) only below the x axis. Bottom: the guard's error at the served depth and at the ground
+(filled) only below the x axis. A revert (adaptation_revert_to_initial: the initial weights beat
+the serving and the candidate weights) is drawn with the initial weights in the candidate's
+place (triangles). Bottom: the guard's error at the served depth and at the ground
 truth per decision; where the ground truth scores higher, the error leads away from it.
 
   /usr/bin/python3 scripts/plot_guard_audit.py RUN_DIR [RUN_DIR ...] -o OUT.png [--labels A B ...]
@@ -44,18 +46,25 @@ def main():
     for i, (run, g) in enumerate(zip(a.runs, audits)):
         label = a.labels[i] if a.labels else os.path.basename(os.path.normpath(run))
         d = g["list"]
-        dx = [100 * (x["photometric_candidate"] / x["photometric_serving"] - 1) for x in d]
-        dy = [100 * (x["abs_rel_candidate"] / x["abs_rel_serving"] - 1) for x in d]
+        # A revert sets the initial weights against the serving ones; other decisions the
+        # candidate.
+        def other(x, key):
+            return x[key + ("_initial" if x.get("reverted") else "_candidate")]
+        dx = [100 * (other(x, "photometric") / x["photometric_serving"] - 1) for x in d]
+        dy = [100 * (other(x, "abs_rel") / x["abs_rel_serving"] - 1) for x in d]
         ax = axes[0][i]
-        for acc, marker in ((True, "o"), (False, "x")):
-            pts = [(x, y) for x, y, e in zip(dx, dy, d) if e["accepted"] == acc]
+        kinds = (("accepted", "o", "C0"), ("rejected", "x", "C3"),
+                 ("reverted to the initial weights", "^", "C2"))
+        for kind, marker, colour in kinds:
+            pts = [(x, y) for x, y, e in zip(dx, dy, d)
+                   if kind == ("reverted to the initial weights" if e.get("reverted") else
+                               "accepted" if e["accepted"] else "rejected")]
             if pts:
-                ax.scatter(*zip(*pts), marker=marker, c="C0" if acc else "C3",
-                           label="accepted" if acc else "rejected")
+                ax.scatter(*zip(*pts), marker=marker, c=colour, label=kind)
         ax.axhline(0, color="k", lw=0.6)
         ax.axvline(0, color="k", lw=0.6)
-        ax.set_xlabel("photometric error, candidate vs serving (%)")
-        ax.set_ylabel("AbsRel, candidate vs serving (%)")
+        ax.set_xlabel("photometric error, candidate (or initial) vs serving (%)")
+        ax.set_ylabel("AbsRel, candidate (or initial) vs serving (%)")
         ax.set_title(f"{label}: {g['accepted_worse']} of "
                      f"{g['accepted_worse'] + g['accepted_better']} accepted were worse",
                      fontsize=9)
@@ -78,6 +87,8 @@ def main():
         print(f"{run}: {g['decisions']} decisions, accepted {g['accepted_better']} better + "
               f"{g['accepted_worse']} worse, rejected {g['rejected_worse']} worse + "
               f"{g['rejected_better']} better"
+              + (f", reverted {g['reverted_better']} better + {g['reverted_worse']} worse"
+                 if "reverted_better" in g else "")
               + (f"; ground truth scores lower at {lower}" if lower is not None else ""))
 
 

@@ -68,6 +68,13 @@ OnlineAdapter::OnlineAdapter(Config config, AdaptiveMvsNetImpl& initial, const C
   LoadWeights(*initial_, *serving_model_);
   serving_model_->eval();
   for (auto& p : serving_model_->parameters(true)) p.set_requires_grad(false);
+  if (config_.guard && config_.revert_to_initial) {
+    initial_model_ = AdaptiveMvsNet(info.config);
+    initial_model_->to(device_);
+    LoadWeights(*initial_, *initial_model_);
+    initial_model_->eval();
+    for (auto& p : initial_model_->parameters(true)) p.set_requires_grad(false);
+  }
   for (const auto& p : candidate_->named_parameters(true)) {
     const bool trained = !IsConfidenceParameter(p.key());  // tau stays frozen
     p.value().set_requires_grad(trained);
@@ -468,13 +475,20 @@ void OnlineAdapter::CheckModelLocked() {
     windows.assign(holdout_.begin(), holdout_.end());
   }
   if (config_.guard && windows.empty()) return;  // nothing to judge on yet: keep adapting
-  double err_candidate = NAN, err_serving = NAN;
-  bool accept = true;
+  double err_candidate = NAN, err_serving = NAN, err_initial = NAN;
+  bool accept = true, revert = false;
+  // The initial weights are a third contender once the serving weights have left them.
+  const bool score_initial = config_.guard && initial_model_ && !serving_is_initial_;
   if (config_.guard) {
     err_candidate = HoldoutError(*candidate_, windows);
     err_serving = HoldoutError(*serving_model_, windows);
-    accept = std::isfinite(err_candidate) &&
-             err_candidate < err_serving * (1.0 - config_.min_improvement);
+    if (score_initial) err_initial = HoldoutError(*initial_model_, windows);
+    const double bar = err_serving * (1.0 - config_.min_improvement);
+    // The initial weights win only when they are the best of the three; a candidate that beats
+    // them too is accepted as usual.
+    revert = std::isfinite(err_initial) && err_initial < bar &&
+             !(std::isfinite(err_candidate) && err_candidate < err_initial);
+    accept = !revert && std::isfinite(err_candidate) && err_candidate < bar;
   }
   // The audit: the same decision seen with ground truth (scored replays only; never decides).
   GuardDecision decision;
@@ -487,6 +501,7 @@ void OnlineAdapter::CheckModelLocked() {
       decision.windows = static_cast<int>(scored.size());
       decision.abs_rel_candidate = HoldoutAbsRel(*candidate_, scored);
       decision.abs_rel_serving = HoldoutAbsRel(*serving_model_, scored);
+      if (score_initial) decision.abs_rel_initial = HoldoutAbsRel(*initial_model_, scored);
       GroundTruthDiagnostics(*serving_model_, scored, &decision);
     }
   }
@@ -498,16 +513,30 @@ void OnlineAdapter::CheckModelLocked() {
     if (decision.windows > 0) {
       decision.step = stats_.steps;
       decision.accepted = accept;
+      decision.reverted = revert;
       decision.photometric_serving = err_serving;
       decision.photometric_candidate = err_candidate;
+      decision.photometric_initial = err_initial;
       decisions_.push_back(decision);
       ++stats_.audited_decisions;
-      const bool better = decision.abs_rel_candidate < decision.abs_rel_serving;
-      const bool worse = decision.abs_rel_candidate > decision.abs_rel_serving;
-      if (accept && worse) ++stats_.accepted_worse;
-      if (!accept && better) ++stats_.rejected_better;
+      if (revert) {
+        if (decision.abs_rel_initial < decision.abs_rel_serving) ++stats_.reverted_better;
+        if (decision.abs_rel_initial > decision.abs_rel_serving) ++stats_.reverted_worse;
+      } else {
+        const bool better = decision.abs_rel_candidate < decision.abs_rel_serving;
+        const bool worse = decision.abs_rel_candidate > decision.abs_rel_serving;
+        if (accept && worse) ++stats_.accepted_worse;
+        if (!accept && better) ++stats_.rejected_better;
+      }
     }
-    if (accept) {
+    if (revert) {
+      ++stats_.reverts;
+      consecutive_rejections_ = 0;
+      stats_.last_event = "step " + std::to_string(stats_.steps) +
+                          ": the initial weights reconstruct the held-out windows better (" +
+                          std::to_string(err_initial) + ") than the adapted ones (" +
+                          std::to_string(err_serving) + "): back to the initial weights";
+    } else if (accept) {
       ++stats_.accepted_updates;
       consecutive_rejections_ = 0;
     } else {
@@ -520,7 +549,12 @@ void OnlineAdapter::CheckModelLocked() {
       }
     }
   }
-  if (accept) {
+  if (revert) {
+    LoadWeights(*initial_, *serving_model_);
+    serving_is_initial_ = true;
+    RestartCandidate();
+    PublishServing();
+  } else if (accept) {
     Publish();
   } else if (restart) {
     RestartCandidate();
@@ -529,6 +563,11 @@ void OnlineAdapter::CheckModelLocked() {
 
 void OnlineAdapter::Publish() {
   LoadWeights(*CaptureWeights(*candidate_, 0), *serving_model_);
+  serving_is_initial_ = false;
+  PublishServing();
+}
+
+void OnlineAdapter::PublishServing() {
   std::shared_ptr<const WeightSet> published;
   PublishCallback cb;
   {
@@ -592,6 +631,7 @@ bool OnlineAdapter::enabled() const {
 void OnlineAdapter::Reset() {
   std::lock_guard<std::mutex> model_lock(model_mutex_);
   LoadWeights(*initial_, *serving_model_);
+  serving_is_initial_ = true;
   RestartCandidate();
   std::shared_ptr<const WeightSet> published;
   PublishCallback cb;

@@ -70,6 +70,10 @@ const std::vector<ConfigField<OnlineAdapterConfig>>& OnlineAdapterConfigFields()
                                 "restart the candidate after this "
                                 "many rejections in a row",
                                 &A::reset_after_rejections));
+    f.push_back(MakeConfigField("adaptation_revert_to_initial",
+                                "go back to the initial weights when they beat the "
+                                "adapted ones on the held-out windows",
+                                &A::revert_to_initial));
     f.push_back(MakeConfigField("adaptation_divergence_factor",
                                 "loss above this x its running mean = "
                                 "divergence",

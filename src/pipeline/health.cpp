@@ -108,6 +108,7 @@ HealthEntry Adaptation(const HealthInputs& in) {
               Kv("accepted_updates", a.accepted_updates),
               Kv("rejected_updates", a.rejected_updates),
               Kv("rollbacks", a.rollbacks),
+              Kv("reverts", a.reverts),
               Kv("dropped_steps", a.dropped_steps),
               Kv("loss", a.loss),
               Kv("loss_running", a.loss_running),

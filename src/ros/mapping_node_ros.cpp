@@ -453,6 +453,7 @@ void MappingNodeRos::PublishStatus() {
   msg.accepted_updates = U32(a.accepted_updates);
   msg.rejected_updates = U32(a.rejected_updates);
   msg.rollbacks = U32(a.rollbacks);
+  msg.reverts = U32(a.reverts);
   msg.dropped_steps = U32(a.dropped_steps);
   msg.pending_steps = U32(a.pending_steps);
   msg.loss = a.loss;

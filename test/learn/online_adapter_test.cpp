@@ -193,6 +193,61 @@ TEST_F(OnlineAdapterTest, GuardRejectsACandidateThatReconstructsWorse) {
   EXPECT_EQ(a.serving()->version, 0);
 }
 
+// Weights the guard accepted on one part of a sequence and that reconstruct the next part worse
+// than the initial weights go back to the initial ones; with revert_to_initial off they stay.
+// The candidate is fitted to a window whose source images are shifted sideways (a depth that
+// only explains those images), held out in copies, so the guard accepts it; the held-out set
+// is then filled with clean windows of the scene.
+TEST_F(OnlineAdapterTest, WeightsThatFailOnNewWindowsRevertToTheInitialOnes) {
+  TrainingExample shifted = windows_->at(0);
+  shifted.name = "shifted sources";
+  shifted.input.images = shifted.input.images.clone();
+  for (int v : {1, 2}) {
+    shifted.input.images[0][v].copy_(torch::roll(shifted.input.images[0][v], {6}, {-1}));
+  }
+  for (const bool revert : {true, false}) {
+    SCOPED_TRACE(revert ? "revert_to_initial" : "no revert");
+    OnlineAdapterConfig c = Config();
+    c.lr = 1e-3;
+    c.revert_to_initial = revert;
+    c.holdout_every = 2;  // every second window is held out
+    c.holdout_size = 3;
+    c.replay_size = 3;
+    c.validate_every = 6;
+    c.reset_after_rejections = 100;
+    c.divergence_factor = 1e9;
+    OnlineAdapter a(c, **model_, info_, torch::kCPU);
+    const auto initial = a.serving();
+    for (int i = 0; i < 6; ++i) a.AddWindow(shifted);  // 3 trained on, 3 held out
+    for (int i = 0; i < 6; ++i) ASSERT_TRUE(a.StepOnce());
+    AdaptationStats s = a.stats();
+    ASSERT_EQ(s.accepted_updates, 1)
+        << "fitted: " << s.holdout_error_candidate << " initial: " << s.holdout_error_serving
+        << "; " << s.last_event;
+    const auto adapted = a.serving();
+    ASSERT_FALSE(Equal(*adapted, *initial));
+    // New views: clean windows replace the held-out ones (the buffer keeps the shifted one).
+    for (int i = 1; i <= 3; ++i) {
+      a.AddWindow(shifted);
+      a.AddWindow(windows_->at(i));
+    }
+    ASSERT_EQ(a.stats().holdout_windows, 3);
+    for (int i = 0; i < 6; ++i) ASSERT_TRUE(a.StepOnce());
+    s = a.stats();
+    if (revert) {
+      EXPECT_EQ(s.reverts, 1) << "serving " << s.holdout_error_serving << ", candidate "
+                              << s.holdout_error_candidate << "; " << s.last_event;
+      EXPECT_TRUE(Equal(*a.serving(), *initial)) << "the serving weights are the initial ones";
+      EXPECT_EQ(a.serving()->version, adapted->version + 1);
+      EXPECT_NE(s.last_event.find("back to the initial weights"), std::string::npos)
+          << s.last_event;
+    } else {
+      EXPECT_EQ(s.reverts, 0);
+      EXPECT_FALSE(Equal(*a.serving(), *initial));
+    }
+  }
+}
+
 // step_windows = 2: a step's L_self is the mean over the newest window and one other from the
 // buffer (here the only other one); 1: one window's.
 TEST_F(OnlineAdapterTest, AStepAveragesTheNewestWindowWithAReplayedOne) {

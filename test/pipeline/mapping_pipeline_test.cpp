@@ -745,16 +745,29 @@ TEST_F(PipelineRunTest, WindowsWithoutParallaxAreNotAdaptedOnAndGuardDecisionsAr
   ASSERT_FALSE(d.empty());
   EXPECT_EQ(static_cast<int64_t>(d.size()), s.adaptation.audited_decisions);
   EXPECT_EQ(static_cast<int64_t>(d.size()),
-            s.adaptation.accepted_updates + s.adaptation.rejected_updates);
-  int64_t accepted_worse = 0, rejected_better = 0;
+            s.adaptation.accepted_updates + s.adaptation.rejected_updates + s.adaptation.reverts);
+  int64_t accepted_worse = 0, rejected_better = 0, reverts = 0;
+  bool serving_is_initial = true;
   for (const GuardDecision& g : d) {
     EXPECT_GT(g.windows, 0);
     EXPECT_TRUE(g.abs_rel_serving > 0 && g.abs_rel_serving < 1) << g.abs_rel_serving;
     EXPECT_TRUE(g.abs_rel_candidate > 0 && g.abs_rel_candidate < 1) << g.abs_rel_candidate;
+    // The initial weights are scored exactly while the serving weights are not them.
+    EXPECT_EQ(std::isfinite(g.photometric_initial), !serving_is_initial) << "step " << g.step;
+    EXPECT_FALSE(g.accepted && g.reverted);
+    if (g.reverted) {
+      ++reverts;
+      EXPECT_LT(g.photometric_initial, g.photometric_serving);
+      EXPECT_FALSE(g.photometric_candidate < g.photometric_initial);
+      serving_is_initial = true;
+      continue;
+    }
     EXPECT_EQ(g.accepted, g.photometric_candidate < g.photometric_serving);
+    if (g.accepted) serving_is_initial = false;
     accepted_worse += g.accepted && g.abs_rel_candidate > g.abs_rel_serving;
     rejected_better += !g.accepted && g.abs_rel_candidate < g.abs_rel_serving;
   }
+  EXPECT_EQ(s.adaptation.reverts, reverts);
   EXPECT_EQ(s.adaptation.accepted_worse, accepted_worse);
   EXPECT_EQ(s.adaptation.rejected_better, rejected_better);
 }

@@ -1,9 +1,10 @@
 // Online self-supervised adaptation (docs/MAPPING_PIPELINE.md): windows of recent keyframes go into
 // a bounded replay buffer; a worker takes L_self steps on a candidate copy of the weights (tau
 // frozen); a guard decides from ground-truth-free evidence (photometric + SSIM error on held-out
-// windows) whether the candidate replaces the serving weights; divergence rolls the candidate
-// back. Serving weights are published as immutable WeightSets, so a reader (the inference
-// worker) swaps them in between two forward passes and never sees half an update.
+// windows) whether the candidate replaces the serving weights, or whether the initial weights
+// do (they beat both); divergence rolls the candidate back. Serving weights are published as
+// immutable WeightSets, so a reader (the inference worker) swaps them in between two forward passes
+// and never sees half an update.
 #pragma once
 
 #include <torch/types.h>
@@ -99,7 +100,8 @@ class OnlineAdapter {
   void GroundTruthDiagnostics(AdaptiveMvsNetImpl& model,
                               const std::vector<TrainingExample>& windows, GuardDecision* d);
   void RestartCandidate();  // candidate := serving, fresh optimiser; model_mutex_ held
-  void Publish();           // serving := candidate, new version; model_mutex_ held
+  void Publish();           // serving := candidate, then PublishServing; model_mutex_ held
+  void PublishServing();    // the serving model as a new version; model_mutex_ held
   void ApplyTrainMode();
   void MaybeSnapshot();  // model_mutex_ held
 
@@ -113,6 +115,8 @@ class OnlineAdapter {
   mutable std::mutex model_mutex_;
   AdaptiveMvsNet candidate_{nullptr};
   mutable AdaptiveMvsNet serving_model_{nullptr};
+  AdaptiveMvsNet initial_model_{nullptr};  // the start weights, scored by the guard (revert)
+  bool serving_is_initial_ = true;         // model_mutex_
   std::shared_ptr<const WeightSet> initial_;
   std::vector<torch::Tensor> trained_params_;
   std::unique_ptr<torch::optim::Optimizer> optimizer_;

@@ -2,6 +2,7 @@
 // include this).
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -59,6 +60,13 @@ struct OnlineAdapterConfig {
   double min_improvement = 0.0;
   // After this many rejections in a row the candidate restarts from the serving weights.
   int reset_after_rejections = 3;
+  // The guard also scores the initial (start) weights on the held-out windows once the serving
+  // weights differ from them: when the initial ones have the lowest error of the three and beat
+  // the serving weights by more than min_improvement, serving and candidate go back to them
+  // (a revert). Held-out windows are the newest ones, so weights that were accepted on earlier
+  // views and fail on a new part of the scene do not stay. false: the serving weights are only
+  // ever compared with the candidate.
+  bool revert_to_initial = true;
   // Divergence: a non-finite loss or gradient, or a loss above divergence_factor x its running
   // mean (after divergence_warmup steps), rolls the candidate back to the serving weights (the
   // last good ones) and restarts the optimiser.
@@ -93,7 +101,8 @@ struct AdaptationStats {
   int64_t accepted_updates = 0;
   int64_t rejected_updates = 0;
   int64_t rollbacks = 0;
-  int64_t dropped_steps = 0;    // granted steps dropped because max_pending_steps was reached
+  int64_t reverts = 0;        // guard checks that sent the serving weights back to the initial ones
+  int64_t dropped_steps = 0;  // granted steps dropped because max_pending_steps was reached
   int64_t skipped_windows = 0;  // windows not added: no parallax (min_parallax_deg)
   int64_t pending_steps = 0;
   double loss = 0;          // L_self of the last step
@@ -108,21 +117,27 @@ struct AdaptationStats {
   double mean_step_ms = 0;
   int window_width = 0;  // network input of the last step's window (pixels)
   int window_height = 0;
-  int64_t weights_version = 0;  // of the serving weights; +1 per accepted update / reset
+  int64_t weights_version = 0;  // of the serving weights; +1 per accepted update, revert, reset
   int64_t snapshots_written = 0;
   // Guard audit (audit = true): decisions with ground truth on both sides.
   int64_t audited_decisions = 0;
   int64_t accepted_worse = 0;   // accepted, but the candidate's AbsRel was higher
   int64_t rejected_better = 0;  // rejected, but the candidate's AbsRel was lower
+  int64_t reverted_better = 0;  // reverted, and the initial weights' AbsRel was lower
+  int64_t reverted_worse = 0;   // reverted, but the initial weights' AbsRel was higher
   std::string last_event;       // the last rollback / rejection / snapshot error, for people
 };
 
 // One guard check with its ground-truth audit (OnlineAdapterConfig::audit).
 struct GuardDecision {
-  int64_t step = 0;  // steps taken when it was made
-  bool accepted = false;
+  int64_t step = 0;       // steps taken when it was made
+  bool accepted = false;  // the candidate replaced the serving weights
+  bool reverted = false;  // the initial weights replaced them (revert_to_initial)
   double photometric_serving = 0, photometric_candidate = 0;  // what the guard judged
   double abs_rel_serving = 0, abs_rel_candidate = 0;          // ground truth, same windows
+  // The initial weights on the same windows: scored only while the serving weights differ
+  // from them (otherwise NaN).
+  double photometric_initial = NAN, abs_rel_initial = NAN;
   // The guard's error with the ground-truth depth in place of the serving weights' (where it
   // is valid): above photometric_serving, the error prefers wrong depth on these windows.
   double photometric_ground_truth = 0;

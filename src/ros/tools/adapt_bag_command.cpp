@@ -140,19 +140,27 @@ json MetricsJson(const DepthMetrics& m, int64_t keyframes) {
       {"delta_105", v(m.delta_105)}, {"delta_110", v(m.delta_110)}, {"delta_125", v(m.delta_125)}};
 }
 
-// The guard's audited decisions: counts by outcome and every decision (summary.json).
+// The guard's audited decisions: counts by outcome and every decision (summary.json). A revert
+// (the initial weights replace the serving ones) is counted apart from the candidate's 2 x 2.
 json GuardAuditJson(const std::vector<GuardDecision>& decisions) {
   int64_t counts[2][2] = {{0, 0}, {0, 0}};  // [accepted][candidate better]
+  int64_t reverted[2] = {0, 0};             // [initial better]
   json list = json::array();
   for (const GuardDecision& d : decisions) {
-    const bool better = d.abs_rel_candidate < d.abs_rel_serving;
-    ++counts[d.accepted][better];
+    if (d.reverted) {
+      ++reverted[d.abs_rel_initial < d.abs_rel_serving];
+    } else {
+      ++counts[d.accepted][d.abs_rel_candidate < d.abs_rel_serving];
+    }
     list.push_back({{"step", d.step},
                     {"accepted", d.accepted},
+                    {"reverted", d.reverted},
                     {"photometric_serving", d.photometric_serving},
                     {"photometric_candidate", d.photometric_candidate},
+                    {"photometric_initial", d.photometric_initial},
                     {"abs_rel_serving", d.abs_rel_serving},
                     {"abs_rel_candidate", d.abs_rel_candidate},
+                    {"abs_rel_initial", d.abs_rel_initial},
                     {"photometric_ground_truth", d.photometric_ground_truth},
                     {"valid_serving", d.valid_serving},
                     {"valid_ground_truth", d.valid_ground_truth},
@@ -171,6 +179,8 @@ json GuardAuditJson(const std::vector<GuardDecision>& decisions) {
           {"accepted_worse", counts[1][0]},
           {"rejected_better", counts[0][1]},
           {"rejected_worse", counts[0][0]},
+          {"reverted_better", reverted[1]},
+          {"reverted_worse", reverted[0]},
           {"ground_truth_scores_lower", gt_lower},
           {"list", list}};
 }
@@ -494,6 +504,7 @@ json SummaryJson(const AdaptBagOptions& o, const MappingPipeline& pipeline,
         {"accepted_updates", a.accepted_updates},
         {"rejected_updates", a.rejected_updates},
         {"rollbacks", a.rollbacks},
+        {"reverts", a.reverts},
         {"dropped_steps", a.dropped_steps},
         {"loss", a.loss},
         {"loss_running", a.loss_running},
@@ -578,8 +589,8 @@ void PrintSummary(const AdaptBagOptions& o, const MappingPipeline& pipeline,
             << "  adaptation: " << (r.config.adaptation.enabled ? a.state : std::string("off"))
             << ", " << a.steps << " steps (" << Fixed(a.mean_step_ms, 0) << " ms each), "
             << a.accepted_updates << " accepted, " << a.rejected_updates << " rejected, "
-            << a.rollbacks << " rollbacks, loss " << a.loss << " (running " << a.loss_running
-            << "), weights version " << a.weights_version << "\n";
+            << a.rollbacks << " rollbacks, " << a.reverts << " reverts, loss " << a.loss
+            << " (running " << a.loss_running << "), weights version " << a.weights_version << "\n";
   if (r.audit_guard) {
     const json& g = summary["guard_audit"];
     std::cout << "  guard audit (held-out windows vs ground truth): "
@@ -587,7 +598,9 @@ void PrintSummary(const AdaptBagOptions& o, const MappingPipeline& pipeline,
               << g["accepted_better"].get<int64_t>() << " better + "
               << g["accepted_worse"].get<int64_t>() << " worse, rejected "
               << g["rejected_worse"].get<int64_t>() << " worse + "
-              << g["rejected_better"].get<int64_t>() << " better; the ground truth's error "
+              << g["rejected_better"].get<int64_t>() << " better, reverted to the initial "
+              << "weights " << g["reverted_better"].get<int64_t>() << " better + "
+              << g["reverted_worse"].get<int64_t>() << " worse; the ground truth's error "
               << "is lower than the served depth's at "
               << g["ground_truth_scores_lower"].get<int64_t>() << " of them\n";
   }
