@@ -100,7 +100,10 @@ HealthEntry Adaptation(const HealthInputs& in) {
   e.part = "adaptation";
   e.hardware_id = in.device;
   const int64_t rollbacks = a.rollbacks - in.last_stats.adaptation.rollbacks;
-  e.level = (rollbacks > 0 || a.state == "rolled-back") ? HealthLevel::kWarn : HealthLevel::kOk;
+  // A revert since the last report: the adapted weights did worse than the initial ones.
+  const int64_t reverts = a.reverts - in.last_stats.adaptation.reverts;
+  e.level = (rollbacks > 0 || reverts > 0 || a.state == "rolled-back") ? HealthLevel::kWarn
+                                                                       : HealthLevel::kOk;
   e.message = a.state + (a.last_event.empty() ? std::string() : ": " + a.last_event);
   e.values = {Kv("state", a.state),
               Kv("enabled", in.adaptation_enabled ? "true" : "false"),

@@ -69,7 +69,7 @@ TEST(HealthTest, InputProblemsAreWarnAndErrorWhenNothingGotThrough) {
   EXPECT_EQ(input.message, "no images on /camera/image_raw");
 }
 
-TEST(HealthTest, InferenceDropsErrorsRollbacksAndFailedSaves) {
+TEST(HealthTest, InferenceDropsErrorsRollbacksRevertsAndFailedSaves) {
   HealthInputs in = Healthy();
   in.stats.keyframes_dropped = 3;
   in.last_stats.keyframes_dropped = 1;
@@ -82,6 +82,12 @@ TEST(HealthTest, InferenceDropsErrorsRollbacksAndFailedSaves) {
 
   in.stats.adaptation.rollbacks = 1;
   EXPECT_EQ(ByPart(in).at("adaptation").level, HealthLevel::kWarn);
+  in.last_stats.adaptation.rollbacks = 1;  // reported: the next report is OK
+  EXPECT_EQ(ByPart(in).at("adaptation").level, HealthLevel::kOk);
+  in.stats.adaptation.reverts = 1;  // back to the initial weights since the last report
+  EXPECT_EQ(ByPart(in).at("adaptation").level, HealthLevel::kWarn);
+  in.last_stats.adaptation.reverts = 1;
+  EXPECT_EQ(ByPart(in).at("adaptation").level, HealthLevel::kOk);
 
   in.counters.saves_failed = 1;
   in.last_save_error = "/tmp/map.ply: no space left on device";
