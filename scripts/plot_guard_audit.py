@@ -53,14 +53,14 @@ def main():
         dx = [100 * (other(x, "photometric") / x["photometric_serving"] - 1) for x in d]
         dy = [100 * (other(x, "abs_rel") / x["abs_rel_serving"] - 1) for x in d]
         ax = axes[0][i]
-        kinds = (("accepted", "o", "C0"), ("rejected", "x", "C3"),
-                 ("reverted to the initial weights", "^", "C2"))
-        for kind, marker, colour in kinds:
-            pts = [(x, y) for x, y, e in zip(dx, dy, d)
-                   if kind == ("reverted to the initial weights" if e.get("reverted") else
-                               "accepted" if e["accepted"] else "rejected")]
+        def kind_of(e):
+            return "reverted" if e.get("reverted") else "accepted" if e["accepted"] else "rejected"
+        kinds = (("accepted", "o", "C0", "accepted"), ("rejected", "x", "C3", "rejected"),
+                 ("reverted", "^", "C2", "reverted to the initial weights"))
+        for kind, marker, colour, legend in kinds:
+            pts = [(x, y) for x, y, e in zip(dx, dy, d) if kind_of(e) == kind]
             if pts:
-                ax.scatter(*zip(*pts), marker=marker, c=colour, label=kind)
+                ax.scatter(*zip(*pts), marker=marker, c=colour, label=legend)
         ax.axhline(0, color="k", lw=0.6)
         ax.axvline(0, color="k", lw=0.6)
         ax.set_xlabel("photometric error, candidate (or initial) vs serving (%)")
