@@ -6,6 +6,7 @@ bool enabled                  # adaptation switched on (~set_adaptation, ~adapta
 uint32 steps                  # self-supervised steps taken since start or reset
 uint32 accepted_updates       # adapted weights that passed the ground-truth-free check
 uint32 rejected_updates       # adapted weights that did not and were discarded
+uint32 rejected_inconsistent  # of those: lower held-out error, but not consistently (adaptation_min_gain_t)
 uint32 rollbacks              # divergences rolled back to the last good weights
 uint32 reverts                # guard checks that went back to the initial weights (they scored better)
 uint32 dropped_steps          # granted steps dropped because too many were pending
@@ -14,6 +15,7 @@ float32 loss                  # L_self of the last step
 float32 loss_running          # running mean of L_self
 float32 holdout_error_serving    # photometric + SSIM error of the serving weights (held-out windows)
 float32 holdout_error_candidate  # the same for the candidate weights
+float32 holdout_gain_t           # the candidate's gain over its standard error across tiles (NaN: not scored)
 float32 learning_rate         # of the adaptation steps
 uint32 replay_size            # windows in the replay buffer
 uint32 holdout_windows        # windows in the held-out set

@@ -8,8 +8,11 @@ the ground-truth depth in place of the served one. Top: per decision, the candid
 change of photometric error (x) against its relative change of AbsRel (y); a good guard accepts
 (filled) only below the x axis. A revert (adaptation_revert_to_initial: the initial weights beat
 the serving and the candidate weights) is drawn with the initial weights in the candidate's
-place (triangles). Bottom: the guard's error at the served depth and at the ground
+place (triangles). Middle: the guard's error at the served depth and at the ground
 truth per decision; where the ground truth scores higher, the error leads away from it.
+Bottom (runs that record it): the consistency of each candidate's gain across the held-out
+tiles (its paired t statistic, adaptation_min_gain_t: the dashed line) against its change of
+AbsRel; a bar that separates the two signs is one that tells real gains from fitted noise.
 
   /usr/bin/python3 scripts/plot_guard_audit.py RUN_DIR [RUN_DIR ...] -o OUT.png [--labels A B ...]
 """
@@ -42,7 +45,10 @@ def main():
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(2, len(audits), figsize=(4.2 * len(audits), 6.4), squeeze=False)
+    with_t = any(x.get("gain_t") is not None for g in audits for x in g["list"])
+    rows = 3 if with_t else 2
+    fig, axes = plt.subplots(rows, len(audits), figsize=(4.2 * len(audits), 3.2 * rows),
+                             squeeze=False)
     for i, (run, g) in enumerate(zip(a.runs, audits)):
         label = a.labels[i] if a.labels else os.path.basename(os.path.normpath(run))
         d = g["list"]
@@ -78,6 +84,20 @@ def main():
         ax.set_xlabel("adaptation step")
         ax.set_ylabel("held-out photometric error")
         ax.legend(fontsize=8)
+        if with_t:
+            ax = axes[2][i]
+            for kind, marker, colour, legend in kinds[:2]:
+                pts = [(e["gain_t"], 100 * (e["abs_rel_candidate"] / e["abs_rel_serving"] - 1))
+                       for e in d if kind_of(e) == kind and e.get("gain_t") is not None]
+                if pts:
+                    ax.scatter(*zip(*pts), marker=marker, c=colour, label=legend)
+            bar = g.get("min_gain_t")
+            if bar:
+                ax.axvline(bar, color="k", ls="--", lw=0.8, label=f"min_gain_t {bar:g}")
+            ax.axhline(0, color="k", lw=0.6)
+            ax.set_xlabel("candidate's gain over its standard error (t, tiles)")
+            ax.set_ylabel("AbsRel, candidate vs serving (%)")
+            ax.legend(fontsize=8)
     fig.tight_layout()
     tmp = a.out + ".tmp.png"
     fig.savefig(tmp, dpi=110)

@@ -349,17 +349,22 @@ void OnlineAdapter::CheckNow() {
 }
 
 double OnlineAdapter::HoldoutError(AdaptiveMvsNetImpl& model,
-                                   const std::vector<TrainingExample>& windows) {
+                                   const std::vector<TrainingExample>& windows,
+                                   std::vector<ReconstructionErrorMap>* maps) {
   const bool was_training = model.is_training();
   model.eval();
   torch::NoGradGuard no_grad;
   double sum = 0;
+  if (maps) maps->clear();
   for (const auto& w : windows) {
     ForwardOptions options;
     options.synthesize_views = true;
     try {
       const MvsOutput out = model.forward(w.input, options);
       sum += SelfSupervisedLoss(out, holdout_loss_).total.item<double>();
+      if (maps) {
+        for (auto& m : ReconstructionErrorMaps(out, holdout_loss_)) maps->push_back(std::move(m));
+      }
     } catch (const NonFiniteLossError&) {
       sum = INFINITY;
     }
@@ -475,20 +480,28 @@ void OnlineAdapter::CheckModelLocked() {
     windows.assign(holdout_.begin(), holdout_.end());
   }
   if (config_.guard && windows.empty()) return;  // nothing to judge on yet: keep adapting
-  double err_candidate = NAN, err_serving = NAN, err_initial = NAN;
-  bool accept = true, revert = false;
+  double err_candidate = NAN, err_serving = NAN, err_initial = NAN, gain_t = NAN;
+  bool accept = true, revert = false, inconsistent = false;
   // The initial weights are a third contender once the serving weights have left them.
   const bool score_initial = config_.guard && initial_model_ && !serving_is_initial_;
   if (config_.guard) {
-    err_candidate = HoldoutError(*candidate_, windows);
-    err_serving = HoldoutError(*serving_model_, windows);
+    std::vector<ReconstructionErrorMap> maps_candidate, maps_serving;
+    err_candidate = HoldoutError(*candidate_, windows, &maps_candidate);
+    err_serving = HoldoutError(*serving_model_, windows, &maps_serving);
+    if (std::isfinite(err_candidate) && std::isfinite(err_serving)) {
+      gain_t = PairedTileGain(maps_serving, maps_candidate, kGainTile);
+    }
     if (score_initial) err_initial = HoldoutError(*initial_model_, windows);
     const double bar = err_serving * (1.0 - config_.min_improvement);
     // The initial weights win only when they are the best of the three; a candidate that beats
     // them too is accepted as usual.
     revert = std::isfinite(err_initial) && err_initial < bar &&
              !(std::isfinite(err_candidate) && err_candidate < err_initial);
-    accept = !revert && std::isfinite(err_candidate) && err_candidate < bar;
+    // A gain must also be consistent across the held-out pixels (min_gain_t; NaN fails).
+    const bool consistent = config_.min_gain_t <= 0 || gain_t >= config_.min_gain_t;
+    const bool lower = std::isfinite(err_candidate) && err_candidate < bar;
+    accept = !revert && lower && consistent;
+    inconsistent = !revert && lower && !consistent;
   }
   // The audit: the same decision seen with ground truth (scored replays only; never decides).
   GuardDecision decision;
@@ -510,6 +523,7 @@ void OnlineAdapter::CheckModelLocked() {
     std::lock_guard<std::mutex> lock(mutex_);
     stats_.holdout_error_candidate = err_candidate;
     stats_.holdout_error_serving = err_serving;
+    stats_.holdout_gain_t = gain_t;
     if (decision.windows > 0) {
       decision.step = stats_.steps;
       decision.accepted = accept;
@@ -517,6 +531,7 @@ void OnlineAdapter::CheckModelLocked() {
       decision.photometric_serving = err_serving;
       decision.photometric_candidate = err_candidate;
       decision.photometric_initial = err_initial;
+      decision.gain_t = gain_t;
       decisions_.push_back(decision);
       ++stats_.audited_decisions;
       if (revert) {
@@ -541,6 +556,13 @@ void OnlineAdapter::CheckModelLocked() {
       consecutive_rejections_ = 0;
     } else {
       ++stats_.rejected_updates;
+      if (inconsistent) {
+        ++stats_.rejected_inconsistent;
+        stats_.last_event = "step " + std::to_string(stats_.steps) +
+                            ": candidate rejected, its held-out gain is not consistent (t " +
+                            std::to_string(gain_t) + " < " + std::to_string(config_.min_gain_t) +
+                            ")";
+      }
       if (++consecutive_rejections_ >= config_.reset_after_rejections) {
         restart = true;
         consecutive_rejections_ = 0;

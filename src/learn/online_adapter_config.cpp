@@ -66,6 +66,10 @@ const std::vector<ConfigField<OnlineAdapterConfig>>& OnlineAdapterConfigFields()
                                 &A::validate_every));
     f.push_back(MakeConfigField("adaptation_min_improvement",
                                 "relative held-out gain needed to accept", &A::min_improvement));
+    f.push_back(MakeConfigField("adaptation_min_gain_t",
+                                "held-out gain over its standard error across 8x8 tiles "
+                                "needed to accept (0 = off)",
+                                &A::min_gain_t));
     f.push_back(MakeConfigField("adaptation_reset_after_rejections",
                                 "restart the candidate after this "
                                 "many rejections in a row",
@@ -156,6 +160,8 @@ void OnlineAdapterConfig::Validate() const {
   RequireField(validate_every >= 1, name(validate_every), "must be >= 1 step");
   RequireField(std::isfinite(min_improvement) && min_improvement > -1 && min_improvement < 1,
                name(min_improvement), "must be in (-1, 1) (relative)");
+  RequireField(std::isfinite(min_gain_t) && min_gain_t >= 0, name(min_gain_t),
+               "must be >= 0 (a t statistic; 0 = off)");
   RequireField(reset_after_rejections >= 1, name(reset_after_rejections), "must be >= 1");
   RequireField(std::isfinite(divergence_factor) && divergence_factor > 1, name(divergence_factor),
                "must be > 1");

@@ -2,6 +2,8 @@
 
 #include <ATen/ATen.h>
 
+#include <algorithm>
+#include <cmath>
 #include <sstream>
 #include <vector>
 
@@ -32,6 +34,32 @@ std::string LossTerms::ToString() const {
 
 namespace {
 
+// One source's per-pixel errors on its grid, [B,1,h,w] each (means over the channels): the
+// photometric L1 weighted by C_tau * C_proj (C_proj alone without the mask) and 1 - SSIM where
+// the source is seen. `warped` is the source after the exposure normalisation, if any.
+struct ViewMaps {
+  at::Tensor warped, weight, photo, ssim;
+};
+
+ViewMaps MapsOf(const at::Tensor& reference, const ViewSynthesis& v,
+                const SelfSupervisedLossConfig& config) {
+  ViewMaps m;
+  m.warped = v.warped;
+  if (config.normalize_exposure) {
+    const at::Tensor count = v.c_proj.sum({2, 3}, true).clamp_min(1.0);
+    const at::Tensor ref_mean = (reference * v.c_proj).sum({2, 3}, true) / count;
+    const at::Tensor src_mean = (v.warped.detach() * v.c_proj).sum({2, 3}, true) / count;
+    m.warped = v.warped * (ref_mean / src_mean.clamp_min(1e-3)).detach();
+  }
+  m.weight = (config.use_confidence_mask && v.c_tau.defined()) ? v.c_tau * v.c_proj : v.c_proj;
+  return m;
+}
+
+void AddPixelMaps(const at::Tensor& reference, const ViewSynthesis& v, ViewMaps* m) {
+  m->photo = ((reference - m->warped).abs() * m->weight).mean(1, true);
+  m->ssim = ((1.0 - Ssim(reference * v.c_proj, m->warped * v.c_proj)) * v.c_proj).mean(1, true);
+}
+
 struct ScaleTerms {
   at::Tensor photo, ssim, mask, smooth;
   double valid = 0, confidence = 0;  // summed over views
@@ -52,23 +80,15 @@ ScaleTerms TermsAt(const at::Tensor& depth, const at::Tensor& reference,
   for (size_t i = 0; i < views.size(); ++i) {
     const ViewSynthesis& v = views[i];
     CheckFinite(v.warped, "warped source view " + std::to_string(i + 1));
-    at::Tensor warped = v.warped;
-    if (config.normalize_exposure) {
-      const at::Tensor count = v.c_proj.sum({2, 3}, true).clamp_min(1.0);
-      const at::Tensor ref_mean = (reference * v.c_proj).sum({2, 3}, true) / count;
-      const at::Tensor src_mean = (v.warped.detach() * v.c_proj).sum({2, 3}, true) / count;
-      warped = v.warped * (ref_mean / src_mean.clamp_min(1e-3)).detach();
-    }
-    const at::Tensor weight =
-        (config.use_confidence_mask && v.c_tau.defined()) ? v.c_tau * v.c_proj : v.c_proj;
+    ViewMaps m = MapsOf(reference, v, config);
     if (min_reduction) {
-      photo_maps.push_back(((reference - warped).abs() * weight).mean(1, true));
-      ssim_maps.push_back(
-          ((1.0 - Ssim(reference * v.c_proj, warped * v.c_proj)) * v.c_proj).mean(1, true));
+      AddPixelMaps(reference, v, &m);
+      photo_maps.push_back(m.photo);
+      ssim_maps.push_back(m.ssim);
       valid_maps.push_back(v.c_proj);
     } else {
-      t.photo = t.photo + MaskedPhotometricL1(reference, warped, weight, v.c_proj);
-      t.ssim = t.ssim + MaskedSsimLoss(reference, warped, v.c_proj);
+      t.photo = t.photo + MaskedPhotometricL1(reference, m.warped, m.weight, v.c_proj);
+      t.ssim = t.ssim + MaskedSsimLoss(reference, m.warped, v.c_proj);
     }
     t.valid += v.c_proj.mean().item<double>();
     if (config.use_confidence_mask && v.c_tau.defined()) {
@@ -127,6 +147,66 @@ LossTerms SelfSupervisedLoss(const MvsOutput& out, const SelfSupervisedLossConfi
   terms.valid_fraction = t.valid / views;
   terms.mean_confidence = t.confidence / views;
   return terms;
+}
+
+std::vector<ReconstructionErrorMap> ReconstructionErrorMaps(
+    const MvsOutput& out, const SelfSupervisedLossConfig& config) {
+  TORCH_CHECK(!out.views.empty() && out.reference_small.defined(),
+              "ReconstructionErrorMaps needs a forward pass with synthesize_views = true");
+  std::vector<ReconstructionErrorMap> maps;
+  const auto grid = [&](const at::Tensor& reference, const std::vector<ViewSynthesis>& views) {
+    std::vector<at::Tensor> errors, seen;
+    for (const ViewSynthesis& v : views) {
+      ViewMaps m = MapsOf(reference, v, config);
+      AddPixelMaps(reference, v, &m);
+      errors.push_back(config.gamma_photo * m.photo + config.gamma_ssim * m.ssim);
+      seen.push_back(v.c_proj > 0.5);
+    }
+    const at::Tensor error = at::cat(errors, 1), valid = at::cat(seen, 1);  // [B,V,h,w]
+    ReconstructionErrorMap map;
+    map.seen = valid.any(1, true);
+    if (config.view_reduction == "min") {
+      map.error = at::where(valid, error, at::full_like(error, INFINITY)).amin(1, true);
+    } else {
+      const at::Tensor v = valid.to(error.scalar_type());
+      map.error = (error * v).sum(1, true) / v.sum(1, true).clamp_min(1.0);
+    }
+    map.error = at::where(map.seen, map.error, at::zeros_like(map.error));
+    maps.push_back(map);
+  };
+  grid(out.reference_small, out.views);
+  if (!out.views_refined.empty()) grid(out.reference_half, out.views_refined);
+  return maps;
+}
+
+double PairedTileGain(const std::vector<ReconstructionErrorMap>& before,
+                      const std::vector<ReconstructionErrorMap>& after, int tile) {
+  TORCH_CHECK(before.size() == after.size(), "PairedTileGain needs maps of the same grids");
+  TORCH_CHECK(tile >= 1, "PairedTileGain: tile must be >= 1");
+  std::vector<at::Tensor> gains;
+  for (size_t i = 0; i < before.size(); ++i) {
+    const ReconstructionErrorMap& a = before[i];
+    const ReconstructionErrorMap& b = after[i];
+    TORCH_CHECK(a.error.sizes() == b.error.sizes() && a.error.dim() == 4,
+                "PairedTileGain: maps of grid ", i, " differ in size");
+    const at::Tensor both = (a.seen & b.seen).to(at::kDouble);
+    const at::Tensor gain = (a.error.to(at::kDouble) - b.error.to(at::kDouble)) * both;
+    const int64_t th = std::min<int64_t>(tile, a.error.size(2));
+    const int64_t tw = std::min<int64_t>(tile, a.error.size(3));
+    // Sums per tile: pooling means times the tile's area.
+    const at::Tensor sums = at::avg_pool2d(gain, {th, tw}, {th, tw}) * double(th * tw);
+    const at::Tensor counts = at::avg_pool2d(both, {th, tw}, {th, tw}) * double(th * tw);
+    const at::Tensor kept = counts >= 0.5 * double(th * tw);  // tiles mostly seen by both
+    gains.push_back((sums / counts.clamp_min(1.0)).masked_select(kept));
+  }
+  if (gains.empty()) return NAN;
+  const at::Tensor g = at::cat(gains);
+  const int64_t n = g.numel();
+  if (n < 2) return NAN;
+  const double mean = g.mean().item<double>();
+  const double sd = g.std().item<double>();
+  if (!(sd > 0)) return mean > 0 ? INFINITY : mean < 0 ? -INFINITY : 0.0;
+  return mean / (sd / std::sqrt(static_cast<double>(n)));
 }
 
 }  // namespace adaptive_mvs

@@ -110,6 +110,7 @@ HealthEntry Adaptation(const HealthInputs& in) {
               Kv("steps", a.steps),
               Kv("accepted_updates", a.accepted_updates),
               Kv("rejected_updates", a.rejected_updates),
+              Kv("rejected_inconsistent", a.rejected_inconsistent),
               Kv("rollbacks", a.rollbacks),
               Kv("reverts", a.reverts),
               Kv("dropped_steps", a.dropped_steps),

@@ -452,6 +452,7 @@ void MappingNodeRos::PublishStatus() {
   msg.steps = U32(a.steps);
   msg.accepted_updates = U32(a.accepted_updates);
   msg.rejected_updates = U32(a.rejected_updates);
+  msg.rejected_inconsistent = U32(a.rejected_inconsistent);
   msg.rollbacks = U32(a.rollbacks);
   msg.reverts = U32(a.reverts);
   msg.dropped_steps = U32(a.dropped_steps);
@@ -460,6 +461,7 @@ void MappingNodeRos::PublishStatus() {
   msg.loss_running = a.loss_running;
   msg.holdout_error_serving = a.holdout_error_serving;
   msg.holdout_error_candidate = a.holdout_error_candidate;
+  msg.holdout_gain_t = a.holdout_gain_t;
   msg.learning_rate = a.lr;
   msg.replay_size = U32(a.replay_size);
   msg.holdout_windows = U32(a.holdout_windows);

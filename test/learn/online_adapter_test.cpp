@@ -193,6 +193,48 @@ TEST_F(OnlineAdapterTest, GuardRejectsACandidateThatReconstructsWorse) {
   EXPECT_EQ(a.serving()->version, 0);
 }
 
+// min_gain_t: a candidate with a lower mean held-out error is accepted only when its gain is
+// consistent across the held-out tiles. The same steps (deterministic) give the same
+// candidate and t statistic; a real gain on clean windows passes the default bar, a bar
+// above its t rejects it and says why.
+TEST_F(OnlineAdapterTest, GuardAcceptsOnlyAGainThatIsConsistentAcrossTheHeldOutPixels) {
+  double t_seen = NAN;
+  for (const double bar : {0.0, OnlineAdapterConfig().min_gain_t, 1e6}) {
+    SCOPED_TRACE("min_gain_t " + std::to_string(bar));
+    OnlineAdapterConfig c = Config();
+    c.lr = 1e-3;
+    c.min_gain_t = bar;
+    c.holdout_every = 2;
+    c.validate_every = 4;
+    c.reset_after_rejections = 100;
+    c.divergence_factor = 1e9;
+    OnlineAdapter a(c, **model_, info_, torch::kCPU);
+    const auto initial = a.serving();
+    for (const auto& w : *windows_) a.AddWindow(w);
+    for (int i = 0; i < 4; ++i) ASSERT_TRUE(a.StepOnce());
+    const AdaptationStats s = a.stats();
+    ASSERT_LT(s.holdout_error_candidate, s.holdout_error_serving) << "the steps lower the error";
+    ASSERT_TRUE(std::isfinite(s.holdout_gain_t));
+    if (std::isnan(t_seen)) {
+      t_seen = s.holdout_gain_t;
+      RecordProperty("gain_t", std::to_string(t_seen));
+    }
+    EXPECT_DOUBLE_EQ(s.holdout_gain_t, t_seen) << "the same candidate";
+    if (bar < 1e6) {
+      EXPECT_GE(s.holdout_gain_t, OnlineAdapterConfig().min_gain_t) << "a real gain";
+      EXPECT_EQ(s.accepted_updates, 1) << s.last_event;
+      EXPECT_EQ(s.rejected_inconsistent, 0);
+      EXPECT_FALSE(Equal(*a.serving(), *initial));
+    } else {
+      EXPECT_EQ(s.accepted_updates, 0);
+      EXPECT_EQ(s.rejected_updates, 1);
+      EXPECT_EQ(s.rejected_inconsistent, 1);
+      EXPECT_NE(s.last_event.find("not consistent"), std::string::npos) << s.last_event;
+      EXPECT_TRUE(Equal(*a.serving(), *initial));
+    }
+  }
+}
+
 // Weights the guard accepted on one part of a sequence and that reconstruct the next part worse
 // than the initial weights go back to the initial ones; with revert_to_initial off they stay.
 // The candidate is fitted to a window whose source images are shifted sideways (a depth that

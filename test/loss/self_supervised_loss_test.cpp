@@ -161,6 +161,67 @@ TEST(SelfSupervisedLossTest, MinimumOverViewsForgivesAnOcclusionSeenByTheOtherVi
   EXPECT_GT(loss(1.4, "min").photometric, 2 * m.photometric) << "the true depth stays best";
 }
 
+// The per-pixel maps are the loss spread over the pixels: with one source their mean over the
+// seen pixels is L_self's photometric + SSIM terms, and the error sits where the depth is wrong.
+TEST(SelfSupervisedLossTest, ErrorMapsAverageToTheLossAndShowWhereTheDepthIsWrong) {
+  const MvsInput in = PlaneScene(2);
+  SelfSupervisedLossConfig c;
+  c.gamma_smooth = 0;
+  MvsOutput out;
+  out.depth = at::full({1, kH / 4, kW / 4}, kPlaneDepth);
+  out.depth.narrow(2, 0, kW / 8).fill_(1.3);  // the left half too near
+  out.views = SynthesizeViews(in, out.depth, &out.reference_small);
+  const LossTerms terms = SelfSupervisedLoss(out, c);
+  const std::vector<ReconstructionErrorMap> maps = ReconstructionErrorMaps(out, c);
+  ASSERT_EQ(maps.size(), 1u) << "one grid without the refinement";
+  const at::Tensor seen = maps[0].seen.to(at::kFloat);
+  ASSERT_GT(seen.sum().item<double>(), 0.5 * seen.numel());
+  const double mean = ((maps[0].error * seen).sum() / seen.sum()).item<double>();
+  EXPECT_NEAR(mean, terms.photometric + terms.ssim, 1e-4 * (terms.photometric + terms.ssim));
+  const int64_t w = maps[0].error.size(3);
+  // Columns away from the step (SSIM's window mixes a few either side).
+  const auto band = [&](int64_t x0, int64_t n) {
+    const at::Tensor e = maps[0].error.narrow(3, x0, n), v = seen.narrow(3, x0, n);
+    return ((e * v).sum() / v.sum().clamp_min(1)).item<double>();
+  };
+  EXPECT_GT(band(2, w / 2 - 6), 5 * band(w / 2 + 4, w / 2 - 8))
+      << "wrong half " << band(2, w / 2 - 6) << ", right half " << band(w / 2 + 4, w / 2 - 8);
+}
+
+// The guard's consistency statistic: the same mean gain is significant when every tile shares
+// it and not when it is the small balance of large gains and losses of either sign.
+TEST(SelfSupervisedLossTest, PairedTileGainTellsAConsistentGainFromNoise) {
+  at::manual_seed(3);
+  const auto maps = [](const at::Tensor& error) {
+    ReconstructionErrorMap m;
+    m.error = error;
+    m.seen = at::ones_like(error, at::kBool);
+    return std::vector<ReconstructionErrorMap>{m};
+  };
+  const at::Tensor before = 0.5 + 0.1 * at::rand({2, 1, 32, 40});
+  const double gain = 0.002;  // 0.4 % of the error
+  // Everywhere a little better (tile means vary by the texture of the error only).
+  const at::Tensor uniform = before - gain * (1.0 + 0.2 * at::rand({2, 1, 32, 40}));
+  // A random field of +-0.05 per pixel, constant over 8x8 tiles, with the same mean gain.
+  const at::Tensor field =
+      at::randn({2, 1, 4, 5}).mul(0.05).repeat_interleave(8, 2).repeat_interleave(8, 3);
+  const at::Tensor noisy = before - 1.2 * gain - field + field.mean();
+  const double t_uniform = PairedTileGain(maps(before), maps(uniform));
+  const double t_noisy = PairedTileGain(maps(before), maps(noisy));
+  EXPECT_GT(t_uniform, 10.0);
+  EXPECT_LT(std::abs(t_noisy), 2.0) << "mean gain " << (before - noisy).mean().item<double>();
+  EXPECT_LT(PairedTileGain(maps(uniform), maps(before)), -10.0) << "a loss is negative";
+  // Tiles the two do not both see are left out; none left: NaN.
+  std::vector<ReconstructionErrorMap> hidden = maps(uniform);
+  hidden[0].seen = at::zeros_like(hidden[0].seen);
+  EXPECT_TRUE(std::isnan(PairedTileGain(maps(before), hidden)));
+  hidden[0].seen.narrow(3, 0, 16).fill_(true);  // 2 tiles across x 4 down x 2 images
+  const double t_part = PairedTileGain(maps(before), hidden);
+  EXPECT_GT(t_part, 3.0);
+  EXPECT_LT(t_part, t_uniform) << "fewer tiles, smaller t";
+  EXPECT_THROW(PairedTileGain(maps(before), maps(before.narrow(3, 0, 32))), c10::Error);
+}
+
 // A source pose off by 0.6 deg and 1.5 cm: with the true depth held fixed, the photometric
 // refinement brings most of the error back and lowers the reconstruction error.
 TEST(PoseRefinementTest, RecoversASmallSourcePoseError) {

@@ -746,7 +746,7 @@ TEST_F(PipelineRunTest, WindowsWithoutParallaxAreNotAdaptedOnAndGuardDecisionsAr
   EXPECT_EQ(static_cast<int64_t>(d.size()), s.adaptation.audited_decisions);
   EXPECT_EQ(static_cast<int64_t>(d.size()),
             s.adaptation.accepted_updates + s.adaptation.rejected_updates + s.adaptation.reverts);
-  int64_t accepted_worse = 0, rejected_better = 0, reverts = 0;
+  int64_t accepted_worse = 0, rejected_better = 0, reverts = 0, inconsistent = 0;
   bool serving_is_initial = true;
   for (const GuardDecision& g : d) {
     EXPECT_GT(g.windows, 0);
@@ -762,12 +762,19 @@ TEST_F(PipelineRunTest, WindowsWithoutParallaxAreNotAdaptedOnAndGuardDecisionsAr
       serving_is_initial = true;
       continue;
     }
-    EXPECT_EQ(g.accepted, g.photometric_candidate < g.photometric_serving);
+    // A lower mean error is accepted only with a consistent gain (min_gain_t).
+    const bool lower = g.photometric_candidate < g.photometric_serving;
+    EXPECT_TRUE(std::isfinite(g.gain_t)) << "step " << g.step;
+    const bool consistent = g.gain_t >= c.adaptation.min_gain_t;
+    EXPECT_EQ(g.accepted, lower && consistent) << "step " << g.step << ", t " << g.gain_t;
+    inconsistent += lower && !consistent;
     if (g.accepted) serving_is_initial = false;
     accepted_worse += g.accepted && g.abs_rel_candidate > g.abs_rel_serving;
     rejected_better += !g.accepted && g.abs_rel_candidate < g.abs_rel_serving;
   }
   EXPECT_EQ(s.adaptation.reverts, reverts);
+  EXPECT_EQ(s.adaptation.rejected_inconsistent, inconsistent);
+  EXPECT_GT(c.adaptation.min_gain_t, 0) << "the default judges consistency";
   EXPECT_EQ(s.adaptation.accepted_worse, accepted_worse);
   EXPECT_EQ(s.adaptation.rejected_better, rejected_better);
 }

@@ -32,6 +32,7 @@
 #include "adaptive_mvs/data/rgbd_sequence_dataset.h"
 #include "adaptive_mvs/eval/depth_metrics.h"
 #include "adaptive_mvs/fusion/ply_io.h"
+#include "adaptive_mvs/learn/online_adapter_config.h"
 #include "adaptive_mvs/model/checkpoint.h"
 #include "adaptive_mvs/ros/conversions.h"
 #include "tools/amvs_command_test.h"
@@ -465,8 +466,14 @@ TEST_F(BagToolsTest, AdaptBagAuditsTheGuardsDecisionsAgainstTheDepth) {
                            s["adaptation"]["rejected_updates"].get<int64_t>());
   EXPECT_EQ(g["accepted_better"].get<int64_t>() + g["accepted_worse"].get<int64_t>(),
             s["adaptation"]["accepted_updates"].get<int64_t>());
+  EXPECT_LE(s["adaptation"]["rejected_inconsistent"].get<int64_t>(),
+            s["adaptation"]["rejected_updates"].get<int64_t>());
+  EXPECT_EQ(g["min_gain_t"].get<double>(), OnlineAdapterConfig().min_gain_t);
   ASSERT_EQ(g["list"].size(), static_cast<size_t>(decisions));
   for (const auto& d : g["list"]) {
+    // The consistency statistic of each check (null only where an error was not finite).
+    EXPECT_TRUE(d["gain_t"].is_number()) << d["gain_t"];
+    if (d["accepted"].get<bool>()) EXPECT_GE(d["gain_t"].get<double>(), g["min_gain_t"]);
     for (const char* key : {"abs_rel_serving", "abs_rel_candidate", "photometric_serving",
                             "photometric_ground_truth", "coarse_serving_refined_poses"}) {
       EXPECT_TRUE(std::isfinite(d[key].get<double>()) && d[key].get<double>() > 0) << key;

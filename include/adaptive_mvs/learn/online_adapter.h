@@ -30,6 +30,8 @@ class Optimizer;
 
 namespace adaptive_mvs {
 
+struct ReconstructionErrorMap;
+
 // A frozen copy of every parameter and buffer of a model (model order), with a version.
 struct WeightSet {
   int64_t version = 0;
@@ -92,7 +94,11 @@ class OnlineAdapter {
   void WorkerLoop();
   // The guard check; model_mutex_ held.
   void CheckModelLocked();
-  double HoldoutError(AdaptiveMvsNetImpl& model, const std::vector<TrainingExample>& windows);
+  // The guard's error (mean over the windows); with maps, each window's per-pixel error maps
+  // (loss/self_supervised_loss.h) are appended there too.
+  double HoldoutError(AdaptiveMvsNetImpl& model, const std::vector<TrainingExample>& windows,
+                      std::vector<ReconstructionErrorMap>* maps = nullptr);
+  static constexpr int kGainTile = 8;  // pixels per side of the tiles of the gain's t statistic
   // AbsRel of the finest depth against the windows' ground truth (pixels pooled).
   double HoldoutAbsRel(AdaptiveMvsNetImpl& model, const std::vector<TrainingExample>& windows);
   // The guard's error with the ground truth in place of the depth (where it is valid), and

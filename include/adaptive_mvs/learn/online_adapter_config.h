@@ -58,6 +58,13 @@ struct OnlineAdapterConfig {
   int holdout_size = 4;
   int validate_every = 8;
   double min_improvement = 0.0;
+  // The gain must also be consistent: per 8x8-pixel tile of the held-out windows' error maps
+  // (both depth grids, pixels both weights see) the error difference serving - candidate is
+  // taken, and their mean over its standard error (a paired t statistic over the tiles) must
+  // reach min_gain_t. Views dominated by noise give a tiny mean gain made of large gains and
+  // losses of either sign, which does not; a better depth lowers the error nearly everywhere.
+  // 0 = off (the mean alone decides).
+  double min_gain_t = 2.0;
   // After this many rejections in a row the candidate restarts from the serving weights.
   int reset_after_rejections = 3;
   // The guard also scores the initial (start) weights on the held-out windows once the serving
@@ -100,6 +107,7 @@ struct AdaptationStats {
   int64_t steps = 0;           // steps taken since start or reset
   int64_t accepted_updates = 0;
   int64_t rejected_updates = 0;
+  int64_t rejected_inconsistent = 0;  // of those: lower mean error, but under min_gain_t
   int64_t rollbacks = 0;
   int64_t reverts = 0;        // guard checks that sent the serving weights back to the initial ones
   int64_t dropped_steps = 0;  // granted steps dropped because max_pending_steps was reached
@@ -110,6 +118,7 @@ struct AdaptationStats {
   LossTerms last_terms;     // of the last step (total undefined)
   double holdout_error_serving = 0;
   double holdout_error_candidate = 0;
+  double holdout_gain_t = 0;  // the last check's paired t statistic of the candidate's gain
   double lr = 0;
   int replay_size = 0;
   int holdout_windows = 0;
@@ -134,7 +143,8 @@ struct GuardDecision {
   bool accepted = false;  // the candidate replaced the serving weights
   bool reverted = false;  // the initial weights replaced them (revert_to_initial)
   double photometric_serving = 0, photometric_candidate = 0;  // what the guard judged
-  double abs_rel_serving = 0, abs_rel_candidate = 0;          // ground truth, same windows
+  double gain_t = NAN;  // the paired t statistic of the candidate's gain (min_gain_t)
+  double abs_rel_serving = 0, abs_rel_candidate = 0;  // ground truth, same windows
   // The initial weights on the same windows: scored only while the serving weights differ
   // from them (otherwise NaN).
   double photometric_initial = NAN, abs_rel_initial = NAN;

@@ -158,6 +158,7 @@ json GuardAuditJson(const std::vector<GuardDecision>& decisions) {
                     {"photometric_serving", d.photometric_serving},
                     {"photometric_candidate", d.photometric_candidate},
                     {"photometric_initial", d.photometric_initial},
+                    {"gain_t", d.gain_t},
                     {"abs_rel_serving", d.abs_rel_serving},
                     {"abs_rel_candidate", d.abs_rel_candidate},
                     {"abs_rel_initial", d.abs_rel_initial},
@@ -503,6 +504,7 @@ json SummaryJson(const AdaptBagOptions& o, const MappingPipeline& pipeline,
         {"steps_per_second", a.steps / std::max(r.wall_s, 1e-9)},
         {"accepted_updates", a.accepted_updates},
         {"rejected_updates", a.rejected_updates},
+        {"rejected_inconsistent", a.rejected_inconsistent},
         {"rollbacks", a.rollbacks},
         {"reverts", a.reverts},
         {"dropped_steps", a.dropped_steps},
@@ -510,6 +512,7 @@ json SummaryJson(const AdaptBagOptions& o, const MappingPipeline& pipeline,
         {"loss_running", a.loss_running},
         {"holdout_error_serving", a.holdout_error_serving},
         {"holdout_error_candidate", a.holdout_error_candidate},
+        {"holdout_gain_t", a.holdout_gain_t},
         {"mean_step_ms", a.mean_step_ms},
         {"weights_version", a.weights_version},
         {"skipped_windows", a.skipped_windows},
@@ -533,7 +536,10 @@ json SummaryJson(const AdaptBagOptions& o, const MappingPipeline& pipeline,
         {"depth_vis", (out / "depth_vis").string()},
         {"confidence_vis", (out / "confidence_vis").string()},
         {"images", o.no_images ? json(nullptr) : json((out / "images").string())}}}};
-  if (r.audit_guard) summary["guard_audit"] = GuardAuditJson(pipeline.guard_decisions());
+  if (r.audit_guard) {
+    summary["guard_audit"] = GuardAuditJson(pipeline.guard_decisions());
+    summary["guard_audit"]["min_gain_t"] = r.config.adaptation.min_gain_t;
+  }
   if (!n.first_without_pose.empty()) summary["frames"]["first_without_pose"] = n.first_without_pose;
   if (r.tf.invalid > 0) {
     summary["frames"]["invalid_transforms"] = r.tf.invalid;
@@ -588,9 +594,10 @@ void PrintSummary(const AdaptBagOptions& o, const MappingPipeline& pipeline,
   std::cout << "\n"
             << "  adaptation: " << (r.config.adaptation.enabled ? a.state : std::string("off"))
             << ", " << a.steps << " steps (" << Fixed(a.mean_step_ms, 0) << " ms each), "
-            << a.accepted_updates << " accepted, " << a.rejected_updates << " rejected, "
-            << a.rollbacks << " rollbacks, " << a.reverts << " reverts, loss " << a.loss
-            << " (running " << a.loss_running << "), weights version " << a.weights_version << "\n";
+            << a.accepted_updates << " accepted, " << a.rejected_updates << " rejected ("
+            << a.rejected_inconsistent << " inconsistent), " << a.rollbacks << " rollbacks, "
+            << a.reverts << " reverts, loss " << a.loss << " (running " << a.loss_running
+            << "), weights version " << a.weights_version << "\n";
   if (r.audit_guard) {
     const json& g = summary["guard_audit"];
     std::cout << "  guard audit (held-out windows vs ground truth): "
