@@ -87,7 +87,7 @@ adaptation_holdout_every: 4            # every n-th window is held out (never tr
 adaptation_holdout_size: 4             # held-out windows kept
 adaptation_validate_every: 8           # steps between guard checks
 adaptation_min_improvement: 0.0        # relative held-out gain needed to accept
-adaptation_min_gain_t: 2.0             # held-out gain over its standard error across tiles (0 = off)
+adaptation_min_gain_t: 1.0             # held-out gain over its standard error across tiles (0 = off)
 adaptation_reset_after_rejections: 3   # restart the candidate after this many rejections
 adaptation_revert_to_initial: true     # back to the initial weights when they beat the adapted ones
 adaptation_divergence_factor: 5.0      # loss above this x its running mean = divergence

@@ -37,9 +37,10 @@ from std_srvs.srv import Trigger
 from adaptive_mvs.msg import AdaptationStatus
 
 STATUS_FIELDS = [
-    'state', 'enabled', 'steps', 'accepted_updates', 'rejected_updates', 'rollbacks',
-    'dropped_steps', 'pending_steps', 'loss', 'loss_running', 'holdout_error_serving',
-    'holdout_error_candidate', 'learning_rate', 'replay_size', 'holdout_windows',
+    'state', 'enabled', 'steps', 'accepted_updates', 'rejected_updates',
+    'rejected_inconsistent', 'rollbacks', 'reverts', 'dropped_steps', 'pending_steps', 'loss',
+    'loss_running', 'holdout_error_serving', 'holdout_error_candidate', 'holdout_gain_t',
+    'learning_rate', 'replay_size', 'holdout_windows',
     'weights_version', 'adaptation_ms', 'mean_adaptation_ms', 'frames_received',
     'frames_unsupported', 'frames_without_pose', 'frames_rejected', 'keyframes',
     'keyframes_dropped', 'inferences', 'inference_ms', 'mean_inference_ms', 'map_voxels',

@@ -15,6 +15,7 @@ tiles (its paired t statistic, adaptation_min_gain_t: the dashed line) against i
 AbsRel; a bar that separates the two signs is one that tells real gains from fitted noise.
 
   /usr/bin/python3 scripts/plot_guard_audit.py RUN_DIR [RUN_DIR ...] -o OUT.png [--labels A B ...]
+      [--min-gain-t T]   (the bar to draw where a summary does not say it)
 """
 import argparse
 import json
@@ -27,6 +28,8 @@ def main():
     ap.add_argument("runs", nargs="+")
     ap.add_argument("-o", "--out", required=True)
     ap.add_argument("--labels", nargs="*")
+    ap.add_argument("--min-gain-t", type=float,
+                    help="adaptation_min_gain_t to draw for runs whose summary lacks it")
     a = ap.parse_args()
     if a.labels and len(a.labels) != len(a.runs):
         sys.exit("plot_guard_audit: give one label per run")
@@ -91,7 +94,7 @@ def main():
                        for e in d if kind_of(e) == kind and e.get("gain_t") is not None]
                 if pts:
                     ax.scatter(*zip(*pts), marker=marker, c=colour, label=legend)
-            bar = g.get("min_gain_t")
+            bar = g.get("min_gain_t", a.min_gain_t)
             if bar:
                 ax.axvline(bar, color="k", ls="--", lw=0.8, label=f"min_gain_t {bar:g}")
             ax.axhline(0, color="k", lw=0.6)

@@ -63,8 +63,9 @@ struct OnlineAdapterConfig {
   // taken, and their mean over its standard error (a paired t statistic over the tiles) must
   // reach min_gain_t. Views dominated by noise give a tiny mean gain made of large gains and
   // losses of either sign, which does not; a better depth lowers the error nearly everywhere.
-  // 0 = off (the mean alone decides).
-  double min_gain_t = 2.0;
+  // A rejected candidate keeps training and is judged again, so the bar only has to stop gains
+  // that are not there (docs/ABLATION.md). 0 = off (the mean alone decides).
+  double min_gain_t = 1.0;
   // After this many rejections in a row the candidate restarts from the serving weights.
   int reset_after_rejections = 3;
   // The guard also scores the initial (start) weights on the held-out windows once the serving
