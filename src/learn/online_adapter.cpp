@@ -558,10 +558,13 @@ void OnlineAdapter::CheckModelLocked() {
       ++stats_.rejected_updates;
       if (inconsistent) {
         ++stats_.rejected_inconsistent;
-        stats_.last_event = "step " + std::to_string(stats_.steps) +
-                            ": candidate rejected, its held-out gain is not consistent (t " +
-                            std::to_string(gain_t) + " < " + std::to_string(config_.min_gain_t) +
-                            ")";
+        stats_.last_event =
+            "step " + std::to_string(stats_.steps) +
+            ": candidate rejected, its held-out gain is not consistent (" +
+            (std::isnan(gain_t)
+                 ? std::string("fewer than 2 tiles that both weights see")
+                 : "t " + std::to_string(gain_t) + " < " + std::to_string(config_.min_gain_t)) +
+            ")";
       }
       if (++consecutive_rejections_ >= config_.reset_after_rejections) {
         restart = true;

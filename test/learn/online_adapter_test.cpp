@@ -69,6 +69,16 @@ class OnlineAdapterTest : public ::testing::Test {
     c.step_windows = 1;
     return c;
   }
+  // The guard's tests: steps large enough to move the weights within a few steps, every second
+  // window held out, and no restart or divergence to interfere with the decisions.
+  static OnlineAdapterConfig GuardConfig() {
+    OnlineAdapterConfig c = Config();
+    c.lr = 1e-3;
+    c.holdout_every = 2;
+    c.reset_after_rejections = 100;
+    c.divergence_factor = 1e9;
+    return c;
+  }
   static std::vector<torch::Tensor> Tensors(const WeightSet& w) { return w.tensors; }
   static bool Equal(const WeightSet& a, const WeightSet& b) {
     if (a.tensors.size() != b.tensors.size()) return false;
@@ -201,13 +211,9 @@ TEST_F(OnlineAdapterTest, GuardAcceptsOnlyAGainThatIsConsistentAcrossTheHeldOutP
   double t_seen = NAN;
   for (const double bar : {0.0, OnlineAdapterConfig().min_gain_t, 1e6}) {
     SCOPED_TRACE("min_gain_t " + std::to_string(bar));
-    OnlineAdapterConfig c = Config();
-    c.lr = 1e-3;
+    OnlineAdapterConfig c = GuardConfig();
     c.min_gain_t = bar;
-    c.holdout_every = 2;
     c.validate_every = 4;
-    c.reset_after_rejections = 100;
-    c.divergence_factor = 1e9;
     OnlineAdapter a(c, **model_, info_, torch::kCPU);
     const auto initial = a.serving();
     for (const auto& w : *windows_) a.AddWindow(w);
@@ -249,15 +255,11 @@ TEST_F(OnlineAdapterTest, WeightsThatFailOnNewWindowsRevertToTheInitialOnes) {
   }
   for (const bool revert : {true, false}) {
     SCOPED_TRACE(revert ? "revert_to_initial" : "no revert");
-    OnlineAdapterConfig c = Config();
-    c.lr = 1e-3;
+    OnlineAdapterConfig c = GuardConfig();
     c.revert_to_initial = revert;
-    c.holdout_every = 2;  // every second window is held out
     c.holdout_size = 3;
     c.replay_size = 3;
     c.validate_every = 6;
-    c.reset_after_rejections = 100;
-    c.divergence_factor = 1e9;
     OnlineAdapter a(c, **model_, info_, torch::kCPU);
     const auto initial = a.serving();
     for (int i = 0; i < 6; ++i) a.AddWindow(shifted);  // 3 trained on, 3 held out
