@@ -219,4 +219,8 @@ if(AMVS_BUILD_TESTS)
   add_test(NAME error_breakdown_test
     COMMAND ${PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/test/scripts/error_breakdown_test.py)
   set_tests_properties(error_breakdown_test PROPERTIES SKIP_RETURN_CODE 77)
+  # scripts/plot_inner_rates.py reads a meta-learning run's inner_rates.csv (77: no matplotlib).
+  add_test(NAME plot_inner_rates_test
+    COMMAND ${PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/test/scripts/plot_inner_rates_test.py)
+  set_tests_properties(plot_inner_rates_test PROPERTIES SKIP_RETURN_CODE 77)
 endif()

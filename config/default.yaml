@@ -67,8 +67,10 @@ min_parallax_deg: 1.0           # windows triangulating the scene under this ang
 
 # ---- Online adaptation (self-supervised, tau frozen) -----------------------------------------
 adaptation_enabled: true               # adapt the network online (~set_adaptation switches it)
-adaptation_optimizer: adam             # adam | sgd
-adaptation_lr: 1.0e-5                  # learning rate of the self-supervised steps
+adaptation_optimizer: adam             # adam | sgd | meta_sgd (SGD at the weights' learned
+                                       # inner rates: amvs train --meta-learn-rates true)
+adaptation_lr: 1.0e-5                  # learning rate of the self-supervised steps (adam, sgd)
+adaptation_rate_scale: 1.0             # meta_sgd: factor on every learned inner rate
 adaptation_grad_clip: 1.0              # max gradient norm (<= 0: off)
 adaptation_freeze_bn: true             # BatchNorm keeps its running statistics
 adaptation_budget: keyframes           # keyframes: steps_per_keyframe per keyframe |

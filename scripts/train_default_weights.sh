@@ -16,7 +16,10 @@
 #      STAGES ("sup meta"; add sup_long for the supervised-only baseline: stage 1 continued
 #      with supervised steps for the passes of the meta stage; add ctau for the mask-only
 #      control: stage 1 with C_tau alone trained on L_self for the meta stage's passes, the
-#      depth network fixed), SUP_STEPS (24000), META_STEPS (600)
+#      depth network fixed; add meta_sgd for meta-learning matched to the online adapter:
+#      k = 4 inner steps, BatchNorm frozen, one learned inner rate per tensor, for the
+#      adapter's meta_sgd optimiser), SUP_STEPS (24000), META_STEPS (600),
+#      META_SGD_STEPS (1500)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 out=$(realpath -m "${1:-$root/output/default_weights}")
@@ -66,6 +69,16 @@ if [[ "$stages" == *" meta "* ]]; then
     --description "adaptive_mvs default weights v2: stage 1 then FOMAML"
   finished "$out/meta" && cp "$out/meta/model_last.pt" "$out/adaptive_mvs_default.pt" &&
     echo "weights: $out/adaptive_mvs_default.pt (copy to models/ to make them the default)"
+fi
+if [[ "$stages" == *" meta_sgd "* ]]; then
+  # The adapter's setting (config/default.yaml: 4 steps per keyframe, BatchNorm frozen, SGD
+  # with gradients clipped to norm 1) as the inner loop, each tensor's rate learned from alpha.
+  run_stage meta_sgd --mode meta --iterations "${META_SGD_STEPS:-1500}" \
+    --init "$out/sup/model_last.pt" --meta-k 4 --meta-alpha 1e-4 --meta-learn-rates true \
+    --meta-rate-lr 1e-2 --meta-rate-range 100 --freeze-bn true --val-every 250 \
+    --checkpoint-every 50 --log-every 10 \
+    --description "adaptive_mvs v2 meta-SGD: stage 1 then first-order MAML with learned inner rates"
+  echo "meta-SGD weights: $out/meta_sgd/model_last.pt (adaptation_optimizer: meta_sgd)"
 fi
 if [[ "$stages" == *" sup_long "* ]]; then
   # The passes of the meta stage (k + 1 forward/backward passes per meta-iteration, plus the

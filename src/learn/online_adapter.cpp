@@ -5,6 +5,7 @@
 #include <torch/optim/adam.h>
 #include <torch/optim/sgd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 
@@ -75,25 +76,61 @@ OnlineAdapter::OnlineAdapter(Config config, AdaptiveMvsNetImpl& initial, const C
     initial_model_->eval();
     for (auto& p : initial_model_->parameters(true)) p.set_requires_grad(false);
   }
+  std::vector<std::string> no_rate;
   for (const auto& p : candidate_->named_parameters(true)) {
     const bool trained = !IsConfidenceParameter(p.key());  // tau stays frozen
     p.value().set_requires_grad(trained);
-    if (trained) trained_params_.push_back(p.value());
+    if (!trained) continue;
+    trained_params_.push_back(p.value());
+    if (config_.optimizer != "meta_sgd") continue;
+    const auto rate = info.inner_rates.find(p.key());
+    if (rate == info.inner_rates.end()) {
+      no_rate.push_back(p.key());
+    } else {
+      param_rates_.push_back(rate->second * config_.rate_scale);
+    }
+  }
+  if (!no_rate.empty()) {
+    throw InputError(
+        "adaptation_optimizer",
+        "meta_sgd steps each tensor at the inner rate meta-learning learned for it, and " +
+            (info.inner_rates.empty()
+                 ? std::string("these weights carry none")
+                 : "these weights lack it for " + std::to_string(no_rate.size()) + " of " +
+                       std::to_string(trained_params_.size()) + " tensors (" + no_rate.front() +
+                       ", ...)") +
+            ": use weights trained with amvs train --mode meta --meta-learn-rates true, or "
+            "adaptation_optimizer adam or sgd");
   }
   serving_ = CaptureWeights(*serving_model_, 0);
   std::lock_guard<std::mutex> lock(model_mutex_);
   RestartCandidate();
-  stats_.lr = config_.lr;
+  stats_.lr = ReportedRate();
   stats_.state = enabled_ ? "idle" : "disabled";
 }
 
 OnlineAdapter::~OnlineAdapter() { Stop(); }
+
+double OnlineAdapter::ReportedRate() const {
+  if (param_rates_.empty()) return config_.lr;
+  std::vector<double> sorted = param_rates_;  // meta_sgd: the median tensor's rate
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  return sorted[sorted.size() / 2];
+}
 
 void OnlineAdapter::RestartCandidate() {
   LoadWeights(*CaptureWeights(*serving_model_, 0), *candidate_);
   if (config_.optimizer == "adam") {
     optimizer_ = std::make_unique<torch::optim::Adam>(trained_params_,
                                                       torch::optim::AdamOptions(config_.lr));
+  } else if (config_.optimizer == "meta_sgd") {
+    std::vector<torch::optim::OptimizerParamGroup> groups;
+    for (size_t i = 0; i < trained_params_.size(); ++i) {
+      groups.emplace_back(std::vector<torch::Tensor>{trained_params_[i]},
+                          std::make_unique<torch::optim::SGDOptions>(param_rates_[i]));
+    }
+    optimizer_ = std::make_unique<torch::optim::SGD>(std::move(groups),
+                                                     torch::optim::SGDOptions(param_rates_[0]));
   } else {
     optimizer_ =
         std::make_unique<torch::optim::SGD>(trained_params_, torch::optim::SGDOptions(config_.lr));
@@ -672,7 +709,7 @@ void OnlineAdapter::Reset() {
     stats_ = AdaptationStats();
     decisions_.clear();
     stats_.state = state;
-    stats_.lr = config_.lr;
+    stats_.lr = ReportedRate();
     published = CaptureWeights(*serving_model_, ++version_);
     serving_ = published;
     stats_.weights_version = version_;

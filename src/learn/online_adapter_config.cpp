@@ -13,9 +13,13 @@ const std::vector<ConfigField<OnlineAdapterConfig>>& OnlineAdapterConfigFields()
     using A = OnlineAdapterConfig;
     std::vector<ConfigField<OnlineAdapterConfig>> f;
     f.push_back(MakeConfigField("adaptation_enabled", "adapt the network online", &A::enabled));
-    f.push_back(MakeConfigField("adaptation_optimizer", "adam | sgd", &A::optimizer));
-    f.push_back(
-        MakeConfigField("adaptation_lr", "learning rate of the self-supervised steps", &A::lr));
+    f.push_back(MakeConfigField("adaptation_optimizer",
+                                "adam | sgd | meta_sgd (SGD at the weights' learned inner rates)",
+                                &A::optimizer));
+    f.push_back(MakeConfigField("adaptation_lr",
+                                "learning rate of the self-supervised steps (adam, sgd)", &A::lr));
+    f.push_back(MakeConfigField("adaptation_rate_scale",
+                                "meta_sgd: factor on every learned inner rate", &A::rate_scale));
     f.push_back(
         MakeConfigField("adaptation_grad_clip", "max gradient norm (<= 0: off)", &A::grad_clip));
     f.push_back(MakeConfigField("adaptation_freeze_bn", "BatchNorm keeps its running statistics",
@@ -129,8 +133,11 @@ const std::vector<ConfigField<OnlineAdapterConfig>>& OnlineAdapterConfigFields()
 
 void OnlineAdapterConfig::Validate() const {
   const ConfigFieldNamer name(OnlineAdapterConfigFields(), *this);
-  RequireField(optimizer == "adam" || optimizer == "sgd", name(optimizer),
-               "must be adam or sgd, not '" + optimizer + "'");
+  RequireField(
+      optimizer == "adam" || optimizer == "sgd" || optimizer == "meta_sgd", name(optimizer),
+      "must be adam, sgd or meta_sgd (the weights' learned inner rates), not '" + optimizer + "'");
+  RequireField(std::isfinite(rate_scale) && rate_scale > 0 && rate_scale <= 1e4, name(rate_scale),
+               "must be in (0, 1e4]");
   RequireField(std::isfinite(lr) && lr > 0 && lr < 1, name(lr), "must be in (0, 1)");
   RequireField(std::isfinite(grad_clip), name(grad_clip), "must be a number (<= 0: off)");
   RequireField(budget == "keyframes" || budget == "continuous", name(budget),

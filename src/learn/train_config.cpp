@@ -80,6 +80,13 @@ void TrainConfig::Validate() const {
   RequireField(meta_k >= 1 && meta_k <= 100, name(meta_k), "must be 1..100 inner steps");
   RequireField(meta_batch >= 1 && meta_batch <= 256, name(meta_batch), "must be 1..256 tasks");
   RequireField(meta_alpha >= 0, name(meta_alpha), "must be >= 0");
+  RequireField(meta_rate_lr > 0 && meta_rate_lr <= 1, name(meta_rate_lr), "must be in (0, 1]");
+  RequireField(meta_rate_range >= 1 && meta_rate_range <= 1e6, name(meta_rate_range),
+               "must be in 1..1e6 (a factor either side of meta_alpha)");
+  RequireField(!meta_learn_rates || (meta_alpha > 0 && meta_alpha * meta_rate_range < 1),
+               name(meta_learn_rates),
+               "needs meta_alpha > 0 and meta_alpha * meta_rate_range < 1 (the rates start at "
+               "alpha and stay within alpha / range .. alpha * range)");
   RequireField(meta_outer_every >= 2, name(meta_outer_every),
                "must be >= 2 (every n-th reference is an outer example, the rest inner examples)");
   for (const double* g :
@@ -173,6 +180,15 @@ const std::vector<TrainConfigField>& TrainConfigFields() {
                       "meta: tasks per meta-iteration and process (outer "
                       "gradients averaged)",
                       &C::meta_batch));
+    f.push_back(Field("meta_learn_rates",
+                      "meta: learn one inner rate per parameter tensor (Meta-SGD, first-order), "
+                      "saved in the checkpoint for the adapter's meta_sgd optimiser",
+                      &C::meta_learn_rates));
+    f.push_back(Field("meta_rate_lr", "meta_learn_rates: Adam rate on the log inner rates",
+                      &C::meta_rate_lr));
+    f.push_back(Field("meta_rate_range",
+                      "meta_learn_rates: rates stay within alpha / range .. alpha * range",
+                      &C::meta_rate_range));
     f.push_back(Field("freeze_confidence", "keep tau (the confidence net) fixed (finetune: always)",
                       &C::freeze_confidence));
     f.push_back(

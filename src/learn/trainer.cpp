@@ -208,6 +208,16 @@ Trainer::Trainer(const TrainConfig& config, AdaptiveMvsNet model, TrainingData* 
     fast_->to(model_->parameters().front().device());
     for (auto& p : fast_->named_parameters(true)) {
       p.value().set_requires_grad(train_tau || !IsConfidenceParameter(p.key()));
+      if (p.value().requires_grad()) rate_names_.push_back(p.key());
+    }
+    if (config_.meta_learn_rates) {
+      log_rates_ = torch::full({static_cast<int64_t>(rate_names_.size())},
+                               std::log(config_.meta_alpha), torch::kDouble)
+                       .requires_grad_(true);
+      rate_optimizer_ = std::make_unique<torch::optim::Adam>(
+          std::vector<torch::Tensor>{log_rates_}, torch::optim::AdamOptions(config_.meta_rate_lr));
+    } else {
+      rate_names_.clear();
     }
     for (const auto& [scene, indices] : train_->scenes()) {
       // Split by reference view, not by sample: DTU training data has one sample per light of
@@ -438,6 +448,8 @@ StepStats Trainer::MetaStep() {
   const std::vector<torch::Tensor> saved_buffers = SnapshotBuffers(*model_);
   auto restore_buffers = [&] { RestoreBuffers(saved_buffers, *model_); };
   const double task_weight = 1.0 / config_.meta_batch;
+  const bool learn_rates = log_rates_.defined();
+  std::vector<double> rate_grads(rate_names_.size(), 0.0);
   double sup_sum = 0;
   bool skipped = false;
   try {
@@ -451,6 +463,14 @@ StepStats Trainer::MetaStep() {
         fast_params.push_back(p.value());
         if (IsConfidenceParameter(p.key())) tau_params.push_back(p.value());
       }
+      // Learned rates: each tensor's own, and the sum of the gradients it stepped along (the
+      // first-order meta-gradient of a rate is minus that sum dotted with the outer gradient).
+      std::vector<double> rates(fast_params.size(), config_.meta_alpha);
+      std::vector<torch::Tensor> stepped(learn_rates ? fast_params.size() : 0);
+      if (learn_rates) {
+        const torch::Tensor r = log_rates_.detach().exp().contiguous();
+        std::copy(r.data_ptr<double>(), r.data_ptr<double>() + r.numel(), rates.begin());
+      }
       for (const Pick& pick : d.inner) {  // theta'_i = theta'_{i-1} - alpha grad L_self
         fast_->zero_grad();
         s.self = SelfSupervisedObjective(*fast_, Draw(pick), loss_config);
@@ -459,8 +479,11 @@ StepStats Trainer::MetaStep() {
           torch::nn::utils::clip_grad_norm_(fast_params, config_.grad_clip);
         }
         torch::NoGradGuard no_grad;
-        for (auto& p : fast_params) {
-          if (p.grad().defined()) p.sub_(p.grad(), config_.meta_alpha);
+        for (size_t i = 0; i < fast_params.size(); ++i) {
+          const torch::Tensor& g = fast_params[i].grad();
+          if (!g.defined()) continue;
+          fast_params[i].sub_(g, rates[i]);
+          if (learn_rates) stepped[i] = stepped[i].defined() ? stepped[i] + g : g.clone();
         }
       }
       fast_->zero_grad();
@@ -492,6 +515,15 @@ StepStats Trainer::MetaStep() {
       // The first-order meta-gradient of this task, taken at theta'_k, into theta's.
       {
         torch::NoGradGuard no_grad;
+        if (learn_rates) {  // d L / d log a = a * dL/da = -a * <sum of inner gradients, G>
+          for (size_t i = 0; i < fast_params.size(); ++i) {
+            const torch::Tensor& g = fast_params[i].grad();
+            if (!g.defined() || !stepped[i].defined()) continue;
+            rate_grads[i] -=
+                task_weight * rates[i] *
+                (stepped[i].to(torch::kDouble) * g.to(torch::kDouble)).sum().item<double>();
+          }
+        }
         std::map<std::string, torch::Tensor> fast_by_name;
         for (const auto& p : fast_->named_parameters(true)) fast_by_name[p.key()] = p.value();
         for (const auto& p : model_->named_parameters(true)) {
@@ -514,8 +546,15 @@ StepStats Trainer::MetaStep() {
   }
   fast_->zero_grad();
   std::vector<double> sums = {sup_sum};
-  if (!ReduceStep(skipped, trained_params_, &sums)) {
+  std::vector<torch::Tensor> reduced = trained_params_;
+  if (learn_rates) {
+    rate_optimizer_->zero_grad();
+    log_rates_.mutable_grad() = torch::tensor(rate_grads, torch::kDouble);
+    reduced.push_back(log_rates_);
+  }
+  if (!ReduceStep(skipped, reduced, &sums)) {
     optimizer_->zero_grad();
+    if (learn_rates) rate_optimizer_->zero_grad();
     restore_buffers();
     s.skipped = true;
     if (s.message.empty()) s.message = "a non-finite loss on another process";
@@ -545,9 +584,23 @@ StepStats Trainer::MetaStep() {
     s.message = "non-finite meta-gradient norm";
     return s;
   }
+  if (learn_rates && !at::isfinite(log_rates_.grad()).all().item<bool>()) {
+    optimizer_->zero_grad();
+    rate_optimizer_->zero_grad();
+    restore_buffers();
+    s.skipped = true;
+    s.message = "non-finite gradient of the inner rates";
+    return s;
+  }
   s.lr = LearningRate(step_);
   SetLearningRate(s.lr);
   optimizer_->step();
+  if (learn_rates) {
+    rate_optimizer_->step();
+    torch::NoGradGuard no_grad;
+    const double centre = std::log(config_.meta_alpha), spread = std::log(config_.meta_rate_range);
+    log_rates_.clamp_(centre - spread, centre + spread);
+  }
   ++step_;
   return s;
 }
@@ -690,7 +743,60 @@ void Trainer::SaveModel(const std::string& path) {
   info.step = step_;
   info.description = description_ + " | amvs train mode " + TrainModeName(config_.mode) +
                      ", step " + std::to_string(step_);
+  info.inner_rates = InnerRates();
   SaveCheckpoint(path, *model_, info);
+}
+
+std::map<std::string, double> Trainer::InnerRates() const {
+  if (!log_rates_.defined()) return carried_rates_;
+  std::map<std::string, double> rates;
+  const torch::Tensor r = log_rates_.detach().exp().contiguous();
+  for (size_t i = 0; i < rate_names_.size(); ++i) {
+    rates[rate_names_[i]] = r.data_ptr<double>()[i];
+  }
+  return rates;
+}
+
+size_t Trainer::SetInnerRates(const std::map<std::string, double>& rates,
+                              const std::string& source) {
+  for (const auto& [name, rate] : rates) {
+    if (!(std::isfinite(rate) && rate > 0)) {
+      throw InputError(source, "inner rate of '" + name + "' is " + Num(rate) + ", not > 0");
+    }
+  }
+  if (!log_rates_.defined()) {
+    carried_rates_ = rates;
+    return rates.size();
+  }
+  std::map<std::string, size_t> index;
+  for (size_t i = 0; i < rate_names_.size(); ++i) index[rate_names_[i]] = i;
+  const double centre = std::log(config_.meta_alpha), spread = std::log(config_.meta_rate_range);
+  torch::NoGradGuard no_grad;
+  size_t applied = 0;
+  for (const auto& [name, rate] : rates) {
+    const auto it = index.find(name);
+    if (it == index.end()) continue;
+    log_rates_[static_cast<int64_t>(it->second)] =
+        std::clamp(std::log(rate), centre - spread, centre + spread);
+    ++applied;
+  }
+  return applied;
+}
+
+void Trainer::AppendRateLog() const {
+  if (!is_root() || !log_rates_.defined()) return;
+  const std::string path = (fs::path(out_dir_) / "inner_rates.csv").string();
+  const bool fresh = !fs::exists(path);
+  std::ofstream f(path, std::ios::app);
+  if (fresh) {
+    f << "step";
+    for (const std::string& name : rate_names_) f << "," << name;
+    f << "\n";
+  }
+  const torch::Tensor r = log_rates_.detach().exp().contiguous();
+  f << step_;
+  for (int64_t i = 0; i < r.numel(); ++i) f << "," << Num(r.data_ptr<double>()[i]);
+  f << "\n";
 }
 
 double Trainer::ElapsedSeconds() const {
@@ -708,6 +814,12 @@ void Trainer::SaveState() {
   optimizer_->save(optimizer);
   archive.write("model", weights);
   archive.write("optimizer", optimizer);
+  if (log_rates_.defined()) {
+    torch::serialize::OutputArchive rate_optimizer;
+    rate_optimizer_->save(rate_optimizer);
+    archive.write("log_inner_rates", log_rates_.detach().clone(), /*is_buffer=*/true);
+    archive.write("rate_optimizer", rate_optimizer);
+  }
   archive.write("step", c10::IValue(step_));
   std::ostringstream rng;
   rng << rng_;
@@ -751,9 +863,28 @@ void Trainer::Resume() {
     LoadNamedTensors(tensors, *model_, path);
     archive.read("optimizer", optimizer);
     optimizer_->load(optimizer);
+    if (log_rates_.defined()) {
+      torch::Tensor log_rates;
+      torch::serialize::InputArchive rate_optimizer;
+      if (!archive.try_read("log_inner_rates", log_rates, /*is_buffer=*/true) ||
+          !archive.try_read("rate_optimizer", rate_optimizer)) {
+        throw InputError(path,
+                         "was written by a run without learned inner rates; resume with "
+                         "--meta-learn-rates false, or start this run in another --out");
+      }
+      if (log_rates.numel() != log_rates_.numel()) {
+        throw InputError(path, "holds " + std::to_string(log_rates.numel()) +
+                                   " inner rates, this model has " +
+                                   std::to_string(log_rates_.numel()) + " inner-loop tensors");
+      }
+      torch::NoGradGuard no_grad;
+      log_rates_.copy_(log_rates.to(torch::kDouble));
+      rate_optimizer_->load(rate_optimizer);
+    }
     step_ = step.toInt();
     if (is_root()) {
       TrimLogAfter((fs::path(out_dir_) / "train.csv").string(), step_);
+      TrimLogAfter((fs::path(out_dir_) / "inner_rates.csv").string(), step_);
       // The run validates again at the step it resumes from.
       TrimLogAfter((fs::path(out_dir_) / "val.csv").string(), step_ - 1);
     }
@@ -948,6 +1079,7 @@ ValidationResult Trainer::Run(const std::atomic<bool>* stop) {
     }
     AppendTrainLog(s);
     if (is_root() && (step_ % config_.log_every == 0 || step_ == config_.iterations)) {
+      AppendRateLog();
       const double per_step = step_seconds / std::max<int64_t>(1, timed_steps);
       std::ostringstream line;
       line << std::setprecision(4) << tag << step_ << "/" << config_.iterations << " ("
@@ -957,7 +1089,13 @@ ValidationResult Trainer::Run(const std::atomic<bool>* stop) {
       if (s.self.total.defined()) {
         line << " self " << s.self.total.item<double>() << " conf " << s.self.mean_confidence;
       }
-      line << " |g| " << s.grad_norm << " lr " << s.lr << " | " << per_step << " s/step, ETA "
+      line << " |g| " << s.grad_norm << " lr " << s.lr;
+      if (log_rates_.defined()) {
+        const torch::Tensor r = log_rates_.detach().exp();
+        line << " inner rates " << r.min().item<double>() << ".." << r.max().item<double>()
+             << " (median " << r.median().item<double>() << ")";
+      }
+      line << " | " << per_step << " s/step, ETA "
            << Duration(per_step * (config_.iterations - step_));
       std::cerr << line.str() << "\n";
     }

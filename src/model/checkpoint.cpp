@@ -140,6 +140,31 @@ CheckpointInfo ReadInfo(torch::serialize::InputArchive& a, const std::string& pa
   if (a.try_read(std::string(kMetaPrefix) + "description", d) && d.isString()) {
     info.description = d.toStringRef();
   }
+  c10::IValue rate_names;  // absent unless the inner rates were learned
+  if (a.try_read(std::string(kMetaPrefix) + "inner_rate_names", rate_names)) {
+    torch::Tensor rates;
+    if (!rate_names.isString() ||
+        !a.try_read(std::string(kMetaPrefix) + "inner_rates", rates, /*is_buffer=*/true)) {
+      bad("learned inner rates without their values");
+    }
+    std::vector<std::string> names;
+    std::istringstream lines(rate_names.toStringRef());
+    for (std::string line; std::getline(lines, line);) {
+      if (!line.empty()) names.push_back(line);
+    }
+    rates = rates.to(at::kDouble).contiguous().view({-1});
+    if (static_cast<int64_t>(names.size()) != rates.numel()) {
+      bad(std::to_string(names.size()) + " inner rate names for " + std::to_string(rates.numel()) +
+          " rates");
+    }
+    const double* r = rates.data_ptr<double>();
+    for (size_t i = 0; i < names.size(); ++i) {
+      if (!(std::isfinite(r[i]) && r[i] > 0 && r[i] < 1)) {
+        bad("inner rate of '" + names[i] + "' is " + std::to_string(r[i]) + ", not in (0, 1)");
+      }
+      info.inner_rates[names[i]] = r[i];
+    }
+  }
   return info;
 }
 
@@ -174,6 +199,17 @@ void SaveCheckpoint(const std::string& path, AdaptiveMvsNetImpl& model,
   if (info.config.per_sample_range) meta("per_sample_range", int64_t{1});
   meta("step", info.step);
   meta("description", info.description);
+  if (!info.inner_rates.empty()) {
+    std::string names;
+    std::vector<double> rates;
+    for (const auto& [name, rate] : info.inner_rates) {
+      names += name + "\n";
+      rates.push_back(rate);
+    }
+    meta("inner_rate_names", names);
+    archive.write(std::string(kMetaPrefix) + "inner_rates",
+                  at::tensor(c10::ArrayRef<double>(rates)), /*is_buffer=*/true);
+  }
   for (const auto& [name, tensor] : NamedTensors(model)) {
     archive.write(ToKey(name), tensor.detach().to(torch::kCPU).contiguous(), /*is_buffer=*/true);
   }

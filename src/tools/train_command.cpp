@@ -219,6 +219,16 @@ void Run(TrainArgs& a) {
     if (root) std::cerr << "validation data:\n" << val->Describe() << "\n";
   }
   Trainer trainer(config, model, &train, val.get(), a.out, description, dist.get());
+  if (!init_info.inner_rates.empty()) {  // a resume below replaces learned ones with its own
+    const size_t applied = trainer.SetInnerRates(init_info.inner_rates, a.init);
+    if (root) {
+      std::cerr << "train: " << init_info.inner_rates.size() << " learned inner rates in " << a.init
+                << ": "
+                << (config.meta_learn_rates ? std::to_string(applied) + " start this run's"
+                                            : std::string("carried into this run's checkpoints"))
+                << "\n";
+    }
+  }
   if (a.resume) {
     bool failed = false;
     std::string why;

@@ -178,6 +178,85 @@ TEST_F(OnlineAdapterTest, TauStaysFrozenAndWeightsSave) {
   fs::remove(path);
 }
 
+// meta_sgd: plain SGD with each tensor at the rate the weights carry. At one rate for all it
+// is the sgd optimiser at that rate, bit for bit; a tensor whose rate is 10x steps 10x as far.
+TEST_F(OnlineAdapterTest, MetaSgdStepsEachTensorAtItsLearnedRate) {
+  OnlineAdapterConfig c = Config();
+  c.guard = false;
+  c.validate_every = 1;
+  c.optimizer = "sgd";
+  c.lr = 1e-3;
+  const std::string fast = "feature.conv0.conv.weight";
+  size_t fast_index = 0;
+  CheckpointInfo with_rates = info_;
+  {
+    size_t i = 0;
+    for (const auto& p : (*model_)->named_parameters(true)) {
+      if (p.key() == fast) fast_index = i;
+      with_rates.inner_rates[p.key()] = p.key() == fast ? 1e-2 : 1e-3;
+      ++i;
+    }
+  }
+  auto one_step = [&](const OnlineAdapterConfig& config, const CheckpointInfo& info) {
+    OnlineAdapter a(config, **model_, info, torch::kCPU);
+    a.AddWindow(windows_->at(0));
+    EXPECT_TRUE(a.StepOnce());
+    EXPECT_EQ(a.stats().accepted_updates, 1);
+    return Tensors(*a.serving());
+  };
+  const std::vector<torch::Tensor> start = Tensors(*CaptureWeights(**model_, 0));
+  const std::vector<torch::Tensor> sgd = one_step(c, info_);
+  OnlineAdapterConfig meta = c;
+  meta.optimizer = "meta_sgd";
+  meta.lr = 0.5;  // unused by meta_sgd
+  const std::vector<torch::Tensor> learned = one_step(meta, with_rates);
+  int moved = 0;
+  for (size_t i = 0; i < start.size(); ++i) {
+    if (i == fast_index) continue;
+    EXPECT_TRUE(torch::equal(learned[i], sgd[i])) << "tensor " << i;
+    moved += !torch::equal(sgd[i], start[i]);
+  }
+  EXPECT_GT(moved, 10);
+  const torch::Tensor sgd_step = sgd[fast_index] - start[fast_index];
+  const torch::Tensor learned_step = learned[fast_index] - start[fast_index];
+  // Differences of float weights: exact to about 1e-7 (their rounding), the steps far larger.
+  ASSERT_GT(sgd_step.abs().max().item<double>(), 1e-5);
+  EXPECT_TRUE(torch::allclose(learned_step, 10 * sgd_step, /*rtol=*/1e-3, /*atol=*/1e-6))
+      << (learned_step - 10 * sgd_step).abs().max().item<double>();
+  // rate_scale multiplies every rate; the reported rate is the median one.
+  meta.rate_scale = 0.1;
+  {
+    OnlineAdapter a(meta, **model_, with_rates, torch::kCPU);
+    EXPECT_DOUBLE_EQ(a.stats().lr, 1e-4);
+    a.AddWindow(windows_->at(0));
+    ASSERT_TRUE(a.StepOnce());
+    const torch::Tensor scaled = Tensors(*a.serving())[fast_index] - start[fast_index];
+    EXPECT_TRUE(torch::allclose(scaled, sgd_step, /*rtol=*/1e-3, /*atol=*/1e-6));
+    // Adapted weights keep their rates, so that they adapt on from where they were.
+    const fs::path path =
+        fs::temp_directory_path() / ("amvs_meta_sgd_" + std::to_string(::getpid()) + ".pt");
+    a.SaveWeights(path.string());
+    EXPECT_EQ(ReadCheckpointInfo(path.string()).inner_rates, with_rates.inner_rates);
+    fs::remove(path);
+  }
+  // Weights without learned rates, or with some missing, are refused by name.
+  auto refused = [&](const CheckpointInfo& info, const std::string& why) {
+    try {
+      OnlineAdapter a(meta, **model_, info, torch::kCPU);
+      ADD_FAILURE() << "meta_sgd accepted weights without their rates";
+    } catch (const InputError& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("adaptation_optimizer"), std::string::npos) << what;
+      EXPECT_NE(what.find(why), std::string::npos) << what;
+      EXPECT_NE(what.find("--meta-learn-rates"), std::string::npos) << what;
+    }
+  };
+  refused(info_, "these weights carry none");
+  CheckpointInfo partial = with_rates;
+  partial.inner_rates.erase(fast);
+  refused(partial, "lack it for 1 of");
+}
+
 TEST_F(OnlineAdapterTest, GuardRejectsACandidateThatReconstructsWorse) {
   OnlineAdapterConfig c = Config();
   c.optimizer = "sgd";

@@ -314,6 +314,121 @@ TEST_F(TrainerTest, MetaIterationLowersAdaptedSupervisedLoss) {
   EXPECT_LT(decrease, 3.0 * predicted);
 }
 
+// Meta-SGD: with rates at alpha, a meta-iteration is the plain one; its Adam step moves each
+// log rate by about meta_rate_lr against the first-order meta-gradient of the rate, and on the
+// same task the adapted copy's L_sup is lower at the moved rates and higher at the rates
+// moved the other way. theta is held still (outer rate 1e-30) so that only the rates differ.
+TEST_F(TrainerTest, LearnedInnerRatesMoveDownTheAdaptedSupervisedLoss) {
+  TrainConfig c = SmallConfig(TrainMode::kMeta);
+  c.meta_k = 2;
+  c.meta_alpha = 1e-2;
+  c.optimizer = "sgd";
+  c.lr = 1e-30;
+  c.grad_clip = 0;
+  c.lr_schedule = "constant";
+  c.meta_outer_every = 2;
+  TrainingData data({*scan_}, c, torch::kCPU);
+  Trainer plain(c, FreshModel(c), &data, nullptr, RunDir() + "_plain", "test");
+  const StepStats plain_step = plain.Step();
+  ASSERT_FALSE(plain_step.skipped) << plain_step.message;
+  EXPECT_TRUE(plain.InnerRates().empty());
+
+  c.meta_learn_rates = true;
+  c.meta_rate_lr = 0.2;
+  c.meta_rate_range = 10;
+  Trainer learned(c, FreshModel(c), &data, nullptr, RunDir(), "test");
+  const StepStats first = learned.Step();
+  ASSERT_FALSE(first.skipped) << first.message;
+  EXPECT_DOUBLE_EQ(first.sup, plain_step.sup);  // the same inner loop at alpha
+  const std::map<std::string, double> moved = learned.InnerRates();
+  ASSERT_FALSE(moved.empty());
+  std::map<std::string, double> mirrored;
+  int up = 0, down = 0;
+  for (const auto& [name, rate] : moved) {
+    const double log_change = std::log(rate / c.meta_alpha);
+    EXPECT_LE(std::abs(log_change), c.meta_rate_lr * 1.001) << name;
+    up += log_change > 0.5 * c.meta_rate_lr;
+    down += log_change < -0.5 * c.meta_rate_lr;
+    mirrored[name] = c.meta_alpha * c.meta_alpha / rate;
+  }
+  EXPECT_GT(up + down, static_cast<int>(moved.size()) / 2) << "most rates had a gradient";
+
+  // f(rates) on the same task: trainers of the same seed draw it, their rates nearly fixed.
+  auto adapted_loss = [&](const std::map<std::string, double>& rates, const std::string& dir) {
+    TrainConfig probe_config = c;
+    probe_config.meta_rate_lr = 1e-30;
+    Trainer probe(probe_config, FreshModel(c), &data, nullptr, RunDir() + dir, "test");
+    EXPECT_EQ(probe.SetInnerRates(rates, "test"), rates.size());
+    const StepStats s = probe.Step();
+    EXPECT_FALSE(s.skipped) << s.message;
+    return s.sup;
+  };
+  const double at_moved = adapted_loss(moved, "_moved");
+  const double at_mirrored = adapted_loss(mirrored, "_mirrored");
+  std::printf(
+      "adapted L_sup: rates at alpha %.6f, moved %.6f, moved the other way %.6f "
+      "(%d rates up, %d down)\n",
+      first.sup, at_moved, at_mirrored, up, down);
+  EXPECT_LT(at_moved, first.sup);
+  EXPECT_GT(at_mirrored, first.sup);
+}
+
+TEST_F(TrainerTest, LearnedInnerRatesAreSavedLoggedResumedAndCarried) {
+  TrainConfig c = SmallConfig(TrainMode::kMeta);
+  c.meta_k = 2;
+  c.meta_alpha = 1e-3;
+  c.meta_outer_every = 2;
+  c.meta_learn_rates = true;
+  c.meta_rate_lr = 0.05;
+  c.iterations = 4;
+  c.log_every = 1;
+  TrainingData data({*scan_}, c, torch::kCPU);
+  Trainer straight(c, FreshModel(c), &data, nullptr, RunDir() + "_straight", "test");
+  straight.Run();
+  TrainConfig half = c;
+  half.iterations = 2;
+  {
+    Trainer first(half, FreshModel(c), &data, nullptr, RunDir(), "test");
+    first.Run();
+  }
+  Trainer resumed(c, FreshModel(c, /*seed=*/99), &data, nullptr, RunDir(), "test");
+  resumed.Resume();
+  resumed.Run();
+  EXPECT_EQ(resumed.InnerRates(), straight.InnerRates());
+  const auto a = Snapshot(*straight.model()), b = Snapshot(*resumed.model());
+  for (const auto& [name, t] : a) EXPECT_TRUE(torch::equal(t, b.at(name))) << name;
+  // In the checkpoint, for every tensor the inner loop adapts (tau included: meta trains it).
+  const CheckpointInfo info = ReadCheckpointInfo(RunDir() + "/model_last.pt");
+  EXPECT_EQ(info.inner_rates, resumed.InnerRates());
+  EXPECT_EQ(info.inner_rates.size(), resumed.model()->named_parameters(true).size());
+  bool any_moved = false;
+  for (const auto& [name, rate] : info.inner_rates) any_moved |= rate != c.meta_alpha;
+  EXPECT_TRUE(any_moved);
+  // inner_rates.csv: a header naming the tensors, one row per logged step (the resume dropped
+  // nothing and repeated nothing).
+  std::ifstream csv(RunDir() + "/inner_rates.csv");
+  std::string header, line;
+  ASSERT_TRUE(std::getline(csv, header));
+  EXPECT_NE(header.find(",feature.conv0.conv.weight"), std::string::npos) << header;
+  std::vector<std::string> steps;
+  while (std::getline(csv, line)) steps.push_back(line.substr(0, line.find(',')));
+  EXPECT_EQ(steps, (std::vector<std::string>{"1", "2", "3", "4"}));
+
+  // A run that does not learn rates carries its start weights' rates into its checkpoints.
+  TrainConfig sup = SmallConfig(TrainMode::kSupervised);
+  sup.iterations = 1;
+  Trainer carrier(sup, FreshModel(sup), &data, nullptr, RunDir() + "_carried", "test");
+  EXPECT_EQ(carrier.SetInnerRates(info.inner_rates, "test"), info.inner_rates.size());
+  carrier.Run();
+  EXPECT_EQ(ReadCheckpointInfo(RunDir() + "_carried/model_last.pt").inner_rates, info.inner_rates);
+  try {
+    carrier.SetInnerRates({{"feature.conv0.conv.weight", 0.0}}, "start.pt");
+    FAIL() << "a rate of 0 was taken";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("start.pt"), std::string::npos) << e.what();
+  }
+}
+
 TEST_F(TrainerTest, FinetuneKeepsTauFrozenAndMovesDepthWeights) {
   TrainConfig c = SmallConfig(TrainMode::kFinetune);
   c.iterations = 3;

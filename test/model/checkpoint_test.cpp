@@ -271,6 +271,26 @@ TEST_F(CheckpointTest, NonFiniteWeightsAndImpossibleMetadataAreRefused) {
   info.config.depth_min = 5;
   info.config.depth_max = 2;
   expect_refused(info, "depth range");
+  info = {};
+  info.inner_rates = {{"feature.conv0.conv.weight", -1e-4}};
+  expect_refused(info, "inner rate of 'feature.conv0.conv.weight'");
+  info.inner_rates = {{"feature.conv0.conv.weight", NAN}};
+  expect_refused(info, "inner rate of 'feature.conv0.conv.weight'");
+}
+
+TEST_F(CheckpointTest, LearnedInnerRatesRoundTripAndOnlyWhenThere) {
+  AdaptiveMvsNet net;
+  CheckpointInfo info;
+  info.inner_rates = {{"feature.conv0.conv.weight", 3.5e-4},
+                      {"cost_regularization.prob.weight", 1.25e-6},
+                      {"refine.conv0.weight", 0.02}};
+  SaveCheckpoint(Path("rates.pt"), *net, info);
+  EXPECT_EQ(ReadCheckpointInfo(Path("rates.pt")).inner_rates, info.inner_rates);
+  CheckpointInfo loaded;
+  LoadCheckpoint(Path("rates.pt"), torch::kCPU, &loaded);
+  EXPECT_EQ(loaded.inner_rates, info.inner_rates);
+  SaveCheckpoint(Path("plain.pt"), *net, {});
+  EXPECT_TRUE(ReadCheckpointInfo(Path("plain.pt")).inner_rates.empty());
 }
 
 // The MVSNet_pytorch import, end to end: Python writes an old-format .ckpt with "module."

@@ -109,7 +109,8 @@ class OnlineAdapter {
   void Publish();           // serving := candidate, then PublishServing; model_mutex_ held
   void PublishServing();    // the serving model as a new version; model_mutex_ held
   void ApplyTrainMode();
-  void MaybeSnapshot();  // model_mutex_ held
+  double ReportedRate() const;  // stats' lr: config lr, or meta_sgd's median rate
+  void MaybeSnapshot();         // model_mutex_ held
 
   Config config_;
   CheckpointInfo info_;
@@ -125,6 +126,7 @@ class OnlineAdapter {
   bool serving_is_initial_ = true;         // model_mutex_
   std::shared_ptr<const WeightSet> initial_;
   std::vector<torch::Tensor> trained_params_;
+  std::vector<double> param_rates_;  // meta_sgd: each trained tensor's rate (x rate_scale)
   std::unique_ptr<torch::optim::Optimizer> optimizer_;
 
   // Buffers, counters, worker control.

@@ -16,8 +16,12 @@ struct OnlineAdapterConfig {
   bool enabled = true;
   // Self-supervised steps (L_self, tau frozen) on windows drawn from a replay buffer of recent
   // keyframes.
-  std::string optimizer = "adam";  // adam | sgd
+  // adam | sgd (both at lr) | meta_sgd: plain SGD, each tensor at the inner rate that
+  // meta-learning learned for it (CheckpointInfo::inner_rates; amvs train --meta-learn-rates)
+  // times rate_scale, lr unused.
+  std::string optimizer = "adam";
   double lr = 1e-5;
+  double rate_scale = 1.0;
   double grad_clip = 1.0;  // max gradient norm; <= 0 = off
   bool freeze_bn = true;   // BatchNorm keeps its running statistics (batch of one window)
   // When steps run: "keyframes" grants steps_per_keyframe steps per new keyframe (at most

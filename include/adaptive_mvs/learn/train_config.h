@@ -46,6 +46,14 @@ struct TrainConfig {
   // processes (docs/TRAINING.md) each takes its own meta_batch tasks: the meta-batch is
   // N * meta_batch.
   int meta_batch = 1;
+  // Learned inner rates (Meta-SGD, one rate per parameter tensor, first-order): each tensor's
+  // inner step size starts at alpha and is trained with the outer step, by Adam at
+  // meta_rate_lr on its logarithm, kept within alpha / meta_rate_range .. alpha *
+  // meta_rate_range. The rates are saved in the checkpoint (CheckpointInfo::inner_rates), where
+  // the online adapter's "meta_sgd" optimiser reads them.
+  bool meta_learn_rates = false;
+  double meta_rate_lr = 1e-2;
+  double meta_rate_range = 100;
 
   // Fine-tuning.
   bool freeze_confidence = false;  // keep tau fixed in sup/self/meta too (finetune always does)

@@ -36,6 +36,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <map>
 #include <memory>
 #include <random>
 #include <string>
@@ -114,6 +115,15 @@ class Trainer {
   void CheckInSync();
   bool is_root() const;
 
+  // Inner rates that came with the start weights (the --init checkpoint's). With
+  // meta_learn_rates they are where the learned rates start (clamped to the configured range;
+  // tensors not named, and names that are no inner-loop tensor, keep alpha); otherwise they are
+  // carried unchanged into the checkpoints this run writes. Returns how many were applied.
+  // Throws InputError naming `source` for a rate that is not a positive number.
+  size_t SetInnerRates(const std::map<std::string, double>& rates, const std::string& source);
+  // The learned inner rates by parameter name (empty without meta_learn_rates).
+  std::map<std::string, double> InnerRates() const;
+
   int64_t step() const { return step_; }
   AdaptiveMvsNet& model() { return model_; }
   const TrainConfig& config() const { return config_; }
@@ -142,6 +152,8 @@ class Trainer {
                   std::vector<double>* values);
   void AppendTrainLog(const StepStats& s) const;
   void AppendValLog(const ValidationResult& v) const;
+  // meta_learn_rates: inner_rates.csv, a row of every tensor's inner rate per logged step.
+  void AppendRateLog() const;
   void WriteSummary(const ValidationResult& first, const ValidationResult& last,
                     double seconds) const;
 
@@ -169,6 +181,12 @@ class Trainer {
   bool train_tau_ = false;  // whether tau (the confidence net) is trained in this mode
   // Meta: per scene, the inner and outer example indices (scenes lacking either are left out).
   std::vector<std::pair<std::vector<size_t>, std::vector<size_t>>> tasks_;
+  // Meta with learned inner rates: the log rate of each inner-loop tensor (the adapted copy's
+  // trained parameters, in their order), and the optimiser that trains them.
+  std::vector<std::string> rate_names_;
+  torch::Tensor log_rates_;
+  std::unique_ptr<torch::optim::Optimizer> rate_optimizer_;
+  std::map<std::string, double> carried_rates_;  // without meta_learn_rates: SetInnerRates'
 };
 
 // Depth-metric summary on one line: "AbsRel 0.123 MAE 0.45 RMSE ... d<1.25 ... <0.05 ...".

@@ -27,6 +27,10 @@ struct CheckpointInfo {
   MvsNetConfig config;
   std::string description;  // free text: how the weights were made (shown by tools)
   int64_t step = 0;         // training step they come from
+  // Learned inner-loop rates (meta-learning with learned rates, TrainConfig::meta_learn_rates):
+  // one SGD step size per parameter tensor, by its dotted name. Empty: none were learned. The
+  // online adapter's "meta_sgd" optimiser steps each tensor at its rate.
+  std::map<std::string, double> inner_rates;
 };
 
 // Writes model weights and info atomically (temporary file, then rename).
