@@ -83,6 +83,8 @@ void TrainConfig::Validate() const {
   RequireField(meta_rate_lr > 0 && meta_rate_lr <= 1, name(meta_rate_lr), "must be in (0, 1]");
   RequireField(meta_rate_range >= 1 && meta_rate_range <= 1e6, name(meta_rate_range),
                "must be in 1..1e6 (a factor either side of meta_alpha)");
+  RequireField(!meta_learn_rates || mode == TrainMode::kMeta, name(meta_learn_rates),
+               "learns the inner rates of meta-learning: only with mode meta");
   RequireField(!meta_learn_rates || (meta_alpha > 0 && meta_alpha * meta_rate_range < 1),
                name(meta_learn_rates),
                "needs meta_alpha > 0 and meta_alpha * meta_rate_range < 1 (the rates start at "

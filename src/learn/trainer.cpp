@@ -516,12 +516,19 @@ StepStats Trainer::MetaStep() {
       {
         torch::NoGradGuard no_grad;
         if (learn_rates) {  // d L / d log a = a * dL/da = -a * <sum of inner gradients, G>
+          std::vector<size_t> index;
+          std::vector<torch::Tensor> dots;
           for (size_t i = 0; i < fast_params.size(); ++i) {
             const torch::Tensor& g = fast_params[i].grad();
             if (!g.defined() || !stepped[i].defined()) continue;
-            rate_grads[i] -=
-                task_weight * rates[i] *
-                (stepped[i].to(torch::kDouble) * g.to(torch::kDouble)).sum().item<double>();
+            index.push_back(i);
+            dots.push_back((stepped[i].to(torch::kDouble) * g.to(torch::kDouble)).sum());
+          }
+          if (!dots.empty()) {  // one transfer from the device for all of them
+            const torch::Tensor d = torch::stack(dots).to(torch::kCPU).contiguous();
+            for (size_t j = 0; j < index.size(); ++j) {
+              rate_grads[index[j]] -= task_weight * rates[index[j]] * d.data_ptr<double>()[j];
+            }
           }
         }
         std::map<std::string, torch::Tensor> fast_by_name;
@@ -545,14 +552,18 @@ StepStats Trainer::MetaStep() {
     s.message = e.what();
   }
   fast_->zero_grad();
+  // The rates' gradients travel with the statistics (doubles), not with the weights' (one
+  // dtype and device per collective): summed over the processes, then averaged.
   std::vector<double> sums = {sup_sum};
-  std::vector<torch::Tensor> reduced = trained_params_;
+  sums.insert(sums.end(), rate_grads.begin(), rate_grads.end());
+  const bool reduced = ReduceStep(skipped, trained_params_, &sums);
   if (learn_rates) {
     rate_optimizer_->zero_grad();
-    log_rates_.mutable_grad() = torch::tensor(rate_grads, torch::kDouble);
-    reduced.push_back(log_rates_);
+    std::vector<double> mean(sums.begin() + 1, sums.end());
+    for (double& g : mean) g /= static_cast<double>(world_);
+    log_rates_.mutable_grad() = torch::tensor(mean, torch::kDouble);
   }
-  if (!ReduceStep(skipped, reduced, &sums)) {
+  if (!reduced) {
     optimizer_->zero_grad();
     if (learn_rates) rate_optimizer_->zero_grad();
     restore_buffers();
@@ -690,6 +701,7 @@ void Trainer::BroadcastFromRoot() {
   std::vector<torch::Tensor> all;
   for (const auto& p : model_->parameters(true)) all.push_back(p);
   for (const auto& b : model_->buffers(true)) all.push_back(b);
+  if (log_rates_.defined()) all.push_back(log_rates_);  // Broadcast groups by dtype
   dist_->Broadcast(all, 0);
 }
 
@@ -714,6 +726,12 @@ void Trainer::CheckInSync() {
   for (const auto& p : model_->named_parameters(true)) {
     const torch::Tensor d = p.value().detach().to(torch::kDouble);
     names.push_back(p.key());
+    sums.push_back(d.sum().item<double>());
+    sums.push_back(d.square().sum().item<double>());
+  }
+  if (log_rates_.defined()) {
+    const torch::Tensor d = log_rates_.detach();
+    names.push_back("the learned inner rates");
     sums.push_back(d.sum().item<double>());
     sums.push_back(d.square().sum().item<double>());
   }
@@ -760,8 +778,8 @@ std::map<std::string, double> Trainer::InnerRates() const {
 size_t Trainer::SetInnerRates(const std::map<std::string, double>& rates,
                               const std::string& source) {
   for (const auto& [name, rate] : rates) {
-    if (!(std::isfinite(rate) && rate > 0)) {
-      throw InputError(source, "inner rate of '" + name + "' is " + Num(rate) + ", not > 0");
+    if (!(std::isfinite(rate) && rate > 0 && rate < 1)) {
+      throw InputError(source, "inner rate of '" + name + "' is " + Num(rate) + ", not in (0, 1)");
     }
   }
   if (!log_rates_.defined()) {
@@ -863,6 +881,13 @@ void Trainer::Resume() {
     LoadNamedTensors(tensors, *model_, path);
     archive.read("optimizer", optimizer);
     optimizer_->load(optimizer);
+    torch::Tensor saved_rates;
+    const bool has_rates = archive.try_read("log_inner_rates", saved_rates, /*is_buffer=*/true);
+    if (has_rates && !log_rates_.defined()) {
+      throw InputError(path,
+                       "was written by a run that learns inner rates (--meta-learn-rates true); "
+                       "resume it with the same setting, or its learned rates would be lost");
+    }
     if (log_rates_.defined()) {
       torch::Tensor log_rates;
       torch::serialize::InputArchive rate_optimizer;
@@ -878,7 +903,9 @@ void Trainer::Resume() {
                                    std::to_string(log_rates_.numel()) + " inner-loop tensors");
       }
       torch::NoGradGuard no_grad;
-      log_rates_.copy_(log_rates.to(torch::kDouble));
+      const double centre = std::log(config_.meta_alpha);
+      const double spread = std::log(config_.meta_rate_range);
+      log_rates_.copy_(log_rates.to(torch::kDouble).clamp(centre - spread, centre + spread));
       rate_optimizer_->load(rate_optimizer);
     }
     step_ = step.toInt();

@@ -160,7 +160,9 @@ CheckpointInfo ReadInfo(torch::serialize::InputArchive& a, const std::string& pa
     const double* r = rates.data_ptr<double>();
     for (size_t i = 0; i < names.size(); ++i) {
       if (!(std::isfinite(r[i]) && r[i] > 0 && r[i] < 1)) {
-        bad("inner rate of '" + names[i] + "' is " + std::to_string(r[i]) + ", not in (0, 1)");
+        std::ostringstream s;
+        s << "inner rate of '" << names[i] << "' is " << r[i] << ", not in (0, 1)";
+        bad(s.str());
       }
       info.inner_rates[names[i]] = r[i];
     }
@@ -203,6 +205,11 @@ void SaveCheckpoint(const std::string& path, AdaptiveMvsNetImpl& model,
     std::string names;
     std::vector<double> rates;
     for (const auto& [name, rate] : info.inner_rates) {
+      if (!(std::isfinite(rate) && rate > 0 && rate < 1)) {  // what reading would refuse
+        std::ostringstream s;
+        s << "inner rate of '" << name << "' is " << rate << ", not in (0, 1): not saved";
+        throw InputError(path, s.str());
+      }
       names += name + "\n";
       rates.push_back(rate);
     }

@@ -9,6 +9,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <functional>
@@ -168,6 +169,68 @@ TEST_F(DistributedTest, TrainersWhoseWeightsDifferAreStoppedUntilRankZerosAreBro
     trainer.BroadcastFromRoot();
     EXPECT_NO_THROW(trainer.CheckInSync());
   });
+  fs::remove_all(root);
+}
+
+// Learned inner rates over two processes of one task each are those of one process with both
+// tasks (the same draws: each process takes its share of the global meta-batch), and stay in
+// step across the processes.
+TEST_F(DistributedTest, LearnedInnerRatesAverageOverTheProcessesLikeOverAMetaBatch) {
+  const std::string root = test::MakeScratchDir("amvs_distributed_rates_test");
+  SyntheticSequenceRequest r;
+  r.domain = "object-turntable";
+  r.seed = 3;
+  r.num_views = 6;
+  r.width = 96;
+  r.height = 64;
+  r.supersampling = 1;
+  SyntheticExportOptions export_options;
+  export_options.num_threads = 1;
+  const std::string scan =
+      ExportMvsnet(BuildSyntheticSequence(r), root + "/data", export_options).directory;
+  TrainConfig c;
+  c.mode = TrainMode::kMeta;
+  c.width = 96;
+  c.height = 64;
+  c.num_depths = 16;
+  c.threads = 1;
+  c.meta_k = 2;
+  c.meta_alpha = 1e-3;
+  c.meta_outer_every = 2;
+  c.meta_learn_rates = true;
+  c.meta_rate_lr = 0.05;
+  c.freeze_bn = true;
+  c.val_every = 0;
+  c.checkpoint_every = 0;
+  TrainingData data({scan}, c, torch::kCPU);
+  MvsNetConfig net;
+  net.num_depths = c.num_depths;
+  net.input_width = c.width;
+  net.input_height = c.height;
+  TrainConfig one = c;
+  one.meta_batch = 2;
+  torch::manual_seed(10);
+  Trainer single(one, AdaptiveMvsNet(net), &data, nullptr, root + "/single", "test");
+  for (int i = 0; i < 2; ++i) ASSERT_FALSE(single.Step().skipped);
+  const std::map<std::string, double> expected = single.InnerRates();
+  std::map<std::string, double> got[2];
+  RunTwoRanks([&](int rank, Distributed& d) {
+    torch::manual_seed(10);
+    Trainer trainer(c, AdaptiveMvsNet(net), &data, nullptr, root + "/run" + std::to_string(rank),
+                    "test", &d);
+    for (int i = 0; i < 2; ++i) EXPECT_FALSE(trainer.Step().skipped);
+    EXPECT_NO_THROW(trainer.CheckInSync());
+    got[rank] = trainer.InnerRates();
+  });
+  EXPECT_EQ(got[0], got[1]);
+  ASSERT_EQ(got[0].size(), expected.size());
+  int moved = 0;
+  for (const auto& [name, rate] : expected) {
+    EXPECT_NEAR(std::log(got[0].at(name)), std::log(rate), 1e-3) << name;
+    moved += std::abs(std::log(rate / c.meta_alpha)) > 0.5 * c.meta_rate_lr;
+  }
+  // Two Adam steps whose signs agree move a rate by 2 x meta_rate_lr, opposite ones by ~0.
+  EXPECT_GT(moved, static_cast<int>(expected.size()) / 8);
   fs::remove_all(root);
 }
 

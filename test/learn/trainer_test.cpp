@@ -401,9 +401,11 @@ TEST_F(TrainerTest, LearnedInnerRatesAreSavedLoggedResumedAndCarried) {
   const CheckpointInfo info = ReadCheckpointInfo(RunDir() + "/model_last.pt");
   EXPECT_EQ(info.inner_rates, resumed.InnerRates());
   EXPECT_EQ(info.inner_rates.size(), resumed.model()->named_parameters(true).size());
-  bool any_moved = false;
-  for (const auto& [name, rate] : info.inner_rates) any_moved |= rate != c.meta_alpha;
-  EXPECT_TRUE(any_moved);
+  int moved = 0;
+  for (const auto& [name, rate] : info.inner_rates) {
+    moved += std::abs(std::log(rate / c.meta_alpha)) > 0.5 * c.meta_rate_lr;
+  }
+  EXPECT_GT(moved, static_cast<int>(info.inner_rates.size()) / 2);
   // inner_rates.csv: a header naming the tensors, one row per logged step (the resume dropped
   // nothing and repeated nothing).
   std::ifstream csv(RunDir() + "/inner_rates.csv");
@@ -414,6 +416,16 @@ TEST_F(TrainerTest, LearnedInnerRatesAreSavedLoggedResumedAndCarried) {
   while (std::getline(csv, line)) steps.push_back(line.substr(0, line.find(',')));
   EXPECT_EQ(steps, (std::vector<std::string>{"1", "2", "3", "4"}));
 
+  // Its state does not resume into a run that would drop the learned rates.
+  TrainConfig without = c;
+  without.meta_learn_rates = false;
+  Trainer dropping(without, FreshModel(c), &data, nullptr, RunDir(), "test");
+  try {
+    dropping.Resume();
+    FAIL() << "resumed learned rates into a run without them";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("--meta-learn-rates true"), std::string::npos) << e.what();
+  }
   // A run that does not learn rates carries its start weights' rates into its checkpoints.
   TrainConfig sup = SmallConfig(TrainMode::kSupervised);
   sup.iterations = 1;
@@ -422,7 +434,7 @@ TEST_F(TrainerTest, LearnedInnerRatesAreSavedLoggedResumedAndCarried) {
   carrier.Run();
   EXPECT_EQ(ReadCheckpointInfo(RunDir() + "_carried/model_last.pt").inner_rates, info.inner_rates);
   try {
-    carrier.SetInnerRates({{"feature.conv0.conv.weight", 0.0}}, "start.pt");
+    carrier.SetInnerRates({{"feature.conv0.conv.weight", 1.0}}, "start.pt");
     FAIL() << "a rate of 0 was taken";
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("start.pt"), std::string::npos) << e.what();

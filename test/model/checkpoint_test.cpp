@@ -271,11 +271,20 @@ TEST_F(CheckpointTest, NonFiniteWeightsAndImpossibleMetadataAreRefused) {
   info.config.depth_min = 5;
   info.config.depth_max = 2;
   expect_refused(info, "depth range");
-  info = {};
-  info.inner_rates = {{"feature.conv0.conv.weight", -1e-4}};
-  expect_refused(info, "inner rate of 'feature.conv0.conv.weight'");
-  info.inner_rates = {{"feature.conv0.conv.weight", NAN}};
-  expect_refused(info, "inner rate of 'feature.conv0.conv.weight'");
+  // Rates that reading would refuse are not written in the first place.
+  for (const double rate : {-1e-4, 0.0, 1.5, double(NAN)}) {
+    info = {};
+    info.inner_rates = {{"feature.conv0.conv.weight", rate}};
+    try {
+      SaveCheckpoint(Path("rate.pt"), *good, info);
+      FAIL() << "saved an inner rate of " << rate;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("inner rate of 'feature.conv0.conv.weight'"),
+                std::string::npos)
+          << e.what();
+    }
+    EXPECT_FALSE(fs::exists(Path("rate.pt")));
+  }
 }
 
 TEST_F(CheckpointTest, LearnedInnerRatesRoundTripAndOnlyWhenThere) {
