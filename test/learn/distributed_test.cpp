@@ -131,8 +131,8 @@ TEST_F(DistributedTest, OptionsComeFromTheEnvironmentAndBadOnesAreNamed) {
   EXPECT_THROW(o.Validate(), std::invalid_argument);
 }
 
-TEST_F(DistributedTest, TrainersWhoseWeightsDifferAreStoppedUntilRankZerosAreBroadcast) {
-  const std::string root = test::MakeScratchDir("amvs_distributed_test");
+// A small rendered scan with ground truth for the trainers of these tests, under `root`.
+std::string SmallScan(const std::string& root) {
   SyntheticSequenceRequest r;
   r.domain = "object-turntable";
   r.seed = 3;
@@ -142,23 +142,36 @@ TEST_F(DistributedTest, TrainersWhoseWeightsDifferAreStoppedUntilRankZerosAreBro
   r.supersampling = 1;
   SyntheticExportOptions export_options;
   export_options.num_threads = 1;
-  const std::string scan =
-      ExportMvsnet(BuildSyntheticSequence(r), root + "/data", export_options).directory;
+  return ExportMvsnet(BuildSyntheticSequence(r), root + "/data", export_options).directory;
+}
+
+// The trainers' config at the scan's size, and the network it trains.
+TrainConfig SmallConfig(TrainMode mode) {
   TrainConfig c;
-  c.mode = TrainMode::kSupervised;
+  c.mode = mode;
   c.width = 96;
   c.height = 64;
   c.num_depths = 16;
   c.threads = 1;
+  return c;
+}
+MvsNetConfig NetFor(const TrainConfig& c) {
+  MvsNetConfig net;
+  net.num_depths = c.num_depths;
+  net.input_width = c.width;
+  net.input_height = c.height;
+  return net;
+}
+
+TEST_F(DistributedTest, TrainersWhoseWeightsDifferAreStoppedUntilRankZerosAreBroadcast) {
+  const std::string root = test::MakeScratchDir("amvs_distributed_test");
+  const std::string scan = SmallScan(root);
+  const TrainConfig c = SmallConfig(TrainMode::kSupervised);
   TrainingData data({scan}, c, torch::kCPU);
   RunTwoRanks([&](int rank, Distributed& d) {
     torch::manual_seed(10 + rank);  // unlike weights, as a process with other data would reach
-    MvsNetConfig net;
-    net.num_depths = c.num_depths;
-    net.input_width = c.width;
-    net.input_height = c.height;
-    Trainer trainer(c, AdaptiveMvsNet(net), &data, nullptr, root + "/run" + std::to_string(rank),
-                    "test", &d);
+    Trainer trainer(c, AdaptiveMvsNet(NetFor(c)), &data, nullptr,
+                    root + "/run" + std::to_string(rank), "test", &d);
     try {
       trainer.CheckInSync();
       ADD_FAILURE() << "rank " << rank << ": different weights passed the check";
@@ -177,23 +190,8 @@ TEST_F(DistributedTest, TrainersWhoseWeightsDifferAreStoppedUntilRankZerosAreBro
 // step across the processes.
 TEST_F(DistributedTest, LearnedInnerRatesAverageOverTheProcessesLikeOverAMetaBatch) {
   const std::string root = test::MakeScratchDir("amvs_distributed_rates_test");
-  SyntheticSequenceRequest r;
-  r.domain = "object-turntable";
-  r.seed = 3;
-  r.num_views = 6;
-  r.width = 96;
-  r.height = 64;
-  r.supersampling = 1;
-  SyntheticExportOptions export_options;
-  export_options.num_threads = 1;
-  const std::string scan =
-      ExportMvsnet(BuildSyntheticSequence(r), root + "/data", export_options).directory;
-  TrainConfig c;
-  c.mode = TrainMode::kMeta;
-  c.width = 96;
-  c.height = 64;
-  c.num_depths = 16;
-  c.threads = 1;
+  const std::string scan = SmallScan(root);
+  TrainConfig c = SmallConfig(TrainMode::kMeta);
   c.meta_k = 2;
   c.meta_alpha = 1e-3;
   c.meta_outer_every = 2;
@@ -203,20 +201,24 @@ TEST_F(DistributedTest, LearnedInnerRatesAverageOverTheProcessesLikeOverAMetaBat
   c.val_every = 0;
   c.checkpoint_every = 0;
   TrainingData data({scan}, c, torch::kCPU);
-  MvsNetConfig net;
-  net.num_depths = c.num_depths;
-  net.input_width = c.width;
-  net.input_height = c.height;
+  const MvsNetConfig net = NetFor(c);
   TrainConfig one = c;
   one.meta_batch = 2;
+  // One set of start weights, copied for every trainer: the ranks' threads share the global
+  // generator, so seeding it in each would not give them the same weights.
   torch::manual_seed(10);
-  Trainer single(one, AdaptiveMvsNet(net), &data, nullptr, root + "/single", "test");
+  AdaptiveMvsNet start(net);
+  auto copy_of_start = [&] {
+    AdaptiveMvsNet m(net);
+    LoadNamedTensors(NamedTensors(*start), *m, "start");
+    return m;
+  };
+  Trainer single(one, copy_of_start(), &data, nullptr, root + "/single", "test");
   for (int i = 0; i < 2; ++i) ASSERT_FALSE(single.Step().skipped);
   const std::map<std::string, double> expected = single.InnerRates();
   std::map<std::string, double> got[2];
   RunTwoRanks([&](int rank, Distributed& d) {
-    torch::manual_seed(10);
-    Trainer trainer(c, AdaptiveMvsNet(net), &data, nullptr, root + "/run" + std::to_string(rank),
+    Trainer trainer(c, copy_of_start(), &data, nullptr, root + "/run" + std::to_string(rank),
                     "test", &d);
     for (int i = 0; i < 2; ++i) EXPECT_FALSE(trainer.Step().skipped);
     EXPECT_NO_THROW(trainer.CheckInSync());

@@ -8,6 +8,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <memory>
+#include <utility>
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/learn/train_config.h"
@@ -79,6 +81,29 @@ class TrainerTest : public ::testing::Test {
     std::map<std::string, torch::Tensor> out;
     for (const auto& p : m.named_parameters(true)) out[p.key()] = p.value().detach().clone();
     return out;
+  }
+
+  // Runs `c` (4 iterations) straight through in RunDir()_straight, and as 2 iterations then
+  // a resume to 4 in RunDir(); the two must end with the same weights, bit for bit.
+  std::pair<std::unique_ptr<Trainer>, std::unique_ptr<Trainer>> RunStraightAndResumed(
+      const TrainConfig& c, TrainingData* data) const {
+    auto straight =
+        std::make_unique<Trainer>(c, FreshModel(c), data, nullptr, RunDir() + "_straight", "test");
+    straight->Run();
+    TrainConfig half = c;
+    half.iterations = c.iterations / 2;
+    {
+      Trainer first(half, FreshModel(c), data, nullptr, RunDir(), "test");
+      first.Run();
+    }
+    auto resumed =
+        std::make_unique<Trainer>(c, FreshModel(c, /*seed=*/99), data, nullptr, RunDir(), "test");
+    resumed->Resume();
+    EXPECT_EQ(resumed->step(), half.iterations);
+    resumed->Run();
+    const auto a = Snapshot(*straight->model()), b = Snapshot(*resumed->model());
+    for (const auto& [name, t] : a) EXPECT_TRUE(torch::equal(t, b.at(name))) << name;
+    return {std::move(straight), std::move(resumed)};
   }
 
   static fs::path* root_;
@@ -383,20 +408,10 @@ TEST_F(TrainerTest, LearnedInnerRatesAreSavedLoggedResumedAndCarried) {
   c.iterations = 4;
   c.log_every = 1;
   TrainingData data({*scan_}, c, torch::kCPU);
-  Trainer straight(c, FreshModel(c), &data, nullptr, RunDir() + "_straight", "test");
-  straight.Run();
-  TrainConfig half = c;
-  half.iterations = 2;
-  {
-    Trainer first(half, FreshModel(c), &data, nullptr, RunDir(), "test");
-    first.Run();
-  }
-  Trainer resumed(c, FreshModel(c, /*seed=*/99), &data, nullptr, RunDir(), "test");
-  resumed.Resume();
-  resumed.Run();
+  const auto [straight_run, resumed_run] = RunStraightAndResumed(c, &data);
+  Trainer& straight = *straight_run;
+  Trainer& resumed = *resumed_run;
   EXPECT_EQ(resumed.InnerRates(), straight.InnerRates());
-  const auto a = Snapshot(*straight.model()), b = Snapshot(*resumed.model());
-  for (const auto& [name, t] : a) EXPECT_TRUE(torch::equal(t, b.at(name))) << name;
   // In the checkpoint, for every tensor the inner loop adapts (tau included: meta trains it).
   const CheckpointInfo info = ReadCheckpointInfo(RunDir() + "/model_last.pt");
   EXPECT_EQ(info.inner_rates, resumed.InnerRates());
@@ -510,21 +525,7 @@ TEST_F(TrainerTest, ResumeContinuesBitExact) {
   c.iterations = 4;
   c.lr = 1e-3;
   TrainingData data({*scan_}, c, torch::kCPU);
-  Trainer straight(c, FreshModel(c), &data, nullptr, RunDir() + "_straight", "test");
-  straight.Run();
-
-  TrainConfig half = c;
-  half.iterations = 2;
-  {
-    Trainer first(half, FreshModel(c), &data, nullptr, RunDir(), "test");
-    first.Run();
-  }
-  Trainer resumed(c, FreshModel(c, /*seed=*/99), &data, nullptr, RunDir(), "test");
-  resumed.Resume();
-  EXPECT_EQ(resumed.step(), 2);
-  resumed.Run();
-  const auto a = Snapshot(*straight.model()), b = Snapshot(*resumed.model());
-  for (const auto& [name, t] : a) EXPECT_TRUE(torch::equal(t, b.at(name))) << name;
+  RunStraightAndResumed(c, &data);
 }
 
 TEST_F(TrainerTest, ResumeRefusesAnotherMode) {
