@@ -608,9 +608,7 @@ StepStats Trainer::MetaStep() {
   optimizer_->step();
   if (learn_rates) {
     rate_optimizer_->step();
-    torch::NoGradGuard no_grad;
-    const double centre = std::log(config_.meta_alpha), spread = std::log(config_.meta_rate_range);
-    log_rates_.clamp_(centre - spread, centre + spread);
+    ClampInnerRates();
   }
   ++step_;
   return s;
@@ -788,17 +786,22 @@ size_t Trainer::SetInnerRates(const std::map<std::string, double>& rates,
   }
   std::map<std::string, size_t> index;
   for (size_t i = 0; i < rate_names_.size(); ++i) index[rate_names_[i]] = i;
-  const double centre = std::log(config_.meta_alpha), spread = std::log(config_.meta_rate_range);
   torch::NoGradGuard no_grad;
   size_t applied = 0;
   for (const auto& [name, rate] : rates) {
     const auto it = index.find(name);
     if (it == index.end()) continue;
-    log_rates_[static_cast<int64_t>(it->second)] =
-        std::clamp(std::log(rate), centre - spread, centre + spread);
+    log_rates_[static_cast<int64_t>(it->second)] = std::log(rate);
     ++applied;
   }
+  ClampInnerRates();
   return applied;
+}
+
+void Trainer::ClampInnerRates() {
+  torch::NoGradGuard no_grad;
+  const double centre = std::log(config_.meta_alpha), spread = std::log(config_.meta_rate_range);
+  log_rates_.clamp_(centre - spread, centre + spread);
 }
 
 void Trainer::AppendRateLog() const {
@@ -882,30 +885,28 @@ void Trainer::Resume() {
     archive.read("optimizer", optimizer);
     optimizer_->load(optimizer);
     torch::Tensor saved_rates;
-    const bool has_rates = archive.try_read("log_inner_rates", saved_rates, /*is_buffer=*/true);
-    if (has_rates && !log_rates_.defined()) {
-      throw InputError(path,
-                       "was written by a run that learns inner rates (--meta-learn-rates true); "
-                       "resume it with the same setting, or its learned rates would be lost");
+    torch::serialize::InputArchive rate_optimizer;
+    const bool has_rates = archive.try_read("log_inner_rates", saved_rates, /*is_buffer=*/true) &&
+                           archive.try_read("rate_optimizer", rate_optimizer);
+    if (has_rates != log_rates_.defined()) {
+      throw InputError(path, has_rates ? "was written by a run that learns inner rates "
+                                         "(--meta-learn-rates true); resume it with the same "
+                                         "setting, or its learned rates would be lost"
+                                       : "was written by a run without learned inner rates; "
+                                         "resume with --meta-learn-rates false, or start this "
+                                         "run in another --out");
     }
-    if (log_rates_.defined()) {
-      torch::Tensor log_rates;
-      torch::serialize::InputArchive rate_optimizer;
-      if (!archive.try_read("log_inner_rates", log_rates, /*is_buffer=*/true) ||
-          !archive.try_read("rate_optimizer", rate_optimizer)) {
-        throw InputError(path,
-                         "was written by a run without learned inner rates; resume with "
-                         "--meta-learn-rates false, or start this run in another --out");
-      }
-      if (log_rates.numel() != log_rates_.numel()) {
-        throw InputError(path, "holds " + std::to_string(log_rates.numel()) +
+    if (has_rates) {
+      if (saved_rates.numel() != log_rates_.numel()) {
+        throw InputError(path, "holds " + std::to_string(saved_rates.numel()) +
                                    " inner rates, this model has " +
                                    std::to_string(log_rates_.numel()) + " inner-loop tensors");
       }
-      torch::NoGradGuard no_grad;
-      const double centre = std::log(config_.meta_alpha);
-      const double spread = std::log(config_.meta_rate_range);
-      log_rates_.copy_(log_rates.to(torch::kDouble).clamp(centre - spread, centre + spread));
+      {
+        torch::NoGradGuard no_grad;
+        log_rates_.copy_(saved_rates.to(torch::kDouble));
+      }
+      ClampInnerRates();  // the range may have changed since
       rate_optimizer_->load(rate_optimizer);
     }
     step_ = step.toInt();

@@ -154,6 +154,7 @@ class Trainer {
   void AppendValLog(const ValidationResult& v) const;
   // meta_learn_rates: inner_rates.csv, a row of every tensor's inner rate per logged step.
   void AppendRateLog() const;
+  void ClampInnerRates();  // log rates into log(alpha) +- log(meta_rate_range)
   void WriteSummary(const ValidationResult& first, const ValidationResult& last,
                     double seconds) const;
 
