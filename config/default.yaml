@@ -72,6 +72,7 @@ adaptation_optimizer: adam             # adam | sgd | meta_sgd (SGD at the weigh
 adaptation_lr: 1.0e-5                  # learning rate of the self-supervised steps (adam, sgd)
 adaptation_rate_scale: 1.0             # meta_sgd: factor on every learned inner rate
 adaptation_grad_clip: 1.0              # max gradient norm (<= 0: off)
+adaptation_parts: all                  # all | comma-separated: feature, cost_regularization, refine
 adaptation_freeze_bn: true             # BatchNorm keeps its running statistics
 adaptation_budget: keyframes           # keyframes: steps_per_keyframe per keyframe |
                                        # continuous: whenever the adaptation worker is free

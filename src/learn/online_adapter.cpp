@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <set>
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/learn/objectives.h"
@@ -77,8 +78,17 @@ OnlineAdapter::OnlineAdapter(Config config, AdaptiveMvsNetImpl& initial, const C
     for (auto& p : initial_model_->parameters(true)) p.set_requires_grad(false);
   }
   std::vector<std::string> no_rate;
+  const std::vector<std::string> parts = config_.PartList();
+  std::set<std::string> parts_found;
+  const auto in_parts = [&](const std::string& key) {
+    if (parts.empty()) return true;
+    const std::string part = key.substr(0, key.find('.'));
+    if (std::find(parts.begin(), parts.end(), part) == parts.end()) return false;
+    parts_found.insert(part);
+    return true;
+  };
   for (const auto& p : candidate_->named_parameters(true)) {
-    const bool trained = !IsConfidenceParameter(p.key());  // tau stays frozen
+    const bool trained = !IsConfidenceParameter(p.key()) && in_parts(p.key());  // tau frozen
     p.value().set_requires_grad(trained);
     if (!trained) continue;
     trained_params_.push_back(p.value());
@@ -88,6 +98,15 @@ OnlineAdapter::OnlineAdapter(Config config, AdaptiveMvsNetImpl& initial, const C
       no_rate.push_back(p.key());
     } else {
       param_rates_.push_back(rate->second * config_.rate_scale);
+    }
+  }
+  for (const std::string& part : parts) {
+    if (parts_found.count(part) == 0) {
+      throw InputError(
+          "adaptation_parts",
+          "these weights have no part '" + part + "' to adapt" +
+              (part == "refine" ? " (they were trained without the refinement)" : std::string()) +
+              ": leave it out of adaptation_parts ('" + config_.parts + "')");
     }
   }
   if (!no_rate.empty()) {

@@ -1,6 +1,7 @@
 // The online adapter's settings: their field table and Validate.
 #include "adaptive_mvs/learn/online_adapter_config.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "adaptive_mvs/common/config_fields.h"
@@ -22,6 +23,10 @@ const std::vector<ConfigField<OnlineAdapterConfig>>& OnlineAdapterConfigFields()
                                 "meta_sgd: factor on every learned inner rate", &A::rate_scale));
     f.push_back(
         MakeConfigField("adaptation_grad_clip", "max gradient norm (<= 0: off)", &A::grad_clip));
+    f.push_back(MakeConfigField("adaptation_parts",
+                                "parts adapted: all | a comma-separated list of feature, "
+                                "cost_regularization, refine",
+                                &A::parts));
     f.push_back(MakeConfigField("adaptation_freeze_bn", "BatchNorm keeps its running statistics",
                                 &A::freeze_bn));
     f.push_back(MakeConfigField("adaptation_budget",
@@ -140,6 +145,13 @@ void OnlineAdapterConfig::Validate() const {
                "must be in (0, 1e4]");
   RequireField(std::isfinite(lr) && lr > 0 && lr < 1, name(lr), "must be in (0, 1)");
   RequireField(std::isfinite(grad_clip), name(grad_clip), "must be a number (<= 0: off)");
+  for (const std::string& part : PartList()) {
+    RequireField(part == "feature" || part == "cost_regularization" || part == "refine",
+                 name(parts),
+                 "must be all or a comma-separated list of feature, cost_regularization, refine "
+                 "(C_tau is never adapted), not '" +
+                     parts + "'");
+  }
   RequireField(budget == "keyframes" || budget == "continuous", name(budget),
                "must be keyframes (" + name(steps_per_keyframe) +
                    " per keyframe) or continuous (whenever the worker is free), not '" + budget +
@@ -190,6 +202,22 @@ void OnlineAdapterConfig::Validate() const {
        {&loss.gamma_photo, &loss.gamma_ssim, &loss.gamma_smooth, &loss.gamma_mask}) {
     RequireField(std::isfinite(*g) && *g >= 0, name(*g), "loss weights must be >= 0");
   }
+}
+
+std::vector<std::string> OnlineAdapterConfig::PartList() const {
+  std::vector<std::string> list;
+  if (parts == "all") return list;
+  size_t start = 0;
+  while (start <= parts.size()) {
+    const size_t comma = std::min(parts.find(',', start), parts.size());
+    std::string part = parts.substr(start, comma - start);
+    const auto space = [](char c) { return c == ' ' || c == '\t'; };
+    while (!part.empty() && space(part.front())) part.erase(part.begin());
+    while (!part.empty() && space(part.back())) part.pop_back();
+    list.push_back(part);
+    start = comma + 1;
+  }
+  return list;
 }
 
 }  // namespace adaptive_mvs

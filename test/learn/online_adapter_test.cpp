@@ -7,6 +7,7 @@
 
 #include <atomic>
 #include <filesystem>
+#include <map>
 #include <mutex>
 #include <set>
 #include <thread>
@@ -255,6 +256,67 @@ TEST_F(OnlineAdapterTest, MetaSgdStepsEachTensorAtItsLearnedRate) {
   CheckpointInfo partial = with_rates;
   partial.inner_rates.erase(fast);
   refused(partial, "lack it for 1 of");
+}
+
+// adaptation_parts: the steps update the named parts only; every other tensor (and buffer)
+// keeps the initial weights. Names outside the network's parts are refused.
+TEST_F(OnlineAdapterTest, OnlyTheAdaptedPartsChange) {
+  OnlineAdapterConfig c = Config();
+  c.guard = false;
+  c.validate_every = 1;
+  c.lr = 1e-3;
+  const auto changed_parts = [&](const std::string& parts) {
+    OnlineAdapterConfig config = c;
+    config.parts = parts;
+    config.Validate();
+    OnlineAdapter a(config, **model_, info_, torch::kCPU);
+    for (int i = 0; i < 3; ++i) a.AddWindow(windows_->at(i));
+    for (int i = 0; i < 2; ++i) EXPECT_TRUE(a.StepOnce());
+    const fs::path path =
+        fs::temp_directory_path() / ("amvs_parts_" + std::to_string(::getpid()) + ".pt");
+    a.SaveWeights(path.string());
+    AdaptiveMvsNet saved = LoadCheckpoint(path.string(), torch::kCPU);
+    fs::remove(path);
+    std::map<std::string, int> changed;  // part -> tensors changed
+    const auto after = NamedTensors(*saved);
+    for (const auto& [name, t] : NamedTensors(**model_)) {
+      if (!torch::equal(t, after.at(name))) ++changed[name.substr(0, name.find('.'))];
+    }
+    return changed;
+  };
+  const std::map<std::string, int> feature = changed_parts("feature");
+  ASSERT_EQ(feature.size(), 1u) << "parts changed: " << feature.size();
+  EXPECT_EQ(feature.begin()->first, "feature");
+  EXPECT_GT(feature.begin()->second, 5);
+  const std::map<std::string, int> two = changed_parts(" cost_regularization , feature");
+  EXPECT_EQ(two.size(), 2u);
+  EXPECT_EQ(two.count("cost_regularization") + two.count("feature"), 2u);
+  const std::map<std::string, int> all = changed_parts("all");
+  EXPECT_EQ(all.count("confidence"), 0u) << "C_tau is never adapted";
+  EXPECT_EQ(all.size(), info_.config.refine ? 3u : 2u);
+
+  for (const std::string bad : {"features", "feature,,refine", "all,feature", "confidence", ""}) {
+    OnlineAdapterConfig config = c;
+    config.parts = bad;
+    try {
+      config.Validate();
+      ADD_FAILURE() << "accepted adaptation_parts '" << bad << "'";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("adaptation_parts"), std::string::npos) << e.what();
+    }
+  }
+  // A part the weights do not have: the network without its refinement.
+  CheckpointInfo bare_info = info_;
+  bare_info.config.refine = false;
+  AdaptiveMvsNet bare(bare_info.config);
+  OnlineAdapterConfig config = c;
+  config.parts = "feature,refine";
+  try {
+    OnlineAdapter a(config, *bare, bare_info, torch::kCPU);
+    ADD_FAILURE() << "adapted a refinement the weights do not have";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("no part 'refine'"), std::string::npos) << e.what();
+  }
 }
 
 TEST_F(OnlineAdapterTest, GuardRejectsACandidateThatReconstructsWorse) {

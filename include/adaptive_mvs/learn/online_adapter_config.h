@@ -23,7 +23,11 @@ struct OnlineAdapterConfig {
   double lr = 1e-5;
   double rate_scale = 1.0;
   double grad_clip = 1.0;  // max gradient norm; <= 0 = off
-  bool freeze_bn = true;   // BatchNorm keeps its running statistics (batch of one window)
+  // The parts of the depth network the steps update: "all", or a comma-separated list of
+  // feature, cost_regularization, refine (the others keep the initial weights; C_tau is never
+  // adapted). Fewer parts: a smaller, steadier step.
+  std::string parts = "all";
+  bool freeze_bn = true;  // BatchNorm keeps its running statistics (batch of one window)
   // When steps run: "keyframes" grants steps_per_keyframe steps per new keyframe (at most
   // max_pending_steps waiting); "continuous" steps whenever the worker is free and the replay
   // buffer holds a window, at most max_steps_per_second (0 = as fast as the worker goes; at
@@ -101,6 +105,8 @@ struct OnlineAdapterConfig {
   uint64_t seed = 1;
 
   void Validate() const;  // throws InputError naming the field
+  // parts as a list: empty for "all".
+  std::vector<std::string> PartList() const;
 };
 
 // The fields of OnlineAdapterConfig (adaptation_*): YAML keys, flags, ROS parameters, and the names
