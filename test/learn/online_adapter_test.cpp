@@ -80,6 +80,23 @@ class OnlineAdapterTest : public ::testing::Test {
     c.divergence_factor = 1e9;
     return c;
   }
+  // Steps without the guard, each accepted, large enough to move the weights.
+  static OnlineAdapterConfig UnguardedConfig() {
+    OnlineAdapterConfig c = Config();
+    c.guard = false;
+    c.validate_every = 1;
+    c.lr = 1e-3;
+    return c;
+  }
+  // The weights the adapter saves, read back by name.
+  static std::map<std::string, torch::Tensor> SavedTensors(OnlineAdapter& a) {
+    const fs::path path =
+        fs::temp_directory_path() / ("amvs_online_" + std::to_string(::getpid()) + ".pt");
+    a.SaveWeights(path.string());
+    AdaptiveMvsNet saved = LoadCheckpoint(path.string(), torch::kCPU);
+    fs::remove(path);
+    return NamedTensors(*saved);
+  }
   static std::vector<torch::Tensor> Tensors(const WeightSet& w) { return w.tensors; }
   static bool Equal(const WeightSet& a, const WeightSet& b) {
     if (a.tensors.size() != b.tensors.size()) return false;
@@ -153,19 +170,11 @@ TEST_F(OnlineAdapterTest, ExplodingLossIsADivergence) {
 }
 
 TEST_F(OnlineAdapterTest, TauStaysFrozenAndWeightsSave) {
-  OnlineAdapterConfig c = Config();
-  c.guard = false;
-  c.validate_every = 1;
-  c.lr = 1e-3;
-  OnlineAdapter a(c, **model_, info_, torch::kCPU);
+  OnlineAdapter a(UnguardedConfig(), **model_, info_, torch::kCPU);
   for (int i = 0; i < 4; ++i) a.AddWindow(windows_->at(i));
   for (int i = 0; i < 3; ++i) ASSERT_TRUE(a.StepOnce());
-  const fs::path path =
-      fs::temp_directory_path() / ("amvs_online_" + std::to_string(::getpid()) + ".pt");
-  a.SaveWeights(path.string());
-  AdaptiveMvsNet saved = LoadCheckpoint(path.string(), torch::kCPU);
   const auto before = NamedTensors(**model_);
-  const auto after = NamedTensors(*saved);
+  const auto after = SavedTensors(a);
   int changed = 0;
   for (const auto& [name, t] : before) {
     const bool same = torch::equal(t, after.at(name));
@@ -176,7 +185,6 @@ TEST_F(OnlineAdapterTest, TauStaysFrozenAndWeightsSave) {
     }
   }
   EXPECT_GT(changed, 10);
-  fs::remove(path);
 }
 
 // meta_sgd: plain SGD with each tensor at the rate the weights carry. At one rate for all it
@@ -261,10 +269,7 @@ TEST_F(OnlineAdapterTest, MetaSgdStepsEachTensorAtItsLearnedRate) {
 // adaptation_parts: the steps update the named parts only; every other tensor (and buffer)
 // keeps the initial weights. Names outside the network's parts are refused.
 TEST_F(OnlineAdapterTest, OnlyTheAdaptedPartsChange) {
-  OnlineAdapterConfig c = Config();
-  c.guard = false;
-  c.validate_every = 1;
-  c.lr = 1e-3;
+  const OnlineAdapterConfig c = UnguardedConfig();
   const auto changed_parts = [&](const std::string& parts) {
     OnlineAdapterConfig config = c;
     config.parts = parts;
@@ -272,13 +277,8 @@ TEST_F(OnlineAdapterTest, OnlyTheAdaptedPartsChange) {
     OnlineAdapter a(config, **model_, info_, torch::kCPU);
     for (int i = 0; i < 3; ++i) a.AddWindow(windows_->at(i));
     for (int i = 0; i < 2; ++i) EXPECT_TRUE(a.StepOnce());
-    const fs::path path =
-        fs::temp_directory_path() / ("amvs_parts_" + std::to_string(::getpid()) + ".pt");
-    a.SaveWeights(path.string());
-    AdaptiveMvsNet saved = LoadCheckpoint(path.string(), torch::kCPU);
-    fs::remove(path);
     std::map<std::string, int> changed;  // part -> tensors changed
-    const auto after = NamedTensors(*saved);
+    const auto after = SavedTensors(a);
     for (const auto& [name, t] : NamedTensors(**model_)) {
       if (!torch::equal(t, after.at(name))) ++changed[name.substr(0, name.find('.'))];
     }
