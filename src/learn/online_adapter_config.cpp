@@ -6,6 +6,7 @@
 
 #include "adaptive_mvs/common/config_fields.h"
 #include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/common/text_values.h"
 
 namespace adaptive_mvs {
 
@@ -210,11 +211,7 @@ std::vector<std::string> OnlineAdapterConfig::PartList() const {
   size_t start = 0;
   while (start <= parts.size()) {
     const size_t comma = std::min(parts.find(',', start), parts.size());
-    std::string part = parts.substr(start, comma - start);
-    const auto space = [](char c) { return c == ' ' || c == '\t'; };
-    while (!part.empty() && space(part.front())) part.erase(part.begin());
-    while (!part.empty() && space(part.back())) part.pop_back();
-    list.push_back(part);
+    list.push_back(TrimSpaces(parts.substr(start, comma - start)));
     start = comma + 1;
   }
   return list;
