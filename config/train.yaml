@@ -38,8 +38,14 @@ height: 256  # training image height (multiple of 32; 0: data's)
 crop_width: 0  # training examples: random crop width (multiple of 32; 0: whole image)
 crop_height: 0  # training examples: random crop height
 cache_samples: true  # keep prepared samples in memory
+augment_exposure: 0  # training draws: one gain for all views in e^-a..e^a (0: off)
+augment_view_exposure: 0  # training draws: a further gain per view in e^-a..e^a (0: off)
+augment_white_balance: 0  # training draws: a gain per colour channel in e^-a..e^a (0: off)
+augment_blur: 0  # training draws: Gaussian blur of sigma up to this, pixels, half of the draws (0: off)
+augment_noise: 0  # training draws: Gaussian noise of std up to this (images 0..1; 0: off)
 val_every: 200  # steps between validations
 val_samples: 32  # validation samples (0: all)
+val_samples_per_source: 0  # validation samples of each --val dataset, each also scored alone in val_sources.csv (0: val_samples over all)
 abs_thresholds: [0.05, 0.1]  # 'within X' depth thresholds, e.g. [0.05, 0.1]
 checkpoint_every: 200  # steps between checkpoints
 log_every: 10  # steps between log lines

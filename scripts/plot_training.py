@@ -3,7 +3,9 @@
 
     /usr/bin/python3 scripts/plot_training.py RUN_DIR [RUN_DIR ...] [-o curves.png]
 
-Reads RUN_DIR/train.csv (per step) and RUN_DIR/val.csv (per validation). Several runs are drawn
+Reads RUN_DIR/train.csv (per step) and RUN_DIR/val.csv (per validation), and where it exists
+RUN_DIR/val_sources.csv (each validation dataset on its own: dashed AbsRel curves beside the
+pooled one, e.g. real held-out segments beside the rendered scenes). Several runs are drawn
 into the same axes, labelled by folder name. Rows repeated after a resume keep their last value.
 RUN_DIR@N shifts a run by N steps (a run that continued another: sup@0 meta@750).
 """
@@ -46,6 +48,21 @@ def series(rows, column):
             xs.append(step)
             ys.append(y)
     return xs, ys
+
+
+def read_sources(path):
+    """{source: {step: abs_rel}} from val_sources.csv; the last row of a step wins."""
+    out = {}
+    if not os.path.exists(path):
+        return out
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            try:
+                value = float(row["abs_rel"])
+                out.setdefault(row["source"], {})[int(row["step"])] = value
+            except (KeyError, ValueError):
+                continue
+    return {k: dict(sorted(v.items())) for k, v in out.items()}
 
 
 def smooth(ys, n):
@@ -94,7 +111,12 @@ def main():
             ax_self.plot(x, y, "o-", label=f"{label} L_self (val)")
         x, y = series(val, "abs_rel")
         if y:
-            ax_absrel.plot(x, y, "o-", label=label)
+            ax_absrel.plot(x, y, "o-", label=f"{label} (all validation)")
+        for source, points in read_sources(os.path.join(run, "val_sources.csv")).items():
+            xs = [k + shift for k in points if math.isfinite(points[k])]
+            ys = [points[k] for k in points if math.isfinite(points[k])]
+            if ys:
+                ax_absrel.plot(xs, ys, "s--", markersize=3, label=f"{label} {source}")
         for col in (val[next(iter(val))].keys() if val else []):
             if col.startswith("within_") or col == "delta_1.25":
                 x, y = series(val, col)

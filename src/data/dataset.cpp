@@ -48,7 +48,7 @@ void DatasetConfig::Validate() const {
     fail("rgbd frame gaps must satisfy 1 <= min_frame_gap <= max_frame_gap");
   }
   if (!(rgbd.depth_units_per_metre > 0)) fail("rgbd depth_units_per_metre must be positive");
-  if ((rgbd.color_fx > 0) != (rgbd.color_fy > 0)) {
+  if ((rgbd.color_fx > 0) != (rgbd.color_fy != 0) || rgbd.color_fx < 0) {
     fail("rgbd colour intrinsics need both fx and fy (and cx, cy)");
   }
   if (!(tum.max_depth_gap > 0) || !(tum.max_pose_gap > 0) || !std::isfinite(tum.max_depth_gap) ||
@@ -56,6 +56,23 @@ void DatasetConfig::Validate() const {
     fail("tum max_depth_gap and max_pose_gap must be positive (seconds)");
   }
   if (!(tum.depth_units_per_metre > 0)) fail("tum depth_units_per_metre must be positive");
+  static const char* kCameras[] = {"", "fr1", "fr2", "fr3", "ros-default", "icl-nuim"};
+  if (std::find(std::begin(kCameras), std::end(kCameras), tum.camera) == std::end(kCameras)) {
+    fail("tum camera '" + tum.camera + "' is unknown; known: fr1, fr2, fr3, ros-default, icl-nuim");
+  }
+  if (!(rgbd.min_parallax_deg >= 0 && rgbd.min_parallax_deg < 90) ||
+      !(rgbd.max_parallax_deg >= 0 && rgbd.max_parallax_deg < 180) ||
+      (rgbd.max_parallax_deg > 0 && rgbd.max_parallax_deg <= rgbd.min_parallax_deg)) {
+    fail(
+        "rgbd parallax window must satisfy 0 <= min_parallax < max_parallax < 180 degrees "
+        "(max 0 = no upper limit)");
+  }
+  if (!(rgbd.depth_edge_threshold >= 0 && rgbd.depth_edge_threshold < 10)) {
+    fail("rgbd depth_edge_threshold must be in [0, 10) (a fraction of the depth; 0 = off)");
+  }
+  if (!(sample_weight > 0 && sample_weight <= 1e6)) {
+    fail("sample weight must be in (0, 1e6]");
+  }
   if (!(tum.quaternion_tolerance > 0 && tum.quaternion_tolerance < 1)) {
     fail("tum quaternion_tolerance must be in (0, 1)");
   }
@@ -98,9 +115,12 @@ std::vector<int> MultiViewDataset::PickViewsOrSkip(const std::vector<double>& sc
 void MultiViewDataset::RequireSamples(size_t samples, const std::string& path,
                                       const std::string& what) const {
   if (samples > 0) return;
-  throw InputError(
-      path, "no usable " + what + " (" + std::to_string(skipped_.size()) +
-                " skipped). First problem: " + (skipped_.empty() ? "none" : skipped_.front()));
+  // The first line is often a note of the indexing (files left out); the last is about a
+  // reference itself: both, when they differ.
+  std::string problems = skipped_.empty() ? "none" : skipped_.front();
+  if (skipped_.size() > 1) problems += "; last: " + skipped_.back();
+  throw InputError(path, "no usable " + what + " (" + std::to_string(skipped_.size()) +
+                             " skipped). First problem: " + problems);
 }
 
 ViewData LoadView(int id, const std::string& image_path, const Eigen::Isometry3d& T_world_cam,
@@ -168,7 +188,8 @@ const char* kFormatNeeds =
     "  blendedmvs: <PID>/blended_images/, <PID>/cams/pair.txt (or the PID folder itself)\n"
     "  rgbd:       camera-intrinsics.txt and frame-NNNNNN.{color.jpg|color.png,depth.png,"
     "pose.txt}\n"
-    "  tum:        rgb.txt and depth.txt (or associated.txt), groundtruth.txt, rgb/, depth/ (TUM "
+    "  tum:        rgb.txt and depth.txt (or associated.txt / associations.txt), groundtruth.txt "
+    "(or *.gt.freiburg), rgb/, depth/ (TUM "
     "RGB-D)\n"
     "  middlebury: a *_par.txt file (the folder holding it, or the file)\n"
     "  colmap:     cameras.txt, images.txt, points3D.txt (the model folder, or a workspace with "
@@ -212,8 +233,11 @@ FormatDetection DetectDatasetFormat(const std::string& path) {
                             " subfolder(s) with cams/, images/ and pair.txt (MVSNet scan layout)"};
   }
   const bool tum_lists = IsFile(p / "rgb.txt") && IsFile(p / "depth.txt");
-  if (tum_lists || IsFile(p / "associated.txt")) {
-    return {"tum", std::string(tum_lists ? "rgb.txt and depth.txt" : "associated.txt") +
+  const bool icl = IsFile(p / "associations.txt") && IsDir(p / "rgb") && IsDir(p / "depth");
+  if (tum_lists || IsFile(p / "associated.txt") || icl) {
+    return {"tum", std::string(tum_lists ? "rgb.txt and depth.txt"
+                               : icl     ? "associations.txt, rgb/ and depth/ (ICL-NUIM)"
+                                         : "associated.txt") +
                        " (TUM RGB-D sequence)"};
   }
   if (IsFile(p / "camera-intrinsics.txt") || HasFileMatching(p, ".pose.txt", "frame-")) {

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <sstream>
 
 #include "adaptive_mvs/common/error.h"
@@ -18,7 +19,52 @@ namespace {
 // add no parallax; PoseScore still rates a view rotated about the same centre slightly positive.
 constexpr double kMinBaselineFraction = 0.005;
 
+// Degrees between the rays from the reference's scene point (scene_depth along its optical
+// axis) to the two camera centres.
+double ParallaxDegrees(const Eigen::Isometry3d& T_world_ref, const Eigen::Isometry3d& T_world_src,
+                       double scene_depth) {
+  const Eigen::Vector3d point = T_world_ref * Eigen::Vector3d(0, 0, scene_depth);
+  const Eigen::Vector3d a = T_world_ref.translation() - point;
+  const Eigen::Vector3d b = T_world_src.translation() - point;
+  const double cosine = a.dot(b) / std::max(1e-12, a.norm() * b.norm());
+  return std::acos(std::clamp(cosine, -1.0, 1.0)) * 180.0 / M_PI;
+}
+
 }  // namespace
+
+void InvalidateDepthEdges(cv::Mat& depth, double threshold) {
+  CV_Assert(depth.type() == CV_32FC1);
+  if (!(threshold > 0)) return;
+  cv::Mat edge(depth.size(), CV_8UC1, cv::Scalar(0));
+  auto jump = [threshold](float a, float b) {
+    return a > 0 && b > 0 && std::abs(a - b) > threshold * std::min(a, b);
+  };
+  for (int r = 0; r < depth.rows; ++r) {
+    const float* d = depth.ptr<float>(r);
+    const float* below = r + 1 < depth.rows ? depth.ptr<float>(r + 1) : nullptr;
+    for (int c = 0; c < depth.cols; ++c) {
+      if (c + 1 < depth.cols && jump(d[c], d[c + 1])) {
+        edge.at<uint8_t>(r, c) = edge.at<uint8_t>(r, c + 1) = 1;
+      }
+      if (below && jump(d[c], below[c])) edge.at<uint8_t>(r, c) = edge.at<uint8_t>(r + 1, c) = 1;
+    }
+  }
+  // The pixels next to an edge pixel too: a mixed pixel lies on either side of the jump.
+  for (int r = 0; r < depth.rows; ++r) {
+    float* d = depth.ptr<float>(r);
+    for (int c = 0; c < depth.cols; ++c) {
+      bool near_edge = false;
+      for (int dr = -1; dr <= 1 && !near_edge; ++dr) {
+        for (int dc = -1; dc <= 1 && !near_edge; ++dc) {
+          const int rr = r + dr, cc = c + dc;
+          near_edge =
+              rr >= 0 && rr < depth.rows && cc >= 0 && cc < depth.cols && edge.at<uint8_t>(rr, cc);
+        }
+      }
+      if (near_edge) d[c] = 0;
+    }
+  }
+}
 
 std::string ImageFileProblem(const std::string& path) {
   std::error_code ec;
@@ -142,14 +188,21 @@ void FrameSequenceDataset::SelectReferences() {
       if (Baseline(ref.T_world_cam, frames_[s].T_world_cam) < kMinBaselineFraction * scene_depth) {
         continue;
       }
+      if (opt.min_parallax_deg > 0 || opt.max_parallax_deg > 0) {
+        const double angle = ParallaxDegrees(ref.T_world_cam, frames_[s].T_world_cam, scene_depth);
+        if (angle < opt.min_parallax_deg ||
+            (opt.max_parallax_deg > 0 && angle > opt.max_parallax_deg)) {
+          continue;
+        }
+      }
       scores[s] = PoseScore(color_camera_, ref.T_world_cam, color_camera_, frames_[s].T_world_cam,
                             scene_depth, config_.view_selection);
     }
-    sample.frames = PickViewsOrSkip(scores, static_cast<int>(r), config_.num_sources, label,
-                                    "neighbour(s) with a positive view score within " +
-                                        std::to_string(opt.min_frame_gap) + ".." +
-                                        std::to_string(opt.max_frame_gap) + " frames",
-                                    " (raise max_frame_gap?)");
+    sample.frames = PickViewsOrSkip(
+        scores, static_cast<int>(r), config_.num_sources, label,
+        "neighbour(s) with a positive view score within " + std::to_string(opt.min_frame_gap) +
+            ".." + std::to_string(opt.max_frame_gap) + " frames" + ParallaxText(),
+        " (raise max_frame_gap?)");
     if (sample.frames.empty()) continue;
     samples_.push_back(std::move(sample));
   }
@@ -161,7 +214,11 @@ std::string FrameSequenceDataset::DescribeSelection() const {
   std::ostringstream s;
   s << ", " << samples_.size() << " reference(s) (every " << opt.reference_stride << "), "
     << config_.num_sources << " source(s) within " << opt.min_frame_gap << ".." << opt.max_frame_gap
-    << " frames";
+    << " frames" << ParallaxText();
+  if (opt.depth_edge_threshold > 0) {
+    s << "; ground truth masked at depth jumps over " << opt.depth_edge_threshold * 100 << "%";
+  }
+  if (!undistort_x_.empty()) s << "; images undistorted";
   if (config_.has_depth_range()) {
     s << "; depth range " << config_.depth_min << ".." << config_.depth_max;
   } else {
@@ -169,6 +226,20 @@ std::string FrameSequenceDataset::DescribeSelection() const {
       << config_.depth_percentile_high << " +-" << config_.depth_margin * 100 << "%";
   }
   s << " (" << ToString(config_.depth_sampling) << ")";
+  return s.str();
+}
+
+std::string FrameSequenceDataset::ParallaxText() const {
+  const RgbdOptions& opt = config_.rgbd;
+  if (!(opt.min_parallax_deg > 0 || opt.max_parallax_deg > 0)) return "";
+  std::ostringstream s;
+  s << " at a parallax of " << opt.min_parallax_deg << "..";
+  if (opt.max_parallax_deg > 0) {
+    s << opt.max_parallax_deg;
+  } else {
+    s << "any";
+  }
+  s << " degrees";
   return s.str();
 }
 
@@ -190,8 +261,16 @@ cv::Mat FrameSequenceDataset::LoadDepthAtColor(const Frame& frame) const {
                                            std::to_string(depth_camera_.width()) + "x" +
                                            std::to_string(depth_camera_.height()));
   }
-  if (!reproject_) return depth;
-  return ReprojectDepth(depth, depth_camera_, color_camera_);
+  cv::Mat at_color = reproject_ ? ReprojectDepth(depth, depth_camera_, color_camera_) : depth;
+  if (!undistort_x_.empty()) {
+    cv::Mat undistorted;
+    // Nearest: interpolating depth across an edge invents surfaces that are not there.
+    cv::remap(at_color, undistorted, undistort_x_, undistort_y_, cv::INTER_NEAREST,
+              cv::BORDER_CONSTANT, cv::Scalar(0));
+    at_color = undistorted;
+  }
+  InvalidateDepthEdges(at_color, config_.rgbd.depth_edge_threshold);
+  return at_color;
 }
 
 MultiViewSample FrameSequenceDataset::Load(size_t i) const {
@@ -212,6 +291,12 @@ MultiViewSample FrameSequenceDataset::Load(size_t i) const {
           }
           return color_camera_;
         }));
+    if (!undistort_x_.empty()) {
+      cv::Mat undistorted;
+      cv::remap(out.views.back().image, undistorted, undistort_x_, undistort_y_, cv::INTER_LINEAR,
+                cv::BORDER_REPLICATE);
+      out.views.back().image = undistorted;
+    }
   }
   SetSampleDepths(config_, s.depth_min, s.depth_max, &out);
   if (config_.load_depth_gt) {

@@ -126,6 +126,11 @@ RgbdSequenceDataset::RgbdSequenceDataset(const std::string& dir, const DatasetCo
     }
   }
   depth_camera_ = PinholeCamera::FromK(K_depth, depth_w, depth_h, intrinsics_path);
+  if (opt.has_color_intrinsics() && opt.color_fy < 0) {
+    throw InputError(dir,
+                     "colour intrinsics with fy < 0 (a mirrored y axis) are read only for "
+                     "TUM-format sequences; give fy > 0");
+  }
   if (opt.has_color_intrinsics()) {
     color_camera_ = PinholeCamera(opt.color_fx, opt.color_fy, opt.color_cx, opt.color_cy,
                                   first_color.cols, first_color.rows);

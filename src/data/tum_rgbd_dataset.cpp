@@ -116,6 +116,31 @@ std::vector<int> MatchNearest(const std::vector<TumListEntry>& rgb,
   return match;
 }
 
+// groundtruth.txt, or the one *.gt.freiburg file (ICL-NUIM), or `name` when given.
+std::string GroundTruthPath(const std::string& dir, const std::string& name) {
+  const fs::path root(dir);
+  if (!name.empty()) return (root / name).string();
+  std::error_code ec;
+  const fs::path standard = root / "groundtruth.txt";
+  if (fs::is_regular_file(standard, ec)) return standard.string();
+  std::vector<std::string> found;
+  for (fs::directory_iterator it(root, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string file = it->path().filename().string();
+    const std::string suffix = ".gt.freiburg";
+    if (file.size() > suffix.size() &&
+        file.compare(file.size() - suffix.size(), suffix.size(), suffix) == 0) {
+      found.push_back(it->path().string());
+    }
+  }
+  if (found.size() > 1) {
+    std::sort(found.begin(), found.end());
+    throw InputError(dir, "holds " + std::to_string(found.size()) +
+                              " *.gt.freiburg trajectories (" + found[0] + ", " + found[1] +
+                              ", ...); name the one to use (groundtruth_file=...)");
+  }
+  return found.empty() ? standard.string() : found.front();
+}
+
 std::string Seconds(double s) {
   std::ostringstream o;
   o << s << " s";
@@ -217,15 +242,52 @@ Eigen::Vector4d TumColorIntrinsics(int camera_number) {
   }
 }
 
+Eigen::Matrix<double, 5, 1> TumColorDistortion(int camera_number) {
+  Eigen::Matrix<double, 5, 1> d;
+  switch (camera_number) {
+    case 1:
+      d << 0.2624, -0.9531, -0.0054, 0.0026, 1.1633;
+      return d;
+    case 2:
+      d << 0.2312, -0.7849, -0.0033, -0.0001, 0.9172;
+      return d;
+    case 3:
+      return Eigen::Matrix<double, 5, 1>::Zero();
+    default:
+      throw InputError("TUM camera",
+                       "there are freiburg1, 2 and 3, not " + std::to_string(camera_number));
+  }
+}
+
+void MakeUndistortMaps(const PinholeCamera& camera, const Eigen::Matrix<double, 5, 1>& d,
+                       cv::Mat* map_x, cv::Mat* map_y) {
+  // For each pixel of the undistorted image, where the lens put it in the recorded one
+  // (OpenCV's model: k1 k2 p1 p2 k3).
+  *map_x = cv::Mat(camera.height(), camera.width(), CV_32FC1);
+  *map_y = cv::Mat(camera.height(), camera.width(), CV_32FC1);
+  for (int v = 0; v < camera.height(); ++v) {
+    for (int u = 0; u < camera.width(); ++u) {
+      const double x = (u - camera.cx()) / camera.fx(), y = (v - camera.cy()) / camera.fy();
+      const double r2 = x * x + y * y;
+      const double radial = 1 + d[0] * r2 + d[1] * r2 * r2 + d[4] * r2 * r2 * r2;
+      const double xd = x * radial + 2 * d[2] * x * y + d[3] * (r2 + 2 * x * x);
+      const double yd = y * radial + d[2] * (r2 + 2 * y * y) + 2 * d[3] * x * y;
+      map_x->at<float>(v, u) = static_cast<float>(camera.fx() * xd + camera.cx());
+      map_y->at<float>(v, u) = static_cast<float>(camera.fy() * yd + camera.cy());
+    }
+  }
+}
+
 TumRgbdDataset::TumRgbdDataset(const std::string& dir, const DatasetConfig& config)
     : FrameSequenceDataset(dir, config, config.tum.depth_units_per_metre) {
   const TumOptions& opt = config_.tum;
   const fs::path root(dir);
   const std::string rgb_path = (root / "rgb.txt").string();
   const std::string depth_path = (root / "depth.txt").string();
-  const std::string gt_path = (root / "groundtruth.txt").string();
-  const std::string assoc_path = (root / "associated.txt").string();
+  const std::string gt_path = GroundTruthPath(dir, opt.groundtruth_file);
   std::error_code ec;
+  std::string assoc_path = (root / "associated.txt").string();
+  if (!fs::is_regular_file(assoc_path, ec)) assoc_path = (root / "associations.txt").string();
   const bool has_assoc = opt.use_associated && fs::is_regular_file(assoc_path, ec);
   const bool has_gt = fs::is_regular_file(gt_path, ec);
   if (!has_assoc && !(fs::is_regular_file(rgb_path, ec) && fs::is_regular_file(depth_path, ec))) {
@@ -246,6 +308,17 @@ TumRgbdDataset::TumRgbdDataset(const std::string& dir, const DatasetConfig& conf
     k = {config_.rgbd.color_fx, config_.rgbd.color_fy, config_.rgbd.color_cx,
          config_.rgbd.color_cy};
     intrinsics_source_ = "as given";
+  } else if (opt.camera == "ros-default") {
+    k = {525.0, 525.0, 319.5, 239.5};
+    intrinsics_source_ = "ROS's default Kinect intrinsics (camera ros-default)";
+  } else if (opt.camera == "icl-nuim") {
+    k = {481.20, -480.00, 319.5, 239.5};
+    intrinsics_source_ = "ICL-NUIM's TUM-format intrinsics (camera icl-nuim)";
+  } else if (!opt.camera.empty()) {
+    camera_number = opt.camera[2] - '0';
+    k = TumColorIntrinsics(camera_number);
+    intrinsics_source_ =
+        "published K of freiburg" + std::to_string(camera_number) + " (camera " + opt.camera + ")";
   } else {
     std::string from = "the folder name '" + name_ + "'";
     camera_number = TumCameraNumber(name_);
@@ -254,7 +327,14 @@ TumRgbdDataset::TumRgbdDataset(const std::string& dir, const DatasetConfig& conf
       camera_number = TumCameraNumber(HeaderComments(p));
       from = fs::path(p).filename().string() + "'s header";
     }
-    if (camera_number == 0) {
+    const std::string gt_name = fs::path(gt_path).filename().string();
+    const bool icl = camera_number == 0 && gt_name.size() > 12 &&
+                     gt_name.compare(gt_name.size() - 12, 12, ".gt.freiburg") == 0;
+    if (icl) {
+      k = {481.20, -480.00, 319.5, 239.5};
+      intrinsics_source_ =
+          "ICL-NUIM's TUM-format intrinsics, from the ground truth's name '" + gt_name + "'";
+    } else if (camera_number == 0) {
       throw InputError(dir,
                        "cannot tell which TUM camera (freiburg1, 2 or 3) recorded this "
                        "sequence: neither the folder name '" +
@@ -263,9 +343,38 @@ TumRgbdDataset::TumRgbdDataset(const std::string& dir, const DatasetConfig& conf
                            "name one. Pass " +
                            kIntrinsicsHint);
     }
-    k = TumColorIntrinsics(camera_number);
-    intrinsics_source_ = "published K of freiburg" + std::to_string(camera_number) + ", from " +
-                         from + (camera_number == 3 ? "" : "; its lens distortion is ignored");
+    if (!icl) {
+      k = TumColorIntrinsics(camera_number);
+      intrinsics_source_ =
+          "published K of freiburg" + std::to_string(camera_number) + ", from " + from;
+    }
+  }
+  // A negative focal length (ICL-NUIM's fy) mirrors the image axis. The project's cameras have
+  // positive focal lengths: the camera's y axis and the world's are flipped together
+  // (T' = S T S, S = diag(1, -1, 1)), which keeps T' a rotation and every projection the same.
+  flip_y_ = k[1] < 0;
+  if (flip_y_) {
+    k[1] = -k[1];
+    intrinsics_source_ += "; fy < 0: the camera's and the world's y axes are flipped";
+  }
+  if (k[0] < 0) {
+    throw InputError(dir, "a negative fx (mirrored x axis) is not supported; give fx > 0");
+  }
+  Eigen::Matrix<double, 5, 1> distortion = Eigen::Matrix<double, 5, 1>::Zero();
+  const int distortion_camera = camera_number != 0 ? camera_number : TumCameraNumber(name_);
+  if (opt.undistort) {
+    if (distortion_camera != 1 && distortion_camera != 2) {
+      throw InputError(dir,
+                       "undistort: the lens distortion of this sequence's camera is not "
+                       "known (TUM publishes it for freiburg1 and freiburg2; freiburg3 "
+                       "and ICL-NUIM images are undistorted already). Leave undistort off");
+    }
+    distortion = TumColorDistortion(distortion_camera);
+    if (!config_.rgbd.has_color_intrinsics()) k = TumColorIntrinsics(distortion_camera);
+    intrinsics_source_ = "published K of freiburg" + std::to_string(distortion_camera) +
+                         ", images undistorted with its published distortion";
+  } else if (distortion_camera == 1 || distortion_camera == 2) {
+    intrinsics_source_ += "; lens distortion not corrected (undistort off)";
   }
 
   // Frames with colour, depth and pose, in time order.
@@ -278,7 +387,7 @@ TumRgbdDataset::TumRgbdDataset(const std::string& dir, const DatasetConfig& conf
   std::vector<Candidate> candidates;
   std::string first_no_depth;
   if (has_assoc) {
-    pairing_ = "colour-depth pairs from associated.txt";
+    pairing_ = "colour-depth pairs from " + fs::path(assoc_path).filename().string();
     for (const TextLine& l : ReadDataLines(assoc_path, "TUM association file")) {
       const std::string source = At(assoc_path, l.number);
       const size_t n = l.tokens.size();
@@ -290,10 +399,14 @@ TumRgbdDataset::TumRgbdDataset(const std::string& dir, const DatasetConfig& conf
       }
       Candidate c;
       const size_t f = n == 12 ? 8 : 0;
-      c.stamp = ParseNumberToken(source, l.tokens[f], "the colour timestamp");
-      ParseNumberToken(source, l.tokens[f + 2], "the depth timestamp");
-      c.rgb = l.tokens[f + 1];
-      c.depth = l.tokens[f + 3];
+      // ICL-NUIM writes 't_depth depth/... t_rgb rgb/...': the folder names say which is which.
+      const bool depth_first =
+          l.tokens[f + 1].rfind("depth", 0) == 0 && l.tokens[f + 3].rfind("rgb", 0) == 0;
+      const size_t colour = depth_first ? f + 2 : f, depth = depth_first ? f : f + 2;
+      c.stamp = ParseNumberToken(source, l.tokens[colour], "the colour timestamp");
+      ParseNumberToken(source, l.tokens[depth], "the depth timestamp");
+      c.rgb = l.tokens[colour + 1];
+      c.depth = l.tokens[depth + 1];
       if (n == 12) {
         const Eigen::Isometry3d T = PoseFromTokens(l.tokens, 1, source, opt.quaternion_tolerance);
         const double t_gt = ParseNumberToken(source, l.tokens[0], "the ground-truth timestamp");
@@ -334,9 +447,9 @@ TumRgbdDataset::TumRgbdDataset(const std::string& dir, const DatasetConfig& conf
     const std::vector<TumPoseSample> trajectory =
         ReadTumTrajectory(gt_path, opt.quaternion_tolerance);
     if (trajectory.empty()) throw InputError(gt_path, "holds no pose");
-    poses_ = "poses interpolated in groundtruth.txt at the colour stamps (" +
-             std::to_string(trajectory.size()) + " samples; nearest within " +
-             Seconds(opt.max_pose_gap) + ")";
+    poses_ = "poses interpolated in " + fs::path(gt_path).filename().string() +
+             " at the colour stamps (" + std::to_string(trajectory.size()) +
+             " samples; nearest within " + Seconds(opt.max_pose_gap) + ")";
     for (Candidate& c : candidates) {
       std::string why;
       c.has_pose = InterpolateTumPose(trajectory, c.stamp, opt.max_pose_gap, &c.T_world_cam, &why);
@@ -372,6 +485,11 @@ TumRgbdDataset::TumRgbdDataset(const std::string& dir, const DatasetConfig& conf
       continue;
     }
     f.T_world_cam = c.T_world_cam;
+    if (flip_y_) {
+      const Eigen::Matrix3d S = Eigen::Vector3d(1, -1, 1).asDiagonal();
+      f.T_world_cam.linear() = S * c.T_world_cam.linear() * S;
+      f.T_world_cam.translation() = S * c.T_world_cam.translation();
+    }
     frames_.push_back(std::move(f));
   }
   auto note = [&](size_t n, size_t of, const std::string& what, const std::string& why,
@@ -409,6 +527,13 @@ TumRgbdDataset::TumRgbdDataset(const std::string& dir, const DatasetConfig& conf
   color_camera_ = PinholeCamera(k[0], k[1], k[2], k[3], first_color.cols, first_color.rows);
   depth_camera_ = color_camera_;  // registered: the depth images are in the colour camera
   reproject_ = false;
+  if (opt.undistort) {
+    if (first_color.cols != 640 || first_color.rows != 480) {
+      throw InputError(frames_.front().color_path,
+                       "undistort: TUM's published distortion is for 640x480 images");
+    }
+    MakeUndistortMaps(color_camera_, distortion, &undistort_x_, &undistort_y_);
+  }
   SelectReferences();
 }
 

@@ -136,6 +136,17 @@ void TrainConfig::Validate() const {
   RequireField(dist_check_every >= 0, name(dist_check_every),
                "must be >= 0 (0: only at checkpoints)");
   RequireField(val_samples >= 0, name(val_samples), "must be >= 0");
+  RequireField(val_samples_per_source >= 0, name(val_samples_per_source),
+               "must be >= 0 (0: val_samples over all validation data)");
+  auto augment_in = [&](const double& value, double limit, const char* limit_text) {
+    RequireField(std::isfinite(value) && value >= 0 && value <= limit, name(value),
+                 std::string("must be 0..") + limit_text + " (0: off)");
+  };
+  augment_in(augment_exposure, 2, "2");
+  augment_in(augment_view_exposure, 2, "2");
+  augment_in(augment_white_balance, 1, "1");
+  augment_in(augment_blur, 10, "10 pixels");
+  augment_in(augment_noise, 0.5, "0.5");
   for (double t : abs_thresholds)
     RequireField(t > 0, name(abs_thresholds), "thresholds must be > 0");
   RequireField(threads >= 0 && threads <= 1024, name(threads), "must be 0..1024");
@@ -238,8 +249,28 @@ const std::vector<TrainConfigField>& TrainConfigFields() {
                       &C::crop_width));
     f.push_back(Field("crop_height", "training examples: random crop height", &C::crop_height));
     f.push_back(Field("cache_samples", "keep prepared samples in memory", &C::cache_samples));
+    f.push_back(Field("augment_exposure",
+                      "training draws: one gain for all views in e^-a..e^a (0: off)",
+                      &C::augment_exposure));
+    f.push_back(Field("augment_view_exposure",
+                      "training draws: a further gain per view in e^-a..e^a (0: off)",
+                      &C::augment_view_exposure));
+    f.push_back(Field("augment_white_balance",
+                      "training draws: a gain per colour channel in e^-a..e^a (0: off)",
+                      &C::augment_white_balance));
+    f.push_back(Field("augment_blur",
+                      "training draws: Gaussian blur of sigma up to this, pixels, half of "
+                      "the draws (0: off)",
+                      &C::augment_blur));
+    f.push_back(Field("augment_noise",
+                      "training draws: Gaussian noise of std up to this (images 0..1; 0: off)",
+                      &C::augment_noise));
     f.push_back(Field("val_every", "steps between validations", &C::val_every));
     f.push_back(Field("val_samples", "validation samples (0: all)", &C::val_samples));
+    f.push_back(Field("val_samples_per_source",
+                      "validation samples of each validation dataset, each also scored on "
+                      "its own in val_sources.csv (0: val_samples over all)",
+                      &C::val_samples_per_source));
     f.push_back(Field("abs_thresholds", "'within X' depth thresholds, e.g. [0.05, 0.1]",
                       &C::abs_thresholds));
     f.push_back(Field("checkpoint_every", "steps between checkpoints", &C::checkpoint_every));

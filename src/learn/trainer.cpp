@@ -112,6 +112,13 @@ nlohmann::json ValidationJson(const ValidationResult& v) {
     put("coarse_abs_rel", v.coarse_abs_rel);
     put("coarse_mae", v.coarse_mae);
   }
+  for (const auto& src : v.sources) {
+    nlohmann::json one;
+    one["samples"] = src.samples;
+    one["abs_rel"] = std::isfinite(src.abs_rel) ? nlohmann::json(src.abs_rel) : nullptr;
+    one["delta_1.25"] = std::isfinite(src.delta_125) ? nlohmann::json(src.delta_125) : nullptr;
+    j["sources"][src.name] = one;
+  }
   return j;
 }
 
@@ -151,6 +158,10 @@ std::string FormatValidation(const ValidationResult& v) {
     s << "  (coarse AbsRel " << v.coarse_abs_rel << "  MAE " << v.coarse_mae << ")";
   }
   s << "  L_sup " << v.sup << "  L_self " << v.self << "  (" << v.samples << " samples)";
+  for (const auto& src : v.sources) {
+    s << "\n    " << src.name << ": AbsRel " << src.abs_rel << "  d<1.25 " << 100 * src.delta_125
+      << "%  (" << src.samples << ")";
+  }
   return s.str();
 }
 
@@ -236,6 +247,13 @@ Trainer::Trainer(const TrainConfig& config, AdaptiveMvsNet model, TrainingData* 
       }
       if (!inner.empty() && !outer.empty()) tasks_.emplace_back(inner, outer);
     }
+    if (train_->weighted()) {
+      double total = 0;
+      for (const auto& task : tasks_) {
+        total += train_->dataset_weight(train_->dataset_of(task.first.front()));
+        task_cumulative_weight_.push_back(total);
+      }
+    }
     if (tasks_.empty()) {
       throw InputError("training data",
                        "meta-learning needs scenes with at least " +
@@ -260,6 +278,23 @@ Trainer::Pick Trainer::PickSample(size_t n) {
   return p;
 }
 
+Trainer::Pick Trainer::PickTrainSample() {
+  if (!train_->weighted()) return PickSample(train_->size());
+  Pick p;
+  p.index = train_->WeightedSample(static_cast<double>(rng_() >> 11) * 0x1.0p-53);
+  p.seed = rng_();
+  return p;
+}
+
+size_t Trainer::PickTask() {
+  if (task_cumulative_weight_.empty()) return Uniform(tasks_.size());
+  const double target =
+      static_cast<double>(rng_() >> 11) * 0x1.0p-53 * task_cumulative_weight_.back();
+  const auto it =
+      std::upper_bound(task_cumulative_weight_.begin(), task_cumulative_weight_.end(), target);
+  return std::min(static_cast<size_t>(it - task_cumulative_weight_.begin()), tasks_.size() - 1);
+}
+
 TrainingExample Trainer::Draw(const Pick& pick) {
   TrainingExample ex = train_->Get(pick.index);
   std::mt19937_64 rng(pick.seed);
@@ -280,6 +315,7 @@ TrainingExample Trainer::Draw(const Pick& pick) {
     WidenDepthRange(&ex, near, far, config_.depth_sampling_enum(), outer ? config_.depth_min : 0,
                     outer ? config_.depth_max : 0);
   }
+  AugmentImages(&ex, config_, rng);
   return ex;
 }
 
@@ -370,7 +406,7 @@ StepStats Trainer::SupervisedOrSelfStep() {
   // The whole step's draws (all processes' passes), of which this process runs its own.
   std::vector<std::vector<Pick>> passes(static_cast<size_t>(world_ * config_.accumulate));
   for (auto& pass : passes) {
-    for (int b = 0; b < config_.batch_size; ++b) pass.push_back(PickSample(train_->size()));
+    for (int b = 0; b < config_.batch_size; ++b) pass.push_back(PickTrainSample());
   }
   double loss_sum = 0, sup_sum = 0;
   bool skipped = false;
@@ -434,7 +470,7 @@ StepStats Trainer::MetaStep() {
   };
   std::vector<TaskDraw> draws(static_cast<size_t>(world_ * config_.meta_batch));
   for (TaskDraw& d : draws) {
-    d.task = Uniform(tasks_.size());
+    d.task = PickTask();
     const auto& [inner, outer] = tasks_[d.task];
     for (int i = 0; i < config_.meta_k; ++i) d.inner.push_back(PickSample(inner.size()));
     d.outer = PickSample(outer.size());
@@ -623,12 +659,32 @@ ValidationResult Trainer::Validate() {
   const SelfSupervisedLossConfig loss_config = SelfLossConfigFor(config_);
   DepthErrorAccumulator acc(config_.abs_thresholds), coarse;
   const size_t n = val_->size();
-  const size_t count =
-      config_.val_samples > 0 ? std::min(n, static_cast<size_t>(config_.val_samples)) : n;
+  // The samples scored: val_samples spread over all, or val_samples_per_source from each
+  // dataset (each also scored on its own).
+  std::vector<size_t> picks;
+  const bool per_source = config_.val_samples_per_source > 0;
+  if (per_source) {
+    std::vector<std::vector<size_t>> of(val_->num_datasets());
+    for (size_t i = 0; i < n; ++i) of[val_->dataset_of(i)].push_back(i);
+    for (const auto& indices : of) {
+      const size_t m =
+          std::min(indices.size(), static_cast<size_t>(config_.val_samples_per_source));
+      for (size_t k = 0; k < m; ++k) picks.push_back(indices[k * indices.size() / m]);
+    }
+  } else {
+    const size_t count =
+        config_.val_samples > 0 ? std::min(n, static_cast<size_t>(config_.val_samples)) : n;
+    for (size_t k = 0; k < count; ++k) picks.push_back(k * n / count);
+  }
+  std::vector<DepthErrorAccumulator> by_source(per_source ? val_->num_datasets() : 0);
+  std::vector<double> source_samples(by_source.size(), 0.0);
+  const size_t count = picks.size();
   double sup = 0, self = 0;
   int64_t sup_count = 0, self_count = 0;
   for (size_t k = static_cast<size_t>(rank_); k < count; k += static_cast<size_t>(world_)) {
-    TrainingExample ex = val_->Get(k * n / count);
+    TrainingExample ex = val_->Get(picks[k]);
+    DepthErrorAccumulator* source = per_source ? &by_source[val_->dataset_of(picks[k])] : nullptr;
+    if (source) source_samples[val_->dataset_of(picks[k])] += 1;
     if (config_.range_jitter > 1) {  // the median widening of the training draws
       const double f = std::sqrt(config_.range_jitter);
       const bool outer = config_.per_sample_range;
@@ -648,8 +704,10 @@ ValidationResult Trainer::Validate() {
       if (out.refined() && ex.depth_gt_fine.defined()) {
         acc.Add(out.depth_refined, ex.depth_gt_fine, ex.mask_gt_fine);
         coarse.Add(out.depth, ex.depth_gt, ex.mask_gt);
+        if (source) source->Add(out.depth_refined, ex.depth_gt_fine, ex.mask_gt_fine);
       } else {
         acc.Add(out.depth, ex.depth_gt, ex.mask_gt);
+        if (source) source->Add(out.depth, ex.depth_gt, ex.mask_gt);
       }
       const double l = SupervisedLoss(out, ex, config_.relative_sup_loss()).item<double>();
       if (std::isfinite(l)) {
@@ -665,7 +723,22 @@ ValidationResult Trainer::Validate() {
     sums.insert(sums.end(), coarse_sums.begin(), coarse_sums.end());
     sums.insert(sums.end(),
                 {sup, static_cast<double>(sup_count), self, static_cast<double>(self_count)});
+    const size_t fixed_sums = sums.size();
+    for (const DepthErrorAccumulator& a : by_source) {
+      const std::vector<double> part = a.Sums();
+      sums.insert(sums.end(), part.begin(), part.end());
+    }
+    sums.insert(sums.end(), source_samples.begin(), source_samples.end());
     sums = dist_->AllReduceSum(sums);
+    size_t at = fixed_sums;
+    for (DepthErrorAccumulator& a : by_source) {
+      const size_t len = a.Sums().size();
+      DepthErrorAccumulator total;
+      total.AddSums(std::vector<double>(sums.begin() + at, sums.begin() + at + len));
+      a = total;
+      at += len;
+    }
+    for (double& c : source_samples) c = sums[at++];
     acc = DepthErrorAccumulator(config_.abs_thresholds);
     coarse = DepthErrorAccumulator();
     acc.AddSums(std::vector<double>(sums.begin(), sums.begin() + depth_sums));
@@ -688,6 +761,17 @@ ValidationResult Trainer::Validate() {
   if (coarse.count() > 0) {
     v.coarse_abs_rel = coarse.abs_rel();
     v.coarse_mae = coarse.mae();
+  }
+  for (size_t d = 0; d < by_source.size(); ++d) {
+    ValidationResult::Source src;
+    src.name = val_->dataset_name(d);
+    src.samples = static_cast<int64_t>(std::llround(source_samples[d]));
+    if (by_source[d].count() > 0) {
+      src.abs_rel = by_source[d].abs_rel();
+      src.mae = by_source[d].mae();
+      src.delta_125 = by_source[d].delta_125();
+    }
+    v.sources.push_back(src);
   }
   return v;
 }
@@ -915,6 +999,7 @@ void Trainer::Resume() {
       TrimLogAfter((fs::path(out_dir_) / "inner_rates.csv").string(), step_);
       // The run validates again at the step it resumes from.
       TrimLogAfter((fs::path(out_dir_) / "val.csv").string(), step_ - 1);
+      TrimLogAfter((fs::path(out_dir_) / "val_sources.csv").string(), step_ - 1);
     }
     std::istringstream r(rng.toStringRef());
     r >> rng_;
@@ -975,6 +1060,15 @@ void Trainer::AppendValLog(const ValidationResult& v) const {
     << Num(v.abs_rel) << "," << Num(v.mae) << "," << Num(v.rmse) << "," << Num(v.delta_125);
   for (double w : v.within) f << "," << Num(w);
   f << "," << Num(v.coarse_abs_rel) << "," << Num(v.coarse_mae) << "\n";
+  if (v.sources.empty()) return;
+  const std::string sources_path = (fs::path(out_dir_) / "val_sources.csv").string();
+  const bool sources_fresh = !fs::exists(sources_path);
+  std::ofstream g(sources_path, std::ios::app);
+  if (sources_fresh) g << "step,source,samples,abs_rel,mae,delta_1.25\n";
+  for (const auto& src : v.sources) {
+    g << v.step << "," << src.name << "," << src.samples << "," << Num(src.abs_rel) << ","
+      << Num(src.mae) << "," << Num(src.delta_125) << "\n";
+  }
 }
 
 void Trainer::WriteSummary(const ValidationResult& first, const ValidationResult& last,

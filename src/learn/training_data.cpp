@@ -1,8 +1,12 @@
 #include "adaptive_mvs/learn/training_data.h"
 
 #include <ATen/ATen.h>
+#include <ATen/CPUGeneratorImpl.h>
+#include <torch/nn/functional/padding.h>
 
 #include <algorithm>
+#include <cmath>
+#include <filesystem>
 #include <sstream>
 
 #include "adaptive_mvs/common/error.h"
@@ -110,6 +114,23 @@ std::string ApplySourceOptions(const std::string& path, const std::string& spec,
       config->rgbd.color_fy = v[1];
       config->rgbd.color_cx = v[2];
       config->rgbd.color_cy = v[3];
+    } else if (key == "camera") {
+      config->tum.camera = value;
+    } else if (key == "undistort") {
+      if (value != "true" && value != "false") {
+        throw InputError(spec, "undistort needs true or false, found '" + value + "'");
+      }
+      config->tum.undistort = value == "true";
+    } else if (key == "groundtruth_file") {
+      config->tum.groundtruth_file = value;
+    } else if (key == "min_parallax") {
+      config->rgbd.min_parallax_deg = number(value);
+    } else if (key == "max_parallax") {
+      config->rgbd.max_parallax_deg = number(value);
+    } else if (key == "depth_edges") {
+      config->rgbd.depth_edge_threshold = number(value);
+    } else if (key == "weight") {
+      config->sample_weight = number(value);
     } else if (key == "scenes") {
       std::stringstream parts(value);
       std::string part;
@@ -119,7 +140,9 @@ std::string ApplySourceOptions(const std::string& path, const std::string& spec,
       throw InputError(spec, "unknown dataset option '" + key +
                                  "'; known: first_frame, last_frame, frame_stride, "
                                  "reference_stride, min_frame_gap, max_frame_gap, "
-                                 "color_intrinsics=fx/fy/cx/cy, scenes=a/b");
+                                 "color_intrinsics=fx/fy/cx/cy, camera, undistort, "
+                                 "groundtruth_file, min_parallax, max_parallax, depth_edges, "
+                                 "weight, scenes=a/b");
     }
   }
   config->Validate();
@@ -195,7 +218,92 @@ TrainingData::TrainingData(const std::vector<std::string>& sources, const TrainC
       entries_.push_back({d, i, sample_name});
     }
     for (const auto& key : order) scenes_.push_back({key, by_scene[key]});
+    const std::vector<std::string> scenes = datasets_[d]->scenes();
+    dataset_names_.push_back(
+        scenes.size() == 1 ? scenes.front()
+                           : std::filesystem::path(path).lexically_normal().filename().string());
+    if (dataset_names_.back().empty()) dataset_names_.back() = "dataset " + std::to_string(d);
+    dataset_weights_.push_back(per_source.sample_weight);
+    weighted_ = weighted_ || per_source.sample_weight != 1;
   }
+  double total = 0;
+  for (const Entry& e : entries_) {
+    total += dataset_weights_[e.dataset];
+    cumulative_weight_.push_back(total);
+  }
+}
+
+size_t TrainingData::WeightedSample(double u) const {
+  if (entries_.empty()) throw std::out_of_range("TrainingData::WeightedSample: no samples");
+  const double target = std::clamp(u, 0.0, 1.0) * cumulative_weight_.back();
+  const auto it = std::upper_bound(cumulative_weight_.begin(), cumulative_weight_.end(), target);
+  return std::min(static_cast<size_t>(it - cumulative_weight_.begin()), entries_.size() - 1);
+}
+
+void AugmentImages(TrainingExample* example, const TrainConfig& config, std::mt19937_64& rng) {
+  if (!config.augments()) return;
+  torch::Tensor images = example->input.images;  // [B,V,3,H,W]
+  const int64_t B = images.size(0), V = images.size(1), H = images.size(3), W = images.size(4);
+  // 53 random bits as a double in [0, 1): the same on every standard library.
+  auto unit = [&rng] { return static_cast<double>(rng() >> 11) * 0x1.0p-53; };
+  auto symmetric = [&](double a) { return a > 0 ? (2 * unit() - 1) * a : 0.0; };
+  std::vector<float> gains(static_cast<size_t>(B * V * 3));
+  for (int64_t b = 0; b < B; ++b) {
+    const double exposure = std::exp(symmetric(config.augment_exposure));
+    double balance[3];
+    for (double& c : balance) c = std::exp(symmetric(config.augment_white_balance));
+    for (int64_t v = 0; v < V; ++v) {
+      const double view = std::exp(symmetric(config.augment_view_exposure));
+      for (int c = 0; c < 3; ++c) {
+        gains[static_cast<size_t>((b * V + v) * 3 + c)] =
+            static_cast<float>(exposure * view * balance[c]);
+      }
+    }
+  }
+  const torch::Tensor gain =
+      torch::from_blob(gains.data(), {B, V, 3, 1, 1}, torch::kFloat).clone().to(images.options());
+  torch::Tensor out = images * gain;  // a new tensor: the cached example's stays as it was
+  if (config.augment_blur > 0) {
+    std::vector<torch::Tensor> views;
+    torch::Tensor flat = out.reshape({B * V, 3, H, W});
+    for (int64_t i = 0; i < B * V; ++i) {
+      torch::Tensor view = flat[i].unsqueeze(0);  // [1,3,H,W]
+      const bool blur = unit() < 0.5;
+      const double sigma = unit() * config.augment_blur;
+      if (blur && sigma > 0.25) {
+        const int radius = std::min<int>(static_cast<int>(std::ceil(2.5 * sigma)),
+                                         static_cast<int>(std::min(H, W) / 2 - 1));
+        std::vector<float> taps;
+        double sum = 0;
+        for (int k = -radius; k <= radius; ++k) {
+          taps.push_back(static_cast<float>(std::exp(-0.5 * k * k / (sigma * sigma))));
+          sum += taps.back();
+        }
+        for (float& t : taps) t = static_cast<float>(t / sum);
+        const int64_t n = static_cast<int64_t>(taps.size());
+        const torch::Tensor kernel =
+            torch::from_blob(taps.data(), {n}, torch::kFloat).clone().to(images.options());
+        namespace F = torch::nn::functional;
+        view = F::pad(view,
+                      F::PadFuncOptions({radius, radius, radius, radius}).mode(torch::kReplicate));
+        const torch::Tensor row = kernel.view({1, 1, 1, n}).expand({3, 1, 1, n}).contiguous();
+        const torch::Tensor column = kernel.view({1, 1, n, 1}).expand({3, 1, n, 1}).contiguous();
+        const std::vector<int64_t> one = {1, 1}, none = {0, 0};
+        view = at::conv2d(view, row, c10::optional<at::Tensor>(), one, none, one, 3);
+        view = at::conv2d(view, column, c10::optional<at::Tensor>(), one, none, one, 3);
+      }
+      views.push_back(view);
+    }
+    out = torch::cat(views, 0).reshape({B, V, 3, H, W});
+  }
+  if (config.augment_noise > 0) {
+    const double sigma = unit() * config.augment_noise;
+    auto generator = at::detail::createCPUGenerator(rng());
+    const torch::Tensor noise =
+        at::randn({B, V, 3, H, W}, generator, torch::TensorOptions().dtype(torch::kFloat));
+    out = out + noise.to(images.options()) * sigma;
+  }
+  example->input.images = out.clamp(0, 1);
 }
 
 bool TrainingData::has_ground_truth(size_t i) { return Get(i).depth_gt.defined(); }

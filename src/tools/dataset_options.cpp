@@ -80,6 +80,17 @@ void AddDatasetOptions(CLI::App* cmd, DatasetCliOptions& o) {
   cmd->add_option("--pose-max-dt", c.tum.max_pose_gap,
                   "tum: largest distance of a colour stamp to the nearest ground-truth sample, s")
       ->capture_default_str();
+  cmd->add_option("--tum-camera", c.tum.camera,
+                  "tum: the camera whose intrinsics to use: fr1, fr2, fr3, ros-default (525 525 "
+                  "319.5 239.5), icl-nuim (481.2 -480 319.5 239.5; default: from the folder name)");
+  cmd->add_flag("--undistort", c.tum.undistort,
+                "tum: undistort colour and depth with the published fr1/fr2 lens distortion");
+  cmd->add_option("--min-parallax", c.rgbd.min_parallax_deg,
+                  "rgbd, tum: smallest triangulation angle of a neighbour, degrees (0: none)");
+  cmd->add_option("--max-parallax", c.rgbd.max_parallax_deg,
+                  "rgbd, tum: largest triangulation angle of a neighbour, degrees (0: none)");
+  cmd->add_option("--depth-edges", c.rgbd.depth_edge_threshold,
+                  "rgbd, tum: leave ground truth out at depth jumps over this fraction (0: keep)");
   cmd->add_option("--bbox", o.bbox, "middlebury: bounding box xmin ymin zmin xmax ymax zmax")
       ->expected(6);
   cmd->add_option("--images", c.colmap.images_dir,

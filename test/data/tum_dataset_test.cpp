@@ -10,12 +10,14 @@
 #include <iomanip>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/data/dataset.h"
+#include "adaptive_mvs/data/frame_sequence_dataset.h"
 #include "adaptive_mvs/data/tum_rgbd_dataset.h"
 #include "adaptive_mvs/geometry/pose.h"
 #include "scratch_dir.h"
@@ -284,7 +286,7 @@ TEST_F(TumDatasetTest, IntrinsicsFromTheCameraName) {
   EXPECT_DOUBLE_EQ(ds.color_camera().cy(), 249.7);
   EXPECT_NE(ds.Describe().find("freiburg2, from the folder name"), std::string::npos)
       << ds.Describe();
-  EXPECT_NE(ds.Describe().find("distortion is ignored"), std::string::npos);
+  EXPECT_NE(ds.Describe().find("lens distortion not corrected"), std::string::npos);
 }
 
 TEST_F(TumDatasetTest, MalformedLinesNameFileAndLine) {
@@ -325,6 +327,193 @@ TEST_F(TumDatasetTest, MalformedLinesNameFileAndLine) {
   fs::remove(seq_ + "/depth.txt");
   fs::remove(assoc);
   ExpectInputError([&] { TumRgbdDataset d(seq_, c); }, {seq_, "rgb.txt and depth.txt"});
+}
+
+// ICL-NUIM's TUM-format copy: associations.txt lists depth first, the ground truth is
+// traj0.gt.freiburg with frame numbers as stamps, and its fy is negative.
+TEST_F(TumDatasetTest, IclNuimLayoutFlipsTheMirroredAxis) {
+  const std::string icl = root_ + "/office_traj0";
+  fs::create_directories(icl + "/rgb");
+  fs::create_directories(icl + "/depth");
+  std::ofstream assoc(icl + "/associations.txt"), gt(icl + "/traj0.gt.freiburg");
+  std::vector<Eigen::Isometry3d> truth;
+  for (int i = 1; i <= 30; ++i) {
+    cv::imwrite(icl + "/rgb/" + std::to_string(i) + ".png",
+                cv::Mat(480, 640, CV_8UC3, cv::Scalar(10, 20 + i, 30)));
+    cv::imwrite(icl + "/depth/" + std::to_string(i) + ".png",
+                cv::Mat(480, 640, CV_16UC1, cv::Scalar(10000)));
+    assoc << i << " depth/" << i << ".png " << i << " rgb/" << i << ".png\n";
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.linear() =
+        Eigen::AngleAxisd(0.01 * i, Eigen::Vector3d(0.3, 1, 0.2).normalized()).toRotationMatrix();
+    T.translation() = Eigen::Vector3d(0.02 * i, 0.3 + 0.01 * i, -2.5);
+    truth.push_back(T);
+    if (i > 1) gt << i << " " << PoseText(T) << "\n";  // frame 1 has no pose, as in the data
+  }
+  assoc.close();
+  gt.close();
+  DatasetConfig c;
+  c.num_sources = 1;
+  c.rgbd.reference_stride = 5;
+  const auto ds = OpenDataset("auto", icl, c);
+  EXPECT_EQ(ds->format(), "tum");
+  EXPECT_NE(ds->Describe().find("ICL-NUIM"), std::string::npos) << ds->Describe();
+  EXPECT_NE(ds->Describe().find("traj0.gt.freiburg"), std::string::npos);
+  const MultiViewSample s = ds->Load(0);
+  const ViewData& ref = s.views[0];
+  EXPECT_EQ(ref.image_path, icl + "/rgb/2.png");  // frame 1: no pose
+  EXPECT_DOUBLE_EQ(ref.camera.fx(), 481.2);
+  EXPECT_DOUBLE_EQ(ref.camera.fy(), 480.0);
+  // Every world point projects where the given camera (fy < 0) puts it, once the world is
+  // flipped with the camera.
+  const Eigen::Isometry3d& given = truth[1];
+  const Eigen::Vector3d S(1, -1, 1);
+  EXPECT_NEAR(ref.T_world_cam.linear().determinant(), 1.0, 1e-9);
+  for (const Eigen::Vector3d& X : {Eigen::Vector3d(0.4, -0.2, 1.0), Eigen::Vector3d(-1, 0.7, 3)}) {
+    const Eigen::Vector3d q = given.inverse() * X;
+    const double u = 481.2 * q.x() / q.z() + 319.5, v = -480.0 * q.y() / q.z() + 239.5;
+    const Eigen::Vector3d q2 = ref.T_world_cam.inverse() * Eigen::Vector3d(S.cwiseProduct(X));
+    EXPECT_NEAR(ref.camera.fx() * q2.x() / q2.z() + ref.camera.cx(), u, 1e-6);
+    EXPECT_NEAR(ref.camera.fy() * q2.y() / q2.z() + ref.camera.cy(), v, 1e-6);
+    EXPECT_NEAR(q2.z(), q.z(), 1e-9);  // depth unchanged
+  }
+  // Named explicitly, and with fy < 0 given as colour intrinsics: the same camera.
+  DatasetConfig named = c;
+  named.tum.camera = "icl-nuim";
+  EXPECT_TRUE(
+      OpenDataset("tum", icl, named)->Load(0).views[0].T_world_cam.isApprox(ref.T_world_cam));
+  DatasetConfig given_k = c;
+  given_k.rgbd.color_fx = 481.2;
+  given_k.rgbd.color_fy = -480;
+  given_k.rgbd.color_cx = 319.5;
+  given_k.rgbd.color_cy = 239.5;
+  EXPECT_TRUE(
+      OpenDataset("tum", icl, given_k)->Load(0).views[0].T_world_cam.isApprox(ref.T_world_cam));
+  // Its images are not distorted: undistort is refused, saying why.
+  DatasetConfig undistort = c;
+  undistort.tum.undistort = true;
+  ExpectInputError([&] { OpenDataset("tum", icl, undistort); }, {"undistort", "not known"});
+  DatasetConfig unknown = c;
+  unknown.tum.camera = "kinect";
+  ExpectInputError([&] { OpenDataset("tum", icl, unknown); }, {"kinect", "icl-nuim"});
+}
+
+TEST(TumUndistortTest, MapsFollowTheLensModel) {
+  const PinholeCamera camera(517.3, 516.5, 318.6, 255.3, 640, 480);
+  cv::Mat mx, my;
+  MakeUndistortMaps(camera, Eigen::Matrix<double, 5, 1>::Zero(), &mx, &my);
+  EXPECT_FLOAT_EQ(mx.at<float>(100, 200), 200.f);  // no distortion: the identity
+  EXPECT_FLOAT_EQ(my.at<float>(100, 200), 100.f);
+  MakeUndistortMaps(camera, TumColorDistortion(1), &mx, &my);
+  // fr1's k1 > 0: the lens pushes pixels outwards, most at the corners, none at the centre.
+  EXPECT_NEAR(mx.at<float>(255, 319), 319.0, 0.05);
+  EXPECT_GT(std::abs(mx.at<float>(0, 0) - 0.0), 5.0);
+  EXPECT_LT(mx.at<float>(0, 0), 0.f);
+  EXPECT_GT(mx.at<float>(470, 630), 630.f);
+  // A point of the undistorted image, pushed through OpenCV-style distortion by hand.
+  const double x = (600 - 318.6) / 517.3, y = (50 - 255.3) / 516.5, r2 = x * x + y * y;
+  const auto d = TumColorDistortion(1);
+  const double radial = 1 + d[0] * r2 + d[1] * r2 * r2 + d[4] * r2 * r2 * r2;
+  EXPECT_NEAR(mx.at<float>(50, 600),
+              517.3 * (x * radial + 2 * d[2] * x * y + d[3] * (r2 + 2 * x * x)) + 318.6, 1e-3);
+}
+
+TEST_F(TumDatasetTest, UndistortRemapsColourAndDepthTogether) {
+  const std::string fr1 = root_ + "/rgbd_dataset_freiburg1_test";
+  fs::create_directories(fr1 + "/rgb");
+  fs::create_directories(fr1 + "/depth");
+  std::ofstream rgb(fr1 + "/rgb.txt"), depth(fr1 + "/depth.txt"), gt(fr1 + "/groundtruth.txt");
+  for (int i = 0; i < 12; ++i) {
+    cv::Mat image(480, 640, CV_8UC3, cv::Scalar(0, 0, 0));
+    cv::rectangle(image, cv::Rect(500, 60, 40, 40), cv::Scalar(255, 255, 255), cv::FILLED);
+    cv::Mat d(480, 640, CV_16UC1, cv::Scalar(10000));
+    d(cv::Rect(500, 60, 40, 40)).setTo(5000);  // the square is 1 m away, the rest 2 m
+    cv::imwrite(fr1 + "/rgb/" + Stamp(RgbStamp(i)) + ".png", image);
+    cv::imwrite(fr1 + "/depth/" + Stamp(RgbStamp(i)) + ".png", d);
+    rgb << Stamp(RgbStamp(i)) << " rgb/" << Stamp(RgbStamp(i)) << ".png\n";
+    depth << Stamp(RgbStamp(i)) << " depth/" << Stamp(RgbStamp(i)) << ".png\n";
+  }
+  for (double t = kT0 - 0.05; t < RgbStamp(11) + 0.05; t += 0.01) {
+    gt << Stamp(t) << " " << PoseText(TruePose(t)) << "\n";
+  }
+  rgb.close();
+  depth.close();
+  gt.close();
+  DatasetConfig c;
+  c.num_sources = 1;
+  c.rgbd.reference_stride = 4;
+  c.tum.undistort = true;
+  TumRgbdDataset ds(fr1, c);
+  EXPECT_NE(ds.intrinsics_source().find("undistorted"), std::string::npos);
+  const MultiViewSample s = ds.Load(0);
+  // The square moved towards the centre (the lens had pushed it out), colour and depth alike.
+  const cv::Mat& image = s.views[0].image;
+  const cv::Mat& gt_depth = s.depth_gt;
+  int moved = 0, agree = 0, inside = 0;
+  for (int v = 0; v < 480; v += 2) {
+    for (int u = 0; u < 640; u += 2) {
+      const bool white = image.at<cv::Vec3f>(v, u)[0] > 0.5f;
+      const bool near = std::abs(gt_depth.at<float>(v, u) - 1.f) < 1e-3f;
+      const bool was = u >= 500 && u < 540 && v >= 60 && v < 100;
+      inside += white;
+      agree += white == near;
+      moved += white != was;
+    }
+  }
+  EXPECT_GT(inside, 50);
+  EXPECT_GT(agree, 240 * 320 - 20);  // edges: bilinear colour beside nearest depth
+  EXPECT_GT(moved, 40);
+  // Without undistort the published K is used and the distortion named as ignored.
+  c.tum.undistort = false;
+  TumRgbdDataset raw(fr1, c);
+  EXPECT_NE(raw.intrinsics_source().find("not corrected"), std::string::npos);
+  EXPECT_TRUE(cv::norm(raw.Load(0).depth_gt(cv::Rect(500, 60, 40, 40)) - 1.0f) < 1e-3);
+  c.tum.camera = "ros-default";
+  EXPECT_DOUBLE_EQ(TumRgbdDataset(fr1, c).color_camera().fx(), 525.0);
+}
+
+TEST_F(TumDatasetTest, ParallaxWindowChoosesNeighbours) {
+  WriteSequence(60);  // 1 cm per frame at 2 m: 0.29 degrees per frame
+  DatasetConfig c = SmallConfig();
+  c.rgbd.max_frame_gap = 59;
+  c.rgbd.reference_stride = 20;
+  c.rgbd.min_parallax_deg = 5;
+  c.rgbd.max_parallax_deg = 10;
+  TumRgbdDataset ds(seq_, c);
+  ASSERT_GT(ds.size(), 0u);
+  for (size_t i = 0; i < ds.size(); ++i) {
+    const MultiViewSample s = ds.Load(i);
+    const Eigen::Vector3d point = s.views[0].T_world_cam * Eigen::Vector3d(0, 0, 2);
+    const Eigen::Vector3d a = s.views[0].T_world_cam.translation() - point;
+    const Eigen::Vector3d b = s.views[1].T_world_cam.translation() - point;
+    const double angle = std::acos(a.dot(b) / (a.norm() * b.norm())) * 180 / M_PI;
+    EXPECT_GE(angle, 5.0) << s.name;
+    EXPECT_LE(angle, 10.0) << s.name;
+  }
+  EXPECT_NE(ds.Describe().find("parallax of 5..10 degrees"), std::string::npos);
+  // A window nothing reaches: every reference is skipped, and the error says why.
+  c.rgbd.min_parallax_deg = 60;
+  c.rgbd.max_parallax_deg = 70;
+  ExpectInputError([&] { TumRgbdDataset(seq_, c); }, {"parallax of 60..70"});
+  c.rgbd.max_parallax_deg = 50;
+  ExpectInputError([&] { c.Validate(); }, {"parallax"});
+}
+
+TEST(DepthEdgesTest, EdgePixelsAndTheirNeighboursGoInvalid) {
+  cv::Mat depth(20, 20, CV_32FC1, cv::Scalar(2.f));
+  depth(cv::Rect(10, 0, 10, 20)).setTo(4.f);  // a step between columns 9 and 10
+  depth.at<float>(15, 3) = 2.05f;             // a 2.5 % bump: not an edge
+  cv::Mat kept = depth.clone();
+  InvalidateDepthEdges(kept, 0);
+  EXPECT_EQ(cv::norm(kept - depth), 0);
+  InvalidateDepthEdges(kept, 0.05);
+  for (int r = 0; r < 20; ++r) {
+    for (int c2 = 0; c2 < 20; ++c2) {
+      const bool gone = c2 >= 8 && c2 <= 11;
+      EXPECT_EQ(kept.at<float>(r, c2) == 0.f, gone) << r << "," << c2;
+    }
+  }
+  EXPECT_FLOAT_EQ(kept.at<float>(15, 3), 2.05f);
 }
 
 TEST(TumInterpolationTest, HalfwayBetweenTwoSamplesAndGaps) {

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <random>
 #include <utility>
 
 #include "adaptive_mvs/common/error.h"
@@ -545,6 +546,104 @@ TEST_F(TrainerTest, ResumeRefusesAnotherMode) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("'sup' run"), std::string::npos) << e.what();
   }
+}
+
+// weight= makes a source's samples (and meta tasks) come up that much more often.
+TEST_F(TrainerTest, SourceWeightsSetHowOftenSamplesAreDrawn) {
+  TrainConfig c = SmallConfig(TrainMode::kSupervised);
+  TrainingData plain({*scan_, *scan_}, c, torch::kCPU);
+  EXPECT_FALSE(plain.weighted());
+  TrainingData data({*scan_, *scan_ + ",weight=9"}, c, torch::kCPU);
+  ASSERT_TRUE(data.weighted());
+  ASSERT_EQ(data.num_datasets(), 2u);
+  EXPECT_DOUBLE_EQ(data.dataset_weight(1), 9.0);
+  int second = 0;
+  const int draws = 10000;
+  for (int k = 0; k < draws; ++k)
+    second += data.dataset_of(data.WeightedSample((k + 0.5) / draws)) == 1;
+  EXPECT_NEAR(second / static_cast<double>(draws), 0.9, 0.01);
+  EXPECT_THROW(TrainingData({*scan_ + ",weight=0"}, c, torch::kCPU), InputError);
+  EXPECT_THROW(TrainingData({*scan_ + ",weight=-2"}, c, torch::kCPU), InputError);
+  // The trainer draws by them, and a run on weighted data repeats exactly.
+  c.iterations = 3;
+  Trainer a(c, FreshModel(c), &data, nullptr, RunDir() + "_a", "test");
+  a.Run();
+  Trainer b(c, FreshModel(c), &data, nullptr, RunDir() + "_b", "test");
+  b.Run();
+  const auto wa = Snapshot(*a.model()), wb = Snapshot(*b.model());
+  for (const auto& [name, t] : wa) EXPECT_TRUE(torch::equal(t, wb.at(name))) << name;
+}
+
+TEST_F(TrainerTest, AugmentImagesChangesTheDrawNotTheCache) {
+  TrainConfig c = SmallConfig(TrainMode::kSupervised);
+  TrainingData data({*scan_}, c, torch::kCPU);
+  const TrainingExample cached = data.Get(0);
+  const torch::Tensor original = cached.input.images.clone();
+  TrainingExample off = data.Get(0);
+  std::mt19937_64 rng(7);
+  AugmentImages(&off, c, rng);
+  EXPECT_TRUE(off.input.images.is_same(cached.input.images));  // all 0: untouched
+  c.augment_exposure = 0.3;
+  c.augment_view_exposure = 0.05;
+  c.augment_white_balance = 0.1;
+  c.augment_blur = 1.5;
+  c.augment_noise = 0.02;
+  auto augmented = [&](uint64_t seed) {
+    TrainingExample ex = data.Get(0);
+    std::mt19937_64 r(seed);
+    AugmentImages(&ex, c, r);
+    return ex.input.images;
+  };
+  const torch::Tensor a = augmented(1), a2 = augmented(1), b = augmented(2);
+  EXPECT_TRUE(torch::equal(a, a2));  // the draw's seed decides everything
+  EXPECT_FALSE(torch::equal(a, b));
+  EXPECT_EQ(a.sizes(), original.sizes());
+  EXPECT_GE(a.min().item<float>(), 0.f);
+  EXPECT_LE(a.max().item<float>(), 1.f);
+  EXPECT_GT((a - original).abs().mean().item<float>(), 1e-3f);
+  EXPECT_TRUE(torch::equal(data.Get(0).input.images, original));  // the cache kept its copy
+  // Exposure alone: every view scaled by one gain per channel, up to clipping.
+  TrainConfig gain_only = SmallConfig(TrainMode::kSupervised);
+  gain_only.augment_exposure = 0.3;
+  TrainingExample ex = data.Get(0);
+  std::mt19937_64 r(3);
+  AugmentImages(&ex, gain_only, r);
+  const torch::Tensor unclipped = (original > 0.05) & (ex.input.images < 0.99);
+  const torch::Tensor ratio =
+      ex.input.images.masked_select(unclipped) / original.masked_select(unclipped);
+  EXPECT_NEAR(ratio.min().item<float>(), ratio.max().item<float>(), 1e-4);
+  TrainConfig bad = SmallConfig(TrainMode::kSupervised);
+  bad.augment_noise = -0.1;
+  EXPECT_THROW(bad.Validate(), InputError);
+}
+
+// Each validation dataset scored on its own beside the pooled figures, logged per step.
+TEST_F(TrainerTest, ValidationPerSourceIsLoggedBesideThePool) {
+  TrainConfig c = SmallConfig(TrainMode::kSupervised);
+  c.iterations = 2;
+  c.val_every = 1;
+  c.val_samples_per_source = 3;
+  TrainingData train({*scan_}, c, torch::kCPU);
+  TrainingData val({*scan_, *scan_ + ",scenes=" + fs::path(*scan_).filename().string()}, c,
+                   torch::kCPU);
+  Trainer trainer(c, FreshModel(c), &train, &val, RunDir(), "test");
+  const ValidationResult v = trainer.Validate();
+  ASSERT_EQ(v.sources.size(), 2u);
+  EXPECT_EQ(v.samples, 6);
+  for (const auto& src : v.sources) {
+    EXPECT_EQ(src.samples, 3);
+    EXPECT_TRUE(std::isfinite(src.abs_rel));
+    EXPECT_NEAR(src.abs_rel, v.abs_rel, 1e-9);  // the same scan twice: the same figures
+  }
+  EXPECT_NE(FormatValidation(v).find(v.sources[0].name + ": AbsRel"), std::string::npos);
+  trainer.Run();
+  std::ifstream log(fs::path(RunDir()) / "val_sources.csv");
+  std::string header, line;
+  ASSERT_TRUE(std::getline(log, header));
+  EXPECT_EQ(header, "step,source,samples,abs_rel,mae,delta_1.25");
+  int rows = 0;
+  while (std::getline(log, line)) ++rows;
+  EXPECT_EQ(rows, 2 * 3);  // steps 0, 1 and 2, two sources each
 }
 
 TEST(SupervisedL1Test, RelativeWeighsNearAndFarAlike) {

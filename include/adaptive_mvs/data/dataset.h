@@ -46,7 +46,19 @@ struct RgbdOptions {
   // Intrinsics of the colour camera when they differ from camera-intrinsics.txt (the depth
   // camera's); all 0 = colour and depth share K. 7-Scenes: 525 525 320 240.
   double color_fx = 0, color_fy = 0, color_cx = 0, color_cy = 0;
-  bool has_color_intrinsics() const { return color_fx > 0 && color_fy > 0; }
+  // fy < 0 (a mirrored y axis, as ICL-NUIM gives it) only for the TUM reader, which flips it.
+  bool has_color_intrinsics() const { return color_fx > 0 && color_fy != 0; }
+  // Parallax window of the neighbours, in degrees (0 = no limit): the angle at the reference's
+  // scene point (scene_depth along its optical axis) between the rays to the two camera centres.
+  // A hand-held sequence that mostly rotates (TUM fr1/rpy) gives neighbours a fixed frame gap
+  // apart almost no baseline; a window of 5..10 degrees picks those that triangulate.
+  double min_parallax_deg = 0;
+  double max_parallax_deg = 0;
+  // Ground truth at depth edges is left out (0 = keep): a pixel whose depth differs from a
+  // 4-neighbour's by more than this fraction of the nearer one is invalid, and so are the
+  // pixels next to it. Sensor depth there mixes foreground and background (and the colour and
+  // depth cameras see the edge from a few centimetres apart).
+  double depth_edge_threshold = 0;
 };
 
 // TUM RGB-D benchmark sequences. The frame range, strides, neighbour gaps, scene depth and colour
@@ -60,6 +72,19 @@ struct TumOptions {
   double depth_units_per_metre = 5000;
   double quaternion_tolerance = 0.01;  // | |q| - 1 | above this is refused as a broken line
   bool use_associated = true;          // pair colour and depth as associated.txt does, if present
+  // Which camera recorded the sequence, for its intrinsics: "" (from the folder name or the
+  // file headers), "fr1", "fr2", "fr3" (TUM's published colour calibration), "ros-default"
+  // (525 525 319.5 239.5, what TUM advises for the depth of fr1/fr2, which the driver registered
+  // to the distorted colour image) or "icl-nuim" (481.20 -480.00 319.5 239.5: ICL-NUIM's
+  // TUM-format files). RgbdOptions' colour intrinsics override all of these.
+  std::string camera;
+  // Undistort colour (bilinear) and depth (nearest) with the camera's published lens
+  // distortion (fr1, fr2); the images then follow the calibrated K. Refused for a camera whose
+  // distortion is not known.
+  bool undistort = false;
+  // Ground-truth file, relative to the sequence folder; "" = groundtruth.txt, else the one
+  // *.gt.freiburg file there (ICL-NUIM).
+  std::string groundtruth_file;
 };
 
 // Middlebury *_par.txt sets.
@@ -98,6 +123,10 @@ struct DatasetConfig {
   double depth_margin = 0.1;
   std::vector<std::string> scenes;  // only these scenes / scans / sequences; empty = all
   bool load_depth_gt = true;
+  // Training only: how often each of this dataset's samples is drawn, relative to a sample of
+  // weight 1 (and how often a meta-learning task of it is). Lets a few real sequences stand
+  // beside thousands of rendered samples.
+  double sample_weight = 1;
   ViewSelectionConfig view_selection;
   MvsnetOptions mvsnet;
   RgbdOptions rgbd;

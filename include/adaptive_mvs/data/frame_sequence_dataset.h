@@ -5,7 +5,8 @@
 // Policy (RgbdOptions): every reference_stride-th used frame is a reference; its sources are
 // the N frames with the highest PoseScore (at the reference's median GT depth, or
 // RgbdOptions::scene_depth) among the used frames whose frame numbers are
-// min_frame_gap..max_frame_gap away. Depth range: the config's, else robust percentiles of the
+// min_frame_gap..max_frame_gap away (and, with a parallax window, whose triangulation angle at
+// the scene depth lies inside it). Depth range: the config's, else robust percentiles of the
 // reference's GT depth widened by the config's margin.
 #pragma once
 
@@ -53,6 +54,8 @@ class FrameSequenceDataset : public MultiViewDataset {
   // "; N reference(s) (every k), n source(s) within a..b frames" and the depth-range policy, the
   // part of Describe() the sequence readers share.
   std::string DescribeSelection() const;
+  // " at a parallax of a..b degrees" when RgbdOptions set a parallax window, else "".
+  std::string ParallaxText() const;
 
   std::string dir_, name_;
   DatasetConfig config_;
@@ -60,6 +63,9 @@ class FrameSequenceDataset : public MultiViewDataset {
   PinholeCamera depth_camera_, color_camera_;
   bool reproject_ = false;  // GT depth is re-projected from depth_camera_ into color_camera_
   std::vector<Frame> frames_;
+  // When set (CV_32FC1, the colour image's size): every colour image is remapped through them
+  // (bilinear) and the ground truth too (nearest), after any re-projection: undistortion.
+  cv::Mat undistort_x_, undistort_y_;
 
  private:
   struct Sample {
@@ -70,6 +76,10 @@ class FrameSequenceDataset : public MultiViewDataset {
 
   std::vector<Sample> samples_;
 };
+
+// Sets to 0 (invalid) every pixel at or next to a depth jump of more than `threshold` (relative
+// to the nearer depth) between 4-neighbours; threshold <= 0 leaves the map as it is.
+void InvalidateDepthEdges(cv::Mat& depth, double threshold);
 
 // Why an image file cannot be used ("<path> is missing", "<path> is empty (0 bytes)"), or ""
 // when it exists and is not empty.

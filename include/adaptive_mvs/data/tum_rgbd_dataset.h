@@ -4,7 +4,11 @@
 //                          camera-to-world, from motion capture at 100 Hz
 //   associated.txt         optional, lines already matched by stamp:
 //                          `t_gt tx ty tz qx qy qz qw t_rgb rgb/... t_depth depth/...`
-//                          (or `t_rgb rgb/... t_depth depth/...`)
+//                          (or `t_rgb rgb/... t_depth depth/...`); associations.txt when there
+//                          is no associated.txt, also with ICL-NUIM's depth-first order
+//                          `t_depth depth/... t_rgb rgb/...`
+//   *.gt.freiburg          the ground truth under ICL-NUIM's name, when there is no
+//                          groundtruth.txt (TumOptions::groundtruth_file names another)
 //   rgb/<stamp>.png        8-bit colour
 //   depth/<stamp>.png      16-bit, depth = value / 5000 m, 0 = invalid, registered to the colour
 //                          camera
@@ -20,14 +24,18 @@
 // files are missing on disk keep their number (so a partial copy numbers its frames as the full
 // sequence does) and are left out, counted in one skipped() line per reason.
 //
-// The files carry no intrinsics: RgbdOptions' colour intrinsics when given, else those
-// published for the camera (freiburg1/2/3, fr1/fr2/fr3) named in the folder name or in the
-// `# file:` comment of rgb.txt, depth.txt or groundtruth.txt; fr1 and fr2 have lens distortion,
-// which is ignored.
+// The files carry no intrinsics: RgbdOptions' colour intrinsics when given, else
+// TumOptions::camera's, else those published for the camera (freiburg1/2/3, fr1/fr2/fr3) named
+// in the folder name or in the `# file:` comment of rgb.txt, depth.txt or groundtruth.txt. fr1
+// and fr2 have lens distortion: TumOptions::undistort corrects colour and depth with the
+// published coefficients (and the calibrated K), otherwise it is ignored. A negative fy
+// (ICL-NUIM) is made positive by flipping the y axes of camera and world together.
 // References, neighbours and depth ranges follow the policy of FrameSequenceDataset.
 #pragma once
 
+#include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <opencv2/core/mat.hpp>
 #include <string>
 #include <vector>
 
@@ -60,6 +68,7 @@ class TumRgbdDataset : public FrameSequenceDataset {
  private:
   IndexCounts counts_;
   std::string pairing_, poses_, intrinsics_source_;
+  bool flip_y_ = false;             // fy < 0 was given: poses conjugated by diag(1, -1, 1)
   std::vector<std::string> notes_;  // "<n> of <m> frames: <why>", one per skip reason
 };
 
@@ -92,5 +101,11 @@ bool InterpolateTumPose(const std::vector<TumPoseSample>& trajectory, double sta
 // when no single camera is named.
 int TumCameraNumber(const std::string& text);
 Eigen::Vector4d TumColorIntrinsics(int camera_number);
+// Published lens distortion of the colour cameras (k1 k2 p1 p2 k3; freiburg3: none).
+Eigen::Matrix<double, 5, 1> TumColorDistortion(int camera_number);
+// Remap tables (cv::remap) that undistort an image of `camera` with distortion `d`: for every
+// pixel of the undistorted image, its position in the recorded one.
+void MakeUndistortMaps(const PinholeCamera& camera, const Eigen::Matrix<double, 5, 1>& d,
+                       cv::Mat* map_x, cv::Mat* map_y);
 
 }  // namespace adaptive_mvs

@@ -105,10 +105,31 @@ struct TrainConfig {
   int crop_width = 0;
   int crop_height = 0;
   bool cache_samples = true;  // keep prepared tensors in memory (small datasets)
+  // Photometric augmentation of training examples, what real cameras do to their images
+  // (validation sees the images as they are; all 0 = off). Each draw takes its own values:
+  // - exposure: one gain for all views, log-uniform in e^-a..e^a;
+  // - view_exposure: a further gain per view in e^-a..e^a (auto exposure between frames);
+  // - white_balance: a gain per colour channel in e^-a..e^a, the same in every view;
+  // - blur: with probability 1/2, a Gaussian of sigma uniform in 0..this (pixels of the
+  //   training size) on each view (defocus, motion);
+  // - noise: Gaussian noise of a standard deviation uniform in 0..this (image values 0..1).
+  double augment_exposure = 0;
+  double augment_view_exposure = 0;
+  double augment_white_balance = 0;
+  double augment_blur = 0;
+  double augment_noise = 0;
+  bool augments() const {
+    return augment_exposure > 0 || augment_view_exposure > 0 || augment_white_balance > 0 ||
+           augment_blur > 0 || augment_noise > 0;
+  }
 
   // Bookkeeping.
   int64_t val_every = 200;  // steps between validations (0 = only at the start and the end)
   int val_samples = 32;     // validation samples used (0 = all)
+  // > 0: up to this many validation samples of every validation dataset (evenly spaced in
+  // each) in place of val_samples over all, each dataset also scored on its own
+  // (val_sources.csv): a few real held-out segments beside a large rendered set.
+  int val_samples_per_source = 0;
   std::vector<double> abs_thresholds = {0.05, 0.1};  // "within X" metrics (data units)
   int64_t checkpoint_every = 200;
   int64_t log_every = 10;

@@ -80,6 +80,13 @@ struct ValidationResult {
   std::vector<double> thresholds, within;
   // Of the coarse depth, with the refinement only (else NaN: the same as above).
   double coarse_abs_rel = NAN, coarse_mae = NAN;
+  // val_samples_per_source > 0: each validation dataset on its own.
+  struct Source {
+    std::string name;
+    int64_t samples = 0;
+    double abs_rel = NAN, mae = NAN, delta_125 = NAN;
+  };
+  std::vector<Source> sources;
 };
 
 class Trainer {
@@ -142,6 +149,10 @@ class Trainer {
     uint64_t seed = 0;
   };
   Pick PickSample(size_t n);
+  // A training sample: uniform over all samples, or by the sources' weights when they set any.
+  Pick PickTrainSample();
+  // Meta: a task, uniform or by its dataset's weight.
+  size_t PickTask();
   // Training example pick.index, cropped and its depth range widened at random (from
   // pick.seed) when crop_width > 0 or range_jitter > 1.
   TrainingExample Draw(const Pick& pick);
@@ -182,6 +193,7 @@ class Trainer {
   bool train_tau_ = false;  // whether tau (the confidence net) is trained in this mode
   // Meta: per scene, the inner and outer example indices (scenes lacking either are left out).
   std::vector<std::pair<std::vector<size_t>, std::vector<size_t>>> tasks_;
+  std::vector<double> task_cumulative_weight_;  // meta with weighted sources: per task
   // Meta with learned inner rates: the log rate of each inner-loop tensor (the adapted copy's
   // trained parameters, in their order), and the optimiser that trains them.
   std::vector<std::string> rate_names_;

@@ -9,6 +9,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -50,6 +51,19 @@ class TrainingData {
   // One paragraph per dataset.
   std::string Describe() const;
 
+  // Datasets (sources) in the order given, and which one holds sample i.
+  size_t num_datasets() const { return datasets_.size(); }
+  size_t dataset_of(size_t i) const { return entries_.at(i).dataset; }
+  // The dataset's name for logs: its scene when it has one, else its folder's name.
+  const std::string& dataset_name(size_t d) const { return dataset_names_.at(d); }
+  // Draw weight of the dataset's samples (the source option weight=, default 1).
+  double dataset_weight(size_t d) const { return dataset_weights_.at(d); }
+  // Whether any source set a weight other than 1.
+  bool weighted() const { return weighted_; }
+  // The sample whose share of the total weight holds u in [0, 1) (each sample weighs its
+  // dataset's weight).
+  size_t WeightedSample(double u) const;
+
  private:
   struct Entry {
     size_t dataset;
@@ -59,6 +73,10 @@ class TrainingData {
   std::vector<std::unique_ptr<MultiViewDataset>> datasets_;
   std::vector<Entry> entries_;
   std::vector<std::pair<std::string, std::vector<size_t>>> scenes_;
+  std::vector<std::string> dataset_names_;
+  std::vector<double> dataset_weights_;
+  std::vector<double> cumulative_weight_;  // per entry: the weights up to and including it
+  bool weighted_ = false;
   int width_, height_, num_sources_, num_depths_;
   DepthSampling sampling_;
   bool fixed_range_;
@@ -82,6 +100,11 @@ void WidenDepthRange(TrainingExample* example, double near_factor, double far_fa
 // images (x, y multiples of 8), the intrinsics shifted with it, the ground truth on both
 // depth grids cropped to match. Throws std::invalid_argument for a window outside the images.
 void CropExample(TrainingExample* example, int x, int y, int width, int height);
+
+// Photometric augmentation of a training example's images as TrainConfig's augment_* fields
+// describe, with values drawn from `rng`. Replaces example->input.images (cached examples share
+// theirs); a no-op when every augment_* field is 0.
+void AugmentImages(TrainingExample* example, const TrainConfig& config, std::mt19937_64& rng);
 
 // Reader options appended to a dataset path after commas, e.g.
 // "/data/redkitchen,first_frame=0,last_frame=599,color_intrinsics=525/525/320/240": applies them
