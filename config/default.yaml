@@ -93,6 +93,15 @@ adaptation_min_improvement: 0.0        # relative held-out gain needed to accept
 adaptation_min_gain_t: 1.0             # held-out gain over its standard error across tiles (0 = off)
 adaptation_reset_after_rejections: 3   # restart the candidate after this many rejections
 adaptation_revert_to_initial: true     # back to the initial weights when they beat the adapted ones
+adaptation_max_moved_fraction: 0.0     # candidate moves more confident held-out depth than this share:
+                                       # it needs a gain t of moved_gain_t (0 = off)
+adaptation_move_threshold: 0.05        # ... a pixel has moved when its depth changed by this (relative)
+adaptation_move_min_confidence: 0.5    # ... pixels the initial weights are this confident of count
+adaptation_moved_gain_t: 3.0           # ... the gain t such a candidate needs
+adaptation_holdout_old: 0              # held-out places kept for a sample of older windows
+adaptation_anchor_weight: 0.0          # L2-SP pull of the adapted weights towards the initial ones
+adaptation_max_drift: 0.0              # adapted tensors stay within this relative distance of the
+                                       # initial ones (0.01 = 1 %; 0 = off)
 adaptation_divergence_factor: 5.0      # loss above this x its running mean = divergence
 adaptation_divergence_warmup: 5        # steps before the running-mean test
 adaptation_loss_running_decay: 0.9     # decay of the loss's running mean

@@ -25,6 +25,24 @@ double NowSeconds() {
 
 }  // namespace
 
+double MovedDepthFraction(const std::vector<std::pair<torch::Tensor, torch::Tensor>>& reference,
+                          const std::vector<std::pair<torch::Tensor, torch::Tensor>>& other,
+                          double threshold, double min_confidence) {
+  torch::NoGradGuard no_grad;
+  double moved = 0, counted = 0;
+  for (size_t i = 0; i < std::min(reference.size(), other.size()); ++i) {
+    const torch::Tensor& d0 = reference[i].first;
+    const torch::Tensor& d1 = other[i].first;
+    if (!d0.sizes().equals(d1.sizes())) continue;
+    const torch::Tensor valid = (reference[i].second >= min_confidence) & torch::isfinite(d0) &
+                                torch::isfinite(d1) & (d0 > 0);
+    const torch::Tensor change = (d1 - d0).abs() / d0.clamp_min(1e-6);
+    counted += valid.sum().item<double>();
+    moved += (valid & (change > threshold)).sum().item<double>();
+  }
+  return counted > 0 ? moved / counted : NAN;
+}
+
 std::shared_ptr<const WeightSet> CaptureWeights(AdaptiveMvsNetImpl& model, int64_t version) {
   auto w = std::make_shared<WeightSet>();
   w->version = version;
@@ -87,11 +105,17 @@ OnlineAdapter::OnlineAdapter(Config config, AdaptiveMvsNetImpl& initial, const C
     parts_found.insert(part);
     return true;
   };
+  size_t index = 0;
   for (const auto& p : candidate_->named_parameters(true)) {
     const bool trained = !IsConfidenceParameter(p.key()) && in_parts(p.key());  // tau frozen
     p.value().set_requires_grad(trained);
+    const torch::Tensor& start = initial_->tensors[index++];  // parameters first, model order
     if (!trained) continue;
     trained_params_.push_back(p.value());
+    anchor_.push_back(start.to(device_));
+    // A tensor that starts at zero (a bias) may still move by max_drift of a typical weight.
+    anchor_norms_.push_back(std::max(start.norm().item<double>(),
+                                     1e-3 * std::sqrt(static_cast<double>(start.numel()))));
     if (config_.optimizer != "meta_sgd") continue;
     const auto rate = info.inner_rates.find(p.key());
     if (rate == info.inner_rates.end()) {
@@ -172,12 +196,46 @@ void OnlineAdapter::AddWindow(const TrainingExample& window) {
   ++windows_seen_;
   if (windows_seen_ % config_.holdout_every == 0) {
     holdout_.push_back(window);
-    while (static_cast<int>(holdout_.size()) > config_.holdout_size) holdout_.pop_front();
+    const int newest = config_.holdout_size - config_.holdout_old;
+    while (static_cast<int>(holdout_.size()) > newest) {
+      // Reservoir sampling: every window pushed out has the same chance of a place.
+      ++holdout_evicted_;
+      if (static_cast<int>(holdout_old_.size()) < config_.holdout_old) {
+        holdout_old_.push_back(holdout_.front());
+      } else if (config_.holdout_old > 0) {
+        const int64_t slot = std::uniform_int_distribution<int64_t>(0, holdout_evicted_ - 1)(rng_);
+        if (slot < config_.holdout_old) holdout_old_[slot] = holdout_.front();
+      }
+      holdout_.pop_front();
+    }
   } else {
     replay_.push_back(window);
     while (static_cast<int>(replay_.size()) > config_.replay_size) replay_.pop_front();
   }
   cv_.notify_all();
+}
+
+std::vector<TrainingExample> OnlineAdapter::HoldoutWindowsLocked() const {
+  std::vector<TrainingExample> windows(holdout_old_.begin(), holdout_old_.end());
+  windows.insert(windows.end(), holdout_.begin(), holdout_.end());
+  return windows;
+}
+
+double OnlineAdapter::ApplyAnchor() {
+  torch::NoGradGuard no_grad;
+  double moved = 0, start = 0;
+  for (size_t i = 0; i < trained_params_.size(); ++i) {
+    torch::Tensor& p = trained_params_[i];
+    if (config_.max_drift > 0) {
+      const torch::Tensor d = p - anchor_[i];
+      const double norm = d.norm().item<double>();
+      const double bound = config_.max_drift * anchor_norms_[i];
+      if (norm > bound) p.copy_(anchor_[i] + d * (bound / norm));
+    }
+    moved += (p - anchor_[i]).pow(2).sum().item<double>();
+    start += anchor_norms_[i] * anchor_norms_[i];
+  }
+  return std::sqrt(moved / std::max(start, 1e-30));
 }
 
 void OnlineAdapter::Start() {
@@ -310,6 +368,7 @@ bool OnlineAdapter::StepOnce() {
   std::string diverged;
   LossTerms terms;
   double loss = NAN;
+  double drift = NAN;
   try {
     ApplyTrainMode();
     optimizer_->zero_grad();
@@ -352,12 +411,22 @@ bool OnlineAdapter::StepOnce() {
                  std::to_string(config_.divergence_factor) + " x its running mean " +
                  std::to_string(running);
     } else {
+      if (config_.anchor_weight > 0) {
+        // L2-SP: the gradient of anchor_weight / 2 x |theta - theta_0|^2.
+        torch::NoGradGuard no_grad;
+        for (size_t i = 0; i < trained_params_.size(); ++i) {
+          torch::Tensor& p = trained_params_[i];
+          if (!p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);
+          p.mutable_grad().add_(p.detach() - anchor_[i], config_.anchor_weight);
+        }
+      }
       const double norm = torch::nn::utils::clip_grad_norm_(
           trained_params_, config_.grad_clip > 0 ? config_.grad_clip : INFINITY);
       if (!std::isfinite(norm)) {
         diverged = "non-finite gradient";
       } else {
         optimizer_->step();
+        drift = ApplyAnchor();
       }
     }
   } catch (const NonFiniteLossError& e) {
@@ -382,6 +451,7 @@ bool OnlineAdapter::StepOnce() {
                                                     (1 - config_.loss_running_decay) * loss;
       terms.total = torch::Tensor();
       stats_.last_terms = terms;
+      stats_.drift = drift;
       check_due = ++steps_since_check_ >= config_.validate_every;
     }
   }
@@ -406,17 +476,20 @@ void OnlineAdapter::CheckNow() {
 
 double OnlineAdapter::HoldoutError(AdaptiveMvsNetImpl& model,
                                    const std::vector<TrainingExample>& windows,
-                                   std::vector<ReconstructionErrorMap>* maps) {
+                                   std::vector<ReconstructionErrorMap>* maps,
+                                   std::vector<std::pair<torch::Tensor, torch::Tensor>>* depths) {
   const bool was_training = model.is_training();
   model.eval();
   torch::NoGradGuard no_grad;
   double sum = 0;
   if (maps) maps->clear();
+  if (depths) depths->clear();
   for (const auto& w : windows) {
     ForwardOptions options;
     options.synthesize_views = true;
     try {
       const MvsOutput out = model.forward(w.input, options);
+      if (depths) depths->emplace_back(out.depth[0], out.photometric_confidence[0]);
       sum += SelfSupervisedLoss(out, holdout_loss_).total.item<double>();
       if (maps) {
         for (auto& m : ReconstructionErrorMaps(out, holdout_loss_)) maps->push_back(std::move(m));
@@ -533,21 +606,37 @@ void OnlineAdapter::CheckModelLocked() {
   {
     std::lock_guard<std::mutex> lock(mutex_);
     steps_since_check_ = 0;
-    windows.assign(holdout_.begin(), holdout_.end());
+    windows = HoldoutWindowsLocked();
   }
   if (config_.guard && windows.empty()) return;  // nothing to judge on yet: keep adapting
   double err_candidate = NAN, err_serving = NAN, err_initial = NAN, gain_t = NAN;
-  bool accept = true, revert = false, inconsistent = false;
+  double moved = NAN;
+  bool accept = true, revert = false, inconsistent = false, moved_too_much = false;
   // The initial weights are a third contender once the serving weights have left them.
   const bool score_initial = config_.guard && initial_model_ && !serving_is_initial_;
   if (config_.guard) {
     std::vector<ReconstructionErrorMap> maps_candidate, maps_serving;
-    err_candidate = HoldoutError(*candidate_, windows, &maps_candidate);
-    err_serving = HoldoutError(*serving_model_, windows, &maps_serving);
+    std::vector<std::pair<torch::Tensor, torch::Tensor>> depth_candidate, depth_serving,
+        depth_initial;
+    const bool judge_moves = config_.max_moved_fraction > 0;
+    err_candidate = HoldoutError(*candidate_, windows, &maps_candidate,
+                                 judge_moves ? &depth_candidate : nullptr);
+    err_serving = HoldoutError(*serving_model_, windows, &maps_serving,
+                               judge_moves ? &depth_serving : nullptr);
     if (std::isfinite(err_candidate) && std::isfinite(err_serving)) {
       gain_t = PairedTileGain(maps_serving, maps_candidate, kGainTile);
     }
-    if (score_initial) err_initial = HoldoutError(*initial_model_, windows);
+    if (score_initial) {
+      err_initial =
+          HoldoutError(*initial_model_, windows, nullptr, judge_moves ? &depth_initial : nullptr);
+    }
+    if (judge_moves) {
+      // Against the initial weights' depth while the serving weights have left them.
+      moved = MovedDepthFraction(score_initial ? depth_initial : depth_serving, depth_candidate,
+                                 config_.move_threshold, config_.move_min_confidence);
+      moved_too_much = std::isfinite(moved) && moved > config_.max_moved_fraction &&
+                       !(gain_t >= config_.moved_gain_t);
+    }
     const double bar = err_serving * (1.0 - config_.min_improvement);
     // The initial weights win only when they are the best of the three; a candidate that beats
     // them too is accepted as usual.
@@ -556,8 +645,9 @@ void OnlineAdapter::CheckModelLocked() {
     // A gain must also be consistent across the held-out pixels (min_gain_t; NaN fails).
     const bool consistent = config_.min_gain_t <= 0 || gain_t >= config_.min_gain_t;
     const bool lower = std::isfinite(err_candidate) && err_candidate < bar;
-    accept = !revert && lower && consistent;
+    accept = !revert && lower && consistent && !moved_too_much;
     inconsistent = !revert && lower && !consistent;
+    moved_too_much = !revert && lower && consistent && moved_too_much;
   }
   // The audit: the same decision seen with ground truth (scored replays only; never decides).
   GuardDecision decision;
@@ -580,7 +670,9 @@ void OnlineAdapter::CheckModelLocked() {
     stats_.holdout_error_candidate = err_candidate;
     stats_.holdout_error_serving = err_serving;
     stats_.holdout_gain_t = gain_t;
+    stats_.holdout_moved_fraction = moved;
     if (decision.windows > 0) {
+      decision.moved_fraction = moved;
       decision.step = stats_.steps;
       decision.accepted = accept;
       decision.reverted = revert;
@@ -612,6 +704,14 @@ void OnlineAdapter::CheckModelLocked() {
       consecutive_rejections_ = 0;
     } else {
       ++stats_.rejected_updates;
+      if (moved_too_much) {
+        ++stats_.rejected_moved;
+        stats_.last_event = "step " + std::to_string(stats_.steps) +
+                            ": candidate rejected, it moves " + std::to_string(moved) +
+                            " of the confident held-out depth by more than " +
+                            std::to_string(config_.move_threshold) + " with a gain t of " +
+                            std::to_string(gain_t) + " < " + std::to_string(config_.moved_gain_t);
+      }
       if (inconsistent) {
         ++stats_.rejected_inconsistent;
         stats_.last_event =
@@ -720,6 +820,8 @@ void OnlineAdapter::Reset() {
     std::lock_guard<std::mutex> lock(mutex_);
     replay_.clear();
     holdout_.clear();
+    holdout_old_.clear();
+    holdout_evicted_ = 0;
     pending_ = 0;
     windows_seen_ = 0;
     steps_since_check_ = 0;
@@ -757,12 +859,19 @@ void OnlineAdapter::SaveWeights(const std::string& path, const std::string& desc
   SaveCheckpoint(path, *copy, info);
 }
 
+std::vector<std::string> OnlineAdapter::holdout_names() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::vector<std::string> names;
+  for (const TrainingExample& w : HoldoutWindowsLocked()) names.push_back(w.name);
+  return names;
+}
+
 AdaptationStats OnlineAdapter::stats() const {
   std::lock_guard<std::mutex> lock(mutex_);
   AdaptationStats s = stats_;
   s.pending_steps = pending_;
   s.replay_size = static_cast<int>(replay_.size());
-  s.holdout_windows = static_cast<int>(holdout_.size());
+  s.holdout_windows = static_cast<int>(holdout_.size() + holdout_old_.size());
   // "disabled": off from the start (config); "paused": switched off while running.
   if (!enabled_) s.state = paused_ ? "paused" : "disabled";
   return s;

@@ -88,6 +88,28 @@ const std::vector<ConfigField<OnlineAdapterConfig>>& OnlineAdapterConfigFields()
                                 "go back to the initial weights when they beat the "
                                 "adapted ones on the held-out windows",
                                 &A::revert_to_initial));
+    f.push_back(MakeConfigField("adaptation_max_moved_fraction",
+                                "confident held-out pixels the candidate may move without a "
+                                "gain of moved_gain_t (0 = off)",
+                                &A::max_moved_fraction));
+    f.push_back(MakeConfigField("adaptation_move_threshold",
+                                "relative depth change that counts as moved", &A::move_threshold));
+    f.push_back(MakeConfigField("adaptation_move_min_confidence",
+                                "initial weights' confidence of the pixels counted",
+                                &A::move_min_confidence));
+    f.push_back(MakeConfigField("adaptation_moved_gain_t",
+                                "gain t statistic a candidate that moved more needs",
+                                &A::moved_gain_t));
+    f.push_back(MakeConfigField("adaptation_holdout_old",
+                                "held-out places kept for a sample of older windows",
+                                &A::holdout_old));
+    f.push_back(MakeConfigField("adaptation_anchor_weight",
+                                "L2-SP pull towards the initial weights (0 = off)",
+                                &A::anchor_weight));
+    f.push_back(MakeConfigField("adaptation_max_drift",
+                                "adapted tensors stay within this relative distance of the "
+                                "initial ones (0 = off)",
+                                &A::max_drift));
     f.push_back(MakeConfigField("adaptation_divergence_factor",
                                 "loss above this x its running mean = "
                                 "divergence",
@@ -183,6 +205,23 @@ void OnlineAdapterConfig::Validate() const {
   RequireField(std::isfinite(min_gain_t) && min_gain_t >= 0, name(min_gain_t),
                "must be >= 0 (a t statistic; 0 = off)");
   RequireField(reset_after_rejections >= 1, name(reset_after_rejections), "must be >= 1");
+  RequireField(
+      std::isfinite(max_moved_fraction) && max_moved_fraction >= 0 && max_moved_fraction <= 1,
+      name(max_moved_fraction), "must be in [0, 1] (a share of pixels; 0 = off)");
+  RequireField(std::isfinite(move_threshold) && move_threshold > 0 && move_threshold < 1,
+               name(move_threshold), "must be in (0, 1) (relative depth change, 0.05 = 5 %)");
+  RequireField(
+      std::isfinite(move_min_confidence) && move_min_confidence >= 0 && move_min_confidence < 1,
+      name(move_min_confidence), "must be in [0, 1)");
+  RequireField(std::isfinite(moved_gain_t) && moved_gain_t >= 0, name(moved_gain_t),
+               "must be >= 0 (a t statistic)");
+  RequireField(holdout_old >= 0 && holdout_old < holdout_size, name(holdout_old),
+               "must be 0.." + std::to_string(holdout_size - 1) + " (fewer than " +
+                   name(holdout_size) + ": the newest window always has a place)");
+  RequireField(std::isfinite(anchor_weight) && anchor_weight >= 0, name(anchor_weight),
+               "must be >= 0 (0 = off)");
+  RequireField(std::isfinite(max_drift) && max_drift >= 0, name(max_drift),
+               "must be >= 0 (relative distance; 0 = off)");
   RequireField(std::isfinite(divergence_factor) && divergence_factor > 1, name(divergence_factor),
                "must be > 1");
   RequireField(divergence_warmup >= 0, name(divergence_warmup), "must be >= 0 steps");

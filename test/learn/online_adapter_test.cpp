@@ -433,6 +433,146 @@ TEST_F(OnlineAdapterTest, WeightsThatFailOnNewWindowsRevertToTheInitialOnes) {
   }
 }
 
+// The moved-depth share: pixels whose depth changed by more than the threshold, counted over
+// the reference's confident, finite pixels only.
+TEST(MovedDepthFractionTest, CountsConfidentPixelsThatMovedByMoreThanTheThreshold) {
+  const torch::Tensor depth = torch::full({4, 5}, 2.0);
+  torch::Tensor confidence = torch::ones({4, 5});
+  confidence[0] = 0.1;  // row 0: not confident, never counted
+  torch::Tensor other = depth.clone();
+  other[0] = 9.0;      // moved, but not counted
+  other[1][0] = 2.2;   // +10 %: moved
+  other[1][1] = 1.8;   // -10 %: moved
+  other[1][2] = 2.06;  // +3 %: not moved
+  other[2][0] = NAN;   // not finite: not counted
+  const std::vector<std::pair<torch::Tensor, torch::Tensor>> ref = {{depth, confidence}};
+  const std::vector<std::pair<torch::Tensor, torch::Tensor>> cand = {{other, confidence}};
+  EXPECT_NEAR(MovedDepthFraction(ref, cand, 0.05, 0.5), 2.0 / 14.0, 1e-12);
+  EXPECT_NEAR(MovedDepthFraction(ref, cand, 0.02, 0.5), 3.0 / 14.0, 1e-12);
+  EXPECT_NEAR(MovedDepthFraction(ref, cand, 0.05, 0.0), 7.0 / 19.0, 1e-12);
+  EXPECT_EQ(MovedDepthFraction(ref, ref, 0.05, 0.5), 0.0);
+  EXPECT_TRUE(std::isnan(MovedDepthFraction(ref, cand, 0.05, 0.99 + 0.02)));
+}
+
+// max_moved_fraction: the candidate fitted to windows with shifted sources (a depth that only
+// explains those images: damage to the rendered scene's depth) lowers the held-out error of
+// copies of them, so the photometric guard alone accepts it. It moves most of the confident
+// depth, so with the moved-depth bar it needs a gain t it does not reach, and it is rejected.
+TEST_F(OnlineAdapterTest, GuardRejectsACandidateThatMovesMuchConfidentDepthWithoutAStrongGain) {
+  TrainingExample shifted = windows_->at(0);
+  shifted.name = "shifted sources";
+  shifted.input.images = shifted.input.images.clone();
+  for (int v : {1, 2}) {
+    shifted.input.images[0][v].copy_(torch::roll(shifted.input.images[0][v], {6}, {-1}));
+  }
+  for (const bool judge_moves : {false, true}) {
+    SCOPED_TRACE(judge_moves ? "moved-depth bar" : "photometric guard alone");
+    OnlineAdapterConfig c = GuardConfig();
+    c.holdout_size = 3;
+    c.replay_size = 3;
+    c.validate_every = 6;
+    c.max_moved_fraction = judge_moves ? 0.02 : 0;
+    c.move_min_confidence = 0;
+    c.moved_gain_t = 1e9;
+    OnlineAdapter a(c, **model_, info_, torch::kCPU);
+    const auto initial = a.serving();
+    for (int i = 0; i < 6; ++i) a.AddWindow(shifted);
+    for (int i = 0; i < 6; ++i) ASSERT_TRUE(a.StepOnce());
+    const AdaptationStats s = a.stats();
+    if (!judge_moves) {
+      EXPECT_EQ(s.accepted_updates, 1) << s.last_event;
+      EXPECT_TRUE(std::isnan(s.holdout_moved_fraction));
+      EXPECT_FALSE(Equal(*a.serving(), *initial));
+      continue;
+    }
+    EXPECT_EQ(s.accepted_updates, 0) << s.last_event;
+    EXPECT_EQ(s.rejected_moved, 1);
+    EXPECT_EQ(s.rejected_updates, 1);
+    EXPECT_GT(s.holdout_moved_fraction, 0.02);
+    EXPECT_LE(s.holdout_moved_fraction, 1.0);
+    EXPECT_NE(s.last_event.find("moves"), std::string::npos) << s.last_event;
+    EXPECT_TRUE(Equal(*a.serving(), *initial));
+  }
+}
+
+// The anchor: max_drift keeps every adapted tensor within that relative distance of its
+// initial value (the same steps without it go further), and the L2-SP pull (anchor_weight)
+// alone shortens the distance the same SGD steps travel.
+TEST_F(OnlineAdapterTest, TheAnchorBoundsTheDriftFromTheInitialWeights) {
+  const auto run = [&](double anchor_weight, double max_drift) {
+    OnlineAdapterConfig c = UnguardedConfig();
+    c.optimizer = "sgd";
+    c.lr = 0.05;
+    c.divergence_factor = 1e9;
+    c.anchor_weight = anchor_weight;
+    c.max_drift = max_drift;
+    OnlineAdapter a(c, **model_, info_, torch::kCPU);
+    for (int i = 0; i < 3; ++i) a.AddWindow(windows_->at(i));
+    for (int i = 0; i < 8; ++i) EXPECT_TRUE(a.StepOnce());
+    EXPECT_EQ(a.stats().rollbacks, 0) << a.stats().last_event;
+    // The largest relative distance of a trained tensor from its initial value.
+    const auto after = SavedTensors(a);
+    double worst = 0;
+    for (const auto& [name, t] : NamedTensors(**model_)) {
+      if (name.rfind("confidence", 0) == 0 || !t.is_floating_point() ||
+          name.find("running_") != std::string::npos ||
+          name.find("num_batches") != std::string::npos) {
+        continue;
+      }
+      const double floor = 1e-3 * std::sqrt(static_cast<double>(t.numel()));
+      const double d = (after.at(name) - t).norm().item<double>();
+      worst = std::max(worst, d / std::max(t.norm().item<double>(), floor));
+    }
+    return std::make_pair(a.stats().drift, worst);
+  };
+  const auto [free_drift, free_worst] = run(0, 0);
+  ASSERT_GT(free_worst, 0.004) << "the steps must move some tensor further than the bound";
+  const auto [bound_drift, bound_worst] = run(0, 0.002);
+  EXPECT_LE(bound_worst, 0.002 * (1 + 1e-4));
+  EXPECT_LE(bound_drift, 0.002 * (1 + 1e-4));
+  EXPECT_LT(bound_worst, free_worst);
+  const auto [pulled_drift, pulled_worst] = run(50, 0);
+  EXPECT_LT(pulled_drift, free_drift);
+  EXPECT_GT(pulled_drift, 0);
+}
+
+// holdout_old: part of the held-out set keeps a sample of the windows the newest ones pushed
+// out, so a check still sees views from the start of the run.
+TEST_F(OnlineAdapterTest, HeldOutSetKeepsASampleOfOlderWindows) {
+  OnlineAdapterConfig c = GuardConfig();
+  c.holdout_every = 2;
+  c.holdout_size = 4;
+  c.holdout_old = 2;
+  OnlineAdapter a(c, **model_, info_, torch::kCPU);
+  for (int i = 0; i < 40; ++i) {
+    TrainingExample w = windows_->at(i % windows_->size());
+    w.name = "w" + std::to_string(i);
+    a.AddWindow(w);  // w1, w3, ... are held out
+  }
+  const std::vector<std::string> names = a.holdout_names();
+  ASSERT_EQ(names.size(), 4u);
+  EXPECT_EQ(a.stats().holdout_windows, 4);
+  EXPECT_EQ(names[2], "w37");
+  EXPECT_EQ(names[3], "w39");
+  EXPECT_NE(names[0], names[1]);
+  for (int i : {0, 1}) {
+    const int n = std::stoi(names[i].substr(1));
+    EXPECT_LT(n, 37) << names[i];
+    EXPECT_EQ(n % 2, 1) << names[i] << " was held out";
+  }
+  // Without it, the newest four.
+  c.holdout_old = 0;
+  OnlineAdapter b(c, **model_, info_, torch::kCPU);
+  for (int i = 0; i < 40; ++i) {
+    TrainingExample w = windows_->at(i % windows_->size());
+    w.name = "w" + std::to_string(i);
+    b.AddWindow(w);
+  }
+  EXPECT_EQ(b.holdout_names(), (std::vector<std::string>{"w33", "w35", "w37", "w39"}));
+  c.holdout_old = 4;
+  EXPECT_THROW(c.Validate(), InputError);
+}
+
 // step_windows = 2: a step's L_self is the mean over the newest window and one other from the
 // buffer (here the only other one); 1: one window's.
 TEST_F(OnlineAdapterTest, AStepAveragesTheNewestWindowWithAReplayedOne) {

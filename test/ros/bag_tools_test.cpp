@@ -485,7 +485,9 @@ TEST_F(BagToolsTest, AdaptBagAuditsTheGuardsDecisionsAgainstTheDepth) {
 TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
   if (!fs::exists(StartWeights())) GTEST_SKIP() << "no default weights at " << StartWeights();
   const fs::path out = dir_ / "adapt";
-  ASSERT_EQ(Run("adapt-bag " + bag_.string() + " -o " + out.string() + SmallRunFlags()), 0)
+  ASSERT_EQ(Run("adapt-bag " + bag_.string() + " -o " + out.string() + SmallRunFlags() +
+                " --score-initial"),
+            0)
       << Log();
   const nlohmann::json s = ReadJson(out / "summary.json");
   SCOPED_TRACE(s.dump(2) + "\n" + Log());
@@ -596,6 +598,55 @@ TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
   EXPECT_EQ(rows, delivered);
   EXPECT_EQ(compared, static_cast<int>(file_abs_rel.size()));
   EXPECT_GE(compared, 3);
+
+  // The saved weights scored by a second pass over the whole bag, and the start weights by the
+  // same pass (--score-initial).
+  ASSERT_TRUE(s["final_weights"].is_object());
+  ASSERT_TRUE(s["initial_weights"].is_object());
+  EXPECT_EQ(s["final_weights"]["weights"], (out / "adapted.pt").string());
+  EXPECT_EQ(s["initial_weights"]["weights"], StartWeights());
+  const double final_abs_rel = s["final_weights"]["depth_metrics"]["abs_rel"];
+  const double initial_abs_rel = s["initial_weights"]["depth_metrics"]["abs_rel"];
+  EXPECT_TRUE(std::isfinite(final_abs_rel));
+  EXPECT_GT(initial_abs_rel, 0);
+  // The weights moved, so their depth does.
+  EXPECT_NE(final_abs_rel, initial_abs_rel);
+  EXPECT_NEAR(s["final_weights"]["abs_rel_change_vs_initial"].get<double>(),
+              final_abs_rel / initial_abs_rel - 1, 1e-9);
+  EXPECT_NE(Log().find("final weights (adapted.pt"), std::string::npos) << Log();
+  // Every keyframe the run inferred before its first accepted update used the start weights:
+  // the initial pass infers it again with the same history and scores it the same.
+  auto abs_rel_by_keyframe = [](const fs::path& csv_path, bool only_start_weights) {
+    std::ifstream in(csv_path);
+    std::string head, row;
+    std::getline(in, head);
+    std::vector<std::string> names;
+    std::stringstream h(head);
+    for (std::string c; std::getline(h, c, ',');) names.push_back(c);
+    auto col = [&](const char* name) {
+      return std::find(names.begin(), names.end(), name) - names.begin();
+    };
+    std::map<int64_t, std::string> by_keyframe;
+    while (std::getline(in, row)) {
+      std::vector<std::string> f;
+      std::stringstream fields(row);
+      for (std::string v; std::getline(fields, v, ',');) f.push_back(v);
+      if (f.size() < names.size()) continue;
+      if (only_start_weights && f[col("weights_version")] != "0") continue;
+      by_keyframe[std::stoll(f[0])] = f[col("abs_rel")];
+    }
+    return by_keyframe;
+  };
+  const auto run_rows = abs_rel_by_keyframe(out / "keyframes.csv", true);
+  const auto initial_rows = abs_rel_by_keyframe(out / "initial_weights" / "keyframes.csv", false);
+  EXPECT_EQ(initial_rows.size(),
+            abs_rel_by_keyframe(out / "final_weights" / "keyframes.csv", false).size());
+  ASSERT_FALSE(run_rows.empty());
+  for (const auto& [keyframe, abs_rel] : run_rows) {
+    ASSERT_TRUE(initial_rows.count(keyframe)) << keyframe;
+    EXPECT_EQ(initial_rows.at(keyframe), abs_rel) << "keyframe " << keyframe;
+  }
+  EXPECT_FALSE(fs::exists(out / "final_weights" / "map.ply"));
 
   // The same folder again is refused (results would mix) unless --force.
   EXPECT_NE(Run("adapt-bag " + bag_.string() + " -o " + out.string() + SmallRunFlags()), 0);

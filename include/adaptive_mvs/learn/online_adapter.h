@@ -18,6 +18,7 @@
 #include <random>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "adaptive_mvs/learn/online_adapter_config.h"
@@ -40,6 +41,13 @@ struct WeightSet {
 std::shared_ptr<const WeightSet> CaptureWeights(AdaptiveMvsNetImpl& model, int64_t version);
 // Copies `weights` into `model` (same architecture). Throws InputError on a mismatch.
 void LoadWeights(const WeightSet& weights, AdaptiveMvsNetImpl& model);
+// The share of pixels whose depth in `other` differs from `reference`'s by more than
+// `threshold` (relative), over the pixels where reference's confidence is >= min_confidence
+// and both depths are finite; pairs are (depth [h,w], confidence [h,w]) per window. NaN when no
+// pixel counts.
+double MovedDepthFraction(const std::vector<std::pair<torch::Tensor, torch::Tensor>>& reference,
+                          const std::vector<std::pair<torch::Tensor, torch::Tensor>>& other,
+                          double threshold, double min_confidence);
 
 class OnlineAdapter {
  public:
@@ -88,6 +96,9 @@ class OnlineAdapter {
   void SkipWindow(const std::string& why);
   // Every audited guard decision since the start or the last reset (config audit).
   std::vector<GuardDecision> guard_decisions() const;
+  // The names of the held-out windows the next check judges: the sample of older ones
+  // (holdout_old), then the newest.
+  std::vector<std::string> holdout_names() const;
   const Config& config() const { return config_; }
 
  private:
@@ -96,8 +107,15 @@ class OnlineAdapter {
   void CheckModelLocked();
   // The guard's error (mean over the windows); with maps, each window's per-pixel error maps
   // (loss/self_supervised_loss.h) are appended there too.
+  // With depths, each window's coarse depth and confidence ([h,w]) are appended there too.
   double HoldoutError(AdaptiveMvsNetImpl& model, const std::vector<TrainingExample>& windows,
-                      std::vector<ReconstructionErrorMap>* maps = nullptr);
+                      std::vector<ReconstructionErrorMap>* maps = nullptr,
+                      std::vector<std::pair<torch::Tensor, torch::Tensor>>* depths = nullptr);
+  // The anchor (anchor_weight, max_drift) on the candidate's adapted tensors after a step;
+  // returns their relative distance from the initial weights.
+  double ApplyAnchor();
+  // The held-out windows a check judges: the sample of older ones, then the newest.
+  std::vector<TrainingExample> HoldoutWindowsLocked() const;
   static constexpr int kGainTile = 8;  // pixels per side of the tiles of the gain's t statistic
   // AbsRel of the finest depth against the windows' ground truth (pixels pooled).
   double HoldoutAbsRel(AdaptiveMvsNetImpl& model, const std::vector<TrainingExample>& windows);
@@ -126,7 +144,9 @@ class OnlineAdapter {
   bool serving_is_initial_ = true;         // model_mutex_
   std::shared_ptr<const WeightSet> initial_;
   std::vector<torch::Tensor> trained_params_;
-  std::vector<double> param_rates_;  // meta_sgd: each trained tensor's rate (x rate_scale)
+  std::vector<torch::Tensor> anchor_;  // the initial value of each trained tensor
+  std::vector<double> anchor_norms_;   // and its norm (floored)
+  std::vector<double> param_rates_;    // meta_sgd: each trained tensor's rate (x rate_scale)
   std::unique_ptr<torch::optim::Optimizer> optimizer_;
 
   // Buffers, counters, worker control.
@@ -134,6 +154,8 @@ class OnlineAdapter {
   std::condition_variable cv_;
   std::deque<TrainingExample> replay_;
   std::deque<TrainingExample> holdout_;
+  std::vector<TrainingExample> holdout_old_;  // reservoir of windows holdout_ pushed out
+  int64_t holdout_evicted_ = 0;
   int64_t windows_seen_ = 0;
   int64_t pending_ = 0;
   int64_t version_ = 0;

@@ -83,6 +83,31 @@ struct OnlineAdapterConfig {
   // views and fail on a new part of the scene do not stay. false: the serving weights are only
   // ever compared with the candidate.
   bool revert_to_initial = true;
+  // Moved depth: at each check the candidate's depth on the held-out windows is compared with
+  // the initial weights' depth (the serving weights' while they are the initial ones, or with
+  // revert_to_initial off, when the initial weights are not scored), over
+  // the pixels the initial weights are confident of (confidence >= move_min_confidence). A
+  // pixel whose depth changed by more than move_threshold (relative) has moved. When more than
+  // max_moved_fraction of them moved, the candidate needs a gain of at least moved_gain_t (the
+  // paired t statistic above) to be accepted: a large change of confident depth must be backed
+  // by a large, consistent gain. 0 = off.
+  double max_moved_fraction = 0;
+  double move_threshold = 0.05;
+  double move_min_confidence = 0.5;
+  double moved_gain_t = 3.0;
+  // Held-out windows kept from the whole run, besides the newest: holdout_old of the
+  // holdout_size places hold a uniform sample (reservoir) of every held-out window the newest
+  // ones pushed out, so that a candidate that damages views from the start of the run is seen
+  // too. 0 = the held-out windows are the newest ones.
+  int holdout_old = 0;
+  // Anchoring to the prior (L2-SP): each step adds anchor_weight x (theta - theta_0) to the
+  // gradient of every adapted tensor (theta_0: the initial weights), the gradient of
+  // anchor_weight / 2 x |theta - theta_0|^2. 0 = off.
+  double anchor_weight = 0;
+  // A hard bound on the same distance: after each step, an adapted tensor that has moved
+  // from its initial value by more than max_drift x that value's norm is pulled back onto the
+  // bound (relative; 0.01 = 1 %). 0 = off.
+  double max_drift = 0;
   // Divergence: a non-finite loss or gradient, or a loss above divergence_factor x its running
   // mean (after divergence_warmup steps), rolls the candidate back to the serving weights (the
   // last good ones) and restarts the optimiser.
@@ -130,6 +155,12 @@ struct AdaptationStats {
   double holdout_error_serving = 0;
   double holdout_error_candidate = 0;
   double holdout_gain_t = 0;  // the last check's paired t statistic of the candidate's gain
+  // The last check's share of confident held-out pixels the candidate moved (max_moved_fraction;
+  // NaN before the first check).
+  double holdout_moved_fraction = NAN;
+  int64_t rejected_moved = 0;  // rejected: moved too much confident depth for its gain
+  // |theta - theta_0| / |theta_0| over the adapted tensors, of the candidate after the last step.
+  double drift = 0;
   double lr = 0;
   int replay_size = 0;
   int holdout_windows = 0;
@@ -154,7 +185,8 @@ struct GuardDecision {
   bool accepted = false;  // the candidate replaced the serving weights
   bool reverted = false;  // the initial weights replaced them (revert_to_initial)
   double photometric_serving = 0, photometric_candidate = 0;  // what the guard judged
-  double gain_t = NAN;  // the paired t statistic of the candidate's gain (min_gain_t)
+  double gain_t = NAN;          // the paired t statistic of the candidate's gain (min_gain_t)
+  double moved_fraction = NAN;  // share of confident pixels the candidate moved
   double abs_rel_serving = 0, abs_rel_candidate = 0;  // ground truth, same windows
   // The initial weights on the same windows: scored only while the serving weights differ
   // from them (otherwise NaN).

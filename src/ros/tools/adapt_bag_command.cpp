@@ -58,7 +58,9 @@ struct AdaptBagOptions {
   size_t limit = 0;
   bool no_images = false;
   bool force = false;
-  double stop_grace = 10;  // s the work in flight gets after an interrupt
+  double stop_grace = 10;      // s the work in flight gets after an interrupt
+  bool no_final_pass = false;  // skip the second pass with the saved weights
+  bool score_initial = false;  // also a pass with the start weights
 };
 
 const char* kAdaptBagFooter = R"(Reads (topics as `amvs make-bag` writes them by default):
@@ -91,6 +93,14 @@ Writes under OUTDIR:
   summary.json                counts, rates, adaptation figures, depth metrics over all
                               keyframes with GT (AbsRel, MAE, RMSE, delta<1.25), map size,
                               the path of every output
+  final_weights/              bags with ground truth, adaptation on: a second pass over the
+                              whole bag with adapted.pt, adaptation off, no map (depth/,
+                              confidence/, keyframes.csv; summary.json "final_weights"). The
+                              prequential score says how the robot fared while it adapted;
+                              this one says what the saved weights are worth. --no-final-pass
+                              skips it
+  initial_weights/            with --score-initial: the same pass with the start weights, so
+                              that one run compares the saved weights with them
 Ctrl-C (or SIGTERM) stops reading; the keyframe and adaptation step in flight get
 --stop-grace seconds to finish, then the weights, map and logs so far are written and the
 exit code is 130. Work still in flight after the grace (or at a second Ctrl-C) is left out of
@@ -159,6 +169,7 @@ json GuardAuditJson(const std::vector<GuardDecision>& decisions) {
                     {"photometric_candidate", d.photometric_candidate},
                     {"photometric_initial", d.photometric_initial},
                     {"gain_t", d.gain_t},
+                    {"moved_fraction", d.moved_fraction},
                     {"abs_rel_serving", d.abs_rel_serving},
                     {"abs_rel_candidate", d.abs_rel_candidate},
                     {"abs_rel_initial", d.abs_rel_initial},
@@ -237,6 +248,20 @@ int64_t PlyVertexCount(const std::string& path) {
   return -1;
 }
 
+// The per-keyframe files an earlier run left in `dir`'s keyframe folders (only those; other
+// files stay).
+void ClearKeyframeFolders(const fs::path& dir) {
+  std::error_code ec;
+  for (const char* sub :
+       {"depth", "confidence", "depth_gt", "depth_vis", "confidence_vis", "images"}) {
+    if (fs::is_directory(dir / sub, ec)) {
+      for (const auto& e : fs::directory_iterator(dir / sub, ec)) {
+        if (e.is_regular_file(ec)) fs::remove(e.path(), ec);
+      }
+    }
+  }
+}
+
 void PrepareOutput(const AdaptBagOptions& o) {
   const fs::path out(o.out);
   if (fs::exists(out) && !fs::is_directory(out)) {
@@ -257,13 +282,10 @@ void PrepareOutput(const AdaptBagOptions& o) {
   for (const char* file : {"summary.json", "adapted.pt", "map.ply", "keyframes.csv"}) {
     fs::remove(out / file, ec);
   }
-  for (const char* sub :
-       {"depth", "confidence", "depth_gt", "depth_vis", "confidence_vis", "images"}) {
-    if (fs::is_directory(out / sub, ec)) {
-      for (const auto& e : fs::directory_iterator(out / sub, ec)) {
-        if (e.is_regular_file(ec)) fs::remove(e.path(), ec);
-      }
-    }
+  ClearKeyframeFolders(out);
+  for (const char* pass : {"final_weights", "initial_weights"}) {
+    fs::remove(out / pass / "keyframes.csv", ec);
+    ClearKeyframeFolders(out / pass);
   }
   for (const char* sub : {"depth", "confidence", "depth_vis", "confidence_vis", "images"}) {
     if (o.no_images && std::string(sub) == "images") continue;
@@ -324,7 +346,7 @@ MappingPipelineConfig LoadConfig(const AdaptBagOptions& o, std::string* path, st
 // bag ends or Ctrl-C; then, unless interrupted, waits for the queued work and the guard's last
 // check. Returns the wall time of the feed.
 double FeedBag(const AdaptBagOptions& o, BagFrames& frames, MappingPipeline& pipeline,
-               FeedCounts* n) {
+               FeedCounts* n, const std::string& label = "adapt-bag") {
   n->images = frames.images();
   ProgressLine progress;
   const auto t0 = std::chrono::steady_clock::now();
@@ -336,7 +358,7 @@ double FeedBag(const AdaptBagOptions& o, BagFrames& frames, MappingPipeline& pip
     const PipelineStats s = pipeline.stats();
     const double t = elapsed();
     const double rate = n->read / std::max(t, 1e-9);
-    return "adapt-bag: frame " + std::to_string(n->read) + "/" + std::to_string(n->images) +
+    return label + ": frame " + std::to_string(n->read) + "/" + std::to_string(n->images) +
            ", keyframes " + std::to_string(s.keyframes) + " (" + std::to_string(s.inferences) +
            " inferred), steps " + std::to_string(s.adaptation.steps) + ", " + Fixed(rate, 2) +
            " frames/s, ETA " + HumanSeconds((n->images - n->read) / std::max(rate, 1e-9));
@@ -420,6 +442,8 @@ struct RunRecord {
   std::string weights_path, map_path, csv_path, summary_path;
   std::vector<std::string> written, failed;
   int64_t map_points = 0;
+  // The scoring passes after the run (null: not run).
+  json final_pass, initial_pass;
 };
 
 // Tries to write one output, recording it as written or failed.
@@ -455,6 +479,92 @@ void WriteOutputs(const AdaptBagOptions& o, MappingPipeline& pipeline, const Key
   Attempt(r, r->weights_path, [&] { pipeline.SaveWeights(r->weights_path); });
   r->stats = pipeline.stats();
   r->map_points = PlyVertexCount(r->map_path);
+}
+
+// One scoring pass: `weights` over the whole bag again with the run's configuration, adaptation
+// off, no map, every frame (block), scored against the bag's depth like the run itself. Its
+// keyframe files and keyframes.csv go to OUTDIR/<name>/. Returns its summary.json entry (null
+// metrics when no keyframe was scored); *interrupted tells whether Ctrl-C cut it short.
+json ScorePass(const AdaptBagOptions& o, const RunRecord& r, const std::string& weights,
+               const std::string& name, bool* interrupted) {
+  MappingPipelineConfig config = r.config;
+  config.model_path = weights;
+  config.adaptation.enabled = false;
+  config.adaptation.audit = false;
+  config.integrate_map = false;
+  config.queue_policy = "block";
+  const fs::path dir = fs::path(o.out) / name;
+  for (const char* sub : {"depth", "confidence", "depth_vis", "confidence_vis"}) {
+    CreateDirectories((dir / sub).string());
+  }
+  BagFrames frames({o.bag, o.image_topic, o.camera_info_topic, o.depth_topic, o.world_frame,
+                    o.camera_frame, o.depth_max_dt, o.limit});
+  MappingPipeline pipeline(config);
+  auto writer = std::make_unique<KeyframeWriter>(dir, false, &pipeline);
+  pipeline.SetOutputCallback([w = writer.get()](const KeyframeOutput& k) { w->Push(k); });
+  struct StopGuard {
+    MappingPipeline& pipeline;
+    ~StopGuard() { pipeline.Stop(); }
+  } stop_guard{pipeline};
+  InterruptWatcher watcher([&pipeline] { pipeline.RequestStop(); });
+  pipeline.Start();
+  AdaptBagOptions pass = o;
+  pass.realtime_factor = 0;
+  FeedCounts n;
+  const double wall_s = FeedBag(pass, frames, pipeline, &n, "adapt-bag (" + name + ")");
+  *interrupted = Interrupted();
+  StopPipeline(o, pipeline, *interrupted);
+  writer->Finish();
+  const std::string csv = (dir / "keyframes.csv").string();
+  const std::vector<std::string> rows = writer->rows();
+  WriteFileAtomically(
+      csv,
+      [&](std::ostream& s) {
+        s << KeyframeWriter::Header() << "\n";
+        for (const std::string& row : rows) s << row << "\n";
+      },
+      false);
+  const int64_t scored = writer->keyframes_with_gt();
+  json pass_json = {
+      {"weights", weights},
+      {"interrupted", *interrupted},
+      {"wall_seconds", wall_s},
+      {"keyframes_inferred", pipeline.stats().inferences},
+      {"depth_metrics", scored > 0 ? MetricsJson(writer->metrics(), scored) : json(nullptr)},
+      {"keyframes_csv", csv},
+      {"depth", (dir / "depth").string()},
+      {"confidence", (dir / "confidence").string()}};
+  return pass_json;
+}
+
+// A scoring pass's AbsRel, NaN when it scored nothing.
+double PassAbsRel(const json& pass) {
+  if (!pass.is_object() || !pass["depth_metrics"].is_object() ||
+      pass["depth_metrics"]["abs_rel"].is_null()) {
+    return std::nan("");
+  }
+  return pass["depth_metrics"]["abs_rel"].get<double>();
+}
+
+// The final weights' AbsRel relative to the initial weights' (-0.05: 5 % lower), NaN unless both
+// passes scored.
+double FinalAgainstInitial(const RunRecord& r) {
+  const double final_abs_rel = PassAbsRel(r.final_pass);
+  const double initial_abs_rel = PassAbsRel(r.initial_pass);
+  if (!(initial_abs_rel > 0) || !std::isfinite(final_abs_rel)) return std::nan("");
+  return final_abs_rel / initial_abs_rel - 1;
+}
+
+// A scoring pass on the console: its AbsRel, delta and coverage.
+std::string PassText(const json& pass) {
+  if (!pass["depth_metrics"].is_object() || pass["depth_metrics"]["abs_rel"].is_null()) {
+    return "no pixel scored";
+  }
+  const json& m = pass["depth_metrics"];
+  return "AbsRel " + Fixed(m["abs_rel"].get<double>(), 4) + ", delta<1.25 " +
+         Fixed(100 * m["delta_125"].get<double>(), 1) + " %, coverage " +
+         Fixed(100 * m["coverage"].get<double>(), 1) + " %" +
+         (pass["interrupted"].get<bool>() ? " (interrupted: part of the bag)" : "");
 }
 
 json SummaryJson(const AdaptBagOptions& o, const MappingPipeline& pipeline,
@@ -505,6 +615,8 @@ json SummaryJson(const AdaptBagOptions& o, const MappingPipeline& pipeline,
         {"accepted_updates", a.accepted_updates},
         {"rejected_updates", a.rejected_updates},
         {"rejected_inconsistent", a.rejected_inconsistent},
+        {"rejected_moved", a.rejected_moved},
+        {"drift", a.drift},
         {"rollbacks", a.rollbacks},
         {"reverts", a.reverts},
         {"dropped_steps", a.dropped_steps},
@@ -540,6 +652,10 @@ json SummaryJson(const AdaptBagOptions& o, const MappingPipeline& pipeline,
     summary["guard_audit"] = GuardAuditJson(pipeline.guard_decisions());
     summary["guard_audit"]["min_gain_t"] = r.config.adaptation.min_gain_t;
   }
+  if (!r.final_pass.is_null()) summary["final_weights"] = r.final_pass;
+  if (!r.initial_pass.is_null()) summary["initial_weights"] = r.initial_pass;
+  const double change = FinalAgainstInitial(r);
+  if (std::isfinite(change)) summary["final_weights"]["abs_rel_change_vs_initial"] = change;
   if (!n.first_without_pose.empty()) summary["frames"]["first_without_pose"] = n.first_without_pose;
   if (r.tf.invalid > 0) {
     summary["frames"]["invalid_transforms"] = r.tf.invalid;
@@ -595,8 +711,9 @@ void PrintSummary(const AdaptBagOptions& o, const MappingPipeline& pipeline,
             << "  adaptation: " << (r.config.adaptation.enabled ? a.state : std::string("off"))
             << ", " << a.steps << " steps (" << Fixed(a.mean_step_ms, 0) << " ms each), "
             << a.accepted_updates << " accepted, " << a.rejected_updates << " rejected ("
-            << a.rejected_inconsistent << " inconsistent), " << a.rollbacks << " rollbacks, "
-            << a.reverts << " reverts, loss " << a.loss << " (running " << a.loss_running
+            << a.rejected_inconsistent << " inconsistent, " << a.rejected_moved
+            << " moved too much), " << a.rollbacks << " rollbacks, " << a.reverts
+            << " reverts, loss " << a.loss << " (running " << a.loss_running
             << "), weights version " << a.weights_version << "\n";
   if (r.audit_guard) {
     const json& g = summary["guard_audit"];
@@ -627,6 +744,20 @@ void PrintSummary(const AdaptBagOptions& o, const MappingPipeline& pipeline,
               << abs_rel(p["first_half"]) << " over the first " << p["first_half"]["keyframes"]
               << " keyframes, " << abs_rel(p["second_half"]) << " over the last "
               << p["second_half"]["keyframes"] << "\n";
+    if (!r.final_pass.is_null()) {
+      std::cout << "  final weights (adapted.pt, a second pass over the bag, adaptation off): "
+                << PassText(r.final_pass) << "\n";
+    }
+    if (!r.initial_pass.is_null()) {
+      const double change = FinalAgainstInitial(r);
+      std::cout << "  initial weights (the start checkpoint, the same pass): "
+                << PassText(r.initial_pass)
+                << (std::isfinite(change)
+                        ? "; the final weights' AbsRel is " + std::string(change > 0 ? "+" : "") +
+                              Fixed(100 * change, 1) + " % against it"
+                        : std::string())
+                << "\n";
+    }
   } else if (r.has_depth && n.with_gt == 0) {
     std::cout << "  depth vs ground truth: no frame had matching ground truth (" << n.gt_unmatched
               << " frames without a depth message within --depth-max-dt " << o.depth_max_dt
@@ -706,6 +837,17 @@ void RunAdaptBag(AdaptBagOptions& o) {
   r.abandoned = StopPipeline(o, pipeline, r.interrupted);
   writer->Finish();
   WriteOutputs(o, pipeline, *writer, &r);
+  // The saved weights scored over the whole bag (and, on request, the start weights), when
+  // there is ground truth to score them by and the run went to the end.
+  bool pass_interrupted = false;
+  if (!r.interrupted && r.failed.empty() && r.n.with_gt > 0 && r.config.adaptation.enabled) {
+    if (!o.no_final_pass) {
+      r.final_pass = ScorePass(o, r, r.weights_path, "final_weights", &pass_interrupted);
+    }
+    if (o.score_initial && !pass_interrupted) {
+      r.initial_pass = ScorePass(o, r, r.config.model_path, "initial_weights", &pass_interrupted);
+    }
+  }
   const json summary = SummaryJson(o, pipeline, *writer, r);
   Attempt(&r, r.summary_path, [&] {
     WriteFileAtomically(
@@ -728,7 +870,7 @@ void RunAdaptBag(AdaptBagOptions& o) {
                                 " without a pose, " + std::to_string(r.n.rejected) +
                                 " rejected); see the messages above");
   }
-  if (r.interrupted) {
+  if (r.interrupted || pass_interrupted) {
     std::cout.flush();
     std::cerr.flush();
     // Everything is written. A worker still in flight is not joined: the process ends here.
@@ -789,6 +931,12 @@ void AddAdaptBagCommand(CLI::App& parent) {
       ->capture_default_str()
       ->check(CLI::Range(0.0, 3600.0));
   cmd->add_flag("--no-images", o->no_images, "Do not write images/");
+  cmd->add_flag("--no-final-pass", o->no_final_pass,
+                "Skip the second pass that scores the saved weights over the whole bag "
+                "(final_weights/)");
+  cmd->add_flag("--score-initial", o->score_initial,
+                "Also score the start weights with the same pass (initial_weights/), to "
+                "compare the saved weights with them in one run");
   cmd->add_flag("--list-keys", *list_keys, "Print the config keys with their defaults and exit");
   cmd->callback([o, list_keys]() {
     if (*list_keys) return ListKeys();
