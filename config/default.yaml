@@ -99,6 +99,17 @@ adaptation_move_threshold: 0.05        # ... a pixel has moved when its depth ch
 adaptation_move_min_confidence: 0.5    # ... pixels the initial weights are this confident of count
 adaptation_moved_gain_t: 3.0           # ... the gain t such a candidate needs
 adaptation_holdout_old: 0              # held-out places kept for a sample of older windows
+adaptation_selftrain_weight: 0.0      # self-training: weight of the L1 term on depth that agrees across
+                                       # keyframes of the map (0 = off)
+adaptation_self_weight: 1.0            # weight of L_self in a step (0: the targets alone)
+adaptation_selftrain_min_views: 2      # other keyframes a target pixel agrees with (3 in all)
+adaptation_selftrain_min_confidence: 0.5  # reference confidence a target pixel needs
+adaptation_selftrain_max_relative_depth: 0.01  # agreement: relative depth difference
+adaptation_rehearsal_every: 0          # every n-th step also learns a rendered window with its exact
+                                       # depth, so the prior is not forgotten (0 = off)
+adaptation_rehearsal_weight: 1.0       # ... weight of its supervised loss
+adaptation_rehearsal_domain: indoor-room  # ... rendered domain (amvs render --list-domains)
+adaptation_rehearsal_windows: 6        # ... windows rendered once, at the adaptation windows' size
 adaptation_anchor_weight: 0.0          # L2-SP pull of the adapted weights towards the initial ones
 adaptation_max_drift: 0.0              # adapted tensors stay within this relative distance of the
                                        # initial ones (0.01 = 1 %; 0 = off)

@@ -34,6 +34,25 @@ torch::Tensor SupervisedLoss(const MvsOutput& out, const TrainingExample& exampl
   return loss;
 }
 
+torch::Tensor TargetLoss(const MvsOutput& out, const TrainingExample& example) {
+  if (!example.depth_target.defined() || !example.mask_target.defined()) return {};
+  const torch::Tensor& target = example.depth_target;
+  if (!out.depth.sizes().equals(target.sizes())) return {};
+  const torch::Tensor weight =
+      example.mask_target.to(out.depth.dtype()) * out.photometric_confidence.detach();
+  const torch::Tensor total = weight.sum();
+  if (total.item<double>() <= 0) return {};
+  const torch::Tensor safe = target.clamp_min(1e-6);
+  auto term = [&](const torch::Tensor& depth) {
+    return ((depth - target).abs() / safe * weight).sum() / total;
+  };
+  torch::Tensor loss = term(out.depth);
+  if (out.refined()) {
+    loss = loss + term(out.depth_refined.slice(1, 0, c10::nullopt, 2).slice(2, 0, c10::nullopt, 2));
+  }
+  return loss;
+}
+
 torch::Tensor SupervisedObjective(AdaptiveMvsNetImpl& model, const TrainingExample& example,
                                   MvsOutput* output, bool relative) {
   if (!example.depth_gt.defined()) {

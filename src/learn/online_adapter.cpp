@@ -8,13 +8,18 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <opencv2/core.hpp>
 #include <set>
 
 #include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/geometry/depth_hypotheses.h"
 #include "adaptive_mvs/learn/objectives.h"
 #include "adaptive_mvs/learn/pose_refinement.h"
 #include "adaptive_mvs/learn/worker_thread.h"
 #include "adaptive_mvs/loss/self_supervised_loss.h"
+#include "adaptive_mvs/model/sample_tensors.h"
+#include "adaptive_mvs/synthetic/scene_renderer.h"
+#include "adaptive_mvs/synthetic/synthetic_domains.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -192,7 +197,17 @@ void OnlineAdapter::ApplyTrainMode() {
 void OnlineAdapter::AddWindow(const TrainingExample& window) {
   // The window was made on the caller's stream (CUDA); the worker reads it on its own.
   SynchronizeCurrentStream(device_);
+  // Self-training targets: how much of the depth grid they cover.
+  double coverage = NAN;
+  if (window.depth_target.defined() && window.mask_target.defined()) {
+    torch::NoGradGuard no_grad;
+    coverage = window.mask_target.to(torch::kFloat).mean().item<double>();
+  }
   std::lock_guard<std::mutex> lock(mutex_);
+  if (std::isfinite(coverage)) {
+    ++stats_.target_windows;
+    stats_.target_coverage += (coverage - stats_.target_coverage) / stats_.target_windows;
+  }
   ++windows_seen_;
   if (windows_seen_ % config_.holdout_every == 0) {
     holdout_.push_back(window);
@@ -213,6 +228,81 @@ void OnlineAdapter::AddWindow(const TrainingExample& window) {
     while (static_cast<int>(replay_.size()) > config_.replay_size) replay_.pop_front();
   }
   cv_.notify_all();
+}
+
+void OnlineAdapter::AuditTarget(double target_abs_rel_sum, int64_t target_pixels,
+                                double served_abs_rel_sum, int64_t served_pixels) {
+  if (target_pixels <= 0 || served_pixels <= 0) return;
+  std::lock_guard<std::mutex> lock(mutex_);
+  target_sums_[0] += target_abs_rel_sum;
+  target_sums_[1] += static_cast<double>(target_pixels);
+  target_sums_[2] += served_abs_rel_sum;
+  target_sums_[3] += static_cast<double>(served_pixels);
+  stats_.target_audited_pixels = static_cast<int64_t>(target_sums_[1]);
+  stats_.target_abs_rel = target_sums_[0] / target_sums_[1];
+  stats_.target_served_abs_rel = target_sums_[2] / target_sums_[3];
+}
+
+void OnlineAdapter::PrepareRehearsal(int width, int height) {
+  if (!rehearsal_.empty()) return;
+  SyntheticSequenceRequest request;
+  request.domain = config_.rehearsal_domain;
+  request.seed = config_.seed;
+  request.num_views = config_.rehearsal_windows + 2;
+  request.width = width;
+  request.height = height;
+  request.frame_stride = 6;
+  request.supersampling = 1;
+  const SyntheticSequence seq = BuildSyntheticSequence(request);
+  SceneRendererConfig rc;
+  rc.num_threads = std::max(1, config_.threads);
+  const SceneRenderer renderer(seq.scene, rc);
+  std::vector<RenderedView> views;
+  for (size_t i = 0; i < seq.T_world_cam.size(); ++i) {
+    views.push_back(renderer.Render(seq.camera, seq.T_world_cam[i], seq.render_options[i]));
+  }
+  const MvsNetConfig& net = info_.config;
+  for (size_t i = 1; i + 1 < views.size(); ++i) {
+    MultiViewSample s;
+    s.scene = "rehearsal";
+    s.name = "rehearsal " + seq.name + " view " + std::to_string(i);
+    for (size_t j : {i, i - 1, i + 1}) {
+      ViewData v;
+      v.id = static_cast<int>(j);
+      v.image = views[j].image;
+      v.camera = seq.camera;
+      v.T_world_cam = seq.T_world_cam[j];
+      s.views.push_back(v);
+    }
+    s.depth_gt = views[i].depth;
+    s.mask_gt = views[i].depth > 0;
+    double lo = net.depth_min, hi = net.depth_max;
+    if (net.per_sample_range) {  // as the weights were trained: the sample's own range
+      double mn = 0, mx = 0;
+      cv::minMaxLoc(views[i].depth, nullptr, &mx);
+      cv::Mat masked = views[i].depth.clone();
+      masked.setTo(mx, views[i].depth <= 0);
+      cv::minMaxLoc(masked, &mn, nullptr);
+      if (mn > 0 && mx > mn) {
+        lo = std::max(net.depth_min, 0.9 * mn);
+        hi = std::min(net.depth_max, 1.1 * mx);
+      }
+    }
+    s.depth_hypotheses = SampleDepthHypotheses(lo, hi, net.num_depths, net.depth_sampling);
+    s.depth_min = s.depth_hypotheses.front();
+    s.depth_max = s.depth_hypotheses.back();
+    TrainingExample ex;
+    ex.name = s.name;
+    ex.input = SampleToInput(s, -1, device_);
+    const int64_t h = height / 4, w = width / 4;
+    auto [depth, mask] = GroundTruthOnDepthGrid(s, h, w, device_);
+    auto [depth_fine, mask_fine] = GroundTruthOnDepthGrid(s, 2 * h, 2 * w, device_);
+    ex.depth_gt = depth;
+    ex.mask_gt = mask > 0.5;
+    ex.depth_gt_fine = depth_fine;
+    ex.mask_gt_fine = mask_fine > 0.5;
+    rehearsal_.push_back(ex);
+  }
 }
 
 std::vector<TrainingExample> OnlineAdapter::HoldoutWindowsLocked() const {
@@ -369,6 +459,8 @@ bool OnlineAdapter::StepOnce() {
   LossTerms terms;
   double loss = NAN;
   double drift = NAN;
+  double selftrain_loss = NAN;
+  double rehearsal_loss = NAN;
   try {
     ApplyTrainMode();
     optimizer_->zero_grad();
@@ -378,12 +470,32 @@ bool OnlineAdapter::StepOnce() {
     std::vector<LossTerms> window_terms;
     loss = 0;
     for (const TrainingExample& w : batch) {
-      window_terms.push_back(SelfSupervisedObjective(*candidate_, w, config_.loss));
-      const double l = window_terms.back().total.item<double>();
+      MvsOutput out;
+      window_terms.push_back(SelfSupervisedObjective(*candidate_, w, config_.loss, &out));
+      torch::Tensor total = window_terms.back().total * config_.self_weight;
+      if (config_.selftrain_weight > 0) {
+        const torch::Tensor target_loss = TargetLoss(out, w);
+        if (target_loss.defined()) {
+          total = total + config_.selftrain_weight * target_loss;
+          selftrain_loss = target_loss.item<double>();
+        }
+      }
+      const double l = total.item<double>();
       loss += share * l;
       if (!std::isfinite(l)) break;
-      (window_terms.back().total * share).backward();
-      window_terms.back().total = window_terms.back().total.detach();
+      (total * share).backward();
+      window_terms.back().total = total.detach();
+    }
+    // Rehearsal: a rendered window's supervised loss beside every rehearsal_every-th step.
+    if (std::isfinite(loss) && config_.rehearsal_every > 0 &&
+        (steps + 1) % config_.rehearsal_every == 0) {
+      PrepareRehearsal(static_cast<int>(ex.input.images.size(-1)),
+                       static_cast<int>(ex.input.images.size(-2)));
+      const TrainingExample& r = rehearsal_[rehearsal_next_++ % rehearsal_.size()];
+      const torch::Tensor sup = SupervisedObjective(*candidate_, r, nullptr, /*relative=*/true) *
+                                config_.rehearsal_weight;
+      sup.backward();
+      rehearsal_loss = sup.item<double>();
     }
     terms = window_terms.front();
     if (window_terms.size() > 1) {
@@ -452,6 +564,11 @@ bool OnlineAdapter::StepOnce() {
       terms.total = torch::Tensor();
       stats_.last_terms = terms;
       stats_.drift = drift;
+      if (std::isfinite(selftrain_loss)) stats_.selftrain_loss = selftrain_loss;
+      if (std::isfinite(rehearsal_loss)) {
+        stats_.rehearsal_loss = rehearsal_loss;
+        ++stats_.rehearsal_steps;
+      }
       check_due = ++steps_since_check_ >= config_.validate_every;
     }
   }
@@ -822,6 +939,7 @@ void OnlineAdapter::Reset() {
     holdout_.clear();
     holdout_old_.clear();
     holdout_evicted_ = 0;
+    target_sums_ = {0, 0, 0, 0};
     pending_ = 0;
     windows_seen_ = 0;
     steps_since_check_ = 0;

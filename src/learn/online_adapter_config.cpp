@@ -7,6 +7,7 @@
 #include "adaptive_mvs/common/config_fields.h"
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/common/text_values.h"
+#include "adaptive_mvs/synthetic/synthetic_domains.h"
 
 namespace adaptive_mvs {
 
@@ -103,6 +104,31 @@ const std::vector<ConfigField<OnlineAdapterConfig>>& OnlineAdapterConfigFields()
     f.push_back(MakeConfigField("adaptation_holdout_old",
                                 "held-out places kept for a sample of older windows",
                                 &A::holdout_old));
+    f.push_back(MakeConfigField("adaptation_selftrain_weight",
+                                "weight of the self-training term on depth that agrees across "
+                                "keyframes (0 = off)",
+                                &A::selftrain_weight));
+    f.push_back(
+        MakeConfigField("adaptation_self_weight", "weight of L_self in a step", &A::self_weight));
+    f.push_back(MakeConfigField("adaptation_selftrain_min_views",
+                                "other keyframes a target pixel agrees with",
+                                &A::selftrain_min_views));
+    f.push_back(MakeConfigField("adaptation_selftrain_min_confidence",
+                                "reference confidence a target pixel needs",
+                                &A::selftrain_min_confidence));
+    f.push_back(MakeConfigField("adaptation_selftrain_max_relative_depth",
+                                "relative depth difference of agreeing keyframes",
+                                &A::selftrain_max_relative_depth));
+    f.push_back(MakeConfigField("adaptation_rehearsal_every",
+                                "every n-th step also learns a rendered window with its depth "
+                                "(0 = off)",
+                                &A::rehearsal_every));
+    f.push_back(MakeConfigField("adaptation_rehearsal_weight", "weight of the rehearsal loss",
+                                &A::rehearsal_weight));
+    f.push_back(MakeConfigField("adaptation_rehearsal_domain",
+                                "rendered domain of the rehearsal windows", &A::rehearsal_domain));
+    f.push_back(MakeConfigField("adaptation_rehearsal_windows", "rehearsal windows rendered",
+                                &A::rehearsal_windows));
     f.push_back(MakeConfigField("adaptation_anchor_weight",
                                 "L2-SP pull towards the initial weights (0 = off)",
                                 &A::anchor_weight));
@@ -218,6 +244,35 @@ void OnlineAdapterConfig::Validate() const {
   RequireField(holdout_old >= 0 && holdout_old < holdout_size, name(holdout_old),
                "must be 0.." + std::to_string(holdout_size - 1) + " (fewer than " +
                    name(holdout_size) + ": the newest window always has a place)");
+  RequireField(std::isfinite(selftrain_weight) && selftrain_weight >= 0, name(selftrain_weight),
+               "must be >= 0 (0 = off)");
+  RequireField(std::isfinite(self_weight) && self_weight >= 0, name(self_weight),
+               "must be >= 0 (0 = no L_self)");
+  RequireField(self_weight > 0 || selftrain_weight > 0, name(self_weight),
+               "and " + name(selftrain_weight) + " are both 0: a step would learn nothing");
+  RequireField(selftrain_min_views >= 1 && selftrain_min_views <= 16, name(selftrain_min_views),
+               "must be 1..16 other keyframes");
+  RequireField(std::isfinite(selftrain_min_confidence) && selftrain_min_confidence >= 0 &&
+                   selftrain_min_confidence < 1,
+               name(selftrain_min_confidence), "must be in [0, 1)");
+  RequireField(std::isfinite(selftrain_max_relative_depth) && selftrain_max_relative_depth > 0 &&
+                   selftrain_max_relative_depth < 1,
+               name(selftrain_max_relative_depth), "must be in (0, 1) (0.01 = 1 %)");
+  RequireField(rehearsal_every >= 0, name(rehearsal_every), "must be >= 0 steps (0 = off)");
+  RequireField(std::isfinite(rehearsal_weight) && rehearsal_weight > 0, name(rehearsal_weight),
+               "must be > 0");
+  RequireField(rehearsal_windows >= 1 && rehearsal_windows <= 64, name(rehearsal_windows),
+               "must be 1..64 windows");
+  {
+    bool known = false;
+    std::string names;
+    for (const SyntheticDomainInfo& d : SyntheticDomains()) {
+      known = known || d.name == rehearsal_domain;
+      names += (names.empty() ? "" : ", ") + d.name;
+    }
+    RequireField(known, name(rehearsal_domain),
+                 "'" + rehearsal_domain + "' is not a rendered domain; one of " + names);
+  }
   RequireField(std::isfinite(anchor_weight) && anchor_weight >= 0, name(anchor_weight),
                "must be >= 0 (0 = off)");
   RequireField(std::isfinite(max_drift) && max_drift >= 0, name(max_drift),

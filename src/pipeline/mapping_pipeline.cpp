@@ -12,6 +12,7 @@
 #include <memory>
 #include <mutex>
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 #include <sstream>
 #include <thread>
 
@@ -680,19 +681,38 @@ class MappingPipeline::Impl {
       v.T_world_cam = k->T_world_cam;
       a.views.push_back(v);
     }
+    // Self-training (selftrain_weight): the target, and for the audit the served depth, go
+    // through the window's scaling as its ground truth would.
+    cv::Mat served;
+    const cv::Mat target =
+        ac.selftrain_weight > 0
+            ? SelfTrainingTarget(job, loss_views,
+                                 ac.audit && !ref.depth_gt.empty() ? &served : nullptr)
+            : cv::Mat();
+    auto as_ground_truth = [&](const cv::Mat& depth) {
+      MultiViewSample t = a;
+      t.depth_gt = depth;
+      t.mask_gt = depth > 0;
+      return t;
+    };
+    MultiViewSample t = target.empty() ? MultiViewSample() : as_ground_truth(target);
+    MultiViewSample sv = served.empty() ? MultiViewSample() : as_ground_truth(served);
     if (ac.audit && !ref.depth_gt.empty()) {  // for the guard's audit only, never trained on
       a.depth_gt = ref.depth_gt;
       a.mask_gt = ref.depth_gt > 0;
     }
     if (ac.max_input_width > 0 || ac.max_input_height > 0) {
       // Scaled down (never up) apart from inference: cheaper steps, more of them.
-      a = MakeNetworkCompatible(a, {ac.max_input_width, ac.max_input_height, 32});
+      const NetworkSizeConfig fit{ac.max_input_width, ac.max_input_height, 32};
+      a = MakeNetworkCompatible(a, fit);
+      if (!target.empty()) t = MakeNetworkCompatible(t, fit);
+      if (!served.empty()) sv = MakeNetworkCompatible(sv, fit);
     }
     window.name = a.name;
     window.input = SampleToInput(a, -1, device_);
     if (!loss_views.empty()) window.input.cost_volume_views = 1 + job.adaptation_neighbours;
+    const int64_t h = window.input.images.size(3) / 4, w = window.input.images.size(4) / 4;
     if (a.has_depth_gt()) {
-      const int64_t h = window.input.images.size(3) / 4, w = window.input.images.size(4) / 4;
       auto [depth, mask] = GroundTruthOnDepthGrid(a, h, w, device_);
       auto [depth_fine, mask_fine] = GroundTruthOnDepthGrid(a, 2 * h, 2 * w, device_);
       window.depth_gt = depth;
@@ -700,8 +720,73 @@ class MappingPipeline::Impl {
       window.depth_gt_fine = depth_fine;
       window.mask_gt_fine = mask_fine > 0.5;
     }
+    if (!target.empty()) {
+      auto [depth, mask] = GroundTruthOnDepthGrid(t, h, w, device_);
+      window.depth_target = depth;
+      window.mask_target = mask > 0.5;
+      if (!served.empty() && window.depth_gt.defined()) AuditTarget(window, sv, h, w);
+    }
     adapter_->AddWindow(window);
     adapter_->Grant(config_.adaptation.steps_per_keyframe, config_.queue_policy == "block");
+  }
+
+  // The self-training target of a window: the reference's served depth where it agrees with
+  // the served depth of at least selftrain_min_views of its neighbours and loss views
+  // (CheckConsistency), their mean there, at the reference image's size (nearest: depth pixel
+  // j on image pixel stride x j; 0 = no target). Empty when no pixel qualifies. With `served`,
+  // the reference's served depth at that size too.
+  cv::Mat SelfTrainingTarget(const Job& job,
+                             const std::vector<std::shared_ptr<KeyframeEntry>>& loss_views,
+                             cv::Mat* served) const {
+    const OnlineAdapterConfig& ac = config_.adaptation;
+    std::shared_ptr<const DepthView> ref;
+    std::vector<std::shared_ptr<const DepthView>> others;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      ref = job.reference->depth;
+      for (const auto& n : job.neighbours) {
+        if (n->depth) others.push_back(n->depth);
+      }
+      for (const auto& k : loss_views) {
+        if (k->depth) others.push_back(k->depth);
+      }
+    }
+    if (!ref || static_cast<int>(others.size()) < ac.selftrain_min_views) return {};
+    ConsistencyConfig c;
+    c.max_reprojection_px = config_.map.consistency.max_reprojection_px;
+    c.max_relative_depth = ac.selftrain_max_relative_depth;
+    c.min_consistent_views = ac.selftrain_min_views;
+    c.min_confidence = ac.selftrain_min_confidence;
+    c.num_threads = 1;
+    std::vector<const DepthView*> ptrs;
+    for (const auto& o : others) ptrs.push_back(o.get());
+    const ConsistencyResult r = CheckConsistency(*ref, ptrs, c);
+    if (r.kept_pixels == 0) return {};
+    const cv::Size size = job.reference->image.size();
+    cv::Mat target;
+    cv::resize(r.fused_depth, target, size, 0, 0, cv::INTER_NEAREST);
+    if (served) cv::resize(ref->depth, *served, size, 0, 0, cv::INTER_NEAREST);
+    return target;
+  }
+
+  // The audit of a window's target against its ground truth (adapt-bag): AbsRel over the
+  // target's pixels, and of the served depth (`served`, scaled like the window) over every
+  // ground-truth pixel.
+  void AuditTarget(const TrainingExample& window, const MultiViewSample& served, int64_t h,
+                   int64_t w) {
+    torch::NoGradGuard no_grad;
+    auto [served_depth, served_mask] = GroundTruthOnDepthGrid(served, h, w, device_);
+    if (!served_depth.defined()) return;
+    const torch::Tensor gt_valid = window.mask_gt & (window.depth_gt > 0);
+    const torch::Tensor on_target = gt_valid & window.mask_target;
+    const torch::Tensor on_served = gt_valid & (served_mask > 0.5);
+    auto abs_rel_sum = [&](const torch::Tensor& depth, const torch::Tensor& valid) {
+      const torch::Tensor gt = window.depth_gt.masked_select(valid);
+      return ((depth.masked_select(valid) - gt).abs() / gt).sum().item<double>();
+    };
+    adapter_->AuditTarget(abs_rel_sum(window.depth_target, on_target),
+                          on_target.sum().item<int64_t>(), abs_rel_sum(served_depth, on_served),
+                          on_served.sum().item<int64_t>());
   }
 
   struct PendingWindow {

@@ -7,12 +7,14 @@
 
 #include <atomic>
 #include <filesystem>
+#include <iostream>
 #include <map>
 #include <mutex>
 #include <set>
 #include <thread>
 
 #include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/geometry/depth_hypotheses.h"
 #include "adaptive_mvs/learn/objectives.h"
 #include "adaptive_mvs/learn/worker_thread.h"
 #include "adaptive_mvs/model/sample_tensors.h"
@@ -534,6 +536,72 @@ TEST_F(OnlineAdapterTest, TheAnchorBoundsTheDriftFromTheInitialWeights) {
   const auto [pulled_drift, pulled_worst] = run(50, 0);
   EXPECT_LT(pulled_drift, free_drift);
   EXPECT_GT(pulled_drift, 0);
+}
+
+// Rehearsal: every n-th step also takes a rendered window's supervised loss. Steps that fit a
+// depth to windows with shifted sources (wrong depth for the scene) raise the error of the
+// scene's true depth; with rehearsal on the same domain they raise it less.
+TEST_F(OnlineAdapterTest, RehearsalOnRenderedWindowsKeepsThePriorsDepth) {
+  TrainingExample shifted = windows_->at(0);
+  shifted.input.images = shifted.input.images.clone();
+  for (int v : {1, 2}) {
+    shifted.input.images[0][v].copy_(torch::roll(shifted.input.images[0][v], {6}, {-1}));
+  }
+  // A window of the scene with its exact depth, to score the weights.
+  const std::vector<Frame> frames = test::RenderFrames("indoor-room", 10, 160, 128);
+  MultiViewSample s;
+  for (size_t i : {5, 3, 7}) {
+    ViewData v;
+    v.id = static_cast<int>(i);
+    v.image = frames[i].image;
+    v.camera = frames[i].camera;
+    v.T_world_cam = frames[i].T_world_cam;
+    s.views.push_back(v);
+  }
+  s.depth_gt = frames[5].depth_gt;
+  s.mask_gt = frames[5].depth_gt > 0;
+  s.depth_hypotheses = SampleDepthHypotheses(info_.config.depth_min, info_.config.depth_max,
+                                             info_.config.num_depths, info_.config.depth_sampling);
+  s.depth_min = s.depth_hypotheses.front();
+  s.depth_max = s.depth_hypotheses.back();
+  const auto abs_rel = [&](AdaptiveMvsNetImpl& m) {
+    m.eval();
+    torch::NoGradGuard no_grad;
+    const MvsOutput out = m.forward(SampleToInput(s, -1, torch::kCPU));
+    auto [gt, mask] = GroundTruthOnDepthGrid(s, out.depth.size(1), out.depth.size(2), torch::kCPU);
+    const torch::Tensor valid = (mask > 0.5) & (gt > 0);
+    return ((out.depth - gt).abs() / gt.clamp_min(1e-6)).masked_select(valid).mean().item<double>();
+  };
+  const double start = abs_rel(**model_);
+  const auto run = [&](int every) {
+    OnlineAdapterConfig c = UnguardedConfig();
+    c.lr = 3e-4;
+    c.divergence_factor = 1e9;
+    c.rehearsal_every = every;
+    c.rehearsal_windows = 3;
+    OnlineAdapter a(c, **model_, info_, torch::kCPU);
+    for (int i = 0; i < 3; ++i) a.AddWindow(shifted);
+    for (int i = 0; i < 8; ++i) EXPECT_TRUE(a.StepOnce());
+    const AdaptationStats st = a.stats();
+    EXPECT_EQ(st.rollbacks, 0) << st.last_event;
+    EXPECT_EQ(st.rehearsal_steps, every > 0 ? 8 / every : 0);
+    if (every > 0) EXPECT_TRUE(std::isfinite(st.rehearsal_loss) && st.rehearsal_loss > 0);
+    const fs::path path =
+        fs::temp_directory_path() / ("amvs_rehearsal_" + std::to_string(::getpid()) + ".pt");
+    a.SaveWeights(path.string());
+    AdaptiveMvsNet saved = LoadCheckpoint(path.string(), torch::kCPU);
+    fs::remove(path);
+    return abs_rel(*saved);
+  };
+  const double without = run(0);
+  const double with = run(1);
+  std::cout << "AbsRel on the scene's window: start " << start << ", after the steps " << without
+            << ", with rehearsal " << with << "\n";
+  ASSERT_GT(without, start) << "the shifted windows must damage the depth for this to test";
+  EXPECT_LT(with, without) << "start " << start << ", without " << without << ", with " << with;
+  OnlineAdapterConfig bad = Config();
+  bad.rehearsal_domain = "moon";
+  EXPECT_THROW(bad.Validate(), InputError);
 }
 
 // holdout_old: part of the held-out set keeps a sample of the windows the newest ones pushed

@@ -805,6 +805,44 @@ TEST_F(PipelineRunTest, WindowsWithLossViewsWaitForTheNextKeyframes) {
   EXPECT_THROW(c.Validate(), InputError);
 }
 
+// Self-training from the map: a window's targets are the pixels whose served depth agrees
+// with at least two other keyframes'. On the rendered room (exact ground truth, audited) they
+// cover part of the grid and are far more accurate than the served depth as a whole; with
+// self_weight 0 the steps learn from them alone, and the weights move.
+TEST_F(PipelineRunTest, SelfTrainingTargetsFromTheMapMatchTheGroundTruth) {
+  MappingPipelineConfig c = Config();
+  c.adaptation.loss_views = 2;
+  c.adaptation.max_input_width = 96;
+  c.adaptation.max_input_height = 96;
+  c.adaptation.audit = true;
+  c.adaptation.guard = false;
+  c.adaptation.selftrain_weight = 1;
+  c.adaptation.self_weight = 0;
+  c.adaptation.selftrain_min_confidence = 0.3;
+  c.adaptation.selftrain_max_relative_depth = 0.02;
+  std::vector<GuardDecision> d;
+  const PipelineStats s = RunAndCheckTheGuard(c, *frames_, 12, &d);
+  const AdaptationStats& a = s.adaptation;
+  ASSERT_GT(a.target_windows, 2) << a.last_event;
+  EXPECT_GT(a.target_coverage, 0.02);
+  EXPECT_LT(a.target_coverage, 1.0);
+  ASSERT_GT(a.target_audited_pixels, 50);
+  EXPECT_LT(a.target_abs_rel, 0.05);
+  EXPECT_LT(a.target_abs_rel, 0.5 * a.target_served_abs_rel)
+      << "targets " << a.target_abs_rel << ", served " << a.target_served_abs_rel;
+  EXPECT_GT(a.steps, 0);
+  EXPECT_EQ(a.rollbacks, 0) << a.last_event;
+  EXPECT_TRUE(std::isfinite(a.selftrain_loss) && a.selftrain_loss > 0) << a.selftrain_loss;
+  EXPECT_GT(a.weights_version, 0) << "the steps on the targets alone move the weights";
+  // Off: no targets.
+  c.adaptation.selftrain_weight = 0;
+  c.adaptation.self_weight = 1;
+  const PipelineStats off = RunAndCheckTheGuard(c, *frames_, 8, &d);
+  EXPECT_EQ(off.adaptation.target_windows, 0);
+  c.adaptation.self_weight = 0;
+  EXPECT_THROW(c.Validate(), InputError) << "a step must learn from something";
+}
+
 TEST_F(PipelineRunTest, WindowsWaitingForLossViewsAreDroppedWhenAdaptationIsTurnedOff) {
   MappingPipelineConfig c = Config();
   c.adaptation.loss_views = 2;

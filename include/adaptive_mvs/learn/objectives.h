@@ -24,6 +24,12 @@ SelfSupervisedLossConfig SelfLossConfigFor(const TrainConfig& config);
 torch::Tensor SupervisedLoss(const MvsOutput& output, const TrainingExample& example,
                              bool relative = false);
 
+// The self-training term of online adaptation: mean relative L1 |D - T| / T over the pixels with
+// a target (example.depth_target / mask_target), each weighted by the output's photometric
+// confidence (detached: the weight is not learned); with the refinement, plus the same of the
+// refined depth on the coarse grid's pixels. Undefined when the example has no target pixel.
+torch::Tensor TargetLoss(const MvsOutput& output, const TrainingExample& example);
+
 // SupervisedLoss of a forward pass without view synthesis.
 // Throws InputError if the example has no ground truth, NonFiniteLossError for NaN/Inf.
 torch::Tensor SupervisedObjective(AdaptiveMvsNetImpl& model, const TrainingExample& example,

@@ -9,6 +9,7 @@
 
 #include <torch/types.h>
 
+#include <array>
 #include <atomic>
 #include <condition_variable>
 #include <deque>
@@ -96,6 +97,11 @@ class OnlineAdapter {
   void SkipWindow(const std::string& why);
   // Every audited guard decision since the start or the last reset (config audit).
   std::vector<GuardDecision> guard_decisions() const;
+  // Self-training audit (windows with ground truth): the AbsRel sum of a window's targets over
+  // its target pixels, and of its served depth over all its ground-truth pixels; pooled into
+  // stats() (target_abs_rel, target_served_abs_rel). Never used to decide. Thread-safe.
+  void AuditTarget(double target_abs_rel_sum, int64_t target_pixels, double served_abs_rel_sum,
+                   int64_t served_pixels);
   // The names of the held-out windows the next check judges: the sample of older ones
   // (holdout_old), then the newest.
   std::vector<std::string> holdout_names() const;
@@ -114,6 +120,8 @@ class OnlineAdapter {
   // The anchor (anchor_weight, max_drift) on the candidate's adapted tensors after a step;
   // returns their relative distance from the initial weights.
   double ApplyAnchor();
+  // Renders the rehearsal windows (rehearsal_every) at width x height, once.
+  void PrepareRehearsal(int width, int height);
   // The held-out windows a check judges: the sample of older ones, then the newest.
   std::vector<TrainingExample> HoldoutWindowsLocked() const;
   static constexpr int kGainTile = 8;  // pixels per side of the tiles of the gain's t statistic
@@ -156,6 +164,9 @@ class OnlineAdapter {
   std::deque<TrainingExample> holdout_;
   std::vector<TrainingExample> holdout_old_;  // reservoir of windows holdout_ pushed out
   int64_t holdout_evicted_ = 0;
+  std::array<double, 4> target_sums_{0, 0, 0, 0};  // AuditTarget's sums
+  std::vector<TrainingExample> rehearsal_;  // rendered windows with exact depth (worker only)
+  size_t rehearsal_next_ = 0;
   int64_t windows_seen_ = 0;
   int64_t pending_ = 0;
   int64_t version_ = 0;

@@ -100,6 +100,28 @@ struct OnlineAdapterConfig {
   // ones pushed out, so that a candidate that damages views from the start of the run is seen
   // too. 0 = the held-out windows are the newest ones.
   int holdout_old = 0;
+  // Self-training from the map: a window's target is its reference's served depth where it
+  // agrees (depth_consistency.h: within selftrain_max_relative_depth and the map's reprojection
+  // bound) with the served depth of at least selftrain_min_views other keyframes (its
+  // neighbours and loss views: three keyframes in all with the default) and the reference's
+  // confidence exceeds selftrain_min_confidence; the target is the mean of the agreeing depths.
+  // A step's loss is self_weight x L_self + selftrain_weight x the relative L1 error against
+  // the target on those pixels, weighted by the candidate's (detached) confidence.
+  // selftrain_weight 0 = off.
+  double selftrain_weight = 0;
+  double self_weight = 1.0;
+  int selftrain_min_views = 2;
+  double selftrain_min_confidence = 0.5;
+  double selftrain_max_relative_depth = 0.01;
+  // Rehearsal: every rehearsal_every-th step also takes the supervised loss (relative L1
+  // against exact depth, x rehearsal_weight) of a window that the built-in renderer makes on
+  // the machine (rehearsal_domain, rehearsal_windows windows at the adaptation windows' size,
+  // rendered once, at the first such step), so that the steps on the new place do not make the
+  // weights forget the scenes they were trained on. 0 = off.
+  int rehearsal_every = 0;
+  double rehearsal_weight = 1.0;
+  std::string rehearsal_domain = "indoor-room";
+  int rehearsal_windows = 6;
   // Anchoring to the prior (L2-SP): each step adds anchor_weight x (theta - theta_0) to the
   // gradient of every adapted tensor (theta_0: the initial weights), the gradient of
   // anchor_weight / 2 x |theta - theta_0|^2. 0 = off.
@@ -161,6 +183,18 @@ struct AdaptationStats {
   int64_t rejected_moved = 0;  // rejected: moved too much confident depth for its gain
   // |theta - theta_0| / |theta_0| over the adapted tensors, of the candidate after the last step.
   double drift = 0;
+  // Self-training: windows added with a target, the mean share of their depth grid it covers,
+  // and (windows with ground truth: adapt-bag's audit) the targets' AbsRel over their pixels
+  // beside the served depth's AbsRel over every ground-truth pixel of the same windows (pixels
+  // pooled). Never used to decide.
+  int64_t target_windows = 0;
+  double target_coverage = 0;
+  int64_t target_audited_pixels = 0;
+  double target_abs_rel = NAN;
+  double target_served_abs_rel = NAN;
+  double selftrain_loss = NAN;  // the target term of the last step with one
+  int64_t rehearsal_steps = 0;  // steps that also took a rendered window's supervised loss
+  double rehearsal_loss = NAN;  // its last value
   double lr = 0;
   int replay_size = 0;
   int holdout_windows = 0;

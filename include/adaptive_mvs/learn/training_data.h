@@ -28,6 +28,11 @@ struct TrainingExample {
   // The same on the refined depth's half-resolution grid, [1,2h,2w] (model/refine_net.h).
   torch::Tensor depth_gt_fine;
   torch::Tensor mask_gt_fine;
+  // Self-training target (online adaptation, OnlineAdapterConfig::selftrain_weight): depth that
+  // agrees across keyframes of the map, on the depth grid [1,h,w], and where it is set [1,h,w]
+  // bool; undefined when the window has none. Never ground truth.
+  torch::Tensor depth_target;
+  torch::Tensor mask_target;
 };
 
 // Examples stacked into one batch (equal sizes).

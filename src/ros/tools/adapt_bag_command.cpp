@@ -617,6 +617,16 @@ json SummaryJson(const AdaptBagOptions& o, const MappingPipeline& pipeline,
         {"rejected_inconsistent", a.rejected_inconsistent},
         {"rejected_moved", a.rejected_moved},
         {"drift", a.drift},
+        {"rehearsal_steps", a.rehearsal_steps},
+        {"rehearsal_loss", a.rehearsal_loss},
+        {"selftrain",
+         {{"weight", r.config.adaptation.selftrain_weight},
+          {"target_windows", a.target_windows},
+          {"target_coverage", a.target_coverage},
+          {"last_target_loss", a.selftrain_loss},
+          {"audited_pixels", a.target_audited_pixels},
+          {"target_abs_rel", a.target_abs_rel},
+          {"served_abs_rel", a.target_served_abs_rel}}},
         {"rollbacks", a.rollbacks},
         {"reverts", a.reverts},
         {"dropped_steps", a.dropped_steps},
@@ -715,6 +725,16 @@ void PrintSummary(const AdaptBagOptions& o, const MappingPipeline& pipeline,
             << " moved too much), " << a.rollbacks << " rollbacks, " << a.reverts
             << " reverts, loss " << a.loss << " (running " << a.loss_running
             << "), weights version " << a.weights_version << "\n";
+  if (r.config.adaptation.selftrain_weight > 0) {
+    std::cout << "  self-training: " << a.target_windows << " windows with targets from the map, "
+              << Fixed(100 * a.target_coverage, 1) << " % of their depth grid on average";
+    if (a.target_audited_pixels > 0) {
+      std::cout << "; targets' AbsRel against the ground truth " << Fixed(a.target_abs_rel, 4)
+                << " (the served depth over all pixels of those windows: "
+                << Fixed(a.target_served_abs_rel, 4) << ")";
+    }
+    std::cout << "\n";
+  }
   if (r.audit_guard) {
     const json& g = summary["guard_audit"];
     std::cout << "  guard audit (held-out windows vs ground truth): "
