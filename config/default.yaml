@@ -98,6 +98,9 @@ adaptation_max_moved_fraction: 0.0     # candidate moves more confident held-out
 adaptation_move_threshold: 0.05        # ... a pixel has moved when its depth changed by this (relative)
 adaptation_move_min_confidence: 0.5    # ... pixels the initial weights are this confident of count
 adaptation_moved_gain_t: 3.0           # ... the gain t such a candidate needs
+adaptation_map_agreement: false        # reject candidates whose depth agrees less with the map's
+                                       # consistent depth on the held-out windows
+adaptation_map_agreement_tolerance: 0.0  # ... increase of that mean relative error accepted
 adaptation_holdout_old: 0              # held-out places kept for a sample of older windows
 adaptation_selftrain_weight: 0.0      # self-training: weight of the L1 term on depth that agrees across
                                        # keyframes of the map (0 = off)
@@ -105,6 +108,7 @@ adaptation_self_weight: 1.0            # weight of L_self in a step (0: the targ
 adaptation_selftrain_min_views: 2      # other keyframes a target pixel agrees with (3 in all)
 adaptation_selftrain_min_confidence: 0.5  # reference confidence a target pixel needs
 adaptation_selftrain_max_relative_depth: 0.01  # agreement: relative depth difference
+adaptation_oracle: false               # measurements only: steps learn the windows' ground truth
 adaptation_rehearsal_every: 0          # every n-th step also learns a rendered window with its exact
                                        # depth, so the prior is not forgotten (0 = off)
 adaptation_rehearsal_weight: 1.0       # ... weight of its supervised loss

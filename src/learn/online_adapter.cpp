@@ -470,6 +470,16 @@ bool OnlineAdapter::StepOnce() {
     std::vector<LossTerms> window_terms;
     loss = 0;
     for (const TrainingExample& w : batch) {
+      if (config_.oracle) {  // measurements only: the window's ground truth as the label
+        if (!w.depth_gt.defined()) continue;
+        LossTerms t;
+        t.total = SupervisedObjective(*candidate_, w, nullptr, /*relative=*/true);
+        loss += share * t.total.item<double>();
+        (t.total * share).backward();
+        t.total = t.total.detach();
+        window_terms.push_back(t);
+        continue;
+      }
       MvsOutput out;
       window_terms.push_back(SelfSupervisedObjective(*candidate_, w, config_.loss, &out));
       torch::Tensor total = window_terms.back().total * config_.self_weight;
@@ -486,6 +496,7 @@ bool OnlineAdapter::StepOnce() {
       (total * share).backward();
       window_terms.back().total = total.detach();
     }
+    if (window_terms.empty()) return false;  // oracle: no window with ground truth
     // Rehearsal: a rendered window's supervised loss beside every rehearsal_every-th step.
     if (std::isfinite(loss) && config_.rehearsal_every > 0 &&
         (steps + 1) % config_.rehearsal_every == 0) {
@@ -594,8 +605,10 @@ void OnlineAdapter::CheckNow() {
 double OnlineAdapter::HoldoutError(AdaptiveMvsNetImpl& model,
                                    const std::vector<TrainingExample>& windows,
                                    std::vector<ReconstructionErrorMap>* maps,
-                                   std::vector<std::pair<torch::Tensor, torch::Tensor>>* depths) {
+                                   std::vector<std::pair<torch::Tensor, torch::Tensor>>* depths,
+                                   std::array<double, 2>* map_error) {
   const bool was_training = model.is_training();
+  if (map_error) *map_error = {0, 0};
   model.eval();
   torch::NoGradGuard no_grad;
   double sum = 0;
@@ -607,6 +620,14 @@ double OnlineAdapter::HoldoutError(AdaptiveMvsNetImpl& model,
     try {
       const MvsOutput out = model.forward(w.input, options);
       if (depths) depths->emplace_back(out.depth[0], out.photometric_confidence[0]);
+      if (map_error && w.depth_target.defined() &&
+          out.depth.sizes().equals(w.depth_target.sizes())) {
+        const torch::Tensor valid = w.mask_target & torch::isfinite(out.depth);
+        const torch::Tensor t = w.depth_target.masked_select(valid);
+        (*map_error)[0] +=
+            ((out.depth.masked_select(valid) - t).abs() / t.clamp_min(1e-6)).sum().item<double>();
+        (*map_error)[1] += valid.sum().item<double>();
+      }
       sum += SelfSupervisedLoss(out, holdout_loss_).total.item<double>();
       if (maps) {
         for (auto& m : ReconstructionErrorMaps(out, holdout_loss_)) maps->push_back(std::move(m));
@@ -727,8 +748,9 @@ void OnlineAdapter::CheckModelLocked() {
   }
   if (config_.guard && windows.empty()) return;  // nothing to judge on yet: keep adapting
   double err_candidate = NAN, err_serving = NAN, err_initial = NAN, gain_t = NAN;
-  double moved = NAN;
+  double moved = NAN, map_err_serving = NAN, map_err_candidate = NAN;
   bool accept = true, revert = false, inconsistent = false, moved_too_much = false;
+  bool map_worse = false;
   // The initial weights are a third contender once the serving weights have left them.
   const bool score_initial = config_.guard && initial_model_ && !serving_is_initial_;
   if (config_.guard) {
@@ -736,10 +758,17 @@ void OnlineAdapter::CheckModelLocked() {
     std::vector<std::pair<torch::Tensor, torch::Tensor>> depth_candidate, depth_serving,
         depth_initial;
     const bool judge_moves = config_.max_moved_fraction > 0;
+    std::array<double, 2> map_candidate{0, 0}, map_serving{0, 0};
     err_candidate = HoldoutError(*candidate_, windows, &maps_candidate,
-                                 judge_moves ? &depth_candidate : nullptr);
+                                 judge_moves ? &depth_candidate : nullptr, &map_candidate);
     err_serving = HoldoutError(*serving_model_, windows, &maps_serving,
-                               judge_moves ? &depth_serving : nullptr);
+                               judge_moves ? &depth_serving : nullptr, &map_serving);
+    if (map_serving[1] > 0 && map_candidate[1] > 0) {
+      map_err_serving = map_serving[0] / map_serving[1];
+      map_err_candidate = map_candidate[0] / map_candidate[1];
+    }
+    map_worse = config_.map_agreement && std::isfinite(map_err_serving) &&
+                map_err_candidate > map_err_serving + config_.map_agreement_tolerance;
     if (std::isfinite(err_candidate) && std::isfinite(err_serving)) {
       gain_t = PairedTileGain(maps_serving, maps_candidate, kGainTile);
     }
@@ -762,9 +791,10 @@ void OnlineAdapter::CheckModelLocked() {
     // A gain must also be consistent across the held-out pixels (min_gain_t; NaN fails).
     const bool consistent = config_.min_gain_t <= 0 || gain_t >= config_.min_gain_t;
     const bool lower = std::isfinite(err_candidate) && err_candidate < bar;
-    accept = !revert && lower && consistent && !moved_too_much;
+    accept = !revert && lower && consistent && !moved_too_much && !map_worse;
     inconsistent = !revert && lower && !consistent;
     moved_too_much = !revert && lower && consistent && moved_too_much;
+    map_worse = !revert && lower && consistent && !moved_too_much && map_worse;
   }
   // The audit: the same decision seen with ground truth (scored replays only; never decides).
   GuardDecision decision;
@@ -788,8 +818,12 @@ void OnlineAdapter::CheckModelLocked() {
     stats_.holdout_error_serving = err_serving;
     stats_.holdout_gain_t = gain_t;
     stats_.holdout_moved_fraction = moved;
+    stats_.holdout_map_error_serving = map_err_serving;
+    stats_.holdout_map_error_candidate = map_err_candidate;
     if (decision.windows > 0) {
       decision.moved_fraction = moved;
+      decision.map_error_serving = map_err_serving;
+      decision.map_error_candidate = map_err_candidate;
       decision.step = stats_.steps;
       decision.accepted = accept;
       decision.reverted = revert;
@@ -821,6 +855,14 @@ void OnlineAdapter::CheckModelLocked() {
       consecutive_rejections_ = 0;
     } else {
       ++stats_.rejected_updates;
+      if (map_worse) {
+        ++stats_.rejected_map;
+        stats_.last_event = "step " + std::to_string(stats_.steps) +
+                            ": candidate rejected, it agrees less with the map's consistent "
+                            "depth (relative error " +
+                            std::to_string(map_err_candidate) + " against " +
+                            std::to_string(map_err_serving) + ")";
+      }
       if (moved_too_much) {
         ++stats_.rejected_moved;
         stats_.last_event = "step " + std::to_string(stats_.steps) +

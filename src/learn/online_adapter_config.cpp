@@ -101,6 +101,13 @@ const std::vector<ConfigField<OnlineAdapterConfig>>& OnlineAdapterConfigFields()
     f.push_back(MakeConfigField("adaptation_moved_gain_t",
                                 "gain t statistic a candidate that moved more needs",
                                 &A::moved_gain_t));
+    f.push_back(MakeConfigField("adaptation_map_agreement",
+                                "reject candidates that agree less with the map's consistent "
+                                "depth on the held-out windows",
+                                &A::map_agreement));
+    f.push_back(MakeConfigField("adaptation_map_agreement_tolerance",
+                                "increase of that mean relative error still accepted",
+                                &A::map_agreement_tolerance));
     f.push_back(MakeConfigField("adaptation_holdout_old",
                                 "held-out places kept for a sample of older windows",
                                 &A::holdout_old));
@@ -119,6 +126,10 @@ const std::vector<ConfigField<OnlineAdapterConfig>>& OnlineAdapterConfigFields()
     f.push_back(MakeConfigField("adaptation_selftrain_max_relative_depth",
                                 "relative depth difference of agreeing keyframes",
                                 &A::selftrain_max_relative_depth));
+    f.push_back(MakeConfigField("adaptation_oracle",
+                                "measurements only: steps learn the windows' ground truth "
+                                "in place of L_self",
+                                &A::oracle));
     f.push_back(MakeConfigField("adaptation_rehearsal_every",
                                 "every n-th step also learns a rendered window with its depth "
                                 "(0 = off)",
@@ -241,6 +252,10 @@ void OnlineAdapterConfig::Validate() const {
       name(move_min_confidence), "must be in [0, 1)");
   RequireField(std::isfinite(moved_gain_t) && moved_gain_t >= 0, name(moved_gain_t),
                "must be >= 0 (a t statistic)");
+  RequireField(std::isfinite(map_agreement_tolerance) && map_agreement_tolerance >= 0 &&
+                   map_agreement_tolerance < 1,
+               name(map_agreement_tolerance),
+               "must be in [0, 1) (an increase of a mean relative error)");
   RequireField(holdout_old >= 0 && holdout_old < holdout_size, name(holdout_old),
                "must be 0.." + std::to_string(holdout_size - 1) + " (fewer than " +
                    name(holdout_size) + ": the newest window always has a place)");

@@ -685,7 +685,7 @@ class MappingPipeline::Impl {
     // through the window's scaling as its ground truth would.
     cv::Mat served;
     const cv::Mat target =
-        ac.selftrain_weight > 0
+        ac.selftrain_weight > 0 || ac.map_agreement
             ? SelfTrainingTarget(job, loss_views,
                                  ac.audit && !ref.depth_gt.empty() ? &served : nullptr)
             : cv::Mat();
@@ -697,7 +697,8 @@ class MappingPipeline::Impl {
     };
     MultiViewSample t = target.empty() ? MultiViewSample() : as_ground_truth(target);
     MultiViewSample sv = served.empty() ? MultiViewSample() : as_ground_truth(served);
-    if (ac.audit && !ref.depth_gt.empty()) {  // for the guard's audit only, never trained on
+    // For the guard's audit only, never trained on (except by the measurements' oracle).
+    if ((ac.audit || ac.oracle) && !ref.depth_gt.empty()) {
       a.depth_gt = ref.depth_gt;
       a.mask_gt = ref.depth_gt > 0;
     }

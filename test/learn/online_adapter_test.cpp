@@ -497,6 +497,53 @@ TEST_F(OnlineAdapterTest, GuardRejectsACandidateThatMovesMuchConfidentDepthWitho
   }
 }
 
+// map_agreement: the same fitted candidate, the held-out windows carrying as the map's
+// consistent depth what the start weights inferred there (as a map built while they served
+// would). The candidate moves the depth away from it, so with the map test it is rejected
+// although its photometric error is lower; a tolerance above the change lets it through.
+TEST_F(OnlineAdapterTest, GuardRejectsACandidateThatAgreesLessWithTheMapsDepth) {
+  TrainingExample shifted = windows_->at(0);
+  shifted.name = "shifted sources";
+  shifted.input.images = shifted.input.images.clone();
+  for (int v : {1, 2}) {
+    shifted.input.images[0][v].copy_(torch::roll(shifted.input.images[0][v], {6}, {-1}));
+  }
+  {
+    AdaptiveMvsNetImpl& m = **model_;
+    m.eval();
+    torch::NoGradGuard no_grad;
+    const MvsOutput out = m.forward(shifted.input);
+    shifted.depth_target = out.depth.clone();
+    shifted.mask_target = out.photometric_confidence > 0.3;
+    ASSERT_GT(shifted.mask_target.sum().item<int64_t>(), 50);
+  }
+  for (const double tolerance : {-1.0, 0.0, 0.9}) {
+    const bool judge = tolerance >= 0;
+    SCOPED_TRACE(judge ? "map agreement, tolerance " + std::to_string(tolerance)
+                       : "photometric guard alone");
+    OnlineAdapterConfig c = GuardConfig();
+    c.holdout_size = 3;
+    c.replay_size = 3;
+    c.validate_every = 6;
+    c.map_agreement = judge;
+    c.map_agreement_tolerance = judge ? tolerance : 0;
+    OnlineAdapter a(c, **model_, info_, torch::kCPU);
+    for (int i = 0; i < 6; ++i) a.AddWindow(shifted);
+    for (int i = 0; i < 6; ++i) ASSERT_TRUE(a.StepOnce());
+    const AdaptationStats s = a.stats();
+    EXPECT_LT(s.holdout_map_error_serving, 1e-5) << "the start weights made the map";
+    EXPECT_GT(s.holdout_map_error_candidate, 0.01) << "the fitted depth moved away from it";
+    if (!judge || tolerance > 0.5) {
+      EXPECT_EQ(s.accepted_updates, 1) << s.last_event;
+      EXPECT_EQ(s.rejected_map, 0);
+      continue;
+    }
+    EXPECT_EQ(s.accepted_updates, 0) << s.last_event;
+    EXPECT_EQ(s.rejected_map, 1);
+    EXPECT_NE(s.last_event.find("map"), std::string::npos) << s.last_event;
+  }
+}
+
 // The anchor: max_drift keeps every adapted tensor within that relative distance of its
 // initial value (the same steps without it go further), and the L2-SP pull (anchor_weight)
 // alone shortens the distance the same SGD steps travel.

@@ -113,10 +113,12 @@ class OnlineAdapter {
   void CheckModelLocked();
   // The guard's error (mean over the windows); with maps, each window's per-pixel error maps
   // (loss/self_supervised_loss.h) are appended there too.
-  // With depths, each window's coarse depth and confidence ([h,w]) are appended there too.
+  // With depths, each window's coarse depth and confidence ([h,w]) are appended there too; with
+  // map_error, the relative error against the windows' self-training targets (sum, pixels).
   double HoldoutError(AdaptiveMvsNetImpl& model, const std::vector<TrainingExample>& windows,
                       std::vector<ReconstructionErrorMap>* maps = nullptr,
-                      std::vector<std::pair<torch::Tensor, torch::Tensor>>* depths = nullptr);
+                      std::vector<std::pair<torch::Tensor, torch::Tensor>>* depths = nullptr,
+                      std::array<double, 2>* map_error = nullptr);
   // The anchor (anchor_weight, max_drift) on the candidate's adapted tensors after a step;
   // returns their relative distance from the initial weights.
   double ApplyAnchor();

@@ -95,6 +95,14 @@ struct OnlineAdapterConfig {
   double move_threshold = 0.05;
   double move_min_confidence = 0.5;
   double moved_gain_t = 3.0;
+  // Agreement with the map: the held-out windows' self-training targets (the pixels where the
+  // served depth of three keyframes agrees; see selftrain_weight, computed for the guard even
+  // when the steps do not learn them) are a geometric reference that the photometric error
+  // does not see. With map_agreement, a candidate whose mean relative error against them is
+  // above the serving weights' by more than map_agreement_tolerance (0.01: one point of
+  // relative error) is rejected.
+  bool map_agreement = false;
+  double map_agreement_tolerance = 0.0;
   // Held-out windows kept from the whole run, besides the newest: holdout_old of the
   // holdout_size places hold a uniform sample (reservoir) of every held-out window the newest
   // ones pushed out, so that a candidate that damages views from the start of the run is seen
@@ -113,6 +121,11 @@ struct OnlineAdapterConfig {
   int selftrain_min_views = 2;
   double selftrain_min_confidence = 0.5;
   double selftrain_max_relative_depth = 0.01;
+  // The supervised oracle, for measurements only (adapt-bag over a bag with depth): the steps
+  // learn each window's ground truth (relative L1 on the served grid) in place of L_self, on the
+  // same windows and budget, which shows how much any update can gain there. Windows without
+  // ground truth are not stepped on.
+  bool oracle = false;
   // Rehearsal: every rehearsal_every-th step also takes the supervised loss (relative L1
   // against exact depth, x rehearsal_weight) of a window that the built-in renderer makes on
   // the machine (rehearsal_domain, rehearsal_windows windows at the adaptation windows' size,
@@ -181,6 +194,9 @@ struct AdaptationStats {
   // NaN before the first check).
   double holdout_moved_fraction = NAN;
   int64_t rejected_moved = 0;  // rejected: moved too much confident depth for its gain
+  int64_t rejected_map = 0;    // rejected: agrees less with the map's consistent depth
+  // The last check's mean relative error against the map's consistent depth (NaN: not judged).
+  double holdout_map_error_serving = NAN, holdout_map_error_candidate = NAN;
   // |theta - theta_0| / |theta_0| over the adapted tensors, of the candidate after the last step.
   double drift = 0;
   // Self-training: windows added with a target, the mean share of their depth grid it covers,
@@ -221,7 +237,8 @@ struct GuardDecision {
   double photometric_serving = 0, photometric_candidate = 0;  // what the guard judged
   double gain_t = NAN;          // the paired t statistic of the candidate's gain (min_gain_t)
   double moved_fraction = NAN;  // share of confident pixels the candidate moved
-  double abs_rel_serving = 0, abs_rel_candidate = 0;  // ground truth, same windows
+  double map_error_serving = NAN, map_error_candidate = NAN;  // against the map's depth
+  double abs_rel_serving = 0, abs_rel_candidate = 0;          // ground truth, same windows
   // The initial weights on the same windows: scored only while the serving weights differ
   // from them (otherwise NaN).
   double photometric_initial = NAN, abs_rel_initial = NAN;

@@ -170,6 +170,8 @@ json GuardAuditJson(const std::vector<GuardDecision>& decisions) {
                     {"photometric_initial", d.photometric_initial},
                     {"gain_t", d.gain_t},
                     {"moved_fraction", d.moved_fraction},
+                    {"map_error_serving", d.map_error_serving},
+                    {"map_error_candidate", d.map_error_candidate},
                     {"abs_rel_serving", d.abs_rel_serving},
                     {"abs_rel_candidate", d.abs_rel_candidate},
                     {"abs_rel_initial", d.abs_rel_initial},
@@ -616,6 +618,7 @@ json SummaryJson(const AdaptBagOptions& o, const MappingPipeline& pipeline,
         {"rejected_updates", a.rejected_updates},
         {"rejected_inconsistent", a.rejected_inconsistent},
         {"rejected_moved", a.rejected_moved},
+        {"rejected_map", a.rejected_map},
         {"drift", a.drift},
         {"rehearsal_steps", a.rehearsal_steps},
         {"rehearsal_loss", a.rehearsal_loss},
@@ -722,9 +725,9 @@ void PrintSummary(const AdaptBagOptions& o, const MappingPipeline& pipeline,
             << ", " << a.steps << " steps (" << Fixed(a.mean_step_ms, 0) << " ms each), "
             << a.accepted_updates << " accepted, " << a.rejected_updates << " rejected ("
             << a.rejected_inconsistent << " inconsistent, " << a.rejected_moved
-            << " moved too much), " << a.rollbacks << " rollbacks, " << a.reverts
-            << " reverts, loss " << a.loss << " (running " << a.loss_running
-            << "), weights version " << a.weights_version << "\n";
+            << " moved too much, " << a.rejected_map << " against the map), " << a.rollbacks
+            << " rollbacks, " << a.reverts << " reverts, loss " << a.loss << " (running "
+            << a.loss_running << "), weights version " << a.weights_version << "\n";
   if (r.config.adaptation.selftrain_weight > 0) {
     std::cout << "  self-training: " << a.target_windows << " windows with targets from the map, "
               << Fixed(100 * a.target_coverage, 1) << " % of their depth grid on average";
