@@ -6,6 +6,7 @@
 #include <torch/serialize/output-archive.h>
 
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <iterator>
 #include <set>
@@ -44,6 +45,21 @@ std::string FromKey(const std::string& key) {
     }
   }
   return name;
+}
+
+// FNV-1a (64 bit) of a tensor's bytes (contiguous, on the CPU), as 16 hex digits.
+std::string TensorChecksum(const torch::Tensor& tensor) {
+  const torch::Tensor t = tensor.detach().to(torch::kCPU).contiguous();
+  const auto* bytes = static_cast<const unsigned char*>(t.data_ptr());
+  const size_t n = t.numel() * t.element_size();
+  uint64_t h = 1469598103934665603ull;
+  for (size_t i = 0; i < n; ++i) {
+    h ^= bytes[i];
+    h *= 1099511628211ull;
+  }
+  char hex[17];
+  std::snprintf(hex, sizeof(hex), "%016llx", static_cast<unsigned long long>(h));
+  return hex;
 }
 
 bool StartsWithAny(const std::string& s, const std::vector<std::string>& prefixes) {
@@ -170,6 +186,41 @@ CheckpointInfo ReadInfo(torch::serialize::InputArchive& a, const std::string& pa
   return info;
 }
 
+// Compares every tensor with the checksum written beside it (checkpoints written without
+// checksums are read as they are: *info's verified_tensors stays 0).
+void VerifyChecksums(torch::serialize::InputArchive& archive,
+                     const std::map<std::string, torch::Tensor>& tensors, const std::string& path,
+                     CheckpointInfo* info) {
+  c10::IValue text;
+  if (!archive.try_read(std::string(kMetaPrefix) + "tensor_checksums", text)) return;
+  if (!text.isString()) {
+    throw InputError(path,
+                     "checkpoint metadata: tensor_checksums is not text (a corrupt or "
+                     "hand-edited file; use another checkpoint)");
+  }
+  std::istringstream lines(text.toStringRef());
+  int64_t verified = 0;
+  for (std::string line; std::getline(lines, line);) {
+    const size_t space = line.rfind(' ');
+    if (line.empty() || space == std::string::npos) continue;
+    const std::string name = line.substr(0, space), expected = line.substr(space + 1);
+    const auto it = tensors.find(name);
+    if (it == tensors.end()) {
+      throw InputError(path, "tensor '" + name +
+                                 "' has a checksum but is not in the file: the checkpoint is "
+                                 "damaged (a bad copy or disk?); use another copy of the weights");
+    }
+    if (TensorChecksum(it->second) != expected) {
+      throw InputError(path, "tensor '" + name +
+                                 "' does not match the checksum written with it: the checkpoint "
+                                 "is damaged (a bad copy or disk?); use another copy of the "
+                                 "weights");
+    }
+    ++verified;
+  }
+  if (info) info->verified_tensors = verified;
+}
+
 }  // namespace
 
 std::map<std::string, torch::Tensor> NamedTensors(AdaptiveMvsNetImpl& model) {
@@ -217,9 +268,15 @@ void SaveCheckpoint(const std::string& path, AdaptiveMvsNetImpl& model,
     archive.write(std::string(kMetaPrefix) + "inner_rates",
                   at::tensor(c10::ArrayRef<double>(rates)), /*is_buffer=*/true);
   }
+  // A checksum of every tensor ("name hex" lines): a file damaged after it was written (a bad
+  // copy, a failing disk) is refused at load instead of giving wrong depth.
+  std::string checksums;
   for (const auto& [name, tensor] : NamedTensors(model)) {
-    archive.write(ToKey(name), tensor.detach().to(torch::kCPU).contiguous(), /*is_buffer=*/true);
+    const torch::Tensor t = tensor.detach().to(torch::kCPU).contiguous();
+    archive.write(ToKey(name), t, /*is_buffer=*/true);
+    checksums += name + " " + TensorChecksum(t) + "\n";
   }
+  meta("tensor_checksums", checksums);
   SaveArchiveAtomically(archive, path);
 }
 
@@ -287,7 +344,7 @@ AdaptiveMvsNet LoadCheckpoint(const std::string& path, const torch::Device& devi
                               CheckpointInfo* info_out) {
   torch::serialize::InputArchive archive;
   OpenArchive(path, archive);
-  const CheckpointInfo info = ReadInfo(archive, path);
+  CheckpointInfo info = ReadInfo(archive, path);
   AdaptiveMvsNet model(info.config);
   std::map<std::string, torch::Tensor> tensors;
   for (const std::string& key : archive.keys()) {
@@ -296,6 +353,7 @@ AdaptiveMvsNet LoadCheckpoint(const std::string& path, const torch::Device& devi
     archive.read(key, t, /*is_buffer=*/true);
     tensors[FromKey(key)] = t;
   }
+  VerifyChecksums(archive, tensors, path, &info);
   LoadNamedTensors(tensors, *model, path);
   model->to(device);
   if (info_out) *info_out = info;

@@ -7,10 +7,12 @@
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <cctype>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
 #include <string>
@@ -20,7 +22,9 @@
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/data/pfm.h"
 #include "adaptive_mvs/fusion/ply_io.h"
+#include "adaptive_mvs/geometry/depth_hypotheses.h"
 #include "adaptive_mvs/model/checkpoint.h"
+#include "adaptive_mvs/model/sample_tensors.h"
 #include "commands.h"
 
 namespace adaptive_mvs::tools {
@@ -54,6 +58,40 @@ int64_t ReadAllRecords(torch::serialize::InputArchive& archive) {
 }
 
 // What the file holds, or InputError saying what is wrong with it.
+// A forward pass on a small made-up window (three views of noise, a short baseline): weights
+// that load but compute NaN or Inf (scaled, diverged) fail here instead of in a run.
+void CheckForward(AdaptiveMvsNetImpl& model, const CheckpointInfo& info, const std::string& path) {
+  const int w = 96, h = 64;
+  MultiViewSample s;
+  cv::RNG rng(7);
+  for (int v = 0; v < 3; ++v) {
+    ViewData view;
+    view.id = v;
+    view.image = cv::Mat(h, w, CV_32FC3);
+    rng.fill(view.image, cv::RNG::UNIFORM, 0.0, 1.0);
+    view.camera = PinholeCamera(80, 80, w / 2.0, h / 2.0, w, h);
+    view.T_world_cam.translation() = Eigen::Vector3d(0.05 * v, 0, 0);
+    s.views.push_back(view);
+  }
+  const MvsNetConfig& c = info.config;
+  const bool ranged = c.depth_max > c.depth_min && c.depth_min > 0;
+  s.depth_hypotheses = SampleDepthHypotheses(ranged ? c.depth_min : 0.5, ranged ? c.depth_max : 10,
+                                             c.num_depths, c.depth_sampling);
+  s.depth_min = s.depth_hypotheses.front();
+  s.depth_max = s.depth_hypotheses.back();
+  model.eval();
+  c10::InferenceMode guard;
+  const MvsOutput out = model.forward(SampleToInput(s, -1, torch::kCPU));
+  const double bad =
+      1.0 - torch::isfinite(out.finest_depth()).to(torch::kFloat).mean().item<double>();
+  if (bad > 0.5) {
+    throw InputError(path, "the weights load, but compute NaN or Inf depth at " +
+                               std::to_string(static_cast<int>(std::lround(100 * bad))) +
+                               " % of the pixels of a test window (diverged or scaled weights); "
+                               "use other weights");
+  }
+}
+
 std::string Check(const std::string& path) {
   if (!fs::exists(path)) throw InputError(path, "no such file");
   if (fs::is_directory(path)) throw InputError(path, "a directory, not a file");
@@ -76,15 +114,32 @@ std::string Check(const std::string& path) {
   if (ext == ".pt") {
     CheckpointInfo info;
     AdaptiveMvsNet model = LoadCheckpoint(path, torch::kCPU, &info);
+    CheckForward(*model, info, path);
     return "checkpoint: D=" + std::to_string(info.config.num_depths) + ", step " +
-           std::to_string(info.step) + ", \"" + info.description.substr(0, 60) + "\"";
+           std::to_string(info.step) + ", \"" + info.description.substr(0, 60) + "\", " +
+           (info.verified_tensors > 0
+                ? std::to_string(info.verified_tensors) + " tensor checksums verified"
+                : std::string("no tensor checksums (written without them: damage inside a "
+                              "tensor cannot be detected; save it again to add them)"));
   }
   if (ext == ".ply") {
     return "point cloud of " + std::to_string(ReadPly(path).size()) + " points";
   }
   if (ext == ".pfm") {
     const cv::Mat m = ReadPfm(path);
-    return "PFM " + std::to_string(m.cols) + "x" + std::to_string(m.rows);
+    int64_t non_finite = 0;
+    for (int y = 0; y < m.rows; ++y) {
+      const float* row = m.ptr<float>(y);
+      for (int x = 0; x < m.cols * m.channels(); ++x) non_finite += !std::isfinite(row[x]);
+    }
+    const int64_t values = static_cast<int64_t>(m.total()) * m.channels();
+    if (values > 0 && 2 * non_finite > values) {
+      throw InputError(path, std::to_string(non_finite) + " of " + std::to_string(values) +
+                                 " values are NaN or Inf: not a usable depth or confidence map "
+                                 "(weights that computed garbage?)");
+    }
+    return "PFM " + std::to_string(m.cols) + "x" + std::to_string(m.rows) +
+           (non_finite > 0 ? " (" + std::to_string(non_finite) + " NaN or Inf values)" : "");
   }
   if (ext == ".json") {
     std::ifstream in(path);
@@ -142,10 +197,23 @@ void AddCheckCommand(CLI::App& parent) {
       "wide as the\nheader), .yaml, .png/.jpg. Exit code 2 when any file fails.");
   cmd->add_option("files", *files, "Files to check")->required();
   cmd->add_flag("-q,--quiet", *quiet, "Print only the files that fail");
-  cmd->callback([files, quiet]() {
+  auto add_checksums = std::make_shared<bool>(false);
+  cmd->add_flag("--add-checksums", *add_checksums,
+                "Checkpoints written without tensor checksums that load cleanly are saved again "
+                "(atomically, the same weights and metadata) with them");
+  cmd->callback([files, quiet, add_checksums]() {
     int bad = 0;
     for (const std::string& f : *files) {
       try {
+        if (*add_checksums && fs::path(f).extension() == ".pt" &&
+            fs::path(f).filename().string().rfind("train_state", 0) != 0) {
+          CheckpointInfo info;
+          AdaptiveMvsNet model = LoadCheckpoint(f, torch::kCPU, &info);
+          if (info.verified_tensors == 0) {
+            SaveCheckpoint(f, *model, info);
+            std::cout << "     " << f << ": saved again with tensor checksums\n";
+          }
+        }
         const std::string what = Check(f);
         if (!*quiet) std::cout << "ok   " << f << ": " << what << "\n";
       } catch (const std::exception& e) {

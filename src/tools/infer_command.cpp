@@ -5,6 +5,7 @@
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -29,6 +30,15 @@
 
 namespace adaptive_mvs::tools {
 namespace {
+
+// The share of a map's values that are NaN or Inf.
+double NonFiniteShare(const cv::Mat& m) {
+  int64_t bad = 0;
+  for (int y = 0; y < m.rows; ++y) {
+    for (int x = 0; x < m.cols; ++x) bad += !std::isfinite(m.at<float>(y, x));
+  }
+  return m.total() > 0 ? static_cast<double>(bad) / static_cast<double>(m.total()) : 0.0;
+}
 namespace fs = std::filesystem;
 
 struct InferOptions {
@@ -169,6 +179,18 @@ void Run(InferOptions& o) {
       // one, else the cost volume's at 1/4 (`amvs fuse` and `amvs evaluate` take either).
       depth = MapTensorToMat(out.finest_depth()[0]);
       confidence = MapTensorToMat(out.finest_confidence()[0]);
+      // Weights that load but compute garbage (scaled, half-trained, diverged) give NaN: an
+      // error, not files of NaN with exit code 0.
+      const double bad = NonFiniteShare(depth), bad_confidence = NonFiniteShare(confidence);
+      if (bad > 0.5 || bad_confidence > 0.5) {
+        throw InputError(o.checkpoint,
+                         sample.name + ": the network's depth is NaN or Inf at " +
+                             std::to_string(static_cast<int>(std::lround(100 * bad))) +
+                             " % of the pixels and its confidence at " +
+                             std::to_string(static_cast<int>(std::lround(100 * bad_confidence))) +
+                             " %: these weights do not compute depth (diverged, scaled or "
+                             "damaged); use other weights (amvs check FILE.pt)");
+      }
     };
     if (network) {
       predict();

@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 
 #include "adaptive_mvs/common/error.h"
 
@@ -69,6 +70,43 @@ TEST_F(CheckpointTest, RoundTripIsBitExactAndKeepsInfo) {
   int files = 0;
   for (const auto& e : fs::directory_iterator(dir_)) files += e.is_regular_file();
   EXPECT_EQ(files, 1);
+}
+
+// Every tensor's checksum is written with it: bytes changed inside a tensor after the save
+// (a bad copy, a failing disk) are refused at load, naming the tensor; an intact file says how
+// many tensors it verified.
+TEST_F(CheckpointTest, ATensorDamagedAfterTheSaveIsRefusedByItsChecksum) {
+  at::manual_seed(5);
+  MvsNetConfig config;
+  config.num_depths = 64;
+  AdaptiveMvsNet net(config);
+  CheckpointInfo info;
+  info.config = config;
+  SaveCheckpoint(Path("w.pt"), *net, info);
+  CheckpointInfo read;
+  LoadCheckpoint(Path("w.pt"), torch::kCPU, &read);
+  EXPECT_EQ(read.verified_tensors, static_cast<int64_t>(NamedTensors(*net).size()));
+  std::string bytes;
+  {
+    std::ifstream in(Path("w.pt"), std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  // The largest tensor's values sit in the middle of the archive: flip 2,000 bytes there.
+  ASSERT_GT(bytes.size(), 100000u);
+  for (size_t i = bytes.size() / 2; i < bytes.size() / 2 + 2000; ++i) bytes[i] ^= 0x5a;
+  {
+    std::ofstream out(Path("damaged.pt"), std::ios::binary);
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  }
+  try {
+    LoadCheckpoint(Path("damaged.pt"), torch::kCPU);
+    ADD_FAILURE() << "a damaged tensor was loaded";
+  } catch (const InputError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("checksum"), std::string::npos) << what;
+    EXPECT_NE(what.find("damaged.pt"), std::string::npos) << what;
+    EXPECT_NE(what.find("another copy"), std::string::npos) << what;
+  }
 }
 
 TEST_F(CheckpointTest, RefinementRoundTripsAndOldCheckpointsLoadWithout) {

@@ -211,5 +211,30 @@ TEST_F(InferCommandTest, BadInputsFailWithAMessage) {
   EXPECT_NE(Log().find("not a readable adaptive_mvs checkpoint"), std::string::npos) << Log();
 }
 
+// Weights that load but compute NaN (scaled by 1e30) stop infer with a message instead of
+// writing depth maps of NaN with exit code 0.
+TEST_F(InferCommandTest, WeightsThatComputeNaNAreAnError) {
+  SyntheticSequenceRequest request;
+  request.domain = "object-turntable";
+  request.num_views = 3;
+  request.width = 160;
+  request.height = 120;
+  const SyntheticSequence seq = BuildSyntheticSequence(request);
+  SyntheticExportOptions export_options;
+  export_options.num_depths = 16;
+  const SyntheticExportSummary scan = ExportMvsnet(seq, (dir_ / "data").string(), export_options);
+  AdaptiveMvsNet net;
+  {
+    torch::NoGradGuard no_grad;
+    for (auto& p : net->parameters()) p.mul_(1e30);
+  }
+  SaveCheckpoint((dir_ / "scaled.pt").string(), *net, {});
+  EXPECT_NE(Run("infer " + scan.directory + " -c " + (dir_ / "scaled.pt").string() + " -o " +
+                (dir_ / "out").string() + " --num-views 3 --limit 1 --threads 2"),
+            0);
+  EXPECT_NE(Log().find("NaN or Inf"), std::string::npos) << Log();
+  EXPECT_NE(Log().find("scaled.pt"), std::string::npos) << Log();
+}
+
 }  // namespace
 }  // namespace adaptive_mvs

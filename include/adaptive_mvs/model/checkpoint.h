@@ -31,6 +31,9 @@ struct CheckpointInfo {
   // one SGD step size per parameter tensor, by its dotted name. Empty: none were learned. The
   // online adapter's "meta_sgd" optimiser steps each tensor at its rate.
   std::map<std::string, double> inner_rates;
+  // Set by LoadCheckpoint: tensors whose checksum (written by SaveCheckpoint) was verified; 0
+  // for a file written without checksums.
+  int64_t verified_tensors = 0;
 };
 
 // Writes model weights and info atomically (temporary file, then rename).
