@@ -223,4 +223,10 @@ if(AMVS_BUILD_TESTS)
   add_test(NAME plot_inner_rates_test
     COMMAND ${PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/test/scripts/plot_inner_rates_test.py)
   set_tests_properties(plot_inner_rates_test PROPERTIES SKIP_RETURN_CODE 77)
+  # Every bad input that once gave a silent wrong result or an opaque message fails clearly
+  # (scripts/probe_cli.sh, docs/RELIABILITY.md "Probes").
+  if(TARGET amvs)
+    add_test(NAME probe_cli_test
+      COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/probe_cli.sh $<TARGET_FILE:amvs>)
+  endif()
 endif()

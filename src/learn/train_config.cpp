@@ -74,9 +74,12 @@ void TrainConfig::Validate() const {
   RequireField(lr_schedule == "constant" || lr_schedule == "step" || lr_schedule == "cosine",
                name(lr_schedule),
                "unknown schedule '" + lr_schedule + "'; use constant, step or cosine");
+  RequireField(std::isfinite(lr) && lr >= 0 && lr <= 10, name(lr),
+               "must be in [0, 10] (0 = the mode's default rate)");
   RequireField(lr_decay > 0 && lr_decay <= 1, name(lr_decay), "must be in (0, 1]");
   RequireField(lr_decay_every >= 1, name(lr_decay_every), "must be >= 1");
-  RequireField(weight_decay >= 0, name(weight_decay), "must be >= 0");
+  RequireField(std::isfinite(weight_decay) && weight_decay >= 0, name(weight_decay),
+               "must be >= 0");
   RequireField(meta_k >= 1 && meta_k <= 100, name(meta_k), "must be 1..100 inner steps");
   RequireField(meta_batch >= 1 && meta_batch <= 256, name(meta_batch), "must be 1..256 tasks");
   RequireField(meta_alpha >= 0, name(meta_alpha), "must be >= 0");

@@ -119,32 +119,11 @@ CheckpointInfo ReadInfo(torch::serialize::InputArchive& a, const std::string& pa
   info.step = ReadInt(a, "step", path);
   // The metadata rebuilds the network: values it cannot be built from are named here, not
   // left to fail deep in LibTorch.
-  const MvsNetConfig& c = info.config;
   auto bad = [&](const std::string& what) {
     throw InputError(path, "checkpoint metadata: " + what +
                                " (a corrupt or hand-edited file; use another checkpoint)");
   };
-  if (c.num_depths < 8 || c.num_depths % 8 != 0 || c.num_depths > 4096) {
-    bad("num_depths " + std::to_string(c.num_depths) + " is not a multiple of 8 in 8..4096");
-  }
-  if (c.depth_sampling != DepthSampling::kUniformDepth &&
-      c.depth_sampling != DepthSampling::kUniformInverseDepth) {
-    bad("depth_sampling " + std::to_string(static_cast<int>(c.depth_sampling)) + " is unknown");
-  }
-  if (!(std::isfinite(c.depth_min) && std::isfinite(c.depth_max) && c.depth_min >= 0 &&
-        (c.depth_max == 0 ? c.depth_min == 0 : c.depth_max > c.depth_min))) {
-    bad("depth range " + std::to_string(c.depth_min) + ".." + std::to_string(c.depth_max) +
-        " is not 0..0 or 0 <= min < max");
-  }
-  if (c.input_width <= 0 || c.input_height <= 0 || c.input_width % 32 != 0 ||
-      c.input_height % 32 != 0 || c.input_width > 16384 || c.input_height > 16384) {
-    bad("input size " + std::to_string(c.input_width) + "x" + std::to_string(c.input_height) +
-        " is not a positive multiple of 32");
-  }
-  if (c.confidence_hidden_channels < 1 || c.confidence_hidden_channels > 1024) {
-    bad("confidence_hidden_channels " + std::to_string(c.confidence_hidden_channels) +
-        " is not in 1..1024");
-  }
+  if (const auto problem = CheckpointConfigProblem(info.config)) bad(problem->message);
   c10::IValue refine;  // absent in checkpoints written before the refinement existed
   info.config.refine = a.try_read(std::string(kMetaPrefix) + "refine", refine) && refine.isInt() &&
                        refine.toInt() != 0;
@@ -223,6 +202,40 @@ void VerifyChecksums(torch::serialize::InputArchive& archive,
 
 }  // namespace
 
+std::optional<CheckpointConfigIssue> CheckpointConfigProblem(const MvsNetConfig& c) {
+  if (c.num_depths < 8 || c.num_depths % 8 != 0 || c.num_depths > 4096) {
+    return CheckpointConfigIssue{"num_depths", "num_depths " + std::to_string(c.num_depths) +
+                                                   " is not a multiple of 8 in 8..4096"};
+  }
+  if (c.depth_sampling != DepthSampling::kUniformDepth &&
+      c.depth_sampling != DepthSampling::kUniformInverseDepth) {
+    return CheckpointConfigIssue{
+        "depth_sampling",
+        "depth_sampling " + std::to_string(static_cast<int>(c.depth_sampling)) + " is unknown"};
+  }
+  if (!(std::isfinite(c.depth_min) && std::isfinite(c.depth_max) && c.depth_min >= 0 &&
+        (c.depth_max == 0 ? c.depth_min == 0 : c.depth_max > c.depth_min))) {
+    std::ostringstream s;
+    s << "depth range " << c.depth_min << ".." << c.depth_max
+      << " is not 0..0 or finite with 0 <= min < max";
+    return CheckpointConfigIssue{"depth_range", s.str()};
+  }
+  if (c.input_width <= 0 || c.input_height <= 0 || c.input_width % 32 != 0 ||
+      c.input_height % 32 != 0 || c.input_width > 16384 || c.input_height > 16384) {
+    return CheckpointConfigIssue{"input_size", "input size " + std::to_string(c.input_width) +
+                                                   "x" + std::to_string(c.input_height) +
+                                                   " is not a positive multiple of 32 (at most "
+                                                   "16384)"};
+  }
+  if (c.confidence_hidden_channels < 1 || c.confidence_hidden_channels > 1024) {
+    return CheckpointConfigIssue{"confidence_hidden_channels",
+                                 "confidence_hidden_channels " +
+                                     std::to_string(c.confidence_hidden_channels) +
+                                     " is not in 1..1024"};
+  }
+  return std::nullopt;
+}
+
 std::map<std::string, torch::Tensor> NamedTensors(AdaptiveMvsNetImpl& model) {
   std::map<std::string, torch::Tensor> named;
   for (const auto& p : model.named_parameters(true)) named[p.key()] = p.value();
@@ -232,6 +245,10 @@ std::map<std::string, torch::Tensor> NamedTensors(AdaptiveMvsNetImpl& model) {
 
 void SaveCheckpoint(const std::string& path, AdaptiveMvsNetImpl& model,
                     const CheckpointInfo& info) {
+  // A file every loader would refuse is not written.
+  if (const auto problem = CheckpointConfigProblem(info.config)) {
+    throw InputError(path, "not written: " + problem->message + ", which no loader accepts");
+  }
   torch::serialize::OutputArchive archive;
   // From the model, not info.config: what the file holds is what the tensors are.
   const bool refine = static_cast<bool>(model.refine);

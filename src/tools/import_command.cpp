@@ -4,6 +4,7 @@
 #include <torch/utils.h>
 
 #include <CLI/CLI.hpp>
+#include <filesystem>
 #include <iostream>
 
 #include "adaptive_mvs/common/error.h"
@@ -13,6 +14,19 @@
 namespace adaptive_mvs::tools {
 namespace {
 
+// The options of a checkpoint to be written, checked before any work: a value no loader
+// accepts is named as the option it came from.
+void CheckCheckpointOptions(const MvsNetConfig& config, const std::string& output) {
+  if (output.empty()) throw InputError("output", "give the checkpoint file to write (FILE.pt)");
+  if (const auto problem = CheckpointConfigProblem(config)) {
+    const std::string option = problem->field == "num_depths"   ? "--num-depths"
+                               : problem->field == "depth_range" ? "--depth-min/--depth-max"
+                               : problem->field == "input_size"  ? "--width/--height"
+                                                                 : problem->field;
+    throw InputError(option, problem->message + "; nothing was written");
+  }
+}
+
 struct ImportOptions {
   std::string input, output;
   MvsNetConfig config;
@@ -21,8 +35,11 @@ struct ImportOptions {
 
 void Run(ImportOptions& o) {
   o.config.depth_sampling = ParseDepthSampling(o.depth_sampling);
-  if (o.config.num_depths % 8 != 0 || o.config.num_depths <= 0) {
-    throw InputError("--num-depths", "must be a positive multiple of 8");
+  CheckCheckpointOptions(o.config, o.output);
+  std::error_code ec;
+  if (std::filesystem::equivalent(o.input, o.output, ec)) {
+    throw InputError(o.output, "is the input state dict itself; write the checkpoint to another "
+                               "file");
   }
   const auto tensors = ReadPythonStateDict(o.input);
   int ignored = 0;
@@ -91,6 +108,7 @@ void AddInitCommand(CLI::App& parent) {
   cmd->add_option("--seed", opts->seed, "Initialisation seed")->capture_default_str();
   cmd->callback([opts]() {
     opts->config.depth_sampling = ParseDepthSampling(opts->depth_sampling);
+    CheckCheckpointOptions(opts->config, opts->output);
     torch::manual_seed(opts->seed);
     AdaptiveMvsNet model(opts->config);
     CheckpointInfo info;

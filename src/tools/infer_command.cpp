@@ -133,6 +133,14 @@ void Run(InferOptions& o) {
     if (dc.num_depths <= 0) dc.num_depths = info.config.num_depths;
     if (!o.depth_sampling_given) o.dataset.depth_sampling = ToString(info.config.depth_sampling);
   }
+  for (const auto& [option, value] : {std::pair<const char*, int>{"--max-width", o.max_width},
+                                      {"--max-height", o.max_height}}) {
+    if (value != 0 && (value < 32 || value > 16384)) {
+      throw InputError(option, "must be 0 (no limit) or 32..16384 pixels (the network takes "
+                               "multiples of 32), got " +
+                                   std::to_string(value));
+    }
+  }
   const auto dataset = OpenDatasetFromCli(o.dataset);
   const size_t count = o.limit > 0 ? std::min(o.limit, dataset->size()) : dataset->size();
   std::cerr << "infer: " << count << " reference view(s) of " << dataset->format() << " data, "
@@ -341,8 +349,12 @@ void AddInferCommand(CLI::App& parent) {
   cmd->add_option("--num-views", opts->num_views,
                   "Views per sample including the reference (MVSNet's --num_view); overrides "
                   "--num-sources");
-  cmd->add_option("--max-width", opts->max_width, "Scale inputs down to at most this width");
-  cmd->add_option("--max-height", opts->max_height, "Scale inputs down to at most this height");
+  cmd->add_option("--max-width", opts->max_width,
+                  "Scale inputs down to at most this width (32 or more; 0 = no limit)")
+      ->capture_default_str();
+  cmd->add_option("--max-height", opts->max_height,
+                  "Scale inputs down to at most this height (32 or more; 0 = no limit)")
+      ->capture_default_str();
   cmd->add_option("--limit", opts->limit, "Only the first K reference views");
   cmd->add_flag("--no-images", opts->no_images, "Do not write the images/ folder");
   cmd->add_option("--path", opts->path,

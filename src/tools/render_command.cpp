@@ -30,13 +30,13 @@ struct RenderArgs {
   std::string out;
   std::string format = "mvsnet";
   int scenes = 1;
-  int views = 0;   // 0 = the format's default
-  int stride = 0;  // 0 = the format's default
+  int views = -1;   // unset: the format's default
+  int stride = -1;  // unset: the format's default
   int width = 640;
   int height = 480;
   uint64_t seed = 0;
   int num_depths = 192;
-  double noise = -1;
+  double noise = std::nan("");  // unset: the domain's own sensor noise
   int supersampling = 2;
   bool realism = false;
   double photo_share = -1;
@@ -189,8 +189,8 @@ void RunRender(const RenderArgs& a) {
     throw InputError("--scenes", "must be between 1 and 10000, got " + std::to_string(a.scenes));
   }
   const bool mvsnet = a.format == "mvsnet";
-  const int views = a.views > 0 ? a.views : (mvsnet ? kDefaultViewsMvsnet : kDefaultViewsRgbd);
-  if (a.views < 0 || (mvsnet && views < 2)) {
+  const int views = a.views >= 0 ? a.views : (mvsnet ? kDefaultViewsMvsnet : kDefaultViewsRgbd);
+  if (views < 1 || (mvsnet && views < 2)) {
     throw InputError("--views", "must be at least " + std::string(mvsnet ? "2" : "1") +
                                     " (multi-view stereo needs neighbours), got " +
                                     std::to_string(a.views));
@@ -211,7 +211,13 @@ void RunRender(const RenderArgs& a) {
   if (a.gt_points && a.format != "mvsnet") {
     throw InputError("--gt-points", "only with --format mvsnet (the scan `amvs fuse` reads)");
   }
-  if (a.noise != -1 && !(a.noise >= 0 && a.noise <= 1)) {
+  if (a.stride == 0 || a.stride < -1 || a.stride > 1000) {
+    throw InputError("--stride", "must be 1..1000 frames, got " + std::to_string(a.stride));
+  }
+  if (a.threads < 0) {
+    throw InputError("--threads", "must be >= 0 (0 = all cores), got " + std::to_string(a.threads));
+  }
+  if (!std::isnan(a.noise) && !(a.noise >= 0 && a.noise <= 1)) {
     throw InputError("--noise", "must be in [0, 1] (std of the noise on [0, 1] pixel values)");
   }
 
@@ -236,7 +242,7 @@ void RunRender(const RenderArgs& a) {
       request.width = a.width;
       request.height = a.height;
       request.frame_stride = a.stride > 0 ? a.stride : (mvsnet ? kDefaultStrideMvsnet : 1);
-      request.noise_sigma = a.noise;
+      request.noise_sigma = std::isnan(a.noise) ? -1 : a.noise;
       request.supersampling = a.supersampling;
       request.realism = a.realism;
       request.photo_share = a.photo_share;

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -36,7 +37,17 @@ struct CheckpointInfo {
   int64_t verified_tensors = 0;
 };
 
-// Writes model weights and info atomically (temporary file, then rename).
+// Why a checkpoint with this configuration could not be read back (the rules every loader
+// applies), or nothing: `field` is num_depths, depth_sampling, depth_range, input_size or
+// confidence_hidden_channels, `message` says what is wrong.
+struct CheckpointConfigIssue {
+  std::string field;
+  std::string message;
+};
+std::optional<CheckpointConfigIssue> CheckpointConfigProblem(const MvsNetConfig& config);
+
+// Writes model weights and info atomically (temporary file, then rename). Throws InputError,
+// writing nothing, when info.config could not be read back (CheckpointConfigProblem).
 void SaveCheckpoint(const std::string& path, AdaptiveMvsNetImpl& model, const CheckpointInfo& info);
 
 // Reads only the info (cheap: no model is built).

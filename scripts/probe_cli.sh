@@ -1,0 +1,77 @@
+#!/usr/bin/env bash
+# Replays the bad inputs that once gave a silent wrong result or an opaque message
+# (docs/RELIABILITY.md, "Probes"), and checks that each now fails with a message naming what
+# is wrong, writes nothing it should not, or gives the right result. Run by ctest
+# (probe_cli_test) against the amvs it was built with:
+#   scripts/probe_cli.sh [AMVS]    (default: build/amvs)
+# Exit status 1 with one line per case that regressed.
+set -uo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+AMVS=${1:-$root/build/amvs}
+work=$(mktemp -d "${TMPDIR:-/tmp}/amvs_probe.XXXXXX")
+trap 'rm -rf "$work"' EXIT
+failed=0 cases=0
+
+# fails WORDS -- COMMAND...: the command must exit non-zero and print WORDS (a fixed string).
+fails() {
+  local words=$1; shift 2
+  cases=$((cases + 1))
+  local out rc
+  out=$("$@" 2>&1); rc=$?
+  if [ "$rc" -eq 0 ]; then
+    echo "REGRESSED (exit 0): $*"; failed=$((failed + 1))
+  elif [[ "$out" != *"$words"* ]]; then
+    echo "REGRESSED (message lacks '$words'): $*"; echo "  got: ${out:0:300}"
+    failed=$((failed + 1))
+  fi
+}
+# absent FILE: a refused command must not have written FILE.
+absent() {
+  cases=$((cases + 1))
+  if [ -e "$1" ]; then echo "REGRESSED (wrote $1)"; failed=$((failed + 1)); fi
+}
+
+# Checkpoints that every loader would refuse are not written (the option is named).
+for d in 0 7 -8 100000; do
+  fails "--num-depths" -- "$AMVS" init-weights "$work/d$d.pt" --num-depths "$d"
+  absent "$work/d$d.pt"
+done
+fails "give the checkpoint file" -- "$AMVS" init-weights ""
+"$AMVS" init-weights "$work/w.pt" --num-depths 16 >/dev/null 2>&1 ||
+  { echo "REGRESSED: init-weights of a valid checkpoint failed"; failed=$((failed + 1)); }
+for args in "--width 33" "--width 0" "--depth-min 5 --depth-max 1" "--depth-min -1" \
+            "--depth-max inf"; do
+  # shellcheck disable=SC2086
+  fails "nothing was written" -- "$AMVS" import-weights "$work/w.pt" "$work/imported.pt" $args
+  absent "$work/imported.pt"
+done
+cp "$work/w.pt" "$work/copy.pt"
+fails "is the input state dict itself" -- "$AMVS" import-weights "$work/w.pt" "$work/w.pt"
+cmp -s "$work/w.pt" "$work/copy.pt" ||
+  { echo "REGRESSED: import-weights a.pt a.pt changed its input"; failed=$((failed + 1)); }
+cases=$((cases + 1))
+
+# Numbers that used to be replaced by defaults without a word.
+fails "--views" -- "$AMVS" render --views 0 --out "$work/r"
+fails "--noise" -- "$AMVS" render --noise -1 --out "$work/r"
+fails "--threads" -- "$AMVS" render --threads -1 --out "$work/r"
+fails "--max-width" -- "$AMVS" infer "$work" --max-width 20 -o "$work/i"
+printf 'mode: sup\nlr: -1\n' > "$work/lr.yaml"
+fails "lr: must be in" -- "$AMVS" train --config "$work/lr.yaml" --train "$work" --out "$work/t"
+
+# Damaged or broken weights are named, not used.
+"$AMVS" check "$work/w.pt" > "$work/check.txt" 2>&1
+cases=$((cases + 1))
+grep -q "tensor checksums verified" "$work/check.txt" ||
+  { echo "REGRESSED: amvs check does not verify tensor checksums"; failed=$((failed + 1)); }
+/usr/bin/python3 - "$work/w.pt" "$work/damaged.pt" <<'EOF'
+import sys
+data = bytearray(open(sys.argv[1], "rb").read())
+for i in range(len(data) // 2, len(data) // 2 + 2000):
+    data[i] ^= 0x5A
+open(sys.argv[2], "wb").write(data)
+EOF
+fails "checksum" -- "$AMVS" check "$work/damaged.pt"
+
+echo "probe_cli: $((cases - failed)) of $cases cases hold"
+[ "$failed" -eq 0 ]
