@@ -57,6 +57,10 @@ fast_inference: true          # BatchNorm folded into the convolutions (false: r
 keyframe_min_translation: 0.05  # new keyframe after this much camera motion (m)
 keyframe_min_rotation_deg: 5.0  # ... or this much rotation (degrees)
 keyframe_min_interval: 0.0      # at least this many seconds between keyframes
+pose_jump_max_speed: 10.0       # a pose moving faster between frames is a jump (relocalisation,
+                                # odometry reset): a new segment, never paired with the old (m/s; 0 = off)
+pose_jump_max_angular_speed: 720.0  # ... or turning faster (deg/s; 0 = off)
+map_reset_on_jump: false        # clear the map at a pose jump instead of keeping it
 inference_neighbours: 4         # N neighbours of an inference window (paper: 4)
 adaptation_neighbours: 2        # N neighbours of an adaptation window (paper: 2)
 min_baseline: 0.03              # neighbours closer than this are skipped (m, no parallax)

@@ -31,6 +31,8 @@ uint32 frames_without_pose    # dropped: no pose (tf / pose topic) within ~tf_wa
 uint32 frames_rejected        # refused by the pipeline or the conversion (bad image / camera_info)
 uint32 keyframes              # frames selected as keyframes
 uint32 keyframes_dropped      # keyframes dropped because inference was busy (drop_oldest)
+uint32 pose_jumps             # frames whose pose jumped (pose_jump_max_speed): a new segment
+string last_pose_jump         # the last one, for people
 uint32 inferences             # keyframes inferred (depth published)
 float32 inference_ms          # duration of the last inference
 float32 mean_inference_ms     # mean duration of an inference

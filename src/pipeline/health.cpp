@@ -30,6 +30,8 @@ HealthEntry Input(const HealthInputs& in) {
     problems.push_back("unsupported encoding (" + in.unsupported_encodings + ")");
   if (no_pose > 0) problems.push_back(std::to_string(no_pose) + " frame(s) without pose");
   if (rejected > 0) problems.push_back(std::to_string(rejected) + " frame(s) refused");
+  const int64_t jumps = s.pose_jumps - in.last_stats.pose_jumps;
+  if (jumps > 0) problems.push_back(std::to_string(jumps) + " " + s.last_pose_jump);
   e.message = "receiving images";
   if (received == 0) {
     e.level = HealthLevel::kWarn;
@@ -47,6 +49,8 @@ HealthEntry Input(const HealthInputs& in) {
               Kv("frames_waiting_for_pose", in.frames_waiting_for_pose),
               Kv("frames_rejected", c.frames_rejected + s.frames_rejected),
               Kv("frames_out_of_order", c.frames_out_of_order),
+              Kv("pose_jumps", s.pose_jumps),
+              Kv("last_pose_jump", s.last_pose_jump),
               Kv("last_input_error", in.last_input_error),
               Kv("pose_source", in.pose_source),
               Kv("world_frame", in.world_frame)};

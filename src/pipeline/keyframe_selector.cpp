@@ -19,6 +19,15 @@ const std::vector<ConfigField<KeyframeSelectorConfig>>& KeyframeSelectorConfigFi
                                 &K::min_rotation_deg));
     f.push_back(MakeConfigField("keyframe_min_interval", "seconds between keyframes at least",
                                 &K::min_interval));
+    f.push_back(MakeConfigField("pose_jump_max_speed",
+                                "faster pose changes between frames are a jump: a new segment "
+                                "(m/s, 0 = off)",
+                                &K::pose_jump_max_speed));
+    f.push_back(MakeConfigField("pose_jump_max_angular_speed",
+                                "... or faster turns (deg/s, 0 = off)",
+                                &K::pose_jump_max_angular_speed));
+    f.push_back(MakeConfigField("map_reset_on_jump", "clear the map at a pose jump",
+                                &K::map_reset_on_jump));
     return f;
   }();
   return fields;
@@ -59,6 +68,10 @@ void KeyframeSelectorConfig::Validate() const {
                "must be >= 0 degrees");
   RequireField(std::isfinite(min_interval) && min_interval >= 0, name(min_interval),
                "must be >= 0 seconds");
+  RequireField(std::isfinite(pose_jump_max_speed) && pose_jump_max_speed >= 0,
+               name(pose_jump_max_speed), "must be >= 0 m/s (0 = off)");
+  RequireField(std::isfinite(pose_jump_max_angular_speed) && pose_jump_max_angular_speed >= 0,
+               name(pose_jump_max_angular_speed), "must be >= 0 deg/s (0 = off)");
 }
 
 void WindowConfig::Validate() const {

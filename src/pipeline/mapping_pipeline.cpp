@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <deque>
 #include <filesystem>
@@ -84,6 +85,7 @@ struct KeyframeEntry {
   Eigen::Isometry3d T_world_cam = Eigen::Isometry3d::Identity();
   cv::Mat depth_gt;                        // network input size, or empty
   std::shared_ptr<const DepthView> depth;  // set once inferred (worker thread, under mutex_)
+  int64_t segment = 0;                     // poses since the last jump (never paired across)
   double near_end = 0, far_end = 0;        // of its hypotheses (RangeHistoryView), with depth
 };
 
@@ -197,9 +199,21 @@ class MappingPipeline::Impl {
     }
     std::unique_lock<std::mutex> lock(mutex_);
     ++stats_.frames_received;
+    if (PoseJumped(frame)) {
+      // A new segment: nothing from before the jump is paired with what follows.
+      ++segment_;
+      keyframes_.clear();
+      selector_.Reset();
+      if (config_.keyframes.map_reset_on_jump) {
+        std::lock_guard<std::mutex> map_lock(map_reset_mutex_);
+        map_->Clear();
+        map_segment_ = segment_;
+      }
+    }
     if (!selector_.Accept(frame)) return false;
     auto entry = Prepare(frame);
     entry->id = stats_.keyframes++;
+    entry->segment = segment_;
     // Neighbours among the keyframes kept so far (the reference is the newest keyframe).
     std::vector<PosedView> candidates;
     const std::vector<std::shared_ptr<KeyframeEntry>> entries(keyframes_.begin(), keyframes_.end());
@@ -577,6 +591,10 @@ class MappingPipeline::Impl {
     if (!config_.integrate_map || neighbour_depths.empty()) return {};
     std::vector<const DepthView*> ptrs;
     for (const auto& n : neighbour_depths) ptrs.push_back(n.get());
+    // A keyframe from before a jump that cleared the map (still queued then) stays out; the
+    // clear waits for an integration in progress.
+    std::lock_guard<std::mutex> map_lock(map_reset_mutex_);
+    if (job.reference->segment < map_segment_) return {};
     return map_->Integrate(*view, ptrs);
   }
 
@@ -654,7 +672,12 @@ class MappingPipeline::Impl {
     }
     // Loss views: a window waits for the next loss_views keyframes that pass this test; they
     // are warped for its loss only. The network never matched them, and their pose errors
-    // are not those of the reference's earlier neighbours that its depth fits.
+    // are not those of the reference's earlier neighbours that its depth fits. Windows from
+    // before a pose jump never get loss views from after it.
+    while (!pending_windows_.empty() &&
+           pending_windows_.front().job.reference->segment != job.reference->segment) {
+      pending_windows_.pop_front();
+    }
     pending_windows_.push_back({job, range.hypotheses});
     while (static_cast<int>(pending_windows_.size()) > ac.loss_views) {
       const PendingWindow p = std::move(pending_windows_.front());
@@ -790,6 +813,39 @@ class MappingPipeline::Impl {
                           on_served.sum().item<int64_t>());
   }
 
+  // Whether `frame`'s pose jumped from the previous frame's (pose_jump_max_speed /
+  // _angular_speed); counts and describes it. mutex_ held.
+  bool PoseJumped(const Frame& frame) {
+    const KeyframeSelectorConfig& k = config_.keyframes;
+    const bool had = has_last_pose_;
+    const Eigen::Isometry3d last = last_pose_;
+    const double last_stamp = last_pose_stamp_;
+    has_last_pose_ = true;
+    last_pose_ = frame.T_world_cam;
+    last_pose_stamp_ = frame.stamp;
+    if (!had || (k.pose_jump_max_speed <= 0 && k.pose_jump_max_angular_speed <= 0)) return false;
+    const double dt = std::max(std::fabs(frame.stamp - last_stamp), 0.01);
+    const Eigen::Isometry3d d = last.inverse() * frame.T_world_cam;
+    const double metres = d.translation().norm();
+    const double degrees = Eigen::AngleAxisd(d.rotation()).angle() * 180.0 / M_PI;
+    const bool fast = k.pose_jump_max_speed > 0 && metres > k.pose_jump_max_speed * dt;
+    const bool turned =
+        k.pose_jump_max_angular_speed > 0 && degrees > k.pose_jump_max_angular_speed * dt;
+    if (!fast && !turned) return false;
+    std::ostringstream why;
+    why << std::fixed;
+    why.precision(2);
+    why << "pose jump at " << frame.stamp << " s: " << metres << " m and " << degrees << " deg in "
+        << dt << " s (pose_jump_max_speed " << k.pose_jump_max_speed
+        << " m/s, pose_jump_max_angular_speed " << k.pose_jump_max_angular_speed
+        << " deg/s); a relocalisation or odometry reset? Mapping goes on from the new pose"
+        << (k.map_reset_on_jump ? ", the map was cleared (map_reset_on_jump)"
+                                : ", unpaired with what came before");
+    ++stats_.pose_jumps;
+    stats_.last_pose_jump = why.str();
+    return true;
+  }
+
   struct PendingWindow {
     Job job;
     std::vector<double> hypotheses;
@@ -804,6 +860,15 @@ class MappingPipeline::Impl {
   bool stop_ = false;
   bool busy_ = false;
   double scene_depth_ = 2.0;
+  // The previous frame's pose (pose jumps) and the segment the next keyframe belongs to.
+  bool has_last_pose_ = false;
+  Eigen::Isometry3d last_pose_ = Eigen::Isometry3d::Identity();
+  double last_pose_stamp_ = 0;
+  int64_t segment_ = 0;
+  // The map holds keyframes of this segment and later ones (map_reset_on_jump); both guarded
+  // by map_reset_mutex_, taken after mutex_ when both are held.
+  int64_t map_segment_ = 0;
+  std::mutex map_reset_mutex_;
   int64_t weights_version_ = 0;
   PipelineStats stats_;
   std::thread worker_;

@@ -382,6 +382,7 @@ void MappingNodeRos::SendFrame(const PendingFrame& pending, const Eigen::Isometr
       while (stamps_.size() > kMaxStamps) stamps_.erase(stamps_.begin());
     }
     pipeline_->AddFrame(frame);
+    WarnOfPoseJumps();
   } catch (const std::exception& e) {
     // Bad input (InputError) never stops the node: it is counted and reported.
     std::lock_guard<std::mutex> lock(counters_mutex_);
@@ -392,6 +393,14 @@ void MappingNodeRos::SendFrame(const PendingFrame& pending, const Eigen::Isometr
                                               << StampText(pending.image->header.stamp) << ": "
                                               << e.what());
   }
+}
+
+// A pose jump (pose_jump_max_speed) since the last frame: a throttled warning; /diagnostics and
+// ~adaptation carry the count and the last one.
+void MappingNodeRos::WarnOfPoseJumps() {
+  const adaptive_mvs::PipelineStats s = pipeline_->stats();
+  if (pose_jumps_warned_.exchange(s.pose_jumps) == s.pose_jumps) return;
+  ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": " << s.last_pose_jump);
 }
 
 void MappingNodeRos::RetryTimerCallback(const ros::SteadyTimerEvent&) {
@@ -475,6 +484,8 @@ void MappingNodeRos::PublishStatus() {
   msg.frames_rejected = U32(c.frames_rejected + c.frames_out_of_order + s.frames_rejected);
   msg.keyframes = U32(s.keyframes);
   msg.keyframes_dropped = U32(s.keyframes_dropped);
+  msg.pose_jumps = U32(s.pose_jumps);
+  msg.last_pose_jump = s.last_pose_jump;
   msg.inferences = U32(s.inferences);
   msg.inference_ms = s.last_inference_ms;
   msg.mean_inference_ms = s.mean_inference_ms;

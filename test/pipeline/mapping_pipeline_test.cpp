@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <filesystem>
@@ -841,6 +842,81 @@ TEST_F(PipelineRunTest, SelfTrainingTargetsFromTheMapMatchTheGroundTruth) {
   EXPECT_EQ(off.adaptation.target_windows, 0);
   c.adaptation.self_weight = 0;
   EXPECT_THROW(c.Validate(), InputError) << "a step must learn from something";
+}
+
+// A pose jump (a relocalisation or odometry reset: every pose after frame 6 offset by 100 m in
+// the world) starts a new segment: no window pairs a keyframe with one from before the jump,
+// so no point lands between the two, and mapping resumes at the new pose. map_reset_on_jump
+// clears what was mapped before instead.
+TEST_F(PipelineRunTest, APoseJumpStartsANewSegmentThatIsNeverPairedWithTheOld) {
+  std::vector<Frame> frames(frames_->begin(), frames_->begin() + 13);
+  for (size_t i = 7; i < frames.size(); ++i) {
+    frames[i].T_world_cam.translation() += Eigen::Vector3d(100, 0, 0);
+  }
+  for (const bool reset : {false, true}) {
+    SCOPED_TRACE(reset ? "map_reset_on_jump" : "keep the map");
+    MappingPipelineConfig c = Config();
+    c.adaptation.enabled = false;
+    c.keyframes.map_reset_on_jump = reset;
+    MappingPipeline p(c);
+    std::mutex m;
+    std::vector<KeyframeOutput> outputs;
+    p.SetOutputCallback([&](const KeyframeOutput& o) {
+      std::lock_guard<std::mutex> lock(m);
+      outputs.push_back(o);
+    });
+    p.Start();
+    for (const Frame& f : frames) p.AddFrame(f);
+    p.Flush();
+    const PipelineStats s = p.stats();
+    const PointCloud map = p.map().SnapshotPoints();
+    p.Stop();
+    EXPECT_EQ(s.pose_jumps, 1);
+    EXPECT_NE(s.last_pose_jump.find("pose jump at"), std::string::npos) << s.last_pose_jump;
+    // The first keyframe and the first after the jump have no neighbours.
+    EXPECT_EQ(s.keyframes_without_neighbours, 2);
+    int before = 0, after = 0;
+    for (const KeyframeOutput& o : outputs) {
+      const bool late = o.T_world_cam.translation().x() > 50;
+      (late ? after : before) += 1;
+      for (int64_t id : o.neighbour_ids) {
+        bool neighbour_late = false;
+        for (const KeyframeOutput& q : outputs) {
+          if (q.keyframe_id == id) neighbour_late = q.T_world_cam.translation().x() > 50;
+        }
+        // A neighbour not among the outputs is the segment's first keyframe: same side.
+        if (std::any_of(outputs.begin(), outputs.end(),
+                        [&](const KeyframeOutput& q) { return q.keyframe_id == id; })) {
+          EXPECT_EQ(neighbour_late, late) << "keyframe " << o.keyframe_id << " paired with " << id;
+        }
+      }
+    }
+    EXPECT_GT(before, 0);
+    EXPECT_GT(after, 0);
+    ASSERT_FALSE(map.points.empty());
+    // No point between the two places; with the reset, only the new place.
+    int near_old = 0, near_new = 0, between = 0;
+    for (const auto& pt : map.points) {
+      const double x = pt.x() - frames[0].T_world_cam.translation().x();
+      if (x < 30) {
+        ++near_old;
+      } else if (x > 70) {
+        ++near_new;
+      } else {
+        ++between;
+      }
+    }
+    EXPECT_EQ(between, 0);
+    EXPECT_GT(near_new, 0);
+    if (reset) {
+      EXPECT_EQ(near_old, 0);
+    } else {
+      EXPECT_GT(near_old, 0);
+    }
+  }
+  MappingPipelineConfig bad = Config();
+  bad.keyframes.pose_jump_max_speed = -1;
+  EXPECT_THROW(bad.Validate(), InputError);
 }
 
 TEST_F(PipelineRunTest, WindowsWaitingForLossViewsAreDroppedWhenAdaptationIsTurnedOff) {

@@ -425,6 +425,48 @@ TEST_F(BagToolsTest, AdaptBagNamesInvalidTransforms) {
   EXPECT_EQ(Log().find("check --world-frame"), std::string::npos) << Log();
 }
 
+// A tf jump of 100 m half-way through the bag (a relocalisation): adapt-bag counts it and names
+// it, and no map point lands between the two places.
+TEST_F(BagToolsTest, AdaptBagHoldsAPoseJumpOutOfTheMap) {
+  if (!fs::exists(StartWeights())) GTEST_SKIP() << "no default weights at " << StartWeights();
+  const fs::path jumped = dir_ / "jump_tf.bag";
+  {
+    rosbag::Bag in(bag_.string(), rosbag::bagmode::Read);
+    rosbag::Bag out(jumped.string(), rosbag::bagmode::Write);
+    int tf_seen = 0;
+    for (const rosbag::MessageInstance& m : rosbag::View(in)) {
+      if (m.getTopic() == "/tf") {
+        tf2_msgs::TFMessage tf = *m.instantiate<tf2_msgs::TFMessage>();
+        if (tf_seen++ >= kViews / 2) {
+          for (auto& t : tf.transforms) t.transform.translation.x += 100;
+        }
+        out.write(m.getTopic(), m.getTime(), tf);
+        continue;
+      }
+      out.write(m.getTopic(), m.getTime(), m, m.getConnectionHeader());
+    }
+  }
+  const fs::path out = dir_ / "jump";
+  ASSERT_EQ(Run("adapt-bag " + jumped.string() + " -o " + out.string() + SmallRunFlags() +
+                " --no-adapt --no-images"),
+            0)
+      << Log();
+  const nlohmann::json s = ReadJson(out / "summary.json");
+  EXPECT_EQ(s["frames"]["pose_jumps"], 1) << s.dump(2);
+  EXPECT_NE(s["frames"]["last_pose_jump"].get<std::string>().find("pose jump at"),
+            std::string::npos);
+  EXPECT_NE(Log().find("1 pose jump(s)"), std::string::npos) << Log();
+  const PointCloud map = ReadPly((out / "map.ply").string());
+  ASSERT_GT(map.size(), 0u);
+  int far = 0, between = 0;
+  for (const auto& p : map.points) {
+    between += p.x() > 20 && p.x() < 80;
+    far += p.x() >= 80;
+  }
+  EXPECT_EQ(between, 0);
+  EXPECT_GT(far, 0) << "mapping resumed at the new pose";
+}
+
 std::map<std::string, torch::Tensor> Weights(const std::string& path) {
   AdaptiveMvsNet net = LoadCheckpoint(path, torch::kCPU);
   return NamedTensors(*net);

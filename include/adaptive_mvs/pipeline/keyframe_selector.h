@@ -35,6 +35,15 @@ struct KeyframeSelectorConfig {
   double min_translation = 0.05;
   double min_rotation_deg = 5.0;
   double min_interval = 0.0;
+  // Pose sanity: a frame whose pose moved faster than max_speed (m/s) or turned faster than
+  // max_angular_speed (deg/s) since the previous frame (a relocalisation, an odometry reset, a
+  // wrong frame) starts a new segment: it and the frames after it are never paired with the
+  // keyframes before it (no window, no consistency test, no loss view across the jump), so the
+  // map keeps what was built and mapping resumes from the new pose. Stamps closer than 10 ms
+  // count as 10 ms. map_reset_on_jump: the map is cleared at a jump instead. 0 = off.
+  double pose_jump_max_speed = 10.0;
+  double pose_jump_max_angular_speed = 720.0;
+  bool map_reset_on_jump = false;
   void Validate() const;  // throws InputError naming the field
 };
 

@@ -136,6 +136,9 @@ struct PipelineStats {
   AdaptationStats adaptation;
   int64_t weights_version = 0;  // the inference worker's
   std::string last_error;       // the last keyframe that failed in the worker, and why
+  // Pose jumps (pose_jump_max_speed): frames that started a new segment, and the last one.
+  int64_t pose_jumps = 0;
+  std::string last_pose_jump;
 };
 
 class MappingPipeline {

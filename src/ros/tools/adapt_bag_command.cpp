@@ -594,6 +594,8 @@ json SummaryJson(const AdaptBagOptions& o, const MappingPipeline& pipeline,
         {"without_pose", n.without_pose},
         {"rejected", n.rejected},
         {"with_gt", n.with_gt},
+        {"pose_jumps", stats.pose_jumps},
+        {"last_pose_jump", stats.last_pose_jump},
         {"frames_per_second", n.read / std::max(r.wall_s, 1e-9)}}},
       {"keyframes",
        {{"selected", stats.keyframes},
@@ -705,6 +707,10 @@ void PrintSummary(const AdaptBagOptions& o, const MappingPipeline& pipeline,
                         "the image stamps)\n");
   }
   if (!n.first_rejected.empty()) std::cout << "    first rejected: " << n.first_rejected << "\n";
+  if (stats.pose_jumps > 0) {
+    std::cout << "    " << stats.pose_jumps
+              << " pose jump(s), each a new segment; the last: " << stats.last_pose_jump << "\n";
+  }
   std::cout << "  keyframes: " << stats.keyframes << " selected, " << stats.inferences
             << " inferred (" << Fixed(stats.inferences / std::max(wall_s, 1e-9), 2)
             << " per second), " << stats.keyframes_without_neighbours << " without neighbours, "
