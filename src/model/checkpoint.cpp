@@ -222,8 +222,8 @@ std::optional<CheckpointConfigIssue> CheckpointConfigProblem(const MvsNetConfig&
   }
   if (c.input_width <= 0 || c.input_height <= 0 || c.input_width % 32 != 0 ||
       c.input_height % 32 != 0 || c.input_width > 16384 || c.input_height > 16384) {
-    return CheckpointConfigIssue{"input_size", "input size " + std::to_string(c.input_width) +
-                                                   "x" + std::to_string(c.input_height) +
+    return CheckpointConfigIssue{"input_size", "input size " + std::to_string(c.input_width) + "x" +
+                                                   std::to_string(c.input_height) +
                                                    " is not a positive multiple of 32 (at most "
                                                    "16384)"};
   }

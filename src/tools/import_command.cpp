@@ -19,7 +19,7 @@ namespace {
 void CheckCheckpointOptions(const MvsNetConfig& config, const std::string& output) {
   if (output.empty()) throw InputError("output", "give the checkpoint file to write (FILE.pt)");
   if (const auto problem = CheckpointConfigProblem(config)) {
-    const std::string option = problem->field == "num_depths"   ? "--num-depths"
+    const std::string option = problem->field == "num_depths"    ? "--num-depths"
                                : problem->field == "depth_range" ? "--depth-min/--depth-max"
                                : problem->field == "input_size"  ? "--width/--height"
                                                                  : problem->field;
@@ -38,8 +38,9 @@ void Run(ImportOptions& o) {
   CheckCheckpointOptions(o.config, o.output);
   std::error_code ec;
   if (std::filesystem::equivalent(o.input, o.output, ec)) {
-    throw InputError(o.output, "is the input state dict itself; write the checkpoint to another "
-                               "file");
+    throw InputError(o.output,
+                     "is the input state dict itself; write the checkpoint to another "
+                     "file");
   }
   const auto tensors = ReadPythonStateDict(o.input);
   int ignored = 0;

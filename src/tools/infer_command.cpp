@@ -133,12 +133,13 @@ void Run(InferOptions& o) {
     if (dc.num_depths <= 0) dc.num_depths = info.config.num_depths;
     if (!o.depth_sampling_given) o.dataset.depth_sampling = ToString(info.config.depth_sampling);
   }
-  for (const auto& [option, value] : {std::pair<const char*, int>{"--max-width", o.max_width},
-                                      {"--max-height", o.max_height}}) {
+  for (const auto& [option, value] :
+       {std::pair<const char*, int>{"--max-width", o.max_width}, {"--max-height", o.max_height}}) {
     if (value != 0 && (value < 32 || value > 16384)) {
-      throw InputError(option, "must be 0 (no limit) or 32..16384 pixels (the network takes "
-                               "multiples of 32), got " +
-                                   std::to_string(value));
+      throw InputError(option,
+                       "must be 0 (no limit) or 32..16384 pixels (the network takes "
+                       "multiples of 32), got " +
+                           std::to_string(value));
     }
   }
   const auto dataset = OpenDatasetFromCli(o.dataset);
