@@ -136,8 +136,10 @@ if(BUILD_ROS)
   target_include_directories(amvs PRIVATE ${PROJECT_SOURCE_DIR}/src/tools)
 endif()
 # Where `amvs infer` (and the other tools) find the default weights when no checkpoint is given.
-target_compile_definitions(amvs PRIVATE
-  AMVS_MODEL_DIRS="${PROJECT_SOURCE_DIR}/models:${CMAKE_INSTALL_PREFIX}/${AMVS_SHARE_DESTINATION}/models")
+# Where `amvs` finds the default weights and config: its own install prefix, ROS_PACKAGE_PATH,
+# and the source tree only when it runs from this build tree (runtime_options.h).
+target_compile_definitions(amvs PRIVATE AMVS_SOURCE_TREE="${PROJECT_SOURCE_DIR}"
+  AMVS_BUILD_DIR="${CMAKE_BINARY_DIR}")
 if(BUILD_ROS)
   # catkin puts executables under devel/lib/adaptive_mvs/; keep <build>/amvs working as well.
   add_custom_command(TARGET amvs POST_BUILD COMMAND ${CMAKE_COMMAND} -E create_symlink
@@ -175,10 +177,33 @@ if(BUILD_ROS)
 endif()
 
 # ---------------------------------------------------------------------------------------------
+# Installed programs and libraries find the package's libraries by RUNPATH, relative to where
+# they are installed (no LD_LIBRARY_PATH; the prefix can move); external libraries outside the
+# system folders keep the paths they were linked from.
+set(CMAKE_INSTALL_RPATH_USE_LINK_PATH ON)
+file(RELATIVE_PATH AMVS_BIN_TO_LIB "/${AMVS_BIN_DESTINATION}" "/${AMVS_LIB_DESTINATION}")
+foreach(target adaptive_mvs_core amvs ${AMVS_ROS_TARGETS})
+  get_target_property(target_type ${target} TYPE)
+  if(target_type STREQUAL "EXECUTABLE")
+    set_target_properties(${target} PROPERTIES INSTALL_RPATH "$ORIGIN/${AMVS_BIN_TO_LIB}")
+  else()
+    set_target_properties(${target} PROPERTIES INSTALL_RPATH "$ORIGIN")
+  endif()
+endforeach()
 install(TARGETS adaptive_mvs_core amvs ${AMVS_ROS_TARGETS}
   ARCHIVE DESTINATION ${AMVS_LIB_DESTINATION}
   LIBRARY DESTINATION ${AMVS_LIB_DESTINATION}
   RUNTIME DESTINATION ${AMVS_BIN_DESTINATION})
+# The Python tools the launch files and the docs name, beside the programs (rosrun finds them).
+file(GLOB AMVS_PY_TOOLS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/scripts/*.py)
+list(REMOVE_ITEM AMVS_PY_TOOLS ${PROJECT_SOURCE_DIR}/scripts/pfm_io.py
+  ${PROJECT_SOURCE_DIR}/scripts/check_layers.py)
+if(BUILD_ROS)
+  catkin_install_python(PROGRAMS ${AMVS_PY_TOOLS} DESTINATION ${AMVS_BIN_DESTINATION})
+else()
+  install(PROGRAMS ${AMVS_PY_TOOLS} DESTINATION ${AMVS_BIN_DESTINATION})
+endif()
+install(FILES scripts/pfm_io.py DESTINATION ${AMVS_BIN_DESTINATION})
 install(DIRECTORY include/adaptive_mvs DESTINATION ${AMVS_INCLUDE_DESTINATION})
 install(DIRECTORY launch config models DESTINATION ${AMVS_SHARE_DESTINATION} OPTIONAL)
 install(FILES nodelet_plugins.xml DESTINATION ${AMVS_SHARE_DESTINATION} OPTIONAL)

@@ -40,6 +40,10 @@
   <depend>nlohmann-json3-dev</depend>
   <depend>libpcl-all-dev</depend>
   <depend>yaml-cpp</depend>
+  <depend>boost</depend>
+  <exec_depend>rospy</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <test_depend>gtest</test_depend>
   <test_depend>rostest</test_depend>
   <test_depend>rospy</test_depend>

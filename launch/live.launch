@@ -15,6 +15,10 @@
        doc="network checkpoint to start from"/>
   <arg name="pose_topic" default="pose"
        doc="PoseStamped / Odometry topic when the config sets pose_source pose|odometry"/>
+  <arg name="map_path" default="~/.ros/adaptive_mvs_map.ply"
+       doc="where ~save_map and shutdown write the map (PLY)"/>
+  <arg name="weights_path" default="~/.ros/adaptive_mvs_weights.pt"
+       doc="where ~save_weights and shutdown write the adapted weights"/>
   <arg name="node_name" default="adaptive_mvs" doc="node name: outputs on /node_name/..."/>
   <arg name="nodelet" default="false" doc="true: load adaptive_mvs/MappingNodelet into a manager"/>
   <arg name="manager" default="adaptive_mvs_manager" doc="nodelet manager (nodelet:=true)"/>
@@ -34,6 +38,8 @@
   <param name="$(arg node_name)/model_path" value="$(arg model)"/>
   <param name="$(arg node_name)/world_frame" value="$(arg world_frame)"/>
   <param name="$(arg node_name)/camera_frame" value="$(arg camera_frame)" type="str"/>
+  <param name="$(arg node_name)/map_path" value="$(arg map_path)"/>
+  <param name="$(arg node_name)/weights_path" value="$(arg weights_path)"/>
 
   <node unless="$(arg nodelet)" pkg="adaptive_mvs" type="mapping" name="$(arg node_name)"
         output="$(arg output)" required="true">

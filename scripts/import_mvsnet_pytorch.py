@@ -22,7 +22,8 @@ def find_amvs(explicit):
     if explicit:
         return explicit
     here = os.path.dirname(os.path.abspath(__file__))
-    for candidate in (os.path.join(here, '..', 'build', 'amvs'),
+    # Installed, this script sits beside amvs (lib/adaptive_mvs); in the source tree, build/.
+    for candidate in (os.path.join(here, 'amvs'), os.path.join(here, '..', 'build', 'amvs'),
                       os.path.join(here, '..', 'build-core', 'amvs')):
         if os.path.isfile(candidate):
             return os.path.abspath(candidate)

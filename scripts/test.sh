@@ -2,7 +2,8 @@
 # Builds adaptive_mvs the three supported ways and runs every test:
 #   1. core only (BUILD_ROS=OFF: no ROS, no catkin), with its tests;
 #   2. inside a catkin workspace with catkin_make (the package symlinked into <ws>/src), and the
-#      node tests with rostest (a real master) against that workspace;
+#      node tests with rostest (a real master) against that workspace; then its install space
+#      (catkin_make install) run on its own (scripts/test_install.sh);
 #   3. standalone CMake with the ROS adapter (build/), with all tests;
 #   4. the libFuzzer harnesses of every parser (clang, ASan + UBSan: build-fuzz/), replaying
 #      their seed corpora and the crash files of fixed findings (scripts/fuzz.sh --replay).
@@ -55,6 +56,8 @@ rm -rf "$ws/test_data" "$ws/test_data.bag"
     rostest "$t" dataset:="$ws/test_data/indoor-room_0" bag:="$ws/test_data.bag"
   done
 )
+# The install space: catkin_make install, then the demo's launch file from it alone.
+bash scripts/test_install.sh "$ws" "$ws/test_data.bag"
 
 echo "== 3/4 standalone build with ROS, all tests =="
 bash scripts/build.sh

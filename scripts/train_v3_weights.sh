@@ -25,7 +25,8 @@
 #      META_STEPS (600), LR (2e-4), VAL_PER_SOURCE (16 validation samples of each source), REAL_WEIGHT (8: how often a real sample is drawn against a
 #      rendered one in stage 1), META_REAL_WEIGHT (80), STAGES ("sup meta sup_long"),
 #      EXTRA_VAL (more validation sources; default: 7-Scenes 700..999 and TUM fr3/teddy from
-#      ../shared/data when present)
+#      ../shared/data when present), REAL_TRAIN (the real sequences trained on, any of
+#      "xyz rpy icl"; default all three)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 out=$(realpath -m "${1:-$root/output/v3_weights}")
@@ -54,10 +55,18 @@ fi
 # scripts/photometric_calibration.py). Held out: fr1/xyz from frame 660, fr1/rpy from 570,
 # ICL-NUIM from 1260 (about the last 15 %; no training window reaches into them).
 sel=min_parallax=5,max_parallax=10,max_frame_gap=90,depth_edges=0.05
+# REAL_TRAIN picks which of them are trained on (validation always scores all three): the
+# curves against the amount of real data (models/README.md) come from "xyz", "xyz icl" and
+# "xyz rpy icl".
+real_sequences=" ${REAL_TRAIN:-xyz rpy icl} "
 real_train() {  # WEIGHT
-  echo "--train tum:$FR1_XYZ,camera=ros-default,last_frame=639,reference_stride=4,$sel,weight=$1"
-  echo "--train tum:$FR1_RPY,camera=ros-default,last_frame=549,reference_stride=4,$sel,weight=$1"
-  echo "--train tum:$ICL0,camera=icl-nuim,last_frame=1239,reference_stride=4,$sel,weight=$1"
+  [[ "$real_sequences" == *" xyz "* ]] &&
+    echo "--train tum:$FR1_XYZ,camera=ros-default,last_frame=639,reference_stride=4,$sel,weight=$1"
+  [[ "$real_sequences" == *" rpy "* ]] &&
+    echo "--train tum:$FR1_RPY,camera=ros-default,last_frame=549,reference_stride=4,$sel,weight=$1"
+  [[ "$real_sequences" == *" icl "* ]] &&
+    echo "--train tum:$ICL0,camera=icl-nuim,last_frame=1239,reference_stride=4,$sel,weight=$1"
+  return 0
 }
 real_val=(--val "tum:$FR1_XYZ,camera=ros-default,first_frame=660,reference_stride=6,$sel"
           --val "tum:$FR1_RPY,camera=ros-default,first_frame=570,reference_stride=2,$sel"

@@ -4,11 +4,13 @@
 #include <torch/cuda.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <thread>
+#include <vector>
 
 #include "adaptive_mvs/common/error.h"
 
@@ -48,6 +50,36 @@ torch::Device ApplyRuntimeOptions(const RuntimeOptions& o) {
   return device;
 }
 
+std::vector<std::string> PackageDataDirs() {
+  namespace fs = std::filesystem;
+  std::vector<std::string> dirs;
+  auto add = [&](const fs::path& dir) {
+    std::error_code ec;
+    if (!fs::is_directory(dir / "models", ec) && !fs::is_directory(dir / "config", ec)) return;
+    const std::string d = fs::weakly_canonical(dir, ec).string();
+    if (std::find(dirs.begin(), dirs.end(), d) == dirs.end()) dirs.push_back(d);
+  };
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  // This program's own install: <prefix>/lib/adaptive_mvs/amvs (catkin) or <prefix>/bin/amvs.
+  if (!ec) {
+    add(exe.parent_path().parent_path().parent_path() / "share" / "adaptive_mvs");
+    add(exe.parent_path().parent_path() / "share" / "adaptive_mvs");
+  }
+  // The workspaces on ROS_PACKAGE_PATH (an install's setup file puts <prefix>/share there).
+  if (const char* env = std::getenv("ROS_PACKAGE_PATH"); env && *env) {
+    std::stringstream entries(env);
+    for (std::string entry; std::getline(entries, entry, ':');) {
+      if (entry.empty()) continue;
+      if (fs::path(entry).filename() == "adaptive_mvs") add(entry);
+      add(fs::path(entry) / "adaptive_mvs");
+    }
+  }
+  // The source tree, only for the program its own build tree made.
+  if (!ec && exe.string().rfind(AMVS_BUILD_DIR, 0) == 0) add(AMVS_SOURCE_TREE);
+  return dirs;
+}
+
 std::string DefaultModelPath() {
   if (const char* env = std::getenv("AMVS_MODEL"); env && *env) {
     if (!std::filesystem::is_regular_file(env)) {
@@ -56,17 +88,16 @@ std::string DefaultModelPath() {
     return env;
   }
   std::string looked;
-  std::stringstream dirs(AMVS_MODEL_DIRS);
-  std::string dir;
-  while (std::getline(dirs, dir, ':')) {
-    const std::string path = dir + "/adaptive_mvs_default.pt";
+  for (const std::string& dir : PackageDataDirs()) {
+    const std::string path = dir + "/models/adaptive_mvs_default.pt";
     if (std::filesystem::is_regular_file(path)) return path;
     looked += "\n  " + path;
   }
   throw InputError("--checkpoint",
-                   "no checkpoint given and no default weights found; looked "
-                   "at:" +
-                       looked + "\ngive --checkpoint FILE or set AMVS_MODEL");
+                   "no checkpoint given and no default weights found (looked beside this "
+                   "program's install, on ROS_PACKAGE_PATH and in its source tree)" +
+                       (looked.empty() ? std::string() : ":" + looked) +
+                       "\ngive --checkpoint FILE or set AMVS_MODEL");
 }
 
 double PeakRssMiB() {

@@ -4,6 +4,7 @@
 #include <torch/types.h>
 
 #include <string>
+#include <vector>
 
 namespace CLI {
 class App;
@@ -26,8 +27,13 @@ torch::Device ApplyRuntimeOptions(const RuntimeOptions& options);
 // Peak resident memory of this process in MiB (VmHWM), and a reset of that peak where the
 // kernel allows it (so a later reading covers only what ran in between).
 double PeakRssMiB();
-// The default weights: $AMVS_MODEL if set, else models/adaptive_mvs_default.pt in the source
-// tree or the installed share folder. Throws InputError saying where it looked.
+// The package's data folders (each holding models/ and config/), in search order: the share
+// folder of this program's own install prefix, each ROS_PACKAGE_PATH workspace's adaptive_mvs,
+// then the source tree, but only for a program its build tree made: an installed amvs never
+// reads the build machine's paths.
+std::vector<std::string> PackageDataDirs();
+// The default weights: $AMVS_MODEL if set, else models/adaptive_mvs_default.pt in the first of
+// PackageDataDirs() that has it. Throws InputError saying where it looked.
 std::string DefaultModelPath();
 void ResetPeakRss();
 

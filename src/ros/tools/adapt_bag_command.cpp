@@ -115,13 +115,11 @@ Examples:
       --set adaptation_lr=1e-5 --threads 2
   amvs adapt-bag run.bag -o out --realtime-factor 1 --image-topic /cam/color/image_rect)";
 
-// config/default.yaml beside the folders the default weights are looked for in (the source
-// tree's, then the installed share folder's); empty when there is none.
+// config/default.yaml of the first package data folder that has one (PackageDataDirs: this
+// program's install, ROS_PACKAGE_PATH, its source tree); empty when there is none.
 std::string DefaultConfigPath(std::string* looked) {
-  std::stringstream dirs(AMVS_MODEL_DIRS);
-  std::string dir;
-  while (std::getline(dirs, dir, ':')) {
-    const fs::path path = fs::path(dir).parent_path() / "config" / "default.yaml";
+  for (const std::string& dir : PackageDataDirs()) {
+    const fs::path path = fs::path(dir) / "config" / "default.yaml";
     if (fs::is_regular_file(path)) return path.string();
     *looked += "\n  " + path.string();
   }
