@@ -248,6 +248,10 @@ if(AMVS_BUILD_TESTS)
   add_test(NAME plot_inner_rates_test
     COMMAND ${PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/test/scripts/plot_inner_rates_test.py)
   set_tests_properties(plot_inner_rates_test PROPERTIES SKIP_RETURN_CODE 77)
+  # scripts/adaptation_table.py compares adapt-bag runs as docs/RESULTS.md section 3 does.
+  add_test(NAME adaptation_table_test
+    COMMAND ${PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/test/scripts/adaptation_table_test.py)
+  set_tests_properties(adaptation_table_test PROPERTIES SKIP_RETURN_CODE 77)
   # Every bad input that once gave a silent wrong result or an opaque message fails clearly
   # (scripts/probe_cli.sh, docs/RELIABILITY.md "Probes").
   if(TARGET amvs)
