@@ -73,5 +73,32 @@ open(sys.argv[2], "wb").write(data)
 EOF
 fails "checksum" -- "$AMVS" check "$work/damaged.pt"
 
+# Huge declared sizes are clear errors, not allocation failures.
+printf 'ply\nformat ascii 1.0\nelement vertex 1000000000000\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n' > "$work/huge.ply"
+fails "truncated ASCII body" -- "$AMVS" check "$work/huge.ply"
+fails "--rate" -- "$AMVS" make-bag "$work" -o "$work/x.bag" --rate 1e-300
+
+# A small rendered scan for the commands that need data.
+if "$AMVS" render --domain object-turntable --views 4 --width 64 --height 64 --num-depths 16 \
+     --supersampling 1 --out "$work/scan" >/dev/null 2>&1; then
+  scan=$work/scan/object-turntable_0
+  # The train summary lists only what the run wrote: no validation, no val.csv or model_best.pt.
+  "$AMVS" train --train "$scan" --init "$work/w.pt" --iterations 1 --val-every 0 --width 64 \
+    --height 64 --crop-width 0 --crop-height 0 --num-sources 2 --threads 1 \
+    --out "$work/train" > "$work/train.txt" 2>&1
+  cases=$((cases + 1))
+  if ! grep -q "outputs: .*model_last.pt" "$work/train.txt" ||
+     grep -q "outputs: .*\(model_best.pt\|val.csv\)" "$work/train.txt"; then
+    echo "REGRESSED: the train summary lists files --val-every 0 does not write"
+    grep "outputs" "$work/train.txt"; failed=$((failed + 1))
+  fi
+  # fuse -o with an extension other than .ply is refused, not made a folder.
+  "$AMVS" infer "$scan" -c "$work/w.pt" -o "$work/inferred" --threads 1 >/dev/null 2>&1
+  fails "neither a .ply file" -- "$AMVS" fuse "$work/inferred" -o "$work/f.txt"
+  absent "$work/f.txt"
+else
+  echo "REGRESSED: amvs render of the probe scan failed"; failed=$((failed + 1))
+fi
+
 echo "probe_cli: $((cases - failed)) of $cases cases hold"
 [ "$failed" -eq 0 ]

@@ -211,6 +211,10 @@ void MvsnetDataset::IndexScene(Scene scene) {
       layout_ == MvsnetLayout::kDtuTrain ? config_.mvsnet.lights : std::vector<int>{-1};
   const int scene_index = static_cast<int>(scenes_.size());
   const size_t samples_before = samples_.size();
+  // Sources of kept samples that were left out (a view id with no cam file or image): said
+  // once per scene, not silently dropped.
+  int64_t dropped_sources = 0;
+  std::string first_dropped;
   for (const PairEntry& entry : pairs) {
     for (int light : lights) {
       std::string label = scene.name + "/ref " + std::to_string(entry.ref);
@@ -238,16 +242,22 @@ void MvsnetDataset::IndexScene(Scene scene) {
       sample.views.push_back(entry.ref);
       sample.cam_index.push_back(ref_cam);
       std::string last_problem;
+      int64_t left_out = 0;
+      std::string first_left_out;
       for (const auto& [src, score] : entry.sources) {
         if (static_cast<int>(sample.views.size()) > config_.num_sources) break;
         if (src == entry.ref) continue;
         const int c = cam_index(src);
         if (c < 0) {
           last_problem = cam_error[src];
+          if (left_out++ == 0)
+            first_left_out = label + ": source " + std::to_string(src) + ": " + last_problem;
           continue;
         }
         if (const std::string p = ImageProblem(ImagePath(scene, src, light)); !p.empty()) {
           last_problem = p;
+          if (left_out++ == 0)
+            first_left_out = label + ": source " + std::to_string(src) + ": " + p;
           continue;
         }
         sample.views.push_back(src);
@@ -262,8 +272,17 @@ void MvsnetDataset::IndexScene(Scene scene) {
         Skip(s.str());
         continue;
       }
+      if (left_out > 0) {
+        if (dropped_sources == 0) first_dropped = first_left_out;
+        dropped_sources += left_out;
+      }
       samples_.push_back(std::move(sample));
     }
+  }
+  if (dropped_sources > 0) {
+    Skip(scene.name + ": " + std::to_string(dropped_sources) +
+         " source view(s) named in pair.txt left out of samples that had enough others (first: " +
+         first_dropped + ")");
   }
   if (samples_.size() == samples_before) {
     // Keep the scene only if it contributes samples, so scenes() lists usable ones.
@@ -312,11 +331,12 @@ MultiViewSample MvsnetDataset::Load(size_t i) const {
                                      " (K at another resolution?)");
     }
     // Images resized after their cams were written (2x larger: the principal point at a
-    // quarter of each side) would be used with the wrong K without a word: a principal point
-    // off-centre by more than a fifth of the image on both axes is refused.
+    // quarter of each side; 1.25x: at 40 %) would be used with the wrong K without a word: a
+    // principal point off-centre by more than 7.5 % of the image on both axes is refused
+    // (real cameras' sit within a few per cent of the centre; a resize moves both axes).
     const double off_x = std::abs(view.camera.cx() / view.image.cols - 0.5);
     const double off_y = std::abs(view.camera.cy() / view.image.rows - 0.5);
-    if (off_x > 0.2 && off_y > 0.2) {
+    if (off_x > 0.075 && off_y > 0.075) {
       throw InputError(cam_path, "principal point (" + std::to_string(view.camera.cx()) + ", " +
                                      std::to_string(view.camera.cy()) +
                                      ") is far from the centre "

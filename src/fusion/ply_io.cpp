@@ -322,7 +322,11 @@ PointCloud ReadPly(const std::string& path) {
   const std::string body((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
 
   PointCloud cloud;
-  cloud.Reserve(vertex_it->count);
+  // No more than the body can hold (every property takes at least one byte, or a digit and a
+  // separator in ASCII): a header that declares 10^12 vertices is a clear error below, not an
+  // allocation failure here.
+  const size_t per_vertex = std::max<size_t>(1, vertex_it->properties.size());
+  cloud.Reserve(std::min<size_t>(vertex_it->count, body.size() / per_vertex));
   std::vector<double> values;
   if (format == Format::kAscii) {
     AsciiTokens tokens(body, path);

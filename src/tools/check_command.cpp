@@ -175,7 +175,14 @@ std::string Check(const std::string& path) {
     return "YAML of " + std::to_string(ReadYamlKeyValues(path).size()) + " keys";
   }
   if (ext == ".png" || ext == ".jpg" || ext == ".jpeg") {
-    const cv::Mat m = cv::imread(path, cv::IMREAD_UNCHANGED);
+    cv::Mat m;
+    try {
+      m = cv::imread(path, cv::IMREAD_UNCHANGED);
+    } catch (const cv::Exception& e) {
+      // OpenCV refuses images over its pixel limit (and some damaged ones) with an assertion.
+      throw InputError(path, "not a readable image (OpenCV: " + e.err +
+                                 "; images over 2^30 pixels are refused)");
+    }
     if (m.empty()) throw InputError(path, "not a readable image");
     return "image " + std::to_string(m.cols) + "x" + std::to_string(m.rows);
   }

@@ -90,8 +90,17 @@ void RunFuse(FuseOptions& o) {
   o.config.Validate(o.flags);
   if (o.limit < 0) throw InputError("--limit", "must be >= 0");
   const std::vector<fs::path> scenes = FindScenes(o);
-  const bool many =
-      scenes.size() > 1 || fs::is_directory(o.out) || fs::path(o.out).extension() != ".ply";
+  // One scene: a .ply file (or an existing folder); several: a folder. Anything else with an
+  // extension (f.txt) is a mistake, not a folder to create.
+  const std::string ext = fs::path(o.out).extension().string();
+  const bool many = scenes.size() > 1 || fs::is_directory(o.out) || ext != ".ply";
+  if (many && !fs::is_directory(o.out) && !ext.empty()) {
+    throw InputError(
+        "-o", "'" + o.out + "' is neither a .ply file" +
+                  (scenes.size() > 1 ? std::string(" (there are several scenes)") : std::string()) +
+                  " nor a folder; give FILE.ply for one scene or a folder name "
+                  "without an extension");
+  }
   if (many) CreateDirectories(o.out);
   const ConsistencyConfig& c = o.config.consistency;
   std::cout << "amvs fuse: thresholds: reprojection error < " << c.max_reprojection_px

@@ -264,8 +264,13 @@ void Run(TrainArgs& a) {
             << "  mode: " << TrainModeName(config.mode) << ", steps done: " << trainer.step()
             << " of " << config.iterations << "\n";
   if (last.samples > 0) std::cout << "  last validation: " << FormatValidation(last) << "\n";
-  std::cout << "  outputs: " << a.out << "/{model_last.pt, model_best.pt, train.csv, val.csv, "
-            << "summary.json}\n";
+  // Only what this run wrote: no validation (--val-every 0) writes no val.csv or model_best.pt.
+  std::string outputs = "model_last.pt";
+  for (const char* file : {"model_best.pt", "train.csv", "val.csv", "val_sources.csv"}) {
+    if (std::filesystem::exists(std::filesystem::path(a.out) / file))
+      outputs += std::string(", ") + file;
+  }
+  std::cout << "  outputs: " << a.out << "/{" << outputs << ", summary.json}\n";
   if (stopped) {
     std::cout.flush();
     std::exit(130);  // the shell's code for "stopped by Ctrl-C"; everything is saved

@@ -122,21 +122,32 @@ TEST(ReadRgbImageTest, TruncatedJpegAndImpossibleHeaderAreNamed) {
   fs::remove_all(dir);
 }
 
-// Images resized after their cams were written: K would be wrong without a word.
+// Images resized after their cams were written: K would be wrong without a word. 2x, 1.5x,
+// 1.25x larger and 0.8x smaller are refused; the cams' own size loads.
 TEST_F(MvsnetDatasetTest, ImagesAtAnotherSizeThanTheirCamsAreRefused) {
-  const std::string scene = WriteScene("resized", 3);
-  for (int v = 0; v < 3; ++v) {  // 2x larger images, the cams still for 64x48
-    cv::imwrite((fs::path(scene) / "images" / Fmt("%08d.jpg", v)).string(), TestImage(128, 96, v));
-  }
-  DatasetConfig config;
-  config.num_sources = 2;
-  const auto ds = OpenDataset("dtu-test", scene, config);
-  try {
-    ds->Load(0);
-    FAIL() << "2x images used with the 64x48 K";
-  } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("were the images resized?"), std::string::npos)
-        << e.what();
+  for (const double scale : {2.0, 1.5, 1.25, 0.8, 1.0}) {
+    SCOPED_TRACE("images at " + std::to_string(scale) + " x the cams' 64x48");
+    const std::string scene =
+        WriteScene("resized_" + std::to_string(static_cast<int>(scale * 100)), 3);
+    const int w = static_cast<int>(std::lround(64 * scale)),
+              h = static_cast<int>(std::lround(48 * scale));
+    for (int v = 0; v < 3; ++v) {
+      cv::imwrite((fs::path(scene) / "images" / Fmt("%08d.jpg", v)).string(), TestImage(w, h, v));
+    }
+    DatasetConfig config;
+    config.num_sources = 2;
+    const auto ds = OpenDataset("dtu-test", scene, config);
+    if (scale == 1.0) {
+      EXPECT_NO_THROW(ds->Load(0));
+      continue;
+    }
+    try {
+      ds->Load(0);
+      ADD_FAILURE() << "images used with the 64x48 K";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("were the images resized?"), std::string::npos)
+          << e.what();
+    }
   }
 }
 
@@ -243,12 +254,14 @@ TEST_F(MvsnetDatasetTest, BlendedMvsSkipsBadSamplesOnceWithClearReasons) {
   EXPECT_EQ(ds->format(), "blendedmvs");
   // Usable references: 0, 1, 3 (2 has an empty image, 4 has DEPTH_MIN <= 0, 5 too few sources).
   EXPECT_EQ(ds->size(), 3u);
-  ASSERT_EQ(ds->skipped().size(), 3u);
+  // Three references skipped, and the sources left out of kept samples said once.
+  ASSERT_EQ(ds->skipped().size(), 4u);
   std::string all;
   for (const auto& l : ds->skipped()) all += l + "\n";
   EXPECT_NE(all.find("ref 2: reference image"), std::string::npos) << all;
   EXPECT_NE(all.find("empty (0 bytes)"), std::string::npos) << all;
   EXPECT_NE(all.find("ref 4: DEPTH_MIN -1"), std::string::npos) << all;
+  EXPECT_NE(all.find("left out of samples that had enough others"), std::string::npos) << all;
   EXPECT_NE(all.find("ref 5: only 1 usable source view(s) of 2"), std::string::npos) << all;
   // Sources skip the empty image 2 and take the next ones from pair.txt.
   for (size_t i = 0; i < ds->size(); ++i) {
@@ -336,10 +349,14 @@ TEST_F(MvsnetDatasetTest, BrokenFilesGiveErrorsNamingThem) {
   one.num_sources = 1;
   // Ref 1 is unusable; the others fall back to the remaining source.
   const auto ds1 = OpenDataset("dtu-test", root_, one);
-  ASSERT_EQ(ds1->skipped().size(), 1u);
+  ASSERT_EQ(ds1->skipped().size(), 2u);
   EXPECT_NE(ds1->skipped()[0].find("ref 1: " + scene + "/cams/00000001_cam.txt"), std::string::npos)
       << ds1->skipped()[0];
   EXPECT_NE(ds1->skipped()[0].find("truncated"), std::string::npos) << ds1->skipped()[0];
+  // The references that fell back are said too: their source 1 was left out.
+  EXPECT_NE(ds1->skipped()[1].find("source view(s) named in pair.txt left out"), std::string::npos)
+      << ds1->skipped()[1];
+  EXPECT_NE(ds1->skipped()[1].find("source 1: "), std::string::npos) << ds1->skipped()[1];
   EXPECT_EQ(ds1->size(), 2u);
   EXPECT_EQ(ds1->Load(0).views[1].id, 2);
   // With 2 sources nothing is usable: the error says why.

@@ -116,8 +116,10 @@ void ValidateOptions(const MakeBagOptions& o) {
                      "must be between 1 and 4e9 seconds (ROS time is unsigned "
                      "32-bit seconds; 0 means 'latest' to tf2)");
   }
-  if (!std::isfinite(o.rate) || o.rate <= 0 || o.rate > 1e5) {
-    throw InputError("--rate", "must be in (0, 1e5] frames per second");
+  if (!std::isfinite(o.rate) || o.rate < 1e-3 || o.rate > 1e5) {
+    throw InputError("--rate",
+                     "must be in [0.001, 1e5] frames per second (stamps are ROS "
+                     "times: unsigned 32-bit seconds)");
   }
   ValidateTopic(o.image_topic, "--image-topic");
   ValidateTopic(o.camera_info_topic, "--camera-info-topic");
@@ -276,7 +278,15 @@ void WriteBag(const MakeBagOptions& o, const MultiViewDataset& dataset, size_t c
       }
       // From the start in whole nanoseconds, so that stamps do not carry the rounding of a double
       // near 1e9 s.
-      const ros::Time stamp = start + ros::Duration(static_cast<double>(s->frames) / o.rate);
+      const double offset = static_cast<double>(s->frames) / o.rate;
+      if (start.toSec() + offset > 4294967295.0) {
+        throw InputError("--rate", "frame " + std::to_string(s->frames) + " at " +
+                                       std::to_string(o.rate) +
+                                       " frames per second lies past "
+                                       "the end of ROS time (2^32 s); raise --rate or lower "
+                                       "--start-time");
+      }
+      const ros::Time stamp = start + ros::Duration(offset);
       std_msgs::Header header;
       header.seq = seq++;
       header.stamp = stamp;
