@@ -206,7 +206,7 @@ endif()
 install(FILES scripts/pfm_io.py DESTINATION ${AMVS_BIN_DESTINATION})
 install(DIRECTORY include/adaptive_mvs DESTINATION ${AMVS_INCLUDE_DESTINATION})
 install(DIRECTORY launch config models DESTINATION ${AMVS_SHARE_DESTINATION} OPTIONAL)
-install(FILES nodelet_plugins.xml DESTINATION ${AMVS_SHARE_DESTINATION} OPTIONAL)
+install(FILES nodelet_plugins.xml package.xml DESTINATION ${AMVS_SHARE_DESTINATION} OPTIONAL)
 
 # ---------------------------------------------------------------------------------------------
 # Tests: one gtest executable per test/<module>/<name>_test.cpp, registered with ctest.

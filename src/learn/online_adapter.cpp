@@ -480,6 +480,10 @@ bool OnlineAdapter::StepOnce() {
         window_terms.push_back(t);
         continue;
       }
+      // Targets alone (self_weight 0): a window without them has nothing to learn from, and a
+      // zero gradient would still let Adam's momentum move the weights.
+      const bool targets_only = config_.self_weight <= 0;
+      if (targets_only && !w.depth_target.defined()) continue;
       MvsOutput out;
       window_terms.push_back(SelfSupervisedObjective(*candidate_, w, config_.loss, &out));
       torch::Tensor total = window_terms.back().total * config_.self_weight;
@@ -488,6 +492,9 @@ bool OnlineAdapter::StepOnce() {
         if (target_loss.defined()) {
           total = total + config_.selftrain_weight * target_loss;
           selftrain_loss = target_loss.item<double>();
+        } else if (targets_only) {
+          window_terms.pop_back();
+          continue;
         }
       }
       const double l = total.item<double>();
@@ -496,7 +503,8 @@ bool OnlineAdapter::StepOnce() {
       (total * share).backward();
       window_terms.back().total = total.detach();
     }
-    if (window_terms.empty()) return false;  // oracle: no window with ground truth
+    // Nothing to learn from: the oracle without ground truth, targets alone without targets.
+    if (window_terms.empty()) return false;
     // Rehearsal: a rendered window's supervised loss beside every rehearsal_every-th step.
     if (std::isfinite(loss) && config_.rehearsal_every > 0 &&
         (steps + 1) % config_.rehearsal_every == 0) {

@@ -544,6 +544,36 @@ TEST_F(OnlineAdapterTest, GuardRejectsACandidateThatAgreesLessWithTheMapsDepth) 
   }
 }
 
+// Targets alone (self_weight 0): a window without targets is not stepped on (no zero-gradient
+// step that Adam's momentum would still turn into a move); one with targets is.
+TEST_F(OnlineAdapterTest, TargetsAloneStepOnlyOnWindowsWithTargets) {
+  OnlineAdapterConfig c = UnguardedConfig();
+  c.self_weight = 0;
+  c.selftrain_weight = 1;
+  c.holdout_every = 1000;
+  OnlineAdapter a(c, **model_, info_, torch::kCPU);
+  const auto initial = a.serving();
+  a.AddWindow(windows_->at(0));
+  EXPECT_FALSE(a.StepOnce()) << "no target, nothing to learn";
+  EXPECT_EQ(a.stats().steps, 0);
+  EXPECT_TRUE(Equal(*a.serving(), *initial));
+  TrainingExample with = windows_->at(1);
+  {
+    AdaptiveMvsNetImpl& m = **model_;
+    m.eval();
+    torch::NoGradGuard no_grad;
+    const MvsOutput out = m.forward(with.input);
+    with.depth_target = out.depth.clone() * 1.1;  // a target 10 % further
+    with.mask_target = torch::ones_like(out.depth, torch::kBool);
+  }
+  OnlineAdapter b(c, **model_, info_, torch::kCPU);
+  b.AddWindow(with);
+  EXPECT_TRUE(b.StepOnce());
+  EXPECT_EQ(b.stats().steps, 1);
+  EXPECT_GT(b.stats().selftrain_loss, 0.05);
+  EXPECT_FALSE(Equal(*b.serving(), *initial));
+}
+
 // The anchor: max_drift keeps every adapted tensor within that relative distance of its
 // initial value (the same steps without it go further), and the L2-SP pull (anchor_weight)
 // alone shortens the distance the same SGD steps travel.
