@@ -76,7 +76,10 @@ fails "checksum" -- "$AMVS" check "$work/damaged.pt"
 # Huge declared sizes are clear errors, not allocation failures.
 printf 'ply\nformat ascii 1.0\nelement vertex 1000000000000\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n' > "$work/huge.ply"
 fails "truncated ASCII body" -- "$AMVS" check "$work/huge.ply"
-fails "--rate" -- "$AMVS" make-bag "$work" -o "$work/x.bag" --rate 1e-300
+# The bag tools exist only in builds with ROS (not in the core-only build).
+if "$AMVS" --help 2>/dev/null | grep -q "make-bag"; then
+  fails "--rate" -- "$AMVS" make-bag "$work" -o "$work/x.bag" --rate 1e-300
+fi
 
 # A small rendered scan for the commands that need data.
 if "$AMVS" render --domain object-turntable --views 4 --width 64 --height 64 --num-depths 16 \
