@@ -287,14 +287,19 @@ TEST_F(CheckpointTest, NonFiniteWeightsAndImpossibleMetadataAreRefused) {
     EXPECT_NE(std::string(e.what()).find("NaN or Inf"), std::string::npos) << e.what();
   }
   AdaptiveMvsNet good;
+  // Metadata that every loader refuses (the same rules, CheckpointConfigProblem) is not
+  // written in the first place: the error names the field, and no file is left.
   auto expect_refused = [&](CheckpointInfo info, const std::string& field) {
-    SaveCheckpoint(Path("meta.pt"), *good, info);
     try {
-      ReadCheckpointInfo(Path("meta.pt"));
-      FAIL() << field;
+      SaveCheckpoint(Path("meta.pt"), *good, info);
+      ADD_FAILURE() << "wrote " << field;
     } catch (const InputError& e) {
       EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("not written"), std::string::npos) << e.what();
     }
+    EXPECT_FALSE(fs::exists(Path("meta.pt"))) << field;
+    ASSERT_TRUE(CheckpointConfigProblem(info.config).has_value()) << field;
+    EXPECT_NE(CheckpointConfigProblem(info.config)->message.find(field), std::string::npos);
   };
   CheckpointInfo info;
   info.config.confidence_hidden_channels = 0;
