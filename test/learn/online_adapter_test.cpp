@@ -90,6 +90,18 @@ class OnlineAdapterTest : public ::testing::Test {
     c.lr = 1e-3;
     return c;
   }
+  // The first window with its source images shifted sideways by 6 pixels: a depth fitted to it
+  // only explains those images (wrong depth for the scene), and copies of it held out make the
+  // photometric guard accept that fit.
+  static TrainingExample ShiftedWindow() {
+    TrainingExample shifted = windows_->at(0);
+    shifted.name = "shifted sources";
+    shifted.input.images = shifted.input.images.clone();
+    for (int v : {1, 2}) {
+      shifted.input.images[0][v].copy_(torch::roll(shifted.input.images[0][v], {6}, {-1}));
+    }
+    return shifted;
+  }
   // The weights the adapter saves, read back by name.
   static std::map<std::string, torch::Tensor> SavedTensors(OnlineAdapter& a) {
     const fs::path path =
@@ -390,12 +402,7 @@ TEST_F(OnlineAdapterTest, GuardAcceptsOnlyAGainThatIsConsistentAcrossTheHeldOutP
 // only explains those images), held out in copies, so the guard accepts it; the held-out set
 // is then filled with clean windows of the scene.
 TEST_F(OnlineAdapterTest, WeightsThatFailOnNewWindowsRevertToTheInitialOnes) {
-  TrainingExample shifted = windows_->at(0);
-  shifted.name = "shifted sources";
-  shifted.input.images = shifted.input.images.clone();
-  for (int v : {1, 2}) {
-    shifted.input.images[0][v].copy_(torch::roll(shifted.input.images[0][v], {6}, {-1}));
-  }
+  const TrainingExample shifted = ShiftedWindow();
   for (const bool revert : {true, false}) {
     SCOPED_TRACE(revert ? "revert_to_initial" : "no revert");
     OnlineAdapterConfig c = GuardConfig();
@@ -461,12 +468,7 @@ TEST(MovedDepthFractionTest, CountsConfidentPixelsThatMovedByMoreThanTheThreshol
 // copies of them, so the photometric guard alone accepts it. It moves most of the confident
 // depth, so with the moved-depth bar it needs a gain t it does not reach, and it is rejected.
 TEST_F(OnlineAdapterTest, GuardRejectsACandidateThatMovesMuchConfidentDepthWithoutAStrongGain) {
-  TrainingExample shifted = windows_->at(0);
-  shifted.name = "shifted sources";
-  shifted.input.images = shifted.input.images.clone();
-  for (int v : {1, 2}) {
-    shifted.input.images[0][v].copy_(torch::roll(shifted.input.images[0][v], {6}, {-1}));
-  }
+  const TrainingExample shifted = ShiftedWindow();
   for (const bool judge_moves : {false, true}) {
     SCOPED_TRACE(judge_moves ? "moved-depth bar" : "photometric guard alone");
     OnlineAdapterConfig c = GuardConfig();
@@ -502,12 +504,7 @@ TEST_F(OnlineAdapterTest, GuardRejectsACandidateThatMovesMuchConfidentDepthWitho
 // would). The candidate moves the depth away from it, so with the map test it is rejected
 // although its photometric error is lower; a tolerance above the change lets it through.
 TEST_F(OnlineAdapterTest, GuardRejectsACandidateThatAgreesLessWithTheMapsDepth) {
-  TrainingExample shifted = windows_->at(0);
-  shifted.name = "shifted sources";
-  shifted.input.images = shifted.input.images.clone();
-  for (int v : {1, 2}) {
-    shifted.input.images[0][v].copy_(torch::roll(shifted.input.images[0][v], {6}, {-1}));
-  }
+  TrainingExample shifted = ShiftedWindow();
   {
     AdaptiveMvsNetImpl& m = **model_;
     m.eval();
@@ -619,11 +616,7 @@ TEST_F(OnlineAdapterTest, TheAnchorBoundsTheDriftFromTheInitialWeights) {
 // depth to windows with shifted sources (wrong depth for the scene) raise the error of the
 // scene's true depth; with rehearsal on the same domain they raise it less.
 TEST_F(OnlineAdapterTest, RehearsalOnRenderedWindowsKeepsThePriorsDepth) {
-  TrainingExample shifted = windows_->at(0);
-  shifted.input.images = shifted.input.images.clone();
-  for (int v : {1, 2}) {
-    shifted.input.images[0][v].copy_(torch::roll(shifted.input.images[0][v], {6}, {-1}));
-  }
+  const TrainingExample shifted = ShiftedWindow();
   // A window of the scene with its exact depth, to score the weights.
   const std::vector<Frame> frames = test::RenderFrames("indoor-room", 10, 160, 128);
   MultiViewSample s;
