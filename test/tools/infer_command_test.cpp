@@ -22,18 +22,23 @@ namespace fs = std::filesystem;
 class InferCommandTest : public AmvsCommandTest {
  protected:
   InferCommandTest() : AmvsCommandTest("infer") {}
+  // A rendered object-turntable scan of `views` views at width x height in DATA/ (MVSNet
+  // layout, D = 16 in its cams).
+  SyntheticExportSummary RenderScan(int views, int width, int height) {
+    SyntheticSequenceRequest request;
+    request.domain = "object-turntable";
+    request.num_views = views;
+    request.width = width;
+    request.height = height;
+    const SyntheticSequence seq = BuildSyntheticSequence(request);
+    SyntheticExportOptions export_options;
+    export_options.num_depths = 16;
+    return ExportMvsnet(seq, (dir_ / "data").string(), export_options);
+  }
 };
 
 TEST_F(InferCommandTest, WritesDepthConfidenceAndLayoutForFusion) {
-  SyntheticSequenceRequest request;
-  request.domain = "object-turntable";
-  request.num_views = 4;
-  request.width = 160;
-  request.height = 120;
-  const SyntheticSequence seq = BuildSyntheticSequence(request);
-  SyntheticExportOptions export_options;
-  export_options.num_depths = 16;
-  const SyntheticExportSummary scan = ExportMvsnet(seq, (dir_ / "data").string(), export_options);
+  const SyntheticExportSummary scan = RenderScan(4, 160, 120);
   AdaptiveMvsNet net;
   SaveCheckpoint((dir_ / "w.pt").string(), *net, {});
 
@@ -43,7 +48,7 @@ TEST_F(InferCommandTest, WritesDepthConfidenceAndLayoutForFusion) {
             0)
       << Log();
   EXPECT_NE(Log().find("reference views: 2"), std::string::npos) << Log();
-  const fs::path scene = out / seq.name;
+  const fs::path scene = out / fs::path(scan.directory).filename();
   for (int id : {0, 1}) {
     char name[16];
     std::snprintf(name, sizeof(name), "%08d", id);
@@ -79,7 +84,8 @@ TEST_F(InferCommandTest, WritesDepthConfidenceAndLayoutForFusion) {
             0)
       << Log();
   EXPECT_NE(Log().find("plane-sweep stereo, zncc cost"), std::string::npos) << Log();
-  const cv::Mat sweep = ReadPfm((zncc / seq.name / "depth_est" / "00000000.pfm").string());
+  const cv::Mat sweep =
+      ReadPfm((zncc / fs::path(scan.directory).filename() / "depth_est" / "00000000.pfm").string());
   EXPECT_EQ(sweep.cols, 40);
   EXPECT_EQ(sweep.rows, 24);
   EXPECT_NE(Run("infer " + scan.directory + " -o " + zncc.string() + " --method census"), 0);
@@ -87,15 +93,7 @@ TEST_F(InferCommandTest, WritesDepthConfidenceAndLayoutForFusion) {
 }
 
 TEST_F(InferCommandTest, ARefinedCheckpointWritesHalfResolutionDepth) {
-  SyntheticSequenceRequest request;
-  request.domain = "object-turntable";
-  request.num_views = 3;
-  request.width = 128;
-  request.height = 96;
-  const SyntheticSequence seq = BuildSyntheticSequence(request);
-  SyntheticExportOptions export_options;
-  export_options.num_depths = 16;
-  const SyntheticExportSummary scan = ExportMvsnet(seq, (dir_ / "data").string(), export_options);
+  const SyntheticExportSummary scan = RenderScan(3, 128, 96);
   MvsNetConfig config;
   config.refine = true;
   AdaptiveMvsNet net(config);
@@ -114,15 +112,15 @@ TEST_F(InferCommandTest, ARefinedCheckpointWritesHalfResolutionDepth) {
               0)
         << Log();
     EXPECT_NE(Log().find("refined: depth at 1/2"), std::string::npos) << Log();
-    const fs::path scene = out / seq.name;
+    const fs::path scene = out / fs::path(scan.directory).filename();
     depth[path] = ReadPfm((scene / "depth_est" / "00000000.pfm").string());
     EXPECT_EQ(depth[path].cols, 64);  // 1/2 of 128x96
     EXPECT_EQ(depth[path].rows, 48);
     EXPECT_EQ(ReadPfm((scene / "confidence" / "00000000.pfm").string()).size(), depth[path].size());
     EXPECT_EQ(cv::imread((scene / "depth_vis" / "00000000.png").string()).cols, 64);
   }
-  const MvsnetCam cam =
-      ReadMvsnetCam((dir_ / "fast" / seq.name / "cams" / "00000000_cam.txt").string());
+  const MvsnetCam cam = ReadMvsnetCam(
+      (dir_ / "fast" / fs::path(scan.directory).filename() / "cams" / "00000000_cam.txt").string());
   EXPECT_LE(cv::norm(depth["fast"], depth["reference"], cv::NORM_INF),
             1e-4 * (cam.depth_max - cam.depth_min));
 }
@@ -214,15 +212,7 @@ TEST_F(InferCommandTest, BadInputsFailWithAMessage) {
 // Weights that load but compute NaN (scaled by 1e30) stop infer with a message instead of
 // writing depth maps of NaN with exit code 0.
 TEST_F(InferCommandTest, WeightsThatComputeNaNAreAnError) {
-  SyntheticSequenceRequest request;
-  request.domain = "object-turntable";
-  request.num_views = 3;
-  request.width = 160;
-  request.height = 120;
-  const SyntheticSequence seq = BuildSyntheticSequence(request);
-  SyntheticExportOptions export_options;
-  export_options.num_depths = 16;
-  const SyntheticExportSummary scan = ExportMvsnet(seq, (dir_ / "data").string(), export_options);
+  const SyntheticExportSummary scan = RenderScan(3, 160, 120);
   AdaptiveMvsNet net;
   {
     torch::NoGradGuard no_grad;
