@@ -73,6 +73,10 @@ open(sys.argv[2], "wb").write(data)
 EOF
 fails "checksum" -- "$AMVS" check "$work/damaged.pt"
 
+# A trace that cannot be written is an error, not a claim that it was.
+fails "could not write the trace" -- "$AMVS" bench --config 64x64x8x1 --threads 1 \
+  --trace "$work/no_such_folder/trace.json"
+
 # Huge declared sizes are clear errors, not allocation failures.
 printf 'ply\nformat ascii 1.0\nelement vertex 1000000000000\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n' > "$work/huge.ply"
 fails "truncated ASCII body" -- "$AMVS" check "$work/huge.ply"

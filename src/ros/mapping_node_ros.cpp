@@ -382,7 +382,7 @@ void MappingNodeRos::SendFrame(const PendingFrame& pending, const Eigen::Isometr
       while (stamps_.size() > kMaxStamps) stamps_.erase(stamps_.begin());
     }
     pipeline_->AddFrame(frame);
-    WarnOfPoseJumps();
+    WarnOfPipelineEvents();
   } catch (const std::exception& e) {
     // Bad input (InputError) never stops the node: it is counted and reported.
     std::lock_guard<std::mutex> lock(counters_mutex_);
@@ -395,12 +395,21 @@ void MappingNodeRos::SendFrame(const PendingFrame& pending, const Eigen::Isometr
   }
 }
 
-// A pose jump (pose_jump_max_speed) since the last frame: a throttled warning; /diagnostics and
-// ~adaptation carry the count and the last one.
-void MappingNodeRos::WarnOfPoseJumps() {
+// A pose jump (pose_jump_max_speed) or keyframes dropped (inference slower than the keyframe
+// rate) since the last frame: throttled warnings; /diagnostics and ~adaptation carry the counts.
+void MappingNodeRos::WarnOfPipelineEvents() {
   const adaptive_mvs::PipelineStats s = pipeline_->stats();
-  if (pose_jumps_warned_.exchange(s.pose_jumps) == s.pose_jumps) return;
-  ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": " << s.last_pose_jump);
+  if (pose_jumps_warned_.exchange(s.pose_jumps) != s.pose_jumps) {
+    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": " << s.last_pose_jump);
+  }
+  if (dropped_warned_.exchange(s.keyframes_dropped) != s.keyframes_dropped) {
+    ROS_WARN_STREAM_THROTTLE(kWarnPeriod,
+                             pnh_.getNamespace()
+                                 << ": " << s.keyframes_dropped
+                                 << " keyframe(s) dropped so far: inference is slower than the "
+                                    "keyframe rate (lower max_input_width/height or num_depths, "
+                                    "or raise keyframe_min_translation)");
+  }
 }
 
 void MappingNodeRos::RetryTimerCallback(const ros::SteadyTimerEvent&) {

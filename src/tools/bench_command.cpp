@@ -315,9 +315,16 @@ AdaptationFigures BenchAdaptation(const BenchOptions& o, const BenchConfig& c,
       for (char& ch : name) ch = ch == '/' || ch == '=' ? '_' : ch;
       file += "." + name + ".json";
     }
+    std::error_code ec;
+    std::filesystem::remove(file, ec);  // an earlier trace must not pass for this one
     {
       torch::autograd::profiler::RecordProfile profile(file);
       step();
+    }
+    // The profiler writes when it ends and says nothing when it cannot (a read-only folder).
+    if (!std::filesystem::is_regular_file(file, ec) || std::filesystem::file_size(file, ec) == 0) {
+      throw InputError("--trace", "could not write the trace to '" + file +
+                                      "' (is its folder writable?); nothing was written");
     }
     std::printf(
         "%-22s trace of one adaptation step: %s (scripts/trace_summary.py sums it "

@@ -71,7 +71,7 @@ class MappingNodeRos {
   // The pose of `frame_id` in world_frame at `stamp`, from tf or the pose topic's history.
   adaptive_mvs::PoseLookup LookupPose(const std::string& frame_id, const ros::Time& stamp);
   void SendFrame(const PendingFrame& pending, const Eigen::Isometry3d& T_world_cam);
-  void WarnOfPoseJumps();                                                    // callback threads
+  void WarnOfPipelineEvents();                                               // callback threads
   void AddDroppedName(const std::string& frame_id, const ros::Time& stamp);  // pending_mutex_
   void RetryTimerCallback(const ros::SteadyTimerEvent&);
 
@@ -137,6 +137,7 @@ class MappingNodeRos {
   std::atomic<bool> shutting_down_{false};
   ros::SteadyTime last_status_;
   std::atomic<int64_t> pose_jumps_warned_{0};  // pose jumps already warned of
+  std::atomic<int64_t> dropped_warned_{0};     // dropped keyframes already warned of
 };
 
 }  // namespace adaptive_mvs_ros
