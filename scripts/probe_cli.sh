@@ -77,6 +77,14 @@ fails "checksum" -- "$AMVS" check "$work/damaged.pt"
 fails "could not write the trace" -- "$AMVS" bench --config 64x64x8x1 --threads 1 \
   --trace "$work/no_such_folder/trace.json"
 
+# Over a file-size limit: a clear error (rc 2) like a full disk, no temporary file left.
+mkdir -p "$work/fsize"
+fails "File too large" -- bash -c "ulimit -f 100; exec \"$AMVS\" init-weights \"$work/fsize/w.pt\""
+cases=$((cases + 1))
+if [ -n "$(ls -A "$work/fsize")" ]; then
+  echo "REGRESSED: a write over the file-size limit left $(ls "$work/fsize")"; failed=$((failed + 1))
+fi
+
 # Huge declared sizes are clear errors, not allocation failures.
 printf 'ply\nformat ascii 1.0\nelement vertex 1000000000000\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n' > "$work/huge.ply"
 fails "truncated ASCII body" -- "$AMVS" check "$work/huge.ply"

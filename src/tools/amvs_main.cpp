@@ -1,6 +1,7 @@
 // amvs: the command-line tools of adaptive_mvs.
 #include <CLI/CLI.hpp>
 #include <algorithm>
+#include <csignal>
 #include <exception>
 #include <iostream>
 
@@ -35,6 +36,9 @@ int main(int argc, char** argv) {
       "adaptive_mvs command-line tools for the self-adapting multi-view-stereo network. "
       "Run `amvs <subcommand> --help` for what each one reads and writes."};
   app.require_subcommand(1);
+  // Over a file-size limit (ulimit -f) a write fails with EFBIG instead of killing the program:
+  // the writers then report it like a full disk and remove their temporary files (rc 2).
+  std::signal(SIGXFSZ, SIG_IGN);
   app.set_version_flag("--version", "adaptive_mvs 0.1.0");
   for (const auto& add : adaptive_mvs::tools::RegisteredCommands()) add(app);
   try {
