@@ -11,6 +11,7 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <sstream>
 
 #include "adaptive_mvs/common/atomic_file.h"
 #include "adaptive_mvs/common/error.h"
@@ -175,6 +176,23 @@ void Run(InferOptions& o) {
     const auto t0 = std::chrono::steady_clock::now();
     cv::Mat depth, confidence;
     auto predict = [&]() {
+      // A window far too large for this machine is refused with the figures before LibTorch
+      // fails somewhere inside with an allocation error.
+      if (device.is_cpu()) {
+        const ViewData& r = sample.reference();
+        const double bytes = ForwardBytesEstimate(r.image.cols, r.image.rows,
+                                                  static_cast<int>(sample.depth_hypotheses.size()));
+        const double available = AvailableMemoryBytes();
+        if (available > 0 && bytes > available) {
+          std::ostringstream why;
+          why.precision(3);
+          why << sample.name << ": a forward pass at " << r.image.cols << "x" << r.image.rows
+              << " with D = " << sample.depth_hypotheses.size() << " needs about "
+              << bytes / (1 << 30) << " GiB, and " << available / (1 << 30)
+              << " GiB are available; lower --num-depths or --max-width/--max-height";
+          throw InputError("--num-depths", why.str());
+        }
+      }
       MvsInput input = SampleToInput(sample, o.dataset.config.num_sources, device);
       if (o.runtime.half) input.images = input.images.to(torch::kHalf);
       MvsOutput out;

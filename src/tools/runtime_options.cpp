@@ -119,4 +119,20 @@ void ResetPeakRss() {
   if (clear) clear << "5";
 }
 
+double AvailableMemoryBytes() {
+  std::ifstream in("/proc/meminfo");
+  std::string key;
+  double kib = 0;
+  std::string unit;
+  while (in >> key >> kib >> unit) {
+    if (key == "MemAvailable:") return kib * 1024.0;
+  }
+  return 0;
+}
+
+double ForwardBytesEstimate(int width, int height, int num_depths) {
+  const double cells = static_cast<double>(num_depths) * (width / 4.0) * (height / 4.0);
+  return cells * 4.0 * (32 + 8 + 4);  // float32: the variance volume, then 8 and 4 channels
+}
+
 }  // namespace adaptive_mvs::tools

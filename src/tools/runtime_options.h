@@ -36,5 +36,11 @@ std::vector<std::string> PackageDataDirs();
 // PackageDataDirs() that has it. Throws InputError saying where it looked.
 std::string DefaultModelPath();
 void ResetPeakRss();
+// MemAvailable of /proc/meminfo in bytes (0 when unknown).
+double AvailableMemoryBytes();
+// About the bytes one forward pass of the network takes at width x height with D hypotheses
+// (the cost volume of 32 channels at a quarter of the size, and the regularisation's volumes
+// beside it): a guard against windows that cannot fit, not a precise figure.
+double ForwardBytesEstimate(int width, int height, int num_depths);
 
 }  // namespace adaptive_mvs::tools
