@@ -22,7 +22,7 @@ packages=(
   libdiagnostic-msgs-dev python3-diagnostic-msgs libtf2-geometry-msgs-dev libnodeletlib-dev
   libnodelet-dev libnodeletlib-tools python3-nodelet pluginlib-dev python3-sensor-msgs
   python3-geometry-msgs python3-nav-msgs python3-tf2-msgs python3-rostopic python3-roslaunch
-  python3-rosnode python3-rosservice python3-rosgraph-msgs
+  python3-rosnode python3-rosservice python3-rosgraph-msgs rosbash
   # rviz (headless under xvfb for screenshots with imagemagick)
   rviz xvfb imagemagick
   # tests and tools (clang-format: the format test, scripts/check_format.sh)

@@ -6,7 +6,7 @@
 # `catkin_make install`, checks that every installed program and library resolves its libraries
 # without LD_LIBRARY_PATH (RUNPATH), that the scripts the launch files and docs name are
 # installed, then hides the source tree (the workspace's link to it is moved away) and, with only
-# the install space sourced, runs `amvs adapt-bag` (which must read the installed config and
+# the install space sourced, runs the installed `amvs adapt-bag` (which must read the installed config and
 # weights) and `roslaunch adaptive_mvs demo.launch` to its end.
 set -euo pipefail
 ws=$(realpath "$1")
@@ -20,9 +20,10 @@ echo "-- libraries resolve by RUNPATH (no LD_LIBRARY_PATH)"
 for f in "$inst"/lib/adaptive_mvs/amvs "$inst"/lib/adaptive_mvs/mapping \
          "$inst"/lib/adaptive_mvs/dataset_player "$inst"/lib/libadaptive_mvs_*.so; do
   test -e "$f" || { echo "test_install: $f is not installed"; exit 1; }
-  if env -u LD_LIBRARY_PATH ldd "$f" | grep -q "not found"; then
+  libs=$(env -u LD_LIBRARY_PATH ldd "$f")
+  if grep -q "not found" <<<"$libs"; then
     echo "test_install: $f does not find its libraries:"
-    env -u LD_LIBRARY_PATH ldd "$f" | grep "not found"
+    grep "not found" <<<"$libs"
     exit 1
   fi
 done
@@ -47,7 +48,7 @@ env -i HOME="$HOME" PATH=/usr/bin:/bin TMPDIR="${TMPDIR:-/tmp}" bash -c '
   source "$0/setup.bash"
   inst=$0 bag=$1 out=$2 port=$3
   echo "-- amvs from the install reads the installed config and weights"
-  rosrun adaptive_mvs amvs adapt-bag "$bag" -o "$out/adapt" --no-adapt --limit 6 --no-images \
+  "$inst/lib/adaptive_mvs/amvs" adapt-bag "$bag" -o "$out/adapt" --no-adapt --limit 6 --no-images \
     --threads 1 >"$out/adapt.log" 2>&1 || { cat "$out/adapt.log"; exit 1; }
   grep -q "config: $inst/share/adaptive_mvs/config/default.yaml" "$out/adapt.log" ||
     { echo "test_install: adapt-bag did not read the installed config:"; cat "$out/adapt.log"; exit 1; }
