@@ -252,6 +252,10 @@ if(AMVS_BUILD_TESTS)
   add_test(NAME adaptation_table_test
     COMMAND ${PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/test/scripts/adaptation_table_test.py)
   set_tests_properties(adaptation_table_test PROPERTIES SKIP_RETURN_CODE 77)
+  # package.xml declares what the code includes and the scripts import (77: no catkin_pkg).
+  add_test(NAME package_deps_test
+    COMMAND ${PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/test/scripts/package_deps_test.py)
+  set_tests_properties(package_deps_test PROPERTIES SKIP_RETURN_CODE 77)
   # Every bad input that once gave a silent wrong result or an opaque message fails clearly
   # (scripts/probe_cli.sh, docs/RELIABILITY.md "Probes").
   if(TARGET amvs)

@@ -44,10 +44,13 @@
   <exec_depend>rospy</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <test_depend>gtest</test_depend>
   <test_depend>rostest</test_depend>
   <test_depend>rospy</test_depend>
   <test_depend>rosnode</test_depend>
+  <test_depend>roslib</test_depend>
   <exec_depend>rviz</exec_depend>
 
   <export>

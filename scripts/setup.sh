@@ -26,7 +26,7 @@ packages=(
   # rviz (headless under xvfb for screenshots with imagemagick)
   rviz xvfb imagemagick
   # tests and tools (clang-format: the format test, scripts/check_format.sh)
-  libgtest-dev libbenchmark-dev python3-matplotlib python3-numpy clang-format
+  libgtest-dev libbenchmark-dev python3-matplotlib python3-numpy python3-pil clang-format
   # fuzzing and sanitizers (scripts/fuzz.sh): clang with its libFuzzer and sanitizer runtimes
   clang libclang-rt-14-dev
   # photographs the renderer paints on surfaces of the training corpus (read where they are
