@@ -313,7 +313,10 @@ std::vector<TrainingExample> OnlineAdapter::HoldoutWindowsLocked() const {
 
 double OnlineAdapter::ApplyAnchor() {
   torch::NoGradGuard no_grad;
-  double moved = 0, start = 0;
+  // The distance is summed on the device and read once: a step pays one synchronisation for
+  // it, not one per tensor.
+  torch::Tensor moved = torch::zeros({}, torch::kDouble);
+  double start = 0;
   for (size_t i = 0; i < trained_params_.size(); ++i) {
     torch::Tensor& p = trained_params_[i];
     if (config_.max_drift > 0) {
@@ -322,10 +325,10 @@ double OnlineAdapter::ApplyAnchor() {
       const double bound = config_.max_drift * anchor_norms_[i];
       if (norm > bound) p.copy_(anchor_[i] + d * (bound / norm));
     }
-    moved += (p - anchor_[i]).pow(2).sum().item<double>();
+    moved = moved.to(p.device()) + (p - anchor_[i]).pow(2).sum().to(torch::kDouble);
     start += anchor_norms_[i] * anchor_norms_[i];
   }
-  return std::sqrt(moved / std::max(start, 1e-30));
+  return std::sqrt(moved.item<double>() / std::max(start, 1e-30));
 }
 
 void OnlineAdapter::Start() {
