@@ -67,7 +67,11 @@ find_package(PCL 1.10 QUIET COMPONENTS common)
 add_library(amvs_fuzz_config STATIC ${AMVS_ROOT}/src/pipeline/pipeline_config.cpp
   ${AMVS_ROOT}/src/pipeline/depth_range.cpp ${AMVS_ROOT}/src/pipeline/keyframe_selector.cpp
   ${AMVS_ROOT}/src/learn/online_adapter_config.cpp ${AMVS_ROOT}/src/fusion/incremental_map.cpp
-  ${AMVS_ROOT}/src/fusion/depth_consistency.cpp ${AMVS_ROOT}/src/fusion/depth_fusion.cpp)
+  ${AMVS_ROOT}/src/fusion/depth_consistency.cpp ${AMVS_ROOT}/src/fusion/depth_fusion.cpp
+  # The adapter's rehearsal_domain is checked against the rendered domains' names.
+  ${AMVS_ROOT}/src/synthetic/synthetic_domains.cpp ${AMVS_ROOT}/src/synthetic/camera_paths.cpp
+  ${AMVS_ROOT}/src/synthetic/scene.cpp ${AMVS_ROOT}/src/synthetic/photo_textures.cpp
+  ${AMVS_ROOT}/src/synthetic/scene_renderer.cpp)
 target_compile_options(amvs_fuzz_config PRIVATE -fsanitize=fuzzer-no-link)
 target_include_directories(amvs_fuzz_config SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
 target_link_libraries(amvs_fuzz_config PUBLIC amvs_fuzz_parsers)
