@@ -77,6 +77,18 @@ fails "checksum" -- "$AMVS" check "$work/damaged.pt"
 fails "could not write the trace" -- "$AMVS" bench --config 64x64x8x1 --threads 1 \
   --trace "$work/no_such_folder/trace.json"
 
+# Sizes no machine holds are refused with the memory estimate, before LibTorch fails inside.
+fails "needs about" -- "$AMVS" bench --config 100000x100000x8x1 --threads 1
+fails "out of range" -- "$AMVS" bench --config 99999999999x64x8x1 --threads 1
+
+# A state dict of one tensor (Python pickles it with an opcode LibTorch lacks) is named.
+if /usr/bin/python3 -c 'import torch' >/dev/null 2>&1; then
+  /usr/bin/python3 -c "import torch; torch.save({'w': torch.ones(2)}, '$work/one.pt')"
+  fails "a state dict with a single tensor" -- "$AMVS" import-weights "$work/one.pt" \
+    "$work/one_imported.pt"
+  absent "$work/one_imported.pt"
+fi
+
 # Over a file-size limit: a clear error (rc 2) like a full disk, no temporary file left.
 mkdir -p "$work/fsize"
 fails "File too large" -- bash -c "ulimit -f 100; exec \"$AMVS\" init-weights \"$work/fsize/w.pt\""
@@ -107,6 +119,10 @@ if "$AMVS" render --domain object-turntable --views 4 --width 64 --height 64 --n
     echo "REGRESSED: the train summary lists files --val-every 0 does not write"
     grep "outputs" "$work/train.txt"; failed=$((failed + 1))
   fi
+  # A training step that no memory holds is refused before anything is written.
+  fails "needs about" -- "$AMVS" train --train "$scan" --init "$work/w.pt" --iterations 1 \
+    --val-every 0 --width 16384 --height 16384 --num-sources 2 --threads 1 --out "$work/big"
+  absent "$work/big/model_last.pt"
   # fuse -o with an extension other than .ply is refused, not made a folder.
   "$AMVS" infer "$scan" -c "$work/w.pt" -o "$work/inferred" --threads 1 >/dev/null 2>&1
   fails "neither a .ply file" -- "$AMVS" fuse "$work/inferred" -o "$work/f.txt"

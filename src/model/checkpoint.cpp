@@ -388,12 +388,22 @@ std::map<std::string, torch::Tensor> ReadPythonStateDict(const std::string& path
   } catch (const c10::Error& e) {
     const bool zip =
         bytes.size() >= 4 && bytes[0] == 'P' && bytes[1] == 'K' && bytes[2] == 3 && bytes[3] == 4;
+    const std::string what = e.what_without_backtrace();
+    if (zip && what.find("Unknown opcode for unpickling at 0x73") != std::string::npos) {
+      // Python pickles a dict of one entry with SETITEM, which LibTorch's unpickler lacks.
+      throw InputError(path,
+                       "a state dict with a single tensor (LibTorch cannot read one-entry "
+                       "dicts): a network's state dict holds all its tensors (this one has " +
+                           std::to_string(NamedTensors(*AdaptiveMvsNet(MvsNetConfig{})).size()) +
+                           "); save torch.save(model.state_dict(), path) of the whole network "
+                           "and import that");
+    }
     if (zip) {  // torch.save's zip format, holding something LibTorch cannot unpickle
       throw InputError(path,
                        "a zip-format torch.save file, but its content cannot be read as a "
                        "state dict (a saved model object or custom classes?): save "
                        "torch.save(model.state_dict(), path) and import that (" +
-                           std::string(e.what_without_backtrace()).substr(0, 200) + ")");
+                           what.substr(0, 200) + ")");
     }
     throw InputError(path,
                      "not a state dict saved by torch.save in zip format (old-format "

@@ -57,6 +57,11 @@ BenchConfig ParseConfig(const std::string& s) {
     throw InputError("--config",
                      "'" + s + "' is not WIDTHxHEIGHTxDEPTHSxSOURCES (e.g. 320x256x64x4)");
   }
+  for (int i = 1; i <= 4; ++i) {
+    if (m[i].length() > 9) {
+      throw InputError("--config", "'" + s + "': " + m[i].str() + " is out of range");
+    }
+  }
   BenchConfig c{std::stol(m[1]), std::stol(m[2]), std::stol(m[3]), std::stol(m[4])};
   if (c.width % 32 || c.height % 32 || c.depths % 8 || c.depths == 0 || c.sources < 1) {
     throw InputError("--config", "'" + s +
@@ -475,6 +480,19 @@ void Run(BenchOptions& o) {
   std::vector<BenchConfig> configs;
   for (const auto& s : o.configs) configs.push_back(ParseConfig(s));
   const torch::Device device = ApplyRuntimeOptions(o.runtime);
+  for (const BenchConfig& c : configs) {  // refused with the figures before LibTorch fails
+    if (!device.is_cpu()) break;
+    const int w = static_cast<int>(std::min<int64_t>(c.width, 1 << 30));
+    const int h = static_cast<int>(std::min<int64_t>(c.height, 1 << 30));
+    const int d = static_cast<int>(std::min<int64_t>(c.depths, 1 << 30));
+    const int n = static_cast<int>(std::min<int64_t>(c.sources, 1 << 30));
+    const double bytes = o.backward ? TrainStepBytesEstimate(w, h, d, n, 1)
+                                    : ForwardBytesEstimate(w, h, d) * (n + 1);
+    RequireMemory(bytes,
+                  std::string(o.backward ? "an adaptation step" : "a forward pass") + " at " +
+                      c.Name(),
+                  "--config", "give a smaller WIDTHxHEIGHTxDEPTHSxSOURCES");
+  }
   AdaptiveMvsNet model =
       o.checkpoint.empty() ? AdaptiveMvsNet() : LoadCheckpoint(o.checkpoint, device);
   model->to(device);

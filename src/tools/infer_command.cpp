@@ -182,16 +182,11 @@ void Run(InferOptions& o) {
         const ViewData& r = sample.reference();
         const double bytes = ForwardBytesEstimate(r.image.cols, r.image.rows,
                                                   static_cast<int>(sample.depth_hypotheses.size()));
-        const double available = AvailableMemoryBytes();
-        if (available > 0 && bytes > available) {
-          std::ostringstream why;
-          why.precision(3);
-          why << sample.name << ": a forward pass at " << r.image.cols << "x" << r.image.rows
-              << " with D = " << sample.depth_hypotheses.size() << " needs about "
-              << bytes / (1 << 30) << " GiB, and " << available / (1 << 30)
-              << " GiB are available; lower --num-depths or --max-width/--max-height";
-          throw InputError("--num-depths", why.str());
-        }
+        RequireMemory(bytes,
+                      sample.name + ": a forward pass at " + std::to_string(r.image.cols) + "x" +
+                          std::to_string(r.image.rows) +
+                          " with D = " + std::to_string(sample.depth_hypotheses.size()),
+                      "--num-depths", "lower --num-depths or --max-width/--max-height");
       }
       MvsInput input = SampleToInput(sample, o.dataset.config.num_sources, device);
       if (o.runtime.half) input.images = input.images.to(torch::kHalf);

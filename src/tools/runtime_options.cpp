@@ -124,15 +124,45 @@ double AvailableMemoryBytes() {
   std::string key;
   double kib = 0;
   std::string unit;
+  double available = 0;
   while (in >> key >> kib >> unit) {
-    if (key == "MemAvailable:") return kib * 1024.0;
+    if (key == "MemAvailable:") {
+      available = kib * 1024.0;
+      break;
+    }
   }
-  return 0;
+  // A container's own limit (cgroup v2) can be far below the machine's.
+  std::ifstream max_in("/sys/fs/cgroup/memory.max"), current_in("/sys/fs/cgroup/memory.current");
+  double max = 0, current = 0;
+  if (max_in >> max && current_in >> current && max > current) {
+    available = available > 0 ? std::min(available, max - current) : max - current;
+  }
+  return available;
 }
 
 double ForwardBytesEstimate(int width, int height, int num_depths) {
   const double cells = static_cast<double>(num_depths) * (width / 4.0) * (height / 4.0);
   return cells * 4.0 * (32 + 8 + 4);  // float32: the variance volume, then 8 and 4 channels
+}
+
+double TrainStepBytesEstimate(int width, int height, int num_depths, int num_sources, int batch) {
+  const double cells = static_cast<double>(num_depths) * (width / 4.0) * (height / 4.0);
+  const double pixels = static_cast<double>(width) * height;
+  // Per cost-volume cell: the 3D network's kept activations and 128 B of warped features per
+  // source; per pixel: images, features and the losses' maps. Plus the process's own ~200 MiB.
+  return 200.0 * (1 << 20) +
+         batch * (cells * (744.0 + 128.0 * std::max(num_sources, 1)) + pixels * 1500.0);
+}
+
+void RequireMemory(double bytes, const std::string& what, const std::string& option,
+                   const std::string& advice) {
+  const double available = AvailableMemoryBytes();
+  if (available <= 0 || bytes <= available) return;
+  std::ostringstream why;
+  why.precision(3);
+  why << what << " needs about " << bytes / (1 << 30) << " GiB, and " << available / (1 << 30)
+      << " GiB are available; " << advice;
+  throw InputError(option, why.str());
 }
 
 }  // namespace adaptive_mvs::tools

@@ -42,5 +42,14 @@ double AvailableMemoryBytes();
 // (the cost volume of 32 channels at a quarter of the size, and the regularisation's volumes
 // beside it): a guard against windows that cannot fit, not a precise figure.
 double ForwardBytesEstimate(int width, int height, int num_depths);
+// About the peak bytes of one training (or adaptation) step on `batch` windows of
+// width x height with D hypotheses and N sources: the activations that the backward pass keeps.
+// Fitted to the peak resident set of `amvs train` on the CPU (160x128..320x256, D 64..128,
+// batch 1..2: within 20 %, high rather than low).
+double TrainStepBytesEstimate(int width, int height, int num_depths, int num_sources, int batch);
+// Throws InputError(option, ...) with both figures when `bytes` exceeds MemAvailable (a no-op
+// when that is unknown). `what` names the pass ("a training step at 640x512 with D = 192").
+void RequireMemory(double bytes, const std::string& what, const std::string& option,
+                   const std::string& advice);
 
 }  // namespace adaptive_mvs::tools

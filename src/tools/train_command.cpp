@@ -213,6 +213,34 @@ void Run(TrainArgs& a) {
   std::cerr << "\n";
   TrainingData train(a.train, config, device);
   if (root) std::cerr << "training data:\n" << train.Describe() << "\n";
+  if (device.is_cpu()) {  // a step that cannot fit is refused with the figures, not by LibTorch
+    auto require = [&](int w, int h, const std::string& where) {
+      RequireMemory(TrainStepBytesEstimate(w, h, config.num_depths, config.num_sources,
+                                           config.batch_size),
+                    "a training step on " + where + " (" + std::to_string(config.batch_size) +
+                        " x " + std::to_string(w) + "x" + std::to_string(h) + ", D = " +
+                        std::to_string(config.num_depths) + ", N = " +
+                        std::to_string(config.num_sources) + ")",
+                    "--batch-size",
+                    "lower --batch-size, --num-depths or the size (--crop-width/--crop-height, "
+                    "--width/--height)");
+    };
+    if (config.crop_width > 0) {
+      require(config.crop_width, config.crop_height, "crops");
+    } else if (config.width > 0) {
+      require(config.width, config.height, "images");
+    } else {
+      std::vector<bool> seen(train.num_datasets(), false);
+      for (size_t i = 0; i < train.size(); ++i) {
+        const size_t d = train.dataset_of(i);
+        if (seen[d]) continue;
+        seen[d] = true;
+        const torch::Tensor images = train.Get(i).input.images;
+        require(static_cast<int>(images.size(-1)), static_cast<int>(images.size(-2)),
+                train.dataset_name(d) + "'s images");
+      }
+    }
+  }
   std::unique_ptr<TrainingData> val;
   if (!a.val.empty()) {
     val = std::make_unique<TrainingData>(a.val, config, device);

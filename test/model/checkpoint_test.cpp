@@ -418,6 +418,18 @@ TEST_F(CheckpointTest, ImportsMvsnetPytorchCheckpoints) {
     EXPECT_NE(std::string(e.what()).find("a zip-format torch.save file"), std::string::npos)
         << e.what();
   }
+  // So is a state dict of one tensor, which LibTorch's unpickler cannot read.
+  ASSERT_EQ(std::system(("/usr/bin/python3 -c \"import torch; torch.save({'w': torch.ones(2)}, '" +
+                         Path("one.pt") + "')\"")
+                            .c_str()),
+            0);
+  try {
+    ReadPythonStateDict(Path("one.pt"));
+    FAIL() << "a one-tensor state dict read without a word";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("a state dict with a single tensor"), std::string::npos)
+        << e.what();
+  }
 }
 
 }  // namespace
