@@ -488,10 +488,10 @@ void Run(BenchOptions& o) {
     const int n = static_cast<int>(std::min<int64_t>(c.sources, 1 << 30));
     const double bytes = o.backward ? TrainStepBytesEstimate(w, h, d, n, 1)
                                     : ForwardBytesEstimate(w, h, d) * (n + 1);
-    RequireMemory(bytes,
-                  std::string(o.backward ? "an adaptation step" : "a forward pass") + " at " +
-                      c.Name(),
-                  "--config", "give a smaller WIDTHxHEIGHTxDEPTHSxSOURCES");
+    RequireMemory(
+        bytes,
+        std::string(o.backward ? "an adaptation step" : "a forward pass") + " at " + c.Name(),
+        "--config", "give a smaller WIDTHxHEIGHTxDEPTHSxSOURCES");
   }
   AdaptiveMvsNet model =
       o.checkpoint.empty() ? AdaptiveMvsNet() : LoadCheckpoint(o.checkpoint, device);

@@ -215,15 +215,15 @@ void Run(TrainArgs& a) {
   if (root) std::cerr << "training data:\n" << train.Describe() << "\n";
   if (device.is_cpu()) {  // a step that cannot fit is refused with the figures, not by LibTorch
     auto require = [&](int w, int h, const std::string& where) {
-      RequireMemory(TrainStepBytesEstimate(w, h, config.num_depths, config.num_sources,
-                                           config.batch_size),
-                    "a training step on " + where + " (" + std::to_string(config.batch_size) +
-                        " x " + std::to_string(w) + "x" + std::to_string(h) + ", D = " +
-                        std::to_string(config.num_depths) + ", N = " +
-                        std::to_string(config.num_sources) + ")",
-                    "--batch-size",
-                    "lower --batch-size, --num-depths or the size (--crop-width/--crop-height, "
-                    "--width/--height)");
+      RequireMemory(
+          TrainStepBytesEstimate(w, h, config.num_depths, config.num_sources, config.batch_size),
+          "a training step on " + where + " (" + std::to_string(config.batch_size) + " x " +
+              std::to_string(w) + "x" + std::to_string(h) +
+              ", D = " + std::to_string(config.num_depths) +
+              ", N = " + std::to_string(config.num_sources) + ")",
+          "--batch-size",
+          "lower --batch-size, --num-depths or the size (--crop-width/--crop-height, "
+          "--width/--height)");
     };
     if (config.crop_width > 0) {
       require(config.crop_width, config.crop_height, "crops");
