@@ -5,7 +5,7 @@ The frames of a bag made by `amvs make-bag` are published again with fresh stamp
 frame images, camera_info and tf as a camera driver and a localisation would, with faults mixed
 in: camera_info with zero or mismatched K or size, zero-size and short images, a padded stride,
 NaN and non-unit tf, time going backwards, tf arriving late and out of order, a burst at 10x
-the camera rate, saving the map before anything was fused (an earlier map must stay), and saving the weights
+the camera rate, a pose that jumps by 100 m (a relocalisation), saving the map before anything was fused (an earlier map must stay), and saving the weights
 on a full disk (the node runs under a file-size limit).
 Expected every time: no crash, the fault counted on ~adaptation and /diagnostics with a reason,
 and depth still published afterwards."""
@@ -20,6 +20,7 @@ import rospy
 import rostest
 from adaptive_mvs.msg import AdaptationStatus
 from diagnostic_msgs.msg import DiagnosticArray
+from rosgraph_msgs.msg import Log
 from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
@@ -51,6 +52,7 @@ class MappingNodeFaultsTest(unittest.TestCase):
         cls.status = Recorder(NODE + '/adaptation', AdaptationStatus)
         cls.depth = Recorder(NODE + '/depth', Image)
         cls.diagnostics = Recorder('/diagnostics', DiagnosticArray)
+        cls.rosout = Recorder('/rosout', Log)
         rospy.wait_for_service(NODE + '/save_weights', timeout=120)
         cls.save_weights = rospy.ServiceProxy(NODE + '/save_weights', Trigger)
         cls.save_map = rospy.ServiceProxy(NODE + '/save_map', Trigger)
@@ -243,6 +245,33 @@ class MappingNodeFaultsTest(unittest.TestCase):
         self.assertTrue(wait_until(reported, 5), 'the failed save is not on /diagnostics')
         self.assertGreaterEqual(int(self.diagnostic(': storage', 'saves_failed')), 1)
         self.assert_still_publishing()
+
+    def test_09_a_pose_jump_is_reported_and_mapping_goes_on_from_the_new_pose(self):
+        # A relocalisation: from one frame to the next the localisation moves the camera by
+        # 100 m (200 m/s at the camera's 0.5 s, far over pose_jump_max_speed 10 m/s), and stays.
+        before = self.counters()
+        depth_before = self.depth.count()
+        log_before = len(self.rosout.all())
+
+        def jumped():
+            img, info, tr = self.frame()
+            tr.transform.translation.x += 100.0
+            return img, info, tr
+        for _ in range(8):
+            self.send(*jumped(), self.new_stamp(), pause=0.5)
+        self.assertTrue(wait_until(
+            lambda: self.status.last().pose_jumps >= before.pose_jumps + 1, 20),
+            'the jump is not counted on ~adaptation: %s' % self.status.last())
+        self.assertIn('pose jump', self.status.last().last_pose_jump)
+        self.assertTrue(wait_until(
+            lambda: int(self.diagnostic(': input', 'pose_jumps') or 0) >= before.pose_jumps + 1,
+            10), 'the jump is not on /diagnostics')
+        self.assertTrue(wait_until(lambda: any(
+            m.level == Log.WARN and m.name == NODE and 'pose jump' in m.msg
+            for m in self.rosout.all()[log_before:]), 10), 'no warning on /rosout')
+        # Mapping resumes from the new pose: windows of the new segment give depth.
+        self.assertTrue(wait_until(lambda: self.depth.count() > depth_before, 60),
+                        'no depth after the jump')
 
 
 if __name__ == '__main__':
