@@ -578,9 +578,25 @@ TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
   EXPECT_EQ(p["second_half"]["last_keyframe"], p["curve"].back()["keyframe"]);
   EXPECT_NE(Log().find("prequential"), std::string::npos) << Log();
 
-  // Weights: a loadable checkpoint that moved away from the start.
+  // Weights: a loadable checkpoint that moved away from the start, checked against the start
+  // weights by how well each one's depth agrees across views (kept unless it agrees less).
   EXPECT_EQ(s["outputs"]["weights"], (out / "adapted.pt").string());
-  EXPECT_GT(MaxDifference(Weights(StartWeights()), Weights((out / "adapted.pt").string())), 0);
+  const nlohmann::json& saved = s["saved_weights"];
+  ASSERT_TRUE(saved.is_object());
+  EXPECT_TRUE(saved["checked"].get<bool>());
+  EXPECT_GT(saved["start_mean_error"].get<double>(), 0);
+  EXPECT_GT(saved["adapted_mean_error"].get<double>(), 0);
+  EXPECT_EQ(saved["passed"].get<bool>(),
+            saved["adapted_mean_error"].get<double>() <=
+                saved["start_mean_error"].get<double>() * (1 + saved["tolerance"].get<double>()));
+  EXPECT_EQ(saved["saved"], saved["passed"].get<bool>() ? "adapted" : "start");
+  const std::string kept_adapted =
+      (out / (saved["passed"].get<bool>() ? "adapted.pt" : "adapted_rejected.pt")).string();
+  EXPECT_GT(MaxDifference(Weights(StartWeights()), Weights(kept_adapted)), 0);
+  EXPECT_NE(Log().find("saved weights: "), std::string::npos) << Log();
+  for (const char* pass : {"final_weights", "initial_weights"}) {
+    EXPECT_GT(s[pass]["self_consistency"]["seen_pixels"].get<int64_t>(), 0) << pass;
+  }
 
   const PointCloud map = ReadPly((out / "map.ply").string());
   EXPECT_GT(map.size(), 0u);
@@ -693,6 +709,45 @@ TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
   // The same folder again is refused (results would mix) unless --force.
   EXPECT_NE(Run("adapt-bag " + bag_.string() + " -o " + out.string() + SmallRunFlags()), 0);
   EXPECT_NE(Log().find("--force"), std::string::npos) << Log();
+}
+
+// Adapted weights whose depth agrees less across views than the start weights' are not saved
+// as adapted.pt: the start weights are, and the adapted ones are kept beside them. A tolerance
+// of -90 % (a gain no adaptation makes) forces that verdict here; --keep-adapted overrides it.
+TEST_F(BagToolsTest, AdaptBagSavesTheStartWeightsWhenTheAdaptedOnesAgreeLess) {
+  if (!fs::exists(StartWeights())) GTEST_SKIP() << "no default weights at " << StartWeights();
+  auto bytes = [](const fs::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  };
+  const fs::path out = dir_ / "rejected";
+  ASSERT_EQ(Run("adapt-bag " + bag_.string() + " -o " + out.string() + SmallRunFlags() +
+                " --no-images --consistency-tolerance -0.9"),
+            0)
+      << Log();
+  nlohmann::json s = ReadJson(out / "summary.json");
+  SCOPED_TRACE(s.dump(2) + "\n" + Log());
+  ASSERT_GT(s["adaptation"]["accepted_updates"].get<int>(), 0);
+  EXPECT_TRUE(s["saved_weights"]["checked"].get<bool>());
+  EXPECT_FALSE(s["saved_weights"]["passed"].get<bool>());
+  EXPECT_EQ(s["saved_weights"]["saved"], "start");
+  EXPECT_EQ(bytes(out / "adapted.pt"), bytes(StartWeights()));  // the start checkpoint, whole
+  const fs::path rejected = out / "adapted_rejected.pt";
+  EXPECT_EQ(s["saved_weights"]["rejected"], rejected.string());
+  EXPECT_GT(MaxDifference(Weights(StartWeights()), Weights(rejected.string())), 0);
+  EXPECT_NE(Log().find("saved weights: the START weights"), std::string::npos);
+
+  const fs::path kept = dir_ / "kept";
+  ASSERT_EQ(Run("adapt-bag " + bag_.string() + " -o " + kept.string() + SmallRunFlags() +
+                " --no-images --consistency-tolerance -0.9 --keep-adapted"),
+            0)
+      << Log();
+  s = ReadJson(kept / "summary.json");
+  EXPECT_FALSE(s["saved_weights"]["passed"].get<bool>());
+  EXPECT_EQ(s["saved_weights"]["saved"], "adapted");
+  EXPECT_FALSE(fs::exists(kept / "adapted_rejected.pt"));
+  EXPECT_GT(MaxDifference(Weights(StartWeights()), Weights((kept / "adapted.pt").string())), 0);
+  EXPECT_NE(Log().find("(--keep-adapted), although"), std::string::npos) << Log();
 }
 
 // SIGTERM while a window is in flight: adapt-bag gives the work in flight --stop-grace

@@ -61,6 +61,8 @@ struct AdaptBagOptions {
   double stop_grace = 10;      // s the work in flight gets after an interrupt
   bool no_final_pass = false;  // skip the second pass with the saved weights
   bool score_initial = false;  // also a pass with the start weights
+  bool keep_adapted = false;   // save the adapted weights even when the check finds them worse
+  double consistency_tolerance = 0.05;  // the check: relative rise of the disagreement allowed
 };
 
 const char* kAdaptBagFooter = R"(Reads (topics as `amvs make-bag` writes them by default):
@@ -93,14 +95,17 @@ Writes under OUTDIR:
   summary.json                counts, rates, adaptation figures, depth metrics over all
                               keyframes with GT (AbsRel, MAE, RMSE, delta<1.25), map size,
                               the path of every output
-  final_weights/              bags with ground truth, adaptation on: a second pass over the
-                              whole bag with adapted.pt, adaptation off, no map (depth/,
-                              confidence/, keyframes.csv; summary.json "final_weights"). The
-                              prequential score says how the robot fared while it adapted;
-                              this one says what the saved weights are worth. --no-final-pass
-                              skips it
-  initial_weights/            with --score-initial: the same pass with the start weights, so
-                              that one run compares the saved weights with them
+  final_weights/              adaptation on: a second pass over the whole bag with
+                              adapted.pt, adaptation off, no map (depth/, confidence/,
+                              keyframes.csv; summary.json "final_weights"). The prequential
+                              score says how the robot fared while it adapted; this one says
+                              what the saved weights are worth. --no-final-pass skips it
+  initial_weights/            when an update was accepted, or with --score-initial: the same
+                              pass with the start weights
+  adapted_rejected.pt         adapted weights whose depth agrees less across views than the
+                              start weights' (by more than --consistency-tolerance): adapted.pt
+                              is then a copy of the start checkpoint (summary.json
+                              "saved_weights"; --keep-adapted saves them as adapted.pt instead)
 Ctrl-C (or SIGTERM) stops reading; the keyframe and adaptation step in flight get
 --stop-grace seconds to finish, then the weights, map and logs so far are written and the
 exit code is 130. Work still in flight after the grace (or at a second Ctrl-C) is left out of
@@ -279,7 +284,8 @@ void PrepareOutput(const AdaptBagOptions& o) {
   // --force: the earlier run's outputs go first, so that no stale depth map is left beside the
   // new ones (only what adapt-bag writes; other files in the folder stay).
   std::error_code ec;
-  for (const char* file : {"summary.json", "adapted.pt", "map.ply", "keyframes.csv"}) {
+  for (const char* file :
+       {"summary.json", "adapted.pt", "adapted_rejected.pt", "map.ply", "keyframes.csv"}) {
     fs::remove(out / file, ec);
   }
   ClearKeyframeFolders(out);
@@ -442,8 +448,11 @@ struct RunRecord {
   std::string weights_path, map_path, csv_path, summary_path;
   std::vector<std::string> written, failed;
   int64_t map_points = 0;
-  // The scoring passes after the run (null: not run).
+  // The scoring passes after the run (null: not run), their depth's self-consistency, and the
+  // check of the saved weights (null: not made).
   json final_pass, initial_pass;
+  SelfConsistencyScore final_consistency, initial_consistency;
+  json saved_weights;
 };
 
 // Tries to write one output, recording it as written or failed.
@@ -481,12 +490,25 @@ void WriteOutputs(const AdaptBagOptions& o, MappingPipeline& pipeline, const Key
   r->map_points = PlyVertexCount(r->map_path);
 }
 
+// How well the published depth agreed with itself across windows (no ground truth needed).
+json SelfConsistencyJson(const SelfConsistencyScore& c) {
+  return {{"confirmed_fraction", c.fraction()},
+          {"keyframes_scored", c.keyframes_scored()},
+          {"valid_pixels", c.valid_pixels()},
+          {"confirmed_pixels", c.confirmed_pixels()},
+          {"seen_pixels", c.seen_pixels()},
+          {"mean_error", c.mean_error()},
+          {"within_1", c.within(0)},
+          {"within_3", c.within(1)},
+          {"within_10", c.within(2)}};
+}
+
 // One scoring pass: `weights` over the whole bag again with the run's configuration, adaptation
 // off, no map, every frame (block), scored against the bag's depth like the run itself. Its
 // keyframe files and keyframes.csv go to OUTDIR/<name>/. Returns its summary.json entry (null
 // metrics when no keyframe was scored); *interrupted tells whether Ctrl-C cut it short.
 json ScorePass(const AdaptBagOptions& o, const RunRecord& r, const std::string& weights,
-               const std::string& name, bool* interrupted) {
+               const std::string& name, bool* interrupted, SelfConsistencyScore* consistency) {
   MappingPipelineConfig config = r.config;
   config.model_path = weights;
   config.adaptation.enabled = false;
@@ -525,16 +547,59 @@ json ScorePass(const AdaptBagOptions& o, const RunRecord& r, const std::string& 
       },
       false);
   const int64_t scored = writer->keyframes_with_gt();
+  *consistency = writer->self_consistency();
   json pass_json = {
       {"weights", weights},
       {"interrupted", *interrupted},
       {"wall_seconds", wall_s},
       {"keyframes_inferred", pipeline.stats().inferences},
       {"depth_metrics", scored > 0 ? MetricsJson(writer->metrics(), scored) : json(nullptr)},
+      {"self_consistency", SelfConsistencyJson(writer->self_consistency())},
       {"keyframes_csv", csv},
       {"depth", (dir / "depth").string()},
       {"confidence", (dir / "confidence").string()}};
   return pass_json;
+}
+
+// The check of adapted.pt against the start weights (JudgeAdaptedWeights). Weights that fail it
+// are moved to adapted_rejected.pt and adapted.pt becomes a copy of the start checkpoint, unless
+// --keep-adapted; either way summary.json "saved_weights" says what was decided and why.
+void CheckSavedWeights(const AdaptBagOptions& o, bool changed, RunRecord* r) {
+  if (!changed) {
+    r->saved_weights = {{"checked", false},
+                        {"saved", "adapted"},
+                        {"reason", "no update was accepted: adapted.pt holds the start weights"}};
+    return;
+  }
+  const SavedWeightsVerdict v =
+      JudgeAdaptedWeights(r->initial_consistency, r->final_consistency, o.consistency_tolerance);
+  r->saved_weights = {{"checked", true},
+                      {"passed", v.keep_adapted},
+                      {"start_mean_error", v.start_error},
+                      {"adapted_mean_error", v.adapted_error},
+                      {"change", v.change},
+                      {"tolerance", o.consistency_tolerance},
+                      {"reason", v.reason}};
+  if (v.keep_adapted || o.keep_adapted) {
+    r->saved_weights["saved"] = "adapted";
+    return;
+  }
+  const std::string rejected = (fs::path(o.out) / "adapted_rejected.pt").string();
+  try {
+    fs::rename(r->weights_path, rejected);  // one folder: atomic, nothing lost on failure
+    WriteFileAtomically(r->weights_path, [&](std::ostream& s) {
+      std::ifstream in(r->config.model_path, std::ios::binary);
+      if (!in) throw InputError(r->config.model_path, "cannot read the start weights again");
+      s << in.rdbuf();
+    });
+    r->saved_weights["saved"] = "start";
+    r->saved_weights["rejected"] = rejected;
+    r->written.push_back(rejected);
+  } catch (const std::exception& e) {
+    r->failed.push_back(r->weights_path + " (the start weights could not replace the rejected " +
+                        "adapted ones: " + e.what() + ")");
+    r->saved_weights["saved"] = fs::exists(r->weights_path) ? "adapted" : "none";
+  }
 }
 
 // A scoring pass's AbsRel, NaN when it scored nothing.
@@ -661,12 +726,14 @@ json SummaryJson(const AdaptBagOptions& o, const MappingPipeline& pipeline,
         {"depth_vis", (out / "depth_vis").string()},
         {"confidence_vis", (out / "confidence_vis").string()},
         {"images", o.no_images ? json(nullptr) : json((out / "images").string())}}}};
+  summary["self_consistency"] = SelfConsistencyJson(writer.self_consistency());
   if (r.audit_guard) {
     summary["guard_audit"] = GuardAuditJson(pipeline.guard_decisions());
     summary["guard_audit"]["min_gain_t"] = r.config.adaptation.min_gain_t;
   }
   if (!r.final_pass.is_null()) summary["final_weights"] = r.final_pass;
   if (!r.initial_pass.is_null()) summary["initial_weights"] = r.initial_pass;
+  if (!r.saved_weights.is_null()) summary["saved_weights"] = r.saved_weights;
   const double change = FinalAgainstInitial(r);
   if (std::isfinite(change)) summary["final_weights"]["abs_rel_change_vs_initial"] = change;
   if (!n.first_without_pose.empty()) summary["frames"]["first_without_pose"] = n.first_without_pose;
@@ -793,6 +860,23 @@ void PrintSummary(const AdaptBagOptions& o, const MappingPipeline& pipeline,
     std::cout << "  depth vs ground truth: none scored (" << n.with_gt
               << " frames had ground truth, but no keyframe with it was inferred)\n";
   }
+  if (!r.saved_weights.is_null()) {
+    const json& w = r.saved_weights;
+    const std::string reason = w["reason"].get<std::string>();
+    std::cout << "  saved weights: ";
+    if (!w["checked"].get<bool>()) {
+      std::cout << reason << "\n";
+    } else if (w["saved"] == "start") {
+      std::cout << "the START weights, as adapted.pt: the adapted ones agree less across views ("
+                << reason << "); they are kept in " << w["rejected"].get<std::string>()
+                << " (--keep-adapted saves them as adapted.pt)\n";
+    } else if (w["passed"].get<bool>()) {
+      std::cout << "adapted, checked: " << reason << "\n";
+    } else {
+      std::cout << "adapted (--keep-adapted), although they agree less across views: " << reason
+                << "\n";
+    }
+  }
   std::cout << "  map: " << r.map_points << " points (" << stats.map.voxels << " voxels)\n"
             << "  wrote " << r.weights_path << ", " << r.map_path << ", " << r.csv_path << ", "
             << r.summary_path << " and " << writer.written() << " keyframe(s) under " << o.out
@@ -864,16 +948,20 @@ void RunAdaptBag(AdaptBagOptions& o) {
   r.abandoned = StopPipeline(o, pipeline, r.interrupted);
   writer->Finish();
   WriteOutputs(o, pipeline, *writer, &r);
-  // The saved weights scored over the whole bag (and, on request, the start weights), when
-  // there is ground truth to score them by and the run went to the end.
+  // The saved weights over the whole bag again, and the start weights when adaptation changed
+  // them (or on request): scored against the bag's depth when it has some, and checked without
+  // it, by how well each one's depth agrees across views. Weights that agree less than the
+  // start weights did are not saved as adapted.pt (CheckSavedWeights).
   bool pass_interrupted = false;
-  if (!r.interrupted && r.failed.empty() && r.n.with_gt > 0 && r.config.adaptation.enabled) {
-    if (!o.no_final_pass) {
-      r.final_pass = ScorePass(o, r, r.weights_path, "final_weights", &pass_interrupted);
+  if (!r.interrupted && r.failed.empty() && r.config.adaptation.enabled && !o.no_final_pass) {
+    const bool changed = r.stats.adaptation.accepted_updates > 0;
+    r.final_pass =
+        ScorePass(o, r, r.weights_path, "final_weights", &pass_interrupted, &r.final_consistency);
+    if ((changed || o.score_initial) && !pass_interrupted) {
+      r.initial_pass = ScorePass(o, r, r.config.model_path, "initial_weights", &pass_interrupted,
+                                 &r.initial_consistency);
     }
-    if (o.score_initial && !pass_interrupted) {
-      r.initial_pass = ScorePass(o, r, r.config.model_path, "initial_weights", &pass_interrupted);
-    }
+    if (!pass_interrupted) CheckSavedWeights(o, changed, &r);
   }
   const json summary = SummaryJson(o, pipeline, *writer, r);
   Attempt(&r, r.summary_path, [&] {
@@ -964,6 +1052,15 @@ void AddAdaptBagCommand(CLI::App& parent) {
   cmd->add_flag("--score-initial", o->score_initial,
                 "Also score the start weights with the same pass (initial_weights/), to "
                 "compare the saved weights with them in one run");
+  cmd->add_flag("--keep-adapted", o->keep_adapted,
+                "Save the adapted weights as adapted.pt even when they agree less across views "
+                "than the start weights (the check is still made and reported)");
+  cmd->add_option("--consistency-tolerance", o->consistency_tolerance,
+                  "The check of the saved weights: how much the mean disagreement of their "
+                  "depth across views may rise over the start weights' (0.05 = 5 %; negative "
+                  "demands a gain)")
+      ->capture_default_str()
+      ->check(CLI::Range(-0.9, 1.0));
   cmd->add_flag("--list-keys", *list_keys, "Print the config keys with their defaults and exit");
   cmd->callback([o, list_keys]() {
     if (*list_keys) return ListKeys();

@@ -105,6 +105,15 @@ void KeyframeWriter::Write(const KeyframeOutput& k) {
   };
   row << "," << k.depth_min << "," << k.depth_max << "," << quoted(k.depth_range_source) << ","
       << Fixed(k.parallax_deg, 3) << "," << Fixed(k.scene_depth, 3) << "," << quoted(k.withheld);
+  // Self-consistency needs no ground truth: each published depth against its window's.
+  if (k.withheld.empty() && !k.depth.empty()) {
+    DepthView view;
+    view.id = static_cast<int>(k.keyframe_id);
+    view.depth = k.depth;
+    view.camera = k.camera;
+    view.T_world_cam = k.T_world_cam;
+    consistency_.Add(k.keyframe_id, view, k.neighbour_ids);
+  }
   std::lock_guard<std::mutex> lock(mutex_);
   if (has_gt && m.gt_pixels > 0) {
     all_.Add(k.depth, k.depth_gt, cv::Mat(), "keyframe " + id);

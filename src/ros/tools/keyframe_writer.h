@@ -15,6 +15,7 @@
 
 #include "adaptive_mvs/eval/depth_metrics.h"
 #include "adaptive_mvs/pipeline/mapping_pipeline.h"
+#include "adaptive_mvs/pipeline/self_consistency.h"
 
 namespace adaptive_mvs::tools {
 
@@ -65,6 +66,9 @@ class KeyframeWriter {
     std::lock_guard<std::mutex> lock(mutex_);
     return with_gt_;
   }
+  // How well the published depth agrees with itself across each window (no ground truth):
+  // complete after Finish().
+  const SelfConsistencyScore& self_consistency() const { return consistency_; }
   int64_t written() const {
     std::lock_guard<std::mutex> lock(mutex_);
     return written_;
@@ -96,6 +100,7 @@ class KeyframeWriter {
   DepthMetricsAccumulator all_;
   std::vector<ScoredKeyframe> scored_;
   int64_t with_gt_ = 0;
+  SelfConsistencyScore consistency_;  // the writer thread's only
   int64_t written_ = 0;
   std::string error_;
   std::thread thread_;

@@ -1,0 +1,72 @@
+// How well a set of depth maps agrees with itself across views, with no ground truth: the share
+// of valid depth pixels that at least `min_views` of the keyframe's window neighbours confirm
+// (CheckConsistency: reprojection within max_reprojection_px, depth within max_relative_depth).
+// adapt-bag scores the start weights and the adapted weights with it over the same bag and keeps
+// the adapted ones only when they agree with themselves at least as well (docs/BAG_TOOLS.md).
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "adaptive_mvs/fusion/depth_consistency.h"
+
+namespace adaptive_mvs {
+
+struct SelfConsistencyConfig {
+  double max_reprojection_px = 1.0;
+  double max_relative_depth = 0.01;
+  int min_views = 2;  // agreeing neighbours for a pixel to count as confirmed
+  int keep = 64;      // keyframes kept for later windows to name as neighbours
+};
+
+class SelfConsistencyScore {
+ public:
+  explicit SelfConsistencyScore(SelfConsistencyConfig config = {}) : config_(config) {}
+
+  // Adds keyframe `id` (depth with its camera and pose; confidence is not used, so that weights
+  // are not judged by their own confidence) and scores it against those of `neighbour_ids` that
+  // were added before and are still kept. A keyframe with fewer than min_views of them, or no
+  // valid depth, is kept for later ones but not scored.
+  void Add(int64_t id, const DepthView& view, const std::vector<int64_t>& neighbour_ids);
+
+  // The forward check: each valid pixel lifted into every neighbour that sees it, its depth
+  // there against the neighbour's depth at the nearest pixel, |z - d_n| / d_n, averaged over
+  // those neighbours. The pixels seen by at least one neighbour, the sum of that error
+  // (each pixel's capped at 1), and how many are within 1 %, 3 % and 10 %.
+  int64_t seen_pixels() const { return seen_; }
+  double mean_error() const { return seen_ > 0 ? error_sum_ / seen_ : 0.0; }
+  double within(int i) const { return seen_ > 0 ? static_cast<double>(within_[i]) / seen_ : 0.0; }
+  static constexpr double kWithin[3] = {0.01, 0.03, 0.10};
+
+  int64_t keyframes_scored() const { return scored_; }
+  int64_t valid_pixels() const { return valid_; }
+  int64_t confirmed_pixels() const { return confirmed_; }
+  // confirmed / valid over every scored keyframe; 0 when none was scored.
+  double fraction() const { return valid_ > 0 ? static_cast<double>(confirmed_) / valid_ : 0.0; }
+
+ private:
+  void ForwardCheck(const DepthView& ref, const std::vector<const DepthView*>& neighbours);
+
+  SelfConsistencyConfig config_;
+  std::map<int64_t, std::shared_ptr<const DepthView>> kept_;
+  int64_t scored_ = 0, valid_ = 0, confirmed_ = 0, seen_ = 0;
+  double error_sum_ = 0;
+  int64_t within_[3] = {0, 0, 0};
+};
+
+// Whether weights adapted on a sequence may replace the start weights: their depth over the
+// whole sequence must disagree across views no more than the start weights' did, within
+// `tolerance` (relative: 0.01 lets the mean forward error rise by 1 %; negative demands a gain).
+struct SavedWeightsVerdict {
+  bool keep_adapted = true;
+  double start_error = 0, adapted_error = 0;
+  double change = 0;  // adapted / start - 1
+  std::string reason;
+};
+SavedWeightsVerdict JudgeAdaptedWeights(const SelfConsistencyScore& start,
+                                        const SelfConsistencyScore& adapted, double tolerance);
+
+}  // namespace adaptive_mvs

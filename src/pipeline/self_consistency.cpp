@@ -1,0 +1,99 @@
+#include "adaptive_mvs/pipeline/self_consistency.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+namespace adaptive_mvs {
+
+void SelfConsistencyScore::ForwardCheck(const DepthView& ref,
+                                        const std::vector<const DepthView*>& neighbours) {
+  struct Into {
+    const DepthView* view;
+    Eigen::Matrix3d R;
+    Eigen::Vector3d t;
+  };
+  std::vector<Into> into;
+  for (const DepthView* n : neighbours) {
+    const Eigen::Isometry3d T = n->T_world_cam.inverse() * ref.T_world_cam;
+    into.push_back({n, T.linear(), T.translation()});
+  }
+  for (int v = 0; v < ref.depth.rows; ++v) {
+    const float* row = ref.depth.ptr<float>(v);
+    for (int u = 0; u < ref.depth.cols; ++u) {
+      const float d = row[u];
+      if (!(d > 0) || !std::isfinite(d)) continue;
+      const Eigen::Vector3d p = ref.camera.Backproject(u, v, d);
+      double sum = 0;
+      int n_seen = 0;
+      for (const Into& n : into) {
+        const Eigen::Vector3d q = n.R * p + n.t;
+        if (!(q.z() > 0)) continue;
+        const Eigen::Vector2d uv = n.view->camera.Project(q);
+        const int un = static_cast<int>(std::lround(uv.x()));
+        const int vn = static_cast<int>(std::lround(uv.y()));
+        if (un < 0 || vn < 0 || un >= n.view->depth.cols || vn >= n.view->depth.rows) continue;
+        const float dn = n.view->depth.at<float>(vn, un);
+        if (!(dn > 0) || !std::isfinite(dn)) continue;
+        sum += std::min(std::fabs(q.z() - dn) / dn, 1.0);
+        ++n_seen;
+      }
+      if (n_seen == 0) continue;
+      const double e = sum / n_seen;
+      ++seen_;
+      error_sum_ += e;
+      for (int i = 0; i < 3; ++i) within_[i] += e < kWithin[i];
+    }
+  }
+}
+
+void SelfConsistencyScore::Add(int64_t id, const DepthView& view,
+                               const std::vector<int64_t>& neighbour_ids) {
+  auto kept = std::make_shared<DepthView>(view);
+  kept->confidence = cv::Mat();
+  kept->colors = cv::Mat();
+  std::vector<const DepthView*> neighbours;
+  for (int64_t n : neighbour_ids) {
+    auto it = kept_.find(n);
+    if (it != kept_.end() && it->first != id) neighbours.push_back(it->second.get());
+  }
+  if (static_cast<int>(neighbours.size()) >= config_.min_views && !kept->depth.empty()) {
+    ConsistencyConfig c;
+    c.max_reprojection_px = config_.max_reprojection_px;
+    c.max_relative_depth = config_.max_relative_depth;
+    c.min_consistent_views = config_.min_views;
+    c.min_confidence = 0;  // no confidence map: every valid pixel counts
+    c.num_threads = 0;
+    const ConsistencyResult r = CheckConsistency(*kept, neighbours, c);
+    if (r.valid_pixels > 0) {
+      ++scored_;
+      valid_ += r.valid_pixels;
+      confirmed_ += r.kept_pixels;
+      ForwardCheck(*kept, neighbours);
+    }
+  }
+  kept_[id] = std::move(kept);
+  while (static_cast<int>(kept_.size()) > std::max(config_.keep, 1)) kept_.erase(kept_.begin());
+}
+
+SavedWeightsVerdict JudgeAdaptedWeights(const SelfConsistencyScore& start,
+                                        const SelfConsistencyScore& adapted, double tolerance) {
+  SavedWeightsVerdict v;
+  v.start_error = start.mean_error();
+  v.adapted_error = adapted.mean_error();
+  std::ostringstream why;
+  why.precision(4);
+  if (start.seen_pixels() == 0 || adapted.seen_pixels() == 0) {
+    v.reason = "no keyframe had window neighbours to check against: kept unchecked";
+    return v;
+  }
+  v.change = v.start_error > 0 ? v.adapted_error / v.start_error - 1 : 0.0;
+  v.keep_adapted = v.adapted_error <= v.start_error * (1 + tolerance);
+  why << "mean disagreement across views " << v.adapted_error << " against the start weights' "
+      << v.start_error << " (" << (v.change >= 0 ? "+" : "") << 100 * v.change << " %, tolerance "
+      << 100 * tolerance << " %)";
+  v.reason = why.str();
+  return v;
+}
+
+}  // namespace adaptive_mvs

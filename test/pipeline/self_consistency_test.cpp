@@ -1,0 +1,94 @@
+// The check adapt-bag makes of the weights it saves: depth that agrees across views scores
+// better than the same depth damaged on a few views, with no ground truth involved.
+#include "adaptive_mvs/pipeline/self_consistency.h"
+
+#include <gtest/gtest.h>
+
+#include <functional>
+#include <opencv2/core.hpp>
+
+#include "adaptive_mvs/synthetic/scene_renderer.h"
+#include "fusion/fusion_test_util.h"
+
+namespace adaptive_mvs {
+namespace {
+
+// The rendered depth of a small turntable scan, each view with its two previous ones as window
+// neighbours; `damage(view id, depth)` may change a view's depth first.
+SelfConsistencyScore Score(const SyntheticSequence& seq, const std::vector<cv::Mat>& depths,
+                           const std::function<void(int, cv::Mat&)>& damage = {}) {
+  SelfConsistencyScore score;
+  for (int i = 0; i < static_cast<int>(depths.size()); ++i) {
+    DepthView v;
+    v.id = i;
+    v.depth = depths[static_cast<size_t>(i)].clone();
+    if (damage) damage(i, v.depth);
+    v.camera = seq.camera;
+    v.T_world_cam = seq.T_world_cam[static_cast<size_t>(i)];
+    std::vector<int64_t> neighbours;
+    for (int n = std::max(0, i - 2); n < i; ++n) neighbours.push_back(n);
+    score.Add(i, v, neighbours);
+  }
+  return score;
+}
+
+TEST(SelfConsistencyTest, DamagedViewsDisagreeMoreAndFailTheCheck) {
+  // 8 neighbouring views of a 48-view orbit (7.5 degrees apart).
+  const SyntheticSequence seq = testing_util::SmallSequence(48, 96, 80);
+  SceneRenderer renderer(seq.scene);
+  std::vector<cv::Mat> depths;
+  for (int i = 0; i < 8; ++i) {
+    depths.push_back(renderer.Render(seq.camera, seq.T_world_cam[static_cast<size_t>(i)]).depth);
+  }
+
+  const SelfConsistencyScore exact = Score(seq, depths);
+  EXPECT_EQ(exact.keyframes_scored(), 6);  // views 2..7 have two neighbours
+  ASSERT_GT(exact.seen_pixels(), 1000);
+  // Rendered depth agrees with itself up to occlusions and the nearest-pixel lookup.
+  EXPECT_GT(exact.within(2), 0.8);
+  EXPECT_LT(exact.mean_error(), 0.1);
+
+  // Two views 15 % too far in their right half: local damage, the scale elsewhere unchanged.
+  auto damage = [](int id, cv::Mat& d) {
+    if (id != 3 && id != 6) return;
+    d(cv::Rect(d.cols / 2, 0, d.cols - d.cols / 2, d.rows)) *= 1.15;
+  };
+  const SelfConsistencyScore damaged = Score(seq, depths, damage);
+  EXPECT_GT(damaged.mean_error(), exact.mean_error() * 1.2);
+  EXPECT_LT(damaged.within(1), exact.within(1));
+
+  const SavedWeightsVerdict worse = JudgeAdaptedWeights(exact, damaged, 0.01);
+  EXPECT_FALSE(worse.keep_adapted) << worse.reason;
+  EXPECT_GT(worse.change, 0.2);
+  EXPECT_NE(worse.reason.find("against the start weights'"), std::string::npos);
+  const SavedWeightsVerdict better = JudgeAdaptedWeights(damaged, exact, 0.01);
+  EXPECT_TRUE(better.keep_adapted) << better.reason;
+  // The same depth passes at the tolerance 0 and fails when a gain is demanded.
+  EXPECT_TRUE(JudgeAdaptedWeights(exact, exact, 0.0).keep_adapted);
+  EXPECT_FALSE(JudgeAdaptedWeights(exact, exact, -0.05).keep_adapted);
+  // Nothing to check against: kept, and said so.
+  const SavedWeightsVerdict unchecked = JudgeAdaptedWeights({}, exact, 0.01);
+  EXPECT_TRUE(unchecked.keep_adapted);
+  EXPECT_NE(unchecked.reason.find("unchecked"), std::string::npos);
+}
+
+TEST(SelfConsistencyTest, OnlyKeptNeighboursAreUsed) {
+  const SyntheticSequence seq = testing_util::SmallSequence(4, 64, 48);
+  SceneRenderer renderer(seq.scene);
+  SelfConsistencyConfig c;
+  c.keep = 1;  // only the previous keyframe is kept: never two neighbours
+  SelfConsistencyScore score(c);
+  for (int i = 0; i < 4; ++i) {
+    DepthView v;
+    v.id = i;
+    v.depth = renderer.Render(seq.camera, seq.T_world_cam[static_cast<size_t>(i)]).depth;
+    v.camera = seq.camera;
+    v.T_world_cam = seq.T_world_cam[static_cast<size_t>(i)];
+    score.Add(i, v, {i - 1, i - 2, i - 3});
+  }
+  EXPECT_EQ(score.keyframes_scored(), 0);
+  EXPECT_EQ(score.seen_pixels(), 0);
+}
+
+}  // namespace
+}  // namespace adaptive_mvs
