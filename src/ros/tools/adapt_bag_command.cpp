@@ -82,7 +82,8 @@ results do not depend on the machine's speed. --realtime-factor X feeds frames a
 their bag timing with queue_policy drop_oldest, as the live node would see them.
 
 Writes under OUTDIR:
-  adapted.pt                  the serving weights at the end (load with -c / model_path)
+  adapted.pt                  the serving weights at the end (load with -c / model_path), or
+                              the start weights when those fail the check (adapted_rejected.pt)
   map.ply                     the incremental map (binary PLY, x y z rgb confidence views)
   depth/<keyframe>.pfm        depth, metres, 0 = invalid, at the output resolution
   confidence/<keyframe>.pfm   photometric confidence in [0, 1]
