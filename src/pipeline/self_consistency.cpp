@@ -88,10 +88,23 @@ SavedWeightsVerdict JudgeAdaptedWeights(const SelfConsistencyScore& start,
     return v;
   }
   v.change = v.start_error > 0 ? v.adapted_error / v.start_error - 1 : 0.0;
-  v.keep_adapted = v.adapted_error <= v.start_error * (1 + tolerance);
+  v.start_within_3 = start.within(1);
+  v.adapted_within_3 = adapted.within(1);
+  v.within_3_change = v.start_within_3 > 0 ? v.adapted_within_3 / v.start_within_3 - 1 : 0.0;
+  const bool error_ok = v.adapted_error <= v.start_error * (1 + tolerance);
+  const bool within_ok = v.adapted_within_3 >= v.start_within_3 * (1 - tolerance);
+  v.keep_adapted = error_ok && within_ok;
+  auto signed_percent = [](double x) {
+    std::ostringstream o;
+    o.precision(3);
+    o << (x >= 0 ? "+" : "") << 100 * x << " %";
+    return o.str();
+  };
   why << "mean disagreement across views " << v.adapted_error << " against the start weights' "
-      << v.start_error << " (" << (v.change >= 0 ? "+" : "") << 100 * v.change << " %, tolerance "
-      << 100 * tolerance << " %)";
+      << v.start_error << " (" << signed_percent(v.change) << (error_ok ? "" : ", too high")
+      << "), pixels within 3 % " << v.adapted_within_3 << " against " << v.start_within_3 << " ("
+      << signed_percent(v.within_3_change) << (within_ok ? "" : ", too few") << "); tolerance "
+      << 100 * tolerance << " %";
   v.reason = why.str();
   return v;
 }

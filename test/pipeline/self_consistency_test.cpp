@@ -72,6 +72,36 @@ TEST(SelfConsistencyTest, DamagedViewsDisagreeMoreAndFailTheCheck) {
   EXPECT_NE(unchecked.reason.find("unchecked"), std::string::npos);
 }
 
+// Depth that lost its gross errors but became less exact everywhere (the pattern of weights
+// smoothed by the photometric loss) has the lower mean error and still fails, by its share
+// within 3 %.
+TEST(SelfConsistencyTest, SmootherButLessExactDepthFailsByItsShareWithinThreePercent) {
+  const SyntheticSequence seq = testing_util::SmallSequence(48, 96, 80);
+  SceneRenderer renderer(seq.scene);
+  std::vector<cv::Mat> depths;
+  for (int i = 0; i < 8; ++i) {
+    depths.push_back(renderer.Render(seq.camera, seq.T_world_cam[static_cast<size_t>(i)]).depth);
+  }
+  // Start: exact, but a band of every view 3x too far (gross errors).
+  auto gross = [](int, cv::Mat& d) { d(cv::Rect(0, 0, d.cols / 3, d.rows)) *= 3.0; };
+  // Adapted: no gross errors, every pixel off by up to +-6 % (a fixed pattern per view).
+  auto inexact = [](int id, cv::Mat& d) {
+    cv::Mat noise(d.size(), CV_32FC1);
+    cv::RNG rng(static_cast<uint64_t>(100 + id));
+    rng.fill(noise, cv::RNG::UNIFORM, -0.06, 0.06);
+    d = d.mul(1 + noise);
+  };
+  const SelfConsistencyScore start = Score(seq, depths, gross);
+  const SelfConsistencyScore adapted = Score(seq, depths, inexact);
+  ASSERT_LT(adapted.mean_error(), start.mean_error());
+  const SavedWeightsVerdict v = JudgeAdaptedWeights(start, adapted, 0.05);
+  EXPECT_LT(v.change, 0);
+  EXPECT_LT(v.within_3_change, -0.05);
+  EXPECT_FALSE(v.keep_adapted) << v.reason;
+  EXPECT_NE(v.reason.find("too few"), std::string::npos) << v.reason;
+  EXPECT_EQ(v.reason.find("too high"), std::string::npos) << v.reason;
+}
+
 TEST(SelfConsistencyTest, OnlyKeptNeighboursAreUsed) {
   const SyntheticSequence seq = testing_util::SmallSequence(4, 64, 48);
   SceneRenderer renderer(seq.scene);

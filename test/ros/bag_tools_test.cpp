@@ -586,9 +586,12 @@ TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
   EXPECT_TRUE(saved["checked"].get<bool>());
   EXPECT_GT(saved["start_mean_error"].get<double>(), 0);
   EXPECT_GT(saved["adapted_mean_error"].get<double>(), 0);
+  const double tolerance = saved["tolerance"];
   EXPECT_EQ(saved["passed"].get<bool>(),
             saved["adapted_mean_error"].get<double>() <=
-                saved["start_mean_error"].get<double>() * (1 + saved["tolerance"].get<double>()));
+                    saved["start_mean_error"].get<double>() * (1 + tolerance) &&
+                saved["adapted_within_3"].get<double>() >=
+                    saved["start_within_3"].get<double>() * (1 - tolerance));
   EXPECT_EQ(saved["saved"], saved["passed"].get<bool>() ? "adapted" : "start");
   const std::string kept_adapted =
       (out / (saved["passed"].get<bool>() ? "adapted.pt" : "adapted_rejected.pt")).string();

@@ -57,13 +57,20 @@ class SelfConsistencyScore {
   int64_t within_[3] = {0, 0, 0};
 };
 
-// Whether weights adapted on a sequence may replace the start weights: their depth over the
-// whole sequence must disagree across views no more than the start weights' did, within
-// `tolerance` (relative: 0.01 lets the mean forward error rise by 1 %; negative demands a gain).
+// Whether weights adapted on a sequence may replace the start weights, judged over the whole
+// sequence by two figures of their depth's agreement across views, each within `tolerance`
+// (relative; negative demands a gain): the mean forward error must not rise by more than it,
+// and the share of pixels within 3 % must not fall by more than it. The first catches damage
+// local to some views, which their neighbours contradict; the second depth that got smoother
+// but less exact, whose gross errors fall while its precise agreement goes (docs/RESULTS.md
+// section 3: TUM adapted without the guard at Adam 5e-4, AbsRel +14 %, mean error -16 %,
+// within 3 % -20 %).
 struct SavedWeightsVerdict {
   bool keep_adapted = true;
   double start_error = 0, adapted_error = 0;
-  double change = 0;  // adapted / start - 1
+  double change = 0;  // adapted / start - 1 of the mean error
+  double start_within_3 = 0, adapted_within_3 = 0;
+  double within_3_change = 0;  // adapted / start - 1 of the share within 3 %
   std::string reason;
 };
 SavedWeightsVerdict JudgeAdaptedWeights(const SelfConsistencyScore& start,

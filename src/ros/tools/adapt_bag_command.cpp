@@ -579,6 +579,9 @@ void CheckSavedWeights(const AdaptBagOptions& o, bool changed, RunRecord* r) {
                       {"start_mean_error", v.start_error},
                       {"adapted_mean_error", v.adapted_error},
                       {"change", v.change},
+                      {"start_within_3", v.start_within_3},
+                      {"adapted_within_3", v.adapted_within_3},
+                      {"within_3_change", v.within_3_change},
                       {"tolerance", o.consistency_tolerance},
                       {"reason", v.reason}};
   if (v.keep_adapted || o.keep_adapted) {
@@ -1058,8 +1061,8 @@ void AddAdaptBagCommand(CLI::App& parent) {
                 "than the start weights (the check is still made and reported)");
   cmd->add_option("--consistency-tolerance", o->consistency_tolerance,
                   "The check of the saved weights: how much the mean disagreement of their "
-                  "depth across views may rise over the start weights' (0.05 = 5 %; negative "
-                  "demands a gain)")
+                  "depth across views may rise over the start weights', and their share of "
+                  "pixels within 3 % fall (relative: 0.05 = 5 %; negative demands a gain)")
       ->capture_default_str()
       ->check(CLI::Range(-0.9, 1.0));
   cmd->add_flag("--list-keys", *list_keys, "Print the config keys with their defaults and exit");
