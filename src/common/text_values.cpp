@@ -3,6 +3,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <iomanip>
 #include <limits>
 #include <sstream>
@@ -22,13 +23,10 @@ std::string TrimSpaces(const std::string& s) {
 
 double ParseDoubleValue(const std::string& text, const std::string& name) {
   const std::string t = TrimSpaces(text);
-  size_t used = 0;
-  double v = 0;
-  try {
-    v = std::stod(t, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
+  // strtod, not stod: a denormal (which stod reports as out of range) is a number.
+  char* end = nullptr;
+  const double v = t.empty() ? 0.0 : std::strtod(t.c_str(), &end);
+  const size_t used = t.empty() ? 0 : static_cast<size_t>(end - t.c_str());
   if (used == 0 || used != t.size() || !std::isfinite(v)) {
     throw InputError(name, "expected a number, found '" + text + "'");
   }
@@ -67,7 +65,7 @@ std::string FormatDoubleValue(double v) {
   for (int p = 1; p <= std::numeric_limits<double>::max_digits10; ++p) {
     std::ostringstream t;
     t << std::setprecision(p) << v;
-    if (std::stod(t.str()) == v) return t.str();
+    if (std::strtod(t.str().c_str(), nullptr) == v) return t.str();  // no throw at the limits
   }
   std::ostringstream s;
   s << std::setprecision(std::numeric_limits<double>::max_digits10) << v;
