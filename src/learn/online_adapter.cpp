@@ -13,6 +13,7 @@
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/geometry/depth_hypotheses.h"
+#include "adaptive_mvs/learn/guard_verdict.h"
 #include "adaptive_mvs/learn/objectives.h"
 #include "adaptive_mvs/learn/pose_refinement.h"
 #include "adaptive_mvs/learn/worker_thread.h"
@@ -758,10 +759,7 @@ void OnlineAdapter::CheckModelLocked() {
     windows = HoldoutWindowsLocked();
   }
   if (config_.guard && windows.empty()) return;  // nothing to judge on yet: keep adapting
-  double err_candidate = NAN, err_serving = NAN, err_initial = NAN, gain_t = NAN;
-  double moved = NAN, map_err_serving = NAN, map_err_candidate = NAN;
-  bool accept = true, revert = false, inconsistent = false, moved_too_much = false;
-  bool map_worse = false;
+  GuardEvidence e;
   // The initial weights are a third contender once the serving weights have left them.
   const bool score_initial = config_.guard && initial_model_ && !serving_is_initial_;
   if (config_.guard) {
@@ -770,43 +768,33 @@ void OnlineAdapter::CheckModelLocked() {
         depth_initial;
     const bool judge_moves = config_.max_moved_fraction > 0;
     std::array<double, 2> map_candidate{0, 0}, map_serving{0, 0};
-    err_candidate = HoldoutError(*candidate_, windows, &maps_candidate,
-                                 judge_moves ? &depth_candidate : nullptr, &map_candidate);
-    err_serving = HoldoutError(*serving_model_, windows, &maps_serving,
-                               judge_moves ? &depth_serving : nullptr, &map_serving);
+    e.err_candidate = HoldoutError(*candidate_, windows, &maps_candidate,
+                                   judge_moves ? &depth_candidate : nullptr, &map_candidate);
+    e.err_serving = HoldoutError(*serving_model_, windows, &maps_serving,
+                                 judge_moves ? &depth_serving : nullptr, &map_serving);
     if (map_serving[1] > 0 && map_candidate[1] > 0) {
-      map_err_serving = map_serving[0] / map_serving[1];
-      map_err_candidate = map_candidate[0] / map_candidate[1];
+      e.map_err_serving = map_serving[0] / map_serving[1];
+      e.map_err_candidate = map_candidate[0] / map_candidate[1];
     }
-    map_worse = config_.map_agreement && std::isfinite(map_err_serving) &&
-                map_err_candidate > map_err_serving + config_.map_agreement_tolerance;
-    if (std::isfinite(err_candidate) && std::isfinite(err_serving)) {
-      gain_t = PairedTileGain(maps_serving, maps_candidate, kGainTile);
+    if (std::isfinite(e.err_candidate) && std::isfinite(e.err_serving)) {
+      e.gain_t = PairedTileGain(maps_serving, maps_candidate, kGainTile);
     }
     if (score_initial) {
-      err_initial =
+      e.err_initial =
           HoldoutError(*initial_model_, windows, nullptr, judge_moves ? &depth_initial : nullptr);
     }
     if (judge_moves) {
       // Against the initial weights' depth while the serving weights have left them.
-      moved = MovedDepthFraction(score_initial ? depth_initial : depth_serving, depth_candidate,
-                                 config_.move_threshold, config_.move_min_confidence);
-      moved_too_much = std::isfinite(moved) && moved > config_.max_moved_fraction &&
-                       !(gain_t >= config_.moved_gain_t);
+      e.moved = MovedDepthFraction(score_initial ? depth_initial : depth_serving, depth_candidate,
+                                   config_.move_threshold, config_.move_min_confidence);
     }
-    const double bar = err_serving * (1.0 - config_.min_improvement);
-    // The initial weights win only when they are the best of the three; a candidate that beats
-    // them too is accepted as usual.
-    revert = std::isfinite(err_initial) && err_initial < bar &&
-             !(std::isfinite(err_candidate) && err_candidate < err_initial);
-    // A gain must also be consistent across the held-out pixels (min_gain_t; NaN fails).
-    const bool consistent = config_.min_gain_t <= 0 || gain_t >= config_.min_gain_t;
-    const bool lower = std::isfinite(err_candidate) && err_candidate < bar;
-    accept = !revert && lower && consistent && !moved_too_much && !map_worse;
-    inconsistent = !revert && lower && !consistent;
-    moved_too_much = !revert && lower && consistent && moved_too_much;
-    map_worse = !revert && lower && consistent && !moved_too_much && map_worse;
   }
+  const GuardVerdict v = DecideGuard(e, config_);
+  const bool accept = v.accept, revert = v.revert, inconsistent = v.inconsistent,
+             moved_too_much = v.moved_too_much, map_worse = v.map_worse;
+  const double err_candidate = e.err_candidate, err_serving = e.err_serving,
+               err_initial = e.err_initial, gain_t = e.gain_t, moved = e.moved,
+               map_err_serving = e.map_err_serving, map_err_candidate = e.map_err_candidate;
   // The audit: the same decision seen with ground truth (scored replays only; never decides).
   GuardDecision decision;
   if (config_.audit) {
