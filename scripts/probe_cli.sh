@@ -84,7 +84,7 @@ fails "out of range" -- "$AMVS" bench --config 99999999999x64x8x1 --threads 1
 # A state dict of one tensor (Python pickles it with an opcode LibTorch lacks) is named.
 if /usr/bin/python3 -c 'import torch' >/dev/null 2>&1; then
   /usr/bin/python3 -c "import torch; torch.save({'w': torch.ones(2)}, '$work/one.pt')"
-  fails "a state dict with a single tensor" -- "$AMVS" import-weights "$work/one.pt" \
+  fails "a dict with a single entry" -- "$AMVS" import-weights "$work/one.pt" \
     "$work/one_imported.pt"
   absent "$work/one_imported.pt"
 fi

@@ -2,6 +2,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <cerrno>
 #include <cmath>
 #include <cstdlib>
 #include <iomanip>
@@ -24,10 +25,13 @@ std::string TrimSpaces(const std::string& s) {
 double ParseDoubleValue(const std::string& text, const std::string& name) {
   const std::string t = TrimSpaces(text);
   // strtod, not stod: a denormal (which stod reports as out of range) is a number.
+  // Underflow to zero (1e-400) is refused like overflow.
   char* end = nullptr;
+  errno = 0;
   const double v = t.empty() ? 0.0 : std::strtod(t.c_str(), &end);
+  const bool underflow = errno == ERANGE && v == 0.0;
   const size_t used = t.empty() ? 0 : static_cast<size_t>(end - t.c_str());
-  if (used == 0 || used != t.size() || !std::isfinite(v)) {
+  if (used == 0 || used != t.size() || !std::isfinite(v) || underflow) {
     throw InputError(name, "expected a number, found '" + text + "'");
   }
   return v;

@@ -392,8 +392,9 @@ std::map<std::string, torch::Tensor> ReadPythonStateDict(const std::string& path
     if (zip && what.find("Unknown opcode for unpickling at 0x73") != std::string::npos) {
       // Python pickles a dict of one entry with SETITEM, which LibTorch's unpickler lacks.
       throw InputError(path,
-                       "a state dict with a single tensor (LibTorch cannot read one-entry "
-                       "dicts): a network's state dict holds all its tensors (this one has " +
+                       "a dict with a single entry (one tensor, or a wrapper such as "
+                       "{'state_dict': ...}), which LibTorch cannot read: a network's state dict "
+                       "holds all its tensors (this one has " +
                            std::to_string(NamedTensors(*AdaptiveMvsNet(MvsNetConfig{})).size()) +
                            "); save torch.save(model.state_dict(), path) of the whole network "
                            "and import that");

@@ -63,7 +63,7 @@ void SelfConsistencyScore::Add(int64_t id, const DepthView& view,
     c.max_relative_depth = config_.max_relative_depth;
     c.min_consistent_views = config_.min_views;
     c.min_confidence = 0;  // no confidence map: every valid pixel counts
-    c.num_threads = 0;
+    c.num_threads = 1;     // beside the pipeline's own threads
     const ConsistencyResult r = CheckConsistency(*kept, neighbours, c);
     if (r.valid_pixels > 0) {
       ++scored_;
@@ -83,8 +83,16 @@ SavedWeightsVerdict JudgeAdaptedWeights(const SelfConsistencyScore& start,
   v.adapted_error = adapted.mean_error();
   std::ostringstream why;
   why.precision(4);
-  if (start.seen_pixels() == 0 || adapted.seen_pixels() == 0) {
-    v.reason = "no keyframe had window neighbours to check against: kept unchecked";
+  if (start.seen_pixels() == 0) {
+    v.reason = "the start weights' depth had no window neighbours to check it: kept unchecked";
+    return v;
+  }
+  if (adapted.seen_pixels() == 0) {  // no valid depth where the start weights had some
+    v.keep_adapted = false;
+    v.reason =
+        "the adapted weights published no depth that neighbours could check (the start "
+        "weights: " +
+        std::to_string(start.seen_pixels()) + " pixels)";
     return v;
   }
   v.change = v.start_error > 0 ? v.adapted_error / v.start_error - 1 : 0.0;

@@ -486,8 +486,8 @@ void Run(BenchOptions& o) {
     const int h = static_cast<int>(std::min<int64_t>(c.height, 1 << 30));
     const int d = static_cast<int>(std::min<int64_t>(c.depths, 1 << 30));
     const int n = static_cast<int>(std::min<int64_t>(c.sources, 1 << 30));
-    const double bytes = o.backward ? TrainStepBytesEstimate(w, h, d, n, 1)
-                                    : ForwardBytesEstimate(w, h, d) * (n + 1);
+    const double bytes =
+        o.backward ? TrainStepBytesEstimate(w, h, d, n, 1) : ForwardBytesEstimate(w, h, d);
     RequireMemory(
         bytes,
         std::string(o.backward ? "an adaptation step" : "a forward pass") + " at " + c.Name(),

@@ -131,11 +131,21 @@ double AvailableMemoryBytes() {
       break;
     }
   }
-  // A container's own limit (cgroup v2) can be far below the machine's.
+  // A container's own limit (cgroup v2) can be far below the machine's. Its usage counts the
+  // page cache, of which the inactive part is given back under pressure: not in use.
   std::ifstream max_in("/sys/fs/cgroup/memory.max"), current_in("/sys/fs/cgroup/memory.current");
   double max = 0, current = 0;
-  if (max_in >> max && current_in >> current && max > current) {
-    available = available > 0 ? std::min(available, max - current) : max - current;
+  if (max_in >> max && current_in >> current) {
+    std::ifstream stat("/sys/fs/cgroup/memory.stat");
+    double bytes = 0;
+    while (stat >> key >> bytes) {
+      if (key == "inactive_file") {
+        current = std::max(current - bytes, 0.0);
+        break;
+      }
+    }
+    const double left = std::max(max - current, 0.0);
+    available = available > 0 ? std::min(available, left) : left;
   }
   return available;
 }

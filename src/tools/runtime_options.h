@@ -36,7 +36,8 @@ std::vector<std::string> PackageDataDirs();
 // PackageDataDirs() that has it. Throws InputError saying where it looked.
 std::string DefaultModelPath();
 void ResetPeakRss();
-// MemAvailable of /proc/meminfo in bytes (0 when unknown).
+// MemAvailable of /proc/meminfo in bytes, or less when a cgroup v2 limit leaves less (its usage
+// without the inactive page cache); 0 when unknown.
 double AvailableMemoryBytes();
 // About the bytes one forward pass of the network takes at width x height with D hypotheses
 // (the cost volume of 32 channels at a quarter of the size, and the regularisation's volumes

@@ -33,7 +33,7 @@ TEST(TextValuesTest, TrimsSpacesAndTabsOnly) {
 TEST(TextValuesTest, NumbersAreWholeAndFinite) {
   EXPECT_DOUBLE_EQ(ParseDoubleValue(" 1.5e-3 ", "lr"), 1.5e-3);
   EXPECT_DOUBLE_EQ(ParseDoubleValue("-2", "x"), -2.0);
-  for (const char* bad : {"", "abc", "1.5x", "1 2", "nan", "inf", "-inf", "1e999"}) {
+  for (const char* bad : {"", "abc", "1.5x", "1 2", "nan", "inf", "-inf", "1e999", "1e-400"}) {
     const std::string e = ErrorOf([&] { ParseDoubleValue(bad, "lr"); });
     EXPECT_NE(e.find("lr"), std::string::npos) << bad << ": " << e;
     EXPECT_NE(e.find("expected a number"), std::string::npos) << bad << ": " << e;

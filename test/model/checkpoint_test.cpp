@@ -427,7 +427,7 @@ TEST_F(CheckpointTest, ImportsMvsnetPytorchCheckpoints) {
     ReadPythonStateDict(Path("one.pt"));
     FAIL() << "a one-tensor state dict read without a word";
   } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("a state dict with a single tensor"), std::string::npos)
+    EXPECT_NE(std::string(e.what()).find("a dict with a single entry"), std::string::npos)
         << e.what();
   }
 }

@@ -70,6 +70,12 @@ TEST(SelfConsistencyTest, DamagedViewsDisagreeMoreAndFailTheCheck) {
   const SavedWeightsVerdict unchecked = JudgeAdaptedWeights({}, exact, 0.01);
   EXPECT_TRUE(unchecked.keep_adapted);
   EXPECT_NE(unchecked.reason.find("unchecked"), std::string::npos);
+  // Adapted weights that publish no checkable depth where the start weights did: rejected.
+  const SelfConsistencyScore none = Score(seq, depths, [](int, cv::Mat& d) { d.setTo(0.0f); });
+  EXPECT_EQ(none.seen_pixels(), 0);
+  const SavedWeightsVerdict empty = JudgeAdaptedWeights(exact, none, 0.01);
+  EXPECT_FALSE(empty.keep_adapted);
+  EXPECT_NE(empty.reason.find("published no depth"), std::string::npos) << empty.reason;
 }
 
 // Depth that lost its gross errors but became less exact everywhere (the pattern of weights

@@ -674,7 +674,7 @@ TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
   EXPECT_NE(final_abs_rel, initial_abs_rel);
   EXPECT_NEAR(s["final_weights"]["abs_rel_change_vs_initial"].get<double>(),
               final_abs_rel / initial_abs_rel - 1, 1e-9);
-  EXPECT_NE(Log().find("final weights (adapted.pt"), std::string::npos) << Log();
+  EXPECT_NE(Log().find("final weights (adapted"), std::string::npos) << Log();
   // Every keyframe the run inferred before its first accepted update used the start weights:
   // the initial pass infers it again with the same history and scores it the same.
   auto abs_rel_by_keyframe = [](const fs::path& csv_path, bool only_start_weights) {

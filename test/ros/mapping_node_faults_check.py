@@ -257,7 +257,9 @@ class MappingNodeFaultsTest(unittest.TestCase):
             img, info, tr = self.frame()
             tr.transform.translation.x += 100.0
             return img, info, tr
-        for _ in range(8):
+        first_jumped = self.new_stamp()
+        self.send(*jumped(), first_jumped, pause=0.5)
+        for _ in range(7):
             self.send(*jumped(), self.new_stamp(), pause=0.5)
         self.assertTrue(wait_until(
             lambda: self.status.last().pose_jumps >= before.pose_jumps + 1, 20),
@@ -269,9 +271,11 @@ class MappingNodeFaultsTest(unittest.TestCase):
         self.assertTrue(wait_until(lambda: any(
             m.level == Log.WARN and m.name == NODE and 'pose jump' in m.msg
             for m in self.rosout.all()[log_before:]), 10), 'no warning on /rosout')
-        # Mapping resumes from the new pose: windows of the new segment give depth.
-        self.assertTrue(wait_until(lambda: self.depth.count() > depth_before, 60),
-                        'no depth after the jump')
+        # Mapping resumes from the new pose: windows of the new segment give depth (a depth
+        # map stamped at or after the first frame of the new pose).
+        self.assertTrue(wait_until(lambda: any(
+            d.header.stamp >= first_jumped for d in self.depth.all()[depth_before:]), 60),
+            'no depth from the new pose')
 
 
 if __name__ == '__main__':

@@ -1,8 +1,9 @@
-// How well a set of depth maps agrees with itself across views, with no ground truth: the share
-// of valid depth pixels that at least `min_views` of the keyframe's window neighbours confirm
-// (CheckConsistency: reprojection within max_reprojection_px, depth within max_relative_depth).
-// adapt-bag scores the start weights and the adapted weights with it over the same bag and keeps
-// the adapted ones only when they agree with themselves at least as well (docs/BAG_TOOLS.md).
+// How well a set of depth maps agrees with itself across views, with no ground truth: each
+// keyframe's depth lifted into its window neighbours and compared with theirs (the forward
+// error, and the share within 1 / 3 / 10 %), and the share of pixels that at least `min_views`
+// neighbours confirm by CheckConsistency. adapt-bag scores the start weights and the adapted
+// weights with it over the same bag and keeps the adapted ones only when they agree with
+// themselves about as well (JudgeAdaptedWeights; docs/BAG_TOOLS.md).
 #pragma once
 
 #include <cstdint>

@@ -588,21 +588,42 @@ void CheckSavedWeights(const AdaptBagOptions& o, bool changed, RunRecord* r) {
     r->saved_weights["saved"] = "adapted";
     return;
   }
+  // adapted.pt is never missing: the adapted weights are first given a second name (a hard
+  // link, else a copy), then the start weights replace adapted.pt atomically.
   const std::string rejected = (fs::path(o.out) / "adapted_rejected.pt").string();
   try {
-    fs::rename(r->weights_path, rejected);  // one folder: atomic, nothing lost on failure
+    std::error_code ec;
+    fs::remove(rejected, ec);
+    fs::create_hard_link(r->weights_path, rejected, ec);
+    if (ec) {
+      WriteFileAtomically(rejected, [&](std::ostream& s) {
+        std::ifstream in(r->weights_path, std::ios::binary);
+        if (!in) throw InputError(r->weights_path, "cannot read the adapted weights again");
+        s << in.rdbuf();
+      });
+    }
+  } catch (const std::exception& e) {
+    r->failed.push_back(rejected + " (the adapted weights failed the check, but could not be " +
+                        "kept under this name: " + e.what() + "; " + r->weights_path +
+                        " still holds them)");
+    r->saved_weights["saved"] = "adapted";
+    return;
+  }
+  r->written.push_back(rejected);
+  r->saved_weights["rejected"] = rejected;
+  if (r->final_pass.is_object()) r->final_pass["weights"] = rejected;
+  try {
     WriteFileAtomically(r->weights_path, [&](std::ostream& s) {
       std::ifstream in(r->config.model_path, std::ios::binary);
       if (!in) throw InputError(r->config.model_path, "cannot read the start weights again");
       s << in.rdbuf();
     });
     r->saved_weights["saved"] = "start";
-    r->saved_weights["rejected"] = rejected;
-    r->written.push_back(rejected);
   } catch (const std::exception& e) {
-    r->failed.push_back(r->weights_path + " (the start weights could not replace the rejected " +
-                        "adapted ones: " + e.what() + ")");
-    r->saved_weights["saved"] = fs::exists(r->weights_path) ? "adapted" : "none";
+    r->failed.push_back(r->weights_path + " (the adapted weights failed the check, and the start " +
+                        "weights could not replace them: " + e.what() + "; it still holds the " +
+                        "adapted weights, as does " + rejected + ")");
+    r->saved_weights["saved"] = "adapted";
   }
 }
 
@@ -843,8 +864,10 @@ void PrintSummary(const AdaptBagOptions& o, const MappingPipeline& pipeline,
               << " keyframes, " << abs_rel(p["second_half"]) << " over the last "
               << p["second_half"]["keyframes"] << "\n";
     if (!r.final_pass.is_null()) {
-      std::cout << "  final weights (adapted.pt, a second pass over the bag, adaptation off): "
-                << PassText(r.final_pass) << "\n";
+      std::cout << "  final weights ("
+                << fs::path(r.final_pass["weights"].get<std::string>()).filename().string()
+                << ", a second pass over the bag, adaptation off): " << PassText(r.final_pass)
+                << "\n";
     }
     if (!r.initial_pass.is_null()) {
       const double change = FinalAgainstInitial(r);
@@ -876,9 +899,12 @@ void PrintSummary(const AdaptBagOptions& o, const MappingPipeline& pipeline,
                 << " (--keep-adapted saves them as adapted.pt)\n";
     } else if (w["passed"].get<bool>()) {
       std::cout << "adapted, checked: " << reason << "\n";
-    } else {
+    } else if (o.keep_adapted) {
       std::cout << "adapted (--keep-adapted), although they agree less across views: " << reason
                 << "\n";
+    } else {
+      std::cout << "adapted, although they failed the check (" << reason
+                << "): the start weights could not replace them (see below)\n";
     }
   }
   std::cout << "  map: " << r.map_points << " points (" << stats.map.voxels << " voxels)\n"
@@ -965,7 +991,18 @@ void RunAdaptBag(AdaptBagOptions& o) {
       r.initial_pass = ScorePass(o, r, r.config.model_path, "initial_weights", &pass_interrupted,
                                  &r.initial_consistency);
     }
-    if (!pass_interrupted) CheckSavedWeights(o, changed, &r);
+    if (!pass_interrupted) {
+      CheckSavedWeights(o, changed, &r);
+    } else {
+      r.saved_weights = {
+          {"checked", false},
+          {"saved", "adapted"},
+          {"reason", "the scoring passes were interrupted: adapted.pt is unchecked"}};
+    }
+  } else if (!r.interrupted && r.failed.empty() && r.config.adaptation.enabled) {
+    r.saved_weights = {{"checked", false},
+                       {"saved", "adapted"},
+                       {"reason", "--no-final-pass: adapted.pt is unchecked"}};
   }
   const json summary = SummaryJson(o, pipeline, *writer, r);
   Attempt(&r, r.summary_path, [&] {
@@ -1052,7 +1089,7 @@ void AddAdaptBagCommand(CLI::App& parent) {
   cmd->add_flag("--no-images", o->no_images, "Do not write images/");
   cmd->add_flag("--no-final-pass", o->no_final_pass,
                 "Skip the second pass that scores the saved weights over the whole bag "
-                "(final_weights/)");
+                "(final_weights/), and with it the check of the saved weights");
   cmd->add_flag("--score-initial", o->score_initial,
                 "Also score the start weights with the same pass (initial_weights/), to "
                 "compare the saved weights with them in one run");

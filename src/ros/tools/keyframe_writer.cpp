@@ -63,6 +63,21 @@ void KeyframeWriter::Loop() {
 
 void KeyframeWriter::Write(const KeyframeOutput& k) {
   const std::string id = KeyframeFileId(k.keyframe_id);
+  // Self-consistency needs no ground truth: each published depth against its window's. First,
+  // so that a file that cannot be written leaves the score the same for every pass.
+  if (k.withheld.empty() && !k.depth.empty()) {
+    DepthView view;
+    view.id = static_cast<int>(k.keyframe_id);
+    view.depth = k.depth;
+    view.camera = k.camera;
+    view.T_world_cam = k.T_world_cam;
+    try {
+      consistency_.Add(k.keyframe_id, view, k.neighbour_ids);
+    } catch (const std::exception& e) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (error_.empty()) error_ = "keyframe " + id + " (self-consistency): " + e.what();
+    }
+  }
   WritePfm((out_ / "depth" / (id + ".pfm")).string(), k.depth);
   WritePfm((out_ / "confidence" / (id + ".pfm")).string(), k.confidence);
   WriteImageAtomically((out_ / "depth_vis" / (id + ".png")).string(),
@@ -105,15 +120,6 @@ void KeyframeWriter::Write(const KeyframeOutput& k) {
   };
   row << "," << k.depth_min << "," << k.depth_max << "," << quoted(k.depth_range_source) << ","
       << Fixed(k.parallax_deg, 3) << "," << Fixed(k.scene_depth, 3) << "," << quoted(k.withheld);
-  // Self-consistency needs no ground truth: each published depth against its window's.
-  if (k.withheld.empty() && !k.depth.empty()) {
-    DepthView view;
-    view.id = static_cast<int>(k.keyframe_id);
-    view.depth = k.depth;
-    view.camera = k.camera;
-    view.T_world_cam = k.T_world_cam;
-    consistency_.Add(k.keyframe_id, view, k.neighbour_ids);
-  }
   std::lock_guard<std::mutex> lock(mutex_);
   if (has_gt && m.gt_pixels > 0) {
     all_.Add(k.depth, k.depth_gt, cv::Mat(), "keyframe " + id);
