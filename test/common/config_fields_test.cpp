@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "error_of.h"
 #include "scratch_dir.h"
 
 namespace adaptive_mvs {
@@ -41,14 +42,7 @@ std::vector<ConfigField<Outer>> Fields() {
   return f;
 }
 
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "";
-}
+using test::ErrorOf;
 
 TEST(ConfigFieldsTest, SetAndGetRoundTripEveryType) {
   const auto fields = Fields();

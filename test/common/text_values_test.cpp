@@ -7,21 +7,12 @@
 #include <limits>
 #include <string>
 
-#include "adaptive_mvs/common/error.h"
+#include "error_of.h"
 
 namespace adaptive_mvs {
 namespace {
 
-// The message of the InputError that `f` throws ("" when it does not throw one).
-template <typename F>
-std::string ErrorOf(F f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "";
-}
+using test::ErrorOf;
 
 TEST(TextValuesTest, TrimsSpacesAndTabsOnly) {
   EXPECT_EQ(TrimSpaces("  a b\t"), "a b");

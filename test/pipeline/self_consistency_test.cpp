@@ -32,14 +32,19 @@ SelfConsistencyScore Score(const SyntheticSequence& seq, const std::vector<cv::M
   return score;
 }
 
-TEST(SelfConsistencyTest, DamagedViewsDisagreeMoreAndFailTheCheck) {
-  // 8 neighbouring views of a 48-view orbit (7.5 degrees apart).
-  const SyntheticSequence seq = testing_util::SmallSequence(48, 96, 80);
+// The rendered depth of the first 8 views of an orbit of 48 (7.5 degrees apart).
+std::vector<cv::Mat> FirstDepths(const SyntheticSequence& seq) {
   SceneRenderer renderer(seq.scene);
   std::vector<cv::Mat> depths;
   for (int i = 0; i < 8; ++i) {
     depths.push_back(renderer.Render(seq.camera, seq.T_world_cam[static_cast<size_t>(i)]).depth);
   }
+  return depths;
+}
+
+TEST(SelfConsistencyTest, DamagedViewsDisagreeMoreAndFailTheCheck) {
+  const SyntheticSequence seq = testing_util::SmallSequence(48, 96, 80);
+  const std::vector<cv::Mat> depths = FirstDepths(seq);
 
   const SelfConsistencyScore exact = Score(seq, depths);
   EXPECT_EQ(exact.keyframes_scored(), 6);  // views 2..7 have two neighbours
@@ -83,11 +88,7 @@ TEST(SelfConsistencyTest, DamagedViewsDisagreeMoreAndFailTheCheck) {
 // within 3 %.
 TEST(SelfConsistencyTest, SmootherButLessExactDepthFailsByItsShareWithinThreePercent) {
   const SyntheticSequence seq = testing_util::SmallSequence(48, 96, 80);
-  SceneRenderer renderer(seq.scene);
-  std::vector<cv::Mat> depths;
-  for (int i = 0; i < 8; ++i) {
-    depths.push_back(renderer.Render(seq.camera, seq.T_world_cam[static_cast<size_t>(i)]).depth);
-  }
+  const std::vector<cv::Mat> depths = FirstDepths(seq);
   // Start: exact, but a band of every view 3x too far (gross errors).
   auto gross = [](int, cv::Mat& d) { d(cv::Rect(0, 0, d.cols / 3, d.rows)) *= 3.0; };
   // Adapted: no gross errors, every pixel off by up to +-6 % (a fixed pattern per view).
