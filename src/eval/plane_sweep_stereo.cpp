@@ -44,7 +44,14 @@ PlaneSweepResult PlaneSweepStereo(const MultiViewSample& sample, const PlaneSwee
   config.Validate();
   if (sample.depth_hypotheses.empty()) throw InputError(sample.name, "no depth hypotheses");
   if (sample.num_sources() < 1) throw InputError(sample.name, "plane sweep needs >= 1 source");
-  if (config.num_threads > 0) cv::setNumThreads(config.num_threads);
+  // OpenCV's thread count is process-wide: set for this call only, then given back.
+  struct ThreadCount {
+    int previous = cv::getNumThreads();
+    explicit ThreadCount(int n) {
+      if (n > 0) cv::setNumThreads(n);
+    }
+    ~ThreadCount() { cv::setNumThreads(previous); }
+  } thread_count(config.num_threads);
   const ViewData& ref = sample.reference();
   const int w = config.window;
   const cv::Size size = ref.image.size();

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <opencv2/core/utility.hpp>
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/geometry/depth_hypotheses.h"
@@ -51,7 +52,11 @@ TEST(PlaneSweepStereoTest, ZnccAndSadRecoverRenderedDepthFarBetterThanAConstant)
   const double floor = AbsRel(constant, gt).first;
 
   PlaneSweepConfig c;
+  // The thread count it runs with is its own: OpenCV's process-wide setting is given back.
+  const int threads_before = cv::getNumThreads();
+  c.num_threads = threads_before == 1 ? 2 : 1;
   const PlaneSweepResult zncc = PlaneSweepStereo(s, c);
+  EXPECT_EQ(cv::getNumThreads(), threads_before);
   ASSERT_EQ(zncc.depth.size(), gt.size());
   const auto [zncc_err, zncc_cover] = AbsRel(zncc.depth, gt);
   c.cost = MatchingCost::kSad;

@@ -25,7 +25,7 @@ struct PlaneSweepConfig {
   // ZNCC of nearly uniform windows is noise: pixels whose reference window has a grey-value
   // standard deviation below this (0..1 scale) get no depth.
   double min_texture = 0.01;
-  int num_threads = 0;  // 0 = OpenCV's default
+  int num_threads = 0;  // OpenCV threads during the call (0 = as they are); restored after
   void Validate() const;
 };
 
