@@ -62,32 +62,25 @@ class PackageDepsTest(unittest.TestCase):
     def test_every_include_and_import_is_declared(self):
         have = declared()
         missing, unknown = set(), set()
-        for path in sources(('src', 'include', 'test'), ('.h', '.hpp', '.cpp')):
-            with open(path, errors='replace') as f:
-                for line in f:
-                    m = INCLUDE.match(line)
-                    if not m:
-                        continue
-                    prefix = m.group(1)
-                    key = prefix if prefix in ROS_PACKAGES else INCLUDES.get(prefix, '?')
-                    if key == '?':
-                        unknown.add('%s (%s)' % (prefix, os.path.relpath(path, ROOT)))
-                    elif key and key not in have:
-                        missing.add('%s for <%s/...> in %s' % (key, prefix,
-                                                               os.path.relpath(path, ROOT)))
-        for path in sources(('scripts', 'test/ros'), ('.py',)):
-            with open(path, errors='replace') as f:
-                for line in f:
-                    m = IMPORT.match(line)
-                    if not m or m.group(1) in STDLIB:
-                        continue
-                    module = m.group(1)
-                    key = module if module in ROS_PACKAGES else PYTHON.get(module, '?')
-                    if key == '?':
-                        unknown.add('%s (%s)' % (module, os.path.relpath(path, ROOT)))
-                    elif key and key not in have:
-                        missing.add('%s for import %s in %s' % (key, module,
-                                                                os.path.relpath(path, ROOT)))
+
+        def check(folders, extensions, pattern, skip, table, usage):
+            for path in sources(folders, extensions):
+                with open(path, errors='replace') as f:
+                    for line in f:
+                        m = pattern.match(line)
+                        if not m or m.group(1) in skip:
+                            continue
+                        name = m.group(1)
+                        key = name if name in ROS_PACKAGES else table.get(name, '?')
+                        where = os.path.relpath(path, ROOT)
+                        if key == '?':
+                            unknown.add('%s (%s)' % (name, where))
+                        elif key and key not in have:
+                            missing.add('%s for %s in %s' % (key, usage % name, where))
+
+        check(('src', 'include', 'test'), ('.h', '.hpp', '.cpp'), INCLUDE, (), INCLUDES,
+              '<%s/...>')
+        check(('scripts', 'test/ros'), ('.py',), IMPORT, STDLIB, PYTHON, 'import %s')
         self.assertFalse(unknown, 'includes / imports with no known rosdep key (add them to '
                          'this test and to package.xml): ' + ', '.join(sorted(unknown)))
         self.assertFalse(missing, 'package.xml lacks: ' + '; '.join(sorted(missing)))

@@ -562,6 +562,15 @@ json ScorePass(const AdaptBagOptions& o, const RunRecord& r, const std::string& 
   return pass_json;
 }
 
+// `from`, whole, as `to` (written atomically).
+void CopyFileAtomically(const std::string& from, const std::string& to) {
+  WriteFileAtomically(to, [&](std::ostream& s) {
+    std::ifstream in(from, std::ios::binary);
+    if (!in) throw InputError(from, "cannot be read again to copy it to " + to);
+    s << in.rdbuf();
+  });
+}
+
 // The check of adapted.pt against the start weights (JudgeAdaptedWeights). Weights that fail it
 // are moved to adapted_rejected.pt and adapted.pt becomes a copy of the start checkpoint, unless
 // --keep-adapted; either way summary.json "saved_weights" says what was decided and why.
@@ -595,13 +604,7 @@ void CheckSavedWeights(const AdaptBagOptions& o, bool changed, RunRecord* r) {
     std::error_code ec;
     fs::remove(rejected, ec);
     fs::create_hard_link(r->weights_path, rejected, ec);
-    if (ec) {
-      WriteFileAtomically(rejected, [&](std::ostream& s) {
-        std::ifstream in(r->weights_path, std::ios::binary);
-        if (!in) throw InputError(r->weights_path, "cannot read the adapted weights again");
-        s << in.rdbuf();
-      });
-    }
+    if (ec) CopyFileAtomically(r->weights_path, rejected);
   } catch (const std::exception& e) {
     r->failed.push_back(rejected + " (the adapted weights failed the check, but could not be " +
                         "kept under this name: " + e.what() + "; " + r->weights_path +
@@ -613,11 +616,7 @@ void CheckSavedWeights(const AdaptBagOptions& o, bool changed, RunRecord* r) {
   r->saved_weights["rejected"] = rejected;
   if (r->final_pass.is_object()) r->final_pass["weights"] = rejected;
   try {
-    WriteFileAtomically(r->weights_path, [&](std::ostream& s) {
-      std::ifstream in(r->config.model_path, std::ios::binary);
-      if (!in) throw InputError(r->config.model_path, "cannot read the start weights again");
-      s << in.rdbuf();
-    });
+    CopyFileAtomically(r->config.model_path, r->weights_path);
     r->saved_weights["saved"] = "start";
   } catch (const std::exception& e) {
     r->failed.push_back(r->weights_path + " (the adapted weights failed the check, and the start " +
