@@ -127,8 +127,10 @@ bool KeyframeSelector::Accept(const Frame& frame) {
   if (has_last_) {
     // A stamp before the last keyframe's means time went back (a bag started over or loops):
     // the interval counts again from there; the motion rule still applies.
-    const bool time_went_back = frame.stamp < last_stamp_;
-    if (!time_went_back && frame.stamp - last_stamp_ < config_.min_interval) return false;
+    const bool time_went_back = frame.stamp_ns < last_stamp_;
+    if (!time_went_back && StampSeconds(frame.stamp_ns - last_stamp_) < config_.min_interval) {
+      return false;
+    }
     const Eigen::Isometry3d delta = last_T_world_cam_.inverse() * frame.T_world_cam;
     const double translation = delta.translation().norm();
     const double rotation_deg =
@@ -139,7 +141,7 @@ bool KeyframeSelector::Accept(const Frame& frame) {
   }
   has_last_ = true;
   last_T_world_cam_ = frame.T_world_cam;
-  last_stamp_ = frame.stamp;
+  last_stamp_ = frame.stamp_ns;
   return true;
 }
 

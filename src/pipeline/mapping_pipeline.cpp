@@ -78,7 +78,7 @@ double Ms(std::chrono::steady_clock::time_point t0) {
 
 struct KeyframeEntry {
   int64_t id = -1;
-  double stamp = 0;
+  StampNs stamp_ns = 0;
   std::string frame_id;
   cv::Mat image;  // network input size
   PinholeCamera camera;
@@ -190,7 +190,7 @@ class MappingPipeline::Impl {
 
   bool AddFrame(const Frame& frame) {
     try {
-      frame.Check("frame at " + std::to_string(frame.stamp) + " s");
+      frame.Check("frame at " + std::to_string(StampSeconds(frame.stamp_ns)) + " s");
     } catch (const InputError&) {
       std::lock_guard<std::mutex> lock(mutex_);
       ++stats_.frames_received;
@@ -310,7 +310,7 @@ class MappingPipeline::Impl {
     size.max_height = config_.max_input_height;
     const MultiViewSample r = MakeNetworkCompatible(s, size);
     auto e = std::make_shared<KeyframeEntry>();
-    e->stamp = frame.stamp;
+    e->stamp_ns = frame.stamp_ns;
     e->frame_id = frame.frame_id;
     e->image = r.views[0].image;
     e->camera = r.views[0].camera;
@@ -443,7 +443,7 @@ class MappingPipeline::Impl {
   void SetKeyframeFields(const Job& job, int stride, KeyframeOutput* o) const {
     const KeyframeEntry& ref = *job.reference;
     o->keyframe_id = ref.id;
-    o->stamp = ref.stamp;
+    o->stamp_ns = ref.stamp_ns;
     o->frame_id = ref.frame_id;
     o->T_world_cam = ref.T_world_cam;
     o->image = ref.image;
@@ -819,12 +819,12 @@ class MappingPipeline::Impl {
     const KeyframeSelectorConfig& k = config_.keyframes;
     const bool had = has_last_pose_;
     const Eigen::Isometry3d last = last_pose_;
-    const double last_stamp = last_pose_stamp_;
+    const StampNs last_stamp = last_pose_stamp_;
     has_last_pose_ = true;
     last_pose_ = frame.T_world_cam;
-    last_pose_stamp_ = frame.stamp;
+    last_pose_stamp_ = frame.stamp_ns;
     if (!had || (k.pose_jump_max_speed <= 0 && k.pose_jump_max_angular_speed <= 0)) return false;
-    const double dt = std::max(std::fabs(frame.stamp - last_stamp), 0.01);
+    const double dt = std::max(std::fabs(StampSeconds(frame.stamp_ns - last_stamp)), 0.01);
     const Eigen::Isometry3d d = last.inverse() * frame.T_world_cam;
     const double metres = d.translation().norm();
     const double degrees = Eigen::AngleAxisd(d.rotation()).angle() * 180.0 / M_PI;
@@ -835,8 +835,8 @@ class MappingPipeline::Impl {
     std::ostringstream why;
     why << std::fixed;
     why.precision(2);
-    why << "pose jump at " << frame.stamp << " s: " << metres << " m and " << degrees << " deg in "
-        << dt << " s (pose_jump_max_speed " << k.pose_jump_max_speed
+    why << "pose jump at " << StampSeconds(frame.stamp_ns) << " s: " << metres << " m and "
+        << degrees << " deg in " << dt << " s (pose_jump_max_speed " << k.pose_jump_max_speed
         << " m/s, pose_jump_max_angular_speed " << k.pose_jump_max_angular_speed
         << " deg/s); a relocalisation or odometry reset? Mapping goes on from the new pose"
         << (k.map_reset_on_jump ? ", the map was cleared (map_reset_on_jump)"
@@ -863,7 +863,7 @@ class MappingPipeline::Impl {
   // The previous frame's pose (pose jumps) and the segment the next keyframe belongs to.
   bool has_last_pose_ = false;
   Eigen::Isometry3d last_pose_ = Eigen::Isometry3d::Identity();
-  double last_pose_stamp_ = 0;
+  StampNs last_pose_stamp_ = 0;
   int64_t segment_ = 0;
   // The map holds keyframes of this segment and later ones (map_reset_on_jump); both guarded
   // by map_reset_mutex_, taken after mutex_ when both are held.

@@ -89,34 +89,12 @@ cv::Mat ImageToRgbFloat(const sensor_msgs::Image& msg) {
   return out;
 }
 
-adaptive_mvs::Frame MessagesToFrame(const sensor_msgs::Image& image,
-                                    const sensor_msgs::CameraInfo& info,
-                                    const std::string& frame_id, double stamp,
-                                    const Eigen::Isometry3d& T_world_cam) {
-  adaptive_mvs::Frame frame;
-  frame.stamp = stamp;
-  frame.frame_id = frame_id;
-  frame.image = ImageToRgbFloat(image);
-  frame.camera = CameraInfoToPinhole(info, frame.image.cols, frame.image.rows);
-  frame.T_world_cam = T_world_cam;
-  return frame;
-}
-
 sensor_msgs::Image RgbFloatToImageMsg(const cv::Mat& rgb, const std_msgs::Header& header) {
   if (rgb.type() != CV_32FC3) throw InputError("image", "expected a CV_32FC3 RGB image");
   cv::Mat rgb8;
   rgb.convertTo(rgb8, CV_8UC3, 255.0);
   sensor_msgs::Image msg;
-  msg.header = header;
-  msg.width = rgb8.cols;
-  msg.height = rgb8.rows;
-  msg.encoding = enc::RGB8;
-  msg.is_bigendian = false;
-  msg.step = rgb8.cols * 3;
-  msg.data.resize(static_cast<size_t>(msg.step) * rgb8.rows);
-  for (int r = 0; r < rgb8.rows; ++r) {
-    std::memcpy(msg.data.data() + static_cast<size_t>(r) * msg.step, rgb8.ptr(r), msg.step);
-  }
+  cv_bridge::CvImage(header, enc::RGB8, rgb8).toImageMsg(msg);
   return msg;
 }
 
@@ -203,36 +181,22 @@ geometry_msgs::Transform IsometryToTransform(const Eigen::Isometry3d& T) {
 
 sensor_msgs::Image DepthToImageMsg(const cv::Mat& depth, const std_msgs::Header& header) {
   if (depth.type() != CV_32FC1) throw InputError("depth", "expected a CV_32FC1 depth map");
-  sensor_msgs::Image msg;
-  msg.header = header;
-  msg.width = depth.cols;
-  msg.height = depth.rows;
-  msg.encoding = enc::TYPE_32FC1;
-  msg.is_bigendian = false;
-  msg.step = depth.cols * sizeof(float);
-  msg.data.resize(static_cast<size_t>(msg.step) * depth.rows);
+  cv::Mat out(depth.size(), CV_32FC1);
   const float nan = std::numeric_limits<float>::quiet_NaN();
   for (int r = 0; r < depth.rows; ++r) {
     const float* in = depth.ptr<float>(r);
-    float* out = reinterpret_cast<float*>(msg.data.data() + static_cast<size_t>(r) * msg.step);
-    for (int c = 0; c < depth.cols; ++c) out[c] = (std::isfinite(in[c]) && in[c] > 0) ? in[c] : nan;
+    float* o = out.ptr<float>(r);
+    for (int c = 0; c < depth.cols; ++c) o[c] = (std::isfinite(in[c]) && in[c] > 0) ? in[c] : nan;
   }
+  sensor_msgs::Image msg;
+  cv_bridge::CvImage(header, enc::TYPE_32FC1, out).toImageMsg(msg);
   return msg;
 }
 
 sensor_msgs::Image FloatImageToMsg(const cv::Mat& image, const std_msgs::Header& header) {
   if (image.type() != CV_32FC1) throw InputError("float image", "expected a CV_32FC1 image");
   sensor_msgs::Image msg;
-  msg.header = header;
-  msg.width = image.cols;
-  msg.height = image.rows;
-  msg.encoding = enc::TYPE_32FC1;
-  msg.is_bigendian = false;
-  msg.step = image.cols * sizeof(float);
-  msg.data.resize(static_cast<size_t>(msg.step) * image.rows);
-  for (int r = 0; r < image.rows; ++r) {
-    std::memcpy(msg.data.data() + static_cast<size_t>(r) * msg.step, image.ptr(r), msg.step);
-  }
+  cv_bridge::CvImage(header, enc::TYPE_32FC1, image).toImageMsg(msg);
   return msg;
 }
 

@@ -15,6 +15,7 @@
 #include "adaptive_mvs/data/dataset.h"
 #include "adaptive_mvs/ros/conversions.h"
 #include "adaptive_mvs/ros/mapping_node_params.h"
+#include "adaptive_mvs/ros/posed_view_messages.h"
 
 namespace adaptive_mvs_ros {
 namespace {
@@ -108,17 +109,13 @@ int Run() {
       header.stamp = ros::Time::now();
       header.frame_id = p.camera_frame;
       header.seq = seq++;
-      geometry_msgs::TransformStamped pose;
-      pose.header.stamp = header.stamp;
-      pose.header.frame_id = p.world_frame;
-      pose.child_frame_id = p.camera_frame;
-      pose.transform = IsometryToTransform(view.T_world_cam);
-      tf.sendTransform(pose);  // before the image, so a subscriber's lookup at its stamp succeeds
-      const sensor_msgs::CameraInfo info = PinholeToCameraInfo(view.camera, header);
-      image_pub.publish(RgbFloatToImageMsg(view.image, header), info);
-      if (p.publish_depth && sample.has_depth_gt() && sample.depth_gt.size() == view.image.size()) {
-        depth_pub.publish(DepthToImageMsg(sample.depth_gt, header), info);
-      }
+      const bool depth = p.publish_depth && sample.has_depth_gt();
+      const PosedViewMessages m =
+          MakePosedViewMessages(view, depth ? sample.depth_gt : cv::Mat(), header, p.world_frame,
+                                p.camera_frame, view.T_world_cam);
+      tf.sendTransform(m.pose);  // before the image, so a subscriber's lookup at its stamp works
+      image_pub.publish(m.image, m.info);
+      if (m.has_depth) depth_pub.publish(m.depth, m.depth_info);
       ros::spinOnce();
       rate.sleep();
     }

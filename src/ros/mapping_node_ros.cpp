@@ -1,30 +1,22 @@
 #include "adaptive_mvs/ros/mapping_node_ros.h"
 
-#include <adaptive_mvs/AdaptationStatus.h>
-#include <diagnostic_msgs/DiagnosticArray.h>
 #include <sensor_msgs/PointCloud2.h>
-#include <tf2/exceptions.h>
 
 #include <algorithm>
 #include <boost/make_shared.hpp>
-#include <cmath>
-#include <filesystem>
-#include <iomanip>
-#include <iostream>
 #include <sstream>
 #include <utility>
-#include <vector>
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/ros/conversions.h"
+#include "adaptive_mvs/ros/status_messages.h"
 
 namespace adaptive_mvs_ros {
 using adaptive_mvs::InputError;
+using adaptive_mvs::StampText;
 
 namespace {
 
-// Output stamps remembered: more than the keyframes that can be queued or in flight.
-constexpr size_t kMaxStamps = 512;
 // Retry period of the frames waiting for their pose; small against tf_wait_timeout.
 constexpr double kRetryPeriod = 0.01;
 // Status is checked this often so that a keyframe's status follows it closely, without calling
@@ -32,57 +24,17 @@ constexpr double kRetryPeriod = 0.01;
 constexpr double kStatusPollPeriod = 0.05;
 constexpr double kWarnPeriod = 5.0;  // seconds between repeated warnings of one kind
 
-std::string StripSlash(std::string frame) {
-  while (!frame.empty() && frame.front() == '/') frame.erase(0, 1);
-  return frame;
-}
-
-std::string StampText(const ros::Time& t) {
-  std::ostringstream s;
-  s << t.sec << "." << std::setw(9) << std::setfill('0') << t.nsec;
-  return s.str();
-}
-
-adaptive_mvs::StampNs Ns(const ros::Time& t) {
-  return static_cast<adaptive_mvs::StampNs>(t.toNSec());
-}
-
-ros::Time FromNs(adaptive_mvs::StampNs ns) {
-  ros::Time t;
-  t.fromNSec(static_cast<uint64_t>(ns));
-  return t;
-}
-
-void CreateParentDirectory(const std::string& path) {
-  const std::filesystem::path parent = std::filesystem::path(path).parent_path();
-  if (parent.empty()) return;
-  std::error_code ec;
-  std::filesystem::create_directories(parent, ec);
-  if (ec) {
-    throw InputError(path, "cannot create its folder " + parent.string() + ": " + ec.message());
-  }
-}
-
-diagnostic_msgs::KeyValue Kv(const std::string& key, const std::string& value) {
-  diagnostic_msgs::KeyValue kv;
-  kv.key = key;
-  kv.value = value;
-  return kv;
-}
-
-uint32_t U32(int64_t v) { return static_cast<uint32_t>(std::clamp<int64_t>(v, 0, UINT32_MAX)); }
-
 }  // namespace
 
 MappingNodeRos::MappingNodeRos(ros::NodeHandle nh, ros::NodeHandle pnh)
     : nh_(nh), pnh_(pnh), it_(nh), pit_(pnh) {
   params_ = ReadNodeParams(pnh_);
+  input_rules_ = {StripSlash(params_.camera_frame), "~camera_frame"};
   pending_ = std::make_unique<adaptive_mvs::PoseWaitQueue<PendingFrame>>(
       static_cast<size_t>(std::max(1, params_.max_frames_waiting_for_tf)), params_.tf_wait_timeout);
-  poses_ = std::make_unique<adaptive_mvs::PoseHistory>(params_.pose_tolerance);
   pending_handlers_ = PendingHandlers();
   pending_lookup_ = [this](const PendingFrame& f, adaptive_mvs::StampNs) {
-    return LookupPose(f.frame_id, f.image->header.stamp);
+    return poses_->Lookup(f.input.frame_id, f.input.stamp);
   };
   adaptive_mvs::MappingPipelineConfig config;
   ReadPipelineConfig(pnh_, &config);
@@ -95,54 +47,10 @@ MappingNodeRos::MappingNodeRos(ros::NodeHandle nh, ros::NodeHandle pnh)
   pipeline_ = std::make_unique<adaptive_mvs::MappingPipeline>(config);
   pipeline_->SetOutputCallback(
       [this](const adaptive_mvs::KeyframeOutput& output) { OnOutput(output); });
-
-  if (params_.pose_source == "tf") {
-    // Its own thread: transforms keep arriving while the callback threads are busy.
-    tf_listener_ = std::make_unique<tf2_ros::TransformListener>(tf_buffer_, nh_, true);
-  }
-
-  // image_transport pairs an image with the camera_info beside it (".../camera_info" in the
-  // same namespace), so ~depth/camera_info belongs to ~depth/image; ~depth carries the same
-  // image for consumers that only want the picture (rviz, rostopic).
-  depth_pub_ = pit_.advertise("depth", 2);
-  depth_camera_pub_ = pit_.advertiseCamera("depth/image", 2);
-  confidence_pub_ = pit_.advertise("confidence", 2);
-  cloud_pub_ = pnh_.advertise<sensor_msgs::PointCloud2>("cloud", 2);
-  map_pub_ = pnh_.advertise<sensor_msgs::PointCloud2>("map", 1, /*latch=*/true);
-  status_pub_ = pnh_.advertise<adaptive_mvs::AdaptationStatus>("adaptation", 10);
-  diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
-
-  save_map_srv_ = pnh_.advertiseService("save_map", &MappingNodeRos::SaveMap, this);
-  save_weights_srv_ = pnh_.advertiseService("save_weights", &MappingNodeRos::SaveWeights, this);
-  reset_adaptation_srv_ =
-      pnh_.advertiseService("reset_adaptation", &MappingNodeRos::ResetAdaptation, this);
-  clear_map_srv_ = pnh_.advertiseService("clear_map", &MappingNodeRos::ClearMap, this);
-  set_adaptation_srv_ =
-      pnh_.advertiseService("set_adaptation", &MappingNodeRos::SetAdaptation, this);
-
+  poses_ = std::make_unique<PoseSource>(nh_, params_, pnh_.getNamespace());
+  Advertise();
   pipeline_->Start();
-
-  // Wall-clock (steady) timers: under /use_sim_time the clock stops with the bag, but services
-  // (clear_map) and late subscribers still expect a fresh map and status.
-  last_status_ = ros::SteadyTime::now();
-  retry_timer_ = pnh_.createSteadyTimer(ros::WallDuration(kRetryPeriod),
-                                        &MappingNodeRos::RetryTimerCallback, this);
-  status_timer_ = pnh_.createSteadyTimer(ros::WallDuration(kStatusPollPeriod),
-                                         &MappingNodeRos::StatusTimerCallback, this);
-  if (params_.map_publish_rate > 0) {
-    map_timer_ = pnh_.createSteadyTimer(ros::WallDuration(1.0 / params_.map_publish_rate),
-                                        &MappingNodeRos::MapTimerCallback, this);
-  }
-  if (params_.diagnostics_rate > 0) {
-    diagnostics_timer_ = pnh_.createSteadyTimer(ros::WallDuration(1.0 / params_.diagnostics_rate),
-                                                &MappingNodeRos::DiagnosticsTimerCallback, this);
-  }
-
-  if (params_.pose_source == "pose") {
-    pose_sub_ = nh_.subscribe(params_.pose_topic, 50, &MappingNodeRos::PoseCallback, this);
-  } else if (params_.pose_source == "odometry") {
-    pose_sub_ = nh_.subscribe(params_.pose_topic, 50, &MappingNodeRos::OdometryCallback, this);
-  }
+  StartTimers();
   const image_transport::TransportHints hints(params_.image_transport, ros::TransportHints(), pnh_);
   camera_sub_ = it_.subscribeCamera("image", params_.image_queue_size,
                                     &MappingNodeRos::ImageCallback, this, hints);
@@ -153,65 +61,56 @@ MappingNodeRos::MappingNodeRos(ros::NodeHandle nh, ros::NodeHandle pnh)
                   << ", input at most " << c.max_input_width << "x" << c.max_input_height
                   << ", adaptation " << (c.adaptation.enabled ? "on" : "off") << "; images "
                   << camera_sub_.getTopic() << " + " << camera_sub_.getInfoTopic() << ", pose from "
-                  << (params_.pose_source == "tf"
-                          ? "tf (" + params_.world_frame + " -> " +
-                                (params_.camera_frame.empty() ? std::string("image frame_id")
-                                                              : params_.camera_frame) +
-                                ")"
-                          : params_.pose_source + " on " + nh_.resolveName(params_.pose_topic)));
+                  << poses_->Describe());
+}
+
+void MappingNodeRos::Advertise() {
+  // image_transport pairs an image with the camera_info beside it (".../camera_info" in the
+  // same namespace), so ~depth/camera_info belongs to ~depth/image; ~depth carries the same
+  // image for consumers that only want the picture (rviz, rostopic).
+  depth_pub_ = pit_.advertise("depth", 2);
+  depth_camera_pub_ = pit_.advertiseCamera("depth/image", 2);
+  confidence_pub_ = pit_.advertise("confidence", 2);
+  cloud_pub_ = pnh_.advertise<sensor_msgs::PointCloud2>("cloud", 2);
+  map_pub_ = pnh_.advertise<sensor_msgs::PointCloud2>("map", 1, /*latch=*/true);
+  status_pub_ = pnh_.advertise<adaptive_mvs::AdaptationStatus>("adaptation", 10);
+  diagnostics_pub_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
+  save_map_srv_ = pnh_.advertiseService("save_map", &MappingNodeRos::SaveMap, this);
+  save_weights_srv_ = pnh_.advertiseService("save_weights", &MappingNodeRos::SaveWeights, this);
+  reset_adaptation_srv_ =
+      pnh_.advertiseService("reset_adaptation", &MappingNodeRos::ResetAdaptation, this);
+  clear_map_srv_ = pnh_.advertiseService("clear_map", &MappingNodeRos::ClearMap, this);
+  set_adaptation_srv_ =
+      pnh_.advertiseService("set_adaptation", &MappingNodeRos::SetAdaptation, this);
+}
+
+void MappingNodeRos::StartTimers() {
+  // Wall-clock (steady) timers: under /use_sim_time the clock stops with the bag, but services
+  // (clear_map) and late subscribers still expect a fresh map and status.
+  last_status_ = ros::SteadyTime::now();
+  const auto every = [this](double rate, auto callback) {
+    return pnh_.createSteadyTimer(ros::WallDuration(1.0 / rate), callback, this);
+  };
+  retry_timer_ = every(1.0 / kRetryPeriod, &MappingNodeRos::RetryTimerCallback);
+  status_timer_ = every(1.0 / kStatusPollPeriod, &MappingNodeRos::StatusTimerCallback);
+  if (params_.map_publish_rate > 0) {
+    map_timer_ = every(params_.map_publish_rate, &MappingNodeRos::MapTimerCallback);
+  }
+  if (params_.diagnostics_rate > 0) {
+    diagnostics_timer_ = every(params_.diagnostics_rate, &MappingNodeRos::DiagnosticsTimerCallback);
+  }
 }
 
 MappingNodeRos::~MappingNodeRos() {
   shutting_down_ = true;
   camera_sub_.shutdown();
-  pose_sub_.shutdown();
-  retry_timer_.stop();
-  status_timer_.stop();
-  map_timer_.stop();
-  diagnostics_timer_.stop();
+  if (poses_) poses_->Shutdown();
+  for (ros::SteadyTimer* t : {&retry_timer_, &status_timer_, &map_timer_, &diagnostics_timer_}) {
+    t->stop();
+  }
   if (!pipeline_) return;
   pipeline_->Stop();
-  // When roscpp has already shut down (the master's or `rosnode kill`'s shutdown request),
-  // rosconsole prints nothing any more: what happens to the user's map and weights then goes to
-  // stderr, so that a failed save is never silent.
-  const std::string name = pnh_.getNamespace();
-  const auto report = [&name](bool error, const std::string& text) {
-    if (ros::ok()) {
-      if (error) {
-        ROS_ERROR_STREAM(name << ": " << text);
-      } else {
-        ROS_INFO_STREAM(name << ": " << text);
-      }
-    } else {
-      std::cerr << (error ? "[ERROR] " : "[ INFO] ") << name << ": " << text << std::endl;
-    }
-  };
-  if (params_.save_on_shutdown) {
-    const adaptive_mvs::PipelineStats stats = pipeline_->stats();
-    // Nothing to keep from a node that never mapped or adapted: leave earlier files alone.
-    try {
-      if (stats.map.voxels > 0) {
-        CreateParentDirectory(params_.map_path);
-        pipeline_->SaveMap(params_.map_path);
-        report(false, "saved the map (" + std::to_string(stats.map.voxels) + " voxels) to " +
-                          params_.map_path);
-      }
-    } catch (const std::exception& e) {
-      report(true, std::string("could not save the map on shutdown: ") + e.what());
-    }
-    try {
-      // Version 0 = still the weights of model_path (no accepted update, no reset).
-      if (stats.adaptation.weights_version > 0) {
-        CreateParentDirectory(params_.weights_path);
-        pipeline_->SaveWeights(params_.weights_path);
-        report(false, "saved the adapted weights (version " +
-                          std::to_string(stats.adaptation.weights_version) + ") to " +
-                          params_.weights_path);
-      }
-    } catch (const std::exception& e) {
-      report(true, std::string("could not save the weights on shutdown: ") + e.what());
-    }
-  }
+  if (params_.save_on_shutdown) SaveOnShutdown();
   pipeline_.reset();
 }
 
@@ -225,91 +124,49 @@ MappingNodeRos::Counters MappingNodeRos::counters() const {
 
 void MappingNodeRos::ImageCallback(const sensor_msgs::ImageConstPtr& image,
                                    const sensor_msgs::CameraInfoConstPtr& info) {
-  if (shutting_down_) return;
-  {
-    std::lock_guard<std::mutex> lock(counters_mutex_);
-    ++counters_.frames_received;
-    if (!IsSupportedEncoding(image->encoding)) {
-      ++counters_.frames_unsupported;
-      const int64_t n = ++unsupported_encodings_[image->encoding];
-      std::ostringstream message;
-      message << pnh_.getNamespace() << ": refusing images with encoding '" << image->encoding
-              << "' on " << camera_sub_.getTopic() << " (" << n
-              << " so far); publish a camera image: " << SupportedEncodingsText();
-      // The first image of each encoding is always named; repeats are throttled.
-      if (n == 1) {
-        ROS_WARN_STREAM(message.str());
-      } else {
-        ROS_WARN_STREAM_THROTTLE(kWarnPeriod, message.str());
-      }
-      return;
-    }
-  }
-  const std::string frame_id =
-      StripSlash(params_.camera_frame.empty() ? image->header.frame_id : params_.camera_frame);
-  if (frame_id.empty()) {
-    std::lock_guard<std::mutex> lock(counters_mutex_);
-    ++counters_.frames_rejected;
-    last_input_error_ = "image without frame_id";
-    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
-                                              << ": image without header.frame_id: set "
-                                                 "~camera_frame to the camera's frame");
+  if (shutting_down_ || !AcceptEncoding(*image)) return;
+  FrameInput input;
+  try {
+    input = DecideFrameInput(*image, info.get(), ros::Time::now(), input_rules_);
+  } catch (const InputError& e) {
+    Reject(e.what());
     return;
   }
   const ros::SteadyTime now = ros::SteadyTime::now();
   std::lock_guard<std::mutex> lock(pending_mutex_);
   // The queue stays bounded however long the pose is missing: the oldest frame goes first.
-  pending_->Push({image, info, frame_id}, Ns(image->header.stamp), now.toSec(), pending_handlers_);
+  const adaptive_mvs::StampNs stamp = ToStampNs(input.stamp);
+  pending_->Push({image, info, std::move(input)}, stamp, now.toSec(), pending_handlers_);
   ProcessPendingLocked(now);
 }
 
-void MappingNodeRos::PoseCallback(const geometry_msgs::PoseStampedConstPtr& msg) {
-  AddPose(msg->header, msg->pose);
+bool MappingNodeRos::AcceptEncoding(const sensor_msgs::Image& image) {
+  std::lock_guard<std::mutex> lock(counters_mutex_);
+  ++counters_.frames_received;
+  if (IsSupportedEncoding(image.encoding)) return true;
+  ++counters_.frames_unsupported;
+  const int64_t n = ++unsupported_encodings_[image.encoding];
+  std::ostringstream message;
+  message << pnh_.getNamespace() << ": refusing images with encoding '" << image.encoding << "' on "
+          << camera_sub_.getTopic() << " (" << n
+          << " so far); publish a camera image: " << SupportedEncodingsText();
+  // The first image of each encoding is always named; repeats are throttled.
+  if (n == 1) {
+    ROS_WARN_STREAM(message.str());
+  } else {
+    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, message.str());
+  }
+  return false;
 }
 
-void MappingNodeRos::OdometryCallback(const nav_msgs::OdometryConstPtr& msg) {
-  AddPose(msg->header, msg->pose.pose);
-}
-
-void MappingNodeRos::AddPose(const std_msgs::Header& header, const geometry_msgs::Pose& pose) {
-  if (!header.frame_id.empty() && StripSlash(header.frame_id) != params_.world_frame) {
-    ROS_WARN_STREAM_THROTTLE(
-        kWarnPeriod, pnh_.getNamespace() << ": pose on " << pose_sub_.getTopic() << " is in frame '"
-                                         << header.frame_id << "', not ~world_frame '"
-                                         << params_.world_frame << "'; using it as given");
+void MappingNodeRos::Reject(const std::string& why) {
+  // Bad input (InputError) never stops the node: it is counted and reported.
+  {
+    std::lock_guard<std::mutex> lock(counters_mutex_);
+    ++counters_.frames_rejected;
+    last_input_error_ = why;
   }
-  Eigen::Isometry3d T;
-  try {
-    T = PoseToIsometry(pose);
-  } catch (const InputError& e) {
-    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
-                                              << ": ignoring pose on " << pose_sub_.getTopic()
-                                              << ": " << e.what());
-    return;
-  }
-  std::lock_guard<std::mutex> lock(poses_mutex_);
-  poses_->Add(Ns(header.stamp), T);  // a stamp back in time starts the history over
-}
-
-adaptive_mvs::PoseLookup MappingNodeRos::LookupPose(const std::string& frame_id,
-                                                    const ros::Time& stamp) {
-  using adaptive_mvs::PoseLookup;
-  if (params_.pose_source == "tf") {
-    std::string error;
-    if (!tf_buffer_.canTransform(params_.world_frame, frame_id, stamp, &error)) {
-      return PoseLookup::Missing(error, false);
-    }
-    try {
-      return PoseLookup::Found(TransformToIsometry(
-          tf_buffer_.lookupTransform(params_.world_frame, frame_id, stamp).transform));
-    } catch (const tf2::TransformException& e) {
-      return PoseLookup::Missing(e.what(), false);
-    } catch (const InputError& e) {  // a transform that is no rigid motion stays one
-      return PoseLookup::Missing(e.what(), true);
-    }
-  }
-  std::lock_guard<std::mutex> lock(poses_mutex_);
-  return poses_->Nearest(Ns(stamp), pose_sub_.getTopic());
+  ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace() << ": refusing a frame: " << why);
 }
 
 adaptive_mvs::PoseWaitQueue<MappingNodeRos::PendingFrame>::Handlers
@@ -320,8 +177,8 @@ MappingNodeRos::PendingHandlers() {
     std::lock_guard<std::mutex> lock(counters_mutex_);
     ++counters_.frames_out_of_order;
     ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
-                                              << ": dropping frame " << f.frame_id << "@"
-                                              << StampText(f.image->header.stamp)
+                                              << ": dropping frame " << f.input.frame_id << "@"
+                                              << StampText(ToStampNs(f.input.stamp))
                                               << ": not newer than the last frame mapped (its "
                                                  "pose came after a newer frame's)");
   };
@@ -331,67 +188,38 @@ MappingNodeRos::PendingHandlers() {
       ++counters_.frames_without_pose;
       last_input_error_ = why == "waiting queue full"
                               ? "more than ~max_frames_waiting_for_tf frames waited for a pose"
-                              : "no pose for " + f.frame_id + ": " + why;
+                              : "no pose for " + f.input.frame_id + ": " + why;
     }
-    AddDroppedName(f.frame_id, f.image->header.stamp);
-    if (!why.empty()) tf_drop_why_ = why;
+    drops_.Add(f.input.frame_id + "@" + StampText(ToStampNs(f.input.stamp)), why);
   };
   h.clock_jumped_back = [this](adaptive_mvs::StampNs last, adaptive_mvs::StampNs now) {
     ROS_WARN_STREAM(pnh_.getNamespace()
-                    << ": ROS time jumped back from " << StampText(FromNs(last)) << " to "
-                    << StampText(FromNs(now))
+                    << ": ROS time jumped back from " << StampText(last) << " to " << StampText(now)
                     << " (bag restarted?); mapping on into the same map (~clear_map empties it)");
   };
   return h;
 }
 
 void MappingNodeRos::ProcessPendingLocked(ros::SteadyTime now) {
-  pending_->Process(now.toSec(), Ns(ros::Time::now()), pending_lookup_, pending_handlers_);
-  // Throttled by hand: names collected while a warning is held back go into the next one.
-  if (!tf_drop_names_.empty() &&
-      (tf_drop_warned_.isZero() || (now - tf_drop_warned_).toSec() >= kWarnPeriod)) {
+  pending_->Process(now.toSec(), ToStampNs(ros::Time::now()), pending_lookup_, pending_handlers_);
+  // One warning per period names the frames dropped since the last one.
+  std::string names, why;
+  if (drops_.Due(now.toSec(), &names, &why)) {
     ROS_WARN_STREAM(pnh_.getNamespace()
                     << ": dropped frame(s) without a pose in '" << params_.world_frame
-                    << "' within ~tf_wait_timeout " << params_.tf_wait_timeout
-                    << " s:" << tf_drop_names_
-                    << (tf_drop_why_.empty() ? std::string() : " (" + tf_drop_why_ + ")") << "; "
+                    << "' within ~tf_wait_timeout " << params_.tf_wait_timeout << " s:" << names
+                    << (why.empty() ? std::string() : " (" + why + ")") << "; "
                     << counters().frames_without_pose << " so far");
-    tf_drop_names_.clear();
-    tf_drop_why_.clear();
-    tf_drop_warned_ = now;
-  }
-}
-
-void MappingNodeRos::AddDroppedName(const std::string& frame_id, const ros::Time& stamp) {
-  constexpr size_t kMaxNamesText = 300;  // a warning names the first frames, then "..."
-  if (tf_drop_names_.size() < kMaxNamesText) {
-    tf_drop_names_ += " " + frame_id + "@" + StampText(stamp);
-  } else if (tf_drop_names_.compare(tf_drop_names_.size() - 4, 4, " ...") != 0) {
-    tf_drop_names_ += " ...";
   }
 }
 
 void MappingNodeRos::SendFrame(const PendingFrame& pending, const Eigen::Isometry3d& T_world_cam) {
   try {
-    const adaptive_mvs::Frame frame =
-        MessagesToFrame(*pending.image, *pending.info, pending.frame_id,
-                        pending.image->header.stamp.toSec(), T_world_cam);
-    {
-      std::lock_guard<std::mutex> lock(stamps_mutex_);
-      stamps_[frame.stamp] = pending.image->header.stamp;
-      while (stamps_.size() > kMaxStamps) stamps_.erase(stamps_.begin());
-    }
-    pipeline_->AddFrame(frame);
+    pipeline_->AddFrame(MessagesToFrame(*pending.image, *pending.info, pending.input, T_world_cam));
     WarnOfPipelineEvents();
   } catch (const std::exception& e) {
-    // Bad input (InputError) never stops the node: it is counted and reported.
-    std::lock_guard<std::mutex> lock(counters_mutex_);
-    ++counters_.frames_rejected;
-    last_input_error_ = e.what();
-    ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
-                                              << ": refusing frame " << pending.frame_id << "@"
-                                              << StampText(pending.image->header.stamp) << ": "
-                                              << e.what());
+    Reject("frame " + pending.input.frame_id + "@" + StampText(ToStampNs(pending.input.stamp)) +
+           ": " + e.what());
   }
 }
 
@@ -415,26 +243,17 @@ void MappingNodeRos::WarnOfPipelineEvents() {
 void MappingNodeRos::RetryTimerCallback(const ros::SteadyTimerEvent&) {
   if (shutting_down_) return;
   std::lock_guard<std::mutex> lock(pending_mutex_);
-  if (!pending_->empty() || !tf_drop_names_.empty()) ProcessPendingLocked(ros::SteadyTime::now());
+  if (!pending_->empty() || !drops_.empty()) ProcessPendingLocked(ros::SteadyTime::now());
 }
 
 // ---------------------------------------------------------------------------------------------
 // Output
 
-ros::Time MappingNodeRos::OriginalStamp(double stamp) const {
-  std::lock_guard<std::mutex> lock(stamps_mutex_);
-  const auto it = stamps_.find(stamp);
-  if (it != stamps_.end()) return it->second;
-  ros::Time t;
-  t.fromSec(stamp);
-  return t;
-}
-
 void MappingNodeRos::OnOutput(const adaptive_mvs::KeyframeOutput& output) {
   if (shutting_down_) return;
   try {
     std_msgs::Header header;
-    header.stamp = OriginalStamp(output.stamp);
+    header.stamp = ToRosTime(output.stamp_ns);
     header.frame_id = output.frame_id;
     if (depth_pub_.getNumSubscribers() > 0 || depth_camera_pub_.getNumSubscribers() > 0) {
       const sensor_msgs::ImagePtr depth =
@@ -459,47 +278,8 @@ void MappingNodeRos::OnOutput(const adaptive_mvs::KeyframeOutput& output) {
 }
 
 void MappingNodeRos::PublishStatus() {
-  const adaptive_mvs::PipelineStats s = pipeline_->stats();
-  const Counters c = counters();
-  adaptive_mvs::AdaptationStatus msg;
-  msg.header.stamp = ros::Time::now();
-  msg.header.frame_id = params_.world_frame;
-  const auto& a = s.adaptation;
-  msg.state = a.state;
-  msg.enabled = pipeline_->adaptation_enabled();
-  msg.steps = U32(a.steps);
-  msg.accepted_updates = U32(a.accepted_updates);
-  msg.rejected_updates = U32(a.rejected_updates);
-  msg.rejected_inconsistent = U32(a.rejected_inconsistent);
-  msg.rollbacks = U32(a.rollbacks);
-  msg.reverts = U32(a.reverts);
-  msg.dropped_steps = U32(a.dropped_steps);
-  msg.pending_steps = U32(a.pending_steps);
-  msg.loss = a.loss;
-  msg.loss_running = a.loss_running;
-  msg.holdout_error_serving = a.holdout_error_serving;
-  msg.holdout_error_candidate = a.holdout_error_candidate;
-  msg.holdout_gain_t = a.holdout_gain_t;
-  msg.learning_rate = a.lr;
-  msg.replay_size = U32(a.replay_size);
-  msg.holdout_windows = U32(a.holdout_windows);
-  msg.weights_version = U32(a.weights_version);
-  msg.adaptation_ms = a.last_step_ms;
-  msg.mean_adaptation_ms = a.mean_step_ms;
-  msg.last_event = a.last_event;
-  msg.frames_received = U32(c.frames_received);
-  msg.frames_unsupported = U32(c.frames_unsupported);
-  msg.frames_without_pose = U32(c.frames_without_pose);
-  msg.frames_rejected = U32(c.frames_rejected + c.frames_out_of_order + s.frames_rejected);
-  msg.keyframes = U32(s.keyframes);
-  msg.keyframes_dropped = U32(s.keyframes_dropped);
-  msg.pose_jumps = U32(s.pose_jumps);
-  msg.last_pose_jump = s.last_pose_jump;
-  msg.inferences = U32(s.inferences);
-  msg.inference_ms = s.last_inference_ms;
-  msg.mean_inference_ms = s.mean_inference_ms;
-  msg.map_voxels = U32(static_cast<int64_t>(s.map.voxels));
-  status_pub_.publish(msg);
+  status_pub_.publish(ToStatusMsg(pipeline_->stats(), counters(), pipeline_->adaptation_enabled(),
+                                  ros::Time::now(), params_.world_frame));
   last_status_ = ros::SteadyTime::now();
 }
 
@@ -529,8 +309,7 @@ void MappingNodeRos::MapTimerCallback(const ros::SteadyTimerEvent&) {
   }
 }
 
-void MappingNodeRos::DiagnosticsTimerCallback(const ros::SteadyTimerEvent&) {
-  if (shutting_down_) return;
+adaptive_mvs::HealthInputs MappingNodeRos::CollectHealthInputs() {
   adaptive_mvs::HealthInputs in;
   in.stats = pipeline_->stats();
   {
@@ -560,116 +339,16 @@ void MappingNodeRos::DiagnosticsTimerCallback(const ros::SteadyTimerEvent&) {
       std::to_string(pipeline_->input_width()) + "x" + std::to_string(pipeline_->input_height());
   in.map_path = params_.map_path;
   in.weights_path = params_.weights_path;
+  return in;
+}
 
+void MappingNodeRos::DiagnosticsTimerCallback(const ros::SteadyTimerEvent&) {
+  if (shutting_down_) return;
   const std::string name = ros::this_node::getName() == pnh_.getNamespace()
                                ? pnh_.getNamespace()
                                : ros::this_node::getName() + " " + pnh_.getNamespace();
-  diagnostic_msgs::DiagnosticArray array;
-  array.header.stamp = ros::Time::now();
-  for (const adaptive_mvs::HealthEntry& e : adaptive_mvs::AssessHealth(in)) {
-    diagnostic_msgs::DiagnosticStatus st;
-    st.name = name + ": " + e.part;
-    st.hardware_id = e.hardware_id;
-    st.level = static_cast<uint8_t>(e.level);  // OK 0, WARN 1, ERROR 2 as in the message
-    st.message = e.message;
-    for (const auto& [key, value] : e.values) st.values.push_back(Kv(key, value));
-    array.status.push_back(st);
-  }
-  diagnostics_pub_.publish(array);
-}
-
-// ---------------------------------------------------------------------------------------------
-// Services: failures are answered (success false, message), never thrown at the caller.
-
-bool MappingNodeRos::SaveMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
-  if (pipeline_->stats().map.voxels == 0) {
-    // Right after a start or ~clear_map: an empty map must not replace a map saved earlier.
-    res.success = false;
-    res.message =
-        "the map holds no points yet (nothing fused since the start or the last "
-        "~clear_map): nothing saved, " +
-        params_.map_path + " left as it was";
-    ROS_WARN_STREAM(ros::this_node::getName() << ": " << res.message);
-    return true;
-  }
-  try {
-    CreateParentDirectory(params_.map_path);
-    pipeline_->SaveMap(params_.map_path);
-    res.success = true;
-    res.message = "saved the map (" + std::to_string(pipeline_->stats().map.voxels) +
-                  " voxels) to " + params_.map_path;
-    RecordSave("");
-  } catch (const std::exception& e) {
-    res.success = false;
-    res.message = std::string("could not save the map: ") + e.what();
-    RecordSave(res.message);
-  }
-  return true;
-}
-
-bool MappingNodeRos::SaveWeights(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
-  try {
-    CreateParentDirectory(params_.weights_path);
-    pipeline_->SaveWeights(params_.weights_path);
-    res.success = true;
-    res.message = "saved the serving weights (version " +
-                  std::to_string(pipeline_->stats().adaptation.weights_version) + ") to " +
-                  params_.weights_path;
-    RecordSave("");
-  } catch (const std::exception& e) {
-    res.success = false;
-    res.message = std::string("could not save the weights: ") + e.what();
-    RecordSave(res.message);
-  }
-  return true;
-}
-
-void MappingNodeRos::RecordSave(const std::string& error) {
-  if (!error.empty()) ROS_ERROR_STREAM(ros::this_node::getName() << ": " << error);
-  std::lock_guard<std::mutex> lock(counters_mutex_);
-  if (!error.empty()) ++counters_.saves_failed;
-  last_save_error_ = error;  // empty again after a save that worked
-}
-
-bool MappingNodeRos::ResetAdaptation(std_srvs::Trigger::Request&,
-                                     std_srvs::Trigger::Response& res) {
-  try {
-    pipeline_->ResetAdaptation();
-    res.success = true;
-    res.message = "adaptation reset to the weights of " + pipeline_->config().model_path;
-  } catch (const std::exception& e) {
-    res.success = false;
-    res.message = std::string("could not reset the adaptation: ") + e.what();
-  }
-  status_dirty_ = true;
-  return true;
-}
-
-bool MappingNodeRos::ClearMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
-  try {
-    pipeline_->ClearMap();
-    res.success = true;
-    res.message = "map cleared";
-  } catch (const std::exception& e) {
-    res.success = false;
-    res.message = std::string("could not clear the map: ") + e.what();
-  }
-  map_changed_ = true;
-  return true;
-}
-
-bool MappingNodeRos::SetAdaptation(std_srvs::SetBool::Request& req,
-                                   std_srvs::SetBool::Response& res) {
-  try {
-    pipeline_->SetAdaptationEnabled(req.data);
-    res.success = true;
-    res.message = req.data ? "adaptation on" : "adaptation paused";
-  } catch (const std::exception& e) {
-    res.success = false;
-    res.message = std::string("could not switch the adaptation: ") + e.what();
-  }
-  status_dirty_ = true;
-  return true;
+  diagnostics_pub_.publish(
+      ToDiagnostics(adaptive_mvs::AssessHealth(CollectHealthInputs()), name, ros::Time::now()));
 }
 
 }  // namespace adaptive_mvs_ros

@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "error_of.h"
-#include "scratch_dir.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {

@@ -12,7 +12,7 @@
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/data/dataset.h"
-#include "scratch_dir.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {

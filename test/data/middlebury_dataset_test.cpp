@@ -16,7 +16,7 @@
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/data/dataset.h"
 #include "adaptive_mvs/geometry/pose.h"
-#include "scratch_dir.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {

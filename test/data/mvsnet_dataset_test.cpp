@@ -15,7 +15,7 @@
 #include "adaptive_mvs/data/dataset.h"
 #include "adaptive_mvs/data/mvsnet_io.h"
 #include "adaptive_mvs/data/pfm.h"
-#include "scratch_dir.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -88,8 +88,7 @@ class MvsnetDatasetTest : public ::testing::Test {
 
 // OpenCV decodes a truncated JPEG with a warning and asserts on a huge header: both are named.
 TEST(ReadRgbImageTest, TruncatedJpegAndImpossibleHeaderAreNamed) {
-  const fs::path dir = fs::temp_directory_path() / ("amvs_read_rgb_" + std::to_string(::getpid()));
-  fs::create_directories(dir);
+  const fs::path dir = test::MakeScratchDir("amvs_read_rgb");
   cv::Mat img(48, 64, CV_8UC3);
   cv::randu(img, 0, 255);
   const std::string jpg = (dir / "view.jpg").string();

@@ -9,7 +9,7 @@
 #include <string>
 
 #include "adaptive_mvs/common/error.h"
-#include "scratch_dir.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {

@@ -20,7 +20,7 @@
 #include "adaptive_mvs/data/frame_sequence_dataset.h"
 #include "adaptive_mvs/data/tum_rgbd_dataset.h"
 #include "adaptive_mvs/geometry/pose.h"
-#include "scratch_dir.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {

@@ -10,6 +10,7 @@
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/data/pfm.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -120,8 +121,7 @@ TEST(DepthMetricsTest, MismatchedInputsAndBadFilesGiveClearErrors) {
   bad.abs_thresholds = {-1};
   EXPECT_THROW(DepthMetricsAccumulator{bad}, InputError);
 
-  const fs::path dir = fs::temp_directory_path() / ("amvs_depth_" + std::to_string(::getpid()));
-  fs::create_directories(dir);
+  const fs::path dir = test::MakeScratchDir("amvs_depth");
   cv::Mat mm(3, 3, CV_16UC1, cv::Scalar(1500));
   mm.at<uint16_t>(1, 1) = 0;
   cv::imwrite((dir / "d.png").string(), mm);

@@ -7,7 +7,7 @@
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/geometry/depth_hypotheses.h"
-#include "pipeline/pipeline_test_util.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {

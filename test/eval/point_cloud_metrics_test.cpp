@@ -9,6 +9,7 @@
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/eval/dtu_observability.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -114,8 +115,7 @@ TEST(PointCloudMetricsTest, AbsurdCoordinatesAreRefusedWithTheCloudNamed) {
 }
 
 TEST(PointCloudMetricsTest, DtuObservabilityRestrictsTheMeans) {
-  const fs::path dir = fs::temp_directory_path() / ("amvs_obs_" + std::to_string(::getpid()));
-  fs::create_directories(dir);
+  const fs::path dir = test::MakeScratchDir("amvs_obs");
   DtuObservability obs;
   obs.res = 1.0;
   obs.bb_min = Eigen::Vector3d(0, 0, 0);

@@ -10,12 +10,13 @@
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/data/pfm.h"
 #include "adaptive_mvs/eval/point_cloud_metrics.h"
-#include "fusion/fusion_test_util.h"
+#include "adaptive_mvs/synthetic/synthetic_export.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
 namespace fs = std::filesystem;
-using testing_util::ViewName;
+using test::ViewName;
 
 // Exact surface samples (4 rays per pixel) of every view, for distance checks.
 std::vector<Eigen::Vector3f> SurfaceSamples(const SyntheticSequence& seq) {
@@ -36,8 +37,8 @@ std::vector<Eigen::Vector3f> SurfaceSamples(const SyntheticSequence& seq) {
 class DepthFusionTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = testing_util::TempDir("fusion");
-    seq_ = testing_util::SmallSequence();
+    dir_ = test::TestScratchDir("fusion");
+    seq_ = test::RenderSmallScan();
     SyntheticExportOptions options;
     options.num_depths = 16;
     scene_ = ExportMvsnet(seq_, dir_.string(), options).directory;

@@ -9,7 +9,7 @@
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/fusion/ply_io.h"
-#include "fusion/fusion_test_util.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -122,7 +122,7 @@ TEST(IncrementalMapTest, IntegratesDepthViewsAndSavesPly) {
   ASSERT_GT(s.size(), 0u);
   for (const auto& p : s.points) EXPECT_NEAR(p.z(), 2.f, 0.011f);
 
-  const fs::path dir = testing_util::TempDir("map");
+  const fs::path dir = test::TestScratchDir("map");
   map.SavePly((dir / "map.ply").string());
   EXPECT_EQ(ReadPly((dir / "map.ply").string()).size(), s.size());
   fs::remove_all(dir);

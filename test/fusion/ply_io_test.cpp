@@ -7,7 +7,7 @@
 #include <fstream>
 
 #include "adaptive_mvs/common/error.h"
-#include "fusion/fusion_test_util.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -15,7 +15,7 @@ namespace fs = std::filesystem;
 
 class PlyIoTest : public ::testing::Test {
  protected:
-  void SetUp() override { dir_ = testing_util::TempDir("ply"); }
+  void SetUp() override { dir_ = test::TestScratchDir("ply"); }
   void TearDown() override { fs::remove_all(dir_); }
   std::string Write(const std::string& name, const std::string& content) {
     const std::string p = (dir_ / name).string();

@@ -19,7 +19,7 @@
 #include "adaptive_mvs/learn/training_data.h"
 #include "adaptive_mvs/synthetic/synthetic_export.h"
 #include "free_port.h"
-#include "scratch_dir.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -133,16 +133,7 @@ TEST_F(DistributedTest, OptionsComeFromTheEnvironmentAndBadOnesAreNamed) {
 
 // A small rendered scan with ground truth for the trainers of these tests, under `root`.
 std::string SmallScan(const std::string& root) {
-  SyntheticSequenceRequest r;
-  r.domain = "object-turntable";
-  r.seed = 3;
-  r.num_views = 6;
-  r.width = 96;
-  r.height = 64;
-  r.supersampling = 1;
-  SyntheticExportOptions export_options;
-  export_options.num_threads = 1;
-  return ExportMvsnet(BuildSyntheticSequence(r), root + "/data", export_options).directory;
+  return test::ExportSmallScan({"object-turntable", 6, 96, 64}, root + "/data");
 }
 
 // The trainers' config at the scan's size, and the network it trains.

@@ -18,7 +18,7 @@
 #include "adaptive_mvs/learn/objectives.h"
 #include "adaptive_mvs/learn/worker_thread.h"
 #include "adaptive_mvs/model/sample_tensors.h"
-#include "pipeline/pipeline_test_util.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -104,11 +104,10 @@ class OnlineAdapterTest : public ::testing::Test {
   }
   // The weights the adapter saves, read back by name.
   static std::map<std::string, torch::Tensor> SavedTensors(OnlineAdapter& a) {
-    const fs::path path =
-        fs::temp_directory_path() / ("amvs_online_" + std::to_string(::getpid()) + ".pt");
+    const fs::path path = fs::path(test::MakeScratchDir("amvs_online")) / "online.pt";
     a.SaveWeights(path.string());
     AdaptiveMvsNet saved = LoadCheckpoint(path.string(), torch::kCPU);
-    fs::remove(path);
+    fs::remove_all(path.parent_path());
     return NamedTensors(*saved);
   }
   static std::vector<torch::Tensor> Tensors(const WeightSet& w) { return w.tensors; }
@@ -256,11 +255,10 @@ TEST_F(OnlineAdapterTest, MetaSgdStepsEachTensorAtItsLearnedRate) {
     const torch::Tensor scaled = Tensors(*a.serving())[fast_index] - start[fast_index];
     EXPECT_TRUE(torch::allclose(scaled, sgd_step, /*rtol=*/1e-3, /*atol=*/1e-6));
     // Adapted weights keep their rates, so that they adapt on from where they were.
-    const fs::path path =
-        fs::temp_directory_path() / ("amvs_meta_sgd_" + std::to_string(::getpid()) + ".pt");
+    const fs::path path = fs::path(test::MakeScratchDir("amvs_meta_sgd")) / "meta_sgd.pt";
     a.SaveWeights(path.string());
     EXPECT_EQ(ReadCheckpointInfo(path.string()).inner_rates, with_rates.inner_rates);
-    fs::remove(path);
+    fs::remove_all(path.parent_path());
   }
   // Weights without learned rates, or with some missing, are refused by name.
   auto refused = [&](const CheckpointInfo& info, const std::string& why) {
@@ -656,11 +654,10 @@ TEST_F(OnlineAdapterTest, RehearsalOnRenderedWindowsKeepsThePriorsDepth) {
     EXPECT_EQ(st.rollbacks, 0) << st.last_event;
     EXPECT_EQ(st.rehearsal_steps, every > 0 ? 8 / every : 0);
     if (every > 0) EXPECT_TRUE(std::isfinite(st.rehearsal_loss) && st.rehearsal_loss > 0);
-    const fs::path path =
-        fs::temp_directory_path() / ("amvs_rehearsal_" + std::to_string(::getpid()) + ".pt");
+    const fs::path path = fs::path(test::MakeScratchDir("amvs_rehearsal")) / "rehearsal.pt";
     a.SaveWeights(path.string());
     AdaptiveMvsNet saved = LoadCheckpoint(path.string(), torch::kCPU);
-    fs::remove(path);
+    fs::remove_all(path.parent_path());
     return abs_rel(*saved);
   };
   const double without = run(0);

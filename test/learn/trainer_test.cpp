@@ -18,6 +18,7 @@
 #include "adaptive_mvs/loss/image_losses.h"
 #include "adaptive_mvs/synthetic/synthetic_export.h"
 #include "config_names.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -29,20 +30,9 @@ class TrainerTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     at::set_num_threads(1);  // bit-exact comparisons need a fixed reduction order
-    root_ = new fs::path(fs::temp_directory_path() /
-                         ("amvs_trainer_test_" + std::to_string(::getpid())));
-    fs::remove_all(*root_);
-    SyntheticSequenceRequest r;
-    r.domain = "object-turntable";
-    r.seed = 3;
-    r.num_views = 8;
-    r.width = 96;
-    r.height = 64;
-    r.supersampling = 1;
-    SyntheticExportOptions options;
-    options.num_threads = 1;
-    scan_ = new std::string(
-        ExportMvsnet(BuildSyntheticSequence(r), root_->string(), options).directory);
+    root_ = new fs::path(test::MakeScratchDir("amvs_trainer_test"));
+    scan_ =
+        new std::string(test::ExportSmallScan({"object-turntable", 8, 96, 64}, root_->string()));
   }
   static void TearDownTestSuite() {
     fs::remove_all(*root_);
@@ -671,8 +661,7 @@ TEST(TrainConfigTest, YamlRoundTripAndErrors) {
   c.meta_alpha = 3e-5;
   c.abs_thresholds = {0.01, 0.2};
   c.use_confidence_mask = false;
-  const fs::path dir = fs::temp_directory_path() / ("amvs_cfg_" + std::to_string(::getpid()));
-  fs::create_directories(dir);
+  const fs::path dir = test::MakeScratchDir("amvs_cfg");
   const std::string path = (dir / "c.yaml").string();
   std::ofstream(path) << TrainConfigToYaml(c);
   TrainConfig back;

@@ -11,6 +11,7 @@
 #include <iterator>
 
 #include "adaptive_mvs/common/error.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -18,12 +19,7 @@ namespace fs = std::filesystem;
 
 class CheckpointTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("amvs_ckpt_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::create_directories(dir_);
-  }
+  void SetUp() override { dir_ = test::TestScratchDir("ckpt"); }
   void TearDown() override { fs::remove_all(dir_); }
   std::string Path(const std::string& name) const { return (dir_ / name).string(); }
   fs::path dir_;

@@ -10,27 +10,14 @@
 #include "adaptive_mvs/geometry/warping.h"
 #include "adaptive_mvs/loss/self_supervised_loss.h"
 #include "adaptive_mvs/model/checkpoint.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
 
-// A random but geometrically valid input: the reference at the origin, sources shifted
-// sideways, all looking down +z, depths 1..3 m.
+// Random inputs of this suite (test_support.h): sources shifted sideways, depths 1..3 m.
 MvsInput RandomInput(int64_t B, int64_t num_views, int64_t H, int64_t W, int64_t D) {
-  const PinholeCamera cam(0.8 * W, 0.8 * W, (W - 1) / 2.0, (H - 1) / 2.0, W, H);
-  std::vector<at::Tensor> Ks, Ts;
-  for (int64_t v = 0; v < num_views; ++v) {
-    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-    T.translation() = Eigen::Vector3d(0.05 * v, 0.01 * v, 0);
-    Ks.push_back(IntrinsicsTensor(cam, at::kFloat).squeeze(0));
-    Ts.push_back(PoseTensor(T, at::kFloat).squeeze(0));
-  }
-  MvsInput in;
-  in.images = at::rand({B, num_views, 3, H, W});
-  in.intrinsics = at::stack(Ks).unsqueeze(0).repeat({B, 1, 1, 1});
-  in.T_world_cam = at::stack(Ts).unsqueeze(0).repeat({B, 1, 1, 1});
-  in.depth_values = at::linspace(1.0, 3.0, D).unsqueeze(0).repeat({B, 1});
-  return in;
+  return test::RandomMvsInput(B, num_views, H, W, D, 1.0, 3.0, {0.05, 0.01, 0});
 }
 
 TEST(MvsNetTest, OutputShapesForSeveralSizesAndViewCounts) {

@@ -15,25 +15,14 @@
 #include "adaptive_mvs/model/checkpoint.h"
 #include "adaptive_mvs/model/mvs_net.h"
 #include "adaptive_mvs/model/sample_tensors.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
 
+// Random inputs of this suite (test_support.h): sources shifted sideways.
 MvsInput RandomInput(int64_t num_views, int64_t H, int64_t W, int64_t D, double d0, double d1) {
-  const PinholeCamera cam(0.8 * W, 0.8 * W, (W - 1) / 2.0, (H - 1) / 2.0, W, H);
-  std::vector<at::Tensor> Ks, Ts;
-  for (int64_t v = 0; v < num_views; ++v) {
-    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-    T.translation() = Eigen::Vector3d(0.06 * v, 0.01 * v, 0);
-    Ks.push_back(IntrinsicsTensor(cam, at::kFloat).squeeze(0));
-    Ts.push_back(PoseTensor(T, at::kFloat).squeeze(0));
-  }
-  MvsInput in;
-  in.images = at::rand({1, num_views, 3, H, W});
-  in.intrinsics = at::stack(Ks).unsqueeze(0);
-  in.T_world_cam = at::stack(Ts).unsqueeze(0);
-  in.depth_values = at::linspace(d0, d1, D).unsqueeze(0);
-  return in;
+  return test::RandomMvsInput(1, num_views, H, W, D, d0, d1, {0.06, 0.01, 0});
 }
 
 MvsNetConfig RefinedConfig() {

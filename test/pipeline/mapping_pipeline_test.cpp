@@ -17,8 +17,9 @@
 #include "adaptive_mvs/model/sample_tensors.h"
 #include "adaptive_mvs/pipeline/depth_range.h"
 #include "adaptive_mvs/pipeline/depth_upsampling.h"
+#include "adaptive_mvs/pipeline/save_rules.h"
 #include "config_names.h"
-#include "pipeline/pipeline_test_util.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -27,7 +28,7 @@ namespace fs = std::filesystem;
 
 Frame PosedFrame(double x, double yaw_deg = 0, double stamp = 0) {
   Frame f;
-  f.stamp = stamp;
+  f.stamp_ns = StampFromSeconds(stamp);
   f.image = cv::Mat(32, 32, CV_32FC3, cv::Scalar(0.5, 0.5, 0.5));
   f.camera = PinholeCamera(30, 30, 15.5, 15.5, 32, 32);
   f.T_world_cam = Eigen::Isometry3d::Identity();
@@ -410,8 +411,7 @@ TEST(MappingPipelineConfigTest, ValidationAndYaml) {
   b.windows.min_parallax_deg = -1;
   expect_error(b, "min_parallax_deg");
 
-  const fs::path dir = fs::temp_directory_path() / ("amvs_pcfg_" + std::to_string(::getpid()));
-  fs::create_directories(dir);
+  const fs::path dir = test::MakeScratchDir("amvs_pcfg");
   const std::string good = (dir / "good.yaml").string();
   std::ofstream(good) << "adaptation_lr: 2.5e-5\nmax_input_width: 160\nworld_frame: map\n"
                          "depth_upsample: guided\n";
@@ -452,8 +452,7 @@ TEST(MappingPipelineTest, MissingAndCorruptModelsAreNamed) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("/nonexistent/weights.pt"), std::string::npos);
   }
-  const fs::path corrupt =
-      fs::temp_directory_path() / ("amvs_corrupt_" + std::to_string(::getpid()) + ".pt");
+  const fs::path corrupt = fs::path(test::MakeScratchDir("amvs_corrupt")) / "corrupt.pt";
   std::ofstream(corrupt) << "not a checkpoint";
   c.model_path = corrupt.string();
   try {
@@ -462,7 +461,7 @@ TEST(MappingPipelineTest, MissingAndCorruptModelsAreNamed) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find(corrupt.string()), std::string::npos) << e.what();
   }
-  fs::remove(corrupt);
+  fs::remove_all(corrupt.parent_path());
 }
 
 // Adds |d - g| / g over the pixels of `o` with both depth and ground truth, and their count.
@@ -546,7 +545,7 @@ TEST_F(PipelineRunTest, InfersPublishesAndGrowsTheMap) {
     EXPECT_FALSE(o.cloud.empty());
     EXPECT_FALSE(o.neighbour_ids.empty());
     bool stamp_found = false;
-    for (const Frame& f : *frames_) stamp_found |= f.stamp == o.stamp;
+    for (const Frame& f : *frames_) stamp_found |= f.stamp_ns == o.stamp_ns;
     EXPECT_TRUE(stamp_found);
     ASSERT_EQ(o.depth_gt.size(), o.depth.size());
     AddAbsRel(o, &abs_rel, &n);
@@ -558,13 +557,29 @@ TEST_F(PipelineRunTest, InfersPublishesAndGrowsTheMap) {
   std::cout << "pipeline AbsRel over " << outputs.size() << " keyframes: " << abs_rel << "\n";
   EXPECT_LT(abs_rel, 0.3);
   EXPECT_GT(s.map.voxels, 100u);
-  const fs::path ply =
-      fs::temp_directory_path() / ("amvs_map_" + std::to_string(::getpid()) + ".ply");
-  p.SaveMap(ply.string());
-  EXPECT_GT(fs::file_size(ply), 1000u);
-  fs::remove(ply);
+  // The save rules of the node's services and shutdown: the folder is made; an empty map and
+  // weights that were never adapted leave the files saved earlier alone.
+  const fs::path dir = test::MakeScratchDir("amvs_saves");
+  const fs::path ply = dir / "maps" / "map.ply";
+  const SaveResult saved = SaveMapUnlessEmpty(p, ply.string());
+  EXPECT_TRUE(saved.saved);
+  EXPECT_NE(saved.message.find("voxels) to " + ply.string()), std::string::npos) << saved.message;
+  const uintmax_t size = fs::file_size(ply);
+  EXPECT_GT(size, 1000u);
   p.ClearMap();
   EXPECT_EQ(p.stats().map.voxels, 0u);
+  const SaveResult empty = SaveMapUnlessEmpty(p, ply.string());
+  EXPECT_FALSE(empty.saved);
+  EXPECT_NE(empty.message.find("left as it was"), std::string::npos) << empty.message;
+  EXPECT_EQ(fs::file_size(ply), size);
+  ASSERT_EQ(p.stats().adaptation.weights_version, 0);
+  const fs::path weights = dir / "weights.pt";
+  { std::ofstream(weights) << "earlier"; }
+  EXPECT_FALSE(SaveServingWeights(p, weights.string(), /*only_if_adapted=*/true).saved);
+  EXPECT_EQ(fs::file_size(weights), 7u);
+  EXPECT_TRUE(SaveServingWeights(p, weights.string(), /*only_if_adapted=*/false).saved);
+  EXPECT_GT(fs::file_size(weights), 1000u);
+  fs::remove_all(dir);
 }
 
 TEST_F(PipelineRunTest, ARefinedModelPublishesAndFusesItsHalfResolutionDepth) {
@@ -575,8 +590,7 @@ TEST_F(PipelineRunTest, ARefinedModelPublishesAndFusesItsHalfResolutionDepth) {
   info.config.refine = true;
   AdaptiveMvsNet refined(info.config);
   LoadNamedTensors(NamedTensors(*plain), *refined, "default weights", {"refine."});
-  const fs::path weights =
-      fs::temp_directory_path() / ("amvs_refined_" + std::to_string(::getpid()) + ".pt");
+  const fs::path weights = fs::path(test::MakeScratchDir("amvs_refined")) / "refined.pt";
   SaveCheckpoint(weights.string(), *refined, info);
   MappingPipelineConfig c = Config();
   c.model_path = weights.string();
@@ -594,7 +608,7 @@ TEST_F(PipelineRunTest, ARefinedModelPublishesAndFusesItsHalfResolutionDepth) {
   p.Flush();
   const PipelineStats s = p.stats();
   p.Stop();
-  fs::remove(weights);
+  fs::remove_all(weights.parent_path());
   ASSERT_GE(outputs.size(), 3u);
   double abs_rel = 0;
   int64_t n = 0;
@@ -635,7 +649,7 @@ TEST_F(PipelineRunTest, BurstIsBoundedAndCountedWhenDropping) {
   for (int round = 0; round < 2; ++round) {
     for (const Frame& f : *frames_) {
       Frame g = f;
-      g.stamp += round * 10.0;
+      g.stamp_ns += StampFromSeconds(round * 10.0);
       p.AddFrame(g);  // never waits for the network
       max_queued = std::max(max_queued, p.stats().queued);
     }
@@ -684,8 +698,7 @@ TEST_F(PipelineRunTest, AdaptationChangesTheServedWeightsAndSavesThem) {
   EXPECT_EQ(s.adaptation.window_width % 32, 0);
   EXPECT_EQ(s.adaptation.window_height % 32, 0);
   EXPECT_LT(s.adaptation.window_width, p.input_width()) << "inference keeps its own size";
-  const fs::path out =
-      fs::temp_directory_path() / ("amvs_adapted_" + std::to_string(::getpid()) + ".pt");
+  const fs::path out = fs::path(test::MakeScratchDir("amvs_adapted")) / "adapted.pt";
   p.SaveWeights(out.string());
   EXPECT_TRUE(fs::exists(out));
   p.SetAdaptationEnabled(false);
@@ -693,7 +706,7 @@ TEST_F(PipelineRunTest, AdaptationChangesTheServedWeightsAndSavesThem) {
   p.ResetAdaptation();
   EXPECT_EQ(p.stats().adaptation.steps, 0);
   p.Stop();
-  fs::remove(out);
+  fs::remove_all(out.parent_path());
 }
 
 // Adaptation windows without parallax are not added: counted, no step is taken on them; with
@@ -1003,7 +1016,7 @@ TEST_F(PipelineRunTest, SceneRangeFitsTheRoomAndWidensAfterAJump) {
   std::vector<Frame> frames = room;
   for (const Frame& f : std::vector<Frame>(room.begin(), room.begin() + 4)) {
     Frame g = f;
-    g.stamp += 100;
+    g.stamp_ns += StampFromSeconds(100);
     g.T_world_cam.translation() += Eigen::Vector3d(10, 0, 0);
     frames.push_back(g);
   }
@@ -1018,7 +1031,7 @@ TEST_F(PipelineRunTest, SceneRangeFitsTheRoomAndWidensAfterAJump) {
   }
   std::cout << "ground truth " << gt_lo << ".." << gt_hi << " m\n";
   size_t jump = 0;  // the first output after the jump
-  while (jump < outputs.size() && outputs[jump].stamp < 100) ++jump;
+  while (jump < outputs.size() && outputs[jump].stamp_ns < StampFromSeconds(100)) ++jump;
   ASSERT_GE(jump, 4u);
   ASSERT_LT(jump + 1, outputs.size());
   for (size_t i = 0; i < outputs.size(); ++i) {
@@ -1073,8 +1086,7 @@ TEST_F(PipelineRunTest, PerSampleRangeWeightsSpreadAllPlanesOverTheFittedRange) 
   const double lo = info.config.depth_min, hi = info.config.depth_max;
   const size_t planes = static_cast<size_t>(info.config.num_depths);
   info.config.per_sample_range = true;
-  const fs::path weights =
-      fs::temp_directory_path() / ("amvs_per_sample_" + std::to_string(::getpid()) + ".pt");
+  const fs::path weights = fs::path(test::MakeScratchDir("amvs_per_sample")) / "per_sample.pt";
   SaveCheckpoint(weights.string(), *net, info);
   MappingPipelineConfig c = Config();
   c.model_path = weights.string();
@@ -1083,7 +1095,7 @@ TEST_F(PipelineRunTest, PerSampleRangeWeightsSpreadAllPlanesOverTheFittedRange) 
   PipelineStats s;
   const std::vector<KeyframeOutput> outputs =
       RunFrames(c, std::vector<Frame>(frames_->begin(), frames_->begin() + 8), &s);
-  fs::remove(weights);
+  fs::remove_all(weights.parent_path());
   ASSERT_GE(outputs.size(), 4u);
   int fitted = 0;
   for (const auto& o : outputs) {
@@ -1133,14 +1145,14 @@ TEST_F(PipelineRunTest, AWindowWithoutParallaxIsWithheldAndCounted) {
   // The camera turns in place (5 degrees about its centre), then moves as before.
   std::vector<Frame> frames = {frames_->front()};
   Frame turned = frames_->front();
-  turned.stamp += 0.05;
+  turned.stamp_ns += StampFromSeconds(0.05);
   turned.T_world_cam.linear() =
       turned.T_world_cam.linear() *
       Eigen::AngleAxisd(5 * M_PI / 180, Eigen::Vector3d::UnitY()).toRotationMatrix();
   frames.push_back(turned);
   for (size_t i = 1; i < 7; ++i) {
     Frame g = frames_->at(i);
-    g.stamp += 0.1;
+    g.stamp_ns += StampFromSeconds(0.1);
     frames.push_back(g);
   }
   PipelineStats s;

@@ -157,5 +157,26 @@ TEST(PoseWaitQueueTest, AClockThatWentBackStartsTheOrderOver) {
   EXPECT_EQ(r.events, expected);
 }
 
+// Frames dropped without a pose: one warning per period, naming those dropped since the last.
+TEST(DroppedFramesReportTest, OneWarningPerPeriodNamesTheFramesSinceTheLast) {
+  DroppedFramesReport report(5.0, /*max_names_text=*/20);
+  std::string names, why;
+  EXPECT_FALSE(report.Due(0.0, &names, &why)) << "nothing to report";
+  report.Add("a@1", "no tf");
+  EXPECT_TRUE(report.Due(0.0, &names, &why)) << "the first is reported at once";
+  EXPECT_EQ(names, " a@1");
+  EXPECT_EQ(why, "no tf");
+  EXPECT_TRUE(report.empty());
+  report.Add("b@2", "late");
+  report.Add("c@3", "");
+  EXPECT_FALSE(report.Due(4.9, &names, &why)) << "held back within the period";
+  EXPECT_TRUE(report.Due(5.0, &names, &why));
+  EXPECT_EQ(names, " b@2 c@3");
+  EXPECT_EQ(why, "late") << "the last reason given";
+  for (int i = 0; i < 10; ++i) report.Add("frame" + std::to_string(i), "x");
+  EXPECT_TRUE(report.Due(20.0, &names, &why));
+  EXPECT_EQ(names, " frame0 frame1 frame2 ...");
+}
+
 }  // namespace
 }  // namespace adaptive_mvs

@@ -8,7 +8,7 @@
 #include <opencv2/core.hpp>
 
 #include "adaptive_mvs/synthetic/scene_renderer.h"
-#include "fusion/fusion_test_util.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -43,7 +43,7 @@ std::vector<cv::Mat> FirstDepths(const SyntheticSequence& seq) {
 }
 
 TEST(SelfConsistencyTest, DamagedViewsDisagreeMoreAndFailTheCheck) {
-  const SyntheticSequence seq = testing_util::SmallSequence(48, 96, 80);
+  const SyntheticSequence seq = test::RenderSmallScan({"object-turntable", 48, 96, 80});
   const std::vector<cv::Mat> depths = FirstDepths(seq);
 
   const SelfConsistencyScore exact = Score(seq, depths);
@@ -87,7 +87,7 @@ TEST(SelfConsistencyTest, DamagedViewsDisagreeMoreAndFailTheCheck) {
 // smoothed by the photometric loss) has the lower mean error and still fails, by its share
 // within 3 %.
 TEST(SelfConsistencyTest, SmootherButLessExactDepthFailsByItsShareWithinThreePercent) {
-  const SyntheticSequence seq = testing_util::SmallSequence(48, 96, 80);
+  const SyntheticSequence seq = test::RenderSmallScan({"object-turntable", 48, 96, 80});
   const std::vector<cv::Mat> depths = FirstDepths(seq);
   // Start: exact, but a band of every view 3x too far (gross errors).
   auto gross = [](int, cv::Mat& d) { d(cv::Rect(0, 0, d.cols / 3, d.rows)) *= 3.0; };
@@ -110,7 +110,7 @@ TEST(SelfConsistencyTest, SmootherButLessExactDepthFailsByItsShareWithinThreePer
 }
 
 TEST(SelfConsistencyTest, OnlyKeptNeighboursAreUsed) {
-  const SyntheticSequence seq = testing_util::SmallSequence(4, 64, 48);
+  const SyntheticSequence seq = test::RenderSmallScan({"object-turntable", 4, 64, 48});
   SceneRenderer renderer(seq.scene);
   SelfConsistencyConfig c;
   c.keep = 1;  // only the previous keyframe is kept: never two neighbours

@@ -28,6 +28,7 @@
 #include <thread>
 #include <vector>
 
+#include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/data/pfm.h"
 #include "adaptive_mvs/data/rgbd_sequence_dataset.h"
 #include "adaptive_mvs/eval/depth_metrics.h"
@@ -35,6 +36,8 @@
 #include "adaptive_mvs/learn/online_adapter_config.h"
 #include "adaptive_mvs/model/checkpoint.h"
 #include "adaptive_mvs/ros/conversions.h"
+#include "adaptive_mvs/ros/frame_input.h"
+#include "test_support.h"
 #include "tools/amvs_command_test.h"
 
 namespace adaptive_mvs {
@@ -60,9 +63,7 @@ class BagToolsTest : public AmvsCommandTest {
   static void SetUpTestSuite() {
     const char* amvs = std::getenv("AMVS_BINARY");
     if (!amvs || !fs::exists(amvs)) return;
-    shared_ = fs::temp_directory_path() / ("amvs_bag_tools_shared_" + std::to_string(::getpid()));
-    fs::remove_all(shared_);
-    fs::create_directories(shared_);
+    shared_ = test::MakeScratchDir("amvs_bag_tools_shared");
     const std::string log = (shared_ / "setup_log.txt").string();
     const std::string render = std::string(amvs) +
                                " render --domain indoor-room --format rgbd --views " +
@@ -383,6 +384,55 @@ TEST_F(BagToolsTest, AdaptBagSkipsAndCountsFramesWithoutAPose) {
   EXPECT_EQ(s["frames"]["fed"], 3) << s.dump(2);
   EXPECT_NE(Log().find("3 skipped without a pose"), std::string::npos) << Log();
   EXPECT_NE(Log().find("no transform world <- camera_optical"), std::string::npos) << Log();
+}
+
+// adapt-bag reads images by the live node's rules (adaptive_mvs_ros::DecideFrameInput, which the
+// node calls as well): a frame id with a leading '/' is tf2's frame without it, an image stamped
+// zero takes its record time, and an image without the camera_info of its stamp is rejected
+// with the reason the node gives.
+TEST_F(BagToolsTest, AdaptBagReadsFramesByTheLiveNodesInputRules) {
+  if (!fs::exists(StartWeights())) GTEST_SKIP() << "no default weights at " << StartWeights();
+  const fs::path odd = dir_ / "odd_inputs.bag";
+  std::string expected_rejection;
+  {
+    rosbag::Bag in(bag_.string(), rosbag::bagmode::Read);
+    rosbag::Bag out(odd.string(), rosbag::bagmode::Write);
+    int images = 0, infos = 0;
+    for (const rosbag::MessageInstance& m : rosbag::View(in)) {
+      if (m.getTopic() == "/camera/image_raw") {
+        sensor_msgs::Image image = *m.instantiate<sensor_msgs::Image>();
+        if (images == 0) image.header.frame_id = "/" + image.header.frame_id;
+        if (images == 1) image.header.stamp = ros::Time();
+        if (images == 2) {
+          try {
+            adaptive_mvs_ros::DecideFrameInput(image, nullptr, m.getTime(), {"", "--camera-frame"});
+          } catch (const InputError& e) {
+            expected_rejection = e.what();
+          }
+        }
+        ++images;
+        out.write(m.getTopic(), m.getTime(), image);
+      } else if (m.getTopic() == "/camera/camera_info") {
+        sensor_msgs::CameraInfo info = *m.instantiate<sensor_msgs::CameraInfo>();
+        if (infos == 1) info.header.stamp = ros::Time();  // paired with the zero-stamped image
+        if (infos++ != 2) out.write(m.getTopic(), m.getTime(), info);  // the third has none
+      } else {
+        out.write(m.getTopic(), m.getTime(), m, m.getConnectionHeader());
+      }
+    }
+  }
+  ASSERT_FALSE(expected_rejection.empty()) << "DecideFrameInput accepted an image without info";
+  const fs::path out = dir_ / "odd";
+  ASSERT_EQ(Run("adapt-bag " + odd.string() + " -o " + out.string() + SmallRunFlags() +
+                " --no-adapt --no-images --limit 6"),
+            0)
+      << Log();
+  const nlohmann::json s = ReadJson(out / "summary.json");
+  EXPECT_EQ(s["frames"]["read"], 6) << s.dump(2);
+  EXPECT_EQ(s["frames"]["without_pose"], 0) << s.dump(2);  // "/camera_optical" found in tf
+  EXPECT_EQ(s["frames"]["rejected"], 1) << s.dump(2);
+  EXPECT_EQ(s["frames"]["fed"], 5) << s.dump(2);  // the zero stamp took its record time
+  EXPECT_EQ(s["frames"]["first_rejected"], expected_rejection) << s.dump(2);
 }
 
 // Poses with NaN or a non-unit quaternion are left out, counted and named as such (not blamed

@@ -11,7 +11,10 @@
 #include "adaptive_mvs/common/config_fields.h"
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/pipeline/mapping_pipeline.h"
+#include "adaptive_mvs/ros/frame_input.h"
 #include "adaptive_mvs/ros/mapping_node_params.h"
+#include "adaptive_mvs/ros/posed_view_messages.h"
+#include "adaptive_mvs/ros/status_messages.h"
 #include "config_names.h"
 
 namespace adaptive_mvs_ros {
@@ -252,6 +255,144 @@ TEST(ConversionsTest, ParameterValuesBecomeConfigText) {
   } catch (const adaptive_mvs::InputError& e) {
     EXPECT_NE(std::string(e.what()).find("max_input_width"), std::string::npos);
   }
+}
+
+// The input rules shared by the node and adapt-bag.
+TEST(FrameInputTest, FrameIdStampAndCameraInfoFollowOneRule) {
+  sensor_msgs::Image image = MakeImage("rgb8", 3);
+  image.header.frame_id = "//camera";
+  image.header.stamp = ros::Time(100, 5);
+  sensor_msgs::CameraInfo info;
+  info.header.stamp = image.header.stamp;
+  const ros::Time arrival(200, 0);
+  FrameInput in = DecideFrameInput(image, &info, arrival, {});
+  EXPECT_EQ(in.frame_id, "camera");
+  EXPECT_EQ(in.stamp, image.header.stamp);
+  EXPECT_FALSE(in.stamp_from_arrival);
+  EXPECT_EQ(DecideFrameInput(image, &info, arrival, {"/optical", "~camera_frame"}).frame_id,
+            "optical");
+
+  // No stamp: the arrival (receipt, or record time in a bag) stands in.
+  image.header.stamp = ros::Time();
+  info.header.stamp = ros::Time();
+  in = DecideFrameInput(image, &info, arrival, {});
+  EXPECT_EQ(in.stamp, arrival);
+  EXPECT_TRUE(in.stamp_from_arrival);
+
+  const auto error = [&](const sensor_msgs::CameraInfo* i, const FrameInputRules& rules) {
+    try {
+      DecideFrameInput(image, i, arrival, rules);
+    } catch (const adaptive_mvs::InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  image.header.stamp = ros::Time(100, 5);
+  EXPECT_NE(error(nullptr, {}).find("has no camera_info with its stamp 100.000000005"),
+            std::string::npos)
+      << error(nullptr, {});
+  info.header.stamp = ros::Time(101, 0);
+  EXPECT_NE(error(&info, {}).find("is paired with a camera_info stamped 101.000000000"),
+            std::string::npos)
+      << error(&info, {});
+  info.header.stamp = image.header.stamp;
+  image.header.frame_id = "/";
+  EXPECT_NE(error(&info, {"", "--camera-frame"}).find("set --camera-frame"), std::string::npos)
+      << error(&info, {"", "--camera-frame"});
+}
+
+TEST(FrameInputTest, FramesKeepTheExactNanosecondStamp) {
+  sensor_msgs::Image image = MakeImage("rgb8", 3, 8, 6);
+  image.header.stamp = ros::Time(1700000000, 123456789);
+  sensor_msgs::CameraInfo info =
+      PinholeToCameraInfo(adaptive_mvs::PinholeCamera(5, 5, 4, 3, 8, 6), image.header);
+  const FrameInput in = DecideFrameInput(image, &info, ros::Time(1, 0), {});
+  const adaptive_mvs::Frame frame = MessagesToFrame(image, info, in, Eigen::Isometry3d::Identity());
+  EXPECT_EQ(frame.stamp_ns, 1700000000123456789LL);
+  EXPECT_EQ(ToRosTime(frame.stamp_ns), image.header.stamp);
+  EXPECT_EQ(frame.frame_id, "camera");
+  EXPECT_DOUBLE_EQ(adaptive_mvs::StampSeconds(frame.stamp_ns), image.header.stamp.toSec());
+}
+
+TEST(StatusMessagesTest, StatusCopiesTheCountsAndClampsThem) {
+  adaptive_mvs::PipelineStats stats;
+  stats.keyframes = 7;
+  stats.frames_rejected = 2;
+  stats.adaptation.steps = int64_t{1} << 40;  // beyond uint32
+  stats.adaptation.accepted_updates = 3;
+  stats.adaptation.state = "adapting";
+  stats.map.voxels = 123;
+  adaptive_mvs::NodeInputCounters counters;
+  counters.frames_received = 10;
+  counters.frames_rejected = 1;
+  counters.frames_out_of_order = 4;
+  const adaptive_mvs::AdaptationStatus msg =
+      ToStatusMsg(stats, counters, true, ros::Time(5, 0), "world");
+  EXPECT_EQ(msg.header.frame_id, "world");
+  EXPECT_EQ(msg.header.stamp, ros::Time(5, 0));
+  EXPECT_TRUE(msg.enabled);
+  EXPECT_EQ(msg.state, "adapting");
+  EXPECT_EQ(msg.steps, UINT32_MAX);
+  EXPECT_EQ(msg.accepted_updates, 3u);
+  EXPECT_EQ(msg.frames_received, 10u);
+  EXPECT_EQ(msg.frames_rejected, 7u);  // node's rejected + out of order + pipeline's
+  EXPECT_EQ(msg.keyframes, 7u);
+  EXPECT_EQ(msg.map_voxels, 123u);
+}
+
+TEST(StatusMessagesTest, DiagnosticsNameEachPartWithItsLevelAndValues) {
+  adaptive_mvs::HealthEntry input;
+  input.part = "input";
+  input.hardware_id = "/camera/image";
+  input.level = adaptive_mvs::HealthLevel::kWarn;
+  input.message = "some frames refused";
+  input.values = {{"frames_rejected", "2"}};
+  adaptive_mvs::HealthEntry map;
+  map.part = "map";
+  map.level = adaptive_mvs::HealthLevel::kError;
+  const diagnostic_msgs::DiagnosticArray a =
+      ToDiagnostics({input, map}, "/mapping", ros::Time(3, 0));
+  ASSERT_EQ(a.status.size(), 2u);
+  EXPECT_EQ(a.header.stamp, ros::Time(3, 0));
+  EXPECT_EQ(a.status[0].name, "/mapping: input");
+  EXPECT_EQ(a.status[0].hardware_id, "/camera/image");
+  EXPECT_EQ(a.status[0].level, diagnostic_msgs::DiagnosticStatus::WARN);
+  EXPECT_EQ(a.status[0].message, "some frames refused");
+  ASSERT_EQ(a.status[0].values.size(), 1u);
+  EXPECT_EQ(a.status[0].values[0].key, "frames_rejected");
+  EXPECT_EQ(a.status[0].values[0].value, "2");
+  EXPECT_EQ(a.status[1].level, diagnostic_msgs::DiagnosticStatus::ERROR);
+}
+
+// The one writer of a posed view (dataset_player, make-bag): pose with w >= 0, and a depth map
+// smaller than its image gets the intrinsics of its own size.
+TEST(PosedViewMessagesTest, PoseImageDepthAndTheirCameraInfo) {
+  adaptive_mvs::ViewData view;
+  view.image = cv::Mat(8, 16, CV_32FC3, cv::Scalar(0.5, 0.5, 0.5));
+  view.camera = adaptive_mvs::PinholeCamera(20, 20, 8, 4, 16, 8);
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::AngleAxisd(3.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(1, 2, 3);
+  const Eigen::Quaterniond q(T.linear());
+  std_msgs::Header header;
+  header.stamp = ros::Time(10, 0);
+  header.frame_id = "camera_optical";
+  const cv::Mat depth(4, 8, CV_32FC1, cv::Scalar(2.0f));
+  const PosedViewMessages m = MakePosedViewMessages(view, depth, header, "world", "body", T);
+  EXPECT_EQ(m.pose.header.frame_id, "world");
+  EXPECT_EQ(m.pose.child_frame_id, "body");
+  EXPECT_EQ(m.pose.header.stamp, header.stamp);
+  EXPECT_GE(m.pose.transform.rotation.w, 0.0);
+  EXPECT_NEAR(std::abs(m.pose.transform.rotation.z), std::abs(q.z()), 1e-12);
+  EXPECT_DOUBLE_EQ(m.pose.transform.translation.y, 2.0);
+  EXPECT_EQ(m.image.encoding, "rgb8");
+  EXPECT_EQ(m.image.header.frame_id, "camera_optical");
+  EXPECT_EQ(m.info.width, 16u);
+  ASSERT_TRUE(m.has_depth);
+  EXPECT_EQ(m.depth.encoding, "32FC1");
+  EXPECT_EQ(m.depth_info.width, 8u);
+  EXPECT_DOUBLE_EQ(m.depth_info.K[0], 10.0);  // half the focal length at half the size
+  EXPECT_FALSE(MakePosedViewMessages(view, cv::Mat(), header, "world", "c", T).has_depth);
 }
 
 // config/default.yaml lists every pipeline field and, besides them, only the node's own

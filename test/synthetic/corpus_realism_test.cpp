@@ -16,6 +16,7 @@
 #include "adaptive_mvs/synthetic/photo_textures.h"
 #include "adaptive_mvs/synthetic/scene_renderer.h"
 #include "adaptive_mvs/synthetic/synthetic_domains.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -23,16 +24,11 @@ namespace fs = std::filesystem;
 
 class TempDir {
  public:
-  TempDir() {
-    path_ = fs::temp_directory_path() /
-            ("amvs_corpus_test_" + std::to_string(::getpid()) + "_" + std::to_string(counter_++));
-    fs::create_directories(path_);
-  }
+  TempDir() { path_ = test::MakeScratchDir("amvs_corpus_test"); }
   ~TempDir() { fs::remove_all(path_); }
   const fs::path& path() const { return path_; }
 
  private:
-  static inline int counter_ = 0;
   fs::path path_;
 };
 

@@ -16,6 +16,7 @@
 #include "adaptive_mvs/data/mvsnet_io.h"
 #include "adaptive_mvs/data/pfm.h"
 #include "adaptive_mvs/geometry/view_selection.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -24,12 +25,7 @@ namespace fs = std::filesystem;
 
 class SyntheticExportTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    root_ = fs::temp_directory_path() /
-            ("amvs_export_test_" + std::to_string(::getpid()) + "_" +
-             ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(root_);
-  }
+  void SetUp() override { root_ = test::TestScratchDir("export"); }
   void TearDown() override { fs::remove_all(root_); }
 
   static SyntheticSequence Sequence(const std::string& domain, int views) {

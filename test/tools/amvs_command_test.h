@@ -12,6 +12,8 @@
 #include <fstream>
 #include <string>
 
+#include "test_support.h"
+
 namespace adaptive_mvs {
 
 class AmvsCommandTest : public ::testing::Test {
@@ -23,10 +25,7 @@ class AmvsCommandTest : public ::testing::Test {
       GTEST_SKIP() << "AMVS_BINARY not set (run through ctest)";
     }
     amvs_ = amvs;
-    dir_ = std::filesystem::temp_directory_path() /
-           ("amvs_" + prefix_ + "_" + std::to_string(::getpid()));
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
+    dir_ = test::MakeScratchDir("amvs_" + prefix_);
   }
   void TearDown() override {
     if (!dir_.empty()) std::filesystem::remove_all(dir_);

@@ -10,7 +10,7 @@
 #include "adaptive_mvs/data/pfm.h"
 #include "adaptive_mvs/fusion/ply_io.h"
 #include "amvs_command_test.h"
-#include "fusion/fusion_test_util.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {

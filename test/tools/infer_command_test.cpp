@@ -14,6 +14,7 @@
 #include "adaptive_mvs/synthetic/synthetic_domains.h"
 #include "adaptive_mvs/synthetic/synthetic_export.h"
 #include "amvs_command_test.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -23,32 +24,27 @@ class InferCommandTest : public AmvsCommandTest {
  protected:
   InferCommandTest() : AmvsCommandTest("infer") {}
   // A rendered object-turntable scan of `views` views at width x height in DATA/ (MVSNet
-  // layout, D = 16 in its cams).
-  SyntheticExportSummary RenderScan(int views, int width, int height) {
-    SyntheticSequenceRequest request;
-    request.domain = "object-turntable";
-    request.num_views = views;
-    request.width = width;
-    request.height = height;
-    const SyntheticSequence seq = BuildSyntheticSequence(request);
-    SyntheticExportOptions export_options;
-    export_options.num_depths = 16;
-    return ExportMvsnet(seq, (dir_ / "data").string(), export_options);
+  // layout, D = 16 in its cams); returns its folder.
+  std::string RenderScan(int views, int width, int height) {
+    test::SmallScan scan{"object-turntable", views, width, height};
+    scan.seed = 0;
+    scan.supersampling = 2;
+    return test::ExportSmallScan(scan, (dir_ / "data").string(), 16);
   }
 };
 
 TEST_F(InferCommandTest, WritesDepthConfidenceAndLayoutForFusion) {
-  const SyntheticExportSummary scan = RenderScan(4, 160, 120);
+  const std::string scan = RenderScan(4, 160, 120);
   AdaptiveMvsNet net;
   SaveCheckpoint((dir_ / "w.pt").string(), *net, {});
 
   const fs::path out = dir_ / "out";
-  ASSERT_EQ(Run("infer " + scan.directory + " -c " + (dir_ / "w.pt").string() + " -o " +
-                out.string() + " --num-views 3 --limit 2 --threads 2"),
+  ASSERT_EQ(Run("infer " + scan + " -c " + (dir_ / "w.pt").string() + " -o " + out.string() +
+                " --num-views 3 --limit 2 --threads 2"),
             0)
       << Log();
   EXPECT_NE(Log().find("reference views: 2"), std::string::npos) << Log();
-  const fs::path scene = out / fs::path(scan.directory).filename();
+  const fs::path scene = out / fs::path(scan).filename();
   for (int id : {0, 1}) {
     char name[16];
     std::snprintf(name, sizeof(name), "%08d", id);
@@ -79,21 +75,21 @@ TEST_F(InferCommandTest, WritesDepthConfidenceAndLayoutForFusion) {
 
   // The classical baseline writes the same layout on the same grid, without any checkpoint.
   const fs::path zncc = dir_ / "zncc";
-  ASSERT_EQ(Run("infer " + scan.directory + " -o " + zncc.string() +
+  ASSERT_EQ(Run("infer " + scan + " -o " + zncc.string() +
                 " --num-views 3 --limit 1 --method zncc --window 5"),
             0)
       << Log();
   EXPECT_NE(Log().find("plane-sweep stereo, zncc cost"), std::string::npos) << Log();
   const cv::Mat sweep =
-      ReadPfm((zncc / fs::path(scan.directory).filename() / "depth_est" / "00000000.pfm").string());
+      ReadPfm((zncc / fs::path(scan).filename() / "depth_est" / "00000000.pfm").string());
   EXPECT_EQ(sweep.cols, 40);
   EXPECT_EQ(sweep.rows, 24);
-  EXPECT_NE(Run("infer " + scan.directory + " -o " + zncc.string() + " --method census"), 0);
+  EXPECT_NE(Run("infer " + scan + " -o " + zncc.string() + " --method census"), 0);
   EXPECT_NE(Log().find("census"), std::string::npos) << Log();
 }
 
 TEST_F(InferCommandTest, ARefinedCheckpointWritesHalfResolutionDepth) {
-  const SyntheticExportSummary scan = RenderScan(3, 128, 96);
+  const std::string scan = RenderScan(3, 128, 96);
   MvsNetConfig config;
   config.refine = true;
   AdaptiveMvsNet net(config);
@@ -107,12 +103,12 @@ TEST_F(InferCommandTest, ARefinedCheckpointWritesHalfResolutionDepth) {
   std::map<std::string, cv::Mat> depth;
   for (const std::string path : {"fast", "reference"}) {
     const fs::path out = dir_ / path;
-    ASSERT_EQ(Run("infer " + scan.directory + " -c " + (dir_ / "refined.pt").string() + " -o " +
+    ASSERT_EQ(Run("infer " + scan + " -c " + (dir_ / "refined.pt").string() + " -o " +
                   out.string() + " --num-views 3 --limit 1 --threads 2 --path " + path),
               0)
         << Log();
     EXPECT_NE(Log().find("refined: depth at 1/2"), std::string::npos) << Log();
-    const fs::path scene = out / fs::path(scan.directory).filename();
+    const fs::path scene = out / fs::path(scan).filename();
     depth[path] = ReadPfm((scene / "depth_est" / "00000000.pfm").string());
     EXPECT_EQ(depth[path].cols, 64);  // 1/2 of 128x96
     EXPECT_EQ(depth[path].rows, 48);
@@ -120,7 +116,7 @@ TEST_F(InferCommandTest, ARefinedCheckpointWritesHalfResolutionDepth) {
     EXPECT_EQ(cv::imread((scene / "depth_vis" / "00000000.png").string()).cols, 64);
   }
   const MvsnetCam cam = ReadMvsnetCam(
-      (dir_ / "fast" / fs::path(scan.directory).filename() / "cams" / "00000000_cam.txt").string());
+      (dir_ / "fast" / fs::path(scan).filename() / "cams" / "00000000_cam.txt").string());
   EXPECT_LE(cv::norm(depth["fast"], depth["reference"], cv::NORM_INF),
             1e-4 * (cam.depth_max - cam.depth_min));
 }
@@ -212,14 +208,14 @@ TEST_F(InferCommandTest, BadInputsFailWithAMessage) {
 // Weights that load but compute NaN (scaled by 1e30) stop infer with a message instead of
 // writing depth maps of NaN with exit code 0.
 TEST_F(InferCommandTest, WeightsThatComputeNaNAreAnError) {
-  const SyntheticExportSummary scan = RenderScan(3, 160, 120);
+  const std::string scan = RenderScan(3, 160, 120);
   AdaptiveMvsNet net;
   {
     torch::NoGradGuard no_grad;
     for (auto& p : net->parameters()) p.mul_(1e30);
   }
   SaveCheckpoint((dir_ / "scaled.pt").string(), *net, {});
-  EXPECT_NE(Run("infer " + scan.directory + " -c " + (dir_ / "scaled.pt").string() + " -o " +
+  EXPECT_NE(Run("infer " + scan + " -c " + (dir_ / "scaled.pt").string() + " -o " +
                 (dir_ / "out").string() + " --num-views 3 --limit 1 --threads 2"),
             0);
   EXPECT_NE(Log().find("NaN or Inf"), std::string::npos) << Log();

@@ -16,6 +16,7 @@
 #include "adaptive_mvs/synthetic/synthetic_domains.h"
 #include "adaptive_mvs/synthetic/synthetic_export.h"
 #include "amvs_command_test.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -27,16 +28,9 @@ class TrainCommandTest : public AmvsCommandTest {
   void SetUp() override {
     AmvsCommandTest::SetUp();
     if (IsSkipped()) return;
-    SyntheticSequenceRequest request;
-    request.domain = "indoor-room";
-    request.num_views = 8;
-    request.width = 96;
-    request.height = 64;
-    request.supersampling = 1;
-    SyntheticExportOptions options;
-    options.num_threads = 1;
-    scan_ =
-        ExportMvsnet(BuildSyntheticSequence(request), (dir_ / "data").string(), options).directory;
+    test::SmallScan scan{"indoor-room", 8, 96, 64};
+    scan.seed = 0;
+    scan_ = test::ExportSmallScan(scan, (dir_ / "data").string());
   }
   std::string Args(const std::string& mode, int iterations, const std::string& out) const {
     return "train --mode " + mode + " --train " + scan_ + " --val " + scan_ +

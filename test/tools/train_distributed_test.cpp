@@ -21,6 +21,7 @@
 #include "adaptive_mvs/synthetic/synthetic_export.h"
 #include "amvs_command_test.h"
 #include "free_port.h"
+#include "test_support.h"
 
 namespace adaptive_mvs {
 namespace {
@@ -37,18 +38,10 @@ class TrainDistributedTest : public AmvsCommandTest {
     if (IsSkipped()) return;
     // Two scenes: two meta-learning tasks, and samples to share out.
     for (int seed : {3, 4}) {
-      SyntheticSequenceRequest request;
-      request.domain = "object-turntable";
-      request.seed = seed;
-      request.num_views = 8;
-      request.width = 96;
-      request.height = 64;
-      request.supersampling = 1;
-      SyntheticExportOptions options;
-      options.num_threads = 1;
-      scans_.push_back(ExportMvsnet(BuildSyntheticSequence(request),
-                                    (dir_ / ("data" + std::to_string(seed))).string(), options)
-                           .directory);
+      test::SmallScan scan{"object-turntable", 8, 96, 64};
+      scan.seed = seed;
+      scans_.push_back(
+          test::ExportSmallScan(scan, (dir_ / ("data" + std::to_string(seed))).string()));
     }
   }
 

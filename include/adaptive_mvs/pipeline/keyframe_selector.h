@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "adaptive_mvs/common/config_fields.h"
+#include "adaptive_mvs/common/stamp.h"
 #include "adaptive_mvs/geometry/pinhole_camera.h"
 #include "adaptive_mvs/geometry/view_selection.h"
 
@@ -16,7 +17,7 @@ namespace adaptive_mvs {
 
 // One posed camera image as it arrives.
 struct Frame {
-  double stamp = 0;      // seconds, increasing (going back once: a bag started over)
+  StampNs stamp_ns = 0;  // increasing (going back once: a bag started over)
   std::string frame_id;  // the camera's frame name; passed through to the outputs
   cv::Mat image;         // CV_32FC3 RGB in [0, 1]
   PinholeCamera camera;  // at image resolution
@@ -65,7 +66,7 @@ class KeyframeSelector {
   Config config_;
   bool has_last_ = false;
   Eigen::Isometry3d last_T_world_cam_ = Eigen::Isometry3d::Identity();
-  double last_stamp_ = 0;
+  StampNs last_stamp_ = 0;
 };
 
 struct WindowConfig {

@@ -88,7 +88,7 @@ void LoadMappingPipelineConfigYaml(const std::string& path, MappingPipelineConfi
 
 struct KeyframeOutput {
   int64_t keyframe_id = -1;
-  double stamp = 0;
+  StampNs stamp_ns = 0;  // the keyframe's Frame::stamp_ns
   std::string frame_id;
   cv::Mat depth;         // CV_32FC1 metres, 0 = invalid, at the output resolution
   cv::Mat confidence;    // CV_32FC1 in [0, 1], same size

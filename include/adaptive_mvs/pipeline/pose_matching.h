@@ -23,11 +23,9 @@
 #include <utility>
 #include <vector>
 
+#include "adaptive_mvs/common/stamp.h"
+
 namespace adaptive_mvs {
-
-using StampNs = int64_t;  // nanoseconds since an epoch (ROS time: sec * 1e9 + nsec)
-
-inline double StampSeconds(StampNs t) { return static_cast<double>(t) * 1e-9; }
 
 // What a pose lookup found for a frame.
 struct PoseLookup {
@@ -165,6 +163,45 @@ class PoseWaitQueue {
   double wait_timeout_;
   std::deque<Pending> pending_;
   StampNs last_sent_ = 0;  // 0: nothing sent yet (or since the clock went back)
+};
+
+// The frames dropped without a pose, named in warnings of their own: one warning per period at
+// most, naming the frames dropped since the last one (the first of them, then "...") and the
+// last reason among them.
+class DroppedFramesReport {
+ public:
+  explicit DroppedFramesReport(double period_seconds, size_t max_names_text = 300)
+      : period_(period_seconds), max_names_text_(max_names_text) {}
+
+  void Add(const std::string& name, const std::string& why) {
+    if (names_.size() < max_names_text_) {
+      names_ += " " + name;
+    } else if (names_.compare(names_.size() - 4, 4, " ...") != 0) {
+      names_ += " ...";
+    }
+    if (!why.empty()) why_ = why;
+  }
+  bool empty() const { return names_.empty(); }
+
+  // When a warning is due at `now` (seconds of a steady clock) and there is something to say:
+  // true, with the names (" a@1.0 b@2.0 ...") and the last reason; then starts over.
+  bool Due(double now, std::string* names, std::string* why) {
+    if (names_.empty() || (warned_ && now - last_warned_ < period_)) return false;
+    *names = std::move(names_);
+    *why = std::move(why_);
+    names_.clear();
+    why_.clear();
+    warned_ = true;
+    last_warned_ = now;
+    return true;
+  }
+
+ private:
+  double period_;
+  size_t max_names_text_;
+  std::string names_, why_;
+  bool warned_ = false;
+  double last_warned_ = 0;
 };
 
 }  // namespace adaptive_mvs

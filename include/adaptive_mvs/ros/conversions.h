@@ -17,7 +17,6 @@
 
 #include "adaptive_mvs/fusion/point_cloud.h"
 #include "adaptive_mvs/geometry/pinhole_camera.h"
-#include "adaptive_mvs/pipeline/keyframe_selector.h"
 
 namespace adaptive_mvs_ros {
 
@@ -40,14 +39,6 @@ adaptive_mvs::PinholeCamera CameraInfoToPinhole(const sensor_msgs::CameraInfo& i
                                                 int image_width, int image_height);
 sensor_msgs::CameraInfo PinholeToCameraInfo(const adaptive_mvs::PinholeCamera& camera,
                                             const std_msgs::Header& header);
-
-// The pipeline's Frame from an image, its camera_info and its pose: the one assembly that the
-// node and `amvs adapt-bag` share. Throws InputError as ImageToRgbFloat and
-// CameraInfoToPinhole do.
-adaptive_mvs::Frame MessagesToFrame(const sensor_msgs::Image& image,
-                                    const sensor_msgs::CameraInfo& info,
-                                    const std::string& frame_id, double stamp,
-                                    const Eigen::Isometry3d& T_world_cam);
 
 Eigen::Isometry3d TransformToIsometry(const geometry_msgs::Transform& t);
 Eigen::Isometry3d PoseToIsometry(const geometry_msgs::Pose& p);

@@ -5,20 +5,15 @@
 // inference or adaptation. Parameters, topics and services: docs/ROS_API.md.
 #pragma once
 
-#include <geometry_msgs/PoseStamped.h>
 #include <image_transport/image_transport.h>
-#include <nav_msgs/Odometry.h>
 #include <ros/ros.h>
 #include <sensor_msgs/CameraInfo.h>
 #include <sensor_msgs/Image.h>
 #include <std_srvs/SetBool.h>
 #include <std_srvs/Trigger.h>
-#include <tf2_ros/buffer.h>
-#include <tf2_ros/transform_listener.h>
 
 #include <atomic>
 #include <cstdint>
-#include <deque>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -27,7 +22,9 @@
 #include "adaptive_mvs/pipeline/health.h"
 #include "adaptive_mvs/pipeline/mapping_pipeline.h"
 #include "adaptive_mvs/pipeline/pose_matching.h"
+#include "adaptive_mvs/ros/frame_input.h"
 #include "adaptive_mvs/ros/mapping_node_params.h"
+#include "adaptive_mvs/ros/pose_source.h"
 
 namespace adaptive_mvs_ros {
 
@@ -54,25 +51,25 @@ class MappingNodeRos {
   struct PendingFrame {
     sensor_msgs::ImageConstPtr image;
     sensor_msgs::CameraInfoConstPtr info;
-    std::string frame_id;  // camera frame of the lookup and of the outputs
+    FrameInput input;  // frame id (of the lookup and the outputs) and stamp
   };
 
+  void Advertise();
+  void StartTimers();
   void ImageCallback(const sensor_msgs::ImageConstPtr& image,
                      const sensor_msgs::CameraInfoConstPtr& info);
-  void PoseCallback(const geometry_msgs::PoseStampedConstPtr& msg);
-  void OdometryCallback(const nav_msgs::OdometryConstPtr& msg);
-  void AddPose(const std_msgs::Header& header, const geometry_msgs::Pose& pose);
+  // Counts the image; false (warned, counted) for an encoding the node cannot read.
+  bool AcceptEncoding(const sensor_msgs::Image& image);
+  // Counts a refused frame and warns (throttled).
+  void Reject(const std::string& why);
   // Sends every pending frame whose pose is known, drops those that waited too long.
   // Caller holds pending_mutex_.
   void ProcessPendingLocked(ros::SteadyTime now);
   // What happens to pending frames: sent, out of order, dropped (pending_mutex_ held). Built
   // once, in the constructor, into pending_handlers_.
   adaptive_mvs::PoseWaitQueue<PendingFrame>::Handlers PendingHandlers();
-  // The pose of `frame_id` in world_frame at `stamp`, from tf or the pose topic's history.
-  adaptive_mvs::PoseLookup LookupPose(const std::string& frame_id, const ros::Time& stamp);
   void SendFrame(const PendingFrame& pending, const Eigen::Isometry3d& T_world_cam);
-  void WarnOfPipelineEvents();                                               // callback threads
-  void AddDroppedName(const std::string& frame_id, const ros::Time& stamp);  // pending_mutex_
+  void WarnOfPipelineEvents();  // callback threads
   void RetryTimerCallback(const ros::SteadyTimerEvent&);
 
   void OnOutput(const adaptive_mvs::KeyframeOutput& output);  // pipeline's inference thread
@@ -80,7 +77,8 @@ class MappingNodeRos {
   void StatusTimerCallback(const ros::SteadyTimerEvent&);
   void MapTimerCallback(const ros::SteadyTimerEvent&);
   void DiagnosticsTimerCallback(const ros::SteadyTimerEvent&);
-  ros::Time OriginalStamp(double stamp) const;
+  adaptive_mvs::HealthInputs CollectHealthInputs();
+  void SaveOnShutdown();  // mapping_node_services.cpp, with the services
 
   bool SaveMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
   bool SaveWeights(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
@@ -92,14 +90,12 @@ class MappingNodeRos {
 
   ros::NodeHandle nh_, pnh_;
   MappingNodeParams params_;
+  FrameInputRules input_rules_;
   std::unique_ptr<adaptive_mvs::MappingPipeline> pipeline_;
-
-  tf2_ros::Buffer tf_buffer_;
-  std::unique_ptr<tf2_ros::TransformListener> tf_listener_;
+  std::unique_ptr<PoseSource> poses_;
 
   image_transport::ImageTransport it_, pit_;
   image_transport::CameraSubscriber camera_sub_;
-  ros::Subscriber pose_sub_;
   image_transport::Publisher depth_pub_, confidence_pub_;
   image_transport::CameraPublisher depth_camera_pub_;
   ros::Publisher cloud_pub_, map_pub_, status_pub_, diagnostics_pub_;
@@ -107,21 +103,11 @@ class MappingNodeRos {
       set_adaptation_srv_;
   ros::SteadyTimer retry_timer_, status_timer_, map_timer_, diagnostics_timer_;
 
-  mutable std::mutex pending_mutex_;  // pending_, tf_drop_*
+  mutable std::mutex pending_mutex_;  // pending_, drops_
   std::unique_ptr<adaptive_mvs::PoseWaitQueue<PendingFrame>> pending_;
   adaptive_mvs::PoseWaitQueue<PendingFrame>::Handlers pending_handlers_;
   adaptive_mvs::PoseWaitQueue<PendingFrame>::Lookup pending_lookup_;
-  std::string tf_drop_names_;  // frames dropped since the last warning, for the message
-  std::string tf_drop_why_;    // the last reason among them
-  ros::SteadyTime tf_drop_warned_;
-
-  mutable std::mutex poses_mutex_;
-  std::unique_ptr<adaptive_mvs::PoseHistory> poses_;  // pose_source pose|odometry
-
-  // Header stamps of the frames given to the pipeline, by the double it carries, so that the
-  // outputs keep the exact ros::Time of their image (a double loses nanoseconds).
-  mutable std::mutex stamps_mutex_;
-  std::map<double, ros::Time> stamps_;
+  adaptive_mvs::DroppedFramesReport drops_{5.0};  // frames dropped without a pose, warned of
 
   mutable std::mutex counters_mutex_;
   Counters counters_;

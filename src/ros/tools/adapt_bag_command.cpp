@@ -22,6 +22,7 @@
 #include <thread>
 #include <vector>
 
+#include "adapt_bag_report.h"
 #include "adaptive_mvs/common/atomic_file.h"
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/eval/depth_metrics.h"
@@ -36,38 +37,9 @@
 namespace adaptive_mvs::tools {
 namespace {
 namespace fs = std::filesystem;
-// Keys in the order written: summary.json is read by people as well as by scripts.
-using json = nlohmann::ordered_json;
-
-struct AdaptBagOptions {
-  std::string bag;
-  std::string out;
-  std::string image_topic = kDefaultImageTopic;
-  std::string camera_info_topic = kDefaultCameraInfoTopic;
-  std::string depth_topic = kDefaultDepthTopic;
-  std::string world_frame = kDefaultWorldFrame;
-  std::string camera_frame;  // empty = each image's header.frame_id
-  std::string config;
-  std::vector<std::string> sets;
-  std::string checkpoint;
-  bool no_adapt = false;
-  std::string device;          // empty = the config's
-  int threads = -1;            // < 0 = the config's
-  double realtime_factor = 0;  // 0 = as fast as possible, nothing dropped
-  double depth_max_dt = 0.005;
-  size_t limit = 0;
-  bool no_images = false;
-  bool force = false;
-  double stop_grace = 10;      // s the work in flight gets after an interrupt
-  bool no_final_pass = false;  // skip the second pass with the saved weights
-  bool score_initial = false;  // also a pass with the start weights
-  bool keep_adapted = false;   // save the adapted weights even when the check finds them worse
-  double consistency_tolerance = 0.05;  // the check: relative rise of the disagreement allowed
-};
-
 const char* kAdaptBagFooter = R"(Reads (topics as `amvs make-bag` writes them by default):
   --image-topic         sensor_msgs/Image (colour, mono, Bayer or yuv422; 8 or 16 bit), rectified
-  --camera-info-topic   sensor_msgs/CameraInfo (nearest stamp; no distortion)
+  --camera-info-topic   sensor_msgs/CameraInfo with the image's stamp (no distortion)
   /tf, /tf_static       all of them are loaded first; each image's pose is the lookup
                         --world-frame <- image frame (header.frame_id, or --camera-frame) at
                         its stamp; images without one are skipped and counted
@@ -142,103 +114,6 @@ void ApplySets(const std::vector<std::string>& sets, MappingPipelineConfig* conf
     ApplyConfigValues({{s.substr(0, eq), s.substr(eq + 1)}}, MappingPipelineConfigFields(),
                       "--set " + s, config);
   }
-}
-
-// Errors over no pixel (every window withheld) are no score: null, not a perfect 0.
-json MetricsJson(const DepthMetrics& m, int64_t keyframes) {
-  auto v = [&](double x) { return m.pixels > 0 ? json(x) : json(nullptr); };
-  return {
-      {"keyframes", keyframes},      {"gt_pixels", m.gt_pixels},    {"pixels", m.pixels},
-      {"coverage", m.coverage},      {"abs_rel", v(m.abs_rel)},     {"mae", v(m.mae)},
-      {"rmse", v(m.rmse)},           {"sq_rel", v(m.sq_rel)},       {"log_rmse", v(m.log_rmse)},
-      {"delta_105", v(m.delta_105)}, {"delta_110", v(m.delta_110)}, {"delta_125", v(m.delta_125)}};
-}
-
-// The guard's audited decisions: counts by outcome and every decision (summary.json). A revert
-// (the initial weights replace the serving ones) is counted apart from the candidate's 2 x 2.
-json GuardAuditJson(const std::vector<GuardDecision>& decisions) {
-  int64_t counts[2][2] = {{0, 0}, {0, 0}};  // [accepted][candidate better]
-  int64_t reverted[2] = {0, 0};             // [initial better]
-  json list = json::array();
-  for (const GuardDecision& d : decisions) {
-    if (d.reverted) {
-      ++reverted[d.abs_rel_initial < d.abs_rel_serving];
-    } else {
-      ++counts[d.accepted][d.abs_rel_candidate < d.abs_rel_serving];
-    }
-    list.push_back({{"step", d.step},
-                    {"accepted", d.accepted},
-                    {"reverted", d.reverted},
-                    {"photometric_serving", d.photometric_serving},
-                    {"photometric_candidate", d.photometric_candidate},
-                    {"photometric_initial", d.photometric_initial},
-                    {"gain_t", d.gain_t},
-                    {"moved_fraction", d.moved_fraction},
-                    {"map_error_serving", d.map_error_serving},
-                    {"map_error_candidate", d.map_error_candidate},
-                    {"abs_rel_serving", d.abs_rel_serving},
-                    {"abs_rel_candidate", d.abs_rel_candidate},
-                    {"abs_rel_initial", d.abs_rel_initial},
-                    {"photometric_ground_truth", d.photometric_ground_truth},
-                    {"valid_serving", d.valid_serving},
-                    {"valid_ground_truth", d.valid_ground_truth},
-                    {"coarse_serving", d.coarse_serving},
-                    {"coarse_ground_truth", d.coarse_ground_truth},
-                    {"coarse_serving_refined_poses", d.coarse_serving_refined_poses},
-                    {"coarse_ground_truth_refined_poses", d.coarse_ground_truth_refined_poses},
-                    {"windows", d.windows}});
-  }
-  // How often the guard's error is lower at the ground truth than at the served depth.
-  int64_t gt_lower = 0;
-  for (const GuardDecision& d : decisions)
-    gt_lower += d.photometric_ground_truth < d.photometric_serving;
-  return {{"decisions", static_cast<int64_t>(decisions.size())},
-          {"accepted_better", counts[1][1]},
-          {"accepted_worse", counts[1][0]},
-          {"rejected_better", counts[0][1]},
-          {"rejected_worse", counts[0][0]},
-          {"reverted_better", reverted[1]},
-          {"reverted_worse", reverted[0]},
-          {"ground_truth_scores_lower", gt_lower},
-          {"list", list}};
-}
-
-// Prequential depth error: the keyframes with ground truth in the order they were inferred, each
-// scored with the weights that inferred it, split into a first and a second half (pixels pooled
-// within each half; an odd keyframe goes to the second), and the per-keyframe curve.
-json PrequentialJson(const std::vector<ScoredKeyframe>& scored) {
-  const size_t first_size = scored.size() / 2;
-  auto half = [&](size_t begin, size_t end) {
-    DepthMetricsAccumulator sums;
-    double sum_abs_rel = 0;
-    int64_t published = 0;
-    for (size_t i = begin; i < end; ++i) {
-      sums.Merge(scored[i].sums);
-      if (scored[i].metrics.pixels > 0) {
-        sum_abs_rel += scored[i].metrics.abs_rel;
-        ++published;
-      }
-    }
-    json h = MetricsJson(sums.Result(), static_cast<int64_t>(end - begin));
-    h["first_keyframe"] = begin < end ? json(scored[begin].keyframe) : json(nullptr);
-    h["last_keyframe"] = begin < end ? json(scored[end - 1].keyframe) : json(nullptr);
-    h["mean_keyframe_abs_rel"] = published > 0 ? json(sum_abs_rel / published) : json(nullptr);
-    return h;
-  };
-  json curve = json::array();
-  for (const ScoredKeyframe& k : scored) {
-    const bool published = k.metrics.pixels > 0;
-    curve.push_back({{"keyframe", k.keyframe},
-                     {"stamp", k.stamp},
-                     {"weights_version", k.weights_version},
-                     {"coverage", k.metrics.coverage},
-                     {"abs_rel", published ? json(k.metrics.abs_rel) : json(nullptr)},
-                     {"delta_125", published ? json(k.metrics.delta_125) : json(nullptr)}});
-  }
-  return {{"keyframes", scored.size()},
-          {"first_half", half(0, first_size)},
-          {"second_half", half(first_size, scored.size())},
-          {"curve", curve}};
 }
 
 // The vertex count of a PLY we wrote (its header), without reading the points.
@@ -357,7 +232,7 @@ double FeedBag(const AdaptBagOptions& o, BagFrames& frames, MappingPipeline& pip
   n->images = frames.images();
   ProgressLine progress;
   const auto t0 = std::chrono::steady_clock::now();
-  double first_stamp = -1;
+  StampNs first_stamp = -1;
   auto elapsed = [&] {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   };
@@ -374,8 +249,8 @@ double FeedBag(const AdaptBagOptions& o, BagFrames& frames, MappingPipeline& pip
   while (!Interrupted() && frames.Next(&frame, n)) {
     if (o.realtime_factor > 0) {
       // Frames arrive as they were recorded (scaled), whether or not the network keeps up.
-      if (first_stamp < 0) first_stamp = frame.stamp;
-      const double due = (frame.stamp - first_stamp) / o.realtime_factor;
+      if (first_stamp < 0) first_stamp = frame.stamp_ns;
+      const double due = StampSeconds(frame.stamp_ns - first_stamp) / o.realtime_factor;
       while (!Interrupted() && elapsed() < due) {
         std::this_thread::sleep_for(
             std::chrono::duration<double>(std::min(0.05, std::max(0.0, due - elapsed()))));
@@ -433,29 +308,6 @@ bool StopPipeline(const AdaptBagOptions& o, MappingPipeline& pipeline, bool inte
   return true;
 }
 
-// What a run did, for summary.json and the printed summary.
-struct RunRecord {
-  std::string config_path;
-  MappingPipelineConfig config;
-  bool audit_guard = false;
-  bool interrupted = false;
-  bool abandoned = false;  // work in flight left out after the grace
-  double wall_s = 0;
-  FeedCounts n;
-  TfSummary tf;
-  bool has_depth = false;
-  PipelineStats stats;
-  // The files: each tried even when an earlier one fails (a full disk).
-  std::string weights_path, map_path, csv_path, summary_path;
-  std::vector<std::string> written, failed;
-  int64_t map_points = 0;
-  // The scoring passes after the run (null: not run), their depth's self-consistency, and the
-  // check of the saved weights (null: not made).
-  json final_pass, initial_pass;
-  SelfConsistencyScore final_consistency, initial_consistency;
-  json saved_weights;
-};
-
 // Tries to write one output, recording it as written or failed.
 void Attempt(RunRecord* r, const std::string& path, const std::function<void()>& write) {
   try {
@@ -489,19 +341,6 @@ void WriteOutputs(const AdaptBagOptions& o, MappingPipeline& pipeline, const Key
   Attempt(r, r->weights_path, [&] { pipeline.SaveWeights(r->weights_path); });
   r->stats = pipeline.stats();
   r->map_points = PlyVertexCount(r->map_path);
-}
-
-// How well the published depth agreed with itself across windows (no ground truth needed).
-json SelfConsistencyJson(const SelfConsistencyScore& c) {
-  return {{"confirmed_fraction", c.fraction()},
-          {"keyframes_scored", c.keyframes_scored()},
-          {"valid_pixels", c.valid_pixels()},
-          {"confirmed_pixels", c.confirmed_pixels()},
-          {"seen_pixels", c.seen_pixels()},
-          {"mean_error", c.mean_error()},
-          {"within_1", c.within(0)},
-          {"within_3", c.within(1)},
-          {"within_10", c.within(2)}};
 }
 
 // One scoring pass: `weights` over the whole bag again with the run's configuration, adaptation
@@ -626,299 +465,7 @@ void CheckSavedWeights(const AdaptBagOptions& o, bool changed, RunRecord* r) {
   }
 }
 
-// A scoring pass's AbsRel, NaN when it scored nothing.
-double PassAbsRel(const json& pass) {
-  if (!pass.is_object() || !pass["depth_metrics"].is_object() ||
-      pass["depth_metrics"]["abs_rel"].is_null()) {
-    return std::nan("");
-  }
-  return pass["depth_metrics"]["abs_rel"].get<double>();
-}
-
-// The final weights' AbsRel relative to the initial weights' (-0.05: 5 % lower), NaN unless both
-// passes scored.
-double FinalAgainstInitial(const RunRecord& r) {
-  const double final_abs_rel = PassAbsRel(r.final_pass);
-  const double initial_abs_rel = PassAbsRel(r.initial_pass);
-  if (!(initial_abs_rel > 0) || !std::isfinite(final_abs_rel)) return std::nan("");
-  return final_abs_rel / initial_abs_rel - 1;
-}
-
-// A scoring pass on the console: its AbsRel, delta and coverage.
-std::string PassText(const json& pass) {
-  if (!pass["depth_metrics"].is_object() || pass["depth_metrics"]["abs_rel"].is_null()) {
-    return "no pixel scored";
-  }
-  const json& m = pass["depth_metrics"];
-  return "AbsRel " + Fixed(m["abs_rel"].get<double>(), 4) + ", delta<1.25 " +
-         Fixed(100 * m["delta_125"].get<double>(), 1) + " %, coverage " +
-         Fixed(100 * m["coverage"].get<double>(), 1) + " %" +
-         (pass["interrupted"].get<bool>() ? " (interrupted: part of the bag)" : "");
-}
-
-json SummaryJson(const AdaptBagOptions& o, const MappingPipeline& pipeline,
-                 const KeyframeWriter& writer, const RunRecord& r) {
-  const fs::path out(o.out);
-  const PipelineStats& stats = r.stats;
-  const AdaptationStats& a = stats.adaptation;
-  const FeedCounts& n = r.n;
-  const int64_t gt_keyframes = writer.keyframes_with_gt();
-  json summary = {
-      {"bag", o.bag},
-      {"config", r.config_path},
-      {"checkpoint", r.config.model_path},
-      {"device", pipeline.device_name()},
-      {"input_size", {pipeline.input_width(), pipeline.input_height()}},
-      {"queue_policy", r.config.queue_policy},
-      {"realtime_factor", o.realtime_factor},
-      {"interrupted", r.interrupted},
-      {"in_flight_abandoned", r.abandoned},
-      {"wall_seconds", r.wall_s},
-      {"frames",
-       {{"images", n.images},
-        {"read", n.read},
-        {"fed", n.fed},
-        {"without_pose", n.without_pose},
-        {"rejected", n.rejected},
-        {"with_gt", n.with_gt},
-        {"pose_jumps", stats.pose_jumps},
-        {"last_pose_jump", stats.last_pose_jump},
-        {"frames_per_second", n.read / std::max(r.wall_s, 1e-9)}}},
-      {"keyframes",
-       {{"selected", stats.keyframes},
-        {"inferred", stats.inferences},
-        {"dropped", stats.keyframes_dropped},
-        {"without_neighbours", stats.keyframes_without_neighbours},
-        {"withheld", stats.keyframes_withheld},
-        {"last_withheld", stats.last_withheld},
-        {"ranges_fitted", stats.ranges_fitted},
-        {"ranges_wide", stats.ranges_wide},
-        {"written", writer.written()},
-        {"per_second", stats.inferences / std::max(r.wall_s, 1e-9)},
-        {"mean_inference_ms", stats.mean_inference_ms}}},
-      {"adaptation",
-       {{"enabled", r.config.adaptation.enabled},
-        {"state", a.state},
-        {"budget", r.config.adaptation.budget},
-        {"window_size", {a.window_width, a.window_height}},
-        {"steps", a.steps},
-        {"steps_per_second", a.steps / std::max(r.wall_s, 1e-9)},
-        {"accepted_updates", a.accepted_updates},
-        {"rejected_updates", a.rejected_updates},
-        {"rejected_inconsistent", a.rejected_inconsistent},
-        {"rejected_moved", a.rejected_moved},
-        {"rejected_map", a.rejected_map},
-        {"drift", a.drift},
-        {"rehearsal_steps", a.rehearsal_steps},
-        {"rehearsal_loss", a.rehearsal_loss},
-        {"selftrain",
-         {{"weight", r.config.adaptation.selftrain_weight},
-          {"target_windows", a.target_windows},
-          {"target_coverage", a.target_coverage},
-          {"last_target_loss", a.selftrain_loss},
-          {"audited_pixels", a.target_audited_pixels},
-          {"target_abs_rel", a.target_abs_rel},
-          {"served_abs_rel", a.target_served_abs_rel}}},
-        {"rollbacks", a.rollbacks},
-        {"reverts", a.reverts},
-        {"dropped_steps", a.dropped_steps},
-        {"loss", a.loss},
-        {"loss_running", a.loss_running},
-        {"holdout_error_serving", a.holdout_error_serving},
-        {"holdout_error_candidate", a.holdout_error_candidate},
-        {"holdout_gain_t", a.holdout_gain_t},
-        {"mean_step_ms", a.mean_step_ms},
-        {"weights_version", a.weights_version},
-        {"skipped_windows", a.skipped_windows},
-        {"last_event", a.last_event}}},
-      {"depth_metrics",
-       gt_keyframes > 0 ? MetricsJson(writer.metrics(), gt_keyframes) : json(nullptr)},
-      {"prequential", gt_keyframes > 0 ? PrequentialJson(writer.scored()) : json(nullptr)},
-      {"map",
-       {{"points", r.map_points},
-        {"voxels", stats.map.voxels},
-        {"keyframes", stats.map.keyframes},
-        {"points_integrated", stats.map.points_integrated}}},
-      {"outputs",
-       {{"weights", r.weights_path},
-        {"map", r.map_path},
-        {"keyframes_csv", r.csv_path},
-        {"summary", r.summary_path},
-        {"depth", (out / "depth").string()},
-        {"confidence", (out / "confidence").string()},
-        {"depth_gt", gt_keyframes > 0 ? json((out / "depth_gt").string()) : json(nullptr)},
-        {"depth_vis", (out / "depth_vis").string()},
-        {"confidence_vis", (out / "confidence_vis").string()},
-        {"images", o.no_images ? json(nullptr) : json((out / "images").string())}}}};
-  summary["self_consistency"] = SelfConsistencyJson(writer.self_consistency());
-  if (r.audit_guard) {
-    summary["guard_audit"] = GuardAuditJson(pipeline.guard_decisions());
-    summary["guard_audit"]["min_gain_t"] = r.config.adaptation.min_gain_t;
-  }
-  if (!r.final_pass.is_null()) summary["final_weights"] = r.final_pass;
-  if (!r.initial_pass.is_null()) summary["initial_weights"] = r.initial_pass;
-  if (!r.saved_weights.is_null()) summary["saved_weights"] = r.saved_weights;
-  const double change = FinalAgainstInitial(r);
-  if (std::isfinite(change)) summary["final_weights"]["abs_rel_change_vs_initial"] = change;
-  if (!n.first_without_pose.empty()) summary["frames"]["first_without_pose"] = n.first_without_pose;
-  if (r.tf.invalid > 0) {
-    summary["frames"]["invalid_transforms"] = r.tf.invalid;
-    summary["frames"]["first_invalid_transform"] = r.tf.first_invalid;
-  }
-  if (!n.first_rejected.empty()) summary["frames"]["first_rejected"] = n.first_rejected;
-  if (!writer.error().empty()) summary["write_error"] = writer.error();
-  if (!stats.last_error.empty()) summary["keyframes"]["last_error"] = stats.last_error;
-  if (!r.failed.empty()) summary["not_written"] = r.failed;
-  return summary;
-}
-
-// The summary on stdout: what was read, inferred, adapted and scored, and what was written.
-void PrintSummary(const AdaptBagOptions& o, const MappingPipeline& pipeline,
-                  const KeyframeWriter& writer, const RunRecord& r, const json& summary) {
-  const PipelineStats& stats = r.stats;
-  const AdaptationStats& a = stats.adaptation;
-  const FeedCounts& n = r.n;
-  const double wall_s = r.wall_s;
-  const DepthMetrics metrics = writer.metrics();
-  const int64_t gt_keyframes = writer.keyframes_with_gt();
-  std::cout << "amvs adapt-bag summary" << (r.interrupted ? " (interrupted)" : "") << "\n"
-            << "  frames: " << n.read << " of " << n.images << " read, " << n.fed << " fed";
-  if (n.without_pose > 0) std::cout << ", " << n.without_pose << " skipped without a pose";
-  if (n.rejected > 0) std::cout << ", " << n.rejected << " rejected";
-  std::cout << " in " << Fixed(wall_s, 1) << " s (" << Fixed(n.read / std::max(wall_s, 1e-9), 2)
-            << " frames/s)\n";
-  if (!n.first_without_pose.empty()) {
-    std::cout << "    first without a pose: " << n.first_without_pose << "\n"
-              << (r.tf.invalid > 0
-                      ? "    (the bag's tf holds invalid transforms: NaN values or non-unit "
-                        "quaternions; fix the poses it was recorded with)\n"
-                      : "    (check --world-frame and the image frame_id, or that /tf covers "
-                        "the image stamps)\n");
-  }
-  if (!n.first_rejected.empty()) std::cout << "    first rejected: " << n.first_rejected << "\n";
-  if (stats.pose_jumps > 0) {
-    std::cout << "    " << stats.pose_jumps
-              << " pose jump(s), each a new segment; the last: " << stats.last_pose_jump << "\n";
-  }
-  std::cout << "  keyframes: " << stats.keyframes << " selected, " << stats.inferences
-            << " inferred (" << Fixed(stats.inferences / std::max(wall_s, 1e-9), 2)
-            << " per second), " << stats.keyframes_without_neighbours << " without neighbours, "
-            << stats.keyframes_withheld << " withheld (no parallax), " << stats.keyframes_dropped
-            << " dropped; mean inference " << Fixed(stats.mean_inference_ms, 1) << " ms at "
-            << pipeline.input_width() << "x" << pipeline.input_height() << " on "
-            << pipeline.device_name() << "\n"
-            << "  depth hypotheses: "
-            << (r.config.depth_min > 0 && r.config.depth_max > 0 ? "fixed"
-                                                                 : r.config.depth_range.mode);
-  if (stats.ranges_fitted + stats.ranges_wide > 0) {
-    std::cout << ", " << stats.ranges_fitted << " windows fitted to the scene, "
-              << stats.ranges_wide << " over the checkpoint's range";
-  }
-  if (!stats.last_withheld.empty()) std::cout << "; last withheld: " << stats.last_withheld;
-  std::cout << "\n"
-            << "  adaptation: " << (r.config.adaptation.enabled ? a.state : std::string("off"))
-            << ", " << a.steps << " steps (" << Fixed(a.mean_step_ms, 0) << " ms each), "
-            << a.accepted_updates << " accepted, " << a.rejected_updates << " rejected ("
-            << a.rejected_inconsistent << " inconsistent, " << a.rejected_moved
-            << " moved too much, " << a.rejected_map << " against the map), " << a.rollbacks
-            << " rollbacks, " << a.reverts << " reverts, loss " << a.loss << " (running "
-            << a.loss_running << "), weights version " << a.weights_version << "\n";
-  if (r.config.adaptation.selftrain_weight > 0) {
-    std::cout << "  self-training: " << a.target_windows << " windows with targets from the map, "
-              << Fixed(100 * a.target_coverage, 1) << " % of their depth grid on average";
-    if (a.target_audited_pixels > 0) {
-      std::cout << "; targets' AbsRel against the ground truth " << Fixed(a.target_abs_rel, 4)
-                << " (the served depth over all pixels of those windows: "
-                << Fixed(a.target_served_abs_rel, 4) << ")";
-    }
-    std::cout << "\n";
-  }
-  if (r.audit_guard) {
-    const json& g = summary["guard_audit"];
-    std::cout << "  guard audit (held-out windows vs ground truth): "
-              << g["decisions"].get<int64_t>() << " decisions; accepted "
-              << g["accepted_better"].get<int64_t>() << " better + "
-              << g["accepted_worse"].get<int64_t>() << " worse, rejected "
-              << g["rejected_worse"].get<int64_t>() << " worse + "
-              << g["rejected_better"].get<int64_t>() << " better, reverted to the initial "
-              << "weights " << g["reverted_better"].get<int64_t>() << " better + "
-              << g["reverted_worse"].get<int64_t>() << " worse; the ground truth's error "
-              << "is lower than the served depth's at "
-              << g["ground_truth_scores_lower"].get<int64_t>() << " of them\n";
-  }
-  if (gt_keyframes > 0 && metrics.pixels == 0) {
-    std::cout << "  depth vs ground truth (" << gt_keyframes << " keyframes): no pixel "
-              << "published (coverage 0 %: every window withheld or without confident depth)\n";
-  } else if (gt_keyframes > 0) {
-    std::cout << "  depth vs ground truth (" << gt_keyframes << " keyframes): AbsRel "
-              << Fixed(metrics.abs_rel, 4) << ", MAE " << Fixed(metrics.mae, 4) << " m, RMSE "
-              << Fixed(metrics.rmse, 4) << " m, delta<1.25 " << Fixed(100 * metrics.delta_125, 1)
-              << " %, coverage " << Fixed(100 * metrics.coverage, 1) << " %\n";
-    const json& p = summary["prequential"];
-    auto abs_rel = [](const json& h) {
-      return h["abs_rel"].is_null() ? std::string("n/a") : Fixed(h["abs_rel"].get<double>(), 4);
-    };
-    std::cout << "  prequential (each keyframe scored with the weights that inferred it): AbsRel "
-              << abs_rel(p["first_half"]) << " over the first " << p["first_half"]["keyframes"]
-              << " keyframes, " << abs_rel(p["second_half"]) << " over the last "
-              << p["second_half"]["keyframes"] << "\n";
-    if (!r.final_pass.is_null()) {
-      std::cout << "  final weights ("
-                << fs::path(r.final_pass["weights"].get<std::string>()).filename().string()
-                << ", a second pass over the bag, adaptation off): " << PassText(r.final_pass)
-                << "\n";
-    }
-    if (!r.initial_pass.is_null()) {
-      const double change = FinalAgainstInitial(r);
-      std::cout << "  initial weights (the start checkpoint, the same pass): "
-                << PassText(r.initial_pass)
-                << (std::isfinite(change)
-                        ? "; the final weights' AbsRel is " + std::string(change > 0 ? "+" : "") +
-                              Fixed(100 * change, 1) + " % against it"
-                        : std::string())
-                << "\n";
-    }
-  } else if (r.has_depth && n.with_gt == 0) {
-    std::cout << "  depth vs ground truth: no frame had matching ground truth (" << n.gt_unmatched
-              << " frames without a depth message within --depth-max-dt " << o.depth_max_dt
-              << " s)\n";
-  } else if (r.has_depth) {
-    std::cout << "  depth vs ground truth: none scored (" << n.with_gt
-              << " frames had ground truth, but no keyframe with it was inferred)\n";
-  }
-  if (!r.saved_weights.is_null()) {
-    const json& w = r.saved_weights;
-    const std::string reason = w["reason"].get<std::string>();
-    std::cout << "  saved weights: ";
-    if (!w["checked"].get<bool>()) {
-      std::cout << reason << "\n";
-    } else if (w["saved"] == "start") {
-      std::cout << "the START weights, as adapted.pt: the adapted ones agree less across views ("
-                << reason << "); they are kept in " << w["rejected"].get<std::string>()
-                << " (--keep-adapted saves them as adapted.pt)\n";
-    } else if (w["passed"].get<bool>()) {
-      std::cout << "adapted, checked: " << reason << "\n";
-    } else if (o.keep_adapted) {
-      std::cout << "adapted (--keep-adapted), although they agree less across views: " << reason
-                << "\n";
-    } else {
-      std::cout << "adapted, although they failed the check (" << reason
-                << "): the start weights could not replace them (see below)\n";
-    }
-  }
-  std::cout << "  map: " << r.map_points << " points (" << stats.map.voxels << " voxels)\n"
-            << "  wrote " << r.weights_path << ", " << r.map_path << ", " << r.csv_path << ", "
-            << r.summary_path << " and " << writer.written() << " keyframe(s) under " << o.out
-            << "/{depth,confidence,depth_vis,confidence_vis" << (o.no_images ? "" : ",images")
-            << "}/\n";
-  if (!writer.error().empty()) {
-    std::cout << "  warning: some keyframe files could not be written: " << writer.error() << "\n";
-  }
-}
-
-void RunAdaptBag(AdaptBagOptions& o) {
-  // Stamps are only compared here, but parts of tf2 read the clock: wall time, no master.
-  ros::Time::init();
+void ValidateRunOptions(const AdaptBagOptions& o) {
   if (!(o.realtime_factor >= 0) || !std::isfinite(o.realtime_factor)) {
     throw InputError("--realtime-factor",
                      "must be > 0 (1 = the bag's own timing), or 0 = as "
@@ -928,6 +475,70 @@ void RunAdaptBag(AdaptBagOptions& o) {
     throw InputError("--depth-max-dt", "must be >= 0 seconds");
   }
   if (o.world_frame.empty()) throw InputError("--world-frame", "must not be empty");
+}
+
+// The saved weights over the whole bag again, and the start weights when adaptation changed
+// them (or on request): scored against the bag's depth when it has some, and checked without
+// it, by how well each one's depth agrees across views. Weights that agree less than the start
+// weights did are not saved as adapted.pt (CheckSavedWeights). Returns whether Ctrl-C cut a
+// pass short.
+bool RunScoringPasses(const AdaptBagOptions& o, RunRecord* rec) {
+  RunRecord& r = *rec;
+  bool pass_interrupted = false;
+  if (!r.interrupted && r.failed.empty() && r.config.adaptation.enabled && !o.no_final_pass) {
+    const bool changed = r.stats.adaptation.accepted_updates > 0;
+    r.final_pass =
+        ScorePass(o, r, r.weights_path, "final_weights", &pass_interrupted, &r.final_consistency);
+    if ((changed || o.score_initial) && !pass_interrupted) {
+      r.initial_pass = ScorePass(o, r, r.config.model_path, "initial_weights", &pass_interrupted,
+                                 &r.initial_consistency);
+    }
+    if (!pass_interrupted) {
+      CheckSavedWeights(o, changed, &r);
+    } else {
+      r.saved_weights = {
+          {"checked", false},
+          {"saved", "adapted"},
+          {"reason", "the scoring passes were interrupted: adapted.pt is unchecked"}};
+    }
+  } else if (!r.interrupted && r.failed.empty() && r.config.adaptation.enabled) {
+    r.saved_weights = {{"checked", false},
+                       {"saved", "adapted"},
+                       {"reason", "--no-final-pass: adapted.pt is unchecked"}};
+  }
+  return pass_interrupted;
+}
+
+// Failed outputs, an unusable bag and an interrupt end the run with their exit status.
+void FinishRun(const AdaptBagOptions& o, const RunRecord& r, bool pass_interrupted) {
+  if (!r.failed.empty()) {
+    std::string what, kept;
+    for (const auto& f : r.failed) what += (what.empty() ? "" : "; ") + f;
+    for (const auto& w : r.written) kept += (kept.empty() ? "" : ", ") + w;
+    throw InputError(o.out, "could not write " + what + (kept.empty() ? "" : "; written: " + kept) +
+                                ". Free space (or choose another -o) and rerun with --force");
+  }
+  if (!r.stats.last_error.empty()) {
+    std::cout << "  warning: a keyframe failed in the pipeline: " << r.stats.last_error << "\n";
+  }
+  if (r.n.fed == 0 && !r.interrupted) {
+    throw InputError(o.bag, "no image could be used (" + std::to_string(r.n.without_pose) +
+                                " without a pose, " + std::to_string(r.n.rejected) +
+                                " rejected); see the messages above");
+  }
+  if (r.interrupted || pass_interrupted) {
+    std::cout.flush();
+    std::cerr.flush();
+    // Everything is written. A worker still in flight is not joined: the process ends here.
+    if (r.abandoned) std::_Exit(130);
+    std::exit(130);  // the shell's code for "stopped by Ctrl-C", as amvs train
+  }
+}
+
+void RunAdaptBag(AdaptBagOptions& o) {
+  // Stamps are only compared here, but parts of tf2 read the clock: wall time, no master.
+  ros::Time::init();
+  ValidateRunOptions(o);
 
   RunRecord r;
   // The configuration first: a typo in --set should not wait for a large bag to be indexed.
@@ -977,32 +588,7 @@ void RunAdaptBag(AdaptBagOptions& o) {
   r.abandoned = StopPipeline(o, pipeline, r.interrupted);
   writer->Finish();
   WriteOutputs(o, pipeline, *writer, &r);
-  // The saved weights over the whole bag again, and the start weights when adaptation changed
-  // them (or on request): scored against the bag's depth when it has some, and checked without
-  // it, by how well each one's depth agrees across views. Weights that agree less than the
-  // start weights did are not saved as adapted.pt (CheckSavedWeights).
-  bool pass_interrupted = false;
-  if (!r.interrupted && r.failed.empty() && r.config.adaptation.enabled && !o.no_final_pass) {
-    const bool changed = r.stats.adaptation.accepted_updates > 0;
-    r.final_pass =
-        ScorePass(o, r, r.weights_path, "final_weights", &pass_interrupted, &r.final_consistency);
-    if ((changed || o.score_initial) && !pass_interrupted) {
-      r.initial_pass = ScorePass(o, r, r.config.model_path, "initial_weights", &pass_interrupted,
-                                 &r.initial_consistency);
-    }
-    if (!pass_interrupted) {
-      CheckSavedWeights(o, changed, &r);
-    } else {
-      r.saved_weights = {
-          {"checked", false},
-          {"saved", "adapted"},
-          {"reason", "the scoring passes were interrupted: adapted.pt is unchecked"}};
-    }
-  } else if (!r.interrupted && r.failed.empty() && r.config.adaptation.enabled) {
-    r.saved_weights = {{"checked", false},
-                       {"saved", "adapted"},
-                       {"reason", "--no-final-pass: adapted.pt is unchecked"}};
-  }
+  const bool pass_interrupted = RunScoringPasses(o, &r);
   const json summary = SummaryJson(o, pipeline, *writer, r);
   Attempt(&r, r.summary_path, [&] {
     WriteFileAtomically(
@@ -1010,28 +596,7 @@ void RunAdaptBag(AdaptBagOptions& o) {
   });
   PrintSummary(o, pipeline, *writer, r, summary);
 
-  if (!r.failed.empty()) {
-    std::string what, kept;
-    for (const auto& f : r.failed) what += (what.empty() ? "" : "; ") + f;
-    for (const auto& w : r.written) kept += (kept.empty() ? "" : ", ") + w;
-    throw InputError(o.out, "could not write " + what + (kept.empty() ? "" : "; written: " + kept) +
-                                ". Free space (or choose another -o) and rerun with --force");
-  }
-  if (!r.stats.last_error.empty()) {
-    std::cout << "  warning: a keyframe failed in the pipeline: " << r.stats.last_error << "\n";
-  }
-  if (r.n.fed == 0 && !r.interrupted) {
-    throw InputError(o.bag, "no image could be used (" + std::to_string(r.n.without_pose) +
-                                " without a pose, " + std::to_string(r.n.rejected) +
-                                " rejected); see the messages above");
-  }
-  if (r.interrupted || pass_interrupted) {
-    std::cout.flush();
-    std::cerr.flush();
-    // Everything is written. A worker still in flight is not joined: the process ends here.
-    if (r.abandoned) std::_Exit(130);
-    std::exit(130);  // the shell's code for "stopped by Ctrl-C", as amvs train
-  }
+  FinishRun(o, r, pass_interrupted);
 }
 
 void ListKeys() {

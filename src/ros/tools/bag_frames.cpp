@@ -13,6 +13,7 @@
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/eval/depth_metrics.h"
 #include "adaptive_mvs/ros/conversions.h"
+#include "adaptive_mvs/ros/frame_input.h"
 #include "bag_tool_common.h"
 
 namespace adaptive_mvs::tools {
@@ -97,11 +98,6 @@ TfSummary LoadTransforms(const rosbag::Bag& bag, tf2::BufferCore* buffer) {
 }
 
 }  // namespace
-
-void FeedCounts::Reject(const std::string& why) {
-  ++rejected;
-  if (first_rejected.empty()) first_rejected = why;
-}
 
 DepthMatcher::DepthMatcher(const rosbag::Bag& bag, const std::string& topic, double max_dt)
     : view_(bag, rosbag::TopicQuery(topic)), it_(view_.begin()), max_dt_(max_dt) {}
@@ -210,22 +206,22 @@ bool BagFrames::Next(Frame* frame, FeedCounts* n) {
     if (!msg) continue;
     ++returned_;
     ++n->read;
-    const ros::Time stamp = msg->header.stamp.isZero() ? bag_time : msg->header.stamp;
-    const std::string frame_id = o_.camera_frame.empty() ? msg->header.frame_id : o_.camera_frame;
     try {
-      if (frame_id.empty()) {
-        throw InputError("image at " + Fixed(stamp.toSec(), 6),
-                         "has an empty header.frame_id; give --camera-frame");
-      }
+      // The rules of the live node: the image's stamp (the record time when it has none), its
+      // frame without a leading '/', the camera_info with the image's stamp.
+      const auto info = infos_.find(msg->header.stamp);
+      const adaptive_mvs_ros::FrameInput in = adaptive_mvs_ros::DecideFrameInput(
+          *msg, info == infos_.end() ? nullptr : info->second.get(), bag_time,
+          {adaptive_mvs_ros::StripSlash(o_.camera_frame), "--camera-frame"});
       Eigen::Isometry3d T_world_cam;
       try {
         T_world_cam = adaptive_mvs_ros::TransformToIsometry(
-            buffer_->lookupTransform(o_.world_frame, frame_id, stamp).transform);
+            buffer_->lookupTransform(o_.world_frame, in.frame_id, in.stamp).transform);
       } catch (const tf2::TransformException& e) {
         ++n->without_pose;
         if (n->first_without_pose.empty()) {
-          n->first_without_pose = "image at " + Fixed(stamp.toSec(), 6) + " s: no transform " +
-                                  o_.world_frame + " <- " + frame_id + ": " + e.what() +
+          n->first_without_pose = "image at " + Fixed(in.stamp.toSec(), 6) + " s: no transform " +
+                                  o_.world_frame + " <- " + in.frame_id + ": " + e.what() +
                                   " (tf frames in the bag: " + tf_frames_ + ")";
           if (tf_.invalid > 0) {
             n->first_without_pose +=
@@ -235,16 +231,9 @@ bool BagFrames::Next(Frame* frame, FeedCounts* n) {
         }
         continue;
       }
-      auto info = infos_.lower_bound(stamp);  // the camera_info nearest in time
-      if (info == infos_.end() ||
-          (info != infos_.begin() &&
-           (stamp - std::prev(info)->first).toSec() < (info->first - stamp).toSec())) {
-        info = std::prev(info);
-      }
-      *frame = adaptive_mvs_ros::MessagesToFrame(*msg, *info->second, frame_id, stamp.toSec(),
-                                                 T_world_cam);
+      *frame = adaptive_mvs_ros::MessagesToFrame(*msg, *info->second, in, T_world_cam);
       if (depth_) {
-        if (const auto d = depth_->Match(frame->stamp)) {
+        if (const auto d = depth_->Match(adaptive_mvs::StampSeconds(frame->stamp_ns))) {
           cv::Mat gt = adaptive_mvs_ros::ImageMsgToDepth(*d);
           if (gt.size() != frame->image.size()) gt = ResampleDepthNearest(gt, frame->image.size());
           frame->depth_gt = gt;

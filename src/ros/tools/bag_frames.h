@@ -17,6 +17,7 @@
 #include <set>
 #include <string>
 
+#include "adapt_bag_report.h"
 #include "adaptive_mvs/pipeline/keyframe_selector.h"
 
 namespace tf2 {
@@ -38,29 +39,6 @@ struct BagFramesOptions {
 struct TopicInfo {
   std::string type;
   uint32_t messages = 0;
-};
-
-// The bag's transforms as loaded.
-struct TfSummary {
-  size_t dynamic = 0, statics = 0;
-  std::set<std::string> frames;
-  size_t invalid = 0;         // NaN / Inf values or a non-unit quaternion: left out
-  std::string first_invalid;  // which, and why
-};
-
-// What became of the images read so far.
-struct FeedCounts {
-  int64_t images = 0;  // in the bag (up to the limit)
-  int64_t read = 0;
-  int64_t fed = 0;        // handed to the pipeline (counted by the caller)
-  int64_t keyframes = 0;  // of them selected as keyframes (counted by the caller)
-  int64_t without_pose = 0;
-  int64_t rejected = 0;  // bad image / camera_info / depth, or refused by the pipeline
-  int64_t with_gt = 0;
-  int64_t gt_unmatched = 0;
-  std::string first_without_pose, first_rejected;
-  // Counts a frame that could not be used, keeping the first reason.
-  void Reject(const std::string& why);
 };
 
 // Ground-truth depth messages in stamp order, matched to images as they come: the bag is read

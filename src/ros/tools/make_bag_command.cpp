@@ -26,6 +26,7 @@
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/data/dataset.h"
 #include "adaptive_mvs/ros/conversions.h"
+#include "adaptive_mvs/ros/posed_view_messages.h"
 #include "bag_tool_common.h"
 #include "commands.h"
 #include "dataset_options.h"
@@ -176,37 +177,6 @@ boost::shared_ptr<ros::M_string> ConnectionHeader(bool latching) {
   return header;
 }
 
-geometry_msgs::TransformStamped Stamped(const Eigen::Isometry3d& T, const ros::Time& stamp,
-                                        const std::string& parent, const std::string& child) {
-  geometry_msgs::TransformStamped t;
-  t.header.stamp = stamp;
-  t.header.frame_id = parent;
-  t.child_frame_id = child;
-  t.transform = adaptive_mvs_ros::IsometryToTransform(T);
-  // q and -q are the same rotation; w >= 0 gives the values people know (the optical rotation
-  // reads (-0.5, 0.5, -0.5, 0.5), as static_transform_publisher examples write it).
-  geometry_msgs::Quaternion& q = t.transform.rotation;
-  if (q.w < 0) {
-    q.x = -q.x;
-    q.y = -q.y;
-    q.z = -q.z;
-    q.w = -q.w;
-  }
-  return t;
-}
-
-// Intrinsics of a ground-truth depth map that is smaller than its image (MVSNet's DTU
-// training depths are a quarter of the image): the convention MultiViewSample documents.
-PinholeCamera DepthCamera(const ViewData& view, const cv::Mat& depth) {
-  const PinholeCamera& cam = view.camera;
-  if (depth.cols == cam.width() && depth.rows == cam.height()) return cam;
-  if (cam.width() % depth.cols == 0 && cam.width() / depth.cols == cam.height() / depth.rows &&
-      cam.height() % depth.rows == 0) {
-    return cam.ScaledForStride(cam.width() / depth.cols);
-  }
-  return cam.Resized(depth.cols, depth.rows);
-}
-
 struct TopicCount {
   std::string type;
   size_t messages = 0;
@@ -221,6 +191,108 @@ struct WriteSummary {
   std::map<std::string, TopicCount> topics;
 };
 
+// Writes posed views into an open bag as a camera driver and a localisation would publish them,
+// counting the messages of each topic.
+class ViewWriter {
+ public:
+  ViewWriter(rosbag::Bag& bag, const MakeBagOptions& o, WriteSummary* s)
+      : bag_(bag),
+        o_(o),
+        s_(s),
+        with_body_(!o.body_frame.empty()),
+        depth_info_topic_(CameraInfoTopicFor(o.depth_topic)) {}
+
+  // body -> optical on /tf_static, when the camera hangs below a body frame.
+  void WriteStatic(const ros::Time& start) {
+    if (!with_body_) return;
+    tf2_msgs::TFMessage tf_static;
+    tf_static.transforms.push_back(
+        adaptive_mvs_ros::StampedTransform(T_body_optical_, start, o_.body_frame, o_.camera_frame));
+    Put("/tf_static", start - lead_, tf_static, tf_static_header_, "tf2_msgs/TFMessage");
+  }
+
+  void Write(const MultiViewSample& sample, const ros::Time& stamp) {
+    const ViewData& view = sample.reference();
+    std_msgs::Header header;
+    header.seq = seq_++;
+    header.stamp = stamp;
+    header.frame_id = o_.camera_frame;
+    // T_world_body * T_body_optical = T_world_cam: the optical frame sits where the data's
+    // camera is.
+    const adaptive_mvs_ros::PosedViewMessages m = adaptive_mvs_ros::MakePosedViewMessages(
+        view, o_.with_depth && sample.has_depth_gt() ? sample.depth_gt : cv::Mat(), header,
+        o_.world_frame, with_body_ ? o_.body_frame : o_.camera_frame,
+        with_body_ ? view.T_world_cam * T_body_optical_.inverse() : view.T_world_cam);
+    tf2_msgs::TFMessage tf;
+    tf.transforms.push_back(m.pose);
+    Put("/tf", stamp - lead_, tf, tf_header_, "tf2_msgs/TFMessage");
+    Put(o_.image_topic, stamp, m.image, image_header_, "sensor_msgs/Image");
+    Put(o_.camera_info_topic, stamp, m.info, info_header_, "sensor_msgs/CameraInfo");
+    if (m.has_depth) {
+      Put(o_.depth_topic, stamp, m.depth, image_header_, "sensor_msgs/Image");
+      Put(depth_info_topic_, stamp, m.depth_info, info_header_, "sensor_msgs/CameraInfo");
+      ++s_->depth_frames;
+    }
+    if (s_->frames == 0) {
+      s_->first_stamp = stamp.toSec();
+      s_->width = view.image.cols;
+      s_->height = view.image.rows;
+    }
+    s_->last_stamp = stamp.toSec();
+    ++s_->frames;
+  }
+
+ private:
+  template <typename M>
+  void Put(const std::string& topic, const ros::Time& t, const M& msg,
+           const boost::shared_ptr<ros::M_string>& header, const char* type) {
+    bag_.write(topic, t, msg, header);
+    TopicCount& c = s_->topics[topic];
+    c.type = type;
+    ++c.messages;
+  }
+
+  rosbag::Bag& bag_;
+  const MakeBagOptions& o_;
+  WriteSummary* s_;
+  const bool with_body_;
+  const std::string depth_info_topic_;
+  const Eigen::Isometry3d T_body_optical_ = OpticalInBodyFrame();
+  const ros::Duration lead_{kTfLeadSeconds};
+  const boost::shared_ptr<ros::M_string> image_header_ =
+      ConnectionHeader<sensor_msgs::Image>(false);
+  const boost::shared_ptr<ros::M_string> info_header_ =
+      ConnectionHeader<sensor_msgs::CameraInfo>(false);
+  const boost::shared_ptr<ros::M_string> tf_header_ = ConnectionHeader<tf2_msgs::TFMessage>(false);
+  const boost::shared_ptr<ros::M_string> tf_static_header_ =
+      ConnectionHeader<tf2_msgs::TFMessage>(true);
+  uint32_t seq_ = 0;
+};
+
+// Frame `index` is stamped start + index / rate, from the start in whole nanoseconds, so that
+// stamps do not carry the rounding of a double near 1e9 s.
+ros::Time FrameStamp(const MakeBagOptions& o, size_t index) {
+  const double offset = static_cast<double>(index) / o.rate;
+  if (o.start_time + offset > 4294967295.0) {
+    throw InputError("--rate", "frame " + std::to_string(index) + " at " + std::to_string(o.rate) +
+                                   " frames per second lies past "
+                                   "the end of ROS time (2^32 s); raise --rate or lower "
+                                   "--start-time");
+  }
+  return ros::Time(o.start_time) + ros::Duration(offset);
+}
+
+void OpenBag(const MakeBagOptions& o, const std::string& path, rosbag::Bag* bag) {
+  try {
+    bag->open(path, rosbag::bagmode::Write);
+  } catch (const rosbag::BagException& e) {
+    throw InputError(o.out, std::string("cannot create the bag (") + e.what() +
+                                "); check that its folder is writable and has space");
+  }
+  if (o.compression == "lz4") bag->setCompression(rosbag::compression::LZ4);
+  if (o.compression == "bz2") bag->setCompression(rosbag::compression::BZ2);
+}
+
 void WriteBag(const MakeBagOptions& o, const MultiViewDataset& dataset, size_t count,
               const std::string& path, WriteSummary* s) {
   // A write that fails (a full disk) leaves rosbag's Bag unable to close: its destructor would
@@ -229,40 +301,12 @@ void WriteBag(const MakeBagOptions& o, const MultiViewDataset& dataset, size_t c
   auto owner = std::make_unique<rosbag::Bag>();
   rosbag::Bag& bag = *owner;
   try {
-    try {
-      bag.open(path, rosbag::bagmode::Write);
-    } catch (const rosbag::BagException& e) {
-      throw InputError(o.out, std::string("cannot create the bag (") + e.what() +
-                                  "); check that its folder is writable and has space");
-    }
-    if (o.compression == "lz4") bag.setCompression(rosbag::compression::LZ4);
-    if (o.compression == "bz2") bag.setCompression(rosbag::compression::BZ2);
-    const auto image_header = ConnectionHeader<sensor_msgs::Image>(false);
-    const auto info_header = ConnectionHeader<sensor_msgs::CameraInfo>(false);
-    const auto tf_header = ConnectionHeader<tf2_msgs::TFMessage>(false);
-    const auto tf_static_header = ConnectionHeader<tf2_msgs::TFMessage>(true);
-    const std::string depth_info_topic = CameraInfoTopicFor(o.depth_topic);
-    auto count_message = [s](const std::string& topic, const std::string& type) {
-      TopicCount& c = s->topics[topic];
-      c.type = type;
-      ++c.messages;
-    };
-
-    const bool with_body = !o.body_frame.empty();
-    const Eigen::Isometry3d T_body_optical = OpticalInBodyFrame();
-    const ros::Duration lead(kTfLeadSeconds);
-    const ros::Time start(o.start_time);
-    if (with_body) {
-      tf2_msgs::TFMessage tf_static;
-      tf_static.transforms.push_back(Stamped(T_body_optical, start, o.body_frame, o.camera_frame));
-      bag.write("/tf_static", start - lead, tf_static, tf_static_header);
-      count_message("/tf_static", "tf2_msgs/TFMessage");
-    }
-
+    OpenBag(o, path, &bag);
+    ViewWriter writer(bag, o, s);
+    writer.WriteStatic(ros::Time(o.start_time));
     ProgressLine progress;
     const auto t0 = std::chrono::steady_clock::now();
     std::map<std::string, std::set<int>> written;  // view ids per scene
-    uint32_t seq = 0;
     for (size_t i = 0; i < count; ++i) {
       if (Interrupted()) {
         progress.Finish();
@@ -271,62 +315,11 @@ void WriteBag(const MakeBagOptions& o, const MultiViewDataset& dataset, size_t c
                                     " frame(s): no bag written (the partial file was removed)");
       }
       const MultiViewSample sample = dataset.Load(i);
-      const ViewData& view = sample.reference();
-      if (!written[sample.scene].insert(view.id).second) {
+      if (!written[sample.scene].insert(sample.reference().id).second) {
         ++s->repeated_views;
         continue;
       }
-      // From the start in whole nanoseconds, so that stamps do not carry the rounding of a double
-      // near 1e9 s.
-      const double offset = static_cast<double>(s->frames) / o.rate;
-      if (start.toSec() + offset > 4294967295.0) {
-        throw InputError("--rate", "frame " + std::to_string(s->frames) + " at " +
-                                       std::to_string(o.rate) +
-                                       " frames per second lies past "
-                                       "the end of ROS time (2^32 s); raise --rate or lower "
-                                       "--start-time");
-      }
-      const ros::Time stamp = start + ros::Duration(offset);
-      std_msgs::Header header;
-      header.seq = seq++;
-      header.stamp = stamp;
-      header.frame_id = o.camera_frame;
-
-      // T_world_body * T_body_optical = T_world_cam: the optical frame sits where the data's
-      // camera is.
-      tf2_msgs::TFMessage tf;
-      tf.transforms.push_back(
-          with_body ? Stamped(view.T_world_cam * T_body_optical.inverse(), stamp, o.world_frame,
-                              o.body_frame)
-                    : Stamped(view.T_world_cam, stamp, o.world_frame, o.camera_frame));
-      bag.write("/tf", stamp - lead, tf, tf_header);
-      count_message("/tf", "tf2_msgs/TFMessage");
-
-      bag.write(o.image_topic, stamp, adaptive_mvs_ros::RgbFloatToImageMsg(view.image, header),
-                image_header);
-      count_message(o.image_topic, "sensor_msgs/Image");
-      bag.write(o.camera_info_topic, stamp,
-                adaptive_mvs_ros::PinholeToCameraInfo(view.camera, header), info_header);
-      count_message(o.camera_info_topic, "sensor_msgs/CameraInfo");
-
-      if (o.with_depth && sample.has_depth_gt()) {
-        bag.write(o.depth_topic, stamp, adaptive_mvs_ros::DepthToImageMsg(sample.depth_gt, header),
-                  image_header);
-        count_message(o.depth_topic, "sensor_msgs/Image");
-        bag.write(depth_info_topic, stamp,
-                  adaptive_mvs_ros::PinholeToCameraInfo(DepthCamera(view, sample.depth_gt), header),
-                  info_header);
-        count_message(depth_info_topic, "sensor_msgs/CameraInfo");
-        ++s->depth_frames;
-      }
-      if (s->frames == 0) {
-        s->first_stamp = stamp.toSec();
-        s->width = view.image.cols;
-        s->height = view.image.rows;
-      }
-      s->last_stamp = stamp.toSec();
-      ++s->frames;
-
+      writer.Write(sample, FrameStamp(o, s->frames));
       const double elapsed =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       const double per_frame = elapsed / static_cast<double>(i + 1);
@@ -348,24 +341,9 @@ void WriteBag(const MakeBagOptions& o, const MultiViewDataset& dataset, size_t c
   }
 }
 
-void RunMakeBag(MakeBagOptions& o, const CLI::App* cmd) {
-  ValidateOptions(o);
-  DatasetConfig& c = o.dataset.config;
-  // The bag carries no depth hypotheses: a nominal range and scene depth keep the readers from
-  // reading every depth map while indexing and from skipping frames with little valid depth.
-  if (!HasOption(cmd, "--depth-min") && !HasOption(cmd, "--depth-max")) {
-    c.depth_min = 0.01;
-    c.depth_max = 1000;
-  }
-  if (!HasOption(cmd, "--scene-depth")) c.rgbd.scene_depth = 1.0;
-  c.load_depth_gt = o.with_depth;
-  if (!fs::exists(o.dataset.path)) {
-    throw InputError(o.dataset.path,
-                     "does not exist; give a dataset folder (an RGB-D sequence, "
-                     "an MVSNet scan, what `amvs render` writes), see --help");
-  }
-  const auto t_open = std::chrono::steady_clock::now();
-  const auto dataset = OpenDatasetFromCli(o.dataset);
+// The dataset of one camera trajectory, described on stderr with what indexing left out.
+std::unique_ptr<MultiViewDataset> OpenOneScene(MakeBagOptions& o) {
+  auto dataset = OpenDatasetFromCli(o.dataset);
   const std::vector<std::string> scenes = dataset->scenes();
   if (scenes.size() > 1) {
     std::string names;
@@ -375,7 +353,6 @@ void RunMakeBag(MakeBagOptions& o, const CLI::App* cmd) {
                      "holds " + std::to_string(scenes.size()) + " scenes (" + names +
                          "); a bag holds one camera trajectory: pick one with --scenes NAME");
   }
-  const size_t count = o.limit > 0 ? std::min(o.limit, dataset->size()) : dataset->size();
   std::cerr << "make-bag: " << dataset->Describe() << "\n";
   if (!dataset->detection().empty()) std::cerr << "  format: " << dataset->detection() << "\n";
   const auto& skipped = dataset->skipped();
@@ -385,34 +362,23 @@ void RunMakeBag(MakeBagOptions& o, const CLI::App* cmd) {
   if (skipped.size() > kMaxSkippedLines) {
     std::cerr << "  ... and " << skipped.size() - kMaxSkippedLines << " more skipped\n";
   }
-  const double open_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_open).count();
+  return dataset;
+}
 
-  InstallInterruptHandler();
-  WriteSummary s;
-  const auto t0 = std::chrono::steady_clock::now();
-  try {
-    WriteWithTemporaryPath(o.out, [&](const std::string& tmp) {
-      WriteBag(o, *dataset, count, tmp, &s);
-      return true;
-    });
-  } catch (const rosbag::BagException& e) {
-    throw InputError(o.out, std::string("writing the bag failed (disk full?): ") + e.what());
-  }
-  const double write_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+void PrintMakeBagSummary(const MakeBagOptions& o, const MultiViewDataset& d, const WriteSummary& s,
+                         double write_s, double open_s) {
   std::error_code ec;
   const uintmax_t bytes = fs::file_size(o.out, ec);
-
+  const std::vector<std::string> scenes = d.scenes();
   std::cout << "amvs make-bag summary\n"
-            << "  input: " << o.dataset.path << " (" << dataset->format() << ", "
+            << "  input: " << o.dataset.path << " (" << d.format() << ", "
             << (scenes.empty() ? std::string("-") : scenes.front()) << ")\n"
             << "  frames: " << s.frames << " of " << s.width << "x" << s.height;
   if (o.with_depth) std::cout << ", " << s.depth_frames << " with ground-truth depth";
   std::cout << "\n";
-  if (!dataset->skipped().empty()) {
+  if (!d.skipped().empty()) {
     // A line may stand for many frames (a TUM sequence counts its missing files in one).
-    std::cout << "  left out while indexing: " << dataset->skipped().size()
+    std::cout << "  left out while indexing: " << d.skipped().size()
               << " line(s) of frames or references (the first listed above)\n";
   }
   if (s.repeated_views > 0) {
@@ -439,6 +405,44 @@ void RunMakeBag(MakeBagOptions& o, const CLI::App* cmd) {
             << Fixed(s.frames / std::max(write_s, 1e-9), 1) << " frames/s; indexing took "
             << Fixed(open_s, 1) << " s)\n"
             << "  replay: rosbag play --clock " << o.out << "\n";
+}
+
+void RunMakeBag(MakeBagOptions& o, const CLI::App* cmd) {
+  ValidateOptions(o);
+  DatasetConfig& c = o.dataset.config;
+  // The bag carries no depth hypotheses: a nominal range and scene depth keep the readers from
+  // reading every depth map while indexing and from skipping frames with little valid depth.
+  if (!HasOption(cmd, "--depth-min") && !HasOption(cmd, "--depth-max")) {
+    c.depth_min = 0.01;
+    c.depth_max = 1000;
+  }
+  if (!HasOption(cmd, "--scene-depth")) c.rgbd.scene_depth = 1.0;
+  c.load_depth_gt = o.with_depth;
+  if (!fs::exists(o.dataset.path)) {
+    throw InputError(o.dataset.path,
+                     "does not exist; give a dataset folder (an RGB-D sequence, "
+                     "an MVSNet scan, what `amvs render` writes), see --help");
+  }
+  const auto t_open = std::chrono::steady_clock::now();
+  const auto dataset = OpenOneScene(o);
+  const size_t count = o.limit > 0 ? std::min(o.limit, dataset->size()) : dataset->size();
+  const double open_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_open).count();
+
+  InstallInterruptHandler();
+  WriteSummary s;
+  const auto t0 = std::chrono::steady_clock::now();
+  try {
+    WriteWithTemporaryPath(o.out, [&](const std::string& tmp) {
+      WriteBag(o, *dataset, count, tmp, &s);
+      return true;
+    });
+  } catch (const rosbag::BagException& e) {
+    throw InputError(o.out, std::string("writing the bag failed (disk full?): ") + e.what());
+  }
+  const double write_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  PrintMakeBagSummary(o, *dataset, s, write_s, open_s);
 }
 
 void AddMakeBagCommand(CLI::App& parent) {

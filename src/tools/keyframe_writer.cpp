@@ -97,7 +97,7 @@ void KeyframeWriter::Write(const KeyframeOutput& k) {
   const AdaptationStats& a = stats.adaptation;
   std::ostringstream row;
   row.precision(10);
-  row << k.keyframe_id << "," << Fixed(k.stamp, 6) << "," << k.frame_id << ","
+  row << k.keyframe_id << "," << Fixed(StampSeconds(k.stamp_ns), 6) << "," << k.frame_id << ","
       << k.neighbour_ids.size() << "," << Fixed(k.inference_ms, 2) << "," << k.weights_version
       << "," << a.steps << "," << a.loss << "," << a.loss_running << "," << a.accepted_updates
       << "," << a.rejected_updates << "," << a.rollbacks << "," << a.holdout_error_serving << ","
@@ -125,7 +125,7 @@ void KeyframeWriter::Write(const KeyframeOutput& k) {
     all_.Add(k.depth, k.depth_gt, cv::Mat(), "keyframe " + id);
     ScoredKeyframe scored;
     scored.keyframe = k.keyframe_id;
-    scored.stamp = k.stamp;
+    scored.stamp = StampSeconds(k.stamp_ns);
     scored.weights_version = k.weights_version;
     scored.metrics = m;
     scored.sums.Add(k.depth, k.depth_gt, cv::Mat(), "keyframe " + id);
