@@ -23,6 +23,7 @@
 #include "adaptive_mvs/learn/online_adapter.h"
 #include "adaptive_mvs/learn/worker_thread.h"
 #include "adaptive_mvs/model/checkpoint.h"
+#include "adaptive_mvs/model/forward_path.h"
 #include "adaptive_mvs/model/fused_mvs_net.h"
 #include "adaptive_mvs/model/sample_tensors.h"
 #include "adaptive_mvs/pipeline/depth_upsampling.h"
@@ -525,12 +526,14 @@ class MappingPipeline::Impl {
   // immutable copies, so a forward pass never sees half an update.
   void SwapInServingWeights() {
     const std::shared_ptr<const WeightSet> serving = adapter_->serving();
-    if (serving->version == weights_version_ && (!config_.fast_inference || fast_net_)) return;
+    const ForwardPath path = ChooseForwardPath(config_.fast_inference, /*half_precision=*/false);
+    if (serving->version == weights_version_ && (path == ForwardPath::kReference || fast_net_))
+      return;
     LoadWeights(*serving, *model_);
     // CUDA: the copy is done before the adapter may free or reuse the published tensors.
     SynchronizeCurrentStream(device_);
     weights_version_ = serving->version;
-    if (config_.fast_inference) fast_net_ = std::make_unique<FusedMvsNet>(*model_);
+    fast_net_ = MakeFastNet(*model_, path);
   }
 
   // The network's finest depth of one window and its confidence, on the network's grid.
@@ -545,13 +548,7 @@ class MappingPipeline::Impl {
     const auto t0 = std::chrono::steady_clock::now();
     const MultiViewSample sample = WindowSample(job, num_inference, range.hypotheses);
     const MvsInput input = SampleToInput(sample, -1, device_);
-    MvsOutput out;
-    if (fast_net_) {
-      out = fast_net_->forward(input);
-    } else {
-      c10::InferenceMode guard;
-      out = model_->forward(input);
-    }
+    const MvsOutput out = InferenceForward(fast_net_.get(), *model_, input);
     InferredDepth d;
     // The finest depth: the refinement's (stride 2) when the weights have one, else stride 4.
     d.stride = out.finest_stride();
