@@ -79,7 +79,8 @@ Examples:
              --lr 1e-5 --iterations 200 --out runs/ft
   amvs train --mode meta ... --out runs/meta --resume        (continue where it stopped))";
 
-void Run(TrainArgs& a) {
+// Defaults < the resumed run's config.yaml < --config FILE < flags; validated.
+TrainConfig EffectiveConfig(const TrainArgs& a) {
   TrainConfig config;
   namespace fs = std::filesystem;
   // A resumed run continues with the settings it was started with, unless overridden again.
@@ -97,10 +98,12 @@ void Run(TrainArgs& a) {
     }
   }
   config.Validate();
-  if (a.print_config) {
-    std::cout << TrainConfigToYaml(config);
-    return;
-  }
+  return config;
+}
+
+// The data, the run folder and the starting weights a run needs.
+void ValidateRunArgs(const TrainArgs& a, const TrainConfig& config) {
+  namespace fs = std::filesystem;
   if (a.train.empty()) throw InputError("--train", "no training data given (see --help)");
   if (a.out.empty()) throw InputError("--out", "no output folder given (see --help)");
   if (!a.resume && fs::exists(fs::path(a.out) / "train_state.pt")) {
@@ -113,6 +116,10 @@ void Run(TrainArgs& a) {
                      "fine-tuning starts from trained weights: give --init "
                      "CHECKPOINT (e.g. models/adaptive_mvs_meta.pt)");
   }
+}
+
+// The environment's process group (RANK, WORLD_SIZE, ...), the --dist-* flags winning.
+DistributedOptions DistributedOptionsFromArgs(const TrainArgs& a) {
   DistributedOptions dist_options;
   try {
     dist_options = DistributedOptionsFromEnvironment();
@@ -127,6 +134,176 @@ void Run(TrainArgs& a) {
                                                  " (set by RANK, WORLD_SIZE, MASTER_ADDR, "
                                                  "MASTER_PORT or the --dist-* flags)");
   }
+  return dist_options;
+}
+
+// Fine-tuning or continuing from weights keeps their depth hypotheses and input size unless
+// these are set (in --config or as flags): the network was trained with them. Returns the
+// weights' checkpoint info.
+CheckpointInfo AdoptInitSettings(const std::string& init, TrainConfig* config) {
+  const CheckpointInfo init_info = ReadCheckpointInfo(init);
+  const TrainConfig defaults;
+  const MvsNetConfig& c = init_info.config;
+  auto untouched = [&](const std::string& name) {
+    for (const auto& f : TrainConfigFields()) {
+      if (f.name == name) return f.get(*config) == f.get(defaults);
+    }
+    return false;
+  };
+  if (untouched("num_depths")) config->num_depths = c.num_depths;
+  if (untouched("depth_sampling")) config->depth_sampling = ToString(c.depth_sampling);
+  const bool range_untouched = untouched("depth_min") && untouched("depth_max");
+  if (range_untouched) {
+    config->depth_min = c.depth_min;
+    config->depth_max = c.depth_max;
+  }
+  if (untouched("width") && untouched("height")) {
+    config->width = c.input_width;
+    config->height = c.input_height;
+  }
+  // Weights trained on each sample's own range keep training so (their range is the outer one).
+  if (untouched("per_sample_range") && range_untouched) {
+    config->per_sample_range = c.per_sample_range;
+  }
+  config->refine = config->refine || c.refine;  // refined weights stay refined
+  config->Validate();
+  return init_info;
+}
+
+MvsNetConfig NetworkConfig(const TrainConfig& config) {
+  MvsNetConfig net;
+  net.num_depths = config.num_depths;
+  net.depth_sampling = config.depth_sampling_enum();
+  // 0..0 records "the range of each sample", so that fine-tuning from these weights keeps it.
+  net.depth_min = config.depth_min;
+  net.depth_max = config.depth_max;
+  net.input_width = config.width > 0 ? config.width : net.input_width;
+  net.input_height = config.height > 0 ? config.height : net.input_height;
+  net.refine = config.refine;
+  net.per_sample_range = config.per_sample_range;
+  return net;
+}
+
+// The network, seeded by config.seed, with the --init weights loaded when given; sets
+// *description to what the checkpoints will say of it.
+AdaptiveMvsNet MakeModel(const TrainArgs& a, const TrainConfig& config, std::string* description) {
+  const MvsNetConfig net = NetworkConfig(config);
+  torch::manual_seed(config.seed);
+  AdaptiveMvsNet model(net);
+  *description = a.description;
+  if (a.init.empty()) return model;
+  CheckpointInfo info;
+  AdaptiveMvsNet start = LoadCheckpoint(a.init, torch::kCPU, &info);
+  // Weights without the refinement get the fresh (zero-initialised) one of `model`.
+  LoadNamedTensors(
+      NamedTensors(*start), *model, a.init,
+      info.config.refine ? std::vector<std::string>{} : std::vector<std::string>{"refine."});
+  if (description->empty()) *description = "from " + a.init + " (" + info.description + ")";
+  if (net.refine && !info.config.refine) {
+    *description += " + a new half-resolution refinement";
+    std::cerr << "train: adding a zero-initialised refinement to the weights of " << a.init << "\n";
+  }
+  return model;
+}
+
+void PrintRunLine(const TrainConfig& config, const torch::Device& device, const Distributed* dist) {
+  std::cerr << "train: mode " << TrainModeName(config.mode) << ", device " << device << ", "
+            << at::get_num_threads() << " thread(s), lr " << config.effective_lr();
+  if (dist) {
+    std::cerr << ", process " << dist->rank() << " of " << dist->world_size()
+              << " (step = " << dist->world_size() << " x "
+              << (config.mode == TrainMode::kMeta
+                      ? "meta_batch " + std::to_string(config.meta_batch)
+                      : "accumulate " + std::to_string(config.accumulate))
+              << ")";
+  }
+  std::cerr << "\n";
+}
+
+// A step that cannot fit in memory is refused with the figures, not by LibTorch (CPU): at the
+// crop or image size, else at each training dataset's own size.
+void RequireStepMemory(const TrainConfig& config, TrainingData& train) {
+  auto require = [&](int w, int h, const std::string& where) {
+    RequireMemory(
+        TrainStepBytesEstimate(w, h, config.num_depths, config.num_sources, config.batch_size),
+        "a training step on " + where + " (" + std::to_string(config.batch_size) + " x " +
+            std::to_string(w) + "x" + std::to_string(h) + ", D = " +
+            std::to_string(config.num_depths) + ", N = " + std::to_string(config.num_sources) + ")",
+        "--batch-size",
+        "lower --batch-size, --num-depths or the size (--crop-width/--crop-height, "
+        "--width/--height)");
+  };
+  if (config.crop_width > 0) {
+    require(config.crop_width, config.crop_height, "crops");
+  } else if (config.width > 0) {
+    require(config.width, config.height, "images");
+  } else {
+    std::vector<bool> seen(train.num_datasets(), false);
+    for (size_t i = 0; i < train.size(); ++i) {
+      const size_t d = train.dataset_of(i);
+      if (seen[d]) continue;
+      seen[d] = true;
+      const torch::Tensor images = train.Get(i).input.images;
+      require(static_cast<int>(images.size(-1)), static_cast<int>(images.size(-2)),
+              train.dataset_name(d) + "'s images");
+    }
+  }
+}
+
+// --resume on every process, or on none: one that cannot must not leave the others waiting.
+void ResumeEveryProcess(Trainer& trainer, Distributed* dist) {
+  bool failed = false;
+  std::string why;
+  try {
+    trainer.Resume();
+  } catch (const std::exception& e) {
+    if (!dist) throw;
+    failed = true;
+    why = e.what();
+  }
+  if (dist && dist->Any(failed)) {
+    if (failed) throw InputError("--resume", why);
+    throw InputError("--resume",
+                     "another process could not resume (see its output); every "
+                     "process reads train_state.pt from the same --out");
+  }
+  std::cerr << "resumed at step " << trainer.step() << "\n";
+}
+
+// Trains until the last step or Ctrl-C / SIGTERM (the run saves its state, then stops).
+ValidationResult RunInterruptibly(Trainer& trainer) {
+  g_stop.store(false);
+  std::signal(SIGINT, OnInterrupt);
+  std::signal(SIGTERM, OnInterrupt);
+  const ValidationResult last = trainer.Run(&g_stop);
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+  return last;
+}
+
+void PrintSummary(const TrainArgs& a, const TrainConfig& config, const Trainer& trainer,
+                  const ValidationResult& last) {
+  std::cout << "amvs train summary\n"
+            << "  mode: " << TrainModeName(config.mode) << ", steps done: " << trainer.step()
+            << " of " << config.iterations << "\n";
+  if (last.samples > 0) std::cout << "  last validation: " << FormatValidation(last) << "\n";
+  // Only what this run wrote: no validation (--val-every 0) writes no val.csv or model_best.pt.
+  std::string outputs = "model_last.pt";
+  for (const char* file : {"model_best.pt", "train.csv", "val.csv", "val_sources.csv"}) {
+    if (std::filesystem::exists(std::filesystem::path(a.out) / file))
+      outputs += std::string(", ") + file;
+  }
+  std::cout << "  outputs: " << a.out << "/{" << outputs << ", summary.json}\n";
+}
+
+void Run(TrainArgs& a) {
+  TrainConfig config = EffectiveConfig(a);
+  if (a.print_config) {
+    std::cout << TrainConfigToYaml(config);
+    return;
+  }
+  ValidateRunArgs(a, config);
+  const DistributedOptions dist_options = DistributedOptionsFromArgs(a);
   RuntimeOptions runtime;
   runtime.device = config.device;
   runtime.threads = config.threads;
@@ -139,108 +316,15 @@ void Run(TrainArgs& a) {
     dist = Distributed::Connect(dist_options);
   }
   const bool root = !dist || dist->is_root();
-
-  // Fine-tuning or continuing from weights keeps their depth hypotheses and input size unless
-  // these are set (in --config or as flags): the network was trained with them.
-  CheckpointInfo init_info;
-  if (!a.init.empty()) {
-    init_info = ReadCheckpointInfo(a.init);
-    const TrainConfig defaults;
-    const MvsNetConfig& c = init_info.config;
-    auto untouched = [&](const std::string& name) {
-      for (const auto& f : TrainConfigFields()) {
-        if (f.name == name) return f.get(config) == f.get(defaults);
-      }
-      return false;
-    };
-    if (untouched("num_depths")) config.num_depths = c.num_depths;
-    if (untouched("depth_sampling")) config.depth_sampling = ToString(c.depth_sampling);
-    const bool range_untouched = untouched("depth_min") && untouched("depth_max");
-    if (range_untouched) {
-      config.depth_min = c.depth_min;
-      config.depth_max = c.depth_max;
-    }
-    if (untouched("width") && untouched("height")) {
-      config.width = c.input_width;
-      config.height = c.input_height;
-    }
-    // Weights trained on each sample's own range keep training so (their range is the outer one).
-    if (untouched("per_sample_range") && range_untouched) {
-      config.per_sample_range = c.per_sample_range;
-    }
-    config.refine = config.refine || c.refine;  // refined weights stay refined
-    config.Validate();
-  }
-  MvsNetConfig net;
-  net.num_depths = config.num_depths;
-  net.depth_sampling = config.depth_sampling_enum();
-  // 0..0 records "the range of each sample", so that fine-tuning from these weights keeps it.
-  net.depth_min = config.depth_min;
-  net.depth_max = config.depth_max;
-  net.input_width = config.width > 0 ? config.width : net.input_width;
-  net.input_height = config.height > 0 ? config.height : net.input_height;
-  net.refine = config.refine;
-  net.per_sample_range = config.per_sample_range;
-  torch::manual_seed(config.seed);
-  AdaptiveMvsNet model(net);
-  std::string description = a.description;
-  if (!a.init.empty()) {
-    CheckpointInfo info;
-    AdaptiveMvsNet start = LoadCheckpoint(a.init, torch::kCPU, &info);
-    // Weights without the refinement get the fresh (zero-initialised) one of `model`.
-    LoadNamedTensors(
-        NamedTensors(*start), *model, a.init,
-        info.config.refine ? std::vector<std::string>{} : std::vector<std::string>{"refine."});
-    if (description.empty()) description = "from " + a.init + " (" + info.description + ")";
-    if (net.refine && !info.config.refine) {
-      description += " + a new half-resolution refinement";
-      std::cerr << "train: adding a zero-initialised refinement to the weights of " << a.init
-                << "\n";
-    }
-  }
+  const CheckpointInfo init_info =
+      a.init.empty() ? CheckpointInfo{} : AdoptInitSettings(a.init, &config);
+  std::string description;
+  AdaptiveMvsNet model = MakeModel(a, config, &description);
   model->to(device);
-
-  std::cerr << "train: mode " << TrainModeName(config.mode) << ", device " << device << ", "
-            << at::get_num_threads() << " thread(s), lr " << config.effective_lr();
-  if (dist) {
-    std::cerr << ", process " << dist->rank() << " of " << dist->world_size()
-              << " (step = " << dist->world_size() << " x "
-              << (config.mode == TrainMode::kMeta
-                      ? "meta_batch " + std::to_string(config.meta_batch)
-                      : "accumulate " + std::to_string(config.accumulate))
-              << ")";
-  }
-  std::cerr << "\n";
+  PrintRunLine(config, device, dist.get());
   TrainingData train(a.train, config, device);
   if (root) std::cerr << "training data:\n" << train.Describe() << "\n";
-  if (device.is_cpu()) {  // a step that cannot fit is refused with the figures, not by LibTorch
-    auto require = [&](int w, int h, const std::string& where) {
-      RequireMemory(
-          TrainStepBytesEstimate(w, h, config.num_depths, config.num_sources, config.batch_size),
-          "a training step on " + where + " (" + std::to_string(config.batch_size) + " x " +
-              std::to_string(w) + "x" + std::to_string(h) +
-              ", D = " + std::to_string(config.num_depths) +
-              ", N = " + std::to_string(config.num_sources) + ")",
-          "--batch-size",
-          "lower --batch-size, --num-depths or the size (--crop-width/--crop-height, "
-          "--width/--height)");
-    };
-    if (config.crop_width > 0) {
-      require(config.crop_width, config.crop_height, "crops");
-    } else if (config.width > 0) {
-      require(config.width, config.height, "images");
-    } else {
-      std::vector<bool> seen(train.num_datasets(), false);
-      for (size_t i = 0; i < train.size(); ++i) {
-        const size_t d = train.dataset_of(i);
-        if (seen[d]) continue;
-        seen[d] = true;
-        const torch::Tensor images = train.Get(i).input.images;
-        require(static_cast<int>(images.size(-1)), static_cast<int>(images.size(-2)),
-                train.dataset_name(d) + "'s images");
-      }
-    }
-  }
+  if (device.is_cpu()) RequireStepMemory(config, train);
   std::unique_ptr<TrainingData> val;
   if (!a.val.empty()) {
     val = std::make_unique<TrainingData>(a.val, config, device);
@@ -257,48 +341,15 @@ void Run(TrainArgs& a) {
                 << "\n";
     }
   }
-  if (a.resume) {
-    bool failed = false;
-    std::string why;
-    try {
-      trainer.Resume();
-    } catch (const std::exception& e) {
-      if (!dist) throw;
-      failed = true;
-      why = e.what();
-    }
-    // Every process resumes, or none: one that cannot must not leave the others waiting.
-    if (dist && dist->Any(failed)) {
-      if (failed) throw InputError("--resume", why);
-      throw InputError("--resume",
-                       "another process could not resume (see its output); every "
-                       "process reads train_state.pt from the same --out");
-    }
-    std::cerr << "resumed at step " << trainer.step() << "\n";
-  }
-  g_stop.store(false);
-  std::signal(SIGINT, OnInterrupt);
-  std::signal(SIGTERM, OnInterrupt);
-  const ValidationResult last = trainer.Run(&g_stop);
-  std::signal(SIGINT, SIG_DFL);
-  std::signal(SIGTERM, SIG_DFL);
+  if (a.resume) ResumeEveryProcess(trainer, dist.get());
+  const ValidationResult last = RunInterruptibly(trainer);
   // Stopped before the end: by Ctrl-C or SIGTERM here or, with several processes, on another.
   const bool stopped = trainer.step() < config.iterations;
   if (!root) {
     if (stopped) std::exit(130);
     return;
   }
-  std::cout << "amvs train summary\n"
-            << "  mode: " << TrainModeName(config.mode) << ", steps done: " << trainer.step()
-            << " of " << config.iterations << "\n";
-  if (last.samples > 0) std::cout << "  last validation: " << FormatValidation(last) << "\n";
-  // Only what this run wrote: no validation (--val-every 0) writes no val.csv or model_best.pt.
-  std::string outputs = "model_last.pt";
-  for (const char* file : {"model_best.pt", "train.csv", "val.csv", "val_sources.csv"}) {
-    if (std::filesystem::exists(std::filesystem::path(a.out) / file))
-      outputs += std::string(", ") + file;
-  }
-  std::cout << "  outputs: " << a.out << "/{" << outputs << ", summary.json}\n";
+  PrintSummary(a, config, trainer, last);
   if (stopped) {
     std::cout.flush();
     std::exit(130);  // the shell's code for "stopped by Ctrl-C"; everything is saved
