@@ -159,12 +159,33 @@ GtPointsSummary WriteGtPoints(const SyntheticSequence& sequence, const std::stri
   return s;
 }
 
-void RunRender(const RenderArgs& a) {
-  if (a.list_domains) {
-    std::cout << "Synthetic domains (amvs render --domain NAME, or --domain all):\n"
-              << DomainList();
-    return;
+// The scenes to render: the domains of --domain, the views per scene, the layout.
+struct RenderPlan {
+  std::vector<std::string> domains;
+  int views = 0;
+  bool mvsnet = true;  // --format mvsnet, else rgbd
+};
+
+// --domain: 'all' or one known domain.
+std::vector<std::string> ResolveDomains(const std::string& domain) {
+  std::vector<std::string> domains;
+  if (domain == "all") {
+    for (const auto& d : SyntheticDomains()) domains.push_back(d.name);
+    return domains;
   }
+  bool known = false;
+  for (const auto& d : SyntheticDomains()) known = known || d.name == domain;
+  if (!known) {
+    throw InputError("--domain",
+                     "unknown domain '" + domain + "'; choose 'all' or one of:\n" + DomainList());
+  }
+  domains.push_back(domain);
+  return domains;
+}
+
+// Checks the options and resolves the domains and views; throws InputError naming the first
+// option that is wrong.
+RenderPlan PlanRender(const RenderArgs& a) {
   if (a.out.empty()) {
     throw InputError("--out",
                      "no output directory given; add --out DIR (it is created if "
@@ -173,24 +194,15 @@ void RunRender(const RenderArgs& a) {
   if (a.format != "mvsnet" && a.format != "rgbd") {
     throw InputError("--format", "unknown format '" + a.format + "'; use mvsnet or rgbd");
   }
-  std::vector<std::string> domains;
-  if (a.domain == "all") {
-    for (const auto& d : SyntheticDomains()) domains.push_back(d.name);
-  } else {
-    bool known = false;
-    for (const auto& d : SyntheticDomains()) known = known || d.name == a.domain;
-    if (!known) {
-      throw InputError("--domain", "unknown domain '" + a.domain + "'; choose 'all' or one of:\n" +
-                                       DomainList());
-    }
-    domains.push_back(a.domain);
-  }
+  RenderPlan plan;
+  plan.domains = ResolveDomains(a.domain);
   if (a.scenes < 1 || a.scenes > 10000) {
     throw InputError("--scenes", "must be between 1 and 10000, got " + std::to_string(a.scenes));
   }
-  const bool mvsnet = a.format == "mvsnet";
-  const int views = a.views >= 0 ? a.views : (mvsnet ? kDefaultViewsMvsnet : kDefaultViewsRgbd);
-  if (views < 1 || (mvsnet && views < 2)) {
+  plan.mvsnet = a.format == "mvsnet";
+  const bool mvsnet = plan.mvsnet;
+  plan.views = a.views >= 0 ? a.views : (mvsnet ? kDefaultViewsMvsnet : kDefaultViewsRgbd);
+  if (plan.views < 1 || (mvsnet && plan.views < 2)) {
     throw InputError("--views", "must be at least " + std::string(mvsnet ? "2" : "1") +
                                     " (multi-view stereo needs neighbours), got " +
                                     std::to_string(a.views));
@@ -220,65 +232,61 @@ void RunRender(const RenderArgs& a) {
   if (!std::isnan(a.noise) && !(a.noise >= 0 && a.noise <= 1)) {
     throw InputError("--noise", "must be in [0, 1] (std of the noise on [0, 1] pixel values)");
   }
+  return plan;
+}
 
-  const bool tty = ::isatty(STDERR_FILENO);
-  std::vector<SyntheticExportSummary> rows;
-  std::vector<GtPointsSummary> gt_rows;
-  const auto start = std::chrono::steady_clock::now();
-  int skipped = 0;
-  for (const std::string& domain : domains) {
-    for (int k = 0; k < a.scenes; ++k) {
-      // A scene folder is whole once its marker is written (after every file of the scene).
-      const std::string name = domain + "_" + std::to_string(a.seed + static_cast<uint64_t>(k));
-      const std::filesystem::path marker = std::filesystem::path(a.out) / name / ".complete";
-      if (a.resume && std::filesystem::exists(marker)) {
-        ++skipped;
-        continue;
-      }
-      SyntheticSequenceRequest request;
-      request.domain = domain;
-      request.seed = a.seed + static_cast<uint64_t>(k);
-      request.num_views = views;
-      request.width = a.width;
-      request.height = a.height;
-      request.frame_stride = a.stride > 0 ? a.stride : (mvsnet ? kDefaultStrideMvsnet : 1);
-      request.noise_sigma = std::isnan(a.noise) ? -1 : a.noise;
-      request.supersampling = a.supersampling;
-      request.realism = a.realism;
-      request.photo_share = a.photo_share;
-      const SyntheticSequence sequence = BuildSyntheticSequence(request);
+// The k-th scene of `domain` (seed --seed + k).
+SyntheticSequenceRequest SceneRequest(const RenderArgs& a, const RenderPlan& plan,
+                                      const std::string& domain, int k) {
+  SyntheticSequenceRequest request;
+  request.domain = domain;
+  request.seed = a.seed + static_cast<uint64_t>(k);
+  request.num_views = plan.views;
+  request.width = a.width;
+  request.height = a.height;
+  request.frame_stride = a.stride > 0 ? a.stride : (plan.mvsnet ? kDefaultStrideMvsnet : 1);
+  request.noise_sigma = std::isnan(a.noise) ? -1 : a.noise;
+  request.supersampling = a.supersampling;
+  request.realism = a.realism;
+  request.photo_share = a.photo_share;
+  return request;
+}
 
-      SyntheticExportOptions options;
-      options.num_depths = a.num_depths;
-      options.num_threads = a.threads;
-      options.progress = [&](int done, int total, double seconds) {
-        std::ostringstream line;
-        line << "[" << sequence.name << "] view " << done << "/" << total << " ("
-             << Fixed(seconds, 2) << " s)";
-        if (tty) {
-          std::cerr << "\r" << line.str() << "   " << (done == total ? "\n" : "") << std::flush;
-        } else {
-          std::cerr << line.str() << "\n";
-        }
-      };
-      rows.push_back(mvsnet ? ExportMvsnet(sequence, a.out, options)
-                            : ExportRgbd(sequence, a.out, options));
-      if (a.gt_points) {
-        const auto t0 = std::chrono::steady_clock::now();
-        gt_rows.push_back(WriteGtPoints(sequence, rows.back().directory, a,
-                                        0.5 * (rows.back().depth_min + rows.back().depth_max)));
-        std::cerr
-            << "[" << sequence.name << "] ground-truth points: " << gt_rows.back().points << " ("
-            << Fixed(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
-                     1)
-            << " s)\n";
-      }
-      std::ofstream(std::filesystem::path(rows.back().directory) / ".complete") << "complete\n";
+// Renders and writes one scene (and its ground-truth points with --gt-points), then its
+// .complete marker; appends what it wrote to *rows and *gt_rows.
+void RenderScene(const RenderArgs& a, const RenderPlan& plan, const std::string& domain, int k,
+                 bool tty, std::vector<SyntheticExportSummary>* rows,
+                 std::vector<GtPointsSummary>* gt_rows) {
+  const SyntheticSequence sequence = BuildSyntheticSequence(SceneRequest(a, plan, domain, k));
+  SyntheticExportOptions options;
+  options.num_depths = a.num_depths;
+  options.num_threads = a.threads;
+  options.progress = [&](int done, int total, double seconds) {
+    std::ostringstream line;
+    line << "[" << sequence.name << "] view " << done << "/" << total << " (" << Fixed(seconds, 2)
+         << " s)";
+    if (tty) {
+      std::cerr << "\r" << line.str() << "   " << (done == total ? "\n" : "") << std::flush;
+    } else {
+      std::cerr << line.str() << "\n";
     }
+  };
+  rows->push_back(plan.mvsnet ? ExportMvsnet(sequence, a.out, options)
+                              : ExportRgbd(sequence, a.out, options));
+  if (a.gt_points) {
+    const auto t0 = std::chrono::steady_clock::now();
+    gt_rows->push_back(WriteGtPoints(sequence, rows->back().directory, a,
+                                     0.5 * (rows->back().depth_min + rows->back().depth_max)));
+    std::cerr << "[" << sequence.name << "] ground-truth points: " << gt_rows->back().points << " ("
+              << Fixed(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
+                       1)
+              << " s)\n";
   }
-  const double total =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::ofstream(std::filesystem::path(rows->back().directory) / ".complete") << "complete\n";
+}
 
+void PrintRenderSummary(const RenderArgs& a, const std::vector<SyntheticExportSummary>& rows,
+                        const std::vector<GtPointsSummary>& gt_rows, int skipped, double total) {
   std::cout << "Rendered " << rows.size() << " scene(s) in " << a.format << " format under "
             << a.out << " in " << Fixed(total, 1) << " s"
             << (skipped > 0 ? " (" + std::to_string(skipped) + " complete ones skipped)" : "")
@@ -306,6 +314,35 @@ void RunRender(const RenderArgs& a) {
   }
   std::cout << "Inspect a scene with: amvs info " << (rows.empty() ? a.out : rows.front().directory)
             << "\n";
+}
+
+void RunRender(const RenderArgs& a) {
+  if (a.list_domains) {
+    std::cout << "Synthetic domains (amvs render --domain NAME, or --domain all):\n"
+              << DomainList();
+    return;
+  }
+  const RenderPlan plan = PlanRender(a);
+  const bool tty = ::isatty(STDERR_FILENO);
+  std::vector<SyntheticExportSummary> rows;
+  std::vector<GtPointsSummary> gt_rows;
+  const auto start = std::chrono::steady_clock::now();
+  int skipped = 0;
+  for (const std::string& domain : plan.domains) {
+    for (int k = 0; k < a.scenes; ++k) {
+      // A scene folder is whole once its marker is written (after every file of the scene).
+      const std::string name = domain + "_" + std::to_string(a.seed + static_cast<uint64_t>(k));
+      const std::filesystem::path marker = std::filesystem::path(a.out) / name / ".complete";
+      if (a.resume && std::filesystem::exists(marker)) {
+        ++skipped;
+        continue;
+      }
+      RenderScene(a, plan, domain, k, tty, &rows, &gt_rows);
+    }
+  }
+  const double total =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  PrintRenderSummary(a, rows, gt_rows, skipped, total);
 }
 
 void AddRenderCommand(CLI::App& parent) {
