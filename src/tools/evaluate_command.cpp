@@ -214,7 +214,7 @@ std::string FindWithStem(const fs::path& dir, const std::string& stem,
   return "";
 }
 
-nlohmann::json EvaluateDepths(const EvaluateOptions& o) {
+void ValidateDepthOptions(const EvaluateOptions& o) {
   if (!fs::is_directory(o.depth_dir)) {
     throw InputError(o.depth_dir, "prediction folder does not exist (--depth-dir)");
   }
@@ -228,66 +228,112 @@ nlohmann::json EvaluateDepths(const EvaluateOptions& o) {
     throw InputError("--resample", "use gt-to-pred or pred-to-gt, got '" + o.resample + "'");
   }
   if (!(o.png_scale > 0)) throw InputError("--png-scale", "must be > 0");
+}
+
+// The .pfm / .png files of --depth-dir, sorted.
+std::vector<fs::path> ListPredictions(const std::string& depth_dir) {
   std::vector<fs::path> preds;
-  for (const auto& e : fs::directory_iterator(o.depth_dir)) {
+  for (const auto& e : fs::directory_iterator(depth_dir)) {
     const std::string ext = e.path().extension().string();
     if (e.is_regular_file() && (ext == ".pfm" || ext == ".png")) preds.push_back(e.path());
   }
   std::sort(preds.begin(), preds.end());
+  return preds;
+}
+
+// --mask-dir/<stem>.png for the prediction `pred_path`, at the size of its ground truth.
+cv::Mat ReadMask(const EvaluateOptions& o, const std::string& stem, const fs::path& pred_path,
+                 const std::string& gt_path, const cv::Mat& gt) {
+  const std::string mask_path = FindWithStem(o.mask_dir, stem, {".png"});
+  if (mask_path.empty()) {
+    throw InputError((fs::path(o.mask_dir) / (stem + ".png")).string(),
+                     "mask missing for prediction " + pred_path.string());
+  }
+  cv::Mat mask = cv::imread(mask_path, cv::IMREAD_GRAYSCALE);
+  if (mask.empty()) throw InputError(mask_path, "cannot read mask PNG");
+  if (mask.size() != gt.size()) {
+    throw InputError(mask_path, "mask is " + std::to_string(mask.cols) + "x" +
+                                    std::to_string(mask.rows) + ", ground truth " + gt_path + " " +
+                                    std::to_string(gt.cols) + "x" + std::to_string(gt.rows));
+  }
+  return mask;
+}
+
+// A prediction with its ground truth and mask (empty: none), at one size.
+struct DepthPair {
+  cv::Mat pred, gt, mask;
+  std::string resample_note;  // how the sizes were matched; empty when they were the same
+};
+
+// Reads the prediction, its ground truth and mask; a smaller prediction is matched by
+// nearest-neighbour resampling as --resample says.
+DepthPair ReadDepthPair(const EvaluateOptions& o, const fs::path& p, const std::string& gt_path) {
+  DepthPair d;
+  d.pred = ReadDepthFile(p.string(), o.png_scale);
+  d.gt = ReadDepthFile(gt_path, o.png_scale);
+  if (!o.mask_dir.empty()) d.mask = ReadMask(o, p.stem().string(), p, gt_path, d.gt);
+  if (d.pred.size() == d.gt.size()) return d;
+  if (d.pred.cols > d.gt.cols || d.pred.rows > d.gt.rows) {
+    throw InputError(p.string(), "prediction " + std::to_string(d.pred.cols) + "x" +
+                                     std::to_string(d.pred.rows) +
+                                     " is larger than its ground truth " + gt_path + " " +
+                                     std::to_string(d.gt.cols) + "x" + std::to_string(d.gt.rows));
+  }
+  std::ostringstream note;
+  note << "prediction " << d.pred.cols << "x" << d.pred.rows << " vs ground truth " << d.gt.cols
+       << "x" << d.gt.rows << ": ";
+  if (o.resample == "gt-to-pred") {
+    d.gt = ResampleDepthNearest(d.gt, d.pred.size());
+    if (!d.mask.empty()) d.mask = ResampleDepthNearest(d.mask, d.pred.size());
+    note << "ground truth (and mask) resampled to the prediction's size, nearest neighbour";
+  } else {
+    d.pred = ResampleDepthNearest(d.pred, d.gt.size());
+    note << "prediction resampled to the ground truth's size, nearest neighbour";
+  }
+  d.resample_note = note.str();
+  return d;
+}
+
+// The pooled metrics as a table: a header line and a line of values.
+void PrintDepthTable(const DepthMetrics& m, const DepthMetricsConfig& c) {
+  std::cout << "  " << std::left << std::setw(10) << "AbsRel" << std::setw(10) << "SqRel"
+            << std::setw(10) << "RMSE" << std::setw(10) << "logRMSE" << std::setw(10) << "MAE"
+            << std::setw(10) << "d<1.05" << std::setw(10) << "d<1.10" << std::setw(10) << "d<1.25";
+  for (double t : c.abs_thresholds) {
+    std::ostringstream s;
+    s << "|e|<" << t;
+    std::cout << std::setw(11) << s.str();
+  }
+  std::cout << "\n  " << std::setw(10) << Fixed(m.abs_rel, 4) << std::setw(10) << Fixed(m.sq_rel, 4)
+            << std::setw(10) << Fixed(m.rmse, 4) << std::setw(10) << Fixed(m.log_rmse, 4)
+            << std::setw(10) << Fixed(m.mae, 4) << std::setw(10) << Pct(m.delta_105)
+            << std::setw(10) << Pct(m.delta_110) << std::setw(10) << Pct(m.delta_125);
+  for (double w : m.within) std::cout << std::setw(11) << Pct(w);
+  std::cout << std::right << "\n";
+}
+
+nlohmann::json EvaluateDepths(const EvaluateOptions& o) {
+  ValidateDepthOptions(o);
   DepthMetricsAccumulator total(o.depth_config);
   nlohmann::json per_image = nlohmann::json::array();
   std::vector<std::string> unmatched;
   int resampled = 0;
   std::string resample_note;
-  for (const fs::path& p : preds) {
+  for (const fs::path& p : ListPredictions(o.depth_dir)) {
     const std::string stem = p.stem().string();
     const std::string gt_path = FindWithStem(o.gt_depth_dir, stem, {".pfm", ".png"});
     if (gt_path.empty()) {
       unmatched.push_back(p.filename().string());
       continue;
     }
-    cv::Mat pred = ReadDepthFile(p.string(), o.png_scale);
-    cv::Mat gt = ReadDepthFile(gt_path, o.png_scale);
-    cv::Mat mask;
-    if (!o.mask_dir.empty()) {
-      const std::string mask_path = FindWithStem(o.mask_dir, stem, {".png"});
-      if (mask_path.empty()) {
-        throw InputError((fs::path(o.mask_dir) / (stem + ".png")).string(),
-                         "mask missing for prediction " + p.string());
-      }
-      mask = cv::imread(mask_path, cv::IMREAD_GRAYSCALE);
-      if (mask.empty()) throw InputError(mask_path, "cannot read mask PNG");
-      if (mask.size() != gt.size()) {
-        throw InputError(mask_path, "mask is " + std::to_string(mask.cols) + "x" +
-                                        std::to_string(mask.rows) + ", ground truth " + gt_path +
-                                        " " + std::to_string(gt.cols) + "x" +
-                                        std::to_string(gt.rows));
-      }
-    }
-    if (pred.size() != gt.size()) {
-      if (pred.cols > gt.cols || pred.rows > gt.rows) {
-        throw InputError(p.string(), "prediction " + std::to_string(pred.cols) + "x" +
-                                         std::to_string(pred.rows) +
-                                         " is larger than its ground truth " + gt_path + " " +
-                                         std::to_string(gt.cols) + "x" + std::to_string(gt.rows));
-      }
-      std::ostringstream note;
-      note << "prediction " << pred.cols << "x" << pred.rows << " vs ground truth " << gt.cols
-           << "x" << gt.rows << ": ";
-      if (o.resample == "gt-to-pred") {
-        gt = ResampleDepthNearest(gt, pred.size());
-        if (!mask.empty()) mask = ResampleDepthNearest(mask, pred.size());
-        note << "ground truth (and mask) resampled to the prediction's size, nearest neighbour";
-      } else {
-        pred = ResampleDepthNearest(pred, gt.size());
-        note << "prediction resampled to the ground truth's size, nearest neighbour";
-      }
-      resample_note = note.str();
+    const DepthPair d = ReadDepthPair(o, p, gt_path);
+    if (!d.resample_note.empty()) {
+      resample_note = d.resample_note;
       ++resampled;
     }
     DepthMetricsAccumulator one(o.depth_config);
-    one.Add(pred, gt, mask, p.string());
-    total.Add(pred, gt, mask, p.string());
+    one.Add(d.pred, d.gt, d.mask, p.string());
+    total.Add(d.pred, d.gt, d.mask, p.string());
     nlohmann::json j = DepthJson(one.Result(), o.depth_config);
     j["name"] = stem;
     per_image.push_back(j);
@@ -315,21 +361,8 @@ nlohmann::json EvaluateDepths(const EvaluateOptions& o) {
   }
   if (resampled > 0) std::cout << "  note: " << resampled << " image(s), " << resample_note << "\n";
   std::cout << "  coverage " << Pct(m.coverage) << " of " << m.gt_pixels
-            << " valid ground-truth pixels\n"
-            << "  " << std::left << std::setw(10) << "AbsRel" << std::setw(10) << "SqRel"
-            << std::setw(10) << "RMSE" << std::setw(10) << "logRMSE" << std::setw(10) << "MAE"
-            << std::setw(10) << "d<1.05" << std::setw(10) << "d<1.10" << std::setw(10) << "d<1.25";
-  for (double t : o.depth_config.abs_thresholds) {
-    std::ostringstream s;
-    s << "|e|<" << t;
-    std::cout << std::setw(11) << s.str();
-  }
-  std::cout << "\n  " << std::setw(10) << Fixed(m.abs_rel, 4) << std::setw(10) << Fixed(m.sq_rel, 4)
-            << std::setw(10) << Fixed(m.rmse, 4) << std::setw(10) << Fixed(m.log_rmse, 4)
-            << std::setw(10) << Fixed(m.mae, 4) << std::setw(10) << Pct(m.delta_105)
-            << std::setw(10) << Pct(m.delta_110) << std::setw(10) << Pct(m.delta_125);
-  for (double w : m.within) std::cout << std::setw(11) << Pct(w);
-  std::cout << std::right << "\n";
+            << " valid ground-truth pixels\n";
+  PrintDepthTable(m, o.depth_config);
   nlohmann::json j = DepthJson(m, o.depth_config);
   j["images"] = per_image;
   j["prediction_dir"] = o.depth_dir;
