@@ -85,23 +85,24 @@ std::vector<fs::path> FindScenes(const FuseOptions& o) {
   return scenes;
 }
 
-void RunFuse(FuseOptions& o) {
-  o.config.camera_scaling = ParseCameraScaling(o.camera_scaling, "--cam-scaling");
-  o.config.Validate(o.flags);
-  if (o.limit < 0) throw InputError("--limit", "must be >= 0");
-  const std::vector<fs::path> scenes = FindScenes(o);
-  // One scene: a .ply file (or an existing folder); several: a folder. Anything else with an
-  // extension (f.txt) is a mistake, not a folder to create.
+// Whether -o is a folder that gets one <scene>.ply per scene (created here) rather than one
+// .ply file: one scene writes a .ply file (or into an existing folder), several a folder.
+// Anything else with an extension (f.txt) is a mistake, not a folder to create.
+bool OutputIsFolder(const FuseOptions& o, size_t num_scenes) {
   const std::string ext = fs::path(o.out).extension().string();
-  const bool many = scenes.size() > 1 || fs::is_directory(o.out) || ext != ".ply";
+  const bool many = num_scenes > 1 || fs::is_directory(o.out) || ext != ".ply";
   if (many && !fs::is_directory(o.out) && !ext.empty()) {
     throw InputError(
         "-o", "'" + o.out + "' is neither a .ply file" +
-                  (scenes.size() > 1 ? std::string(" (there are several scenes)") : std::string()) +
+                  (num_scenes > 1 ? std::string(" (there are several scenes)") : std::string()) +
                   " nor a folder; give FILE.ply for one scene or a folder name "
                   "without an extension");
   }
   if (many) CreateDirectories(o.out);
+  return many;
+}
+
+void PrintThresholds(const FuseOptions& o) {
   const ConsistencyConfig& c = o.config.consistency;
   std::cout << "amvs fuse: thresholds: reprojection error < " << c.max_reprojection_px
             << " px (reference depth-map pixels), relative depth difference < "
@@ -109,82 +110,112 @@ void RunFuse(FuseOptions& o) {
             << " of the first " << o.config.max_neighbours << " pair.txt sources, confidence > "
             << c.min_confidence << "; camera scaling " << o.camera_scaling << ", cache "
             << std::max(o.config.cache_views, o.config.max_neighbours + 1) << " views\n";
+}
+
+// Only the first `limit` references that have depth (a quick look at a long scan).
+DepthFusionSummary FuseFirstReferences(MvsnetDepthFusion& fusion, int limit, PointCloud* cloud) {
+  DepthFusionSummary s;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (size_t i = 0; i < fusion.pairs().size() && static_cast<int>(s.views.size()) < limit; ++i) {
+    if (!fusion.HasDepth(fusion.pairs()[i].ref)) continue;
+    const ViewFusionStats v = fusion.FuseReference(i, cloud);
+    s.valid_pixels += v.valid_pixels;
+    s.confident_pixels += v.confident_pixels;
+    s.kept_pixels += v.kept_pixels;
+    s.views.push_back(v);
+  }
+  s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  s.cache_hits = fusion.cache_hits();
+  s.cache_misses = fusion.cache_misses();
+  return s;
+}
+
+// The scene's block of the report: what was read, what was kept, where it went.
+void PrintSceneSummary(const fs::path& scene, const MvsnetDepthFusion& fusion,
+                       const DepthFusionSummary& s, size_t points, const std::string& out,
+                       const ConsistencyConfig& c) {
+  const double seconds = std::max(s.seconds, 1e-9);
+  int missing = 0, starved = 0;
+  for (const auto& v : s.views) {
+    missing += v.neighbours_missing;
+    starved += v.neighbours_used < c.min_consistent_views;
+  }
+  const auto pct = [](long long a, long long b) {
+    return Fixed(b > 0 ? 100.0 * a / b : 0.0, 1) + " %";
+  };
+  std::cout << "  scene " << scene.string() << "\n"
+            << "    depth maps: " << fusion.layout().depth_dir << " ("
+            << (s.depth_width > 0
+                    ? std::to_string(s.depth_width) + "x" + std::to_string(s.depth_height)
+                    : std::string("-"))
+            << (s.image_width > 0 ? ", images " + std::to_string(s.image_width) + "x" +
+                                        std::to_string(s.image_height)
+                                  : std::string(", no images"))
+            << "), confidence: "
+            << (fusion.has_confidence() ? fusion.layout().confidence_dir
+                                        : std::string("none (1 everywhere)"))
+            << "\n"
+            << "    reference views fused: " << s.views.size();
+  if (!s.skipped_references.empty()) {
+    std::cout << " (" << s.skipped_references.size() << " in pair.txt without a depth map)";
+  }
+  if (missing > 0) std::cout << ", " << missing << " neighbour slots without a depth map";
+  std::cout << "\n"
+            << "    pixels: " << s.valid_pixels << " valid, " << s.confident_pixels
+            << " confident (" << pct(s.confident_pixels, s.valid_pixels) << "), " << s.kept_pixels
+            << " consistent and kept (" << pct(s.kept_pixels, s.valid_pixels) << ")\n"
+            << "    points kept: " << points << " in " << Fixed(s.seconds, 2)
+            << " s = " << Fixed(points / seconds, 0) << " points/s ("
+            << Fixed(s.valid_pixels / seconds / 1e6, 2) << " M input pixels/s), cache "
+            << s.cache_hits << " hits / " << s.cache_misses << " loads\n"
+            << "    wrote " << out << "\n";
+  if (starved > 0) {
+    std::cout << "    note: " << starved << " reference view(s) have fewer than --min-views "
+              << c.min_consistent_views << " neighbours with a depth map and contribute no "
+              << "points; lower --min-views or point --pair at a pair.txt with more sources\n";
+  }
+}
+
+// Fuses one scene into `out` and reports it; returns its summary and sets *points.
+DepthFusionSummary FuseScene(const FuseOptions& o, const fs::path& scene, const std::string& out,
+                             bool tty, size_t* points) {
+  MvsnetFusionLayout layout = o.layout;
+  layout.scene_dir = scene.string();
+  MvsnetDepthFusion fusion(layout, o.config);
+  PointCloud cloud;
+  DepthFusionSummary s;
+  if (o.limit > 0) {
+    s = FuseFirstReferences(fusion, o.limit, &cloud);
+  } else {
+    s = fusion.FuseAll(&cloud, [&](size_t done, size_t total) {
+      if (tty) {
+        std::cerr << "\r  [" << scene.filename().string() << "] view " << done << "/" << total
+                  << "   " << (done == total ? "\n" : "") << std::flush;
+      }
+    });
+  }
+  WritePly(out, cloud);
+  PrintSceneSummary(scene, fusion, s, cloud.size(), out, o.config.consistency);
+  *points = cloud.size();
+  return s;
+}
+
+void RunFuse(FuseOptions& o) {
+  o.config.camera_scaling = ParseCameraScaling(o.camera_scaling, "--cam-scaling");
+  o.config.Validate(o.flags);
+  if (o.limit < 0) throw InputError("--limit", "must be >= 0");
+  const std::vector<fs::path> scenes = FindScenes(o);
+  const bool many = OutputIsFolder(o, scenes.size());
+  PrintThresholds(o);
   const bool tty = ::isatty(STDERR_FILENO);
   long long total_points = 0;
   double total_seconds = 0;
   for (const fs::path& scene : scenes) {
-    MvsnetFusionLayout layout = o.layout;
-    layout.scene_dir = scene.string();
-    MvsnetDepthFusion fusion(layout, o.config);
     const std::string out =
         many ? (fs::path(o.out) / (scene.filename().string() + ".ply")).string() : o.out;
-    PointCloud cloud;
-    DepthFusionSummary s;
-    if (o.limit > 0) {
-      // Only the first K references that have depth (a quick look at a long scan).
-      const auto t0 = std::chrono::steady_clock::now();
-      for (size_t i = 0; i < fusion.pairs().size() && static_cast<int>(s.views.size()) < o.limit;
-           ++i) {
-        if (!fusion.HasDepth(fusion.pairs()[i].ref)) continue;
-        const ViewFusionStats v = fusion.FuseReference(i, &cloud);
-        s.valid_pixels += v.valid_pixels;
-        s.confident_pixels += v.confident_pixels;
-        s.kept_pixels += v.kept_pixels;
-        s.views.push_back(v);
-      }
-      s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      s.cache_hits = fusion.cache_hits();
-      s.cache_misses = fusion.cache_misses();
-    } else {
-      s = fusion.FuseAll(&cloud, [&](size_t done, size_t total) {
-        if (tty) {
-          std::cerr << "\r  [" << scene.filename().string() << "] view " << done << "/" << total
-                    << "   " << (done == total ? "\n" : "") << std::flush;
-        }
-      });
-    }
-    WritePly(out, cloud);
-    const double seconds = std::max(s.seconds, 1e-9);
-    int missing = 0, starved = 0;
-    for (const auto& v : s.views) {
-      missing += v.neighbours_missing;
-      starved += v.neighbours_used < c.min_consistent_views;
-    }
-    const auto pct = [](long long a, long long b) {
-      return Fixed(b > 0 ? 100.0 * a / b : 0.0, 1) + " %";
-    };
-    std::cout << "  scene " << scene.string() << "\n"
-              << "    depth maps: " << fusion.layout().depth_dir << " ("
-              << (s.depth_width > 0
-                      ? std::to_string(s.depth_width) + "x" + std::to_string(s.depth_height)
-                      : std::string("-"))
-              << (s.image_width > 0 ? ", images " + std::to_string(s.image_width) + "x" +
-                                          std::to_string(s.image_height)
-                                    : std::string(", no images"))
-              << "), confidence: "
-              << (fusion.has_confidence() ? fusion.layout().confidence_dir
-                                          : std::string("none (1 everywhere)"))
-              << "\n"
-              << "    reference views fused: " << s.views.size();
-    if (!s.skipped_references.empty()) {
-      std::cout << " (" << s.skipped_references.size() << " in pair.txt without a depth map)";
-    }
-    if (missing > 0) std::cout << ", " << missing << " neighbour slots without a depth map";
-    std::cout << "\n"
-              << "    pixels: " << s.valid_pixels << " valid, " << s.confident_pixels
-              << " confident (" << pct(s.confident_pixels, s.valid_pixels) << "), " << s.kept_pixels
-              << " consistent and kept (" << pct(s.kept_pixels, s.valid_pixels) << ")\n"
-              << "    points kept: " << cloud.size() << " in " << Fixed(s.seconds, 2)
-              << " s = " << Fixed(cloud.size() / seconds, 0) << " points/s ("
-              << Fixed(s.valid_pixels / seconds / 1e6, 2) << " M input pixels/s), cache "
-              << s.cache_hits << " hits / " << s.cache_misses << " loads\n"
-              << "    wrote " << out << "\n";
-    if (starved > 0) {
-      std::cout << "    note: " << starved << " reference view(s) have fewer than --min-views "
-                << c.min_consistent_views << " neighbours with a depth map and contribute no "
-                << "points; lower --min-views or point --pair at a pair.txt with more sources\n";
-    }
-    total_points += static_cast<long long>(cloud.size());
+    size_t points = 0;
+    const DepthFusionSummary s = FuseScene(o, scene, out, tty, &points);
+    total_points += static_cast<long long>(points);
     total_seconds += s.seconds;
   }
   if (scenes.size() > 1) {
