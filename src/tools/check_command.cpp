@@ -57,7 +57,6 @@ int64_t ReadAllRecords(torch::serialize::InputArchive& archive) {
   return n;
 }
 
-// What the file holds, or InputError saying what is wrong with it.
 // A forward pass on a small made-up window (three views of noise, a short baseline): weights
 // that load but compute NaN or Inf (scaled, diverged) fail here instead of in a run.
 void CheckForward(AdaptiveMvsNetImpl& model, const CheckpointInfo& info, const std::string& path) {
@@ -92,100 +91,112 @@ void CheckForward(AdaptiveMvsNetImpl& model, const CheckpointInfo& info, const s
   }
 }
 
+std::string CheckTrainingState(const std::string& path) {
+  torch::serialize::InputArchive archive;
+  try {
+    archive.load_from(path);
+    c10::IValue step;
+    if (!archive.try_read("step", step)) throw InputError(path, "no 'step' record");
+    const int64_t records = ReadAllRecords(archive);
+    return "training state at step " + std::to_string(step.toInt()) + ", " +
+           std::to_string(records) + " records";
+  } catch (const c10::Error& e) {
+    std::string what = e.what_without_backtrace();
+    throw InputError(path, "not a readable training state (" + what.substr(0, 200) + ")");
+  }
+}
+
+std::string CheckCheckpoint(const std::string& path) {
+  CheckpointInfo info;
+  AdaptiveMvsNet model = LoadCheckpoint(path, torch::kCPU, &info);
+  CheckForward(*model, info, path);
+  return "checkpoint: D=" + std::to_string(info.config.num_depths) + ", step " +
+         std::to_string(info.step) + ", \"" + info.description.substr(0, 60) + "\", " +
+         (info.verified_tensors > 0
+              ? std::to_string(info.verified_tensors) + " tensor checksums verified"
+              : std::string("no tensor checksums (written without them: damage inside a "
+                            "tensor cannot be detected; save it again to add them)"));
+}
+
+std::string CheckPfm(const std::string& path) {
+  const cv::Mat m = ReadPfm(path);
+  int64_t non_finite = 0;
+  for (int y = 0; y < m.rows; ++y) {
+    const float* row = m.ptr<float>(y);
+    for (int x = 0; x < m.cols * m.channels(); ++x) non_finite += !std::isfinite(row[x]);
+  }
+  const int64_t values = static_cast<int64_t>(m.total()) * m.channels();
+  if (values > 0 && 2 * non_finite > values) {
+    throw InputError(path, std::to_string(non_finite) + " of " + std::to_string(values) +
+                               " values are NaN or Inf: not a usable depth or confidence map "
+                               "(weights that computed garbage?)");
+  }
+  return "PFM " + std::to_string(m.cols) + "x" + std::to_string(m.rows) +
+         (non_finite > 0 ? " (" + std::to_string(non_finite) + " NaN or Inf values)" : "");
+}
+
+std::string CheckJson(const std::string& path) {
+  std::ifstream in(path);
+  try {
+    const nlohmann::json j = nlohmann::json::parse(in);
+    return "JSON " + std::string(j.type_name());
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(path, std::string("malformed JSON (") + e.what() + ")");
+  }
+}
+
+// Every row as wide as the header (a cut-off last row is the usual damage).
+std::string CheckCsv(const std::string& path) {
+  std::ifstream in(path);
+  std::string line;
+  if (!std::getline(in, line) || line.empty()) throw InputError(path, "no header line");
+  const auto columns = [](const std::string& l) {
+    return static_cast<int64_t>(std::count(l.begin(), l.end(), ',')) + 1;
+  };
+  const int64_t want = columns(line);
+  int64_t rows = 0, number = 1;
+  while (std::getline(in, line)) {
+    ++number;
+    if (line.empty()) continue;
+    if (columns(line) != want) {
+      throw InputError(path, "line " + std::to_string(number) + " has " +
+                                 std::to_string(columns(line)) + " columns, the header " +
+                                 std::to_string(want) + " (a cut-off row?)");
+    }
+    ++rows;
+  }
+  return "CSV of " + std::to_string(rows) + " rows x " + std::to_string(want) + " columns";
+}
+
+std::string CheckImage(const std::string& path) {
+  cv::Mat m;
+  try {
+    m = cv::imread(path, cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception& e) {
+    // OpenCV refuses images over its pixel limit (and some damaged ones) with an assertion.
+    throw InputError(
+        path, "not a readable image (OpenCV: " + e.err + "; images over 2^30 pixels are refused)");
+  }
+  if (m.empty()) throw InputError(path, "not a readable image");
+  return "image " + std::to_string(m.cols) + "x" + std::to_string(m.rows);
+}
+
+// What the file holds, or InputError saying what is wrong with it.
 std::string Check(const std::string& path) {
   if (!fs::exists(path)) throw InputError(path, "no such file");
   if (fs::is_directory(path)) throw InputError(path, "a directory, not a file");
   const std::string ext = Lower(fs::path(path).extension().string());
   const std::string name = fs::path(path).filename().string();
-  if (ext == ".pt" && name.rfind("train_state", 0) == 0) {
-    torch::serialize::InputArchive archive;
-    try {
-      archive.load_from(path);
-      c10::IValue step;
-      if (!archive.try_read("step", step)) throw InputError(path, "no 'step' record");
-      const int64_t records = ReadAllRecords(archive);
-      return "training state at step " + std::to_string(step.toInt()) + ", " +
-             std::to_string(records) + " records";
-    } catch (const c10::Error& e) {
-      std::string what = e.what_without_backtrace();
-      throw InputError(path, "not a readable training state (" + what.substr(0, 200) + ")");
-    }
-  }
-  if (ext == ".pt") {
-    CheckpointInfo info;
-    AdaptiveMvsNet model = LoadCheckpoint(path, torch::kCPU, &info);
-    CheckForward(*model, info, path);
-    return "checkpoint: D=" + std::to_string(info.config.num_depths) + ", step " +
-           std::to_string(info.step) + ", \"" + info.description.substr(0, 60) + "\", " +
-           (info.verified_tensors > 0
-                ? std::to_string(info.verified_tensors) + " tensor checksums verified"
-                : std::string("no tensor checksums (written without them: damage inside a "
-                              "tensor cannot be detected; save it again to add them)"));
-  }
-  if (ext == ".ply") {
-    return "point cloud of " + std::to_string(ReadPly(path).size()) + " points";
-  }
-  if (ext == ".pfm") {
-    const cv::Mat m = ReadPfm(path);
-    int64_t non_finite = 0;
-    for (int y = 0; y < m.rows; ++y) {
-      const float* row = m.ptr<float>(y);
-      for (int x = 0; x < m.cols * m.channels(); ++x) non_finite += !std::isfinite(row[x]);
-    }
-    const int64_t values = static_cast<int64_t>(m.total()) * m.channels();
-    if (values > 0 && 2 * non_finite > values) {
-      throw InputError(path, std::to_string(non_finite) + " of " + std::to_string(values) +
-                                 " values are NaN or Inf: not a usable depth or confidence map "
-                                 "(weights that computed garbage?)");
-    }
-    return "PFM " + std::to_string(m.cols) + "x" + std::to_string(m.rows) +
-           (non_finite > 0 ? " (" + std::to_string(non_finite) + " NaN or Inf values)" : "");
-  }
-  if (ext == ".json") {
-    std::ifstream in(path);
-    try {
-      const nlohmann::json j = nlohmann::json::parse(in);
-      return "JSON " + std::string(j.type_name());
-    } catch (const nlohmann::json::exception& e) {
-      throw InputError(path, std::string("malformed JSON (") + e.what() + ")");
-    }
-  }
-  if (ext == ".csv") {
-    std::ifstream in(path);
-    std::string line;
-    if (!std::getline(in, line) || line.empty()) throw InputError(path, "no header line");
-    const auto columns = [](const std::string& l) {
-      return static_cast<int64_t>(std::count(l.begin(), l.end(), ',')) + 1;
-    };
-    const int64_t want = columns(line);
-    int64_t rows = 0, number = 1;
-    while (std::getline(in, line)) {
-      ++number;
-      if (line.empty()) continue;
-      if (columns(line) != want) {
-        throw InputError(path, "line " + std::to_string(number) + " has " +
-                                   std::to_string(columns(line)) + " columns, the header " +
-                                   std::to_string(want) + " (a cut-off row?)");
-      }
-      ++rows;
-    }
-    return "CSV of " + std::to_string(rows) + " rows x " + std::to_string(want) + " columns";
-  }
+  if (ext == ".pt" && name.rfind("train_state", 0) == 0) return CheckTrainingState(path);
+  if (ext == ".pt") return CheckCheckpoint(path);
+  if (ext == ".ply") return "point cloud of " + std::to_string(ReadPly(path).size()) + " points";
+  if (ext == ".pfm") return CheckPfm(path);
+  if (ext == ".json") return CheckJson(path);
+  if (ext == ".csv") return CheckCsv(path);
   if (ext == ".yaml" || ext == ".yml") {
     return "YAML of " + std::to_string(ReadYamlKeyValues(path).size()) + " keys";
   }
-  if (ext == ".png" || ext == ".jpg" || ext == ".jpeg") {
-    cv::Mat m;
-    try {
-      m = cv::imread(path, cv::IMREAD_UNCHANGED);
-    } catch (const cv::Exception& e) {
-      // OpenCV refuses images over its pixel limit (and some damaged ones) with an assertion.
-      throw InputError(path, "not a readable image (OpenCV: " + e.err +
-                                 "; images over 2^30 pixels are refused)");
-    }
-    if (m.empty()) throw InputError(path, "not a readable image");
-    return "image " + std::to_string(m.cols) + "x" + std::to_string(m.rows);
-  }
+  if (ext == ".png" || ext == ".jpg" || ext == ".jpeg") return CheckImage(path);
   throw InputError(path, "no check for '" + ext +
                              "' files (checks: .pt, .ply, .pfm, .json, "
                              ".csv, .yaml, .png, .jpg)");
