@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <string>
 
 #include "adaptive_mvs/common/error.h"
@@ -103,6 +104,104 @@ class ArcLengthSpline {
   std::vector<double> lengths_;
 };
 
+// The walk of a handheld camera: control points of a bouncing random walk, mostly horizontal,
+// added until the spline through them is at least `needed` long.
+ArcLengthSpline RandomWalkSpline(const HandheldPathConfig& c, double needed, Rng& rng) {
+  std::vector<Eigen::Vector3d> control;
+  Eigen::Vector3d p;
+  for (int a = 0; a < 3; ++a) p[a] = rng.Uniform(c.region_min[a], c.region_max[a]);
+  double heading = rng.Uniform(0, 2 * M_PI);
+  control.push_back(p);
+  auto add_control = [&]() {
+    heading += rng.Normal() * 0.8;
+    const Eigen::Vector3d step(std::cos(heading), std::sin(heading), 0.25 * rng.Normal());
+    p = Reflect(p + c.control_step * step, c.region_min, c.region_max);
+    control.push_back(p);
+  };
+  for (int i = 0; i < 3; ++i) add_control();
+  ArcLengthSpline spline(control);
+  for (int guard = 0; spline.length() < needed + 1e-9 && guard < 100000; ++guard) {
+    for (int i = 0; i < 4; ++i) add_control();
+    spline = ArcLengthSpline(control);
+  }
+  return spline;
+}
+
+// Moving time: the clock of the walk, which stands still in the gaze windows with a stop
+// (each window after the first stops with probability stop_share).
+class MovingClock {
+ public:
+  MovingClock(const HandheldPathConfig& c, int num_windows, Rng& stop_rng)
+      : c_(c), moved_before_(num_windows + 1, 0.0), stopped_(num_windows, false) {
+    for (int k = 0; k < num_windows; ++k) {
+      stopped_[k] = c.stop_share > 0 && k > 0 && stop_rng.Bernoulli(c.stop_share);
+      moved_before_[k + 1] = moved_before_[k] + (stopped_[k] ? 0.0 : c.gaze_hold_s);
+    }
+  }
+  double operator()(double t) const {
+    if (c_.stop_share <= 0) return t;
+    const int num_windows = static_cast<int>(stopped_.size());
+    const int k = std::clamp(static_cast<int>(std::floor(t / c_.gaze_hold_s)), 0, num_windows - 1);
+    return moved_before_[k] + (stopped_[k] ? 0.0 : t - k * c_.gaze_hold_s);
+  }
+
+ private:
+  const HandheldPathConfig& c_;
+  std::vector<double> moved_before_;  // moving time at each window start
+  std::vector<bool> stopped_;
+};
+
+// Gaze targets, one per window start, redrawn while they come too close to the camera during
+// their active window or would need a whip-pan from the previous target.
+std::vector<Eigen::Vector3d> GazeTargets(const HandheldPathConfig& c, int num_targets,
+                                         const std::function<Eigen::Vector3d(double)>& position_at,
+                                         Rng& gaze_rng) {
+  const double max_turn = c.max_gaze_turn_deg * kDegToRad;
+  std::vector<Eigen::Vector3d> targets;
+  for (int k = 0; k < num_targets; ++k) {
+    const Eigen::Vector3d eye = position_at(k * c.gaze_hold_s);
+    Eigen::Vector3d best = c.gaze_max;
+    double best_rank = -1e300;
+    for (int attempt = 0; attempt < 64; ++attempt) {
+      Eigen::Vector3d g;
+      for (int a = 0; a < 3; ++a) g[a] = gaze_rng.Uniform(c.gaze_min[a], c.gaze_max[a]);
+      double clearance = 1e300;
+      for (double t = (k - 1) * c.gaze_hold_s; t <= (k + 1) * c.gaze_hold_s; t += 0.1) {
+        clearance = std::min(clearance, (g - position_at(std::max(0.0, t))).norm());
+      }
+      double turn = 0;
+      if (!targets.empty()) {
+        const Eigen::Vector3d a = targets.back() - eye, b = g - eye;
+        turn = std::acos(std::clamp(a.normalized().dot(b.normalized()), -1.0, 1.0));
+      }
+      const bool turn_ok = turn <= max_turn;
+      if (clearance >= c.min_gaze_distance && turn_ok) {
+        best = g;
+        break;
+      }
+      // Fallback ranking: a gentle turn first, then clearance.
+      const double rank = (turn_ok ? 1e6 : -turn * 1e3) + clearance;
+      if (rank > best_rank) best = g, best_rank = rank;
+    }
+    targets.push_back(best);
+  }
+  return targets;
+}
+
+// The shake of the hand at time t: a small rotation (shake[3..5]) and translation
+// (shake[0..2]) of the camera in the frame that looks at the gaze target.
+Eigen::Isometry3d HandShake(const HandheldPathConfig& c, const Wobble (&shake)[6], double t) {
+  Eigen::Isometry3d T_look_cam = Eigen::Isometry3d::Identity();
+  const double r = c.shake_rotation_deg * kDegToRad;
+  T_look_cam.linear() = (Eigen::AngleAxisd(r * shake[3](t), Eigen::Vector3d::UnitX()) *
+                         Eigen::AngleAxisd(r * shake[4](t), Eigen::Vector3d::UnitY()) *
+                         Eigen::AngleAxisd(r * shake[5](t), Eigen::Vector3d::UnitZ()))
+                            .toRotationMatrix();
+  T_look_cam.translation() =
+      c.shake_translation * Eigen::Vector3d(shake[0](t), shake[1](t), shake[2](t));
+  return T_look_cam;
+}
+
 }  // namespace
 
 std::vector<Eigen::Isometry3d> OrbitPath(const OrbitPathConfig& c) {
@@ -180,76 +279,17 @@ std::vector<Eigen::Isometry3d> HandheldPath(const HandheldPathConfig& c) {
   const double duration = (c.num_frames - 1) / c.frame_rate;
   const double path_length = duration * c.speed;
 
-  // Control points of a bouncing random walk, mostly horizontal, until the spline is long enough.
-  std::vector<Eigen::Vector3d> control;
-  Eigen::Vector3d p;
-  for (int a = 0; a < 3; ++a) p[a] = rng.Uniform(c.region_min[a], c.region_max[a]);
-  double heading = rng.Uniform(0, 2 * M_PI);
-  control.push_back(p);
-  auto add_control = [&]() {
-    heading += rng.Normal() * 0.8;
-    const Eigen::Vector3d step(std::cos(heading), std::sin(heading), 0.25 * rng.Normal());
-    p = Reflect(p + c.control_step * step, c.region_min, c.region_max);
-    control.push_back(p);
-  };
-  for (int i = 0; i < 3; ++i) add_control();
-  ArcLengthSpline spline(control);
   // Long enough for the gaze windows beyond the last frame too: then nothing drawn for the
   // early frames depends on num_frames.
-  const double needed = path_length + c.speed * 2.5 * c.gaze_hold_s;
-  for (int guard = 0; spline.length() < needed + 1e-9 && guard < 100000; ++guard) {
-    for (int i = 0; i < 4; ++i) add_control();
-    spline = ArcLengthSpline(control);
-  }
-  // Moving time: the clock of the walk, which stands still in the windows with a stop.
-  const int num_windows = static_cast<int>(std::ceil(duration / c.gaze_hold_s)) + 4;
-  std::vector<double> moved_before(num_windows + 1, 0.0);  // moving time at each window start
-  std::vector<bool> stopped(num_windows, false);
-  for (int k = 0; k < num_windows; ++k) {
-    stopped[k] = c.stop_share > 0 && k > 0 && stop_rng.Bernoulli(c.stop_share);
-    moved_before[k + 1] = moved_before[k] + (stopped[k] ? 0.0 : c.gaze_hold_s);
-  }
-  auto moving_time = [&](double t) {
-    if (c.stop_share <= 0) return t;
-    const int k = std::clamp(static_cast<int>(std::floor(t / c.gaze_hold_s)), 0, num_windows - 1);
-    return moved_before[k] + (stopped[k] ? 0.0 : t - k * c.gaze_hold_s);
-  };
+  const ArcLengthSpline spline =
+      RandomWalkSpline(c, path_length + c.speed * 2.5 * c.gaze_hold_s, rng);
+  const MovingClock moving_time(c, static_cast<int>(std::ceil(duration / c.gaze_hold_s)) + 4,
+                                stop_rng);
   auto position_at = [&](double t) {
     return spline.At(std::min(moving_time(t) * c.speed, spline.length()));
   };
-
-  // Gaze targets, redrawn while they come too close to the camera during their active window
-  // or would need a whip-pan from the previous target.
-  const int num_targets = static_cast<int>(std::ceil(duration / c.gaze_hold_s)) + 2;
-  const double max_turn = c.max_gaze_turn_deg * kDegToRad;
-  std::vector<Eigen::Vector3d> targets;
-  for (int k = 0; k < num_targets; ++k) {
-    const Eigen::Vector3d eye = position_at(k * c.gaze_hold_s);
-    Eigen::Vector3d best = c.gaze_max;
-    double best_rank = -1e300;
-    for (int attempt = 0; attempt < 64; ++attempt) {
-      Eigen::Vector3d g;
-      for (int a = 0; a < 3; ++a) g[a] = gaze_rng.Uniform(c.gaze_min[a], c.gaze_max[a]);
-      double clearance = 1e300;
-      for (double t = (k - 1) * c.gaze_hold_s; t <= (k + 1) * c.gaze_hold_s; t += 0.1) {
-        clearance = std::min(clearance, (g - position_at(std::max(0.0, t))).norm());
-      }
-      double turn = 0;
-      if (!targets.empty()) {
-        const Eigen::Vector3d a = targets.back() - eye, b = g - eye;
-        turn = std::acos(std::clamp(a.normalized().dot(b.normalized()), -1.0, 1.0));
-      }
-      const bool turn_ok = turn <= max_turn;
-      if (clearance >= c.min_gaze_distance && turn_ok) {
-        best = g;
-        break;
-      }
-      // Fallback ranking: a gentle turn first, then clearance.
-      const double rank = (turn_ok ? 1e6 : -turn * 1e3) + clearance;
-      if (rank > best_rank) best = g, best_rank = rank;
-    }
-    targets.push_back(best);
-  }
+  const std::vector<Eigen::Vector3d> targets = GazeTargets(
+      c, static_cast<int>(std::ceil(duration / c.gaze_hold_s)) + 2, position_at, gaze_rng);
 
   Wobble shake[6] = {Wobble(shake_rng, 0.6, 3.0), Wobble(shake_rng, 0.6, 3.0),
                      Wobble(shake_rng, 0.6, 3.0), Wobble(shake_rng, 0.4, 2.0),
@@ -266,15 +306,7 @@ std::vector<Eigen::Isometry3d> HandheldPath(const HandheldPathConfig& c) {
     const double w = SmoothStep((f - 0.5) / 0.5);
     const Eigen::Isometry3d look =
         InterpolatePose(LookAt(eye, targets[k], up), LookAt(eye, targets[k + 1], up), w);
-    Eigen::Isometry3d T_look_cam = Eigen::Isometry3d::Identity();
-    const double r = c.shake_rotation_deg * kDegToRad;
-    T_look_cam.linear() = (Eigen::AngleAxisd(r * shake[3](t), Eigen::Vector3d::UnitX()) *
-                           Eigen::AngleAxisd(r * shake[4](t), Eigen::Vector3d::UnitY()) *
-                           Eigen::AngleAxisd(r * shake[5](t), Eigen::Vector3d::UnitZ()))
-                              .toRotationMatrix();
-    T_look_cam.translation() =
-        c.shake_translation * Eigen::Vector3d(shake[0](t), shake[1](t), shake[2](t));
-    poses.push_back(look * T_look_cam);
+    poses.push_back(look * HandShake(c, shake, t));
   }
   return poses;
 }
