@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <thread>
 #include <vector>
@@ -193,6 +194,65 @@ void ValidateOptions(const RenderOptions& o) {
   }
 }
 
+// The largest squared distance of an image corner from the principal point (at least 1): the
+// radius at which vignetting takes its full effect.
+double CornerRadius2(const PinholeCamera& camera) {
+  const int width = camera.width(), height = camera.height();
+  const double cx = camera.cx(), cy = camera.cy();
+  double corner2 = 0;
+  for (const double u : {0.0, width - 1.0}) {
+    for (const double v : {0.0, height - 1.0}) {
+      corner2 = std::max(corner2, (u - cx) * (u - cx) + (v - cy) * (v - cy));
+    }
+  }
+  return std::max(corner2, 1.0);
+}
+
+// Motion blur: one camera pose per colour sample, spread evenly over the exposure.
+void ShutterPoses(const RenderOptions& options, int num_samples,
+                  std::vector<Eigen::Matrix3d>* sample_R,
+                  std::vector<Eigen::Vector3d>* sample_origin) {
+  for (int k = 0; k < num_samples; ++k) {
+    const Eigen::Isometry3d T =
+        InterpolatePose(options.shutter_open, options.shutter_close, (k + 0.5) / num_samples);
+    sample_R->push_back(T.linear());
+    sample_origin->push_back(T.translation());
+  }
+}
+
+// What the sensor records of the radiance `sum` at a pixel: gain, gamma, read and shot noise
+// (drawn from the counters first_counter .. + 2, one per channel), clamped to [0, 1].
+cv::Vec3f SensorPixel(const Eigen::Vector3f& sum, float gain, float inv_gamma,
+                      const RenderOptions& options, uint64_t first_counter) {
+  cv::Vec3f pixel;
+  for (int c = 0; c < 3; ++c) {
+    float value = std::pow(std::clamp(sum[c] * gain, 0.f, 1.f), inv_gamma);
+    if (options.noise_sigma > 0 || options.shot_noise > 0) {
+      const double sigma = options.noise_sigma + options.shot_noise * std::sqrt(value);
+      const uint64_t counter = first_counter + c;
+      value += static_cast<float>(sigma * CounterNormal(options.noise_seed, counter));
+    }
+    pixel[c] = std::clamp(value, 0.f, 1.f);
+  }
+  return pixel;
+}
+
+// Runs render_row(v) for every row v of the image, on num_threads threads (0 = all cores),
+// each taking the next row left.
+void ForEachRow(int num_threads, int height, const std::function<void(int)>& render_row) {
+  int threads =
+      num_threads > 0 ? num_threads : static_cast<int>(std::thread::hardware_concurrency());
+  threads = std::clamp(threads, 1, height);
+  std::atomic<int> next_row{0};
+  auto worker = [&]() {
+    for (int v = next_row++; v < height; v = next_row++) render_row(v);
+  };
+  std::vector<std::thread> pool;
+  for (int i = 1; i < threads; ++i) pool.emplace_back(worker);
+  worker();
+  for (auto& t : pool) t.join();
+}
+
 }  // namespace
 
 SceneRenderer::SceneRenderer(Scene scene, Config config)
@@ -341,13 +401,7 @@ RenderedView SceneRenderer::Render(const PinholeCamera& camera,
   const Eigen::Vector3d origin = T_world_cam.translation();
   const double fx = camera.fx(), fy = camera.fy(), cx = camera.cx(), cy = camera.cy();
   const int ss = options.supersampling;
-  double corner2 = 0;
-  for (const double u : {0.0, width - 1.0}) {
-    for (const double v : {0.0, height - 1.0}) {
-      corner2 = std::max(corner2, (u - cx) * (u - cx) + (v - cy) * (v - cy));
-    }
-  }
-  corner2 = std::max(corner2, 1.0);
+  const double corner2 = CornerRadius2(camera);
   const float inv_gamma = static_cast<float>(1.0 / options.gamma);
 
   auto ray_direction = [&](double u, double v) {
@@ -356,18 +410,11 @@ RenderedView SceneRenderer::Render(const PinholeCamera& camera,
   auto radiance = [&](const std::optional<RayHit>& hit) -> Eigen::Vector3f {
     return hit ? Shade(*hit, options.shadows) : scene_.background;
   };
-  // Motion blur: one camera pose per colour sample, spread evenly over the exposure.
+  // Motion blur: one camera pose per colour sample.
   const int num_samples = ss * ss;
   std::vector<Eigen::Matrix3d> sample_R;
   std::vector<Eigen::Vector3d> sample_origin;
-  if (options.motion_blur) {
-    for (int k = 0; k < num_samples; ++k) {
-      const Eigen::Isometry3d T =
-          InterpolatePose(options.shutter_open, options.shutter_close, (k + 0.5) / num_samples);
-      sample_R.push_back(T.linear());
-      sample_origin.push_back(T.translation());
-    }
-  }
+  if (options.motion_blur) ShutterPoses(options, num_samples, &sample_R, &sample_origin);
 
   auto render_row = [&](int v) {
     float* depth_row = view.depth.ptr<float>(v);
@@ -398,29 +445,12 @@ RenderedView SceneRenderer::Render(const PinholeCamera& camera,
       }
       const double r2 = ((u - cx) * (u - cx) + (v - cy) * (v - cy)) / corner2;
       const float gain = static_cast<float>(options.exposure * (1.0 - options.vignetting * r2));
-      for (int c = 0; c < 3; ++c) {
-        float value = std::pow(std::clamp(sum[c] * gain, 0.f, 1.f), inv_gamma);
-        if (options.noise_sigma > 0 || options.shot_noise > 0) {
-          const double sigma = options.noise_sigma + options.shot_noise * std::sqrt(value);
-          const uint64_t counter = (static_cast<uint64_t>(v) * width + u) * 3 + c;
-          value += static_cast<float>(sigma * CounterNormal(options.noise_seed, counter));
-        }
-        image_row[u][c] = std::clamp(value, 0.f, 1.f);
-      }
+      image_row[u] =
+          SensorPixel(sum, gain, inv_gamma, options, (static_cast<uint64_t>(v) * width + u) * 3);
     }
   };
 
-  int threads = config_.num_threads > 0 ? config_.num_threads
-                                        : static_cast<int>(std::thread::hardware_concurrency());
-  threads = std::clamp(threads, 1, height);
-  std::atomic<int> next_row{0};
-  auto worker = [&]() {
-    for (int v = next_row++; v < height; v = next_row++) render_row(v);
-  };
-  std::vector<std::thread> pool;
-  for (int i = 1; i < threads; ++i) pool.emplace_back(worker);
-  worker();
-  for (auto& t : pool) t.join();
+  ForEachRow(config_.num_threads, height, render_row);
   return view;
 }
 
