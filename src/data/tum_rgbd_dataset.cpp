@@ -147,6 +147,228 @@ std::string Seconds(double s) {
   return o.str();
 }
 
+// The index files of a TUM RGB-D sequence and which of them are there.
+struct TumPaths {
+  std::string rgb, depth, gt, assoc;
+  bool has_assoc = false, has_gt = false;
+};
+
+// Finds the index files of the sequence in `dir`; throws InputError when the ones it needs are
+// missing.
+TumPaths FindTumFiles(const std::string& dir, const TumOptions& opt) {
+  const fs::path root(dir);
+  TumPaths paths;
+  paths.rgb = (root / "rgb.txt").string();
+  paths.depth = (root / "depth.txt").string();
+  paths.gt = GroundTruthPath(dir, opt.groundtruth_file);
+  std::error_code ec;
+  paths.assoc = (root / "associated.txt").string();
+  if (!fs::is_regular_file(paths.assoc, ec)) paths.assoc = (root / "associations.txt").string();
+  paths.has_assoc = opt.use_associated && fs::is_regular_file(paths.assoc, ec);
+  paths.has_gt = fs::is_regular_file(paths.gt, ec);
+  if (!paths.has_assoc &&
+      !(fs::is_regular_file(paths.rgb, ec) && fs::is_regular_file(paths.depth, ec))) {
+    throw InputError(dir,
+                     "not a TUM RGB-D sequence: it needs rgb.txt and depth.txt (or associated.txt) "
+                     "beside groundtruth.txt, rgb/ and depth/");
+  }
+  if (!paths.has_gt && !paths.has_assoc) {
+    throw InputError(paths.gt,
+                     "missing: a TUM RGB-D sequence needs the camera poses in "
+                     "groundtruth.txt ('timestamp tx ty tz qx qy qz qw' per line)");
+  }
+  return paths;
+}
+
+// The colour intrinsics fx, fy, cx, cy, the TUM camera (1..3, 0 = not a TUM camera) and where
+// they come from, for Describe().
+struct TumIntrinsics {
+  Eigen::Vector4d k;
+  int camera_number = 0;
+  std::string source;
+};
+
+// Intrinsics when the configuration names no camera: the TUM camera named by the folder or by
+// the `# file:` headers of the index files, or ICL-NUIM's by the name of the ground truth.
+TumIntrinsics DetectIntrinsics(const std::string& dir, const std::string& name,
+                               const TumPaths& paths) {
+  TumIntrinsics in;
+  std::string from = "the folder name '" + name + "'";
+  in.camera_number = TumCameraNumber(name);
+  for (const std::string& p : {paths.rgb, paths.depth, paths.gt}) {
+    if (in.camera_number != 0) break;
+    in.camera_number = TumCameraNumber(HeaderComments(p));
+    from = fs::path(p).filename().string() + "'s header";
+  }
+  const std::string gt_name = fs::path(paths.gt).filename().string();
+  const bool icl = in.camera_number == 0 && gt_name.size() > 12 &&
+                   gt_name.compare(gt_name.size() - 12, 12, ".gt.freiburg") == 0;
+  if (icl) {
+    in.k = {481.20, -480.00, 319.5, 239.5};
+    in.source = "ICL-NUIM's TUM-format intrinsics, from the ground truth's name '" + gt_name + "'";
+  } else if (in.camera_number == 0) {
+    throw InputError(dir,
+                     "cannot tell which TUM camera (freiburg1, 2 or 3) recorded this "
+                     "sequence: neither the folder name '" +
+                         name +
+                         "' nor the `# file:` headers of rgb.txt, depth.txt and groundtruth.txt "
+                         "name one. Pass " +
+                         kIntrinsicsHint);
+  }
+  if (!icl) {
+    in.k = TumColorIntrinsics(in.camera_number);
+    in.source = "published K of freiburg" + std::to_string(in.camera_number) + ", from " + from;
+  }
+  return in;
+}
+
+// Intrinsics first: without them nothing else matters. As given, of the named camera, or
+// detected.
+TumIntrinsics ChooseIntrinsics(const DatasetConfig& config, const std::string& dir,
+                               const std::string& name, const TumPaths& paths) {
+  const TumOptions& opt = config.tum;
+  TumIntrinsics in;
+  if (config.rgbd.has_color_intrinsics()) {
+    in.k = {config.rgbd.color_fx, config.rgbd.color_fy, config.rgbd.color_cx, config.rgbd.color_cy};
+    in.source = "as given";
+  } else if (opt.camera == "ros-default") {
+    in.k = {525.0, 525.0, 319.5, 239.5};
+    in.source = "ROS's default Kinect intrinsics (camera ros-default)";
+  } else if (opt.camera == "icl-nuim") {
+    in.k = {481.20, -480.00, 319.5, 239.5};
+    in.source = "ICL-NUIM's TUM-format intrinsics (camera icl-nuim)";
+  } else if (!opt.camera.empty()) {
+    in.camera_number = opt.camera[2] - '0';
+    in.k = TumColorIntrinsics(in.camera_number);
+    in.source = "published K of freiburg" + std::to_string(in.camera_number) + " (camera " +
+                opt.camera + ")";
+  } else {
+    in = DetectIntrinsics(dir, name, paths);
+  }
+  return in;
+}
+
+// The lens distortion to undo (zero unless undistort is on, which replaces the intrinsics by
+// the published ones of the camera); throws InputError when it is not known.
+Eigen::Matrix<double, 5, 1> ChooseDistortion(const DatasetConfig& config, const std::string& dir,
+                                             const std::string& name, TumIntrinsics* in) {
+  Eigen::Matrix<double, 5, 1> distortion = Eigen::Matrix<double, 5, 1>::Zero();
+  const int distortion_camera = in->camera_number != 0 ? in->camera_number : TumCameraNumber(name);
+  if (config.tum.undistort) {
+    if (distortion_camera != 1 && distortion_camera != 2) {
+      throw InputError(dir,
+                       "undistort: the lens distortion of this sequence's camera is not "
+                       "known (TUM publishes it for freiburg1 and freiburg2; freiburg3 "
+                       "and ICL-NUIM images are undistorted already). Leave undistort off");
+    }
+    distortion = TumColorDistortion(distortion_camera);
+    if (!config.rgbd.has_color_intrinsics()) in->k = TumColorIntrinsics(distortion_camera);
+    in->source = "published K of freiburg" + std::to_string(distortion_camera) +
+                 ", images undistorted with its published distortion";
+  } else if (distortion_camera == 1 || distortion_camera == 2) {
+    in->source += "; lens distortion not corrected (undistort off)";
+  }
+  return distortion;
+}
+
+// A colour-depth pair of the index, with its pose when it has one.
+struct Candidate {
+  double stamp = 0;
+  std::string rgb, depth;
+  Eigen::Isometry3d T_world_cam = Eigen::Isometry3d::Identity();
+  bool has_pose = false;
+};
+
+// The pairs of associated.txt: 't_rgb rgb t_depth depth' lines, or the same after a pose
+// 't_gt tx ty tz qx qy qz qw' (used when there is no groundtruth.txt to interpolate in).
+std::vector<Candidate> ReadAssociations(const TumPaths& paths, const TumOptions& opt) {
+  std::vector<Candidate> candidates;
+  for (const TextLine& l : ReadDataLines(paths.assoc, "TUM association file")) {
+    const std::string source = At(paths.assoc, l.number);
+    const size_t n = l.tokens.size();
+    if (n != 12 && n != 4) {
+      throw InputError(source,
+                       "expected 't_gt tx ty tz qx qy qz qw t_rgb rgb/... t_depth depth/...' "
+                       "or 't_rgb rgb/... t_depth depth/...', found " +
+                           std::to_string(n) + " fields: '" + Joined(l.tokens) + "'");
+    }
+    Candidate c;
+    const size_t f = n == 12 ? 8 : 0;
+    // ICL-NUIM writes 't_depth depth/... t_rgb rgb/...': the folder names say which is which.
+    const bool depth_first =
+        l.tokens[f + 1].rfind("depth", 0) == 0 && l.tokens[f + 3].rfind("rgb", 0) == 0;
+    const size_t colour = depth_first ? f + 2 : f, depth = depth_first ? f : f + 2;
+    c.stamp = ParseNumberToken(source, l.tokens[colour], "the colour timestamp");
+    ParseNumberToken(source, l.tokens[depth], "the depth timestamp");
+    c.rgb = l.tokens[colour + 1];
+    c.depth = l.tokens[depth + 1];
+    if (n == 12) {
+      const Eigen::Isometry3d T = PoseFromTokens(l.tokens, 1, source, opt.quaternion_tolerance);
+      const double t_gt = ParseNumberToken(source, l.tokens[0], "the ground-truth timestamp");
+      if (!paths.has_gt && std::abs(t_gt - c.stamp) <= opt.max_pose_gap) {
+        c.T_world_cam = T;
+        c.has_pose = true;
+      }
+    } else if (!paths.has_gt) {
+      throw InputError(paths.gt,
+                       "missing: associated.txt holds no poses ('t_rgb rgb t_depth "
+                       "depth' lines), so groundtruth.txt is needed");
+    }
+    candidates.push_back(c);
+  }
+  return candidates;
+}
+
+// The colour images of rgb.txt, each with the depth image of depth.txt nearest in time (within
+// max_depth_gap); counts the listed images and those without depth.
+std::vector<Candidate> PairByStamp(const TumPaths& paths, const TumOptions& opt,
+                                   TumRgbdDataset::IndexCounts* counts,
+                                   std::string* first_no_depth) {
+  const std::vector<TumListEntry> rgb = ReadTumFileList(paths.rgb);
+  const std::vector<TumListEntry> depth = ReadTumFileList(paths.depth);
+  const std::vector<int> match = MatchNearest(rgb, depth, opt.max_depth_gap);
+  std::vector<Candidate> candidates;
+  for (size_t i = 0; i < rgb.size(); ++i) {
+    if (match[i] < 0) {
+      if (counts->no_depth++ == 0) *first_no_depth = rgb[i].file;
+      continue;
+    }
+    Candidate c;
+    c.stamp = rgb[i].stamp;
+    c.rgb = rgb[i].file;
+    c.depth = depth[match[i]].file;
+    candidates.push_back(c);
+  }
+  counts->listed = rgb.size();
+  return candidates;
+}
+
+// Gives the candidates their poses, interpolated in the ground truth when there is one (else
+// they keep those of associated.txt); returns how, for Describe().
+std::string AttachPoses(const TumPaths& paths, const TumOptions& opt,
+                        std::vector<Candidate>* candidates, std::string* first_no_pose) {
+  if (paths.has_gt) {
+    const std::vector<TumPoseSample> trajectory =
+        ReadTumTrajectory(paths.gt, opt.quaternion_tolerance);
+    if (trajectory.empty()) throw InputError(paths.gt, "holds no pose");
+    for (Candidate& c : *candidates) {
+      std::string why;
+      c.has_pose = InterpolateTumPose(trajectory, c.stamp, opt.max_pose_gap, &c.T_world_cam, &why);
+      if (!c.has_pose && first_no_pose->empty()) *first_no_pose = c.rgb + ": " + why;
+    }
+    return "poses interpolated in " + fs::path(paths.gt).filename().string() +
+           " at the colour stamps (" + std::to_string(trajectory.size()) +
+           " samples; nearest within " + Seconds(opt.max_pose_gap) + ")";
+  }
+  for (const Candidate& c : *candidates) {
+    if (!c.has_pose && first_no_pose->empty()) {
+      *first_no_pose = c.rgb + ": its ground-truth stamp is more than " +
+                       Seconds(opt.max_pose_gap) + " from the colour stamp";
+    }
+  }
+  return "poses of associated.txt as they are (no groundtruth.txt to interpolate in)";
+}
+
 }  // namespace
 
 std::vector<TumListEntry> ReadTumFileList(const std::string& path) {
@@ -282,188 +504,38 @@ TumRgbdDataset::TumRgbdDataset(const std::string& dir, const DatasetConfig& conf
     : FrameSequenceDataset(dir, config, config.tum.depth_units_per_metre) {
   const TumOptions& opt = config_.tum;
   const fs::path root(dir);
-  const std::string rgb_path = (root / "rgb.txt").string();
-  const std::string depth_path = (root / "depth.txt").string();
-  const std::string gt_path = GroundTruthPath(dir, opt.groundtruth_file);
-  std::error_code ec;
-  std::string assoc_path = (root / "associated.txt").string();
-  if (!fs::is_regular_file(assoc_path, ec)) assoc_path = (root / "associations.txt").string();
-  const bool has_assoc = opt.use_associated && fs::is_regular_file(assoc_path, ec);
-  const bool has_gt = fs::is_regular_file(gt_path, ec);
-  if (!has_assoc && !(fs::is_regular_file(rgb_path, ec) && fs::is_regular_file(depth_path, ec))) {
-    throw InputError(dir,
-                     "not a TUM RGB-D sequence: it needs rgb.txt and depth.txt (or associated.txt) "
-                     "beside groundtruth.txt, rgb/ and depth/");
-  }
-  if (!has_gt && !has_assoc) {
-    throw InputError(gt_path,
-                     "missing: a TUM RGB-D sequence needs the camera poses in "
-                     "groundtruth.txt ('timestamp tx ty tz qx qy qz qw' per line)");
-  }
-
-  // Intrinsics first: without them nothing else matters.
-  Eigen::Vector4d k;
-  int camera_number = 0;
-  if (config_.rgbd.has_color_intrinsics()) {
-    k = {config_.rgbd.color_fx, config_.rgbd.color_fy, config_.rgbd.color_cx,
-         config_.rgbd.color_cy};
-    intrinsics_source_ = "as given";
-  } else if (opt.camera == "ros-default") {
-    k = {525.0, 525.0, 319.5, 239.5};
-    intrinsics_source_ = "ROS's default Kinect intrinsics (camera ros-default)";
-  } else if (opt.camera == "icl-nuim") {
-    k = {481.20, -480.00, 319.5, 239.5};
-    intrinsics_source_ = "ICL-NUIM's TUM-format intrinsics (camera icl-nuim)";
-  } else if (!opt.camera.empty()) {
-    camera_number = opt.camera[2] - '0';
-    k = TumColorIntrinsics(camera_number);
-    intrinsics_source_ =
-        "published K of freiburg" + std::to_string(camera_number) + " (camera " + opt.camera + ")";
-  } else {
-    std::string from = "the folder name '" + name_ + "'";
-    camera_number = TumCameraNumber(name_);
-    for (const std::string& p : {rgb_path, depth_path, gt_path}) {
-      if (camera_number != 0) break;
-      camera_number = TumCameraNumber(HeaderComments(p));
-      from = fs::path(p).filename().string() + "'s header";
-    }
-    const std::string gt_name = fs::path(gt_path).filename().string();
-    const bool icl = camera_number == 0 && gt_name.size() > 12 &&
-                     gt_name.compare(gt_name.size() - 12, 12, ".gt.freiburg") == 0;
-    if (icl) {
-      k = {481.20, -480.00, 319.5, 239.5};
-      intrinsics_source_ =
-          "ICL-NUIM's TUM-format intrinsics, from the ground truth's name '" + gt_name + "'";
-    } else if (camera_number == 0) {
-      throw InputError(dir,
-                       "cannot tell which TUM camera (freiburg1, 2 or 3) recorded this "
-                       "sequence: neither the folder name '" +
-                           name_ +
-                           "' nor the `# file:` headers of rgb.txt, depth.txt and groundtruth.txt "
-                           "name one. Pass " +
-                           kIntrinsicsHint);
-    }
-    if (!icl) {
-      k = TumColorIntrinsics(camera_number);
-      intrinsics_source_ =
-          "published K of freiburg" + std::to_string(camera_number) + ", from " + from;
-    }
-  }
+  const TumPaths paths = FindTumFiles(dir, opt);
+  TumIntrinsics intrinsics = ChooseIntrinsics(config_, dir, name_, paths);
+  Eigen::Vector4d& k = intrinsics.k;
   // A negative focal length (ICL-NUIM's fy) mirrors the image axis. The project's cameras have
   // positive focal lengths: the camera's y axis and the world's are flipped together
   // (T' = S T S, S = diag(1, -1, 1)), which keeps T' a rotation and every projection the same.
   flip_y_ = k[1] < 0;
   if (flip_y_) {
     k[1] = -k[1];
-    intrinsics_source_ += "; fy < 0: the camera's and the world's y axes are flipped";
+    intrinsics.source += "; fy < 0: the camera's and the world's y axes are flipped";
   }
   if (k[0] < 0) {
     throw InputError(dir, "a negative fx (mirrored x axis) is not supported; give fx > 0");
   }
-  Eigen::Matrix<double, 5, 1> distortion = Eigen::Matrix<double, 5, 1>::Zero();
-  const int distortion_camera = camera_number != 0 ? camera_number : TumCameraNumber(name_);
-  if (opt.undistort) {
-    if (distortion_camera != 1 && distortion_camera != 2) {
-      throw InputError(dir,
-                       "undistort: the lens distortion of this sequence's camera is not "
-                       "known (TUM publishes it for freiburg1 and freiburg2; freiburg3 "
-                       "and ICL-NUIM images are undistorted already). Leave undistort off");
-    }
-    distortion = TumColorDistortion(distortion_camera);
-    if (!config_.rgbd.has_color_intrinsics()) k = TumColorIntrinsics(distortion_camera);
-    intrinsics_source_ = "published K of freiburg" + std::to_string(distortion_camera) +
-                         ", images undistorted with its published distortion";
-  } else if (distortion_camera == 1 || distortion_camera == 2) {
-    intrinsics_source_ += "; lens distortion not corrected (undistort off)";
-  }
+  const Eigen::Matrix<double, 5, 1> distortion = ChooseDistortion(config_, dir, name_, &intrinsics);
+  intrinsics_source_ = intrinsics.source;
 
   // Frames with colour, depth and pose, in time order.
-  struct Candidate {
-    double stamp = 0;
-    std::string rgb, depth;
-    Eigen::Isometry3d T_world_cam = Eigen::Isometry3d::Identity();
-    bool has_pose = false;
-  };
   std::vector<Candidate> candidates;
   std::string first_no_depth;
-  if (has_assoc) {
-    pairing_ = "colour-depth pairs from " + fs::path(assoc_path).filename().string();
-    for (const TextLine& l : ReadDataLines(assoc_path, "TUM association file")) {
-      const std::string source = At(assoc_path, l.number);
-      const size_t n = l.tokens.size();
-      if (n != 12 && n != 4) {
-        throw InputError(source,
-                         "expected 't_gt tx ty tz qx qy qz qw t_rgb rgb/... t_depth depth/...' "
-                         "or 't_rgb rgb/... t_depth depth/...', found " +
-                             std::to_string(n) + " fields: '" + Joined(l.tokens) + "'");
-      }
-      Candidate c;
-      const size_t f = n == 12 ? 8 : 0;
-      // ICL-NUIM writes 't_depth depth/... t_rgb rgb/...': the folder names say which is which.
-      const bool depth_first =
-          l.tokens[f + 1].rfind("depth", 0) == 0 && l.tokens[f + 3].rfind("rgb", 0) == 0;
-      const size_t colour = depth_first ? f + 2 : f, depth = depth_first ? f : f + 2;
-      c.stamp = ParseNumberToken(source, l.tokens[colour], "the colour timestamp");
-      ParseNumberToken(source, l.tokens[depth], "the depth timestamp");
-      c.rgb = l.tokens[colour + 1];
-      c.depth = l.tokens[depth + 1];
-      if (n == 12) {
-        const Eigen::Isometry3d T = PoseFromTokens(l.tokens, 1, source, opt.quaternion_tolerance);
-        const double t_gt = ParseNumberToken(source, l.tokens[0], "the ground-truth timestamp");
-        if (!has_gt && std::abs(t_gt - c.stamp) <= opt.max_pose_gap) {
-          c.T_world_cam = T;
-          c.has_pose = true;
-        }
-      } else if (!has_gt) {
-        throw InputError(gt_path,
-                         "missing: associated.txt holds no poses ('t_rgb rgb t_depth "
-                         "depth' lines), so groundtruth.txt is needed");
-      }
-      candidates.push_back(c);
-    }
+  if (paths.has_assoc) {
+    pairing_ = "colour-depth pairs from " + fs::path(paths.assoc).filename().string();
+    candidates = ReadAssociations(paths, opt);
     counts_.listed = candidates.size();
   } else {
-    const std::vector<TumListEntry> rgb = ReadTumFileList(rgb_path);
-    const std::vector<TumListEntry> depth = ReadTumFileList(depth_path);
     pairing_ = "colour-depth pairs matched by stamp within " + Seconds(opt.max_depth_gap);
-    const std::vector<int> match = MatchNearest(rgb, depth, opt.max_depth_gap);
-    for (size_t i = 0; i < rgb.size(); ++i) {
-      if (match[i] < 0) {
-        if (counts_.no_depth++ == 0) first_no_depth = rgb[i].file;
-        continue;
-      }
-      Candidate c;
-      c.stamp = rgb[i].stamp;
-      c.rgb = rgb[i].file;
-      c.depth = depth[match[i]].file;
-      candidates.push_back(c);
-    }
-    counts_.listed = rgb.size();
+    candidates = PairByStamp(paths, opt, &counts_, &first_no_depth);
   }
   std::stable_sort(candidates.begin(), candidates.end(),
                    [](const Candidate& a, const Candidate& b) { return a.stamp < b.stamp; });
   std::string first_no_pose;
-  if (has_gt) {
-    const std::vector<TumPoseSample> trajectory =
-        ReadTumTrajectory(gt_path, opt.quaternion_tolerance);
-    if (trajectory.empty()) throw InputError(gt_path, "holds no pose");
-    poses_ = "poses interpolated in " + fs::path(gt_path).filename().string() +
-             " at the colour stamps (" + std::to_string(trajectory.size()) +
-             " samples; nearest within " + Seconds(opt.max_pose_gap) + ")";
-    for (Candidate& c : candidates) {
-      std::string why;
-      c.has_pose = InterpolateTumPose(trajectory, c.stamp, opt.max_pose_gap, &c.T_world_cam, &why);
-      if (!c.has_pose && first_no_pose.empty()) first_no_pose = c.rgb + ": " + why;
-    }
-  } else {
-    poses_ = "poses of associated.txt as they are (no groundtruth.txt to interpolate in)";
-    for (const Candidate& c : candidates) {
-      if (!c.has_pose && first_no_pose.empty()) {
-        first_no_pose = c.rgb + ": its ground-truth stamp is more than " +
-                        Seconds(opt.max_pose_gap) + " from the colour stamp";
-      }
-    }
-  }
+  poses_ = AttachPoses(paths, opt, &candidates, &first_no_pose);
 
   std::string first_missing;
   for (const Candidate& c : candidates) {
@@ -492,6 +564,14 @@ TumRgbdDataset::TumRgbdDataset(const std::string& dir, const DatasetConfig& conf
     }
     frames_.push_back(std::move(f));
   }
+  NoteSkips(first_no_depth, first_no_pose, first_missing);
+  SetCameras(k, intrinsics.camera_number, distortion);
+  SelectReferences();
+}
+
+void TumRgbdDataset::NoteSkips(const std::string& first_no_depth, const std::string& first_no_pose,
+                               const std::string& first_missing) {
+  const TumOptions& opt = config_.tum;
   auto note = [&](size_t n, size_t of, const std::string& what, const std::string& why,
                   const std::string& first) {
     if (n == 0) return;
@@ -509,11 +589,14 @@ TumRgbdDataset::TumRgbdDataset(const std::string& dir, const DatasetConfig& conf
   if (frames_.empty()) {
     std::string reasons;
     for (const std::string& line : skipped()) reasons += ". " + line;
-    throw InputError(dir, "no usable frame in the frame range " + FrameRangeText() + " (" +
-                              std::to_string(counts_.numbered) + " frames with depth and pose)" +
-                              reasons);
+    throw InputError(dir_, "no usable frame in the frame range " + FrameRangeText() + " (" +
+                               std::to_string(counts_.numbered) + " frames with depth and pose)" +
+                               reasons);
   }
+}
 
+void TumRgbdDataset::SetCameras(const Eigen::Vector4d& k, int camera_number,
+                                const Eigen::Matrix<double, 5, 1>& distortion) {
   // Image size from the first frame; Load() checks every other image against it.
   const cv::Mat first_color = cv::imread(frames_.front().color_path, cv::IMREAD_COLOR);
   if (first_color.empty()) throw InputError(frames_.front().color_path, "cannot decode image");
@@ -527,14 +610,13 @@ TumRgbdDataset::TumRgbdDataset(const std::string& dir, const DatasetConfig& conf
   color_camera_ = PinholeCamera(k[0], k[1], k[2], k[3], first_color.cols, first_color.rows);
   depth_camera_ = color_camera_;  // registered: the depth images are in the colour camera
   reproject_ = false;
-  if (opt.undistort) {
+  if (config_.tum.undistort) {
     if (first_color.cols != 640 || first_color.rows != 480) {
       throw InputError(frames_.front().color_path,
                        "undistort: TUM's published distortion is for 640x480 images");
     }
     MakeUndistortMaps(color_camera_, distortion, &undistort_x_, &undistort_y_);
   }
-  SelectReferences();
 }
 
 std::string TumRgbdDataset::Describe() const {

@@ -66,6 +66,16 @@ class TumRgbdDataset : public FrameSequenceDataset {
   const std::string& intrinsics_source() const { return intrinsics_source_; }
 
  private:
+  // One note and one Skip() line per reason frames were skipped (with the first frame skipped
+  // for it); throws InputError when no frame is left.
+  void NoteSkips(const std::string& first_no_depth, const std::string& first_no_pose,
+                 const std::string& first_missing);
+  // The colour camera (K = fx, fy, cx, cy) at the size of the first colour image, which must be
+  // 640x480 for a TUM camera (camera_number != 0) and for undistortion; the depth camera is
+  // the same (registered depth). Makes the undistortion maps when undistort is on.
+  void SetCameras(const Eigen::Vector4d& k, int camera_number,
+                  const Eigen::Matrix<double, 5, 1>& distortion);
+
   IndexCounts counts_;
   std::string pairing_, poses_, intrinsics_source_;
   bool flip_y_ = false;             // fy < 0 was given: poses conjugated by diag(1, -1, 1)
