@@ -29,6 +29,53 @@ std::string ImageProblem(const std::string& path) {
   return "";
 }
 
+// `path` itself, or the one *_par.txt camera file in the folder `path`.
+std::string FindParFile(const std::string& path) {
+  std::error_code ec;
+  if (fs::is_directory(path, ec)) {
+    std::vector<fs::path> pars;
+    for (fs::directory_iterator it(path, ec), end; !ec && it != end; it.increment(ec)) {
+      const std::string n = it->path().filename().string();
+      if (n.size() > 8 && n.substr(n.size() - 8) == "_par.txt") pars.push_back(it->path());
+    }
+    if (pars.empty()) {
+      throw InputError(path,
+                       "no *_par.txt camera file in this folder (point at the folder of a "
+                       "Middlebury set or at its *_par.txt)");
+    }
+    if (pars.size() > 1) {
+      std::sort(pars.begin(), pars.end());
+      throw InputError(path, "several *_par.txt files (" + pars[0].filename().string() + ", " +
+                                 pars[1].filename().string() + ", ...): point at one of them");
+    }
+    return pars[0].string();
+  }
+  if (fs::is_regular_file(path, ec)) return path;
+  throw InputError(path, "Middlebury camera file or folder does not exist");
+}
+
+// The point closest (least squares) to the optical axes of the views, when they converge.
+bool ConvergencePoint(const std::vector<MiddleburyView>& views, Eigen::Vector3d* point) {
+  // Least-squares point nearest to all optical axes: sum_i (I - d d^T)(p - c_i) = 0.
+  Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d b = Eigen::Vector3d::Zero();
+  for (const auto& v : views) {
+    const Eigen::Vector3d d = OpticalAxis(v.T_world_cam);
+    const Eigen::Matrix3d P = Eigen::Matrix3d::Identity() - d * d.transpose();
+    A += P;
+    b += P * CameraCenter(v.T_world_cam);
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(A);
+  const bool converges = eig.eigenvalues()(0) > 1e-3 * eig.eigenvalues()(2);
+  if (converges) *point = A.ldlt().solve(b);
+  return converges;
+}
+
+// z of the world point in the view's camera frame.
+double DepthIn(const MiddleburyView& v, const Eigen::Vector3d& p_world) {
+  return (v.T_world_cam.inverse() * p_world).z();
+}
+
 }  // namespace
 
 std::vector<MiddleburyView> ReadMiddleburyParFile(const std::string& path) {
@@ -101,29 +148,7 @@ std::vector<MiddleburyView> ReadMiddleburyParFile(const std::string& path) {
 MiddleburyDataset::MiddleburyDataset(const std::string& path, const DatasetConfig& config)
     : config_(config) {
   config_.Validate();
-  std::error_code ec;
-  if (fs::is_directory(path, ec)) {
-    std::vector<fs::path> pars;
-    for (fs::directory_iterator it(path, ec), end; !ec && it != end; it.increment(ec)) {
-      const std::string n = it->path().filename().string();
-      if (n.size() > 8 && n.substr(n.size() - 8) == "_par.txt") pars.push_back(it->path());
-    }
-    if (pars.empty()) {
-      throw InputError(path,
-                       "no *_par.txt camera file in this folder (point at the folder of a "
-                       "Middlebury set or at its *_par.txt)");
-    }
-    if (pars.size() > 1) {
-      std::sort(pars.begin(), pars.end());
-      throw InputError(path, "several *_par.txt files (" + pars[0].filename().string() + ", " +
-                                 pars[1].filename().string() + ", ...): point at one of them");
-    }
-    par_path_ = pars[0].string();
-  } else if (fs::is_regular_file(path, ec)) {
-    par_path_ = path;
-  } else {
-    throw InputError(path, "Middlebury camera file or folder does not exist");
-  }
+  par_path_ = FindParFile(path);
   dir_ = fs::path(par_path_).parent_path().string();
   if (dir_.empty()) dir_ = ".";
   name_ = fs::path(par_path_).stem().string();
@@ -135,41 +160,8 @@ MiddleburyDataset::MiddleburyDataset(const std::string& path, const DatasetConfi
   }
   views_ = ReadMiddleburyParFile(par_path_);
 
-  std::vector<bool> usable(views_.size(), true);
-  for (size_t i = 0; i < views_.size(); ++i) {
-    const std::string p = ImageProblem((fs::path(dir_) / views_[i].name).string());
-    if (!p.empty()) {
-      usable[i] = false;
-      Skip(name_ + "/view " + std::to_string(i) + ": " + p + " (view not used)");
-    } else if (width_ == 0) {
-      const cv::Mat img = cv::imread((fs::path(dir_) / views_[i].name).string(), cv::IMREAD_COLOR);
-      if (img.empty()) {
-        throw InputError((fs::path(dir_) / views_[i].name).string(), "cannot decode image");
-      }
-      width_ = img.cols;
-      height_ = img.rows;
-    }
-  }
-  if (width_ == 0) throw InputError(par_path_, "none of the images it lists exists");
-
-  // Least-squares point nearest to all optical axes: sum_i (I - d d^T)(p - c_i) = 0.
-  Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
-  Eigen::Vector3d b = Eigen::Vector3d::Zero();
-  for (const auto& v : views_) {
-    const Eigen::Vector3d d = OpticalAxis(v.T_world_cam);
-    const Eigen::Matrix3d P = Eigen::Matrix3d::Identity() - d * d.transpose();
-    A += P;
-    b += P * CameraCenter(v.T_world_cam);
-  }
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(A);
-  const bool converges = eig.eigenvalues()(0) > 1e-3 * eig.eigenvalues()(2);
-  if (converges) convergence_point_ = A.ldlt().solve(b);
-
-  auto depth_in = [](const MiddleburyView& v, const Eigen::Vector3d& p_world) {
-    return (v.T_world_cam.inverse() * p_world).z();
-  };
-  const MiddleburyOptions& mo = config_.middlebury;
-  const Eigen::Vector3d bbox_center = 0.5 * (mo.bbox_min + mo.bbox_max);
+  const std::vector<bool> usable = FindUsableViews();
+  const bool converges = ConvergencePoint(views_, &convergence_point_);
   std::vector<PinholeCamera> cams;
   for (const auto& v : views_)
     cams.push_back(PinholeCamera::FromK(v.K, width_, height_, par_path_));
@@ -179,43 +171,7 @@ MiddleburyDataset::MiddleburyDataset(const std::string& path, const DatasetConfi
     const std::string label = name_ + "/ref " + std::to_string(r);
     Sample sample;
     double scene_depth = 0;
-    if (mo.has_bounding_box) {
-      double zmin = 1e300, zmax = -1e300;
-      for (int c = 0; c < 8; ++c) {
-        const Eigen::Vector3d corner((c & 1) ? mo.bbox_max.x() : mo.bbox_min.x(),
-                                     (c & 2) ? mo.bbox_max.y() : mo.bbox_min.y(),
-                                     (c & 4) ? mo.bbox_max.z() : mo.bbox_min.z());
-        const double z = depth_in(views_[r], corner);
-        zmin = std::min(zmin, z);
-        zmax = std::max(zmax, z);
-      }
-      if (!(zmin > 0)) {
-        Skip(label + ": the bounding box is not entirely in front of this camera");
-        continue;
-      }
-      sample.depth_min = zmin * (1 - config_.depth_margin);
-      sample.depth_max = zmax * (1 + config_.depth_margin);
-      scene_depth = depth_in(views_[r], bbox_center);
-    } else if (converges) {
-      scene_depth = depth_in(views_[r], convergence_point_);
-      if (!(scene_depth > 0)) {
-        Skip(label +
-             ": the optical axes converge behind this camera; give a depth range or a "
-             "bounding box");
-        continue;
-      }
-      sample.depth_min = scene_depth * (1 - mo.convergence_relative_range);
-      sample.depth_max = scene_depth * (1 + mo.convergence_relative_range);
-    } else if (!config_.has_depth_range()) {
-      throw InputError(par_path_,
-                       "the optical axes do not converge (no object in the middle): give a depth "
-                       "range (depth_min/depth_max) or a bounding box");
-    }
-    if (config_.has_depth_range()) {
-      sample.depth_min = config_.depth_min;
-      sample.depth_max = config_.depth_max;
-      if (!(scene_depth > 0)) scene_depth = 0.5 * (config_.depth_min + config_.depth_max);
-    }
+    if (!ReferenceDepthRange(r, converges, label, &sample, &scene_depth)) continue;
     std::vector<double> scores(views_.size(), 0.0);
     for (size_t s = 0; s < views_.size(); ++s) {
       if (s == r || !usable[s]) continue;
@@ -232,6 +188,71 @@ MiddleburyDataset::MiddleburyDataset(const std::string& path, const DatasetConfi
     samples_.push_back(std::move(sample));
   }
   RequireSamples(samples_.size(), par_path_, "reference");
+}
+
+std::vector<bool> MiddleburyDataset::FindUsableViews() {
+  std::vector<bool> usable(views_.size(), true);
+  for (size_t i = 0; i < views_.size(); ++i) {
+    const std::string p = ImageProblem((fs::path(dir_) / views_[i].name).string());
+    if (!p.empty()) {
+      usable[i] = false;
+      Skip(name_ + "/view " + std::to_string(i) + ": " + p + " (view not used)");
+    } else if (width_ == 0) {
+      const cv::Mat img = cv::imread((fs::path(dir_) / views_[i].name).string(), cv::IMREAD_COLOR);
+      if (img.empty()) {
+        throw InputError((fs::path(dir_) / views_[i].name).string(), "cannot decode image");
+      }
+      width_ = img.cols;
+      height_ = img.rows;
+    }
+  }
+  if (width_ == 0) throw InputError(par_path_, "none of the images it lists exists");
+  return usable;
+}
+
+bool MiddleburyDataset::ReferenceDepthRange(size_t r, bool converges, const std::string& label,
+                                            Sample* sample, double* scene_depth_out) {
+  const MiddleburyOptions& mo = config_.middlebury;
+  const Eigen::Vector3d bbox_center = 0.5 * (mo.bbox_min + mo.bbox_max);
+  double& scene_depth = *scene_depth_out;
+  if (mo.has_bounding_box) {
+    double zmin = 1e300, zmax = -1e300;
+    for (int c = 0; c < 8; ++c) {
+      const Eigen::Vector3d corner((c & 1) ? mo.bbox_max.x() : mo.bbox_min.x(),
+                                   (c & 2) ? mo.bbox_max.y() : mo.bbox_min.y(),
+                                   (c & 4) ? mo.bbox_max.z() : mo.bbox_min.z());
+      const double z = DepthIn(views_[r], corner);
+      zmin = std::min(zmin, z);
+      zmax = std::max(zmax, z);
+    }
+    if (!(zmin > 0)) {
+      Skip(label + ": the bounding box is not entirely in front of this camera");
+      return false;
+    }
+    sample->depth_min = zmin * (1 - config_.depth_margin);
+    sample->depth_max = zmax * (1 + config_.depth_margin);
+    scene_depth = DepthIn(views_[r], bbox_center);
+  } else if (converges) {
+    scene_depth = DepthIn(views_[r], convergence_point_);
+    if (!(scene_depth > 0)) {
+      Skip(label +
+           ": the optical axes converge behind this camera; give a depth range or a "
+           "bounding box");
+      return false;
+    }
+    sample->depth_min = scene_depth * (1 - mo.convergence_relative_range);
+    sample->depth_max = scene_depth * (1 + mo.convergence_relative_range);
+  } else if (!config_.has_depth_range()) {
+    throw InputError(par_path_,
+                     "the optical axes do not converge (no object in the middle): give a depth "
+                     "range (depth_min/depth_max) or a bounding box");
+  }
+  if (config_.has_depth_range()) {
+    sample->depth_min = config_.depth_min;
+    sample->depth_max = config_.depth_max;
+    if (!(scene_depth > 0)) scene_depth = 0.5 * (config_.depth_min + config_.depth_max);
+  }
+  return true;
 }
 
 std::string MiddleburyDataset::SampleName(size_t i) const {

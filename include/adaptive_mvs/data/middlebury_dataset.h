@@ -47,6 +47,15 @@ class MiddleburyDataset : public MultiViewDataset {
     std::vector<int> views;
     double depth_min = 0, depth_max = 0;
   };
+  // Whether each view's image can be used (the others are Skip()ped); sets the image size from
+  // the first usable one. Throws InputError when none exists.
+  std::vector<bool> FindUsableViews();
+  // The depth range of reference r (from the bounding box, the convergence point or the
+  // config's range) and the depth of the scene in it, for view selection; false (and Skip())
+  // when the reference cannot be used.
+  bool ReferenceDepthRange(size_t r, bool converges, const std::string& label, Sample* sample,
+                           double* scene_depth);
+
   std::string par_path_, dir_, name_;
   DatasetConfig config_;
   std::vector<MiddleburyView> views_;
