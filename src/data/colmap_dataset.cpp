@@ -59,6 +59,66 @@ std::string ImageProblem(const std::string& path) {
   return "";
 }
 
+// The name of a COLMAP workspace: the folder of the model, above sparse/ and sparse/0.
+std::string WorkspaceName(const fs::path& model) {
+  fs::path workspace = fs::absolute(model).lexically_normal();
+  if (workspace.filename().empty()) workspace = workspace.parent_path();
+  if (workspace.filename() == "0" || workspace.filename() == "sparse") {
+    workspace = workspace.parent_path();
+    if (workspace.filename() == "sparse") workspace = workspace.parent_path();
+  }
+  return workspace.filename().string();
+}
+
+// The images folder: the configured one, else images/ beside the model (or above, or in it).
+std::string FindImagesDir(const DatasetConfig& config, const fs::path& model,
+                          const std::string& model_dir) {
+  std::error_code ec;
+  std::string images_dir;
+  if (!config.colmap.images_dir.empty()) {
+    images_dir = config.colmap.images_dir;
+    if (!fs::is_directory(images_dir, ec)) {
+      throw InputError(images_dir, "images folder does not exist");
+    }
+  } else {
+    const fs::path abs_model = fs::absolute(model).lexically_normal();
+    for (const fs::path& c :
+         {abs_model.parent_path() / "images", abs_model.parent_path().parent_path() / "images",
+          abs_model / "images"}) {
+      if (fs::is_directory(c, ec)) {
+        images_dir = c.string();
+        break;
+      }
+    }
+    if (images_dir.empty()) {
+      throw InputError(model_dir,
+                       "no images/ folder beside the model (as in COLMAP's "
+                       "undistorted workspace); give the images folder explicitly");
+    }
+  }
+  return images_dir;
+}
+
+// Why reference `ref` has no automatic depth range: points behind it, or too few points.
+std::string NoDepthRangeReason(const std::string& label, const ColmapImage& ref,
+                               const std::vector<double>& depths, int min_points) {
+  const size_t behind = static_cast<size_t>(
+      std::count_if(depths.begin(), depths.end(), [](double z) { return !(z > 0); }));
+  if (behind > 0) {
+    return label + " (" + ref.name + "): " + std::to_string(behind) + " of its " +
+           std::to_string(depths.size()) +
+           " observed 3D points lie behind the camera (z <= "
+           "0), " +
+           std::to_string(depths.size() - behind) + " in front, need " +
+           std::to_string(min_points) +
+           ": its pose or the points are wrong (an inverted pose, or images.txt and "
+           "points3D.txt from different models?)";
+  }
+  return label + " (" + ref.name + "): only " + std::to_string(depths.size()) +
+         " observed 3D point(s), need " + std::to_string(min_points) +
+         " for an automatic depth range";
+}
+
 }  // namespace
 
 std::map<int, ColmapCamera> ReadColmapCameras(const std::string& path) {
@@ -224,13 +284,7 @@ ColmapDataset::ColmapDataset(const std::string& path, const DatasetConfig& confi
   config_.Validate();
   model_dir_ = FindColmapModel(path);
   const fs::path model(model_dir_);
-  fs::path workspace = fs::absolute(model).lexically_normal();
-  if (workspace.filename().empty()) workspace = workspace.parent_path();
-  if (workspace.filename() == "0" || workspace.filename() == "sparse") {
-    workspace = workspace.parent_path();
-    if (workspace.filename() == "sparse") workspace = workspace.parent_path();
-  }
-  name_ = workspace.filename().string();
+  name_ = WorkspaceName(model);
   if (!SceneSelected(config_, name_)) {
     throw InputError(path, "scene filter does not include '" + name_ + "'");
   }
@@ -255,61 +309,18 @@ ColmapDataset::ColmapDataset(const std::string& path, const DatasetConfig& confi
     }
   }
 
-  if (!config_.colmap.images_dir.empty()) {
-    images_dir_ = config_.colmap.images_dir;
-    if (!fs::is_directory(images_dir_, ec)) {
-      throw InputError(images_dir_, "images folder does not exist");
-    }
-  } else {
-    const fs::path abs_model = fs::absolute(model).lexically_normal();
-    for (const fs::path& c :
-         {abs_model.parent_path() / "images", abs_model.parent_path().parent_path() / "images",
-          abs_model / "images"}) {
-      if (fs::is_directory(c, ec)) {
-        images_dir_ = c.string();
-        break;
-      }
-    }
-    if (images_dir_.empty()) {
-      throw InputError(model_dir_,
-                       "no images/ folder beside the model (as in COLMAP's "
-                       "undistorted workspace); give the images folder explicitly");
-    }
-  }
+  images_dir_ = FindImagesDir(config_, model, model_dir_);
 
   // Inverted index: for every 3D point the images that observe it.
   std::unordered_map<long, std::vector<int>> observers;
-  std::vector<bool> usable(images_.size(), true);
-  for (size_t i = 0; i < images_.size(); ++i) {
-    const std::string p = ImageProblem((fs::path(images_dir_) / images_[i].name).string());
-    if (!p.empty()) {
-      usable[i] = false;
-      Skip(name_ + "/image " + std::to_string(images_[i].id) + ": " + p + " (view not used)");
-      continue;
-    }
-    std::set<long> unique(images_[i].point3d_ids.begin(), images_[i].point3d_ids.end());
-    images_[i].point3d_ids.assign(unique.begin(), unique.end());
-    for (long id : images_[i].point3d_ids) {
-      if (points.count(id)) observers[id].push_back(static_cast<int>(i));
-    }
-  }
-
+  const std::vector<bool> usable = IndexObservers(points, &observers);
   for (size_t r = 0; r < images_.size(); ++r) {
     if (!usable[r]) continue;
     const ColmapImage& ref = images_[r];
     const std::string label = name_ + "/ref " + std::to_string(ref.id);
-    const Eigen::Isometry3d T_ref_world = ref.T_world_cam.inverse();
     std::vector<std::vector<Eigen::Vector3d>> shared(images_.size());
     std::vector<double> depths;
-    for (long id : ref.point3d_ids) {
-      auto it = observers.find(id);
-      if (it == observers.end()) continue;
-      const Eigen::Vector3d& X = points.at(id);
-      depths.push_back((T_ref_world * X).z());
-      for (int o : it->second) {
-        if (o != static_cast<int>(r)) shared[o].push_back(X);
-      }
-    }
+    SharedPoints(r, points, observers, &shared, &depths);
     Sample sample;
     if (config_.has_depth_range()) {
       sample.depth_min = config_.depth_min;
@@ -318,22 +329,7 @@ ColmapDataset::ColmapDataset(const std::string& path, const DatasetConfig& confi
                                  config_.depth_percentile_high, config_.depth_margin,
                                  &sample.depth_min, &sample.depth_max,
                                  std::max(1, config_.colmap.min_points))) {
-      const size_t behind = static_cast<size_t>(
-          std::count_if(depths.begin(), depths.end(), [](double z) { return !(z > 0); }));
-      if (behind > 0) {
-        Skip(label + " (" + ref.name + "): " + std::to_string(behind) + " of its " +
-             std::to_string(depths.size()) +
-             " observed 3D points lie behind the camera (z <= "
-             "0), " +
-             std::to_string(depths.size() - behind) + " in front, need " +
-             std::to_string(config_.colmap.min_points) +
-             ": its pose or the points are wrong (an inverted pose, or images.txt and "
-             "points3D.txt from different models?)");
-      } else {
-        Skip(label + " (" + ref.name + "): only " + std::to_string(depths.size()) +
-             " observed 3D point(s), need " + std::to_string(config_.colmap.min_points) +
-             " for an automatic depth range");
-      }
+      Skip(NoDepthRangeReason(label, ref, depths, config_.colmap.min_points));
       continue;
     }
     std::vector<double> scores(images_.size(), 0.0);
@@ -350,6 +346,43 @@ ColmapDataset::ColmapDataset(const std::string& path, const DatasetConfig& confi
     samples_.push_back(std::move(sample));
   }
   RequireSamples(samples_.size(), model_dir_, "reference");
+}
+
+std::vector<bool> ColmapDataset::IndexObservers(
+    const std::unordered_map<long, Eigen::Vector3d>& points,
+    std::unordered_map<long, std::vector<int>>* observers) {
+  std::vector<bool> usable(images_.size(), true);
+  for (size_t i = 0; i < images_.size(); ++i) {
+    const std::string p = ImageProblem((fs::path(images_dir_) / images_[i].name).string());
+    if (!p.empty()) {
+      usable[i] = false;
+      Skip(name_ + "/image " + std::to_string(images_[i].id) + ": " + p + " (view not used)");
+      continue;
+    }
+    std::set<long> unique(images_[i].point3d_ids.begin(), images_[i].point3d_ids.end());
+    images_[i].point3d_ids.assign(unique.begin(), unique.end());
+    for (long id : images_[i].point3d_ids) {
+      if (points.count(id)) (*observers)[id].push_back(static_cast<int>(i));
+    }
+  }
+  return usable;
+}
+
+void ColmapDataset::SharedPoints(size_t r, const std::unordered_map<long, Eigen::Vector3d>& points,
+                                 const std::unordered_map<long, std::vector<int>>& observers,
+                                 std::vector<std::vector<Eigen::Vector3d>>* shared,
+                                 std::vector<double>* depths) const {
+  const ColmapImage& ref = images_[r];
+  const Eigen::Isometry3d T_ref_world = ref.T_world_cam.inverse();
+  for (long id : ref.point3d_ids) {
+    auto it = observers.find(id);
+    if (it == observers.end()) continue;
+    const Eigen::Vector3d& X = points.at(id);
+    depths->push_back((T_ref_world * X).z());
+    for (int o : it->second) {
+      if (o != static_cast<int>(r)) (*shared)[o].push_back(X);
+    }
+  }
 }
 
 std::string ColmapDataset::SampleName(size_t i) const {

@@ -64,6 +64,17 @@ class ColmapDataset : public MultiViewDataset {
     std::vector<int> views;  // indices into images_
     double depth_min = 0, depth_max = 0;
   };
+  // Whether each image can be used (the others are Skip()ped), with the point lists of the
+  // usable ones made unique; fills `observers`: for every 3D point the images that observe it.
+  std::vector<bool> IndexObservers(const std::unordered_map<long, Eigen::Vector3d>& points,
+                                   std::unordered_map<long, std::vector<int>>* observers);
+  // The 3D points reference r observes: per other image those it observes too, and the
+  // depths of all in the reference's camera.
+  void SharedPoints(size_t r, const std::unordered_map<long, Eigen::Vector3d>& points,
+                    const std::unordered_map<long, std::vector<int>>& observers,
+                    std::vector<std::vector<Eigen::Vector3d>>* shared,
+                    std::vector<double>* depths) const;
+
   std::string model_dir_, images_dir_, name_;
   DatasetConfig config_;
   std::map<int, ColmapCamera> cameras_;
