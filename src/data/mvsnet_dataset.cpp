@@ -46,6 +46,54 @@ const char* LayoutName(MvsnetLayout layout) {
   return "?";
 }
 
+// Refuses a principal point outside the image, or far off its centre on both axes.
+void CheckPrincipalPoint(const PinholeCamera& camera, const cv::Mat& image,
+                         const std::string& cam_path, const std::string& image_path) {
+  if (camera.cx() < 0 || camera.cx() > image.cols || camera.cy() < 0 || camera.cy() > image.rows) {
+    throw InputError(cam_path, "principal point (" + std::to_string(camera.cx()) + ", " +
+                                   std::to_string(camera.cy()) + ") lies outside the " +
+                                   std::to_string(image.cols) + "x" + std::to_string(image.rows) +
+                                   " image " + image_path + " (K at another resolution?)");
+  }
+  // Images resized after their cams were written (2x larger: the principal point at a
+  // quarter of each side; 1.25x: at 40 %) would be used with the wrong K without a word: a
+  // principal point off-centre by more than 7.5 % of the image on both axes is refused
+  // (real cameras' sit within a few per cent of the centre; a resize moves both axes).
+  const double off_x = std::abs(camera.cx() / image.cols - 0.5);
+  const double off_y = std::abs(camera.cy() / image.rows - 0.5);
+  if (off_x > 0.075 && off_y > 0.075) {
+    throw InputError(cam_path, "principal point (" + std::to_string(camera.cx()) + ", " +
+                                   std::to_string(camera.cy()) +
+                                   ") is far from the centre "
+                                   "of the " +
+                                   std::to_string(image.cols) + "x" + std::to_string(image.rows) +
+                                   " image " + image_path +
+                                   " on both axes: the cam file was written for images of "
+                                   "another size (were the images resized?); scale K with "
+                                   "them");
+  }
+}
+
+// The reference's ground-truth depth and its mask: a 1-channel PFM of the image's aspect ratio.
+void ReadDepthGt(const std::string& depth_path, MultiViewSample* out) {
+  cv::Mat depth = ReadPfm(depth_path);
+  if (depth.channels() != 1) {
+    throw InputError(depth_path, "GT depth must be a 1-channel PFM (Pf), found 3 channels");
+  }
+  const cv::Mat& img = out->views[0].image;
+  const bool same_aspect =
+      std::abs(static_cast<double>(depth.cols) * img.rows -
+               static_cast<double>(depth.rows) * img.cols) < 0.02 * img.cols * img.rows;
+  if (!same_aspect) {
+    throw InputError(depth_path, "GT depth is " + std::to_string(depth.cols) + "x" +
+                                     std::to_string(depth.rows) + " but the image is " +
+                                     std::to_string(img.cols) + "x" + std::to_string(img.rows) +
+                                     " (aspect ratios differ)");
+  }
+  out->mask_gt = MakeDepthMask(depth);
+  out->depth_gt = depth;
+}
+
 }  // namespace
 
 bool MvsnetDataset::IsDtuTestScene(const std::string& dir) {
@@ -180,22 +228,20 @@ MvsnetDataset::MvsnetDataset(MvsnetLayout layout, const std::string& root,
   }
 }
 
-void MvsnetDataset::IndexScene(Scene scene) {
-  const std::string pair_path = PairPath(scene);
-  std::vector<PairEntry> pairs;
-  try {
-    pairs = ReadPairFile(pair_path);
-  } catch (const InputError& e) {
-    Skip(scene.name + ": whole scene skipped: " + e.what());
-    return;
-  }
-  // Each view's cam file is read once; a bad one only disables the samples that need it.
+// Each view's cam file of a scene, read once when first asked for; a bad one only disables
+// the samples that need it.
+struct MvsnetDataset::CamCache {
+  const MvsnetDataset& dataset;
+  Scene& scene;
   std::map<int, int> cam_of_view;
   std::map<int, std::string> cam_error;
-  auto cam_index = [&](int view) -> int {
+
+  // The index of the view's cam in scene.cams (read and added on first use), or -1 when its
+  // cam file is bad (the reason in cam_error).
+  int Index(int view) {
     if (auto it = cam_of_view.find(view); it != cam_of_view.end()) return it->second;
     if (cam_error.count(view)) return -1;
-    const std::string path = CamPath(scene, view);
+    const std::string path = dataset.CamPath(scene, view);
     try {
       MvsnetCam cam = ReadMvsnetCam(path);
       PoseFromMatrix(cam.T_cam_world, path);  // validates the extrinsic
@@ -206,7 +252,19 @@ void MvsnetDataset::IndexScene(Scene scene) {
       cam_error[view] = e.what();
       return -1;
     }
-  };
+  }
+};
+
+void MvsnetDataset::IndexScene(Scene scene) {
+  const std::string pair_path = PairPath(scene);
+  std::vector<PairEntry> pairs;
+  try {
+    pairs = ReadPairFile(pair_path);
+  } catch (const InputError& e) {
+    Skip(scene.name + ": whole scene skipped: " + e.what());
+    return;
+  }
+  CamCache cams{*this, scene, {}, {}};
   const std::vector<int> lights =
       layout_ == MvsnetLayout::kDtuTrain ? config_.mvsnet.lights : std::vector<int>{-1};
   const int scene_index = static_cast<int>(scenes_.size());
@@ -217,61 +275,12 @@ void MvsnetDataset::IndexScene(Scene scene) {
   std::string first_dropped;
   for (const PairEntry& entry : pairs) {
     for (int light : lights) {
-      std::string label = scene.name + "/ref " + std::to_string(entry.ref);
-      if (light >= 0) label += " light " + std::to_string(light);
-      const int ref_cam = cam_index(entry.ref);
-      if (ref_cam < 0) {
-        Skip(label + ": " + cam_error[entry.ref]);
-        continue;
-      }
-      const MvsnetCam& rc = scene.cams[ref_cam];
-      if (!config_.has_depth_range() && (!(rc.depth_min > 0) || !(rc.depth_interval > 0))) {
-        std::ostringstream s;
-        s << label << ": DEPTH_MIN " << rc.depth_min << " / DEPTH_INTERVAL " << rc.depth_interval
-          << " in " << CamPath(scene, entry.ref) << " (both must be positive)";
-        Skip(s.str());
-        continue;
-      }
-      if (const std::string p = ImageProblem(ImagePath(scene, entry.ref, light)); !p.empty()) {
-        Skip(label + ": reference " + p);
-        continue;
-      }
       Sample sample;
       sample.scene = scene_index;
       sample.light = light;
-      sample.views.push_back(entry.ref);
-      sample.cam_index.push_back(ref_cam);
-      std::string last_problem;
       int64_t left_out = 0;
       std::string first_left_out;
-      for (const auto& [src, score] : entry.sources) {
-        if (static_cast<int>(sample.views.size()) > config_.num_sources) break;
-        if (src == entry.ref) continue;
-        const int c = cam_index(src);
-        if (c < 0) {
-          last_problem = cam_error[src];
-          if (left_out++ == 0)
-            first_left_out = label + ": source " + std::to_string(src) + ": " + last_problem;
-          continue;
-        }
-        if (const std::string p = ImageProblem(ImagePath(scene, src, light)); !p.empty()) {
-          last_problem = p;
-          if (left_out++ == 0)
-            first_left_out = label + ": source " + std::to_string(src) + ": " + p;
-          continue;
-        }
-        sample.views.push_back(src);
-        sample.cam_index.push_back(c);
-      }
-      const int usable = static_cast<int>(sample.views.size()) - 1;
-      if (usable < config_.num_sources) {
-        std::ostringstream s;
-        s << label << ": only " << usable << " usable source view(s) of " << entry.sources.size()
-          << " in " << pair_path << ", need " << config_.num_sources;
-        if (!last_problem.empty()) s << " (" << last_problem << ")";
-        Skip(s.str());
-        continue;
-      }
+      if (!MakeSample(entry, pair_path, &cams, &sample, &left_out, &first_left_out)) continue;
       if (left_out > 0) {
         if (dropped_sources == 0) first_dropped = first_left_out;
         dropped_sources += left_out;
@@ -289,6 +298,63 @@ void MvsnetDataset::IndexScene(Scene scene) {
     return;
   }
   scenes_.push_back(std::move(scene));
+}
+
+bool MvsnetDataset::MakeSample(const PairEntry& entry, const std::string& pair_path, CamCache* cams,
+                               Sample* sample, int64_t* left_out, std::string* first_left_out) {
+  const Scene& scene = cams->scene;
+  const int light = sample->light;
+  std::string label = scene.name + "/ref " + std::to_string(entry.ref);
+  if (light >= 0) label += " light " + std::to_string(light);
+  const int ref_cam = cams->Index(entry.ref);
+  if (ref_cam < 0) {
+    Skip(label + ": " + cams->cam_error[entry.ref]);
+    return false;
+  }
+  const MvsnetCam& rc = scene.cams[ref_cam];
+  if (!config_.has_depth_range() && (!(rc.depth_min > 0) || !(rc.depth_interval > 0))) {
+    std::ostringstream s;
+    s << label << ": DEPTH_MIN " << rc.depth_min << " / DEPTH_INTERVAL " << rc.depth_interval
+      << " in " << CamPath(scene, entry.ref) << " (both must be positive)";
+    Skip(s.str());
+    return false;
+  }
+  if (const std::string p = ImageProblem(ImagePath(scene, entry.ref, light)); !p.empty()) {
+    Skip(label + ": reference " + p);
+    return false;
+  }
+  sample->views.push_back(entry.ref);
+  sample->cam_index.push_back(ref_cam);
+  std::string last_problem;
+  for (const auto& [src, score] : entry.sources) {
+    if (static_cast<int>(sample->views.size()) > config_.num_sources) break;
+    if (src == entry.ref) continue;
+    const int c = cams->Index(src);
+    if (c < 0) {
+      last_problem = cams->cam_error[src];
+      if ((*left_out)++ == 0)
+        *first_left_out = label + ": source " + std::to_string(src) + ": " + last_problem;
+      continue;
+    }
+    if (const std::string p = ImageProblem(ImagePath(scene, src, light)); !p.empty()) {
+      last_problem = p;
+      if ((*left_out)++ == 0)
+        *first_left_out = label + ": source " + std::to_string(src) + ": " + p;
+      continue;
+    }
+    sample->views.push_back(src);
+    sample->cam_index.push_back(c);
+  }
+  const int usable = static_cast<int>(sample->views.size()) - 1;
+  if (usable < config_.num_sources) {
+    std::ostringstream s;
+    s << label << ": only " << usable << " usable source view(s) of " << entry.sources.size()
+      << " in " << pair_path << ", need " << config_.num_sources;
+    if (!last_problem.empty()) s << " (" << last_problem << ")";
+    Skip(s.str());
+    return false;
+  }
+  return true;
 }
 
 std::string MvsnetDataset::SampleName(size_t i) const {
@@ -322,31 +388,7 @@ MultiViewSample MvsnetDataset::Load(size_t i) const {
     Eigen::Matrix3d K = cam.K;
     if (layout_ == MvsnetLayout::kDtuTrain) K.topRows<2>() *= config_.mvsnet.dtu_train_k_scale;
     view.camera = PinholeCamera::FromK(K, view.image.cols, view.image.rows, cam_path);
-    if (view.camera.cx() < 0 || view.camera.cx() > view.image.cols || view.camera.cy() < 0 ||
-        view.camera.cy() > view.image.rows) {
-      throw InputError(cam_path, "principal point (" + std::to_string(view.camera.cx()) + ", " +
-                                     std::to_string(view.camera.cy()) + ") lies outside the " +
-                                     std::to_string(view.image.cols) + "x" +
-                                     std::to_string(view.image.rows) + " image " + view.image_path +
-                                     " (K at another resolution?)");
-    }
-    // Images resized after their cams were written (2x larger: the principal point at a
-    // quarter of each side; 1.25x: at 40 %) would be used with the wrong K without a word: a
-    // principal point off-centre by more than 7.5 % of the image on both axes is refused
-    // (real cameras' sit within a few per cent of the centre; a resize moves both axes).
-    const double off_x = std::abs(view.camera.cx() / view.image.cols - 0.5);
-    const double off_y = std::abs(view.camera.cy() / view.image.rows - 0.5);
-    if (off_x > 0.075 && off_y > 0.075) {
-      throw InputError(cam_path, "principal point (" + std::to_string(view.camera.cx()) + ", " +
-                                     std::to_string(view.camera.cy()) +
-                                     ") is far from the centre "
-                                     "of the " +
-                                     std::to_string(view.image.cols) + "x" +
-                                     std::to_string(view.image.rows) + " image " + view.image_path +
-                                     " on both axes: the cam file was written for images of "
-                                     "another size (were the images resized?); scale K with "
-                                     "them");
-    }
+    CheckPrincipalPoint(view.camera, view.image, cam_path, view.image_path);
     view.T_world_cam = PoseFromMatrix(cam.T_cam_world, cam_path).inverse();
     out.views.push_back(std::move(view));
   }
@@ -369,24 +411,7 @@ MultiViewSample MvsnetDataset::Load(size_t i) const {
   if (config_.load_depth_gt) {
     const std::string depth_path = DepthPath(scene, s.views[0]);
     std::error_code ec;
-    if (fs::is_regular_file(depth_path, ec)) {
-      cv::Mat depth = ReadPfm(depth_path);
-      if (depth.channels() != 1) {
-        throw InputError(depth_path, "GT depth must be a 1-channel PFM (Pf), found 3 channels");
-      }
-      const cv::Mat& img = out.views[0].image;
-      const bool same_aspect =
-          std::abs(static_cast<double>(depth.cols) * img.rows -
-                   static_cast<double>(depth.rows) * img.cols) < 0.02 * img.cols * img.rows;
-      if (!same_aspect) {
-        throw InputError(depth_path, "GT depth is " + std::to_string(depth.cols) + "x" +
-                                         std::to_string(depth.rows) + " but the image is " +
-                                         std::to_string(img.cols) + "x" + std::to_string(img.rows) +
-                                         " (aspect ratios differ)");
-      }
-      out.mask_gt = MakeDepthMask(depth);
-      out.depth_gt = depth;
-    }
+    if (fs::is_regular_file(depth_path, ec)) ReadDepthGt(depth_path, &out);
   }
   return out;
 }

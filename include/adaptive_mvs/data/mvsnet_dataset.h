@@ -23,6 +23,7 @@
 // (0-byte) or missing image are listed in skipped() and left out.
 #pragma once
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -69,6 +70,12 @@ class MvsnetDataset : public MultiViewDataset {
   std::string PairPath(const Scene& scene) const;
   std::string DepthPath(const Scene& scene, int view) const;
   void IndexScene(Scene scene);
+  struct CamCache;
+  // Fills `sample` (scene and light set) with the reference of `entry` and up to num_sources of
+  // its sources; false (and Skip()) when the reference or too many sources cannot be used.
+  // Counts the sources left out in *left_out, the first one described in *first_left_out.
+  bool MakeSample(const PairEntry& entry, const std::string& pair_path, CamCache* cams,
+                  Sample* sample, int64_t* left_out, std::string* first_left_out);
 
   MvsnetLayout layout_;
   std::string root_;
