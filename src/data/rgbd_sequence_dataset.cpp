@@ -56,7 +56,6 @@ Eigen::Matrix3d ReadMatrix3File(const std::string& path) {
 
 RgbdSequenceDataset::RgbdSequenceDataset(const std::string& dir, const DatasetConfig& config)
     : FrameSequenceDataset(dir, config, config.rgbd.depth_units_per_metre) {
-  const RgbdOptions& opt = config_.rgbd;
   std::error_code ec;
   const std::string intrinsics_path = (fs::path(dir) / "camera-intrinsics.txt").string();
   if (!fs::is_regular_file(intrinsics_path, ec)) {
@@ -65,8 +64,14 @@ RgbdSequenceDataset::RgbdSequenceDataset(const std::string& dir, const DatasetCo
                      "depth camera) beside its frame-NNNNNN.{color.jpg,depth.png,pose.txt} files");
   }
   const Eigen::Matrix3d K_depth = ReadMatrix3File(intrinsics_path);
+  AddFrames(dir, ListFrames(dir));
+  SetCameras(dir, K_depth, intrinsics_path);
+  SelectReferences();
+}
 
-  // Frames: every frame-NNNNNN.pose.txt in range and stride.
+std::vector<std::pair<int, std::string>> RgbdSequenceDataset::ListFrames(
+    const std::string& dir) const {
+  std::error_code ec;
   const std::regex pose_re(R"(frame-(\d+)\.pose\.txt)");
   std::vector<std::pair<int, std::string>> ids;
   for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
@@ -87,6 +92,12 @@ RgbdSequenceDataset::RgbdSequenceDataset(const std::string& dir, const DatasetCo
   if (ids.empty()) {
     throw InputError(dir, "no frame-NNNNNN.pose.txt in the frame range " + FrameRangeText());
   }
+  return ids;
+}
+
+void RgbdSequenceDataset::AddFrames(const std::string& dir,
+                                    const std::vector<std::pair<int, std::string>>& ids) {
+  std::error_code ec;
   for (const auto& [id, digits] : ids) {
     Frame f;
     f.id = id;
@@ -112,7 +123,12 @@ RgbdSequenceDataset::RgbdSequenceDataset(const std::string& dir, const DatasetCo
     throw InputError(dir, "no usable frame (" + std::to_string(skipped().size()) +
                               " skipped). First problem: " + skipped().front());
   }
+}
 
+void RgbdSequenceDataset::SetCameras(const std::string& dir, const Eigen::Matrix3d& K_depth,
+                                     const std::string& intrinsics_path) {
+  const RgbdOptions& opt = config_.rgbd;
+  std::error_code ec;
   // Image sizes from the first frame; Load() checks every other image against them.
   const cv::Mat first_color = cv::imread(frames_.front().color_path, cv::IMREAD_COLOR);
   if (first_color.empty()) throw InputError(frames_.front().color_path, "cannot decode image");
@@ -145,8 +161,6 @@ RgbdSequenceDataset::RgbdSequenceDataset(const std::string& dir, const DatasetCo
     color_camera_ =
         PinholeCamera::FromK(K_depth, first_color.cols, first_color.rows, intrinsics_path);
   }
-
-  SelectReferences();
 }
 
 std::string RgbdSequenceDataset::Describe() const {

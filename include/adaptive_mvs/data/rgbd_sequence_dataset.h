@@ -15,6 +15,8 @@
 
 #include <Eigen/Geometry>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "adaptive_mvs/data/frame_sequence_dataset.h"
 
@@ -27,6 +29,18 @@ class RgbdSequenceDataset : public FrameSequenceDataset {
 
   std::string format() const override { return "rgbd"; }
   std::string Describe() const override;
+
+ private:
+  // (number, digits as written) of every frame-NNNNNN.pose.txt in range and stride, in order;
+  // throws InputError when there is none.
+  std::vector<std::pair<int, std::string>> ListFrames(const std::string& dir) const;
+  // The frames with a colour image and a valid pose (the others are Skip()ped); throws
+  // InputError when none is left.
+  void AddFrames(const std::string& dir, const std::vector<std::pair<int, std::string>>& ids);
+  // The depth camera (K_depth at the depth images' size) and the colour camera (the given
+  // colour intrinsics, with re-projection, else K_depth when the sizes agree).
+  void SetCameras(const std::string& dir, const Eigen::Matrix3d& K_depth,
+                  const std::string& intrinsics_path);
 };
 
 // 4x4 row-major matrix of 16 numbers (a pose file); throws InputError naming the file.
