@@ -241,18 +241,33 @@ class AsciiTokens {
   std::string path_;
 };
 
-}  // namespace
-
-PointCloud ReadPly(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, "cannot open PLY file (missing or unreadable)");
-  std::string line;
-  if (!std::getline(in, line) || Trimmed(line) != "ply") {
-    throw InputError(path, "not a PLY file: the first line must be 'ply'");
+// A property line after 'property': '<type> <name>' or 'list <count type> <item type> <name>'.
+Property ParseProperty(std::istringstream& s, const std::string& line, const std::string& where,
+                       const std::string& path) {
+  Property p;
+  std::string type;
+  s >> type;
+  if (type == "list") {
+    std::string count_type, item_type;
+    s >> count_type >> item_type >> p.name;
+    p.is_list = true;
+    if (!ParseType(count_type, &p.count_type) || !ParseType(item_type, &p.type)) {
+      throw InputError(path, where + ": unknown list type in '" + line + "'");
+    }
+  } else {
+    s >> p.name;
+    if (!ParseType(type, &p.type)) {
+      throw InputError(path, where + ": unknown property type '" + type + "'");
+    }
   }
-  Format format = Format::kAscii;
+  return p;
+}
+
+// The header up to 'end_header', after the 'ply' line: the format and the elements.
+void ReadHeader(std::istream& in, const std::string& path, Format* format,
+                std::vector<Element>* elements) {
+  std::string line;
   bool have_format = false;
-  std::vector<Element> elements;
   int line_no = 1;
   bool ended = false;
   while (std::getline(in, line)) {
@@ -272,11 +287,11 @@ PointCloud ReadPly(const std::string& path) {
       std::string f, version;
       s >> f >> version;
       if (f == "ascii")
-        format = Format::kAscii;
+        *format = Format::kAscii;
       else if (f == "binary_little_endian")
-        format = Format::kBinaryLittle;
+        *format = Format::kBinaryLittle;
       else if (f == "binary_big_endian")
-        format = Format::kBinaryBig;
+        *format = Format::kBinaryBig;
       else
         throw InputError(path, where + ": unknown format '" + f + "'");
       have_format = true;
@@ -288,33 +303,108 @@ PointCloud ReadPly(const std::string& path) {
         throw InputError(path, where + ": expected 'element <name> <count>', got '" + line + "'");
       }
       e.count = static_cast<size_t>(count);
-      elements.push_back(e);
+      elements->push_back(e);
     } else if (keyword == "property") {
-      if (elements.empty()) throw InputError(path, where + ": property before any element");
-      Property p;
-      std::string type;
-      s >> type;
-      if (type == "list") {
-        std::string count_type, item_type;
-        s >> count_type >> item_type >> p.name;
-        p.is_list = true;
-        if (!ParseType(count_type, &p.count_type) || !ParseType(item_type, &p.type)) {
-          throw InputError(path, where + ": unknown list type in '" + line + "'");
-        }
-      } else {
-        s >> p.name;
-        if (!ParseType(type, &p.type)) {
-          throw InputError(path, where + ": unknown property type '" + type + "'");
-        }
-      }
+      if (elements->empty()) throw InputError(path, where + ": property before any element");
+      Property p = ParseProperty(s, line, where, path);
       if (p.name.empty()) throw InputError(path, where + ": property without a name");
-      elements.back().properties.push_back(p);
+      elements->back().properties.push_back(p);
     } else {
       throw InputError(path, where + ": unexpected keyword '" + keyword + "'");
     }
   }
   if (!ended) throw InputError(path, "truncated PLY header: no 'end_header' line");
   if (!have_format) throw InputError(path, "PLY header has no 'format' line");
+}
+
+// An ASCII body, up to the last vertex.
+void ReadAsciiBody(const std::string& body, const std::vector<Element>& elements,
+                   const Element* vertex, const VertexLayout& layout, const std::string& path,
+                   PointCloud& cloud) {
+  std::vector<double> values;
+  AsciiTokens tokens(body, path);
+  for (const Element& e : elements) {
+    const bool is_vertex = &e == vertex;
+    for (size_t i = 0; i < e.count; ++i) {
+      const std::string where = e.name + " " + std::to_string(i);
+      values.assign(e.properties.size(), 0.0);
+      for (size_t k = 0; k < e.properties.size(); ++k) {
+        const Property& p = e.properties[k];
+        if (p.is_list) {
+          const double n = tokens.Next(where + " list length");
+          if (!(n >= 0) || n > 1e6) throw InputError(path, where + ": bad list length");
+          for (long j = 0; j < static_cast<long>(n); ++j) tokens.Next(where + " list item");
+        } else {
+          values[k] = tokens.Next(where + " property " + p.name);
+        }
+      }
+      if (is_vertex) StoreVertex(values, layout, cloud, path, i);
+    }
+    if (is_vertex) break;  // nothing after the vertices is needed
+  }
+}
+
+// A binary body of the given byte order, up to the last vertex.
+void ReadBinaryBody(const std::string& body, bool swap, const std::vector<Element>& elements,
+                    const Element* vertex, const VertexLayout& layout, const std::string& path,
+                    PointCloud& cloud) {
+  std::vector<double> values;
+  const char* p = body.data();
+  const char* end = body.data() + body.size();
+  for (const Element& e : elements) {
+    const bool is_vertex = &e == vertex;
+    size_t fixed = 0;
+    bool has_list = false;
+    for (const Property& prop : e.properties) {
+      has_list = has_list || prop.is_list;
+      fixed += prop.is_list ? TypeSize(prop.count_type) : TypeSize(prop.type);
+    }
+    if (!has_list && static_cast<double>(fixed) * e.count > static_cast<double>(end - p)) {
+      throw InputError(path, "truncated binary body: element '" + e.name + "' needs " +
+                                 std::to_string(fixed * e.count) + " bytes for " +
+                                 std::to_string(e.count) + " entries, only " +
+                                 std::to_string(end - p) + " left");
+    }
+    for (size_t i = 0; i < e.count; ++i) {
+      values.assign(e.properties.size(), 0.0);
+      for (size_t k = 0; k < e.properties.size(); ++k) {
+        const Property& prop = e.properties[k];
+        if (prop.is_list) {
+          if (static_cast<size_t>(end - p) < TypeSize(prop.count_type)) {
+            throw InputError(path, "truncated binary body in " + e.name + " " + std::to_string(i));
+          }
+          const double n = ReadBinary(p, prop.count_type, swap);
+          const double bytes = n * static_cast<double>(TypeSize(prop.type));
+          if (!(n >= 0) || bytes > static_cast<double>(end - p)) {
+            throw InputError(path, "truncated binary body or bad list length in " + e.name + " " +
+                                       std::to_string(i));
+          }
+          p += static_cast<size_t>(bytes);
+        } else {
+          if (static_cast<size_t>(end - p) < TypeSize(prop.type)) {
+            throw InputError(path, "truncated binary body in " + e.name + " " + std::to_string(i));
+          }
+          values[k] = ReadBinary(p, prop.type, swap);
+        }
+      }
+      if (is_vertex) StoreVertex(values, layout, cloud, path, i);
+    }
+    if (is_vertex) break;
+  }
+}
+
+}  // namespace
+
+PointCloud ReadPly(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path, "cannot open PLY file (missing or unreadable)");
+  std::string line;
+  if (!std::getline(in, line) || Trimmed(line) != "ply") {
+    throw InputError(path, "not a PLY file: the first line must be 'ply'");
+  }
+  Format format = Format::kAscii;
+  std::vector<Element> elements;
+  ReadHeader(in, path, &format, &elements);
   const auto vertex_it = std::find_if(elements.begin(), elements.end(),
                                       [](const Element& e) { return e.name == "vertex"; });
   if (vertex_it == elements.end()) throw InputError(path, "PLY file has no 'vertex' element");
@@ -327,74 +417,11 @@ PointCloud ReadPly(const std::string& path) {
   // allocation failure here.
   const size_t per_vertex = std::max<size_t>(1, vertex_it->properties.size());
   cloud.Reserve(std::min<size_t>(vertex_it->count, body.size() / per_vertex));
-  std::vector<double> values;
   if (format == Format::kAscii) {
-    AsciiTokens tokens(body, path);
-    for (const Element& e : elements) {
-      const bool is_vertex = &e == &*vertex_it;
-      for (size_t i = 0; i < e.count; ++i) {
-        const std::string where = e.name + " " + std::to_string(i);
-        values.assign(e.properties.size(), 0.0);
-        for (size_t k = 0; k < e.properties.size(); ++k) {
-          const Property& p = e.properties[k];
-          if (p.is_list) {
-            const double n = tokens.Next(where + " list length");
-            if (!(n >= 0) || n > 1e6) throw InputError(path, where + ": bad list length");
-            for (long j = 0; j < static_cast<long>(n); ++j) tokens.Next(where + " list item");
-          } else {
-            values[k] = tokens.Next(where + " property " + p.name);
-          }
-        }
-        if (is_vertex) StoreVertex(values, layout, cloud, path, i);
-      }
-      if (is_vertex) break;  // nothing after the vertices is needed
-    }
+    ReadAsciiBody(body, elements, &*vertex_it, layout, path, cloud);
   } else {
     const bool swap = (format == Format::kBinaryLittle) != HostIsLittleEndian();
-    const char* p = body.data();
-    const char* end = body.data() + body.size();
-    for (const Element& e : elements) {
-      const bool is_vertex = &e == &*vertex_it;
-      size_t fixed = 0;
-      bool has_list = false;
-      for (const Property& prop : e.properties) {
-        has_list = has_list || prop.is_list;
-        fixed += prop.is_list ? TypeSize(prop.count_type) : TypeSize(prop.type);
-      }
-      if (!has_list && static_cast<double>(fixed) * e.count > static_cast<double>(end - p)) {
-        throw InputError(path, "truncated binary body: element '" + e.name + "' needs " +
-                                   std::to_string(fixed * e.count) + " bytes for " +
-                                   std::to_string(e.count) + " entries, only " +
-                                   std::to_string(end - p) + " left");
-      }
-      for (size_t i = 0; i < e.count; ++i) {
-        values.assign(e.properties.size(), 0.0);
-        for (size_t k = 0; k < e.properties.size(); ++k) {
-          const Property& prop = e.properties[k];
-          if (prop.is_list) {
-            if (static_cast<size_t>(end - p) < TypeSize(prop.count_type)) {
-              throw InputError(path,
-                               "truncated binary body in " + e.name + " " + std::to_string(i));
-            }
-            const double n = ReadBinary(p, prop.count_type, swap);
-            const double bytes = n * static_cast<double>(TypeSize(prop.type));
-            if (!(n >= 0) || bytes > static_cast<double>(end - p)) {
-              throw InputError(path, "truncated binary body or bad list length in " + e.name + " " +
-                                         std::to_string(i));
-            }
-            p += static_cast<size_t>(bytes);
-          } else {
-            if (static_cast<size_t>(end - p) < TypeSize(prop.type)) {
-              throw InputError(path,
-                               "truncated binary body in " + e.name + " " + std::to_string(i));
-            }
-            values[k] = ReadBinary(p, prop.type, swap);
-          }
-        }
-        if (is_vertex) StoreVertex(values, layout, cloud, path, i);
-      }
-      if (is_vertex) break;
-    }
+    ReadBinaryBody(body, swap, elements, &*vertex_it, layout, path, cloud);
   }
   return cloud;
 }
