@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <functional>
 #include <sstream>
 #include <thread>
 
@@ -41,6 +42,66 @@ struct NeighbourGeometry {
   Eigen::Matrix3d R_ref_src;
   Eigen::Vector3d t_ref_src;
 };
+
+// The relative poses of the neighbours to the reference, after checking each neighbour.
+std::vector<NeighbourGeometry> NeighbourGeometries(
+    const DepthView& ref, const std::vector<const DepthView*>& neighbours) {
+  std::vector<NeighbourGeometry> geo;
+  for (const DepthView* n : neighbours) {
+    n->Check("neighbour view " + std::to_string(n->id));
+    const Eigen::Isometry3d T_src_ref = n->T_world_cam.inverse() * ref.T_world_cam;
+    const Eigen::Isometry3d T_ref_src = T_src_ref.inverse();
+    geo.push_back({n, T_src_ref.linear(), T_src_ref.translation(), T_ref_src.linear(),
+                   T_ref_src.translation()});
+  }
+  return geo;
+}
+
+// How many neighbours agree with the reference's depth d at pixel (u, v), its point p_ref: the
+// neighbour's depth there, projected back, lands within max_reprojection_px of (u, v) at a
+// depth within max_relative_depth of d. Adds the depths of the agreeing ones to *sum.
+int CountAgreeing(const Eigen::Vector3d& p_ref, int u, int v, float d,
+                  const std::vector<NeighbourGeometry>& geo, const PinholeCamera& K,
+                  const ConsistencyConfig& config, double* sum) {
+  const double max_err2 = config.max_reprojection_px * config.max_reprojection_px;
+  int agree = 0;
+  for (const NeighbourGeometry& g : geo) {
+    const Eigen::Vector3d p_src = g.R_src_ref * p_ref + g.t_src_ref;
+    if (p_src.z() <= 1e-12) continue;
+    const PinholeCamera& Ks = g.view->camera;
+    const Eigen::Vector2d uv_src = Ks.Project(p_src);
+    if (!Ks.Contains(uv_src.x(), uv_src.y())) continue;
+    const float ds = SampleDepth(g.view->depth, uv_src.x(), uv_src.y());
+    if (ds <= 0) continue;
+    const Eigen::Vector3d q_ref =
+        g.R_ref_src * Ks.Backproject(uv_src.x(), uv_src.y(), ds) + g.t_ref_src;
+    if (q_ref.z() <= 1e-12) continue;
+    const Eigen::Vector2d uv_back = K.Project(q_ref);
+    const double du = uv_back.x() - u, dv = uv_back.y() - v;
+    if (du * du + dv * dv >= max_err2) continue;
+    if (std::abs(q_ref.z() - d) >= config.max_relative_depth * d) continue;
+    *sum += q_ref.z();
+    ++agree;
+  }
+  return agree;
+}
+
+// Runs rows(r0, r1) over bands of the H rows, on num_threads threads (0 = all cores; at
+// least 8 rows a band).
+void ForEachRowBand(int num_threads, int H, const std::function<void(int, int)>& rows) {
+  int threads =
+      num_threads > 0 ? num_threads : static_cast<int>(std::thread::hardware_concurrency());
+  threads = std::clamp(threads, 1, std::max(1, H / 8));
+  if (threads == 1) {
+    rows(0, H);
+  } else {
+    std::vector<std::thread> pool;
+    for (int t = 0; t < threads; ++t) {
+      pool.emplace_back(rows, H * t / threads, H * (t + 1) / threads);
+    }
+    for (auto& th : pool) th.join();
+  }
+}
 
 }  // namespace
 
@@ -105,20 +166,12 @@ ConsistencyResult CheckConsistency(const DepthView& ref,
                                    const ConsistencyConfig& config) {
   config.Validate();
   ref.Check("reference view " + std::to_string(ref.id));
-  std::vector<NeighbourGeometry> geo;
-  for (const DepthView* n : neighbours) {
-    n->Check("neighbour view " + std::to_string(n->id));
-    const Eigen::Isometry3d T_src_ref = n->T_world_cam.inverse() * ref.T_world_cam;
-    const Eigen::Isometry3d T_ref_src = T_src_ref.inverse();
-    geo.push_back({n, T_src_ref.linear(), T_src_ref.translation(), T_ref_src.linear(),
-                   T_ref_src.translation()});
-  }
+  const std::vector<NeighbourGeometry> geo = NeighbourGeometries(ref, neighbours);
   const int H = ref.depth.rows, W = ref.depth.cols;
   ConsistencyResult result;
   result.fused_depth = cv::Mat::zeros(H, W, CV_32FC1);
   result.num_consistent = cv::Mat::zeros(H, W, CV_32SC1);
   const PinholeCamera& K = ref.camera;
-  const double max_err2 = config.max_reprojection_px * config.max_reprojection_px;
   std::atomic<long long> valid{0}, confident{0}, kept{0};
 
   auto rows = [&](int r0, int r1) {
@@ -137,25 +190,7 @@ ConsistencyResult CheckConsistency(const DepthView& ref,
         ++n_confident;
         const Eigen::Vector3d p_ref = K.Backproject(u, v, d);
         double sum = d;
-        int agree = 0;
-        for (const NeighbourGeometry& g : geo) {
-          const Eigen::Vector3d p_src = g.R_src_ref * p_ref + g.t_src_ref;
-          if (p_src.z() <= 1e-12) continue;
-          const PinholeCamera& Ks = g.view->camera;
-          const Eigen::Vector2d uv_src = Ks.Project(p_src);
-          if (!Ks.Contains(uv_src.x(), uv_src.y())) continue;
-          const float ds = SampleDepth(g.view->depth, uv_src.x(), uv_src.y());
-          if (ds <= 0) continue;
-          const Eigen::Vector3d q_ref =
-              g.R_ref_src * Ks.Backproject(uv_src.x(), uv_src.y(), ds) + g.t_ref_src;
-          if (q_ref.z() <= 1e-12) continue;
-          const Eigen::Vector2d uv_back = K.Project(q_ref);
-          const double du = uv_back.x() - u, dv = uv_back.y() - v;
-          if (du * du + dv * dv >= max_err2) continue;
-          if (std::abs(q_ref.z() - d) >= config.max_relative_depth * d) continue;
-          sum += q_ref.z();
-          ++agree;
-        }
+        const int agree = CountAgreeing(p_ref, u, v, d, geo, K, config, &sum);
         count_row[u] = agree;
         if (agree >= config.min_consistent_views) {
           out[u] = static_cast<float>(sum / (agree + 1));
@@ -168,18 +203,7 @@ ConsistencyResult CheckConsistency(const DepthView& ref,
     kept += n_kept;
   };
 
-  int threads = config.num_threads > 0 ? config.num_threads
-                                       : static_cast<int>(std::thread::hardware_concurrency());
-  threads = std::clamp(threads, 1, std::max(1, H / 8));
-  if (threads == 1) {
-    rows(0, H);
-  } else {
-    std::vector<std::thread> pool;
-    for (int t = 0; t < threads; ++t) {
-      pool.emplace_back(rows, H * t / threads, H * (t + 1) / threads);
-    }
-    for (auto& th : pool) th.join();
-  }
+  ForEachRowBand(config.num_threads, H, rows);
   result.valid_pixels = valid;
   result.confident_pixels = confident;
   result.kept_pixels = kept;
