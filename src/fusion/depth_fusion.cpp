@@ -20,6 +20,56 @@ std::string InScene(const std::string& scene, const std::string& dir) {
   return p.is_absolute() ? p.string() : (fs::path(scene) / p).string();
 }
 
+// The confidence map <name>.pfm in conf_dir: single-channel, of the depth map's size.
+cv::Mat ReadConfidence(const std::string& conf_dir, const std::string& name,
+                       const std::string& depth_path, const cv::Size& size) {
+  const std::string size_text = std::to_string(size.width) + "x" + std::to_string(size.height);
+  const std::string conf_path = (fs::path(conf_dir) / (name + ".pfm")).string();
+  if (!fs::is_regular_file(conf_path)) {
+    throw InputError(conf_path, "confidence map missing while " + conf_dir +
+                                    " exists (use --conf-dir none to fuse without confidence)");
+  }
+  cv::Mat confidence = ReadPfm(conf_path);
+  if (confidence.channels() != 1 || confidence.size() != size) {
+    throw InputError(conf_path, "confidence map is " + std::to_string(confidence.cols) + "x" +
+                                    std::to_string(confidence.rows) + " with " +
+                                    std::to_string(confidence.channels()) +
+                                    " channel(s), its depth map " + depth_path + " is " +
+                                    size_text + " with 1");
+  }
+  return confidence;
+}
+
+// The image <name>.jpg (or .png, .jpeg, .JPG, .PNG) in images_dir, or "" when there is none.
+std::string FindImage(const std::string& images_dir, const std::string& name) {
+  for (const char* ext : {".jpg", ".png", ".jpeg", ".JPG", ".PNG"}) {
+    const fs::path p = fs::path(images_dir) / (name + ext);
+    if (fs::is_regular_file(p)) return p.string();
+  }
+  return "";
+}
+
+// Colour of the image pixel each depth pixel's ray passes through (nearest), as RGB at the
+// depth map's size; d is the depth map's camera, image_camera the image's.
+cv::Mat ColorsAtDepth(const cv::Mat& image, const PinholeCamera& image_camera,
+                      const PinholeCamera& d, const cv::Size& size) {
+  cv::Mat rgb;
+  cv::cvtColor(image, rgb, cv::COLOR_BGR2RGB);
+  cv::Mat colors(size, CV_8UC3);
+  for (int v = 0; v < size.height; ++v) {
+    const int y = std::clamp(static_cast<int>(std::lround(
+                                 (v - d.cy()) * image_camera.fy() / d.fy() + image_camera.cy())),
+                             0, image.rows - 1);
+    for (int u = 0; u < size.width; ++u) {
+      const int x = std::clamp(static_cast<int>(std::lround(
+                                   (u - d.cx()) * image_camera.fx() / d.fx() + image_camera.cx())),
+                               0, image.cols - 1);
+      colors.at<cv::Vec3b>(v, u) = rgb.at<cv::Vec3b>(y, x);
+    }
+  }
+  return colors;
+}
+
 }  // namespace
 
 std::string FusionViewName(int id) {
@@ -132,35 +182,15 @@ std::shared_ptr<const DepthView> MvsnetDepthFusion::ReadView(int id) {
     throw InputError(depth_path, "depth map has 3 channels; expected a single-channel 'Pf' PFM");
   }
   const cv::Size size = view->depth.size();
-  const std::string size_text = std::to_string(size.width) + "x" + std::to_string(size.height);
   if (!layout_.confidence_dir.empty()) {
-    const std::string conf_path = (fs::path(layout_.confidence_dir) / (name + ".pfm")).string();
-    if (!fs::is_regular_file(conf_path)) {
-      throw InputError(conf_path, "confidence map missing while " + layout_.confidence_dir +
-                                      " exists (use --conf-dir none to fuse without confidence)");
-    }
-    view->confidence = ReadPfm(conf_path);
-    if (view->confidence.channels() != 1 || view->confidence.size() != size) {
-      throw InputError(conf_path, "confidence map is " + std::to_string(view->confidence.cols) +
-                                      "x" + std::to_string(view->confidence.rows) + " with " +
-                                      std::to_string(view->confidence.channels()) +
-                                      " channel(s), its depth map " + depth_path + " is " +
-                                      size_text + " with 1");
-    }
+    view->confidence = ReadConfidence(layout_.confidence_dir, name, depth_path, size);
   }
   const std::string cam_path = (fs::path(layout_.cams_dir) / (name + "_cam.txt")).string();
   const MvsnetCam cam = ReadMvsnetCam(cam_path);
   view->T_world_cam = PoseFromMatrix(cam.T_cam_world, cam_path).inverse();
 
   cv::Mat image;
-  std::string image_path;
-  for (const char* ext : {".jpg", ".png", ".jpeg", ".JPG", ".PNG"}) {
-    const fs::path p = fs::path(layout_.images_dir) / (name + ext);
-    if (fs::is_regular_file(p)) {
-      image_path = p.string();
-      break;
-    }
-  }
+  const std::string image_path = FindImage(layout_.images_dir, name);
   if (!image_path.empty()) {
     image = cv::imread(image_path, cv::IMREAD_COLOR);
     if (image.empty()) throw InputError(image_path, "cannot decode image");
@@ -184,25 +214,7 @@ std::shared_ptr<const DepthView> MvsnetDepthFusion::ReadView(int id) {
   view->camera =
       CameraForDepthMap(image_camera, size.width, size.height, config_.camera_scaling,
                         depth_path + " with " + (image_path.empty() ? cam_path : image_path));
-  if (!image.empty()) {
-    // Colour of the image pixel each depth pixel's ray passes through (nearest).
-    cv::Mat rgb;
-    cv::cvtColor(image, rgb, cv::COLOR_BGR2RGB);
-    view->colors.create(size, CV_8UC3);
-    const PinholeCamera& d = view->camera;
-    for (int v = 0; v < size.height; ++v) {
-      const int y = std::clamp(static_cast<int>(std::lround(
-                                   (v - d.cy()) * image_camera.fy() / d.fy() + image_camera.cy())),
-                               0, image_h - 1);
-      for (int u = 0; u < size.width; ++u) {
-        const int x =
-            std::clamp(static_cast<int>(std::lround((u - d.cx()) * image_camera.fx() / d.fx() +
-                                                    image_camera.cx())),
-                       0, image_w - 1);
-        view->colors.at<cv::Vec3b>(v, u) = rgb.at<cv::Vec3b>(y, x);
-      }
-    }
-  }
+  if (!image.empty()) view->colors = ColorsAtDepth(image, image_camera, view->camera, size);
   view->Check(depth_path);
   return view;
 }
