@@ -10,6 +10,145 @@
 #include "adaptive_mvs/synthetic/synthetic_domains.h"
 
 namespace adaptive_mvs {
+namespace {
+
+// The optimiser, its rate and the adapted parts.
+void ValidateOptimiser(const OnlineAdapterConfig& c, const ConfigFieldNamer& name) {
+  RequireField(c.optimizer == "adam" || c.optimizer == "sgd" || c.optimizer == "meta_sgd",
+               name(c.optimizer),
+               "must be adam, sgd or meta_sgd (the weights' learned inner rates), not '" +
+                   c.optimizer + "'");
+  RequireField(std::isfinite(c.rate_scale) && c.rate_scale > 0 && c.rate_scale <= 1e4,
+               name(c.rate_scale), "must be in (0, 1e4]");
+  RequireField(std::isfinite(c.lr) && c.lr > 0 && c.lr < 1, name(c.lr), "must be in (0, 1)");
+  RequireField(std::isfinite(c.grad_clip), name(c.grad_clip), "must be a number (<= 0: off)");
+  for (const std::string& part : c.PartList()) {
+    RequireField(part == "feature" || part == "cost_regularization" || part == "refine",
+                 name(c.parts),
+                 "must be all or a comma-separated list of feature, cost_regularization, refine "
+                 "(C_tau is never adapted), not '" +
+                     c.parts + "'");
+  }
+}
+
+// When the worker steps, on what windows and how many of them.
+void ValidateBudget(const OnlineAdapterConfig& c, const ConfigFieldNamer& name) {
+  RequireField(c.budget == "keyframes" || c.budget == "continuous", name(c.budget),
+               "must be keyframes (" + name(c.steps_per_keyframe) +
+                   " per keyframe) or continuous (whenever the worker is free), not '" + c.budget +
+                   "'");
+  RequireField(std::isfinite(c.max_steps_per_second) && c.max_steps_per_second >= 0,
+               name(c.max_steps_per_second), "must be >= 0 (0 = no limit)");
+  RequireField(c.steps_per_keyframe >= 0 && c.steps_per_keyframe <= 100, name(c.steps_per_keyframe),
+               "must be 0..100");
+  for (const int* size : {&c.max_input_width, &c.max_input_height}) {
+    RequireField(*size == 0 || (*size >= 32 && *size <= 4096), name(*size),
+                 "must be 0 (the inference window's size) or 32..4096 pixels");
+  }
+  RequireField(c.max_pending_steps >= 1, name(c.max_pending_steps), "must be >= 1");
+  RequireField(c.replay_size >= 1, name(c.replay_size), "must be >= 1 window");
+  RequireField(c.step_windows >= 1 && c.step_windows <= c.replay_size, name(c.step_windows),
+               "must be 1.." + name(c.replay_size) + " (" + std::to_string(c.replay_size) +
+                   ") windows per step");
+  RequireField(
+      std::isfinite(c.min_parallax_deg) && c.min_parallax_deg >= 0 && c.min_parallax_deg < 90,
+      name(c.min_parallax_deg), "must be in [0, 90) degrees (0 = every window)");
+  RequireField(c.loss_views >= 0 && c.loss_views <= 14, name(c.loss_views),
+               "must be 0..14 views (0 = the loss warps the cost volume's sources)");
+}
+
+// The held-out windows and the guard that judges a candidate on them.
+void ValidateGuard(const OnlineAdapterConfig& c, const ConfigFieldNamer& name) {
+  RequireField(c.holdout_every >= 2, name(c.holdout_every),
+               "must be >= 2 (every n-th window is held out, the others are trained on)");
+  RequireField(c.holdout_size >= 1, name(c.holdout_size), "must be >= 1 window");
+  RequireField(c.validate_every >= 1, name(c.validate_every), "must be >= 1 step");
+  RequireField(std::isfinite(c.min_improvement) && c.min_improvement > -1 && c.min_improvement < 1,
+               name(c.min_improvement), "must be in (-1, 1) (relative)");
+  RequireField(std::isfinite(c.min_gain_t) && c.min_gain_t >= 0, name(c.min_gain_t),
+               "must be >= 0 (a t statistic; 0 = off)");
+  RequireField(c.reset_after_rejections >= 1, name(c.reset_after_rejections), "must be >= 1");
+  RequireField(
+      std::isfinite(c.max_moved_fraction) && c.max_moved_fraction >= 0 && c.max_moved_fraction <= 1,
+      name(c.max_moved_fraction), "must be in [0, 1] (a share of pixels; 0 = off)");
+  RequireField(std::isfinite(c.move_threshold) && c.move_threshold > 0 && c.move_threshold < 1,
+               name(c.move_threshold), "must be in (0, 1) (relative depth change, 0.05 = 5 %)");
+  RequireField(std::isfinite(c.move_min_confidence) && c.move_min_confidence >= 0 &&
+                   c.move_min_confidence < 1,
+               name(c.move_min_confidence), "must be in [0, 1)");
+  RequireField(std::isfinite(c.moved_gain_t) && c.moved_gain_t >= 0, name(c.moved_gain_t),
+               "must be >= 0 (a t statistic)");
+  RequireField(std::isfinite(c.map_agreement_tolerance) && c.map_agreement_tolerance >= 0 &&
+                   c.map_agreement_tolerance < 1,
+               name(c.map_agreement_tolerance),
+               "must be in [0, 1) (an increase of a mean relative error)");
+  RequireField(c.holdout_old >= 0 && c.holdout_old < c.holdout_size, name(c.holdout_old),
+               "must be 0.." + std::to_string(c.holdout_size - 1) + " (fewer than " +
+                   name(c.holdout_size) + ": the newest window always has a place)");
+}
+
+// The weights of L_self and of the self-training targets, and how targets are made.
+void ValidateSelfTraining(const OnlineAdapterConfig& c, const ConfigFieldNamer& name) {
+  RequireField(std::isfinite(c.selftrain_weight) && c.selftrain_weight >= 0,
+               name(c.selftrain_weight), "must be >= 0 (0 = off)");
+  RequireField(std::isfinite(c.self_weight) && c.self_weight >= 0, name(c.self_weight),
+               "must be >= 0 (0 = no L_self)");
+  RequireField(c.self_weight > 0 || c.selftrain_weight > 0, name(c.self_weight),
+               "and " + name(c.selftrain_weight) + " are both 0: a step would learn nothing");
+  RequireField(c.selftrain_min_views >= 1 && c.selftrain_min_views <= 16,
+               name(c.selftrain_min_views), "must be 1..16 other keyframes");
+  RequireField(std::isfinite(c.selftrain_min_confidence) && c.selftrain_min_confidence >= 0 &&
+                   c.selftrain_min_confidence < 1,
+               name(c.selftrain_min_confidence), "must be in [0, 1)");
+  RequireField(std::isfinite(c.selftrain_max_relative_depth) &&
+                   c.selftrain_max_relative_depth > 0 && c.selftrain_max_relative_depth < 1,
+               name(c.selftrain_max_relative_depth), "must be in (0, 1) (0.01 = 1 %)");
+}
+
+// Rehearsal on rendered windows.
+void ValidateRehearsal(const OnlineAdapterConfig& c, const ConfigFieldNamer& name) {
+  RequireField(c.rehearsal_every >= 0, name(c.rehearsal_every), "must be >= 0 steps (0 = off)");
+  RequireField(std::isfinite(c.rehearsal_weight) && c.rehearsal_weight > 0,
+               name(c.rehearsal_weight), "must be > 0");
+  RequireField(c.rehearsal_windows >= 1 && c.rehearsal_windows <= 64, name(c.rehearsal_windows),
+               "must be 1..64 windows");
+  bool known = false;
+  std::string names;
+  for (const SyntheticDomainInfo& d : SyntheticDomains()) {
+    known = known || d.name == c.rehearsal_domain;
+    names += (names.empty() ? "" : ", ") + d.name;
+  }
+  RequireField(known, name(c.rehearsal_domain),
+               "'" + c.rehearsal_domain + "' is not a rendered domain; one of " + names);
+}
+
+// The anchor to the initial weights and the divergence rollback.
+void ValidateDivergence(const OnlineAdapterConfig& c, const ConfigFieldNamer& name) {
+  RequireField(std::isfinite(c.anchor_weight) && c.anchor_weight >= 0, name(c.anchor_weight),
+               "must be >= 0 (0 = off)");
+  RequireField(std::isfinite(c.max_drift) && c.max_drift >= 0, name(c.max_drift),
+               "must be >= 0 (relative distance; 0 = off)");
+  RequireField(std::isfinite(c.divergence_factor) && c.divergence_factor > 1,
+               name(c.divergence_factor), "must be > 1");
+  RequireField(c.divergence_warmup >= 0, name(c.divergence_warmup), "must be >= 0 steps");
+  RequireField(c.loss_running_decay >= 0 && c.loss_running_decay < 1, name(c.loss_running_decay),
+               "must be in [0, 1)");
+}
+
+// The adaptation loss.
+void ValidateLoss(const OnlineAdapterConfig& c, const ConfigFieldNamer& name) {
+  RequireField(c.loss.view_reduction == "sum" || c.loss.view_reduction == "min",
+               name(c.loss.view_reduction),
+               "must be sum (each source's error added) or min (per pixel the source that sees it "
+               "best), not '" +
+                   c.loss.view_reduction + "'");
+  for (const double* g :
+       {&c.loss.gamma_photo, &c.loss.gamma_ssim, &c.loss.gamma_smooth, &c.loss.gamma_mask}) {
+    RequireField(std::isfinite(*g) && *g >= 0, name(*g), "loss weights must be >= 0");
+  }
+}
+
+}  // namespace
 
 const std::vector<ConfigField<OnlineAdapterConfig>>& OnlineAdapterConfigFields() {
   static const std::vector<ConfigField<OnlineAdapterConfig>> fields = [] {
@@ -198,120 +337,19 @@ const std::vector<ConfigField<OnlineAdapterConfig>>& OnlineAdapterConfigFields()
 
 void OnlineAdapterConfig::Validate() const {
   const ConfigFieldNamer name(OnlineAdapterConfigFields(), *this);
-  RequireField(
-      optimizer == "adam" || optimizer == "sgd" || optimizer == "meta_sgd", name(optimizer),
-      "must be adam, sgd or meta_sgd (the weights' learned inner rates), not '" + optimizer + "'");
-  RequireField(std::isfinite(rate_scale) && rate_scale > 0 && rate_scale <= 1e4, name(rate_scale),
-               "must be in (0, 1e4]");
-  RequireField(std::isfinite(lr) && lr > 0 && lr < 1, name(lr), "must be in (0, 1)");
-  RequireField(std::isfinite(grad_clip), name(grad_clip), "must be a number (<= 0: off)");
-  for (const std::string& part : PartList()) {
-    RequireField(part == "feature" || part == "cost_regularization" || part == "refine",
-                 name(parts),
-                 "must be all or a comma-separated list of feature, cost_regularization, refine "
-                 "(C_tau is never adapted), not '" +
-                     parts + "'");
-  }
-  RequireField(budget == "keyframes" || budget == "continuous", name(budget),
-               "must be keyframes (" + name(steps_per_keyframe) +
-                   " per keyframe) or continuous (whenever the worker is free), not '" + budget +
-                   "'");
-  RequireField(std::isfinite(max_steps_per_second) && max_steps_per_second >= 0,
-               name(max_steps_per_second), "must be >= 0 (0 = no limit)");
-  RequireField(steps_per_keyframe >= 0 && steps_per_keyframe <= 100, name(steps_per_keyframe),
-               "must be 0..100");
-  for (const int* size : {&max_input_width, &max_input_height}) {
-    RequireField(*size == 0 || (*size >= 32 && *size <= 4096), name(*size),
-                 "must be 0 (the inference window's size) or 32..4096 pixels");
-  }
-  RequireField(max_pending_steps >= 1, name(max_pending_steps), "must be >= 1");
-  RequireField(replay_size >= 1, name(replay_size), "must be >= 1 window");
-  RequireField(step_windows >= 1 && step_windows <= replay_size, name(step_windows),
-               "must be 1.." + name(replay_size) + " (" + std::to_string(replay_size) +
-                   ") windows per step");
-  RequireField(std::isfinite(min_parallax_deg) && min_parallax_deg >= 0 && min_parallax_deg < 90,
-               name(min_parallax_deg), "must be in [0, 90) degrees (0 = every window)");
-  RequireField(loss_views >= 0 && loss_views <= 14, name(loss_views),
-               "must be 0..14 views (0 = the loss warps the cost volume's sources)");
-  RequireField(holdout_every >= 2, name(holdout_every),
-               "must be >= 2 (every n-th window is held out, the others are trained on)");
-  RequireField(holdout_size >= 1, name(holdout_size), "must be >= 1 window");
-  RequireField(validate_every >= 1, name(validate_every), "must be >= 1 step");
-  RequireField(std::isfinite(min_improvement) && min_improvement > -1 && min_improvement < 1,
-               name(min_improvement), "must be in (-1, 1) (relative)");
-  RequireField(std::isfinite(min_gain_t) && min_gain_t >= 0, name(min_gain_t),
-               "must be >= 0 (a t statistic; 0 = off)");
-  RequireField(reset_after_rejections >= 1, name(reset_after_rejections), "must be >= 1");
-  RequireField(
-      std::isfinite(max_moved_fraction) && max_moved_fraction >= 0 && max_moved_fraction <= 1,
-      name(max_moved_fraction), "must be in [0, 1] (a share of pixels; 0 = off)");
-  RequireField(std::isfinite(move_threshold) && move_threshold > 0 && move_threshold < 1,
-               name(move_threshold), "must be in (0, 1) (relative depth change, 0.05 = 5 %)");
-  RequireField(
-      std::isfinite(move_min_confidence) && move_min_confidence >= 0 && move_min_confidence < 1,
-      name(move_min_confidence), "must be in [0, 1)");
-  RequireField(std::isfinite(moved_gain_t) && moved_gain_t >= 0, name(moved_gain_t),
-               "must be >= 0 (a t statistic)");
-  RequireField(std::isfinite(map_agreement_tolerance) && map_agreement_tolerance >= 0 &&
-                   map_agreement_tolerance < 1,
-               name(map_agreement_tolerance),
-               "must be in [0, 1) (an increase of a mean relative error)");
-  RequireField(holdout_old >= 0 && holdout_old < holdout_size, name(holdout_old),
-               "must be 0.." + std::to_string(holdout_size - 1) + " (fewer than " +
-                   name(holdout_size) + ": the newest window always has a place)");
-  RequireField(std::isfinite(selftrain_weight) && selftrain_weight >= 0, name(selftrain_weight),
-               "must be >= 0 (0 = off)");
-  RequireField(std::isfinite(self_weight) && self_weight >= 0, name(self_weight),
-               "must be >= 0 (0 = no L_self)");
-  RequireField(self_weight > 0 || selftrain_weight > 0, name(self_weight),
-               "and " + name(selftrain_weight) + " are both 0: a step would learn nothing");
-  RequireField(selftrain_min_views >= 1 && selftrain_min_views <= 16, name(selftrain_min_views),
-               "must be 1..16 other keyframes");
-  RequireField(std::isfinite(selftrain_min_confidence) && selftrain_min_confidence >= 0 &&
-                   selftrain_min_confidence < 1,
-               name(selftrain_min_confidence), "must be in [0, 1)");
-  RequireField(std::isfinite(selftrain_max_relative_depth) && selftrain_max_relative_depth > 0 &&
-                   selftrain_max_relative_depth < 1,
-               name(selftrain_max_relative_depth), "must be in (0, 1) (0.01 = 1 %)");
-  RequireField(rehearsal_every >= 0, name(rehearsal_every), "must be >= 0 steps (0 = off)");
-  RequireField(std::isfinite(rehearsal_weight) && rehearsal_weight > 0, name(rehearsal_weight),
-               "must be > 0");
-  RequireField(rehearsal_windows >= 1 && rehearsal_windows <= 64, name(rehearsal_windows),
-               "must be 1..64 windows");
-  {
-    bool known = false;
-    std::string names;
-    for (const SyntheticDomainInfo& d : SyntheticDomains()) {
-      known = known || d.name == rehearsal_domain;
-      names += (names.empty() ? "" : ", ") + d.name;
-    }
-    RequireField(known, name(rehearsal_domain),
-                 "'" + rehearsal_domain + "' is not a rendered domain; one of " + names);
-  }
-  RequireField(std::isfinite(anchor_weight) && anchor_weight >= 0, name(anchor_weight),
-               "must be >= 0 (0 = off)");
-  RequireField(std::isfinite(max_drift) && max_drift >= 0, name(max_drift),
-               "must be >= 0 (relative distance; 0 = off)");
-  RequireField(std::isfinite(divergence_factor) && divergence_factor > 1, name(divergence_factor),
-               "must be > 1");
-  RequireField(divergence_warmup >= 0, name(divergence_warmup), "must be >= 0 steps");
-  RequireField(loss_running_decay >= 0 && loss_running_decay < 1, name(loss_running_decay),
-               "must be in [0, 1)");
+  ValidateOptimiser(*this, name);
+  ValidateBudget(*this, name);
+  ValidateGuard(*this, name);
+  ValidateSelfTraining(*this, name);
+  ValidateRehearsal(*this, name);
+  ValidateDivergence(*this, name);
   RequireField(std::isfinite(snapshot_every_s) && snapshot_every_s >= 0, name(snapshot_every_s),
                "must be >= 0 seconds (0 = no snapshots)");
   RequireField(threads >= 0, name(threads), "must be >= 0 (0 = all cores)");
   RequireField(
       nice >= 0 && nice <= 19, name(nice),
       "must be in 0..19 (added to the adaptation thread's nice value; 19 = lowest priority)");
-  RequireField(loss.view_reduction == "sum" || loss.view_reduction == "min",
-               name(loss.view_reduction),
-               "must be sum (each source's error added) or min (per pixel the source that sees it "
-               "best), not '" +
-                   loss.view_reduction + "'");
-  for (const double* g :
-       {&loss.gamma_photo, &loss.gamma_ssim, &loss.gamma_smooth, &loss.gamma_mask}) {
-    RequireField(std::isfinite(*g) && *g >= 0, name(*g), "loss weights must be >= 0");
-  }
+  ValidateLoss(*this, name);
 }
 
 std::vector<std::string> OnlineAdapterConfig::PartList() const {

@@ -17,6 +17,119 @@ TrainConfigField Field(const std::string& name, const std::string& help, T Train
   return MakeConfigField(name, help, member);
 }
 
+// The steps, their batches, the optimiser, its rate and its schedule.
+void ValidateOptimisation(const TrainConfig& c, const ConfigFieldNamer& name) {
+  RequireField(c.iterations >= 0, name(c.iterations), "must be >= 0");
+  RequireField(c.batch_size >= 1 && c.batch_size <= 64, name(c.batch_size), "must be 1..64");
+  RequireField(c.accumulate >= 1 && c.accumulate <= 1024, name(c.accumulate), "must be 1..1024");
+  RequireField(c.optimizer == "adam" || c.optimizer == "sgd", name(c.optimizer),
+               "unknown optimiser '" + c.optimizer + "'; use adam or sgd");
+  RequireField(c.lr_schedule == "constant" || c.lr_schedule == "step" || c.lr_schedule == "cosine",
+               name(c.lr_schedule),
+               "unknown schedule '" + c.lr_schedule + "'; use constant, step or cosine");
+  RequireField(std::isfinite(c.lr) && c.lr >= 0 && c.lr <= 10, name(c.lr),
+               "must be in [0, 10] (0 = the mode's default rate)");
+  RequireField(c.lr_decay > 0 && c.lr_decay <= 1, name(c.lr_decay), "must be in (0, 1]");
+  RequireField(c.lr_decay_every >= 1, name(c.lr_decay_every), "must be >= 1");
+  RequireField(std::isfinite(c.weight_decay) && c.weight_decay >= 0, name(c.weight_decay),
+               "must be >= 0");
+}
+
+// Meta-learning: the inner loop, the tasks and the learned inner rates.
+void ValidateMeta(const TrainConfig& c, const ConfigFieldNamer& name) {
+  RequireField(c.meta_k >= 1 && c.meta_k <= 100, name(c.meta_k), "must be 1..100 inner steps");
+  RequireField(c.meta_batch >= 1 && c.meta_batch <= 256, name(c.meta_batch),
+               "must be 1..256 tasks");
+  RequireField(c.meta_alpha >= 0, name(c.meta_alpha), "must be >= 0");
+  RequireField(c.meta_rate_lr > 0 && c.meta_rate_lr <= 1, name(c.meta_rate_lr),
+               "must be in (0, 1]");
+  RequireField(c.meta_rate_range >= 1 && c.meta_rate_range <= 1e6, name(c.meta_rate_range),
+               "must be in 1..1e6 (a factor either side of meta_alpha)");
+  RequireField(!c.meta_learn_rates || c.mode == TrainMode::kMeta, name(c.meta_learn_rates),
+               "learns the inner rates of meta-learning: only with mode meta");
+  RequireField(!c.meta_learn_rates || (c.meta_alpha > 0 && c.meta_alpha * c.meta_rate_range < 1),
+               name(c.meta_learn_rates),
+               "needs meta_alpha > 0 and meta_alpha * meta_rate_range < 1 (the rates start at "
+               "alpha and stay within alpha / range .. alpha * range)");
+  RequireField(c.meta_outer_every >= 2, name(c.meta_outer_every),
+               "must be >= 2 (every n-th reference is an outer example, the rest inner examples)");
+}
+
+// The loss weights, the model's size and its depth range.
+void ValidateModelAndDepth(const TrainConfig& c, const ConfigFieldNamer& name) {
+  for (const double* g :
+       {&c.loss.gamma_photo, &c.loss.gamma_ssim, &c.loss.gamma_smooth, &c.loss.gamma_mask}) {
+    RequireField(*g >= 0, name(*g), "loss weights must be >= 0");
+  }
+  RequireField(c.num_sources >= 1 && c.num_sources <= 16, name(c.num_sources), "must be 1..16");
+  RequireField(
+      c.num_depths >= 8 && c.num_depths % 8 == 0 && c.num_depths <= 1024, name(c.num_depths),
+      "must be a multiple of 8 (the cost-regularisation U-Net halves D three times) up to "
+      "1024 (about 5 MB of cost volume per plane at 320x256, several times that to train), "
+      "got " +
+          std::to_string(c.num_depths));
+  c.depth_sampling_enum();
+  RequireField(c.depth_min >= 0 && c.depth_max >= 0, name(c.depth_min) + "/" + name(c.depth_max),
+               "must be >= 0");
+  RequireField(
+      (c.depth_min == 0 && c.depth_max == 0) || (c.depth_min > 0 && c.depth_max > c.depth_min),
+      name(c.depth_min) + "/" + name(c.depth_max),
+      "give both with 0 < depth_min < depth_max, or neither (the data's own ranges)");
+  RequireField(c.sup_loss == "l1" || c.sup_loss == "relative_l1", name(c.sup_loss),
+               "must be l1 or relative_l1, not '" + c.sup_loss + "'");
+  RequireField(!c.per_sample_range || c.depth_min > 0, name(c.per_sample_range),
+               "needs depth_min/depth_max: the outer range the checkpoint records");
+  RequireField(std::isfinite(c.range_jitter) && c.range_jitter >= 1 && c.range_jitter <= 100,
+               name(c.range_jitter), "must be 1..100 (a factor; 1 = off)");
+}
+
+// The input size and the training crop.
+void ValidateImageSizes(const TrainConfig& c, const ConfigFieldNamer& name) {
+  RequireField((c.width == 0) == (c.height == 0), name(c.width) + "/" + name(c.height),
+               "give both or neither");
+  RequireField(
+      c.width % 32 == 0 && c.height % 32 == 0 && c.width >= 0 && c.height >= 0,
+      name(c.width) + "/" + name(c.height),
+      "must be multiples of 32 (the depth grid is 1/4 size and its sides must divide by 8), "
+      "got " +
+          std::to_string(c.width) + "x" + std::to_string(c.height));
+  RequireField((c.crop_width == 0) == (c.crop_height == 0),
+               name(c.crop_width) + "/" + name(c.crop_height), "give both or neither");
+  RequireField(
+      c.crop_width % 32 == 0 && c.crop_height % 32 == 0 && c.crop_width >= 0 && c.crop_height >= 0,
+      name(c.crop_width) + "/" + name(c.crop_height), "must be multiples of 32");
+  RequireField(
+      c.crop_width == 0 || c.width == 0 || (c.crop_width <= c.width && c.crop_height <= c.height),
+      name(c.crop_width) + "/" + name(c.crop_height),
+      "must fit in width x height (" + std::to_string(c.width) + "x" + std::to_string(c.height) +
+          ")");
+}
+
+// How often the run validates, checkpoints, logs and compares its processes, and on what.
+void ValidateCadence(const TrainConfig& c, const ConfigFieldNamer& name) {
+  RequireField(c.val_every >= 0, name(c.val_every), "must be >= 0 (0: no validation)");
+  RequireField(c.checkpoint_every >= 0, name(c.checkpoint_every),
+               "must be >= 0 (0: at the end only)");
+  RequireField(c.log_every >= 1, name(c.log_every), "must be >= 1");
+  RequireField(c.dist_check_every >= 0, name(c.dist_check_every),
+               "must be >= 0 (0: only at checkpoints)");
+  RequireField(c.val_samples >= 0, name(c.val_samples), "must be >= 0");
+  RequireField(c.val_samples_per_source >= 0, name(c.val_samples_per_source),
+               "must be >= 0 (0: val_samples over all validation data)");
+}
+
+void ValidateAugmentation(const TrainConfig& c, const ConfigFieldNamer& name) {
+  auto augment_in = [&](const double& value, double limit, const char* limit_text) {
+    RequireField(std::isfinite(value) && value >= 0 && value <= limit, name(value),
+                 std::string("must be 0..") + limit_text + " (0: off)");
+  };
+  augment_in(c.augment_exposure, 2, "2");
+  augment_in(c.augment_view_exposure, 2, "2");
+  augment_in(c.augment_white_balance, 1, "1");
+  augment_in(c.augment_blur, 10, "10 pixels");
+  augment_in(c.augment_noise, 0.5, "0.5");
+}
+
 }  // namespace
 
 std::string TrainModeName(TrainMode mode) {
@@ -66,90 +179,12 @@ double TrainConfig::effective_lr() const {
 
 void TrainConfig::Validate() const {
   const ConfigFieldNamer name(TrainConfigFields(), *this);
-  RequireField(iterations >= 0, name(iterations), "must be >= 0");
-  RequireField(batch_size >= 1 && batch_size <= 64, name(batch_size), "must be 1..64");
-  RequireField(accumulate >= 1 && accumulate <= 1024, name(accumulate), "must be 1..1024");
-  RequireField(optimizer == "adam" || optimizer == "sgd", name(optimizer),
-               "unknown optimiser '" + optimizer + "'; use adam or sgd");
-  RequireField(lr_schedule == "constant" || lr_schedule == "step" || lr_schedule == "cosine",
-               name(lr_schedule),
-               "unknown schedule '" + lr_schedule + "'; use constant, step or cosine");
-  RequireField(std::isfinite(lr) && lr >= 0 && lr <= 10, name(lr),
-               "must be in [0, 10] (0 = the mode's default rate)");
-  RequireField(lr_decay > 0 && lr_decay <= 1, name(lr_decay), "must be in (0, 1]");
-  RequireField(lr_decay_every >= 1, name(lr_decay_every), "must be >= 1");
-  RequireField(std::isfinite(weight_decay) && weight_decay >= 0, name(weight_decay),
-               "must be >= 0");
-  RequireField(meta_k >= 1 && meta_k <= 100, name(meta_k), "must be 1..100 inner steps");
-  RequireField(meta_batch >= 1 && meta_batch <= 256, name(meta_batch), "must be 1..256 tasks");
-  RequireField(meta_alpha >= 0, name(meta_alpha), "must be >= 0");
-  RequireField(meta_rate_lr > 0 && meta_rate_lr <= 1, name(meta_rate_lr), "must be in (0, 1]");
-  RequireField(meta_rate_range >= 1 && meta_rate_range <= 1e6, name(meta_rate_range),
-               "must be in 1..1e6 (a factor either side of meta_alpha)");
-  RequireField(!meta_learn_rates || mode == TrainMode::kMeta, name(meta_learn_rates),
-               "learns the inner rates of meta-learning: only with mode meta");
-  RequireField(!meta_learn_rates || (meta_alpha > 0 && meta_alpha * meta_rate_range < 1),
-               name(meta_learn_rates),
-               "needs meta_alpha > 0 and meta_alpha * meta_rate_range < 1 (the rates start at "
-               "alpha and stay within alpha / range .. alpha * range)");
-  RequireField(meta_outer_every >= 2, name(meta_outer_every),
-               "must be >= 2 (every n-th reference is an outer example, the rest inner examples)");
-  for (const double* g :
-       {&loss.gamma_photo, &loss.gamma_ssim, &loss.gamma_smooth, &loss.gamma_mask}) {
-    RequireField(*g >= 0, name(*g), "loss weights must be >= 0");
-  }
-  RequireField(num_sources >= 1 && num_sources <= 16, name(num_sources), "must be 1..16");
-  RequireField(
-      num_depths >= 8 && num_depths % 8 == 0 && num_depths <= 1024, name(num_depths),
-      "must be a multiple of 8 (the cost-regularisation U-Net halves D three times) up to "
-      "1024 (about 5 MB of cost volume per plane at 320x256, several times that to train), "
-      "got " +
-          std::to_string(num_depths));
-  depth_sampling_enum();
-  RequireField(depth_min >= 0 && depth_max >= 0, name(depth_min) + "/" + name(depth_max),
-               "must be >= 0");
-  RequireField((depth_min == 0 && depth_max == 0) || (depth_min > 0 && depth_max > depth_min),
-               name(depth_min) + "/" + name(depth_max),
-               "give both with 0 < depth_min < depth_max, or neither (the data's own ranges)");
-  RequireField(sup_loss == "l1" || sup_loss == "relative_l1", name(sup_loss),
-               "must be l1 or relative_l1, not '" + sup_loss + "'");
-  RequireField(!per_sample_range || depth_min > 0, name(per_sample_range),
-               "needs depth_min/depth_max: the outer range the checkpoint records");
-  RequireField(std::isfinite(range_jitter) && range_jitter >= 1 && range_jitter <= 100,
-               name(range_jitter), "must be 1..100 (a factor; 1 = off)");
-  RequireField((width == 0) == (height == 0), name(width) + "/" + name(height),
-               "give both or neither");
-  RequireField(
-      width % 32 == 0 && height % 32 == 0 && width >= 0 && height >= 0,
-      name(width) + "/" + name(height),
-      "must be multiples of 32 (the depth grid is 1/4 size and its sides must divide by 8), "
-      "got " +
-          std::to_string(width) + "x" + std::to_string(height));
-  RequireField((crop_width == 0) == (crop_height == 0), name(crop_width) + "/" + name(crop_height),
-               "give both or neither");
-  RequireField(crop_width % 32 == 0 && crop_height % 32 == 0 && crop_width >= 0 && crop_height >= 0,
-               name(crop_width) + "/" + name(crop_height), "must be multiples of 32");
-  RequireField(
-      crop_width == 0 || width == 0 || (crop_width <= width && crop_height <= height),
-      name(crop_width) + "/" + name(crop_height),
-      "must fit in width x height (" + std::to_string(width) + "x" + std::to_string(height) + ")");
-  RequireField(val_every >= 0, name(val_every), "must be >= 0 (0: no validation)");
-  RequireField(checkpoint_every >= 0, name(checkpoint_every), "must be >= 0 (0: at the end only)");
-  RequireField(log_every >= 1, name(log_every), "must be >= 1");
-  RequireField(dist_check_every >= 0, name(dist_check_every),
-               "must be >= 0 (0: only at checkpoints)");
-  RequireField(val_samples >= 0, name(val_samples), "must be >= 0");
-  RequireField(val_samples_per_source >= 0, name(val_samples_per_source),
-               "must be >= 0 (0: val_samples over all validation data)");
-  auto augment_in = [&](const double& value, double limit, const char* limit_text) {
-    RequireField(std::isfinite(value) && value >= 0 && value <= limit, name(value),
-                 std::string("must be 0..") + limit_text + " (0: off)");
-  };
-  augment_in(augment_exposure, 2, "2");
-  augment_in(augment_view_exposure, 2, "2");
-  augment_in(augment_white_balance, 1, "1");
-  augment_in(augment_blur, 10, "10 pixels");
-  augment_in(augment_noise, 0.5, "0.5");
+  ValidateOptimisation(*this, name);
+  ValidateMeta(*this, name);
+  ValidateModelAndDepth(*this, name);
+  ValidateImageSizes(*this, name);
+  ValidateCadence(*this, name);
+  ValidateAugmentation(*this, name);
   for (double t : abs_thresholds)
     RequireField(t > 0, name(abs_thresholds), "thresholds must be > 0");
   RequireField(threads >= 0 && threads <= 1024, name(threads), "must be 0..1024");
