@@ -85,6 +85,106 @@ DistributedOptions DistributedOptionsFromEnvironment(const DistributedOptions& d
 
 #ifdef AMVS_HAVE_C10D_GLOO
 
+namespace {
+
+// Ends the process, with the reason, unless Joined() comes (or the watchdog is destroyed)
+// within `limit`: a program other than rank 0 that accepts connections on the port can keep a
+// client's handshake waiting past every timeout of the store.
+class RendezvousWatchdog {
+ public:
+  RendezvousWatchdog(std::chrono::milliseconds limit, const std::string& who,
+                     const std::string& where, double timeout_seconds)
+      : thread_([this, limit, who, where, timeout_seconds] {
+          std::unique_lock<std::mutex> lock(mutex_);
+          if (joined_cv_.wait_for(lock, limit, [&] { return joined_; })) return;
+          std::cerr << "error: distributed training, " << who
+                    << ": could not join the rendezvous at " << where << " within "
+                    << timeout_seconds
+                    << " s: the program listening there does not answer as rank 0 would. Check "
+                       "that MASTER_ADDR and MASTER_PORT are rank 0's, and that no other "
+                       "program uses the port (choose another MASTER_PORT)\n";
+          std::cerr.flush();
+          std::_Exit(3);
+        }) {}
+  ~RendezvousWatchdog() { Joined(); }
+
+  void Joined() {
+    if (!thread_.joinable()) return;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      joined_ = true;
+    }
+    joined_cv_.notify_all();
+    thread_.join();
+  }
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable joined_cv_;
+  bool joined_ = false;
+  std::thread thread_;  // last: it starts once the members above exist
+};
+
+// The rendezvous: rank 0 serves the TCP store, the other ranks reach it.
+c10::intrusive_ptr<c10d::Store> ConnectStore(const DistributedOptions& options,
+                                             const std::string& who, const std::string& where,
+                                             std::chrono::milliseconds timeout) {
+  c10d::TCPStoreOptions so;
+  so.port = static_cast<std::uint16_t>(options.master_port);
+  so.isServer = options.rank == 0;
+  so.numWorkers = static_cast<size_t>(options.world_size);
+  so.waitWorkers = true;
+  so.timeout = timeout;
+  try {
+    return c10::make_intrusive<c10d::TCPStore>(options.master_addr, so);
+  } catch (const std::exception& e) {
+    const std::string m = e.what();
+    if (options.rank == 0 && m.find("Address already in use") != std::string::npos) {
+      throw DistributedError(who + ": cannot serve the rendezvous on port " +
+                             std::to_string(options.master_port) +
+                             ": the port is in use (another run or program). Choose another "
+                             "MASTER_PORT (--dist-port) for every rank");
+    }
+    if (options.rank == 0) {
+      throw DistributedError(who + ": cannot serve the rendezvous at " + where + " (" + m +
+                             "); check MASTER_ADDR and MASTER_PORT");
+    }
+    throw DistributedError(who + ": could not reach rank 0's rendezvous at " + where + " within " +
+                           std::to_string(static_cast<int64_t>(options.timeout_seconds)) + " s (" +
+                           m +
+                           "). Is rank 0 running with the same MASTER_ADDR and "
+                           "MASTER_PORT, and is the port reachable from here?");
+  }
+}
+
+// The ranks' Gloo group, met through `store`, on the interface the options name (or loopback,
+// or the default device).
+c10::intrusive_ptr<c10d::ProcessGroupGloo> ConnectGroup(
+    const c10::intrusive_ptr<c10d::Store>& store, const DistributedOptions& options,
+    const std::string& who, const std::string& where, std::chrono::milliseconds timeout) {
+  auto pg_options = c10d::ProcessGroupGloo::Options::create(timeout);
+  if (!options.interface.empty()) {
+    pg_options->devices.push_back(
+        c10d::ProcessGroupGloo::createDeviceForInterface(options.interface));
+  } else if (IsLoopback(options.master_addr)) {
+    pg_options->devices.push_back(c10d::ProcessGroupGloo::createDeviceForHostname("127.0.0.1"));
+  } else {
+    pg_options->devices.push_back(c10d::ProcessGroupGloo::createDefaultDevice());
+  }
+  pg_options->threads = 2;
+  try {
+    return c10::make_intrusive<c10d::ProcessGroupGloo>(store, options.rank, options.world_size,
+                                                       pg_options);
+  } catch (const std::exception& e) {
+    throw DistributedError(who + ": the ranks met at " + where +
+                           " but could not connect to each other (" + e.what() +
+                           "). On several hosts, set GLOO_SOCKET_IFNAME to the interface "
+                           "they share");
+  }
+}
+
+}  // namespace
+
 struct Distributed::Group {
   c10::intrusive_ptr<c10d::Store> store;
   c10::intrusive_ptr<c10d::ProcessGroupGloo> pg;
@@ -106,86 +206,12 @@ std::unique_ptr<Distributed> Distributed::Connect(const DistributedOptions& opti
       "rank " + std::to_string(options.rank) + " of " + std::to_string(options.world_size);
   const auto timeout =
       std::chrono::milliseconds(static_cast<int64_t>(options.timeout_seconds * 1000.0));
-
-  // A program other than rank 0 that accepts connections on the port can keep a client's
-  // handshake waiting past every timeout of the store: a watchdog ends the process then, with
-  // the reason, instead of letting it hang.
-  std::mutex mutex;
-  std::condition_variable joined_cv;
-  bool joined = false;
-  std::thread watchdog([&] {
-    std::unique_lock<std::mutex> lock(mutex);
-    // The store's wait and the group's connection may each take up to the timeout.
-    if (joined_cv.wait_for(lock, 2 * timeout + std::chrono::seconds(10), [&] { return joined; })) {
-      return;
-    }
-    std::cerr << "error: distributed training, " << who << ": could not join the rendezvous at "
-              << where << " within " << options.timeout_seconds
-              << " s: the program listening there does not answer as rank 0 would. Check that "
-                 "MASTER_ADDR and MASTER_PORT are rank 0's, and that no other program uses "
-                 "the port (choose another MASTER_PORT)\n";
-    std::cerr.flush();
-    std::_Exit(3);
-  });
-  auto finish = [&] {
-    {
-      std::lock_guard<std::mutex> lock(mutex);
-      joined = true;
-    }
-    joined_cv.notify_all();
-    watchdog.join();
-  };
-  try {
-    c10d::TCPStoreOptions so;
-    so.port = static_cast<std::uint16_t>(options.master_port);
-    so.isServer = options.rank == 0;
-    so.numWorkers = static_cast<size_t>(options.world_size);
-    so.waitWorkers = true;
-    so.timeout = timeout;
-    try {
-      d->group_->store = c10::make_intrusive<c10d::TCPStore>(options.master_addr, so);
-    } catch (const std::exception& e) {
-      const std::string m = e.what();
-      if (options.rank == 0 && m.find("Address already in use") != std::string::npos) {
-        throw DistributedError(who + ": cannot serve the rendezvous on port " +
-                               std::to_string(options.master_port) +
-                               ": the port is in use (another run or program). Choose another "
-                               "MASTER_PORT (--dist-port) for every rank");
-      }
-      if (options.rank == 0) {
-        throw DistributedError(who + ": cannot serve the rendezvous at " + where + " (" + m +
-                               "); check MASTER_ADDR and MASTER_PORT");
-      }
-      throw DistributedError(
-          who + ": could not reach rank 0's rendezvous at " + where + " within " +
-          std::to_string(static_cast<int64_t>(options.timeout_seconds)) + " s (" + m +
-          "). Is rank 0 running with the same MASTER_ADDR and "
-          "MASTER_PORT, and is the port reachable from here?");
-    }
-    auto pg_options = c10d::ProcessGroupGloo::Options::create(timeout);
-    if (!options.interface.empty()) {
-      pg_options->devices.push_back(
-          c10d::ProcessGroupGloo::createDeviceForInterface(options.interface));
-    } else if (IsLoopback(options.master_addr)) {
-      pg_options->devices.push_back(c10d::ProcessGroupGloo::createDeviceForHostname("127.0.0.1"));
-    } else {
-      pg_options->devices.push_back(c10d::ProcessGroupGloo::createDefaultDevice());
-    }
-    pg_options->threads = 2;
-    try {
-      d->group_->pg = c10::make_intrusive<c10d::ProcessGroupGloo>(d->group_->store, options.rank,
-                                                                  options.world_size, pg_options);
-    } catch (const std::exception& e) {
-      throw DistributedError(who + ": the ranks met at " + where +
-                             " but could not connect to each other (" + e.what() +
-                             "). On several hosts, set GLOO_SOCKET_IFNAME to the interface "
-                             "they share");
-    }
-  } catch (...) {
-    finish();
-    throw;
-  }
-  finish();
+  // The store's wait and the group's connection may each take up to the timeout.
+  RendezvousWatchdog watchdog(2 * timeout + std::chrono::seconds(10), who, where,
+                              options.timeout_seconds);
+  d->group_->store = ConnectStore(options, who, where, timeout);
+  d->group_->pg = ConnectGroup(d->group_->store, options, who, where, timeout);
+  watchdog.Joined();
   return d;
 }
 
