@@ -136,6 +136,26 @@ class Trainer {
   const TrainConfig& config() const { return config_; }
 
  private:
+  // Construction (trainer.cpp): the parameters the mode trains; meta: the adapted copy, the
+  // learned rates and the tasks.
+  void SelectTrainedParameters();
+  void SetUpMeta();
+
+  // The run (trainer.cpp).
+  std::string RunTag() const;  // "[mode] " or "[mode rank r/n] ", before every printed line
+  // A validation of the run: logged, the best weights saved, reported (rank 0).
+  ValidationResult ValidateAndRecord(const std::string& tag);
+  void Checkpoint();  // the buffers averaged, the processes compared, the state saved
+  // One step; whatever it throws, the state of the last completed step is saved first.
+  StepStats StepOrSaveState(const std::string& tag);
+  void PrintProgress(const std::string& tag, const StepStats& s, double per_step) const;
+  void PrintEnd(const std::string& tag, bool interrupted, int64_t steps, double seconds) const;
+
+  // Several processes (trainer_sync.cpp): throws DistributedError unless all start from the
+  // same step, data and seed.
+  void CheckSameStart();
+
+  // The steps (trainer_steps.cpp).
   StepStats SupervisedOrSelfStep();
   StepStats MetaStep();
   double LearningRate(int64_t step) const;
@@ -161,6 +181,37 @@ class Trainer {
   // summed over the processes. Returns false if the step is skipped.
   bool ReduceStep(bool skipped, const std::vector<torch::Tensor>& params,
                   std::vector<double>* values);
+  // Meta: one task's draws, its k inner examples and its outer one.
+  struct TaskDraw {
+    size_t task = 0;
+    std::vector<Pick> inner;
+    Pick outer;
+  };
+  std::vector<TaskDraw> DrawMetaBatch();  // the whole meta-batch's (all processes' tasks)
+  // Adapts theta' from theta on the task and adds its first-order meta-gradient to theta's
+  // (and to rate_grads); returns its outer L_sup. s->self: the last inner step's terms.
+  double AdaptTask(const TaskDraw& d, const SelfSupervisedLossConfig& loss_config, StepStats* s,
+                   std::vector<double>* rate_grads);
+  // One inner step of theta' along L_self at `rates`; with learned rates, adds each gradient to
+  // its sum in `stepped`.
+  void InnerStep(const Pick& pick, const std::vector<torch::Tensor>& fast_params,
+                 const std::vector<double>& rates, const SelfSupervisedLossConfig& loss_config,
+                 StepStats* s, std::vector<torch::Tensor>* stepped);
+  // The outer example's gradients at theta'_k (depth weights from L_sup, tau from L_self);
+  // returns L_sup.
+  double OuterGradient(const Pick& outer, const std::vector<torch::Tensor>& tau_params,
+                       const SelfSupervisedLossConfig& loss_config);
+  // The adapted copy's gradients into theta's, weighted by 1 / meta_batch; with learned rates
+  // the rates' first-order gradients into rate_grads.
+  void AddMetaGradient(const std::vector<torch::Tensor>& fast_params,
+                       const std::vector<torch::Tensor>& stepped, const std::vector<double>& rates,
+                       std::vector<double>* rate_grads);
+  double ClipMetaGradients();  // depth weights and tau each on their own; the joint norm
+
+  // The logs (training_log.cpp).
+  void WriteEffectiveConfig() const;  // config.yaml
+  // After a resume (rank 0): the rows after the state's step dropped from the CSV logs.
+  void TrimLogsAfterResume() const;
   void AppendTrainLog(const StepStats& s) const;
   void AppendValLog(const ValidationResult& v) const;
   // meta_learn_rates: inner_rates.csv, a row of every tensor's inner rate per logged step.
