@@ -1,3 +1,5 @@
+// The online adapter: its buffers, its worker and its steps on the candidate; the guard check
+// that judges the candidate is online_adapter_guard.cpp.
 #include "adaptive_mvs/learn/online_adapter.h"
 
 #include <ATen/Parallel.h>
@@ -13,9 +15,7 @@
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/geometry/depth_hypotheses.h"
-#include "adaptive_mvs/learn/guard_verdict.h"
 #include "adaptive_mvs/learn/objectives.h"
-#include "adaptive_mvs/learn/pose_refinement.h"
 #include "adaptive_mvs/learn/worker_thread.h"
 #include "adaptive_mvs/loss/self_supervised_loss.h"
 #include "adaptive_mvs/model/sample_tensors.h"
@@ -29,25 +29,38 @@ double NowSeconds() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
-}  // namespace
-
-double MovedDepthFraction(const std::vector<std::pair<torch::Tensor, torch::Tensor>>& reference,
-                          const std::vector<std::pair<torch::Tensor, torch::Tensor>>& other,
-                          double threshold, double min_confidence) {
-  torch::NoGradGuard no_grad;
-  double moved = 0, counted = 0;
-  for (size_t i = 0; i < std::min(reference.size(), other.size()); ++i) {
-    const torch::Tensor& d0 = reference[i].first;
-    const torch::Tensor& d1 = other[i].first;
-    if (!d0.sizes().equals(d1.sizes())) continue;
-    const torch::Tensor valid = (reference[i].second >= min_confidence) & torch::isfinite(d0) &
-                                torch::isfinite(d1) & (d0 > 0);
-    const torch::Tensor change = (d1 - d0).abs() / d0.clamp_min(1e-6);
-    counted += valid.sum().item<double>();
-    moved += (valid & (change > threshold)).sum().item<double>();
-  }
-  return counted > 0 ? moved / counted : NAN;
+// The guard's score: photometric + SSIM reconstruction error where the views overlap, with no
+// learned mask (tau could otherwise hide errors) and no smoothness prior.
+SelfSupervisedLossConfig GuardLoss(SelfSupervisedLossConfig loss) {
+  loss.gamma_smooth = 0;
+  loss.gamma_mask = 0;
+  loss.use_confidence_mask = false;
+  return loss;
 }
+
+// The step's terms: its one window's, or the mean over its windows (total: the step's loss).
+LossTerms MeanTerms(const std::vector<LossTerms>& window_terms, double loss) {
+  LossTerms terms = window_terms.front();
+  if (window_terms.size() == 1) return terms;
+  terms.total = torch::tensor(loss);
+  for (size_t i = 1; i < window_terms.size(); ++i) {
+    const LossTerms& t = window_terms[i];
+    terms.photometric += t.photometric;
+    terms.ssim += t.ssim;
+    terms.smoothness += t.smoothness;
+    terms.mask += t.mask;
+    terms.valid_fraction += t.valid_fraction;
+    terms.mean_confidence += t.mean_confidence;
+  }
+  const double k = static_cast<double>(window_terms.size());
+  for (double* v : {&terms.photometric, &terms.ssim, &terms.smoothness, &terms.mask,
+                    &terms.valid_fraction, &terms.mean_confidence}) {
+    *v /= k;
+  }
+  return terms;
+}
+
+}  // namespace
 
 std::shared_ptr<const WeightSet> CaptureWeights(AdaptiveMvsNetImpl& model, int64_t version) {
   auto w = std::make_shared<WeightSet>();
@@ -80,12 +93,7 @@ OnlineAdapter::OnlineAdapter(Config config, AdaptiveMvsNetImpl& initial, const C
     : config_(std::move(config)), info_(info), device_(device), rng_(config_.seed) {
   config_.Validate();
   enabled_ = config_.enabled;
-  holdout_loss_ = config_.loss;
-  // The guard's score: photometric + SSIM reconstruction error where the views overlap, with
-  // no learned mask (tau could otherwise hide errors) and no smoothness prior.
-  holdout_loss_.gamma_smooth = 0;
-  holdout_loss_.gamma_mask = 0;
-  holdout_loss_.use_confidence_mask = false;
+  holdout_loss_ = GuardLoss(config_.loss);
   initial_ = CaptureWeights(initial, 0);
   candidate_ = AdaptiveMvsNet(info.config);
   serving_model_ = AdaptiveMvsNet(info.config);
@@ -101,6 +109,15 @@ OnlineAdapter::OnlineAdapter(Config config, AdaptiveMvsNetImpl& initial, const C
     initial_model_->eval();
     for (auto& p : initial_model_->parameters(true)) p.set_requires_grad(false);
   }
+  SelectTrainedParameters(info);
+  serving_ = CaptureWeights(*serving_model_, 0);
+  std::lock_guard<std::mutex> lock(model_mutex_);
+  RestartCandidate();
+  stats_.lr = ReportedRate();
+  stats_.state = enabled_ ? "idle" : "disabled";
+}
+
+void OnlineAdapter::SelectTrainedParameters(const CheckpointInfo& info) {
   std::vector<std::string> no_rate;
   const std::vector<std::string> parts = config_.PartList();
   std::set<std::string> parts_found;
@@ -151,11 +168,6 @@ OnlineAdapter::OnlineAdapter(Config config, AdaptiveMvsNetImpl& initial, const C
             ": use weights trained with amvs train --mode meta --meta-learn-rates true, or "
             "adaptation_optimizer adam or sgd");
   }
-  serving_ = CaptureWeights(*serving_model_, 0);
-  std::lock_guard<std::mutex> lock(model_mutex_);
-  RestartCandidate();
-  stats_.lr = ReportedRate();
-  stats_.state = enabled_ ? "idle" : "disabled";
 }
 
 OnlineAdapter::~OnlineAdapter() { Stop(); }
@@ -426,29 +438,137 @@ void OnlineAdapter::WaitIdle() {
   });
 }
 
-bool OnlineAdapter::StepOnce() {
-  std::vector<TrainingExample> batch;  // views of the buffer's tensors (shared, not copied)
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (!enabled_ || replay_.empty()) return false;
-    const size_t n = replay_.size();
-    if (config_.step_windows <= 1) {
-      batch.push_back(replay_[std::uniform_int_distribution<size_t>(0, n - 1)(rng_)]);
-    } else {
-      // The newest window, then others drawn without repetition from the rest of the buffer.
-      batch.push_back(replay_.back());
-      std::vector<size_t> rest(n - 1);
-      for (size_t i = 0; i + 1 < n; ++i) rest[i] = i;
-      const size_t extra = std::min(rest.size(), static_cast<size_t>(config_.step_windows - 1));
-      for (size_t i = 0; i < extra; ++i) {
-        std::swap(rest[i], rest[std::uniform_int_distribution<size_t>(i, rest.size() - 1)(rng_)]);
-        batch.push_back(replay_[rest[i]]);
+bool OnlineAdapter::DrawStepWindows(std::vector<TrainingExample>* batch) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!enabled_ || replay_.empty()) return false;
+  const size_t n = replay_.size();
+  if (config_.step_windows <= 1) {
+    batch->push_back(replay_[std::uniform_int_distribution<size_t>(0, n - 1)(rng_)]);
+  } else {
+    // The newest window, then others drawn without repetition from the rest of the buffer.
+    batch->push_back(replay_.back());
+    std::vector<size_t> rest(n - 1);
+    for (size_t i = 0; i + 1 < n; ++i) rest[i] = i;
+    const size_t extra = std::min(rest.size(), static_cast<size_t>(config_.step_windows - 1));
+    for (size_t i = 0; i < extra; ++i) {
+      std::swap(rest[i], rest[std::uniform_int_distribution<size_t>(i, rest.size() - 1)(rng_)]);
+      batch->push_back(replay_[rest[i]]);
+    }
+  }
+  stats_.state = "running";
+  stats_.window_width = static_cast<int>(batch->front().input.images.size(-1));
+  stats_.window_height = static_cast<int>(batch->front().input.images.size(-2));
+  return true;
+}
+
+void OnlineAdapter::WindowGradients(const std::vector<TrainingExample>& batch,
+                                    std::vector<LossTerms>* window_terms, StepRecord* r) {
+  // L_self averaged over the step's windows: one backward pass per window (they may differ
+  // in their number of views), the gradients accumulate.
+  const double share = 1.0 / static_cast<double>(batch.size());
+  r->loss = 0;
+  for (const TrainingExample& w : batch) {
+    if (config_.oracle) {  // measurements only: the window's ground truth as the label
+      if (!w.depth_gt.defined()) continue;
+      LossTerms t;
+      t.total = SupervisedObjective(*candidate_, w, nullptr, /*relative=*/true);
+      r->loss += share * t.total.item<double>();
+      (t.total * share).backward();
+      t.total = t.total.detach();
+      window_terms->push_back(t);
+      continue;
+    }
+    // Targets alone (self_weight 0): a window without them has nothing to learn from, and a
+    // zero gradient would still let Adam's momentum move the weights.
+    const bool targets_only = config_.self_weight <= 0;
+    if (targets_only && !w.depth_target.defined()) continue;
+    MvsOutput out;
+    window_terms->push_back(SelfSupervisedObjective(*candidate_, w, config_.loss, &out));
+    torch::Tensor total = window_terms->back().total * config_.self_weight;
+    if (config_.selftrain_weight > 0) {
+      const torch::Tensor target_loss = TargetLoss(out, w);
+      if (target_loss.defined()) {
+        total = total + config_.selftrain_weight * target_loss;
+        r->selftrain_loss = target_loss.item<double>();
+      } else if (targets_only) {
+        window_terms->pop_back();
+        continue;
       }
     }
-    stats_.state = "running";
-    stats_.window_width = static_cast<int>(batch.front().input.images.size(-1));
-    stats_.window_height = static_cast<int>(batch.front().input.images.size(-2));
+    const double l = total.item<double>();
+    r->loss += share * l;
+    if (!std::isfinite(l)) break;
+    (total * share).backward();
+    window_terms->back().total = total.detach();
   }
+}
+
+double OnlineAdapter::RehearsalGradient(const TrainingExample& window) {
+  PrepareRehearsal(static_cast<int>(window.input.images.size(-1)),
+                   static_cast<int>(window.input.images.size(-2)));
+  const TrainingExample& r = rehearsal_[rehearsal_next_++ % rehearsal_.size()];
+  const torch::Tensor sup =
+      SupervisedObjective(*candidate_, r, nullptr, /*relative=*/true) * config_.rehearsal_weight;
+  sup.backward();
+  return sup.item<double>();
+}
+
+std::string OnlineAdapter::UpdateCandidate(double loss, double running, int64_t steps,
+                                           double* drift) {
+  if (!std::isfinite(loss)) return "non-finite L_self";
+  if (steps >= config_.divergence_warmup && running > 0 &&
+      loss > config_.divergence_factor * running) {
+    return "L_self " + std::to_string(loss) + " is above " +
+           std::to_string(config_.divergence_factor) + " x its running mean " +
+           std::to_string(running);
+  }
+  if (config_.anchor_weight > 0) {
+    // L2-SP: the gradient of anchor_weight / 2 x |theta - theta_0|^2.
+    torch::NoGradGuard no_grad;
+    for (size_t i = 0; i < trained_params_.size(); ++i) {
+      torch::Tensor& p = trained_params_[i];
+      if (!p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);
+      p.mutable_grad().add_(p.detach() - anchor_[i], config_.anchor_weight);
+    }
+  }
+  const double norm = torch::nn::utils::clip_grad_norm_(
+      trained_params_, config_.grad_clip > 0 ? config_.grad_clip : INFINITY);
+  if (!std::isfinite(norm)) return "non-finite gradient";
+  optimizer_->step();
+  *drift = ApplyAnchor();
+  return "";
+}
+
+bool OnlineAdapter::RecordStep(const std::string& window, const StepRecord& r, double ms) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  stats_.last_step_ms = ms;
+  if (!r.diverged.empty()) {
+    ++stats_.rollbacks;
+    stats_.state = "rolled-back";
+    stats_.last_event = window + ": " + r.diverged + "; rolled back to the last good weights";
+    stats_.loss = r.loss;
+    return false;
+  }
+  ++stats_.steps;
+  stats_.mean_step_ms += (ms - stats_.mean_step_ms) / static_cast<double>(stats_.steps);
+  stats_.loss = r.loss;
+  stats_.loss_running = stats_.steps == 1 ? r.loss
+                                          : config_.loss_running_decay * stats_.loss_running +
+                                                (1 - config_.loss_running_decay) * r.loss;
+  stats_.last_terms = r.terms;
+  stats_.last_terms.total = torch::Tensor();
+  stats_.drift = r.drift;
+  if (std::isfinite(r.selftrain_loss)) stats_.selftrain_loss = r.selftrain_loss;
+  if (std::isfinite(r.rehearsal_loss)) {
+    stats_.rehearsal_loss = r.rehearsal_loss;
+    ++stats_.rehearsal_steps;
+  }
+  return ++steps_since_check_ >= config_.validate_every;
+}
+
+bool OnlineAdapter::StepOnce() {
+  std::vector<TrainingExample> batch;  // views of the buffer's tensors (shared, not copied)
+  if (!DrawStepWindows(&batch)) return false;
   const TrainingExample& ex = batch.front();
   std::lock_guard<std::mutex> model_lock(model_mutex_);
   const double t0 = NowSeconds();
@@ -459,143 +579,27 @@ bool OnlineAdapter::StepOnce() {
     running = stats_.loss_running;
     steps = stats_.steps;
   }
-  std::string diverged;
-  LossTerms terms;
-  double loss = NAN;
-  double drift = NAN;
-  double selftrain_loss = NAN;
-  double rehearsal_loss = NAN;
+  StepRecord r;
   try {
     ApplyTrainMode();
     optimizer_->zero_grad();
-    // L_self averaged over the step's windows: one backward pass per window (they may differ
-    // in their number of views), the gradients accumulate.
-    const double share = 1.0 / static_cast<double>(batch.size());
     std::vector<LossTerms> window_terms;
-    loss = 0;
-    for (const TrainingExample& w : batch) {
-      if (config_.oracle) {  // measurements only: the window's ground truth as the label
-        if (!w.depth_gt.defined()) continue;
-        LossTerms t;
-        t.total = SupervisedObjective(*candidate_, w, nullptr, /*relative=*/true);
-        loss += share * t.total.item<double>();
-        (t.total * share).backward();
-        t.total = t.total.detach();
-        window_terms.push_back(t);
-        continue;
-      }
-      // Targets alone (self_weight 0): a window without them has nothing to learn from, and a
-      // zero gradient would still let Adam's momentum move the weights.
-      const bool targets_only = config_.self_weight <= 0;
-      if (targets_only && !w.depth_target.defined()) continue;
-      MvsOutput out;
-      window_terms.push_back(SelfSupervisedObjective(*candidate_, w, config_.loss, &out));
-      torch::Tensor total = window_terms.back().total * config_.self_weight;
-      if (config_.selftrain_weight > 0) {
-        const torch::Tensor target_loss = TargetLoss(out, w);
-        if (target_loss.defined()) {
-          total = total + config_.selftrain_weight * target_loss;
-          selftrain_loss = target_loss.item<double>();
-        } else if (targets_only) {
-          window_terms.pop_back();
-          continue;
-        }
-      }
-      const double l = total.item<double>();
-      loss += share * l;
-      if (!std::isfinite(l)) break;
-      (total * share).backward();
-      window_terms.back().total = total.detach();
-    }
+    WindowGradients(batch, &window_terms, &r);
     // Nothing to learn from: the oracle without ground truth, targets alone without targets.
     if (window_terms.empty()) return false;
     // Rehearsal: a rendered window's supervised loss beside every rehearsal_every-th step.
-    if (std::isfinite(loss) && config_.rehearsal_every > 0 &&
+    if (std::isfinite(r.loss) && config_.rehearsal_every > 0 &&
         (steps + 1) % config_.rehearsal_every == 0) {
-      PrepareRehearsal(static_cast<int>(ex.input.images.size(-1)),
-                       static_cast<int>(ex.input.images.size(-2)));
-      const TrainingExample& r = rehearsal_[rehearsal_next_++ % rehearsal_.size()];
-      const torch::Tensor sup = SupervisedObjective(*candidate_, r, nullptr, /*relative=*/true) *
-                                config_.rehearsal_weight;
-      sup.backward();
-      rehearsal_loss = sup.item<double>();
+      r.rehearsal_loss = RehearsalGradient(ex);
     }
-    terms = window_terms.front();
-    if (window_terms.size() > 1) {
-      terms.total = torch::tensor(loss);
-      for (size_t i = 1; i < window_terms.size(); ++i) {
-        const LossTerms& t = window_terms[i];
-        terms.photometric += t.photometric;
-        terms.ssim += t.ssim;
-        terms.smoothness += t.smoothness;
-        terms.mask += t.mask;
-        terms.valid_fraction += t.valid_fraction;
-        terms.mean_confidence += t.mean_confidence;
-      }
-      const double k = static_cast<double>(window_terms.size());
-      for (double* v : {&terms.photometric, &terms.ssim, &terms.smoothness, &terms.mask,
-                        &terms.valid_fraction, &terms.mean_confidence}) {
-        *v /= k;
-      }
-    }
-    if (!std::isfinite(loss)) {
-      diverged = "non-finite L_self";
-    } else if (steps >= config_.divergence_warmup && running > 0 &&
-               loss > config_.divergence_factor * running) {
-      diverged = "L_self " + std::to_string(loss) + " is above " +
-                 std::to_string(config_.divergence_factor) + " x its running mean " +
-                 std::to_string(running);
-    } else {
-      if (config_.anchor_weight > 0) {
-        // L2-SP: the gradient of anchor_weight / 2 x |theta - theta_0|^2.
-        torch::NoGradGuard no_grad;
-        for (size_t i = 0; i < trained_params_.size(); ++i) {
-          torch::Tensor& p = trained_params_[i];
-          if (!p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);
-          p.mutable_grad().add_(p.detach() - anchor_[i], config_.anchor_weight);
-        }
-      }
-      const double norm = torch::nn::utils::clip_grad_norm_(
-          trained_params_, config_.grad_clip > 0 ? config_.grad_clip : INFINITY);
-      if (!std::isfinite(norm)) {
-        diverged = "non-finite gradient";
-      } else {
-        optimizer_->step();
-        drift = ApplyAnchor();
-      }
-    }
+    r.terms = MeanTerms(window_terms, r.loss);
+    r.diverged = UpdateCandidate(r.loss, running, steps, &r.drift);
   } catch (const NonFiniteLossError& e) {
-    diverged = e.what();
+    r.diverged = e.what();
   }
   const double ms = (NowSeconds() - t0) * 1000.0;
-  bool check_due = false;
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    stats_.last_step_ms = ms;
-    if (!diverged.empty()) {
-      ++stats_.rollbacks;
-      stats_.state = "rolled-back";
-      stats_.last_event = ex.name + ": " + diverged + "; rolled back to the last good weights";
-      stats_.loss = loss;
-    } else {
-      ++stats_.steps;
-      stats_.mean_step_ms += (ms - stats_.mean_step_ms) / static_cast<double>(stats_.steps);
-      stats_.loss = loss;
-      stats_.loss_running = stats_.steps == 1 ? loss
-                                              : config_.loss_running_decay * stats_.loss_running +
-                                                    (1 - config_.loss_running_decay) * loss;
-      terms.total = torch::Tensor();
-      stats_.last_terms = terms;
-      stats_.drift = drift;
-      if (std::isfinite(selftrain_loss)) stats_.selftrain_loss = selftrain_loss;
-      if (std::isfinite(rehearsal_loss)) {
-        stats_.rehearsal_loss = rehearsal_loss;
-        ++stats_.rehearsal_steps;
-      }
-      check_due = ++steps_since_check_ >= config_.validate_every;
-    }
-  }
-  if (!diverged.empty()) {
+  const bool check_due = RecordStep(ex.name, r, ms);
+  if (!r.diverged.empty()) {
     optimizer_->zero_grad();
     RestartCandidate();
   } else if (check_due) {
@@ -603,141 +607,6 @@ bool OnlineAdapter::StepOnce() {
   }
   MaybeSnapshot();
   return true;
-}
-
-void OnlineAdapter::CheckNow() {
-  std::lock_guard<std::mutex> model_lock(model_mutex_);  // excludes a step in progress
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (steps_since_check_ == 0) return;  // the candidate is what was last judged
-  }
-  CheckModelLocked();
-}
-
-double OnlineAdapter::HoldoutError(AdaptiveMvsNetImpl& model,
-                                   const std::vector<TrainingExample>& windows,
-                                   std::vector<ReconstructionErrorMap>* maps,
-                                   std::vector<std::pair<torch::Tensor, torch::Tensor>>* depths,
-                                   std::array<double, 2>* map_error) {
-  const bool was_training = model.is_training();
-  if (map_error) *map_error = {0, 0};
-  model.eval();
-  torch::NoGradGuard no_grad;
-  double sum = 0;
-  if (maps) maps->clear();
-  if (depths) depths->clear();
-  for (const auto& w : windows) {
-    ForwardOptions options;
-    options.synthesize_views = true;
-    try {
-      const MvsOutput out = model.forward(w.input, options);
-      if (depths) depths->emplace_back(out.depth[0], out.photometric_confidence[0]);
-      if (map_error && w.depth_target.defined() &&
-          out.depth.sizes().equals(w.depth_target.sizes())) {
-        const torch::Tensor valid = w.mask_target & torch::isfinite(out.depth);
-        const torch::Tensor t = w.depth_target.masked_select(valid);
-        (*map_error)[0] +=
-            ((out.depth.masked_select(valid) - t).abs() / t.clamp_min(1e-6)).sum().item<double>();
-        (*map_error)[1] += valid.sum().item<double>();
-      }
-      sum += SelfSupervisedLoss(out, holdout_loss_).total.item<double>();
-      if (maps) {
-        for (auto& m : ReconstructionErrorMaps(out, holdout_loss_)) maps->push_back(std::move(m));
-      }
-    } catch (const NonFiniteLossError&) {
-      sum = INFINITY;
-    }
-  }
-  model.train(was_training);
-  return windows.empty() ? NAN : sum / static_cast<double>(windows.size());
-}
-
-double OnlineAdapter::HoldoutAbsRel(AdaptiveMvsNetImpl& model,
-                                    const std::vector<TrainingExample>& windows) {
-  const bool was_training = model.is_training();
-  model.eval();
-  torch::NoGradGuard no_grad;
-  double sum = 0, count = 0;
-  for (const auto& w : windows) {
-    const MvsOutput out = model.forward(w.input, ForwardOptions());
-    const bool fine = out.finest_stride() == 2 && w.depth_gt_fine.defined();
-    const torch::Tensor& gt = fine ? w.depth_gt_fine : w.depth_gt;
-    const torch::Tensor& mask = fine ? w.mask_gt_fine : w.mask_gt;
-    const torch::Tensor depth = fine ? out.finest_depth() : out.depth;
-    if (!depth.sizes().equals(gt.sizes())) continue;
-    const torch::Tensor valid = mask & (gt > 0) & torch::isfinite(depth);
-    const double n = valid.sum().item<double>();
-    if (n <= 0) continue;
-    sum += ((depth - gt).abs() / gt.clamp_min(1e-6)).masked_select(valid).sum().item<double>();
-    count += n;
-  }
-  model.train(was_training);
-  return count > 0 ? sum / count : NAN;
-}
-
-void OnlineAdapter::GroundTruthDiagnostics(AdaptiveMvsNetImpl& model,
-                                           const std::vector<TrainingExample>& windows,
-                                           GuardDecision* d) {
-  const bool was_training = model.is_training();
-  model.eval();
-  double sum = 0;
-  int n = 0;
-  double coarse[4] = {0, 0, 0, 0};  // serving / GT with recorded poses, then refined
-  double valid[2] = {0, 0};         // share of pixels the sources see: served / GT depth
-  PoseRefinementConfig refine;
-  refine.loss = holdout_loss_;
-  for (const auto& w : windows) {
-    MvsOutput out;
-    double served_valid = NAN;
-    {
-      torch::NoGradGuard no_grad;
-      ForwardOptions options;
-      options.synthesize_views = true;
-      out = model.forward(w.input, options);
-      try {
-        served_valid = SelfSupervisedLoss(out, holdout_loss_).valid_fraction;
-      } catch (const NonFiniteLossError&) {
-      }
-    }
-    const torch::Tensor served = out.depth;
-    // The ground truth where it is valid, the model's depth elsewhere; the views warped with it.
-    const auto substitute = [](const torch::Tensor& depth, const torch::Tensor& gt,
-                               const torch::Tensor& mask) {
-      if (!gt.defined() || !depth.sizes().equals(gt.sizes())) return depth;
-      return torch::where(mask & (gt > 0), gt, depth);
-    };
-    try {
-      torch::NoGradGuard no_grad;
-      out.depth = substitute(out.depth, w.depth_gt, w.mask_gt);
-      out.views = SynthesizeViews(w.input, out.depth, &out.reference_small);
-      if (out.depth_refined.defined()) {
-        out.depth_refined = substitute(out.depth_refined, w.depth_gt_fine, w.mask_gt_fine);
-        out.views_refined = SynthesizeViews(w.input, out.depth_refined, &out.reference_half, 2);
-      }
-      const LossTerms t = SelfSupervisedLoss(out, holdout_loss_);
-      sum += t.total.item<double>();
-      valid[0] += served_valid;
-      valid[1] += t.valid_fraction;
-    } catch (const NonFiniteLossError&) {
-      continue;
-    }
-    // Pose error or depth error: both depths with the recorded and with refined source poses.
-    const PoseRefinementResult rs = RefineSourcePoses(w.input, served, refine);
-    const PoseRefinementResult rg = RefineSourcePoses(w.input, out.depth, refine);
-    coarse[0] += rs.initial_loss;
-    coarse[1] += rg.initial_loss;
-    coarse[2] += rs.final_loss;
-    coarse[3] += rg.final_loss;
-    ++n;
-  }
-  model.train(was_training);
-  d->photometric_ground_truth = n > 0 ? sum / n : NAN;
-  d->valid_serving = n > 0 ? valid[0] / n : NAN;
-  d->valid_ground_truth = n > 0 ? valid[1] / n : NAN;
-  d->coarse_serving = n > 0 ? coarse[0] / n : NAN;
-  d->coarse_ground_truth = n > 0 ? coarse[1] / n : NAN;
-  d->coarse_serving_refined_poses = n > 0 ? coarse[2] / n : NAN;
-  d->coarse_ground_truth_refined_poses = n > 0 ? coarse[3] / n : NAN;
 }
 
 std::vector<GuardDecision> OnlineAdapter::guard_decisions() const {
@@ -749,155 +618,6 @@ void OnlineAdapter::SkipWindow(const std::string& why) {
   std::lock_guard<std::mutex> lock(mutex_);
   ++stats_.skipped_windows;
   stats_.last_event = why;
-}
-
-void OnlineAdapter::CheckModelLocked() {
-  std::vector<TrainingExample> windows;
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    steps_since_check_ = 0;
-    windows = HoldoutWindowsLocked();
-  }
-  if (config_.guard && windows.empty()) return;  // nothing to judge on yet: keep adapting
-  GuardEvidence e;
-  // The initial weights are a third contender once the serving weights have left them.
-  const bool score_initial = config_.guard && initial_model_ && !serving_is_initial_;
-  if (config_.guard) {
-    std::vector<ReconstructionErrorMap> maps_candidate, maps_serving;
-    std::vector<std::pair<torch::Tensor, torch::Tensor>> depth_candidate, depth_serving,
-        depth_initial;
-    const bool judge_moves = config_.max_moved_fraction > 0;
-    std::array<double, 2> map_candidate{0, 0}, map_serving{0, 0};
-    e.err_candidate = HoldoutError(*candidate_, windows, &maps_candidate,
-                                   judge_moves ? &depth_candidate : nullptr, &map_candidate);
-    e.err_serving = HoldoutError(*serving_model_, windows, &maps_serving,
-                                 judge_moves ? &depth_serving : nullptr, &map_serving);
-    if (map_serving[1] > 0 && map_candidate[1] > 0) {
-      e.map_err_serving = map_serving[0] / map_serving[1];
-      e.map_err_candidate = map_candidate[0] / map_candidate[1];
-    }
-    if (std::isfinite(e.err_candidate) && std::isfinite(e.err_serving)) {
-      e.gain_t = PairedTileGain(maps_serving, maps_candidate, kGainTile);
-    }
-    if (score_initial) {
-      e.err_initial =
-          HoldoutError(*initial_model_, windows, nullptr, judge_moves ? &depth_initial : nullptr);
-    }
-    if (judge_moves) {
-      // Against the initial weights' depth while the serving weights have left them.
-      e.moved = MovedDepthFraction(score_initial ? depth_initial : depth_serving, depth_candidate,
-                                   config_.move_threshold, config_.move_min_confidence);
-    }
-  }
-  const GuardVerdict v = DecideGuard(e, config_);
-  const bool accept = v.accept, revert = v.revert, inconsistent = v.inconsistent,
-             moved_too_much = v.moved_too_much, map_worse = v.map_worse;
-  const double err_candidate = e.err_candidate, err_serving = e.err_serving,
-               err_initial = e.err_initial, gain_t = e.gain_t, moved = e.moved,
-               map_err_serving = e.map_err_serving, map_err_candidate = e.map_err_candidate;
-  // The audit: the same decision seen with ground truth (scored replays only; never decides).
-  GuardDecision decision;
-  if (config_.audit) {
-    std::vector<TrainingExample> scored;
-    for (const auto& w : windows) {
-      if (w.depth_gt.defined()) scored.push_back(w);
-    }
-    if (!scored.empty()) {
-      decision.windows = static_cast<int>(scored.size());
-      decision.abs_rel_candidate = HoldoutAbsRel(*candidate_, scored);
-      decision.abs_rel_serving = HoldoutAbsRel(*serving_model_, scored);
-      if (score_initial) decision.abs_rel_initial = HoldoutAbsRel(*initial_model_, scored);
-      GroundTruthDiagnostics(*serving_model_, scored, &decision);
-    }
-  }
-  bool restart = false;
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    stats_.holdout_error_candidate = err_candidate;
-    stats_.holdout_error_serving = err_serving;
-    stats_.holdout_gain_t = gain_t;
-    stats_.holdout_moved_fraction = moved;
-    stats_.holdout_map_error_serving = map_err_serving;
-    stats_.holdout_map_error_candidate = map_err_candidate;
-    if (decision.windows > 0) {
-      decision.moved_fraction = moved;
-      decision.map_error_serving = map_err_serving;
-      decision.map_error_candidate = map_err_candidate;
-      decision.step = stats_.steps;
-      decision.accepted = accept;
-      decision.reverted = revert;
-      decision.photometric_serving = err_serving;
-      decision.photometric_candidate = err_candidate;
-      decision.photometric_initial = err_initial;
-      decision.gain_t = gain_t;
-      decisions_.push_back(decision);
-      ++stats_.audited_decisions;
-      if (revert) {
-        if (decision.abs_rel_initial < decision.abs_rel_serving) ++stats_.reverted_better;
-        if (decision.abs_rel_initial > decision.abs_rel_serving) ++stats_.reverted_worse;
-      } else {
-        const bool better = decision.abs_rel_candidate < decision.abs_rel_serving;
-        const bool worse = decision.abs_rel_candidate > decision.abs_rel_serving;
-        if (accept && worse) ++stats_.accepted_worse;
-        if (!accept && better) ++stats_.rejected_better;
-      }
-    }
-    if (revert) {
-      ++stats_.reverts;
-      consecutive_rejections_ = 0;
-      stats_.last_event = "step " + std::to_string(stats_.steps) +
-                          ": the initial weights reconstruct the held-out windows better (" +
-                          std::to_string(err_initial) + ") than the adapted ones (" +
-                          std::to_string(err_serving) + "): back to the initial weights";
-    } else if (accept) {
-      ++stats_.accepted_updates;
-      consecutive_rejections_ = 0;
-    } else {
-      ++stats_.rejected_updates;
-      if (map_worse) {
-        ++stats_.rejected_map;
-        stats_.last_event = "step " + std::to_string(stats_.steps) +
-                            ": candidate rejected, it agrees less with the map's consistent "
-                            "depth (relative error " +
-                            std::to_string(map_err_candidate) + " against " +
-                            std::to_string(map_err_serving) + ")";
-      }
-      if (moved_too_much) {
-        ++stats_.rejected_moved;
-        stats_.last_event = "step " + std::to_string(stats_.steps) +
-                            ": candidate rejected, it moves " + std::to_string(moved) +
-                            " of the confident held-out depth by more than " +
-                            std::to_string(config_.move_threshold) + " with a gain t of " +
-                            std::to_string(gain_t) + " < " + std::to_string(config_.moved_gain_t);
-      }
-      if (inconsistent) {
-        ++stats_.rejected_inconsistent;
-        stats_.last_event =
-            "step " + std::to_string(stats_.steps) +
-            ": candidate rejected, its held-out gain is not consistent (" +
-            (std::isnan(gain_t)
-                 ? std::string("fewer than 2 tiles that both weights see")
-                 : "t " + std::to_string(gain_t) + " < " + std::to_string(config_.min_gain_t)) +
-            ")";
-      }
-      if (++consecutive_rejections_ >= config_.reset_after_rejections) {
-        restart = true;
-        consecutive_rejections_ = 0;
-        stats_.last_event = "candidate rejected " + std::to_string(config_.reset_after_rejections) +
-                            " times in a row: restarted from the serving weights";
-      }
-    }
-  }
-  if (revert) {
-    LoadWeights(*initial_, *serving_model_);
-    serving_is_initial_ = true;
-    RestartCandidate();
-    PublishServing();
-  } else if (accept) {
-    Publish();
-  } else if (restart) {
-    RestartCandidate();
-  }
 }
 
 void OnlineAdapter::Publish() {

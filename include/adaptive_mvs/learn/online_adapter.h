@@ -11,6 +11,7 @@
 
 #include <array>
 #include <atomic>
+#include <cmath>
 #include <condition_variable>
 #include <deque>
 #include <functional>
@@ -32,6 +33,8 @@ class Optimizer;
 
 namespace adaptive_mvs {
 
+struct GuardEvidence;
+struct GuardVerdict;
 struct ReconstructionErrorMap;
 
 // A frozen copy of every parameter and buffer of a model (model order), with a version.
@@ -108,9 +111,43 @@ class OnlineAdapter {
   const Config& config() const { return config_; }
 
  private:
+  // What one step measured and whether it diverged.
+  struct StepRecord {
+    std::string diverged;  // why the candidate rolls back (empty: the step was applied)
+    LossTerms terms;       // the windows' mean terms
+    double loss = NAN, drift = NAN, selftrain_loss = NAN, rehearsal_loss = NAN;
+  };
+
+  // Construction: the candidate's trained tensors, their anchors and meta_sgd rates. Throws
+  // InputError for a part the weights lack, or for missing rates.
+  void SelectTrainedParameters(const CheckpointInfo& info);
+
   void WorkerLoop();
-  // The guard check; model_mutex_ held.
+  // A step (StepOnce). The windows of a step, drawn from the replay buffer; false when there
+  // are none or adaptation is disabled.
+  bool DrawStepWindows(std::vector<TrainingExample>* batch);
+  // The windows' loss gradients into the candidate's; their terms into window_terms, the
+  // step's loss (and self-training loss) into r.
+  void WindowGradients(const std::vector<TrainingExample>& batch,
+                       std::vector<LossTerms>* window_terms, StepRecord* r);
+  // A rehearsal window's supervised gradient (at the size of `window`); returns its loss.
+  double RehearsalGradient(const TrainingExample& window);
+  // The optimiser step (anchor, clipping) unless the loss diverged; returns why not, or "".
+  std::string UpdateCandidate(double loss, double running, int64_t steps, double* drift);
+  // Into the stats; returns whether the guard check is due.
+  bool RecordStep(const std::string& window, const StepRecord& r, double ms);
+
+  // The guard check (online_adapter_guard.cpp); model_mutex_ held.
   void CheckModelLocked();
+  // The guard's evidence on the held-out windows (score_initial: the initial weights too).
+  GuardEvidence MeasureGuard(const std::vector<TrainingExample>& windows, bool score_initial);
+  // The audit's ground-truth figures on the windows that have ground truth (none: d unchanged).
+  void AuditWithGroundTruth(const std::vector<TrainingExample>& windows, bool score_initial,
+                            GuardDecision* d);
+  // mutex_ held: the audited decision completed and recorded.
+  void RecordAuditLocked(const GuardEvidence& e, const GuardVerdict& v, GuardDecision* d);
+  // mutex_ held: a rejection counted and reported; returns whether the candidate restarts.
+  bool RecordRejectionLocked(const GuardEvidence& e, const GuardVerdict& v);
   // The guard's error (mean over the windows); with maps, each window's per-pixel error maps
   // (loss/self_supervised_loss.h) are appended there too.
   // With depths, each window's coarse depth and confidence ([h,w]) are appended there too; with
