@@ -246,6 +246,10 @@ if(AMVS_BUILD_TESTS)
     COMMAND ${PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_layers.py ${PROJECT_SOURCE_DIR})
   # Every C++ file is formatted with the repository's .clang-format (scripts/check_format.sh).
   add_test(NAME format_test COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_format.sh ${PROJECT_SOURCE_DIR})
+  # No function over 80 lines except declarative tables (docs/MAPPING_PIPELINE.md).
+  add_test(NAME function_length_test
+    COMMAND ${PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_function_lengths.py
+      ${PROJECT_SOURCE_DIR})
   # scripts/error_breakdown.py scores a run folder as keyframes.csv does (exit 77: no numpy or
   # matplotlib in this Python, skipped).
   add_test(NAME error_breakdown_test

@@ -64,14 +64,16 @@ add_fuzzer(fuzz_ply amvs_fuzz_parsers)
 
 # The pipeline's field table reads the config types of the map, range and adapter modules.
 find_package(PCL 1.10 QUIET COMPONENTS common)
+# The adapter's rehearsal_domain is checked against the rendered domains' names: the registry
+# and every recipe (one file per domain under src/synthetic/domains).
+file(GLOB AMVS_FUZZ_DOMAIN_SOURCES CONFIGURE_DEPENDS ${AMVS_ROOT}/src/synthetic/domains/*.cpp)
 add_library(amvs_fuzz_config STATIC ${AMVS_ROOT}/src/pipeline/pipeline_config.cpp
   ${AMVS_ROOT}/src/pipeline/depth_range.cpp ${AMVS_ROOT}/src/pipeline/keyframe_selector.cpp
   ${AMVS_ROOT}/src/learn/online_adapter_config.cpp ${AMVS_ROOT}/src/fusion/incremental_map.cpp
   ${AMVS_ROOT}/src/fusion/depth_consistency.cpp ${AMVS_ROOT}/src/fusion/depth_fusion.cpp
-  # The adapter's rehearsal_domain is checked against the rendered domains' names.
-  ${AMVS_ROOT}/src/synthetic/synthetic_domains.cpp ${AMVS_ROOT}/src/synthetic/camera_paths.cpp
-  ${AMVS_ROOT}/src/synthetic/scene.cpp ${AMVS_ROOT}/src/synthetic/photo_textures.cpp
-  ${AMVS_ROOT}/src/synthetic/scene_renderer.cpp)
+  ${AMVS_ROOT}/src/synthetic/synthetic_domains.cpp ${AMVS_FUZZ_DOMAIN_SOURCES}
+  ${AMVS_ROOT}/src/synthetic/camera_paths.cpp ${AMVS_ROOT}/src/synthetic/scene.cpp
+  ${AMVS_ROOT}/src/synthetic/photo_textures.cpp ${AMVS_ROOT}/src/synthetic/scene_renderer.cpp)
 target_compile_options(amvs_fuzz_config PRIVATE -fsanitize=fuzzer-no-link)
 target_include_directories(amvs_fuzz_config SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
 target_link_libraries(amvs_fuzz_config PUBLIC amvs_fuzz_parsers)
