@@ -1,9 +1,8 @@
 #include "adaptive_mvs/pipeline/save_rules.h"
 
 #include <filesystem>
-#include <system_error>
 
-#include "adaptive_mvs/common/error.h"
+#include "adaptive_mvs/common/atomic_file.h"
 #include "adaptive_mvs/pipeline/mapping_pipeline.h"
 
 namespace adaptive_mvs {
@@ -11,12 +10,7 @@ namespace {
 
 void CreateParentDirectory(const std::string& path) {
   const std::filesystem::path parent = std::filesystem::path(path).parent_path();
-  if (parent.empty()) return;
-  std::error_code ec;
-  std::filesystem::create_directories(parent, ec);
-  if (ec) {
-    throw InputError(path, "cannot create its folder " + parent.string() + ": " + ec.message());
-  }
+  if (!parent.empty()) CreateDirectories(parent.string());
 }
 
 }  // namespace

@@ -24,6 +24,11 @@ constexpr double kRetryPeriod = 0.01;
 constexpr double kStatusPollPeriod = 0.05;
 constexpr double kWarnPeriod = 5.0;  // seconds between repeated warnings of one kind
 
+// "frame@sec.nsec", as the warnings name a frame.
+std::string FrameName(const FrameInput& in) {
+  return in.frame_id + "@" + StampText(ToStampNs(in.stamp));
+}
+
 }  // namespace
 
 MappingNodeRos::MappingNodeRos(ros::NodeHandle nh, ros::NodeHandle pnh)
@@ -177,8 +182,7 @@ MappingNodeRos::PendingHandlers() {
     std::lock_guard<std::mutex> lock(counters_mutex_);
     ++counters_.frames_out_of_order;
     ROS_WARN_STREAM_THROTTLE(kWarnPeriod, pnh_.getNamespace()
-                                              << ": dropping frame " << f.input.frame_id << "@"
-                                              << StampText(ToStampNs(f.input.stamp))
+                                              << ": dropping frame " << FrameName(f.input)
                                               << ": not newer than the last frame mapped (its "
                                                  "pose came after a newer frame's)");
   };
@@ -190,7 +194,7 @@ MappingNodeRos::PendingHandlers() {
                               ? "more than ~max_frames_waiting_for_tf frames waited for a pose"
                               : "no pose for " + f.input.frame_id + ": " + why;
     }
-    drops_.Add(f.input.frame_id + "@" + StampText(ToStampNs(f.input.stamp)), why);
+    drops_.Add(FrameName(f.input), why);
   };
   h.clock_jumped_back = [this](adaptive_mvs::StampNs last, adaptive_mvs::StampNs now) {
     ROS_WARN_STREAM(pnh_.getNamespace()
@@ -218,8 +222,7 @@ void MappingNodeRos::SendFrame(const PendingFrame& pending, const Eigen::Isometr
     pipeline_->AddFrame(MessagesToFrame(*pending.image, *pending.info, pending.input, T_world_cam));
     WarnOfPipelineEvents();
   } catch (const std::exception& e) {
-    Reject("frame " + pending.input.frame_id + "@" + StampText(ToStampNs(pending.input.stamp)) +
-           ": " + e.what());
+    Reject("frame " + FrameName(pending.input) + ": " + e.what());
   }
 }
 
