@@ -263,6 +263,10 @@ if(AMVS_BUILD_TESTS)
   add_test(NAME adaptation_table_test
     COMMAND ${PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/test/scripts/adaptation_table_test.py)
   set_tests_properties(adaptation_table_test PROPERTIES SKIP_RETURN_CODE 77)
+  # scripts/fixed_range_table.py: the table of scripts/results_fixed_range.sh (77: no numpy).
+  add_test(NAME fixed_range_table_test
+    COMMAND ${PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/test/scripts/fixed_range_table_test.py)
+  set_tests_properties(fixed_range_table_test PROPERTIES SKIP_RETURN_CODE 77)
   # package.xml declares what the code includes and the scripts import (77: no catkin_pkg).
   add_test(NAME package_deps_test
     COMMAND ${PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/test/scripts/package_deps_test.py)

@@ -26,7 +26,10 @@
 #      rendered one in stage 1), META_REAL_WEIGHT (80), STAGES ("sup meta sup_long"),
 #      EXTRA_VAL (more validation sources; default: 7-Scenes 700..999 and TUM fr3/teddy from
 #      ../shared/data when present), REAL_TRAIN (the real sequences trained on, any of
-#      "xyz rpy icl"; default all three)
+#      "xyz rpy icl"; default all three), RANGE_JITTER (2: each end of a sample's depth range
+#      widened by a random factor in 1..this), FR1_CAMERA (camera=ros-default: the fr1 intrinsics
+#      of the training windows), TRAIN_ARGS (more amvs train options for every stage, e.g.
+#      "--freeze-bn true")
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 out=$(realpath -m "${1:-$root/output/v3_weights}")
@@ -59,11 +62,14 @@ sel=min_parallax=5,max_parallax=10,max_frame_gap=90,depth_edges=0.05
 # curves against the amount of real data (models/README.md) come from "xyz", "xyz icl" and
 # "xyz rpy icl".
 real_sequences=" ${REAL_TRAIN:-xyz rpy icl} "
+# FR1_CAMERA: how fr1 is read for training (validation keeps ros-default), e.g.
+# "camera=fr1,undistort=true" for the published calibration with undistortion.
+fr1_camera=${FR1_CAMERA:-camera=ros-default}
 real_train() {  # WEIGHT
   [[ "$real_sequences" == *" xyz "* ]] &&
-    echo "--train tum:$FR1_XYZ,camera=ros-default,last_frame=639,reference_stride=4,$sel,weight=$1"
+    echo "--train tum:$FR1_XYZ,$fr1_camera,last_frame=639,reference_stride=4,$sel,weight=$1"
   [[ "$real_sequences" == *" rpy "* ]] &&
-    echo "--train tum:$FR1_RPY,camera=ros-default,last_frame=549,reference_stride=4,$sel,weight=$1"
+    echo "--train tum:$FR1_RPY,$fr1_camera,last_frame=549,reference_stride=4,$sel,weight=$1"
   [[ "$real_sequences" == *" icl "* ]] &&
     echo "--train tum:$ICL0,camera=icl-nuim,last_frame=1239,reference_stride=4,$sel,weight=$1"
   return 0
@@ -90,10 +96,12 @@ for d in "${domains[@]}"; do
 done
 common=("${rendered[@]}" "${val[@]}" "${real_val[@]}" ${extra_val[@]+"${extra_val[@]}"} --width 320 --height 256 --crop-width 160
         --crop-height 128 --num-sources 2 --num-depths 64 --depth-sampling inverse_depth
-        --depth-min 0.25 --depth-max 80 --per-sample-range true --range-jitter 2 --refine true
+        --depth-min 0.25 --depth-max 80 --per-sample-range true --range-jitter "${RANGE_JITTER:-2}" --refine true
         --sup-loss relative_l1 --grad-clip 1 --val-samples-per-source "${VAL_PER_SOURCE:-16}" --seed 3
         --augment-exposure 0.3 --augment-view-exposure 0.05 --augment-white-balance 0.1
         --augment-blur 1.0 --augment-noise 0.02 --threads "${THREADS:-0}")
+# shellcheck disable=SC2206
+common+=(${TRAIN_ARGS:-})
 
 finished() {  # RUN_DIR: its last invocation reached the configured number of steps
   [ -f "$1/summary.json" ] && /usr/bin/python3 -c "
