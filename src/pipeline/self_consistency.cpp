@@ -77,7 +77,8 @@ void SelfConsistencyScore::Add(int64_t id, const DepthView& view,
 }
 
 SavedWeightsVerdict JudgeAdaptedWeights(const SelfConsistencyScore& start,
-                                        const SelfConsistencyScore& adapted, double tolerance) {
+                                        const SelfConsistencyScore& adapted, double tolerance,
+                                        double min_gain) {
   SavedWeightsVerdict v;
   v.start_error = start.mean_error();
   v.adapted_error = adapted.mean_error();
@@ -99,7 +100,8 @@ SavedWeightsVerdict JudgeAdaptedWeights(const SelfConsistencyScore& start,
   v.start_within_3 = start.within(1);
   v.adapted_within_3 = adapted.within(1);
   v.within_3_change = v.start_within_3 > 0 ? v.adapted_within_3 / v.start_within_3 - 1 : 0.0;
-  const bool error_ok = v.adapted_error <= v.start_error * (1 + tolerance);
+  v.error_limit = min_gain > 0 ? std::min(tolerance, -min_gain) : tolerance;
+  const bool error_ok = v.adapted_error <= v.start_error * (1 + v.error_limit);
   const bool within_ok = v.adapted_within_3 >= v.start_within_3 * (1 - tolerance);
   v.keep_adapted = error_ok && within_ok;
   auto signed_percent = [](double x) {
@@ -109,10 +111,12 @@ SavedWeightsVerdict JudgeAdaptedWeights(const SelfConsistencyScore& start,
     return o.str();
   };
   why << "mean disagreement across views " << v.adapted_error << " against the start weights' "
-      << v.start_error << " (" << signed_percent(v.change) << (error_ok ? "" : ", too high")
+      << v.start_error << " (" << signed_percent(v.change)
+      << (error_ok ? "" : (v.error_limit < 0 ? ", not the gain needed" : ", too high"))
       << "), pixels within 3 % " << v.adapted_within_3 << " against " << v.start_within_3 << " ("
-      << signed_percent(v.within_3_change) << (within_ok ? "" : ", too few") << "); tolerance "
-      << 100 * tolerance << " %";
+      << signed_percent(v.within_3_change) << (within_ok ? "" : ", too few") << "); ";
+  if (min_gain > 0) why << "gain needed " << 100 * min_gain << " %, ";
+  why << "tolerance " << 100 * tolerance << " %";
   v.reason = why.str();
   return v;
 }

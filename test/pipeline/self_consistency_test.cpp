@@ -71,6 +71,19 @@ TEST(SelfConsistencyTest, DamagedViewsDisagreeMoreAndFailTheCheck) {
   // The same depth passes at the tolerance 0 and fails when a gain is demanded.
   EXPECT_TRUE(JudgeAdaptedWeights(exact, exact, 0.0).keep_adapted);
   EXPECT_FALSE(JudgeAdaptedWeights(exact, exact, -0.05).keep_adapted);
+  // A gain needed (min_gain): depth that agrees as well as before is not enough, while the
+  // repair of the damage (its mean disagreement down by far more than 1 %) is.
+  const SavedWeightsVerdict same = JudgeAdaptedWeights(exact, exact, 0.05, 0.01);
+  EXPECT_FALSE(same.keep_adapted) << same.reason;
+  EXPECT_DOUBLE_EQ(same.error_limit, -0.01);
+  EXPECT_NE(same.reason.find("not the gain needed"), std::string::npos) << same.reason;
+  EXPECT_NE(same.reason.find("gain needed 1 %"), std::string::npos) << same.reason;
+  const SavedWeightsVerdict repaired = JudgeAdaptedWeights(damaged, exact, 0.05, 0.01);
+  EXPECT_TRUE(repaired.keep_adapted) << repaired.reason;
+  EXPECT_LT(repaired.change, -0.01);
+  // The damaged depth against itself: kept when no gain is needed, not when one is.
+  EXPECT_FALSE(JudgeAdaptedWeights(damaged, damaged, 0.05, 0.01).keep_adapted);
+  EXPECT_TRUE(JudgeAdaptedWeights(damaged, damaged, 0.05, 0.0).keep_adapted);
   // Nothing to check against: kept, and said so.
   const SavedWeightsVerdict unchecked = JudgeAdaptedWeights({}, exact, 0.01);
   EXPECT_TRUE(unchecked.keep_adapted);

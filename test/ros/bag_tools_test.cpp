@@ -629,7 +629,7 @@ TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
   EXPECT_NE(Log().find("prequential"), std::string::npos) << Log();
 
   // Weights: a loadable checkpoint that moved away from the start, checked against the start
-  // weights by how well each one's depth agrees across views (kept unless it agrees less).
+  // weights by how well each one's depth agrees across views (kept only if it agrees better).
   EXPECT_EQ(s["outputs"]["weights"], (out / "adapted.pt").string());
   const nlohmann::json& saved = s["saved_weights"];
   ASSERT_TRUE(saved.is_object());
@@ -637,9 +637,12 @@ TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
   EXPECT_GT(saved["start_mean_error"].get<double>(), 0);
   EXPECT_GT(saved["adapted_mean_error"].get<double>(), 0);
   const double tolerance = saved["tolerance"];
+  const double min_gain = saved["min_gain"];
+  EXPECT_DOUBLE_EQ(min_gain, 0.01);  // the default: the adapted weights must agree better
+  EXPECT_DOUBLE_EQ(saved["error_limit"].get<double>(), -min_gain);
   EXPECT_EQ(saved["passed"].get<bool>(),
             saved["adapted_mean_error"].get<double>() <=
-                    saved["start_mean_error"].get<double>() * (1 + tolerance) &&
+                    saved["start_mean_error"].get<double>() * (1 - min_gain) &&
                 saved["adapted_within_3"].get<double>() >=
                     saved["start_within_3"].get<double>() * (1 - tolerance));
   EXPECT_EQ(saved["saved"], saved["passed"].get<bool>() ? "adapted" : "start");
@@ -714,7 +717,8 @@ TEST_F(BagToolsTest, AdaptBagAdaptsAndWritesEveryOutput) {
   // same pass (--score-initial).
   ASSERT_TRUE(s["final_weights"].is_object());
   ASSERT_TRUE(s["initial_weights"].is_object());
-  EXPECT_EQ(s["final_weights"]["weights"], (out / "adapted.pt").string());
+  // The pass scored the adapted weights, under the name they were kept by.
+  EXPECT_EQ(s["final_weights"]["weights"], kept_adapted);
   EXPECT_EQ(s["initial_weights"]["weights"], StartWeights());
   const double final_abs_rel = s["final_weights"]["depth_metrics"]["abs_rel"];
   const double initial_abs_rel = s["initial_weights"]["depth_metrics"]["abs_rel"];

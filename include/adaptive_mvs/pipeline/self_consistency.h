@@ -59,22 +59,27 @@ class SelfConsistencyScore {
 };
 
 // Whether weights adapted on a sequence may replace the start weights, judged over the whole
-// sequence by two figures of their depth's agreement across views, each within `tolerance`
-// (relative; negative demands a gain): the mean forward error must not rise by more than it,
-// and the share of pixels within 3 % must not fall by more than it. The first catches damage
-// local to some views, which their neighbours contradict; the second depth that got smoother
-// but less exact, whose gross errors fall while its precise agreement goes (docs/RESULTS.md
-// section 3: TUM adapted without the guard at Adam 5e-4, AbsRel +14 %, mean error -16 %,
-// within 3 % -20 %).
+// sequence by two figures of their depth's agreement across views: the mean forward error must
+// fall by at least `min_gain` (relative; 0: it may rise by up to `tolerance`), and the share of
+// pixels within 3 % must not fall by more than `tolerance` (negative demands a gain). The first
+// catches damage local to some views, which their neighbours contradict, and asks the adapted
+// weights for evidence of a gain rather than only for no evidence of damage: weights that
+// agree with themselves as well as before may still be worse (docs/RESULTS.md section 3: a
+// fr1/xyz segment with one accepted update, AbsRel +1.1 % with the mean error -0.1 %; the demo
+// at Adam 5e-4 without the guard, +26 % with +0.2 %). The second catches depth that got
+// smoother but less exact, whose gross errors fall while its precise agreement goes (TUM
+// adapted without the guard at Adam 5e-4, AbsRel +14 %, mean error -16 %, within 3 % -20 %).
 struct SavedWeightsVerdict {
   bool keep_adapted = true;
   double start_error = 0, adapted_error = 0;
   double change = 0;  // adapted / start - 1 of the mean error
   double start_within_3 = 0, adapted_within_3 = 0;
   double within_3_change = 0;  // adapted / start - 1 of the share within 3 %
+  double error_limit = 0;      // the largest `change` accepted (-min_gain, or tolerance)
   std::string reason;
 };
 SavedWeightsVerdict JudgeAdaptedWeights(const SelfConsistencyScore& start,
-                                        const SelfConsistencyScore& adapted, double tolerance);
+                                        const SelfConsistencyScore& adapted, double tolerance,
+                                        double min_gain = 0.0);
 
 }  // namespace adaptive_mvs

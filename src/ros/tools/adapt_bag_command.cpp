@@ -75,10 +75,11 @@ Writes under OUTDIR:
                               what the saved weights are worth. --no-final-pass skips it
   initial_weights/            when an update was accepted, or with --score-initial: the same
                               pass with the start weights
-  adapted_rejected.pt         adapted weights whose depth agrees less across views than the
-                              start weights' (by more than --consistency-tolerance): adapted.pt
-                              is then a copy of the start checkpoint (summary.json
-                              "saved_weights"; --keep-adapted saves them as adapted.pt instead)
+  adapted_rejected.pt         adapted weights whose depth does not agree better across views
+                              than the start weights' (--consistency-min-gain,
+                              --consistency-tolerance): adapted.pt is then a copy of the start
+                              checkpoint (summary.json "saved_weights"; --keep-adapted saves
+                              them as adapted.pt instead)
 Ctrl-C (or SIGTERM) stops reading; the keyframe and adaptation step in flight get
 --stop-grace seconds to finish, then the weights, map and logs so far are written and the
 exit code is 130. Work still in flight after the grace (or at a second Ctrl-C) is left out of
@@ -421,7 +422,8 @@ void CheckSavedWeights(const AdaptBagOptions& o, bool changed, RunRecord* r) {
     return;
   }
   const SavedWeightsVerdict v =
-      JudgeAdaptedWeights(r->initial_consistency, r->final_consistency, o.consistency_tolerance);
+      JudgeAdaptedWeights(r->initial_consistency, r->final_consistency, o.consistency_tolerance,
+                          o.consistency_min_gain);
   r->saved_weights = {{"checked", true},
                       {"passed", v.keep_adapted},
                       {"start_mean_error", v.start_error},
@@ -431,6 +433,8 @@ void CheckSavedWeights(const AdaptBagOptions& o, bool changed, RunRecord* r) {
                       {"adapted_within_3", v.adapted_within_3},
                       {"within_3_change", v.within_3_change},
                       {"tolerance", o.consistency_tolerance},
+                      {"min_gain", o.consistency_min_gain},
+                      {"error_limit", v.error_limit},
                       {"reason", v.reason}};
   if (v.keep_adapted || o.keep_adapted) {
     r->saved_weights["saved"] = "adapted";
@@ -658,12 +662,20 @@ void AddAdaptBagCommand(CLI::App& parent) {
                 "Also score the start weights with the same pass (initial_weights/), to "
                 "compare the saved weights with them in one run");
   cmd->add_flag("--keep-adapted", o->keep_adapted,
-                "Save the adapted weights as adapted.pt even when they agree less across views "
-                "than the start weights (the check is still made and reported)");
+                "Save the adapted weights as adapted.pt even when they fail the check (they do not "
+                "agree better across views than the start weights; the check is still made "
+                "and reported)");
+  cmd->add_option("--consistency-min-gain", o->consistency_min_gain,
+                  "The check of the saved weights: how much lower the mean disagreement of "
+                  "their depth across views must be than the start weights' (relative: 0.01 = "
+                  "1 %; 0: it may rise by --consistency-tolerance)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 0.9));
   cmd->add_option("--consistency-tolerance", o->consistency_tolerance,
-                  "The check of the saved weights: how much the mean disagreement of their "
-                  "depth across views may rise over the start weights', and their share of "
-                  "pixels within 3 % fall (relative: 0.05 = 5 %; negative demands a gain)")
+                  "The check of the saved weights: how much their share of pixels within 3 % "
+                  "of their neighbours may fall below the start weights' (relative: 0.05 = 5 "
+                  "%; negative demands a gain), and with --consistency-min-gain 0 how much "
+                  "their mean disagreement may rise")
       ->capture_default_str()
       ->check(CLI::Range(-0.9, 1.0));
   cmd->add_flag("--list-keys", *list_keys, "Print the config keys with their defaults and exit");
