@@ -43,7 +43,7 @@ struct AdaptBagOptions {
   bool score_initial = false;  // also a pass with the start weights
   bool keep_adapted = false;   // save the adapted weights even when the check finds them worse
   double consistency_min_gain = 0.01;   // the check: relative fall of the disagreement needed
-  double consistency_tolerance = 0.05;  // the check: relative rise of the disagreement allowed
+  double consistency_tolerance = 0.05;  // the check: relative fall of the share within 3 % allowed
 };
 
 // The bag's transforms as loaded.
