@@ -105,6 +105,9 @@ adaptation_moved_gain_t: 3.0           # ... the gain t such a candidate needs
 adaptation_map_agreement: false        # reject candidates whose depth agrees less with the map's
                                        # consistent depth on the held-out windows
 adaptation_map_agreement_tolerance: 0.0  # ... increase of that mean relative error accepted
+adaptation_guard_judge: photometric    # what a candidate must be better at: photometric | map (the
+                                       # held-out windows' map targets) | either
+adaptation_map_photometric_tolerance: 0.01  # map test: relative rise of the photometric error allowed
 adaptation_holdout_old: 0              # held-out places kept for a sample of older windows
 adaptation_selftrain_weight: 0.0      # self-training: weight of the L1 term on depth that agrees across
                                        # keyframes of the map (0 = off)

@@ -2,6 +2,23 @@
 
 namespace adaptive_mvs {
 
+namespace {
+
+// The map judge: lower error against the held-out targets, a consistent gain, the photometric
+// error within its tolerance, and no more moved depth than the moved test allows.
+bool MapTestPasses(const GuardEvidence& e, const OnlineAdapterConfig& c) {
+  if (!std::isfinite(e.map_err_serving) || !std::isfinite(e.map_err_candidate)) return false;
+  const bool lower = e.map_err_candidate < e.map_err_serving * (1.0 - c.min_improvement);
+  const bool consistent = c.min_gain_t <= 0 || e.map_gain_t >= c.min_gain_t;
+  const bool photometric = std::isfinite(e.err_candidate) && std::isfinite(e.err_serving) &&
+                           e.err_candidate <= e.err_serving * (1.0 + c.map_photometric_tolerance);
+  const bool moved_too_much = c.max_moved_fraction > 0 && std::isfinite(e.moved) &&
+                              e.moved > c.max_moved_fraction && !(e.map_gain_t >= c.moved_gain_t);
+  return lower && consistent && photometric && !moved_too_much;
+}
+
+}  // namespace
+
 GuardVerdict DecideGuard(const GuardEvidence& e, const OnlineAdapterConfig& c) {
   GuardVerdict v;
   if (!c.guard) {
@@ -20,10 +37,21 @@ GuardVerdict DecideGuard(const GuardEvidence& e, const OnlineAdapterConfig& c) {
   // A gain must also be consistent across the held-out pixels (min_gain_t; NaN fails).
   const bool consistent = c.min_gain_t <= 0 || e.gain_t >= c.min_gain_t;
   const bool lower = std::isfinite(e.err_candidate) && e.err_candidate < bar;
-  v.accept = !v.revert && lower && consistent && !moved_too_much && !map_worse;
+  const bool photometric_passes = lower && consistent && !moved_too_much && !map_worse;
+  const bool map_passes = c.guard_judge != "photometric" && MapTestPasses(e, c);
+  if (c.guard_judge != "photometric" && v.revert && std::isfinite(e.map_err_serving)) {
+    // Not back to weights that agree less with the map than the serving ones, nor than a
+    // candidate that passes the map test.
+    v.revert = std::isfinite(e.map_err_initial) && e.map_err_initial <= e.map_err_serving &&
+               !(map_passes && e.map_err_candidate < e.map_err_initial);
+  }
+  v.by_map = !v.revert && map_passes && !(c.guard_judge == "either" && photometric_passes);
+  v.accept = !v.revert && (c.guard_judge == "map" ? map_passes : photometric_passes || map_passes);
+  v.map_not_better = c.guard_judge == "map" && !v.revert && !map_passes;
   v.inconsistent = !v.revert && lower && !consistent;
   v.moved_too_much = !v.revert && lower && consistent && moved_too_much;
   v.map_worse = !v.revert && lower && consistent && !moved_too_much && map_worse;
+  if (c.guard_judge == "map") v.inconsistent = v.moved_too_much = v.map_worse = false;
   return v;
 }
 

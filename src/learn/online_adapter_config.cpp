@@ -82,6 +82,15 @@ void ValidateGuard(const OnlineAdapterConfig& c, const ConfigFieldNamer& name) {
                    c.map_agreement_tolerance < 1,
                name(c.map_agreement_tolerance),
                "must be in [0, 1) (an increase of a mean relative error)");
+  RequireField(
+      c.guard_judge == "photometric" || c.guard_judge == "map" || c.guard_judge == "either",
+      name(c.guard_judge),
+      "must be photometric, map (the held-out windows' map targets) or either, not '" +
+          c.guard_judge + "'");
+  RequireField(std::isfinite(c.map_photometric_tolerance) && c.map_photometric_tolerance >= 0 &&
+                   c.map_photometric_tolerance < 1,
+               name(c.map_photometric_tolerance),
+               "must be in [0, 1) (a relative rise of the photometric error)");
   RequireField(c.holdout_old >= 0 && c.holdout_old < c.holdout_size, name(c.holdout_old),
                "must be 0.." + std::to_string(c.holdout_size - 1) + " (fewer than " +
                    name(c.holdout_size) + ": the newest window always has a place)");
@@ -247,6 +256,13 @@ const std::vector<ConfigField<OnlineAdapterConfig>>& OnlineAdapterConfigFields()
     f.push_back(MakeConfigField("adaptation_map_agreement_tolerance",
                                 "increase of that mean relative error still accepted",
                                 &A::map_agreement_tolerance));
+    f.push_back(MakeConfigField("adaptation_guard_judge",
+                                "what a candidate must be better at: photometric, map (the "
+                                "map's consistent depth on the held-out windows) or either",
+                                &A::guard_judge));
+    f.push_back(MakeConfigField("adaptation_map_photometric_tolerance",
+                                "map judge: relative rise of the photometric error allowed",
+                                &A::map_photometric_tolerance));
     f.push_back(MakeConfigField("adaptation_holdout_old",
                                 "held-out places kept for a sample of older windows",
                                 &A::holdout_old));

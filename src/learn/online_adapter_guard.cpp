@@ -48,7 +48,8 @@ double OnlineAdapter::HoldoutError(AdaptiveMvsNetImpl& model,
                                    const std::vector<TrainingExample>& windows,
                                    std::vector<ReconstructionErrorMap>* maps,
                                    std::vector<std::pair<torch::Tensor, torch::Tensor>>* depths,
-                                   std::array<double, 2>* map_error) {
+                                   std::array<double, 2>* map_error,
+                                   std::vector<ReconstructionErrorMap>* map_maps) {
   const bool was_training = model.is_training();
   if (map_error) *map_error = {0, 0};
   model.eval();
@@ -56,6 +57,7 @@ double OnlineAdapter::HoldoutError(AdaptiveMvsNetImpl& model,
   double sum = 0;
   if (maps) maps->clear();
   if (depths) depths->clear();
+  if (map_maps) map_maps->clear();
   for (const auto& w : windows) {
     ForwardOptions options;
     options.synthesize_views = true;
@@ -65,10 +67,12 @@ double OnlineAdapter::HoldoutError(AdaptiveMvsNetImpl& model,
       if (map_error && w.depth_target.defined() &&
           out.depth.sizes().equals(w.depth_target.sizes())) {
         const torch::Tensor valid = w.mask_target & torch::isfinite(out.depth);
-        const torch::Tensor t = w.depth_target.masked_select(valid);
-        (*map_error)[0] +=
-            ((out.depth.masked_select(valid) - t).abs() / t.clamp_min(1e-6)).sum().item<double>();
+        const torch::Tensor error =
+            torch::where(valid, (out.depth - w.depth_target).abs() / w.depth_target.clamp_min(1e-6),
+                         torch::zeros_like(out.depth));
+        (*map_error)[0] += error.sum().item<double>();
         (*map_error)[1] += valid.sum().item<double>();
+        if (map_maps) map_maps->push_back({error.unsqueeze(1), valid.unsqueeze(1)});
       }
       sum += SelfSupervisedLoss(out, holdout_loss_).total.item<double>();
       if (maps) {
@@ -177,21 +181,29 @@ GuardEvidence OnlineAdapter::MeasureGuard(const std::vector<TrainingExample>& wi
   std::vector<std::pair<torch::Tensor, torch::Tensor>> depth_candidate, depth_serving,
       depth_initial;
   const bool judge_moves = config_.max_moved_fraction > 0;
-  std::array<double, 2> map_candidate{0, 0}, map_serving{0, 0};
-  e.err_candidate = HoldoutError(*candidate_, windows, &maps_candidate,
-                                 judge_moves ? &depth_candidate : nullptr, &map_candidate);
-  e.err_serving = HoldoutError(*serving_model_, windows, &maps_serving,
-                               judge_moves ? &depth_serving : nullptr, &map_serving);
+  const bool judge_map = config_.guard_judge != "photometric";
+  std::array<double, 2> map_candidate{0, 0}, map_serving{0, 0}, map_initial{0, 0};
+  std::vector<ReconstructionErrorMap> map_maps_candidate, map_maps_serving;
+  e.err_candidate =
+      HoldoutError(*candidate_, windows, &maps_candidate, judge_moves ? &depth_candidate : nullptr,
+                   &map_candidate, judge_map ? &map_maps_candidate : nullptr);
+  e.err_serving =
+      HoldoutError(*serving_model_, windows, &maps_serving, judge_moves ? &depth_serving : nullptr,
+                   &map_serving, judge_map ? &map_maps_serving : nullptr);
   if (map_serving[1] > 0 && map_candidate[1] > 0) {
     e.map_err_serving = map_serving[0] / map_serving[1];
     e.map_err_candidate = map_candidate[0] / map_candidate[1];
+    if (judge_map && map_maps_serving.size() == map_maps_candidate.size()) {
+      e.map_gain_t = PairedTileGain(map_maps_serving, map_maps_candidate, kMapGainTile);
+    }
   }
   if (std::isfinite(e.err_candidate) && std::isfinite(e.err_serving)) {
     e.gain_t = PairedTileGain(maps_serving, maps_candidate, kGainTile);
   }
   if (score_initial) {
-    e.err_initial =
-        HoldoutError(*initial_model_, windows, nullptr, judge_moves ? &depth_initial : nullptr);
+    e.err_initial = HoldoutError(*initial_model_, windows, nullptr,
+                                 judge_moves ? &depth_initial : nullptr, &map_initial);
+    if (map_initial[1] > 0) e.map_err_initial = map_initial[0] / map_initial[1];
   }
   if (judge_moves) {
     // Against the initial weights' depth while the serving weights have left them.
@@ -257,6 +269,17 @@ bool OnlineAdapter::RecordRejectionLocked(const GuardEvidence& e, const GuardVer
                         std::to_string(config_.move_threshold) + " with a gain t of " +
                         std::to_string(e.gain_t) + " < " + std::to_string(config_.moved_gain_t);
   }
+  if (v.map_not_better) {
+    ++stats_.rejected_map;
+    stats_.last_event =
+        "step " + std::to_string(stats_.steps) +
+        ": candidate rejected, it does not agree consistently better with the map's depth (" +
+        (std::isnan(e.map_err_serving)
+             ? std::string("no map targets on the held-out windows")
+             : "relative error " + std::to_string(e.map_err_candidate) + " against " +
+                   std::to_string(e.map_err_serving) + ", t " + std::to_string(e.map_gain_t)) +
+        ")";
+  }
   if (v.inconsistent) {
     ++stats_.rejected_inconsistent;
     stats_.last_event =
@@ -309,6 +332,7 @@ void OnlineAdapter::CheckModelLocked() {
                           std::to_string(e.err_serving) + "): back to the initial weights";
     } else if (v.accept) {
       ++stats_.accepted_updates;
+      if (v.by_map) ++stats_.accepted_by_map;
       consecutive_rejections_ = 0;
     } else {
       restart = RecordRejectionLocked(e, v);

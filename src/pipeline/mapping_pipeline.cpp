@@ -705,7 +705,7 @@ class MappingPipeline::Impl {
     // through the window's scaling as its ground truth would.
     cv::Mat served;
     const cv::Mat target =
-        ac.selftrain_weight > 0 || ac.map_agreement
+        ac.UsesMapTargets()
             ? SelfTrainingTarget(job, loss_views,
                                  ac.audit && !ref.depth_gt.empty() ? &served : nullptr)
             : cv::Mat();

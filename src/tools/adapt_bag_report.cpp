@@ -191,6 +191,8 @@ json AdaptationJson(const RunRecord& r) {
           {"steps", a.steps},
           {"steps_per_second", a.steps / std::max(r.wall_s, 1e-9)},
           {"accepted_updates", a.accepted_updates},
+          {"accepted_by_map", a.accepted_by_map},
+          {"guard_judge", r.config.adaptation.guard_judge},
           {"rejected_updates", a.rejected_updates},
           {"rejected_inconsistent", a.rejected_inconsistent},
           {"rejected_moved", a.rejected_moved},
@@ -329,12 +331,16 @@ void PrintAdaptation(const RunRecord& r, const json& summary) {
   const AdaptationStats& a = r.stats.adaptation;
   std::cout << "  adaptation: " << (r.config.adaptation.enabled ? a.state : std::string("off"))
             << ", " << a.steps << " steps (" << Fixed(a.mean_step_ms, 0) << " ms each), "
-            << a.accepted_updates << " accepted, " << a.rejected_updates << " rejected ("
-            << a.rejected_inconsistent << " inconsistent, " << a.rejected_moved
-            << " moved too much, " << a.rejected_map << " against the map), " << a.rollbacks
-            << " rollbacks, " << a.reverts << " reverts, loss " << a.loss << " (running "
-            << a.loss_running << "), weights version " << a.weights_version << "\n";
-  if (r.config.adaptation.selftrain_weight > 0) {
+            << a.accepted_updates << " accepted"
+            << (r.config.adaptation.guard_judge == "photometric"
+                    ? std::string()
+                    : " (" + std::to_string(a.accepted_by_map) + " by the map)")
+            << ", " << a.rejected_updates << " rejected (" << a.rejected_inconsistent
+            << " inconsistent, " << a.rejected_moved << " moved too much, " << a.rejected_map
+            << " against the map), " << a.rollbacks << " rollbacks, " << a.reverts
+            << " reverts, loss " << a.loss << " (running " << a.loss_running
+            << "), weights version " << a.weights_version << "\n";
+  if (r.config.adaptation.UsesMapTargets()) {
     std::cout << "  self-training: " << a.target_windows << " windows with targets from the map, "
               << Fixed(100 * a.target_coverage, 1) << " % of their depth grid on average";
     if (a.target_audited_pixels > 0) {

@@ -99,5 +99,75 @@ TEST(GuardVerdictTest, MovedDepthNeedsAStrongGainAndTheMapMustNotAgreeLess) {
   EXPECT_TRUE(DecideGuard(e, c).accept);
 }
 
+// A candidate that learnt the map's depth: closer to the held-out targets, consistently, with
+// a photometric error that the textureless pixels keep flat (no photometric gain).
+GuardEvidence CloserToTheMap(double map_candidate = 0.040, double t = 3.0) {
+  GuardEvidence e = Lower(1.004, 1.0, -0.5);
+  e.map_err_serving = 0.050;
+  e.map_err_candidate = map_candidate;
+  e.map_gain_t = t;
+  return e;
+}
+
+TEST(GuardVerdictTest, TheMapJudgeAcceptsAConsistentGainAgainstTheHeldOutTargets) {
+  OnlineAdapterConfig c = Guarded();
+  const GuardEvidence e = CloserToTheMap();
+  EXPECT_FALSE(DecideGuard(e, c).accept);  // photometric: no gain
+  for (const char* judge : {"map", "either"}) {
+    c.guard_judge = judge;
+    const GuardVerdict v = DecideGuard(e, c);
+    EXPECT_TRUE(v.accept) << judge;
+    EXPECT_TRUE(v.by_map) << judge;
+    // Not consistently closer (t below min_gain_t, or no tiles), or not closer by 1 %.
+    for (const GuardEvidence& weak :
+         {CloserToTheMap(0.040, 1.0), CloserToTheMap(0.040, NAN), CloserToTheMap(0.0499)}) {
+      EXPECT_FALSE(DecideGuard(weak, c).accept) << judge;
+    }
+    // Closer to the map at the cost of the photometric error beyond its tolerance (1 %).
+    GuardEvidence blurred = e;
+    blurred.err_candidate = 1.02;
+    EXPECT_FALSE(DecideGuard(blurred, c).accept) << judge;
+    // No targets on the held-out windows: the map test cannot pass.
+    GuardEvidence no_map = e;
+    no_map.map_err_serving = no_map.map_err_candidate = NAN;
+    EXPECT_FALSE(DecideGuard(no_map, c).accept) << judge;
+  }
+  // map: the photometric gain alone is not enough, and a rejection says it was the map.
+  c.guard_judge = "map";
+  GuardEvidence photometric_only = Lower();
+  photometric_only.map_err_serving = 0.05;
+  photometric_only.map_err_candidate = 0.06;
+  GuardVerdict v = DecideGuard(photometric_only, c);
+  EXPECT_FALSE(v.accept);
+  EXPECT_TRUE(v.map_not_better);
+  // either: it is, and the photometric test keeps its name for it.
+  c.guard_judge = "either";
+  v = DecideGuard(photometric_only, c);
+  EXPECT_TRUE(v.accept);
+  EXPECT_FALSE(v.by_map);
+  EXPECT_FALSE(v.map_not_better);
+}
+
+TEST(GuardVerdictTest, TheMapJudgeDoesNotRevertToWeightsThatAgreeLessWithTheMap) {
+  OnlineAdapterConfig c = Guarded();
+  c.guard_judge = "either";
+  GuardEvidence e = CloserToTheMap(0.052, 0.0);  // the candidate fails both tests
+  e.err_initial = 0.95;                          // the initial weights reconstruct the views best
+  e.map_err_initial = 0.060;  // but agree less with the map than the serving weights
+  EXPECT_FALSE(DecideGuard(e, c).revert);
+  e.map_err_initial = 0.045;
+  EXPECT_TRUE(DecideGuard(e, c).revert);
+  // A candidate that passes the map test and beats the initial weights there is accepted.
+  e.map_err_candidate = 0.040;
+  e.map_gain_t = 3.0;
+  const GuardVerdict v = DecideGuard(e, c);
+  EXPECT_TRUE(v.accept);
+  EXPECT_FALSE(v.revert);
+  // photometric: the map plays no part in a revert.
+  c.guard_judge = "photometric";
+  e.map_err_initial = 0.060;
+  EXPECT_TRUE(DecideGuard(e, c).revert);
+}
+
 }  // namespace
 }  // namespace adaptive_mvs

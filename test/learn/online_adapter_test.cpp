@@ -539,6 +539,56 @@ TEST_F(OnlineAdapterTest, GuardRejectsACandidateThatAgreesLessWithTheMapsDepth) 
   }
 }
 
+// guard_judge map: the same fitted candidate as above (photometrically better, away from the
+// map's depth) is rejected as not closer to the map; a candidate that learns a target the
+// held-out copies carry too (the start depth 10 % further) is accepted by the map test alone,
+// whatever the photometric error says, once that error may rise (map_photometric_tolerance).
+TEST_F(OnlineAdapterTest, TheMapJudgeAcceptsWhatAgreesBetterWithTheMapAndNothingElse) {
+  const auto with_target = [&](TrainingExample w, double scale) {
+    AdaptiveMvsNetImpl& m = **model_;
+    m.eval();
+    torch::NoGradGuard no_grad;
+    const MvsOutput out = m.forward(w.input);
+    w.depth_target = out.depth.clone() * scale;
+    w.mask_target = out.photometric_confidence > 0.3;
+    return w;
+  };
+  const auto run = [&](const TrainingExample& w, const std::string& judge, double self_weight) {
+    OnlineAdapterConfig c = GuardConfig();
+    c.holdout_size = 3;
+    c.replay_size = 3;
+    c.validate_every = 6;
+    c.guard_judge = judge;
+    c.map_photometric_tolerance = 0.9;
+    c.self_weight = self_weight;
+    c.selftrain_weight = self_weight > 0 ? 0 : 1;
+    c.Validate();
+    OnlineAdapter a(c, **model_, info_, torch::kCPU);
+    for (int i = 0; i < 6; ++i) a.AddWindow(w);
+    for (int i = 0; i < 6; ++i) EXPECT_TRUE(a.StepOnce());
+    return a.stats();
+  };
+  const TrainingExample shifted = with_target(ShiftedWindow(), 1.0);
+  AdaptationStats s = run(shifted, "map", 1.0);
+  EXPECT_EQ(s.accepted_updates, 0) << s.last_event;
+  EXPECT_GT(s.holdout_map_error_candidate, s.holdout_map_error_serving);
+  EXPECT_NE(s.last_event.find("agree consistently better with the map"), std::string::npos)
+      << s.last_event;
+  s = run(shifted, "either", 1.0);  // the photometric test passes it
+  EXPECT_EQ(s.accepted_updates, 1) << s.last_event;
+  EXPECT_EQ(s.accepted_by_map, 0);
+
+  const TrainingExample further = with_target(windows_->at(0), 1.1);
+  ASSERT_GT(further.mask_target.sum().item<int64_t>(), 50);
+  for (const char* judge : {"map", "either"}) {
+    SCOPED_TRACE(judge);
+    s = run(further, judge, 0.0);
+    EXPECT_LT(s.holdout_map_error_candidate, 0.1 - 0.01) << "closer to the 10 % further depth";
+    EXPECT_EQ(s.accepted_updates, 1) << s.last_event;
+    if (std::string(judge) == "map") EXPECT_EQ(s.accepted_by_map, 1);
+  }
+}
+
 // Targets alone (self_weight 0): a window without targets is not stepped on (no zero-gradient
 // step that Adam's momentum would still turn into a move); one with targets is.
 TEST_F(OnlineAdapterTest, TargetsAloneStepOnlyOnWindowsWithTargets) {

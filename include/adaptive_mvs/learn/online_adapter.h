@@ -151,11 +151,13 @@ class OnlineAdapter {
   // The guard's error (mean over the windows); with maps, each window's per-pixel error maps
   // (loss/self_supervised_loss.h) are appended there too.
   // With depths, each window's coarse depth and confidence ([h,w]) are appended there too; with
-  // map_error, the relative error against the windows' self-training targets (sum, pixels).
+  // map_error, the relative error against the windows' self-training targets (sum, pixels),
+  // and with map_maps its per-pixel map on each window's depth grid (seen: the targets).
   double HoldoutError(AdaptiveMvsNetImpl& model, const std::vector<TrainingExample>& windows,
                       std::vector<ReconstructionErrorMap>* maps = nullptr,
                       std::vector<std::pair<torch::Tensor, torch::Tensor>>* depths = nullptr,
-                      std::array<double, 2>* map_error = nullptr);
+                      std::array<double, 2>* map_error = nullptr,
+                      std::vector<ReconstructionErrorMap>* map_maps = nullptr);
   // The anchor (anchor_weight, max_drift) on the candidate's adapted tensors after a step;
   // returns their relative distance from the initial weights.
   double ApplyAnchor();
@@ -163,7 +165,8 @@ class OnlineAdapter {
   void PrepareRehearsal(int width, int height);
   // The held-out windows a check judges: the sample of older ones, then the newest.
   std::vector<TrainingExample> HoldoutWindowsLocked() const;
-  static constexpr int kGainTile = 8;  // pixels per side of the tiles of the gain's t statistic
+  static constexpr int kGainTile = 8;     // pixels per side of the tiles of the gain's t statistic
+  static constexpr int kMapGainTile = 4;  // the same for the gain against the map's targets
   // AbsRel of the finest depth against the windows' ground truth (pixels pooled).
   double HoldoutAbsRel(AdaptiveMvsNetImpl& model, const std::vector<TrainingExample>& windows);
   // The guard's error with the ground truth in place of the depth (where it is valid), and

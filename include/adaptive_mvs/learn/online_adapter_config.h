@@ -103,6 +103,16 @@ struct OnlineAdapterConfig {
   // relative error) is rejected.
   bool map_agreement = false;
   double map_agreement_tolerance = 0.0;
+  // What a candidate must be better at to be accepted. photometric: the held-out photometric
+  // error, lower with a consistent gain (min_gain_t), as above. map: the held-out windows'
+  // map targets instead: a mean relative error against them lower than the serving weights' by
+  // more than min_improvement, with the paired tile statistic of that gain (4x4-pixel tiles of
+  // the depth grid mostly covered by targets) >= min_gain_t, while the photometric error rises
+  // by at most map_photometric_tolerance (relative); a revert to the initial weights then also
+  // needs them to agree with the map no worse than the serving ones. either: accepted by
+  // whichever of the two passes (the map test only where the held-out windows have targets).
+  std::string guard_judge = "photometric";
+  double map_photometric_tolerance = 0.01;
   // Held-out windows kept from the whole run, besides the newest: holdout_old of the
   // holdout_size places hold a uniform sample (reservoir) of every held-out window the newest
   // ones pushed out, so that a candidate that damages views from the start of the run is seen
@@ -167,6 +177,10 @@ struct OnlineAdapterConfig {
   void Validate() const;  // throws InputError naming the field
   // parts as a list: empty for "all".
   std::vector<std::string> PartList() const;
+  // Whether windows carry the map's targets: the steps learn them, or the guard judges by them.
+  bool UsesMapTargets() const {
+    return selftrain_weight > 0 || map_agreement || guard_judge != "photometric";
+  }
 };
 
 // The fields of OnlineAdapterConfig (adaptation_*): YAML keys, flags, ROS parameters, and the names
@@ -193,8 +207,10 @@ struct AdaptationStats {
   // The last check's share of confident held-out pixels the candidate moved (max_moved_fraction;
   // NaN before the first check).
   double holdout_moved_fraction = NAN;
-  int64_t rejected_moved = 0;  // rejected: moved too much confident depth for its gain
-  int64_t rejected_map = 0;    // rejected: agrees less with the map's consistent depth
+  int64_t rejected_moved = 0;   // rejected: moved too much confident depth for its gain
+  int64_t accepted_by_map = 0;  // accepted by the map test (guard_judge map or either)
+  int64_t rejected_map = 0;     // rejected: agrees less with the map (map_agreement), or not
+                                // better with guard_judge map
   // The last check's mean relative error against the map's consistent depth (NaN: not judged).
   double holdout_map_error_serving = NAN, holdout_map_error_candidate = NAN;
   // |theta - theta_0| / |theta_0| over the adapted tensors, of the candidate after the last step.
