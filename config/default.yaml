@@ -124,6 +124,8 @@ adaptation_rehearsal_windows: 6        # ... windows rendered once, at the adapt
 adaptation_anchor_weight: 0.0          # L2-SP pull of the adapted weights towards the initial ones
 adaptation_max_drift: 0.0              # adapted tensors stay within this relative distance of the
                                        # initial ones (0.01 = 1 %; 0 = off)
+adaptation_keep_weight: 0.0            # pull of the depth towards the initial weights' depth off the
+                                       # map's targets (0 = off)
 adaptation_divergence_factor: 5.0      # loss above this x its running mean = divergence
 adaptation_divergence_warmup: 5        # steps before the running-mean test
 adaptation_loss_running_decay: 0.9     # decay of the loss's running mean

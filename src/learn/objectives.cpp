@@ -53,6 +53,42 @@ torch::Tensor TargetLoss(const MvsOutput& out, const TrainingExample& example) {
   return loss;
 }
 
+torch::Tensor KeepLoss(const MvsOutput& out, const TrainingExample& example,
+                       AdaptiveMvsNetImpl& initial) {
+  MvsOutput prior;
+  {
+    torch::NoGradGuard no_grad;
+    prior = initial.forward(example.input);
+  }
+  if (!out.depth.sizes().equals(prior.depth.sizes())) return {};
+  torch::Tensor mask = torch::isfinite(prior.depth) & (prior.depth > 0);
+  if (example.mask_target.defined() && example.mask_target.sizes().equals(mask.sizes())) {
+    mask = mask & ~example.mask_target;
+  }
+  const torch::Tensor weight =
+      mask.to(out.depth.dtype()) * torch::nan_to_num(prior.photometric_confidence, 0.0);
+  const torch::Tensor total = weight.sum();
+  if (total.item<double>() <= 0) return {};
+  // On the depth grid; the refined depth as TargetLoss takes it (every second pixel).
+  auto term = [&](const torch::Tensor& depth, const torch::Tensor& reference) {
+    const torch::Tensor ok = mask & torch::isfinite(reference) & (reference > 0);
+    const torch::Tensor safe = torch::where(ok, reference, torch::ones_like(reference));
+    const torch::Tensor error =
+        torch::where(ok, (depth - safe).abs() / safe, torch::zeros_like(safe));
+    return (error * weight).sum() / total;
+  };
+  torch::Tensor loss = term(out.depth, prior.depth);
+  if (out.refined() && prior.refined()) {
+    const auto half = [](const torch::Tensor& d) {
+      return d.slice(1, 0, c10::nullopt, 2).slice(2, 0, c10::nullopt, 2);
+    };
+    if (half(out.depth_refined).sizes().equals(out.depth.sizes())) {
+      loss = loss + term(half(out.depth_refined), half(prior.depth_refined));
+    }
+  }
+  return loss;
+}
+
 torch::Tensor SupervisedObjective(AdaptiveMvsNetImpl& model, const TrainingExample& example,
                                   MvsOutput* output, bool relative) {
   if (!example.depth_gt.defined()) {

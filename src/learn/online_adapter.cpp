@@ -102,7 +102,7 @@ OnlineAdapter::OnlineAdapter(Config config, AdaptiveMvsNetImpl& initial, const C
   LoadWeights(*initial_, *serving_model_);
   serving_model_->eval();
   for (auto& p : serving_model_->parameters(true)) p.set_requires_grad(false);
-  if (config_.guard && config_.revert_to_initial) {
+  if ((config_.guard && config_.revert_to_initial) || config_.keep_weight > 0) {
     initial_model_ = AdaptiveMvsNet(info.config);
     initial_model_->to(device_);
     LoadWeights(*initial_, *initial_model_);
@@ -494,6 +494,10 @@ void OnlineAdapter::WindowGradients(const std::vector<TrainingExample>& batch,
         window_terms->pop_back();
         continue;
       }
+    }
+    if (config_.keep_weight > 0) {
+      const torch::Tensor keep = KeepLoss(out, w, *initial_model_);
+      if (keep.defined()) total = total + config_.keep_weight * keep;
     }
     const double l = total.item<double>();
     r->loss += share * l;

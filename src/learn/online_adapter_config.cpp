@@ -135,6 +135,8 @@ void ValidateRehearsal(const OnlineAdapterConfig& c, const ConfigFieldNamer& nam
 void ValidateDivergence(const OnlineAdapterConfig& c, const ConfigFieldNamer& name) {
   RequireField(std::isfinite(c.anchor_weight) && c.anchor_weight >= 0, name(c.anchor_weight),
                "must be >= 0 (0 = off)");
+  RequireField(std::isfinite(c.keep_weight) && c.keep_weight >= 0, name(c.keep_weight),
+               "must be >= 0 (0 = off)");
   RequireField(std::isfinite(c.max_drift) && c.max_drift >= 0, name(c.max_drift),
                "must be >= 0 (relative distance; 0 = off)");
   RequireField(std::isfinite(c.divergence_factor) && c.divergence_factor > 1,
@@ -298,6 +300,10 @@ const std::vector<ConfigField<OnlineAdapterConfig>>& OnlineAdapterConfigFields()
     f.push_back(MakeConfigField("adaptation_anchor_weight",
                                 "L2-SP pull towards the initial weights (0 = off)",
                                 &A::anchor_weight));
+    f.push_back(MakeConfigField("adaptation_keep_weight",
+                                "weight of the pull of the depth towards the initial weights' "
+                                "depth off the map's targets (0 = off)",
+                                &A::keep_weight));
     f.push_back(MakeConfigField("adaptation_max_drift",
                                 "adapted tensors stay within this relative distance of the "
                                 "initial ones (0 = off)",

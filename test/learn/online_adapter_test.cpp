@@ -619,6 +619,68 @@ TEST_F(OnlineAdapterTest, TargetsAloneStepOnlyOnWindowsWithTargets) {
   EXPECT_FALSE(Equal(*b.serving(), *initial));
 }
 
+// keep_weight's loss: zero for the initial weights' own depth, the relative change elsewhere,
+// and nothing from the pixels that carry a map target (they are the targets' to move).
+TEST_F(OnlineAdapterTest, TheKeepLossMeasuresTheDepthChangeOffTheTargetsOnly) {
+  AdaptiveMvsNetImpl& m = **model_;
+  m.eval();
+  TrainingExample w = windows_->at(0);
+  MvsOutput out;
+  {
+    torch::NoGradGuard no_grad;
+    out = m.forward(w.input);
+  }
+  const double grids = out.refined() ? 2.0 : 1.0;
+  EXPECT_NEAR(KeepLoss(out, w, m).item<double>(), 0.0, 1e-6);
+  MvsOutput further = out;
+  further.depth = out.depth * 1.1;
+  if (out.refined()) further.depth_refined = out.depth_refined * 1.1;
+  EXPECT_NEAR(KeepLoss(further, w, m).item<double>(), 0.1 * grids, 1e-4);
+  // The left half carries targets: moving only it costs nothing, moving the right half does.
+  w.mask_target = torch::zeros_like(out.depth, torch::kBool);
+  const int64_t half = out.depth.size(-1) / 2;
+  w.mask_target.slice(-1, 0, half).fill_(true);
+  w.depth_target = out.depth.clone();
+  MvsOutput left = out;
+  left.depth = out.depth.clone();
+  left.depth.slice(-1, 0, half).mul_(1.5);
+  EXPECT_NEAR(KeepLoss(left, w, m).item<double>(), 0.0, 1e-6);
+  EXPECT_NEAR(KeepLoss(further, w, m).item<double>(), 0.1 * grids, 1e-4);
+  w.mask_target.fill_(true);  // every pixel a target: nothing to keep
+  EXPECT_FALSE(KeepLoss(further, w, m).defined());
+}
+
+// keep_weight in the steps: the same unguarded L_self steps move the windows' depth much less
+// from the initial weights' depth with it.
+TEST_F(OnlineAdapterTest, TheKeepTermHoldsTheDepthNearTheInitialWeights) {
+  const auto moved = [&](double keep_weight) {
+    OnlineAdapterConfig c = UnguardedConfig();
+    c.keep_weight = keep_weight;
+    c.divergence_factor = 1e9;
+    OnlineAdapter a(c, **model_, info_, torch::kCPU);
+    for (int i = 0; i < 3; ++i) a.AddWindow(windows_->at(i));
+    for (int i = 0; i < 6; ++i) EXPECT_TRUE(a.StepOnce());
+    AdaptiveMvsNet adapted(info_.config);
+    LoadWeights(*a.serving(), *adapted);
+    adapted->eval();
+    torch::NoGradGuard no_grad;
+    AdaptiveMvsNetImpl& m = **model_;
+    m.eval();
+    double change = 0;
+    for (int i = 0; i < 3; ++i) {
+      const torch::Tensor d0 = m.forward(windows_->at(i).input).depth;
+      const torch::Tensor d1 = adapted->forward(windows_->at(i).input).depth;
+      change += ((d1 - d0).abs() / d0.clamp_min(1e-6)).mean().item<double>() / 3;
+    }
+    return change;
+  };
+  const double free = moved(0), kept = moved(20);
+  RecordProperty("change_free", std::to_string(free));
+  RecordProperty("change_kept", std::to_string(kept));
+  EXPECT_GT(free, 1e-3) << "the steps must move the depth for the test to mean anything";
+  EXPECT_LT(kept, 0.5 * free);
+}
+
 // The anchor: max_drift keeps every adapted tensor within that relative distance of its
 // initial value (the same steps without it go further), and the L2-SP pull (anchor_weight)
 // alone shortens the distance the same SGD steps travel.

@@ -30,6 +30,12 @@ torch::Tensor SupervisedLoss(const MvsOutput& output, const TrainingExample& exa
 // refined depth on the coarse grid's pixels. Undefined when the example has no target pixel.
 torch::Tensor TargetLoss(const MvsOutput& output, const TrainingExample& example);
 
+// OnlineAdapterConfig::keep_weight: the relative L1 error of output's depth (both grids) against
+// the depth `initial` infers on the same window, weighted by initial's confidence, over the
+// pixels without a self-training target. Undefined when no pixel counts.
+torch::Tensor KeepLoss(const MvsOutput& output, const TrainingExample& example,
+                       AdaptiveMvsNetImpl& initial);
+
 // SupervisedLoss of a forward pass without view synthesis.
 // Throws InputError if the example has no ground truth, NonFiniteLossError for NaN/Inf.
 torch::Tensor SupervisedObjective(AdaptiveMvsNetImpl& model, const TrainingExample& example,

@@ -149,6 +149,11 @@ struct OnlineAdapterConfig {
   // gradient of every adapted tensor (theta_0: the initial weights), the gradient of
   // anchor_weight / 2 x |theta - theta_0|^2. 0 = off.
   double anchor_weight = 0;
+  // Keeping the prior's depth (output-space anchoring, like distillation): each step adds
+  // keep_weight x the relative L1 error of the candidate's depth against the initial weights'
+  // depth on the same window, weighted by their confidence, over the pixels without a map
+  // target, so the steps move the depth where the map says and hold it elsewhere. 0 = off.
+  double keep_weight = 0;
   // A hard bound on the same distance: after each step, an adapted tensor that has moved
   // from its initial value by more than max_drift x that value's norm is pulled back onto the
   // bound (relative; 0.01 = 1 %). 0 = off.
