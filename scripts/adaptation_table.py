@@ -126,9 +126,13 @@ def main():
             ax.set_title(title)
             ax.grid(axis='y', alpha=0.3)
         axes[0].set_ylabel('AbsRel change against no adaptation (%)')
-        axes[1].legend(fontsize=8)
+        # Below the panels, so that no bar is hidden behind it.
+        handles, names = axes[1].get_legend_handles_labels()
+        columns = min(4, max(1, len(names)))
+        rows = (len(names) + columns - 1) // columns
+        fig.legend(handles, names, loc='lower center', ncol=columns, fontsize=8)
         fig.suptitle('Online adaptation: lower is better; dashed: the 1 % bound')
-        fig.tight_layout()
+        fig.tight_layout(rect=(0, 0.05 * rows, 1, 1))
         fig.savefig(args.output, dpi=110)
         print('\nwrote', args.output)
 
