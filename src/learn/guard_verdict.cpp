@@ -47,10 +47,11 @@ GuardVerdict DecideGuard(const GuardEvidence& e, const OnlineAdapterConfig& c) {
   }
   v.by_map = !v.revert && map_passes && !(c.guard_judge == "either" && photometric_passes);
   v.accept = !v.revert && (c.guard_judge == "map" ? map_passes : photometric_passes || map_passes);
-  v.map_not_better = c.guard_judge == "map" && !v.revert && !map_passes;
-  v.inconsistent = !v.revert && lower && !consistent;
-  v.moved_too_much = !v.revert && lower && consistent && moved_too_much;
-  v.map_worse = !v.revert && lower && consistent && !moved_too_much && map_worse;
+  const bool rejected = !v.revert && !v.accept;
+  v.map_not_better = c.guard_judge == "map" && rejected;
+  v.inconsistent = rejected && lower && !consistent;
+  v.moved_too_much = rejected && lower && consistent && moved_too_much;
+  v.map_worse = rejected && lower && consistent && !moved_too_much && map_worse;
   if (c.guard_judge == "map") v.inconsistent = v.moved_too_much = v.map_worse = false;
   return v;
 }

@@ -62,7 +62,8 @@ torch::Tensor KeepLoss(const MvsOutput& out, const TrainingExample& example,
   }
   if (!out.depth.sizes().equals(prior.depth.sizes())) return {};
   torch::Tensor mask = torch::isfinite(prior.depth) & (prior.depth > 0);
-  if (example.mask_target.defined() && example.mask_target.sizes().equals(mask.sizes())) {
+  if (example.mask_target.defined()) {
+    if (!example.mask_target.sizes().equals(mask.sizes())) return {};  // not this depth grid
     mask = mask & ~example.mask_target;
   }
   const torch::Tensor weight =

@@ -277,7 +277,9 @@ bool OnlineAdapter::RecordRejectionLocked(const GuardEvidence& e, const GuardVer
         (std::isnan(e.map_err_serving)
              ? std::string("no map targets on the held-out windows")
              : "relative error " + std::to_string(e.map_err_candidate) + " against " +
-                   std::to_string(e.map_err_serving) + ", t " + std::to_string(e.map_gain_t)) +
+                   std::to_string(e.map_err_serving) + ", t " + std::to_string(e.map_gain_t) +
+                   "; photometric error " + std::to_string(e.err_candidate) + " against " +
+                   std::to_string(e.err_serving)) +
         ")";
   }
   if (v.inconsistent) {
@@ -306,7 +308,8 @@ void OnlineAdapter::CheckModelLocked() {
   }
   if (config_.guard && windows.empty()) return;  // nothing to judge on yet: keep adapting
   // The initial weights are a third contender once the serving weights have left them.
-  const bool score_initial = config_.guard && initial_model_ && !serving_is_initial_;
+  const bool score_initial =
+      config_.guard && config_.revert_to_initial && initial_model_ && !serving_is_initial_;
   GuardEvidence e;
   if (config_.guard) e = MeasureGuard(windows, score_initial);
   const GuardVerdict v = DecideGuard(e, config_);

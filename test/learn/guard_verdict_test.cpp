@@ -146,6 +146,15 @@ TEST(GuardVerdictTest, TheMapJudgeAcceptsAConsistentGainAgainstTheHeldOutTargets
   EXPECT_TRUE(v.accept);
   EXPECT_FALSE(v.by_map);
   EXPECT_FALSE(v.map_not_better);
+  // Photometrically lower but not consistently, consistently closer to the map: accepted by
+  // the map, with no reason of a rejection set.
+  GuardEvidence both = CloserToTheMap();
+  both.err_candidate = 0.9;
+  both.gain_t = 0.5;
+  v = DecideGuard(both, c);
+  EXPECT_TRUE(v.accept);
+  EXPECT_TRUE(v.by_map);
+  EXPECT_EQ(Flags(v), 1);
 }
 
 TEST(GuardVerdictTest, TheMapJudgeDoesNotRevertToWeightsThatAgreeLessWithTheMap) {

@@ -395,16 +395,18 @@ TEST_F(OnlineAdapterTest, GuardAcceptsOnlyAGainThatIsConsistentAcrossTheHeldOutP
 }
 
 // Weights the guard accepted on one part of a sequence and that reconstruct the next part worse
-// than the initial weights go back to the initial ones; with revert_to_initial off they stay.
-// The candidate is fitted to a window whose source images are shifted sideways (a depth that
-// only explains those images), held out in copies, so the guard accepts it; the held-out set
-// is then filled with clean windows of the scene.
+// than the initial weights go back to the initial ones; with revert_to_initial off they stay,
+// also when the keep term (keep_weight) has the initial weights at hand. The candidate is fitted to
+// a window whose source images are shifted sideways (a depth that only explains those images), held
+// out in copies, so the guard accepts it; the held-out set is then filled with clean windows of the
+// scene.
 TEST_F(OnlineAdapterTest, WeightsThatFailOnNewWindowsRevertToTheInitialOnes) {
   const TrainingExample shifted = ShiftedWindow();
-  for (const bool revert : {true, false}) {
-    SCOPED_TRACE(revert ? "revert_to_initial" : "no revert");
+  for (const auto& [revert, keep] : {std::pair{true, 0.0}, {false, 0.0}, {false, 1e-9}}) {
+    SCOPED_TRACE(revert ? "revert_to_initial" : keep > 0 ? "no revert, keep term" : "no revert");
     OnlineAdapterConfig c = GuardConfig();
     c.revert_to_initial = revert;
+    c.keep_weight = keep;
     c.holdout_size = 3;
     c.replay_size = 3;
     c.validate_every = 6;

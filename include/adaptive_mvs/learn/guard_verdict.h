@@ -31,7 +31,7 @@ struct GuardVerdict {
   bool moved_too_much = false;  // lower and consistent, but moves too much confident depth
   bool map_worse = false;       // ... and agrees less with the map's depth (map_agreement)
   bool map_not_better = false;  // guard_judge map: the map test fails
-  bool by_map = false;          // accepted by the map test (guard_judge map or either)
+  bool by_map = false;          // accepted by the map test alone (with either: not the photometric)
 };
 
 // With config.guard off every candidate is accepted. guard_judge says which test accepts;

@@ -32,7 +32,8 @@ torch::Tensor TargetLoss(const MvsOutput& output, const TrainingExample& example
 
 // OnlineAdapterConfig::keep_weight: the relative L1 error of output's depth (both grids) against
 // the depth `initial` infers on the same window, weighted by initial's confidence, over the
-// pixels without a self-training target. Undefined when no pixel counts.
+// pixels without a self-training target. Undefined when no pixel counts, or when the target
+// mask is not on output's depth grid.
 torch::Tensor KeepLoss(const MvsOutput& output, const TrainingExample& example,
                        AdaptiveMvsNetImpl& initial);
 

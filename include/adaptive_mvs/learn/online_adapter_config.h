@@ -108,9 +108,12 @@ struct OnlineAdapterConfig {
   // map targets instead: a mean relative error against them lower than the serving weights' by
   // more than min_improvement, with the paired tile statistic of that gain (4x4-pixel tiles of
   // the depth grid mostly covered by targets) >= min_gain_t, while the photometric error rises
-  // by at most map_photometric_tolerance (relative); a revert to the initial weights then also
-  // needs them to agree with the map no worse than the serving ones. either: accepted by
-  // whichever of the two passes (the map test only where the held-out windows have targets).
+  // by at most map_photometric_tolerance (relative), and no more moved depth than
+  // max_moved_fraction allows (with map_gain_t for moved_gain_t). Where the held-out windows
+  // have targets, a revert to the initial weights then also needs them to agree with the map
+  // no worse than the serving ones, and does not happen when the candidate passes the map test
+  // and agrees with the map better than the initial weights. either: accepted by whichever of
+  // the two passes (the map test only where the held-out windows have targets).
   std::string guard_judge = "photometric";
   double map_photometric_tolerance = 0.01;
   // Held-out windows kept from the whole run, besides the newest: holdout_old of the
@@ -152,7 +155,8 @@ struct OnlineAdapterConfig {
   // Keeping the prior's depth (output-space anchoring, like distillation): each step adds
   // keep_weight x the relative L1 error of the candidate's depth against the initial weights'
   // depth on the same window, weighted by their confidence, over the pixels without a map
-  // target, so the steps move the depth where the map says and hold it elsewhere. 0 = off.
+  // target, so the steps move the depth where the map says and hold it elsewhere (windows carry
+  // targets only with UsesMapTargets(); without, every pixel is held). 0 = off.
   double keep_weight = 0;
   // A hard bound on the same distance: after each step, an adapted tensor that has moved
   // from its initial value by more than max_drift x that value's norm is pulled back onto the
@@ -212,10 +216,12 @@ struct AdaptationStats {
   // The last check's share of confident held-out pixels the candidate moved (max_moved_fraction;
   // NaN before the first check).
   double holdout_moved_fraction = NAN;
-  int64_t rejected_moved = 0;   // rejected: moved too much confident depth for its gain
-  int64_t accepted_by_map = 0;  // accepted by the map test (guard_judge map or either)
-  int64_t rejected_map = 0;     // rejected: agrees less with the map (map_agreement), or not
-                                // better with guard_judge map
+  int64_t rejected_moved = 0;  // rejected: moved too much confident depth for its gain
+  // Accepted by the map test: with guard_judge map every acceptance, with either those the
+  // photometric test would not have accepted.
+  int64_t accepted_by_map = 0;
+  int64_t rejected_map = 0;  // rejected: agrees less with the map (map_agreement), or not
+                             // better with guard_judge map
   // The last check's mean relative error against the map's consistent depth (NaN: not judged).
   double holdout_map_error_serving = NAN, holdout_map_error_candidate = NAN;
   // |theta - theta_0| / |theta_0| over the adapted tensors, of the candidate after the last step.
