@@ -4,6 +4,12 @@ namespace adaptive_mvs {
 
 namespace {
 
+// The moved-depth test (max_moved_fraction): too much confident depth moved for the gain t.
+bool MovedTooMuch(const GuardEvidence& e, const OnlineAdapterConfig& c, double gain_t) {
+  return c.max_moved_fraction > 0 && std::isfinite(e.moved) && e.moved > c.max_moved_fraction &&
+         !(gain_t >= c.moved_gain_t);
+}
+
 // The map judge: lower error against the held-out targets, a consistent gain, the photometric
 // error within its tolerance, and no more moved depth than the moved test allows.
 bool MapTestPasses(const GuardEvidence& e, const OnlineAdapterConfig& c) {
@@ -12,9 +18,7 @@ bool MapTestPasses(const GuardEvidence& e, const OnlineAdapterConfig& c) {
   const bool consistent = c.min_gain_t <= 0 || e.map_gain_t >= c.min_gain_t;
   const bool photometric = std::isfinite(e.err_candidate) && std::isfinite(e.err_serving) &&
                            e.err_candidate <= e.err_serving * (1.0 + c.map_photometric_tolerance);
-  const bool moved_too_much = c.max_moved_fraction > 0 && std::isfinite(e.moved) &&
-                              e.moved > c.max_moved_fraction && !(e.map_gain_t >= c.moved_gain_t);
-  return lower && consistent && photometric && !moved_too_much;
+  return lower && consistent && photometric && !MovedTooMuch(e, c, e.map_gain_t);
 }
 
 }  // namespace
@@ -27,8 +31,7 @@ GuardVerdict DecideGuard(const GuardEvidence& e, const OnlineAdapterConfig& c) {
   }
   const bool map_worse = c.map_agreement && std::isfinite(e.map_err_serving) &&
                          e.map_err_candidate > e.map_err_serving + c.map_agreement_tolerance;
-  const bool moved_too_much = c.max_moved_fraction > 0 && std::isfinite(e.moved) &&
-                              e.moved > c.max_moved_fraction && !(e.gain_t >= c.moved_gain_t);
+  const bool moved_too_much = MovedTooMuch(e, c, e.gain_t);
   const double bar = e.err_serving * (1.0 - c.min_improvement);
   // The initial weights win only when they are the best of the three; a candidate that beats
   // them too is accepted as usual.
@@ -49,10 +52,11 @@ GuardVerdict DecideGuard(const GuardEvidence& e, const OnlineAdapterConfig& c) {
   v.accept = !v.revert && (c.guard_judge == "map" ? map_passes : photometric_passes || map_passes);
   const bool rejected = !v.revert && !v.accept;
   v.map_not_better = c.guard_judge == "map" && rejected;
-  v.inconsistent = rejected && lower && !consistent;
-  v.moved_too_much = rejected && lower && consistent && moved_too_much;
-  v.map_worse = rejected && lower && consistent && !moved_too_much && map_worse;
-  if (c.guard_judge == "map") v.inconsistent = v.moved_too_much = v.map_worse = false;
+  // The photometric test's reasons, where that test decides.
+  const bool photometric_rejected = rejected && c.guard_judge != "map" && lower;
+  v.inconsistent = photometric_rejected && !consistent;
+  v.moved_too_much = photometric_rejected && consistent && moved_too_much;
+  v.map_worse = photometric_rejected && consistent && !moved_too_much && map_worse;
   return v;
 }
 

@@ -10,6 +10,14 @@
 #include "adaptive_mvs/loss/image_losses.h"
 
 namespace adaptive_mvs {
+namespace {
+
+// The refined depth ([B,2h,2w]) on the depth grid: every second pixel.
+torch::Tensor OnDepthGrid(const torch::Tensor& refined) {
+  return refined.slice(1, 0, c10::nullopt, 2).slice(2, 0, c10::nullopt, 2);
+}
+
+}  // namespace
 
 SelfSupervisedLossConfig SelfLossConfigFor(const TrainConfig& config) {
   SelfSupervisedLossConfig c = config.loss;
@@ -26,8 +34,7 @@ torch::Tensor SupervisedLoss(const MvsOutput& out, const TrainingExample& exampl
       loss = loss +
              SupervisedL1(out.depth_refined, example.depth_gt_fine, example.mask_gt_fine, relative);
     } else {
-      const torch::Tensor on_coarse =
-          out.depth_refined.slice(1, 0, c10::nullopt, 2).slice(2, 0, c10::nullopt, 2);  // [B,h,w]
+      const torch::Tensor on_coarse = OnDepthGrid(out.depth_refined);  // [B,h,w]
       loss = loss + SupervisedL1(on_coarse, example.depth_gt, example.mask_gt, relative);
     }
   }
@@ -48,7 +55,7 @@ torch::Tensor TargetLoss(const MvsOutput& out, const TrainingExample& example) {
   };
   torch::Tensor loss = term(out.depth);
   if (out.refined()) {
-    loss = loss + term(out.depth_refined.slice(1, 0, c10::nullopt, 2).slice(2, 0, c10::nullopt, 2));
+    loss = loss + term(OnDepthGrid(out.depth_refined));
   }
   return loss;
 }
@@ -79,13 +86,9 @@ torch::Tensor KeepLoss(const MvsOutput& out, const TrainingExample& example,
     return (error * weight).sum() / total;
   };
   torch::Tensor loss = term(out.depth, prior.depth);
-  if (out.refined() && prior.refined()) {
-    const auto half = [](const torch::Tensor& d) {
-      return d.slice(1, 0, c10::nullopt, 2).slice(2, 0, c10::nullopt, 2);
-    };
-    if (half(out.depth_refined).sizes().equals(out.depth.sizes())) {
-      loss = loss + term(half(out.depth_refined), half(prior.depth_refined));
-    }
+  if (out.refined() && prior.refined() &&
+      OnDepthGrid(out.depth_refined).sizes().equals(out.depth.sizes())) {
+    loss = loss + term(OnDepthGrid(out.depth_refined), OnDepthGrid(prior.depth_refined));
   }
   return loss;
 }
