@@ -115,6 +115,8 @@ adaptation_self_weight: 1.0            # weight of L_self in a step (0: the targ
 adaptation_selftrain_min_views: 2      # other keyframes a target pixel agrees with (3 in all)
 adaptation_selftrain_min_confidence: 0.5  # reference confidence a target pixel needs
 adaptation_selftrain_max_relative_depth: 0.01  # agreement: relative depth difference
+adaptation_selftrain_plane_fill: false  # targets also on the planes that a tile's targets lie on
+adaptation_selftrain_plane_max_residual: 0.02  # ... relative depth of every target off its plane
 adaptation_oracle: false               # measurements only: steps learn the windows' ground truth
 adaptation_rehearsal_every: 0          # every n-th step also learns a rendered window with its exact
                                        # depth, so the prior is not forgotten (0 = off)

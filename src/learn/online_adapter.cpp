@@ -211,15 +211,19 @@ void OnlineAdapter::AddWindow(const TrainingExample& window) {
   // The window was made on the caller's stream (CUDA); the worker reads it on its own.
   SynchronizeCurrentStream(device_);
   // Self-training targets: how much of the depth grid they cover.
-  double coverage = NAN;
+  double coverage = NAN, plane_coverage = 0;
   if (window.depth_target.defined() && window.mask_target.defined()) {
     torch::NoGradGuard no_grad;
     coverage = window.mask_target.to(torch::kFloat).mean().item<double>();
+    if (window.mask_target_plane.defined()) {
+      plane_coverage = window.mask_target_plane.to(torch::kFloat).mean().item<double>();
+    }
   }
   std::lock_guard<std::mutex> lock(mutex_);
   if (std::isfinite(coverage)) {
-    ++stats_.target_windows;
-    stats_.target_coverage += (coverage - stats_.target_coverage) / stats_.target_windows;
+    const auto n = static_cast<double>(++stats_.target_windows);
+    stats_.target_coverage += (coverage - stats_.target_coverage) / n;
+    stats_.target_plane_coverage += (plane_coverage - stats_.target_plane_coverage) / n;
   }
   ++windows_seen_;
   if (windows_seen_ % config_.holdout_every == 0) {
@@ -243,17 +247,25 @@ void OnlineAdapter::AddWindow(const TrainingExample& window) {
   cv_.notify_all();
 }
 
-void OnlineAdapter::AuditTarget(double target_abs_rel_sum, int64_t target_pixels,
-                                double served_abs_rel_sum, int64_t served_pixels) {
-  if (target_pixels <= 0 || served_pixels <= 0) return;
+void OnlineAdapter::AuditTarget(const TargetAudit& a) {
+  if (a.target_pixels <= 0 || a.served_pixels <= 0) return;
   std::lock_guard<std::mutex> lock(mutex_);
-  target_sums_[0] += target_abs_rel_sum;
-  target_sums_[1] += static_cast<double>(target_pixels);
-  target_sums_[2] += served_abs_rel_sum;
-  target_sums_[3] += static_cast<double>(served_pixels);
-  stats_.target_audited_pixels = static_cast<int64_t>(target_sums_[1]);
-  stats_.target_abs_rel = target_sums_[0] / target_sums_[1];
-  stats_.target_served_abs_rel = target_sums_[2] / target_sums_[3];
+  TargetAudit& s = target_sums_;
+  s.target_sum += a.target_sum;
+  s.target_pixels += a.target_pixels;
+  s.served_sum += a.served_sum;
+  s.served_pixels += a.served_pixels;
+  stats_.target_audited_pixels = s.target_pixels;
+  stats_.target_abs_rel = s.target_sum / static_cast<double>(s.target_pixels);
+  stats_.target_served_abs_rel = s.served_sum / static_cast<double>(s.served_pixels);
+  if (a.plane_pixels > 0) {
+    s.plane_sum += a.plane_sum;
+    s.plane_served_sum += a.plane_served_sum;
+    s.plane_pixels += a.plane_pixels;
+    stats_.target_plane_audited_pixels = s.plane_pixels;
+    stats_.target_plane_abs_rel = s.plane_sum / static_cast<double>(s.plane_pixels);
+    stats_.target_plane_served_abs_rel = s.plane_served_sum / static_cast<double>(s.plane_pixels);
+  }
 }
 
 void OnlineAdapter::PrepareRehearsal(int width, int height) {
@@ -704,7 +716,7 @@ void OnlineAdapter::Reset() {
     holdout_.clear();
     holdout_old_.clear();
     holdout_evicted_ = 0;
-    target_sums_ = {0, 0, 0, 0};
+    target_sums_ = TargetAudit{};
     pending_ = 0;
     windows_seen_ = 0;
     steps_since_check_ = 0;

@@ -135,6 +135,9 @@ void ValidateRehearsal(const OnlineAdapterConfig& c, const ConfigFieldNamer& nam
 void ValidateDivergence(const OnlineAdapterConfig& c, const ConfigFieldNamer& name) {
   RequireField(std::isfinite(c.anchor_weight) && c.anchor_weight >= 0, name(c.anchor_weight),
                "must be >= 0 (0 = off)");
+  RequireField(std::isfinite(c.selftrain_plane_max_residual) &&
+                   c.selftrain_plane_max_residual > 0 && c.selftrain_plane_max_residual < 1,
+               name(c.selftrain_plane_max_residual), "must be in (0, 1) (0.02 = 2 %)");
   RequireField(std::isfinite(c.keep_weight) && c.keep_weight >= 0, name(c.keep_weight),
                "must be >= 0 (0 = off)");
   RequireField(std::isfinite(c.max_drift) && c.max_drift >= 0, name(c.max_drift),
@@ -283,6 +286,12 @@ const std::vector<ConfigField<OnlineAdapterConfig>>& OnlineAdapterConfigFields()
     f.push_back(MakeConfigField("adaptation_selftrain_max_relative_depth",
                                 "relative depth difference of agreeing keyframes",
                                 &A::selftrain_max_relative_depth));
+    f.push_back(MakeConfigField("adaptation_selftrain_plane_fill",
+                                "targets also on the planes that a tile's targets lie on",
+                                &A::selftrain_plane_fill));
+    f.push_back(MakeConfigField("adaptation_selftrain_plane_max_residual",
+                                "relative depth of a tile's targets off their plane",
+                                &A::selftrain_plane_max_residual));
     f.push_back(MakeConfigField("adaptation_oracle",
                                 "measurements only: steps learn the windows' ground truth "
                                 "in place of L_self",

@@ -19,6 +19,7 @@
 
 #include "adaptive_mvs/common/error.h"
 #include "adaptive_mvs/data/sample_transforms.h"
+#include "adaptive_mvs/fusion/plane_fill.h"
 #include "adaptive_mvs/geometry/depth_hypotheses.h"
 #include "adaptive_mvs/learn/online_adapter.h"
 #include "adaptive_mvs/learn/worker_thread.h"
@@ -703,11 +704,11 @@ class MappingPipeline::Impl {
     }
     // Self-training (selftrain_weight): the target, and for the audit the served depth, go
     // through the window's scaling as its ground truth would.
-    cv::Mat served;
+    cv::Mat served, plane;
     const cv::Mat target =
         ac.UsesMapTargets()
             ? SelfTrainingTarget(job, loss_views,
-                                 ac.audit && !ref.depth_gt.empty() ? &served : nullptr)
+                                 ac.audit && !ref.depth_gt.empty() ? &served : nullptr, &plane)
             : cv::Mat();
     auto as_ground_truth = [&](const cv::Mat& depth) {
       MultiViewSample t = a;
@@ -717,6 +718,7 @@ class MappingPipeline::Impl {
     };
     MultiViewSample t = target.empty() ? MultiViewSample() : as_ground_truth(target);
     MultiViewSample sv = served.empty() ? MultiViewSample() : as_ground_truth(served);
+    MultiViewSample pl = plane.empty() ? MultiViewSample() : as_ground_truth(plane);
     // For the guard's audit only, never trained on (except by the measurements' oracle).
     if ((ac.audit || ac.oracle) && !ref.depth_gt.empty()) {
       a.depth_gt = ref.depth_gt;
@@ -728,6 +730,7 @@ class MappingPipeline::Impl {
       a = MakeNetworkCompatible(a, fit);
       if (!target.empty()) t = MakeNetworkCompatible(t, fit);
       if (!served.empty()) sv = MakeNetworkCompatible(sv, fit);
+      if (!plane.empty()) pl = MakeNetworkCompatible(pl, fit);
     }
     window.name = a.name;
     window.input = SampleToInput(a, -1, device_);
@@ -745,6 +748,10 @@ class MappingPipeline::Impl {
       auto [depth, mask] = GroundTruthOnDepthGrid(t, h, w, device_);
       window.depth_target = depth;
       window.mask_target = mask > 0.5;
+      if (!plane.empty()) {
+        window.mask_target_plane =
+            (GroundTruthOnDepthGrid(pl, h, w, device_).second > 0.5) & window.mask_target;
+      }
       if (!served.empty() && window.depth_gt.defined()) AuditTarget(window, sv, h, w);
     }
     adapter_->AddWindow(window);
@@ -755,10 +762,12 @@ class MappingPipeline::Impl {
   // the served depth of at least selftrain_min_views of its neighbours and loss views
   // (CheckConsistency), their mean there, at the reference image's size (nearest: depth pixel
   // j on image pixel stride x j; 0 = no target). Empty when no pixel qualifies. With `served`,
-  // the reference's served depth at that size too.
+  // the reference's served depth at that size too. With selftrain_plane_fill, also the planes
+  // through those pixels (FillPlanes), and in `plane` the target where a plane set it (0
+  // elsewhere; empty when no plane filled any pixel).
   cv::Mat SelfTrainingTarget(const Job& job,
                              const std::vector<std::shared_ptr<KeyframeEntry>>& loss_views,
-                             cv::Mat* served) const {
+                             cv::Mat* served, cv::Mat* plane) const {
     const OnlineAdapterConfig& ac = config_.adaptation;
     std::shared_ptr<const DepthView> ref;
     std::vector<std::shared_ptr<const DepthView>> others;
@@ -785,14 +794,26 @@ class MappingPipeline::Impl {
     if (r.kept_pixels == 0) return {};
     const cv::Size size = job.reference->image.size();
     cv::Mat target;
-    cv::resize(r.fused_depth, target, size, 0, 0, cv::INTER_NEAREST);
+    cv::Mat fused = r.fused_depth;
+    if (ac.selftrain_plane_fill) {
+      PlaneFillConfig pc;
+      pc.max_residual = ac.selftrain_plane_max_residual;
+      const PlaneFillResult f = FillPlanes(r.fused_depth, pc);
+      fused = f.depth;
+      if (f.filled_pixels > 0) {
+        cv::Mat filled_depth = cv::Mat::zeros(f.depth.size(), CV_32FC1);
+        f.depth.copyTo(filled_depth, f.filled);
+        cv::resize(filled_depth, *plane, size, 0, 0, cv::INTER_NEAREST);
+      }
+    }
+    cv::resize(fused, target, size, 0, 0, cv::INTER_NEAREST);
     if (served) cv::resize(ref->depth, *served, size, 0, 0, cv::INTER_NEAREST);
     return target;
   }
 
   // The audit of a window's target against its ground truth (adapt-bag): AbsRel over the
-  // target's pixels, and of the served depth (`served`, scaled like the window) over every
-  // ground-truth pixel.
+  // target's pixels, of the served depth (`served`, scaled like the window) over every
+  // ground-truth pixel, and of the planes' targets and the served depth over the planes' pixels.
   void AuditTarget(const TrainingExample& window, const MultiViewSample& served, int64_t h,
                    int64_t w) {
     torch::NoGradGuard no_grad;
@@ -801,13 +822,22 @@ class MappingPipeline::Impl {
     const torch::Tensor gt_valid = window.mask_gt & (window.depth_gt > 0);
     const torch::Tensor on_target = gt_valid & window.mask_target;
     const torch::Tensor on_served = gt_valid & (served_mask > 0.5);
+    const torch::Tensor on_plane = window.mask_target_plane.defined()
+                                       ? gt_valid & window.mask_target_plane
+                                       : torch::zeros_like(gt_valid);
     auto abs_rel_sum = [&](const torch::Tensor& depth, const torch::Tensor& valid) {
       const torch::Tensor gt = window.depth_gt.masked_select(valid);
       return ((depth.masked_select(valid) - gt).abs() / gt).sum().item<double>();
     };
-    adapter_->AuditTarget(abs_rel_sum(window.depth_target, on_target),
-                          on_target.sum().item<int64_t>(), abs_rel_sum(served_depth, on_served),
-                          on_served.sum().item<int64_t>());
+    TargetAudit audit;
+    audit.target_sum = abs_rel_sum(window.depth_target, on_target);
+    audit.target_pixels = on_target.sum().item<int64_t>();
+    audit.served_sum = abs_rel_sum(served_depth, on_served);
+    audit.served_pixels = on_served.sum().item<int64_t>();
+    audit.plane_sum = abs_rel_sum(window.depth_target, on_plane & (served_mask > 0.5));
+    audit.plane_served_sum = abs_rel_sum(served_depth, on_plane & (served_mask > 0.5));
+    audit.plane_pixels = (on_plane & (served_mask > 0.5)).sum().item<int64_t>();
+    adapter_->AuditTarget(audit);
   }
 
   // Whether `frame`'s pose jumped from the previous frame's (pose_jump_max_speed /

@@ -207,7 +207,12 @@ json AdaptationJson(const RunRecord& r) {
             {"last_target_loss", a.selftrain_loss},
             {"audited_pixels", a.target_audited_pixels},
             {"target_abs_rel", a.target_abs_rel},
-            {"served_abs_rel", a.target_served_abs_rel}}},
+            {"served_abs_rel", a.target_served_abs_rel},
+            {"plane_fill", r.config.adaptation.selftrain_plane_fill},
+            {"plane_coverage", a.target_plane_coverage},
+            {"plane_audited_pixels", a.target_plane_audited_pixels},
+            {"plane_abs_rel", a.target_plane_abs_rel},
+            {"plane_served_abs_rel", a.target_plane_served_abs_rel}}},
           {"rollbacks", a.rollbacks},
           {"reverts", a.reverts},
           {"dropped_steps", a.dropped_steps},
@@ -347,6 +352,14 @@ void PrintAdaptation(const RunRecord& r, const json& summary) {
       std::cout << "; targets' AbsRel against the ground truth " << Fixed(a.target_abs_rel, 4)
                 << " (the served depth over all pixels of those windows: "
                 << Fixed(a.target_served_abs_rel, 4) << ")";
+    }
+    if (r.config.adaptation.selftrain_plane_fill) {
+      std::cout << "; planes filled " << Fixed(100 * a.target_plane_coverage, 1)
+                << " % of the grid";
+      if (a.target_plane_audited_pixels > 0) {
+        std::cout << " at AbsRel " << Fixed(a.target_plane_abs_rel, 4)
+                  << " (the served depth there: " << Fixed(a.target_plane_served_abs_rel, 4) << ")";
+      }
     }
     std::cout << "\n";
   }

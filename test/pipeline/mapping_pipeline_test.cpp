@@ -857,6 +857,35 @@ TEST_F(PipelineRunTest, SelfTrainingTargetsFromTheMapMatchTheGroundTruth) {
   EXPECT_THROW(c.Validate(), InputError) << "a step must learn from something";
 }
 
+// Planes through the targets: the rendered room's walls, floor and furniture are planes, so
+// planes fill part of the grid, and the filled targets (audited on their own) are nearer the
+// ground truth than the served depth on the same pixels.
+TEST_F(PipelineRunTest, PlanesThroughTheTargetsFillTheRoomsFlatSurfaces) {
+  MappingPipelineConfig c = Config();
+  c.adaptation.loss_views = 2;
+  c.adaptation.max_input_width = 96;
+  c.adaptation.max_input_height = 96;
+  c.adaptation.audit = true;
+  c.adaptation.guard = false;
+  c.adaptation.selftrain_weight = 1;
+  c.adaptation.selftrain_min_confidence = 0.3;
+  c.adaptation.selftrain_max_relative_depth = 0.02;
+  std::vector<GuardDecision> d;
+  const AdaptationStats without = RunAndCheckTheGuard(c, *frames_, 12, &d).adaptation;
+  EXPECT_EQ(without.target_plane_coverage, 0);
+  EXPECT_EQ(without.target_plane_audited_pixels, 0);
+  c.adaptation.selftrain_plane_fill = true;
+  const AdaptationStats a = RunAndCheckTheGuard(c, *frames_, 12, &d).adaptation;
+  ASSERT_GT(a.target_windows, 2) << a.last_event;
+  EXPECT_GT(a.target_plane_coverage, 0.01);
+  ASSERT_GT(a.target_plane_audited_pixels, 50);
+  EXPECT_LT(a.target_plane_abs_rel, 0.1);
+  EXPECT_LT(a.target_plane_abs_rel, a.target_plane_served_abs_rel)
+      << "planes " << a.target_plane_abs_rel << ", served there " << a.target_plane_served_abs_rel;
+  c.adaptation.selftrain_plane_max_residual = 0;
+  EXPECT_THROW(c.Validate(), InputError);
+}
+
 // A pose jump (a relocalisation or odometry reset: every pose after frame 6 offset by 100 m in
 // the world) starts a new segment: no window pairs a keyframe with one from before the jump,
 // so no point lands between the two, and mapping resumes at the new pose. map_reset_on_jump

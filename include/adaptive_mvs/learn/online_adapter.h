@@ -100,11 +100,10 @@ class OnlineAdapter {
   void SkipWindow(const std::string& why);
   // Every audited guard decision since the start or the last reset (config audit).
   std::vector<GuardDecision> guard_decisions() const;
-  // Self-training audit (windows with ground truth): the AbsRel sum of a window's targets over
-  // its target pixels, and of its served depth over all its ground-truth pixels; pooled into
-  // stats() (target_abs_rel, target_served_abs_rel). Never used to decide. Thread-safe.
-  void AuditTarget(double target_abs_rel_sum, int64_t target_pixels, double served_abs_rel_sum,
-                   int64_t served_pixels);
+  // Self-training audit (windows with ground truth), pooled into stats() (target_abs_rel,
+  // target_served_abs_rel, target_plane_abs_rel, target_plane_served_abs_rel). Never used to
+  // decide. Thread-safe.
+  void AuditTarget(const TargetAudit& audit);
   // The names of the held-out windows the next check judges: the sample of older ones
   // (holdout_old), then the newest.
   std::vector<std::string> holdout_names() const;
@@ -206,7 +205,7 @@ class OnlineAdapter {
   std::deque<TrainingExample> holdout_;
   std::vector<TrainingExample> holdout_old_;  // reservoir of windows holdout_ pushed out
   int64_t holdout_evicted_ = 0;
-  std::array<double, 4> target_sums_{0, 0, 0, 0};  // AuditTarget's sums
+  TargetAudit target_sums_;                 // AuditTarget's sums
   std::vector<TrainingExample> rehearsal_;  // rendered windows with exact depth (worker only)
   size_t rehearsal_next_ = 0;
   int64_t windows_seen_ = 0;

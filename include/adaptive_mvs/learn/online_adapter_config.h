@@ -134,6 +134,13 @@ struct OnlineAdapterConfig {
   int selftrain_min_views = 2;
   double selftrain_min_confidence = 0.5;
   double selftrain_max_relative_depth = 0.01;
+  // Planes through the targets (fusion/plane_fill.h): a tile of the served depth map (32 x 32
+  // of its pixels, on the published grid; split down to 8) whose target pixels all lie within
+  // selftrain_plane_max_residual of one plane, spread over the tile, has its other pixels'
+  // targets set to that plane, so that the textureless floors and walls between the map's
+  // points get targets too. false = off.
+  bool selftrain_plane_fill = false;
+  double selftrain_plane_max_residual = 0.02;
   // The supervised oracle, for measurements only (adapt-bag over a bag with depth): the steps
   // learn each window's ground truth (relative L1 on the served grid) in place of L_self, on the
   // same windows and budget, which shows how much any update can gain there. Windows without
@@ -196,6 +203,18 @@ struct OnlineAdapterConfig {
 // its Validate gives.
 const std::vector<ConfigField<OnlineAdapterConfig>>& OnlineAdapterConfigFields();
 
+// One window's self-training audit against its ground truth: sums of AbsRel over pixels of
+// the depth grid. The targets over theirs, the served depth over every ground-truth pixel,
+// and the planes' targets and the served depth over the planes' pixels.
+struct TargetAudit {
+  double target_sum = 0;
+  int64_t target_pixels = 0;
+  double served_sum = 0;
+  int64_t served_pixels = 0;
+  double plane_sum = 0, plane_served_sum = 0;
+  int64_t plane_pixels = 0;
+};
+
 struct AdaptationStats {
   std::string state = "idle";  // idle | running | paused | rolled-back | disabled
   int64_t steps = 0;           // steps taken since start or reset
@@ -235,6 +254,12 @@ struct AdaptationStats {
   int64_t target_audited_pixels = 0;
   double target_abs_rel = NAN;
   double target_served_abs_rel = NAN;
+  // Of the targets, the part that planes filled (selftrain_plane_fill): its mean share of the
+  // depth grid, and its AbsRel over its pixels beside the served depth's over the same pixels.
+  double target_plane_coverage = 0;
+  int64_t target_plane_audited_pixels = 0;
+  double target_plane_abs_rel = NAN;
+  double target_plane_served_abs_rel = NAN;
   double selftrain_loss = NAN;  // the target term of the last step with one
   int64_t rehearsal_steps = 0;  // steps that also took a rendered window's supervised loss
   double rehearsal_loss = NAN;  // its last value

@@ -33,6 +33,9 @@ struct TrainingExample {
   // bool; undefined when the window has none. Never ground truth.
   torch::Tensor depth_target;
   torch::Tensor mask_target;
+  // The part of mask_target that planes through the targets filled (selftrain_plane_fill),
+  // [1,h,w] bool; undefined without. For the statistics and the audit only.
+  torch::Tensor mask_target_plane;
 };
 
 // Examples stacked into one batch (equal sizes).
