@@ -823,8 +823,8 @@ class MappingPipeline::Impl {
     const torch::Tensor on_target = gt_valid & window.mask_target;
     const torch::Tensor on_served = gt_valid & (served_mask > 0.5);
     const torch::Tensor on_plane = window.mask_target_plane.defined()
-                                       ? gt_valid & window.mask_target_plane
-                                       : torch::zeros_like(gt_valid);
+                                       ? on_served & window.mask_target_plane
+                                       : torch::zeros_like(on_served);
     auto abs_rel_sum = [&](const torch::Tensor& depth, const torch::Tensor& valid) {
       const torch::Tensor gt = window.depth_gt.masked_select(valid);
       return ((depth.masked_select(valid) - gt).abs() / gt).sum().item<double>();
@@ -834,9 +834,9 @@ class MappingPipeline::Impl {
     audit.target_pixels = on_target.sum().item<int64_t>();
     audit.served_sum = abs_rel_sum(served_depth, on_served);
     audit.served_pixels = on_served.sum().item<int64_t>();
-    audit.plane_sum = abs_rel_sum(window.depth_target, on_plane & (served_mask > 0.5));
-    audit.plane_served_sum = abs_rel_sum(served_depth, on_plane & (served_mask > 0.5));
-    audit.plane_pixels = (on_plane & (served_mask > 0.5)).sum().item<int64_t>();
+    audit.plane_sum = abs_rel_sum(window.depth_target, on_plane);
+    audit.plane_served_sum = abs_rel_sum(served_depth, on_plane);
+    audit.plane_pixels = on_plane.sum().item<int64_t>();
     adapter_->AuditTarget(audit);
   }
 

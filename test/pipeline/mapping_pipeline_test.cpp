@@ -503,6 +503,21 @@ class PipelineRunTest : public ::testing::Test {
     c.inference_queue_size = 2;
     return c;
   }
+
+  // Self-training on the rendered room, audited against its exact depth, without the guard:
+  // small windows with two loss views, targets learnt at weight 1 beside L_self.
+  static MappingPipelineConfig SelfTrainingConfig() {
+    MappingPipelineConfig c = Config();
+    c.adaptation.loss_views = 2;
+    c.adaptation.max_input_width = 96;
+    c.adaptation.max_input_height = 96;
+    c.adaptation.audit = true;
+    c.adaptation.guard = false;
+    c.adaptation.selftrain_weight = 1;
+    c.adaptation.selftrain_min_confidence = 0.3;
+    c.adaptation.selftrain_max_relative_depth = 0.02;
+    return c;
+  }
   static std::vector<Frame>* frames_;
 };
 std::vector<Frame>* PipelineRunTest::frames_ = nullptr;
@@ -824,16 +839,8 @@ TEST_F(PipelineRunTest, WindowsWithLossViewsWaitForTheNextKeyframes) {
 // cover part of the grid and are far more accurate than the served depth as a whole; with
 // self_weight 0 the steps learn from them alone, and the weights move.
 TEST_F(PipelineRunTest, SelfTrainingTargetsFromTheMapMatchTheGroundTruth) {
-  MappingPipelineConfig c = Config();
-  c.adaptation.loss_views = 2;
-  c.adaptation.max_input_width = 96;
-  c.adaptation.max_input_height = 96;
-  c.adaptation.audit = true;
-  c.adaptation.guard = false;
-  c.adaptation.selftrain_weight = 1;
+  MappingPipelineConfig c = SelfTrainingConfig();
   c.adaptation.self_weight = 0;
-  c.adaptation.selftrain_min_confidence = 0.3;
-  c.adaptation.selftrain_max_relative_depth = 0.02;
   std::vector<GuardDecision> d;
   const PipelineStats s = RunAndCheckTheGuard(c, *frames_, 12, &d);
   const AdaptationStats& a = s.adaptation;
@@ -861,15 +868,7 @@ TEST_F(PipelineRunTest, SelfTrainingTargetsFromTheMapMatchTheGroundTruth) {
 // planes fill part of the grid, and the filled targets (audited on their own) are nearer the
 // ground truth than the served depth on the same pixels.
 TEST_F(PipelineRunTest, PlanesThroughTheTargetsFillTheRoomsFlatSurfaces) {
-  MappingPipelineConfig c = Config();
-  c.adaptation.loss_views = 2;
-  c.adaptation.max_input_width = 96;
-  c.adaptation.max_input_height = 96;
-  c.adaptation.audit = true;
-  c.adaptation.guard = false;
-  c.adaptation.selftrain_weight = 1;
-  c.adaptation.selftrain_min_confidence = 0.3;
-  c.adaptation.selftrain_max_relative_depth = 0.02;
+  MappingPipelineConfig c = SelfTrainingConfig();
   std::vector<GuardDecision> d;
   const AdaptationStats without = RunAndCheckTheGuard(c, *frames_, 12, &d).adaptation;
   EXPECT_EQ(without.target_plane_coverage, 0);
